@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.18)
+# C is enabled because ITK 5.2's HDF5 module needs it.
+project(lungmps VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(LUNGMPS_DEVELOPER "Treat warnings as errors" OFF)
+option(LUNGMPS_BUILD_TESTS "Build the tests" ON)
+set(LUNGMPS_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Folder with the shared public CT data (tests that need it skip when it is absent)")
+
+add_library(lungmps_warnings INTERFACE)
+target_compile_options(lungmps_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter
+                       $<$<BOOL:${LUNGMPS_DEVELOPER}>:-Werror>)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Threads REQUIRED)
+
+# Version string compiled into every stage (--version, logs, summaries).
+configure_file(pipeline/version.hpp.in ${PROJECT_BINARY_DIR}/generated/lungmps_version.hpp @ONLY)
+
+add_subdirectory(particles)   # base layer: frames, units, errors, particle sets, neighbour search
+# solver: Eigen + particles only
+if(EXISTS ${PROJECT_SOURCE_DIR}/solver/CMakeLists.txt)
+  add_subdirectory(solver)
+endif()
+add_subdirectory(segmentation) # ITK only here (and thin image I/O)
+add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, stage mains
+
+if(LUNGMPS_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(EXISTS ${PROJECT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,50 @@
+# lungmps: the two commands a new user needs are `make demo` and `make test`.
+BUILD   ?= build
+JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
+BIN     := $(BUILD)/bin
+OUT     ?= out/demo
+THREADS ?= $(JOBS)
+
+.PHONY: all deps configure build demo test test-unit test-validation test-pipeline bench sample_ct clean help
+
+all: build
+
+help:
+	@echo "make demo    set up, build, run the whole pipeline on sample_ct/ (results in $(OUT))"
+	@echo "make test    set up, build, run every test (ctest labels: unit, validation, pipeline)"
+	@echo "make bench   set up, build, print solver and neighbour-search figures"
+	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
+
+deps:
+	@scripts/install-deps.sh
+
+$(BUILD)/CMakeCache.txt:
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release
+
+configure: deps $(BUILD)/CMakeCache.txt
+
+build: configure
+	cmake --build $(BUILD) -j$(JOBS)
+
+test: build
+	cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
+
+test-unit test-validation test-pipeline: build
+	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) -L $(subst test-,,$@)
+
+demo: build
+	@$(MAKE) --no-print-directory -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)
+
+run: build
+	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS)
+
+bench: build
+	@if [ -x $(BIN)/lungmps-bench ]; then $(BIN)/lungmps-bench; else echo "no benchmark built yet"; fi
+
+# Regenerates the committed phantom in sample_ct/ (a test checks that it still matches).
+sample_ct: build
+	$(BIN)/lungmps-phantom --out $(BUILD)/sample_ct_new
+	cp $(BUILD)/sample_ct_new/*.nii.gz $(BUILD)/sample_ct_new/landmarks.csv $(BUILD)/sample_ct_new/phantom.json sample_ct/
+
+clean:
+	rm -rf $(BUILD) out

@@ -1,0 +1,21 @@
+# Shared stage machinery (command line, parameters, logging, provenance, atomic output).
+add_library(lungmps_pipeline STATIC
+  log.cpp
+  atomic_file.cpp
+  sha256.cpp
+  stage.cpp
+  csv.cpp
+  png.cpp
+)
+target_include_directories(lungmps_pipeline PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
+find_package(ZLIB REQUIRED)
+target_link_libraries(lungmps_pipeline PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
+
+# One small main per stage.
+function(lungmps_stage name src)
+  add_executable(lungmps-${name} apps/${src})
+  target_link_libraries(lungmps-${name} PRIVATE lungmps_pipeline lungmps_warnings ${ARGN})
+endfunction()
+
+lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
+lungmps_stage(segment segment_main.cpp lungmps_segmentation)

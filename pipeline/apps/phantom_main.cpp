@@ -1,0 +1,60 @@
+// lungmps-phantom: writes the digital thorax phantom (end-exhale and end-inhale CT, true label
+// maps, true corresponding points) that sample_ct/ holds.
+#include "particles/error.hpp"
+#include "pipeline/atomic_file.hpp"
+#include "pipeline/csv.hpp"
+#include "pipeline/stage.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
+#include "segmentation/phantom.hpp"
+
+using namespace lungmps;
+
+int main(int argc, char** argv) {
+  seg::PhantomSpec spec;
+  StageDef def;
+  def.name = "phantom";
+  def.description =
+      "Makes a digital thorax phantom in the patient (LPS) frame: end-exhale and end-inhale CT (HU), their true\n"
+      "label maps (1 right lung, 2 left lung, 3 airways, 4 tumor) and landmarks.csv, true corresponding points\n"
+      "(name,x0,y0,z0,x1,y1,z1 in mm). The inhale state moves the lungs along a known smooth field.";
+  def.read_params = [&](ConfigReader& r) {
+    auto sp = r.numbers("spacing_mm", {2.5, 2.5, 3.0}, 3, Range::closed(0.5, 10), "voxel spacing x,y,z");
+    spec.spacing_mm = {sp[0], sp[1], sp[2]};
+    spec.noise_hu = r.number("noise_hu", spec.noise_hu, Range::closed(0, 200), "Gaussian noise SD");
+    spec.seed = std::uint64_t(r.integer("seed", long(spec.seed), 0, 1L << 40, "noise seed"));
+    spec.diaphragm_descent_mm = r.number("diaphragm_descent_mm", spec.diaphragm_descent_mm, Range::closed(0, 60));
+    spec.ap_expansion_mm = r.number("ap_expansion_mm", spec.ap_expansion_mm, Range::closed(0, 20));
+    spec.lr_expansion_mm = r.number("lr_expansion_mm", spec.lr_expansion_mm, Range::closed(0, 20));
+    spec.supersample = int(r.integer("supersample", spec.supersample, 1, 4, "CT samples per voxel and axis"));
+    spec.landmark_step_mm = r.number("landmark_step_mm", spec.landmark_step_mm, Range::closed(3, 100));
+  };
+  def.run = [&](StageContext& ctx) {
+    seg::ThoraxPhantom ph(spec);
+    const auto& g = ph.grid();
+    ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
+                 std::to_string(g.size[2]) + " voxels");
+    nlohmann::json phases = nlohmann::json::object();
+    for (auto phase : {seg::Phase::exhale, seg::Phase::inhale}) {
+      const std::string n = phase == seg::Phase::exhale ? "exhale" : "inhale";
+      const auto c = ph.make(phase);
+      write_atomic(ctx.output(n + "_ct.nii.gz"), [&](const std::string& t) { seg::write_ct(t, c.ct); });
+      write_atomic(ctx.output(n + "_labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, c.labels); });
+      ctx.add_output(n + "_ct.nii.gz");
+      ctx.add_output(n + "_labels.nii.gz");
+      phases[n] = seg::label_report(c.labels);
+      ctx.log.info(n + ": written");
+    }
+    std::vector<PointPair> pairs;
+    for (const auto& l : ph.landmarks()) pairs.push_back({l.name, l.exhale, l.inhale});
+    write_text_atomic(ctx.output("landmarks.csv"), point_pairs_csv(pairs));
+    ctx.add_output("landmarks.csv");
+    const auto tc = ph.tumor_centre_mm();
+    ctx.results = {{"grid", {{"size", g.size}, {"spacing_mm", g.spacing}, {"origin_mm", g.origin}}},
+                   {"labels", phases},
+                   {"landmarks", pairs.size()},
+                   {"tumor_centre_exhale_mm", {tc[0], tc[1], tc[2]}},
+                   {"tumor_radius_mm", ph.tumor_radius_mm()}};
+  };
+  return run_stage(def, argc, argv);
+}

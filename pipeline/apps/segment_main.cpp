@@ -1,0 +1,120 @@
+// lungmps-segment: thorax CT (DICOM folder, NIfTI, MetaImage, NRRD) -> label map
+// (0 background, 1 right lung, 2 left lung, 3 airways, 4 tumor).
+#include <optional>
+
+#include "particles/error.hpp"
+#include "pipeline/atomic_file.hpp"
+#include "pipeline/png.hpp"
+#include "pipeline/stage.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
+#include "segmentation/segment_lungs.hpp"
+
+using namespace lungmps;
+
+int main(int argc, char** argv) {
+  seg::SegmentParams p;
+  StageDef def;
+  def.name = "segment";
+  def.description =
+      "Segments a thorax CT into DIR/labels.nii.gz (uint8: 0 background, 1 right lung, 2 left lung, 3 airways,\n"
+      "4 tumor) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"
+      "The CT's physical frame (origin, spacing, direction; LPS mm) is kept.";
+  def.options = {{"ct", "PATH", "DICOM series folder, or a .nii/.nii.gz/.mha/.mhd/.nrrd volume", true},
+                 {"series", "UID", "pick one series of a DICOM folder that holds several", false},
+                 {"tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", false},
+                 {"tumor-mask", "FILE", "a tumor mask, resampled into the CT frame", false},
+                 {"overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", false}};
+  def.read_params = [&](ConfigReader& r) {
+    p.air_threshold_hu = r.number("air_threshold_hu", p.air_threshold_hu, Range::closed(-1000, 0), "lung/air below this");
+    p.outside_air_hu = r.number("outside_air_hu", p.outside_air_hu, Range::closed(-1100, -500),
+                                "air touching the image side with a mean below this is outside the body");
+    p.min_lung_ml = r.number("min_lung_ml", p.min_lung_ml, Range::closed(1, 5000));
+    p.airway_start_hu = r.number("airway_start_hu", p.airway_start_hu, Range::closed(-1100, -500));
+    p.airway_stop_hu = r.number("airway_stop_hu", p.airway_stop_hu, Range::closed(-1100, -500));
+    p.airway_step_hu = r.number("airway_step_hu", p.airway_step_hu, Range::closed(1, 100));
+    p.airway_max_ml = r.number("airway_max_ml", p.airway_max_ml, Range::closed(1, 2000));
+    p.split_max_erosion_mm = r.number("split_max_erosion_mm", p.split_max_erosion_mm, Range::closed(0, 50),
+                                      "joined lungs: deepest erosion tried to separate them");
+    p.split_min_lr_mm = r.number("split_min_lr_mm", p.split_min_lr_mm, Range::closed(0, 300),
+                                 "joined lungs: the two cores must be this far apart left-right");
+    p.closing_mm = r.number("closing_mm", p.closing_mm, Range::closed(0, 30), "closing radius for the hila");
+    p.smoothing_radius = int(r.integer("smoothing_radius", p.smoothing_radius, 0, 5, "binary median radius, voxels"));
+    p.tumor_low_hu = r.number("tumor_low_hu", p.tumor_low_hu, Range::closed(-1000, 500));
+    p.tumor_high_hu = r.number("tumor_high_hu", p.tumor_high_hu, Range::closed(-500, 3000));
+    p.tumor_hull_mm = r.number("tumor_hull_mm", p.tumor_hull_mm, Range::closed(0, 60));
+    p.tumor_opening_mm = r.number("tumor_opening_mm", p.tumor_opening_mm, Range::closed(0, 20));
+    p.tumor_auto_min_ml = r.number("tumor_auto_min_ml", p.tumor_auto_min_ml, Range::closed(0.01, 1000));
+    p.tumor_auto_opening_mm = r.number("tumor_auto_opening_mm", p.tumor_auto_opening_mm, Range::closed(0, 20),
+                                       "no seed: opening that separates a tumor from vessels");
+    p.tumor_ball_step_mm = r.number("tumor_ball_step_mm", p.tumor_ball_step_mm, Range::closed(1, 20));
+    p.tumor_ball_max_mm = r.number("tumor_ball_max_mm", p.tumor_ball_max_mm, Range::closed(5, 200));
+    p.tumor_ball_saturation = r.number("tumor_ball_saturation", p.tumor_ball_saturation, Range::closed(0, 1),
+                                       "seeded growth stops when the region grows this little relative to the ball");
+    p.tumor_max_ml = r.number("tumor_max_ml", p.tumor_max_ml, Range::closed(1, 5000));
+    if (p.airway_stop_hu < p.airway_start_hu) r.fail("airway_stop_hu", "must not be below airway_start_hu");
+    if (p.tumor_high_hu <= p.tumor_low_hu) r.fail("tumor_high_hu", "must be above tumor_low_hu");
+  };
+  def.run = [&](StageContext& ctx) {
+    const std::string ct_path = ctx.arg("ct");
+    ctx.add_input("ct", ct_path);
+    seg::CtReadInfo info;
+    const auto ct = seg::read_ct(ct_path, ctx.arg_or("series", ""), &info);
+    const auto& g = ct.grid;
+    ctx.log.info("CT " + ct_path + " (" + info.kind + "): " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) +
+                 " x " + std::to_string(g.size[2]) + ", spacing " + std::to_string(g.spacing[0]) + " x " +
+                 std::to_string(g.spacing[1]) + " x " + std::to_string(g.spacing[2]) + " mm");
+    const double read_s = ctx.log.elapsed_s();
+
+    std::optional<Vec3d> seed;
+    if (ctx.has("tumor-seed")) {
+      const auto v = parse_number_list("tumor-seed", ctx.arg("tumor-seed"), 3);
+      seed = Vec3d{v[0], v[1], v[2]};
+    }
+    LabelVolume tumor_mask;
+    if (ctx.has("tumor-mask")) {
+      if (seed) throw UsageError("--tumor-seed and --tumor-mask exclude each other");
+      ctx.add_input("tumor_mask", ctx.arg("tumor-mask"));
+      tumor_mask = seg::resample_nearest(seg::read_labels(ctx.arg("tumor-mask")), g);
+    }
+    auto res = seg::segment_thorax(ct, p, seed, ctx.has("tumor-mask") ? &tumor_mask : nullptr,
+                                   [&](const std::string& m) { ctx.log.info(m); });
+    for (const auto& n : res.notes) ctx.log.warn(n);
+    write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, res.labels); });
+    ctx.add_output("labels.nii.gz");
+    // Quick look: axial, coronal and sagittal slices through the lungs (or the tumor) with outlines.
+    {
+      Vec3d centre = g.to_physical(0.5 * double(g.size[0] - 1), 0.5 * double(g.size[1] - 1), 0.5 * double(g.size[2] - 1));
+      const auto rep = seg::label_report(res.labels);
+      if (rep.contains("tumor")) centre = rep["tumor"]["centroid_mm"].get<Vec3d>();
+      else if (rep.contains("right_lung")) centre = rep["right_lung"]["centroid_mm"].get<Vec3d>();
+      if (ctx.has("overview-at")) {
+        const auto v = parse_number_list("overview-at", ctx.arg("overview-at"), 3);
+        centre = {v[0], v[1], v[2]};
+      }
+      const auto img = ct_label_montage(&ct, &res.labels, centre, std::min(1.0, g.spacing[0]));
+      write_atomic(ctx.output("segment_overview.png"), [&](const std::string& t) { write_png(t, img); });
+      ctx.add_output("segment_overview.png");
+    }
+
+    nlohmann::json timings = {{"read_s", read_s}};
+    for (const auto& [k, v] : res.timings_s) timings[k + "_s"] = v;
+    ctx.results = {{"ct", {{"kind", info.kind},
+                           {"series_uid", info.series_uid},
+                           {"slices", info.slices},
+                           {"size", g.size},
+                           {"spacing_mm", g.spacing},
+                           {"origin_mm", g.origin},
+                           {"direction", g.direction}}},
+                   {"labels", seg::label_report(res.labels)},
+                   {"tumor", {{"found", res.tumor_found}, {"method", res.tumor_method}}},
+                   {"thresholds_hu", {{"air", p.air_threshold_hu}, {"outside_air", p.outside_air_hu},
+                                      {"airway", res.airway_threshold_hu}}},
+                   {"trachea_seed_mm", res.trachea_seed_mm},
+                   {"lungs_were_joined", res.lungs_were_joined},
+                   {"notes", res.notes},
+                   {"timings", timings}};
+    if (!res.tumor_found) ctx.log.info("no tumor written: " + std::string(res.notes.empty() ? "" : res.notes.back()));
+  };
+  return run_stage(def, argc, argv);
+}

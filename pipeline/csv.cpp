@@ -1,0 +1,101 @@
+#include "pipeline/csv.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "particles/error.hpp"
+
+namespace lungmps {
+
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cur;
+  std::stringstream ss(line);
+  while (std::getline(ss, cur, ',')) {
+    const auto a = cur.find_first_not_of(" \t\r");
+    const auto b = cur.find_last_not_of(" \t\r");
+    out.push_back(a == std::string::npos ? "" : cur.substr(a, b - a + 1));
+  }
+  return out;
+}
+
+namespace {
+
+bool to_number(const std::string& s, double* d) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  *d = std::strtod(s.c_str(), &end);
+  return end && *end == '\0';
+}
+
+template <typename Row>
+void read_rows(const std::string& path, Row&& row) {
+  std::ifstream f(path);
+  if (!f) throw InputError(path + ": cannot open the file");
+  std::string line;
+  int ln = 0;
+  bool any = false;
+  while (std::getline(f, line)) {
+    ++ln;
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    auto fields = split_csv_line(line);
+    if (!row(fields, ln, !any)) continue;
+    any = true;
+  }
+  if (!any) throw InputError(path + ": no data rows");
+}
+
+Vec3d vec_at(const std::string& path, int ln, const std::vector<std::string>& f, std::size_t at) {
+  Vec3d v;
+  for (int a = 0; a < 3; ++a) {
+    if (!to_number(f[at + std::size_t(a)], &v[std::size_t(a)]) || !std::isfinite(v[std::size_t(a)]))
+      throw InputError(path + ":" + std::to_string(ln) + ": '" + f[at + std::size_t(a)] + "' is not a finite number");
+  }
+  return v;
+}
+
+}  // namespace
+
+std::vector<NamedPoint> read_points_csv(const std::string& path) {
+  std::vector<NamedPoint> pts;
+  read_rows(path, [&](const std::vector<std::string>& f, int ln, bool first) {
+    double d;
+    if (f.size() != 4) throw InputError(path + ":" + std::to_string(ln) + ": expected 4 fields name,x_mm,y_mm,z_mm, got " + std::to_string(f.size()));
+    if (first && !to_number(f[1], &d)) return false;  // header
+    pts.push_back({f[0], vec_at(path, ln, f, 1)});
+    return true;
+  });
+  return pts;
+}
+
+std::vector<PointPair> read_point_pairs_csv(const std::string& path) {
+  std::vector<PointPair> out;
+  read_rows(path, [&](const std::vector<std::string>& f, int ln, bool first) {
+    double d;
+    if (f.size() == 6) {
+      if (first && !to_number(f[0], &d)) return false;
+      out.push_back({"p" + std::to_string(out.size() + 1), vec_at(path, ln, f, 0), vec_at(path, ln, f, 3)});
+      return true;
+    }
+    if (f.size() != 7) throw InputError(path + ":" + std::to_string(ln) + ": expected name,x0,y0,z0,x1,y1,z1 (7 fields), got " + std::to_string(f.size()));
+    if (first && !to_number(f[1], &d)) return false;
+    out.push_back({f[0], vec_at(path, ln, f, 1), vec_at(path, ln, f, 4)});
+    return true;
+  });
+  return out;
+}
+
+std::string point_pairs_csv(const std::vector<PointPair>& pairs) {
+  std::string s = "name,x0_mm,y0_mm,z0_mm,x1_mm,y1_mm,z1_mm\n";
+  char buf[256];
+  for (const auto& p : pairs) {
+    std::snprintf(buf, sizeof buf, "%s,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2], p.b[0],
+                  p.b[1], p.b[2]);
+    s += buf;
+  }
+  return s;
+}
+
+}  // namespace lungmps

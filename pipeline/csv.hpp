@@ -1,0 +1,29 @@
+#pragma once
+// Small CSV reader/writer for landmark and marker files (comma separated, '#' comments,
+// an optional header line whose fields are not numbers).
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps {
+
+struct NamedPoint {
+  std::string name;
+  Vec3d p;
+};
+struct PointPair {
+  std::string name;
+  Vec3d a, b;  // start and end positions (mm)
+};
+
+// "name,x_mm,y_mm,z_mm" per line.
+std::vector<NamedPoint> read_points_csv(const std::string& path);
+// "name,x0,y0,z0,x1,y1,z1" per line; also accepts 6 numbers without a name (names become p1, p2, ...).
+std::vector<PointPair> read_point_pairs_csv(const std::string& path);
+std::string point_pairs_csv(const std::vector<PointPair>& pairs);
+
+// Splits one CSV line on commas (no quoting), trimming spaces.
+std::vector<std::string> split_csv_line(const std::string& line);
+
+}  // namespace lungmps

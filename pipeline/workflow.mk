@@ -1,0 +1,57 @@
+# The lungmps workflow: one target per stage, real file dependencies. A stage re-runs only when
+# its inputs or parameters change; each stage's summary <stage>.json is the file make tracks
+# (it is written last, and removed when a stage starts, so a failed stage is re-run).
+#
+#   make -f pipeline/workflow.mk run BIN=build/bin CT=scan/ [END_CT=insp.nii.gz] OUT=out/patient1
+#   make -f pipeline/workflow.mk run BIN=build/bin LABELS=exp_labels.nii.gz [END_LABELS=...] OUT=...
+#
+# Variables: CT, END_CT (CT at the start and end of inspiration), LABELS, END_LABELS (label maps
+# instead of CTs), TUMOR_SEED=x,y,z (mm), SEGMENT_PARAMS=file.json, THREADS.
+BIN     ?= build/bin
+OUT     ?= out/run
+THREADS ?= 2
+SAMPLE  ?= sample_ct
+SEGMENT_PARAMS ?=
+TUMOR_SEED ?=
+
+common = --threads $(THREADS)
+seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS)) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+
+.PHONY: demo run segment
+.DELETE_ON_ERROR:
+
+# ---- demo: the whole chain on the committed phantom -------------------------------------------
+demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json
+	@echo ""
+	@echo "lungmps demo results in $(OUT):"
+	@echo "  labels (ITK-SNAP/3D Slicer/ParaView): $(OUT)/segment_exhale/labels.nii.gz, $(OUT)/segment_inhale/labels.nii.gz"
+	@echo "  quick looks: $(OUT)/segment_exhale/segment_overview.png, $(OUT)/segment_inhale/segment_overview.png"
+	@echo "  summaries: $(OUT)/segment_exhale/segment.json, $(OUT)/segment_inhale/segment.json"
+
+$(OUT)/segment_exhale/segment.json: $(SAMPLE)/exhale_ct.nii.gz $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+	$(BIN)/lungmps-segment --ct $< --out $(@D) $(common) $(seg_opts)
+
+$(OUT)/segment_inhale/segment.json: $(SAMPLE)/inhale_ct.nii.gz $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+	$(BIN)/lungmps-segment --ct $< --out $(@D) $(common) $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
+
+# ---- run: a user's own data --------------------------------------------------------------------
+ifneq ($(CT),)
+START_LABELS := $(OUT)/segment/labels.nii.gz
+$(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_opts)
+$(START_LABELS): $(OUT)/segment/segment.json
+else
+START_LABELS := $(LABELS)
+endif
+ifneq ($(END_CT),)
+END_LABELS_FILE := $(OUT)/segment_end/labels.nii.gz
+$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
+$(END_LABELS_FILE): $(OUT)/segment_end/segment.json
+else
+END_LABELS_FILE := $(END_LABELS)
+endif
+
+run: $(START_LABELS) $(END_LABELS_FILE)
+	@test -n "$(START_LABELS)" || { echo "make run: give CT=... or LABELS=..." >&2; exit 1; }
+	@echo "results in $(OUT)"

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Installs the Debian packages lungmps builds against, only those that are missing.
+# Uses apt-get (with sudo when not root). Nothing is downloaded at configure or build time.
+set -euo pipefail
+PKGS=(cmake g++ make pkg-config zlib1g-dev
+      libinsighttoolkit5-dev libgdcm-tools
+      libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev)
+missing=()
+for p in "${PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#PKGS[@]} packages present" >&2
+  exit 0
+fi
+SUDO=""
+[ "$(id -u)" -ne 0 ] && SUDO="sudo"
+echo "install-deps: installing ${missing[*]}" >&2
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2

@@ -1,0 +1,248 @@
+#include "segmentation/image_io.hpp"
+
+#include <itkGDCMImageIO.h>
+#include <itkGDCMSeriesFileNames.h>
+#include <itkImage.h>
+#include <itkImageFileReader.h>
+#include <itkImageFileWriter.h>
+#include <itkImageIOFactory.h>
+#include <itkImageSeriesReader.h>
+#include <itkMetaDataObject.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "particles/error.hpp"
+
+namespace lungmps::seg {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+template <typename T>
+using Image3 = itk::Image<T, 3>;
+
+template <typename T, typename ImgPtr>
+Volume<T> from_itk(const ImgPtr& img) {
+  Volume<T> v;
+  const auto region = img->GetLargestPossibleRegion();
+  for (int a = 0; a < 3; ++a) {
+    v.grid.size[a] = region.GetSize()[a];
+    v.grid.spacing[a] = img->GetSpacing()[a];
+    v.grid.origin[a] = img->GetOrigin()[a];
+    for (int b = 0; b < 3; ++b) v.grid.direction[a * 3 + b] = img->GetDirection()(a, b);
+  }
+  const auto* p = img->GetBufferPointer();
+  v.data.assign(p, p + v.grid.voxel_count());
+  return v;
+}
+
+template <typename T>
+typename Image3<T>::Pointer to_itk(const Volume<T>& v) {
+  auto img = Image3<T>::New();
+  typename Image3<T>::RegionType region;
+  typename Image3<T>::SpacingType sp;
+  typename Image3<T>::PointType org;
+  typename Image3<T>::DirectionType dir;
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, v.grid.size[a]);
+    sp[a] = v.grid.spacing[a];
+    org[a] = v.grid.origin[a];
+    for (int b = 0; b < 3; ++b) dir(a, b) = v.grid.direction[a * 3 + b];
+  }
+  img->SetRegions(region);
+  img->SetSpacing(sp);
+  img->SetOrigin(org);
+  img->SetDirection(dir);
+  img->Allocate();
+  std::copy(v.data.begin(), v.data.end(), img->GetBufferPointer());
+  return img;
+}
+
+void check_readable_volume(const std::string& path) {
+  if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
+  auto io = itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::ImageIOFactory::FileModeEnum::ReadMode);
+  if (!io) throw InputError(path + ": not an image format lungmps reads (DICOM folder, .nii/.nii.gz, .mha/.mhd, .nrrd)");
+  try {
+    io->SetFileName(path);
+    io->ReadImageInformation();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot read the image header (" + std::string(e.GetDescription()) + ")");
+  }
+  if (io->GetNumberOfDimensions() < 3)
+    throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image; a 3-D volume is needed");
+  if (io->GetNumberOfComponents() != 1)
+    throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; a scalar image is needed");
+  for (unsigned a = 0; a < 3; ++a)
+    if (io->GetDimensions(a) < 2)
+      throw InputError(path + ": axis " + std::to_string(a) + " has " + std::to_string(io->GetDimensions(a)) +
+                       " voxel(s); a 3-D volume is needed");
+}
+
+template <typename T>
+Volume<T> read_volume(const std::string& path) {
+  check_readable_volume(path);
+  auto reader = itk::ImageFileReader<Image3<T>>::New();
+  reader->SetFileName(path);
+  try {
+    reader->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot read the image (" + std::string(e.GetDescription()) + ")");
+  }
+  return from_itk<T>(reader->GetOutput());
+}
+
+template <typename T>
+void write_volume(const std::string& path, const Volume<T>& v) {
+  auto writer = itk::ImageFileWriter<Image3<T>>::New();
+  writer->SetFileName(path);
+  writer->SetInput(to_itk(v));
+  writer->SetUseCompression(true);
+  try {
+    writer->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot write the image (" + std::string(e.GetDescription()) + ")");
+  }
+}
+
+std::string tag(const itk::MetaDataDictionary& d, const std::string& key) {
+  std::string v;
+  itk::ExposeMetaData<std::string>(d, key, v);
+  while (!v.empty() && (v.back() == ' ' || v.back() == '\0')) v.pop_back();
+  return v;
+}
+
+CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadInfo* info) {
+  auto names = itk::GDCMSeriesFileNames::New();
+  names->SetUseSeriesDetails(true);
+  names->SetDirectory(dir);
+  std::vector<std::string> uids;
+  try {
+    uids = names->GetSeriesUIDs();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(dir + ": cannot scan the DICOM folder (" + std::string(e.GetDescription()) + ")");
+  }
+  if (uids.empty()) throw InputError(dir + ": no DICOM series found in the folder");
+  std::string uid = want_uid;
+  if (uid.empty()) {
+    if (uids.size() > 1) {
+      std::string list;
+      for (const auto& u : uids) list += "\n  " + u + " (" + std::to_string(names->GetFileNames(u).size()) + " files)";
+      throw InputError(dir + ": holds " + std::to_string(uids.size()) + " DICOM series; pick one with --series UID:" + list);
+    }
+    uid = uids[0];
+  } else {
+    // GDCM series identifiers carry extra details after the UID; accept the bare UID as a prefix.
+    auto it = std::find_if(uids.begin(), uids.end(), [&](const std::string& u) { return u.rfind(want_uid, 0) == 0; });
+    if (it == uids.end()) throw InputError(dir + ": no DICOM series with UID " + want_uid);
+    uid = *it;
+  }
+  const auto files = names->GetFileNames(uid);
+  if (files.size() < 2) throw InputError(dir + ": series " + uid + " has " + std::to_string(files.size()) + " slice(s); a 3-D volume is needed");
+
+  auto io = itk::GDCMImageIO::New();
+  auto reader = itk::ImageSeriesReader<Image3<std::int16_t>>::New();
+  reader->SetImageIO(io);
+  reader->SetFileNames(files);
+  reader->SetMetaDataDictionaryArrayUpdate(true);
+  try {
+    reader->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(dir + ": cannot read the DICOM series (" + std::string(e.GetDescription()) + ")");
+  }
+  const std::string modality = tag(io->GetMetaDataDictionary(), "0008|0060");
+  if (!modality.empty() && modality != "CT")
+    throw InputError(dir + ": the series has modality " + modality + ", not CT");
+
+  // Slice positions along the slice normal: a missing or duplicated slice breaks the geometry.
+  auto dicts = reader->GetMetaDataDictionaryArray();
+  auto img = reader->GetOutput();
+  const auto dir3 = img->GetDirection();
+  std::vector<double> pos;
+  for (std::size_t s = 0; s < dicts->size(); ++s) {
+    std::string ipp = tag(*(*dicts)[s], "0020|0032");
+    std::replace(ipp.begin(), ipp.end(), '\\', ' ');
+    std::istringstream is(ipp);
+    double p[3];
+    if (!(is >> p[0] >> p[1] >> p[2])) throw InputError(files[s] + ": no ImagePositionPatient (0020,0032)");
+    pos.push_back(p[0] * dir3(0, 2) + p[1] * dir3(1, 2) + p[2] * dir3(2, 2));
+  }
+  std::vector<double> gaps;
+  for (std::size_t s = 1; s < pos.size(); ++s) gaps.push_back(pos[s] - pos[s - 1]);
+  std::vector<double> sorted = gaps;
+  std::sort(sorted.begin(), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  for (std::size_t s = 0; s < gaps.size(); ++s) {
+    if (std::fabs(gaps[s]) < 1e-3 * std::max(1.0, std::fabs(median)))
+      throw InputError(files[s + 1] + ": duplicates the slice position of " + files[s]);
+    if (std::fabs(gaps[s] - median) > 0.1 * std::fabs(median))
+      throw InputError(dir + ": slice gap of " + std::to_string(gaps[s]) + " mm between " + fs::path(files[s]).filename().string() +
+                       " and " + fs::path(files[s + 1]).filename().string() + " (the others are " + std::to_string(median) +
+                       " mm): a slice is missing or the series is irregular");
+  }
+  auto vol = from_itk<std::int16_t>(img);
+  // The slice axis spacing from the measured positions (GDCM may report the slice thickness).
+  vol.grid.spacing[2] = std::fabs(median);
+  if (info) {
+    info->kind = "dicom";
+    info->series_uid = uid;
+    info->modality = modality;
+    info->slices = files.size();
+  }
+  return vol;
+}
+
+}  // namespace
+
+CtVolume read_ct(const std::string& path, const std::string& series_uid, CtReadInfo* info) {
+  if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
+  CtVolume v;
+  if (fs::is_directory(path)) {
+    v = read_dicom(path, series_uid, info);
+  } else {
+    if (!series_uid.empty()) throw UsageError("--series applies to DICOM folders only; " + path + " is a file");
+    // Read as float first so that values outside int16 or non-integer images are noticed.
+    auto f = read_volume<float>(path);
+    float lo = 1e30f, hi = -1e30f;
+    for (float x : f.data) {
+      if (!std::isfinite(x)) throw InputError(path + ": contains NaN or infinite values");
+      lo = std::min(lo, x);
+      hi = std::max(hi, x);
+    }
+    if (hi - lo < 50 || (lo >= 0 && hi <= 255 && hi - lo <= 10))
+      throw InputError(path + ": values " + std::to_string(lo) + ".." + std::to_string(hi) +
+                       " look like a mask or label map, not a CT in HU");
+    v.grid = f.grid;
+    v.data.resize(f.data.size());
+    for (std::size_t i = 0; i < f.data.size(); ++i)
+      v.data[i] = std::int16_t(std::lround(std::clamp(f.data[i], -32768.f, 32767.f)));
+    if (info) {
+      info->kind = "volume";
+      info->slices = v.grid.size[2];
+    }
+  }
+  return v;
+}
+
+LabelVolume read_labels(const std::string& path) {
+  auto f = read_volume<float>(path);
+  LabelVolume v;
+  v.grid = f.grid;
+  v.data.resize(f.data.size());
+  for (std::size_t i = 0; i < f.data.size(); ++i) {
+    const float x = f.data[i];
+    if (!std::isfinite(x) || x < 0 || x > 255 || x != std::floor(x))
+      throw InputError(path + ": not a label map (voxel value " + std::to_string(x) + "; labels are integers 0..255)");
+    v.data[i] = std::uint8_t(x);
+  }
+  return v;
+}
+
+void write_labels(const std::string& path, const LabelVolume& v) { write_volume(path, v); }
+void write_ct(const std::string& path, const CtVolume& v) { write_volume(path, v); }
+void write_float(const std::string& path, const Volume<float>& v) { write_volume(path, v); }
+
+}  // namespace lungmps::seg

@@ -1,0 +1,31 @@
+#pragma once
+// Image input and output (the only place besides itk_ops.cpp that includes ITK headers).
+// Frames (origin, spacing, direction) are kept exactly as ITK reads them: millimetres, LPS.
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps::seg {
+
+struct CtReadInfo {
+  std::string kind;          // "dicom" or "volume"
+  std::string series_uid;    // DICOM only
+  std::string modality;      // DICOM only
+  std::size_t slices = 0;
+  std::vector<std::string> notes;
+};
+
+// Reads a CT: a DICOM series folder (slices ordered by position; several series need series_uid)
+// or a NIfTI / MetaImage / NRRD volume. Values are HU. Throws InputError naming the path.
+CtVolume read_ct(const std::string& path, const std::string& series_uid = "", CtReadInfo* info = nullptr);
+
+// Reads a label map (any integer-valued image with values 0..255); a non-integer image fails.
+LabelVolume read_labels(const std::string& path);
+
+// Writers; the format follows the extension (.nii.gz, .nii, .mha, .mhd, .nrrd).
+void write_labels(const std::string& path, const LabelVolume& v);
+void write_ct(const std::string& path, const CtVolume& v);
+void write_float(const std::string& path, const Volume<float>& v);
+
+}  // namespace lungmps::seg

@@ -1,0 +1,138 @@
+#include "segmentation/metrics.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "segmentation/itk_ops.hpp"
+
+namespace lungmps::seg {
+
+LabelStats label_stats(const LabelVolume& v, std::uint8_t label) {
+  LabelStats s;
+  const auto& g = v.grid;
+  double c[3] = {0, 0, 0};
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        if (v.data[g.linear(i, j, k)] != label) continue;
+        ++s.voxels;
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        for (int a = 0; a < 3; ++a) {
+          c[a] += p[a];
+          lo[a] = std::min(lo[a], p[a]);
+          hi[a] = std::max(hi[a], p[a]);
+        }
+      }
+  s.volume_ml = double(s.voxels) * g.voxel_volume_mm3() / 1000.0;
+  if (s.voxels)
+    for (int a = 0; a < 3; ++a) {
+      s.centroid_mm[a] = c[a] / double(s.voxels);
+      s.bbox_min_mm[a] = lo[a];
+      s.bbox_max_mm[a] = hi[a];
+    }
+  return s;
+}
+
+double dice(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb) {
+  std::size_t na = 0, nb = 0, both = 0;
+  for (std::size_t i = 0; i < a.data.size(); ++i) {
+    const bool x = a.data[i] == la, y = b.data[i] == lb;
+    na += x;
+    nb += y;
+    both += x && y;
+  }
+  return na + nb ? 2.0 * double(both) / double(na + nb) : 1.0;
+}
+
+LabelVolume select_label(const LabelVolume& v, std::uint8_t l) {
+  LabelVolume m(v.grid);
+  for (std::size_t i = 0; i < v.data.size(); ++i) m.data[i] = l ? v.data[i] == l : v.data[i] != 0;
+  return m;
+}
+
+namespace {
+std::vector<std::size_t> boundary_voxels(const LabelVolume& m) {
+  std::vector<std::size_t> out;
+  const auto& g = m.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const std::size_t lin = g.linear(i, j, k);
+        if (!m.data[lin]) continue;
+        bool edge = false;
+        const long d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+        for (const auto& o : d) {
+          const long a = long(i) + o[0], b = long(j) + o[1], c = long(k) + o[2];
+          if (!g.inside(a, b, c) || !m.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))]) { edge = true; break; }
+        }
+        if (edge) out.push_back(lin);
+      }
+  return out;
+}
+}  // namespace
+
+SurfaceDistance surface_distance(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb) {
+  const auto ma = select_label(a, la), mb = select_label(b, lb);
+  const auto da = signed_distance_mm(ma), db = signed_distance_mm(mb);
+  std::vector<double> d;
+  for (auto lin : boundary_voxels(ma)) d.push_back(std::fabs(db.data[lin]));
+  for (auto lin : boundary_voxels(mb)) d.push_back(std::fabs(da.data[lin]));
+  SurfaceDistance s;
+  if (d.empty()) return s;
+  double sum = 0;
+  for (double x : d) sum += x;
+  s.mean_mm = sum / double(d.size());
+  std::sort(d.begin(), d.end());
+  s.p95_mm = d[std::min(d.size() - 1, std::size_t(0.95 * double(d.size())))];
+  s.max_mm = d.back();
+  return s;
+}
+
+LabelVolume resample_nearest(const LabelVolume& src, const ImageGrid& target) {
+  LabelVolume out(target);
+  const auto& g = src.grid;
+  for (std::size_t k = 0; k < target.size[2]; ++k)
+    for (std::size_t j = 0; j < target.size[1]; ++j)
+      for (std::size_t i = 0; i < target.size[0]; ++i) {
+        const auto idx = g.to_index(target.to_physical(double(i), double(j), double(k)));
+        const long a = std::lround(idx[0]), b = std::lround(idx[1]), c = std::lround(idx[2]);
+        if (g.inside(a, b, c)) out.at(i, j, k) = src.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
+      }
+  return out;
+}
+
+}  // namespace lungmps::seg
+
+namespace lungmps::seg {
+
+const char* label_name(std::uint8_t l) {
+  switch (l) {
+    case 1: return "right_lung";
+    case 2: return "left_lung";
+    case 3: return "airways";
+    case 4: return "tumor";
+    default: return "other";
+  }
+}
+
+nlohmann::json label_report(const LabelVolume& v) {
+  nlohmann::json j = nlohmann::json::object();
+  std::vector<std::size_t> count(256, 0);
+  for (auto x : v.data) ++count[x];
+  for (int l = 1; l < 256; ++l) {
+    if (!count[std::size_t(l)]) continue;
+    const auto s = label_stats(v, std::uint8_t(l));
+    std::string name = label_name(std::uint8_t(l));
+    if (name == "other") name = "label_" + std::to_string(l);
+    j[name] = {{"label", l},
+               {"voxels", s.voxels},
+               {"volume_ml", s.volume_ml},
+               {"centroid_mm", {s.centroid_mm[0], s.centroid_mm[1], s.centroid_mm[2]}},
+               {"bbox_mm", {{s.bbox_min_mm[0], s.bbox_min_mm[1], s.bbox_min_mm[2]},
+                            {s.bbox_max_mm[0], s.bbox_max_mm[1], s.bbox_max_mm[2]}}}};
+  }
+  return j;
+}
+
+}  // namespace lungmps::seg

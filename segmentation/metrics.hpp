@@ -1,0 +1,40 @@
+#pragma once
+// Label statistics and overlap metrics in physical units (ml, mm).
+#include <cstdint>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps::seg {
+
+struct LabelStats {
+  std::size_t voxels = 0;
+  double volume_ml = 0;
+  Vec3d centroid_mm{0, 0, 0};
+  Vec3d bbox_min_mm{0, 0, 0}, bbox_max_mm{0, 0, 0};  // of voxel centres
+};
+LabelStats label_stats(const LabelVolume& v, std::uint8_t label);
+
+// Dice of (a == la) and (b == lb); both volumes on the same grid.
+double dice(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb);
+
+struct SurfaceDistance {
+  double mean_mm = 0, p95_mm = 0, max_mm = 0;
+};
+// Symmetric surface distance between the boundaries of (a == la) and (b == lb) (same grid).
+SurfaceDistance surface_distance(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb);
+
+// Nearest-neighbour resampling of a label map onto another grid (physical frame kept).
+LabelVolume resample_nearest(const LabelVolume& src, const ImageGrid& target);
+
+// Binary mask of label == l (l == 0: every non-zero label).
+LabelVolume select_label(const LabelVolume& v, std::uint8_t l);
+
+}  // namespace lungmps::seg
+
+#include <nlohmann/json.hpp>
+namespace lungmps::seg {
+// Per-label summary {"right_lung": {"label":1,"volume_ml":..,"centroid_mm":[..],"bbox_mm":[[..],[..]]}, ...}
+nlohmann::json label_report(const LabelVolume& v);
+const char* label_name(std::uint8_t l);
+}  // namespace lungmps::seg

@@ -1,0 +1,50 @@
+#pragma once
+// Binary morphology on label volumes with Euclidean balls in millimetres.
+#include <array>
+
+#include "particles/grid.hpp"
+
+namespace lungmps::seg {
+
+LabelVolume dilate(const LabelVolume& m, double r_mm);
+LabelVolume erode(const LabelVolume& m, double r_mm);
+LabelVolume closing(const LabelVolume& m, double r_mm);
+LabelVolume opening(const LabelVolume& m, double r_mm);
+// Fills background regions of each slice across image axis `ax` that do not reach the slice border.
+LabelVolume fill_holes_2d(const LabelVolume& m, int ax);
+
+}  // namespace lungmps::seg
+
+namespace lungmps::seg {
+
+// Index box [lo, hi) of the voxels of m != 0 grown by `margin` voxels per axis, clamped to the grid.
+struct Box {
+  std::array<long, 3> lo{0, 0, 0}, hi{0, 0, 0};
+  bool empty() const { return hi[0] <= lo[0] || hi[1] <= lo[1] || hi[2] <= lo[2]; }
+};
+Box bounding_box(const LabelVolume& m, const std::array<long, 3>& margin);
+
+// A sub-volume (its grid keeps the physical frame) and its inverse.
+template <typename T>
+Volume<T> crop(const Volume<T>& v, const Box& b) {
+  ImageGrid g = v.grid;
+  for (int a = 0; a < 3; ++a) g.size[a] = std::size_t(b.hi[a] - b.lo[a]);
+  g.origin = v.grid.to_physical(double(b.lo[0]), double(b.lo[1]), double(b.lo[2]));
+  Volume<T> out(g);
+  for (long k = b.lo[2]; k < b.hi[2]; ++k)
+    for (long j = b.lo[1]; j < b.hi[1]; ++j)
+      for (long i = b.lo[0]; i < b.hi[0]; ++i)
+        out.at(std::size_t(i - b.lo[0]), std::size_t(j - b.lo[1]), std::size_t(k - b.lo[2])) =
+            v.at(std::size_t(i), std::size_t(j), std::size_t(k));
+  return out;
+}
+template <typename T>
+void paste(Volume<T>& dst, const Volume<T>& src, const Box& b) {
+  for (long k = b.lo[2]; k < b.hi[2]; ++k)
+    for (long j = b.lo[1]; j < b.hi[1]; ++j)
+      for (long i = b.lo[0]; i < b.hi[0]; ++i)
+        dst.at(std::size_t(i), std::size_t(j), std::size_t(k)) =
+            src.at(std::size_t(i - b.lo[0]), std::size_t(j - b.lo[1]), std::size_t(k - b.lo[2]));
+}
+
+}  // namespace lungmps::seg

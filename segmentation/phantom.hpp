@@ -1,0 +1,74 @@
+#pragma once
+// A digital thorax phantom, defined analytically in the patient (LPS) frame, millimetres:
+// body with fat, chest wall soft tissue, ribs, sternum, spine, heart, trachea and main bronchi,
+// two lungs with vessels, diaphragm domes, a 3 cm tumor in the left lower lobe, a couch, CT noise.
+// The end-inhale state carries the lungs (with vessels, intrapulmonary bronchi and the tumor)
+// along a smooth, known displacement field u(X); the tumor, being stiff, moves rigidly with u at
+// its centre; everything else stays where it is.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps::seg {
+
+struct PhantomSpec {
+  Vec3d spacing_mm{2.5, 2.5, 3.0};
+  double noise_hu = 20.0;            // standard deviation of the added Gaussian noise
+  std::uint64_t seed = 20090520;     // noise seed (deterministic, independent of thread count)
+  double diaphragm_descent_mm = 22;  // SI displacement at the lung base
+  double ap_expansion_mm = 4;        // anterior lung surface moves this much anteriorly
+  double lr_expansion_mm = 2;        // lateral lung surfaces move this much laterally
+  int supersample = 2;               // CT samples per voxel and axis (partial volume)
+  double landmark_step_mm = 15;      // spacing of the true corresponding points
+};
+
+enum class Phase { exhale, inhale };
+
+// Label values (the same as lungmps-segment writes).
+enum Label : std::uint8_t { kBackground = 0, kRightLung = 1, kLeftLung = 2, kAirway = 3, kTumor = 4 };
+
+struct PhantomCase {
+  CtVolume ct;
+  LabelVolume labels;
+};
+
+struct Landmark {
+  std::string name;
+  Vec3d exhale, inhale;  // mm, LPS
+};
+
+class ThoraxPhantom {
+ public:
+  explicit ThoraxPhantom(const PhantomSpec& spec = {});
+  const ImageGrid& grid() const { return grid_; }
+  const PhantomSpec& spec() const { return spec_; }
+  PhantomCase make(Phase phase) const;
+  std::vector<Landmark> landmarks() const;
+  // The displacement field exhale -> inhale of lung tissue (mm), and its inverse map.
+  Vec3d displacement(const Vec3d& X) const;
+  Vec3d inhale_to_exhale(const Vec3d& x) const;
+  Vec3d tumor_centre_mm() const { return tumor_c_; }
+  double tumor_radius_mm() const { return tumor_r_; }
+
+ private:
+  struct Tissue {
+    float hu;
+    std::uint8_t label;
+  };
+  bool lung_tissue(const Vec3d& X, Tissue* t, bool with_tumor) const;  // reference (exhale) lung model
+  bool in_tumor(const Vec3d& X) const;
+  Tissue static_tissue(const Vec3d& x) const;          // everything that does not move
+  int lung_side(const Vec3d& X) const;                 // 1 right, 2 left, 0 none
+  Tissue tissue(const Vec3d& x, Phase phase) const;
+  double jacobian(const Vec3d& X) const;
+
+  PhantomSpec spec_;
+  ImageGrid grid_;
+  Vec3d tumor_c_{85, 35, -50};
+  double tumor_r_ = 15;
+};
+
+}  // namespace lungmps::seg

@@ -1,0 +1,56 @@
+#pragma once
+// Classical thorax CT segmentation: lungs (split left/right), airways (trachea and main
+// bronchi) and a tumor. Label values: 0 background, 1 right lung, 2 left lung, 3 airways, 4 tumor.
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps::seg {
+
+struct SegmentParams {
+  double air_threshold_hu = -400;     // air / lung parenchyma below this
+  double outside_air_hu = -950;       // an air region touching the side of the image with a mean
+                                      // below this is outside the body
+  double min_lung_ml = 50;            // smaller air regions are not lung
+  double airway_start_hu = -990;      // adaptive airway growing: first threshold
+  double airway_stop_hu = -850;       // ... last threshold tried
+  double airway_step_hu = 10;
+  double airway_max_ml = 250;         // growing stops before the airway exceeds this
+  double split_max_erosion_mm = 15;   // joined lungs: erode at most this deep to separate them
+  double split_min_lr_mm = 60;        // ... into two cores at least this far apart left-right
+  double closing_mm = 5;              // closing radius that brings vessels at the hila into the lung
+  int smoothing_radius = 1;           // binary median radius in voxels (0: off)
+  double tumor_low_hu = -350;         // soft tissue range grown from a tumor seed
+  double tumor_high_hu = 250;
+  double tumor_hull_mm = 30;          // the tumor grows within the lung closed by this radius
+  double tumor_opening_mm = 2.5;      // cuts the tumor from vessels and the chest wall
+  double tumor_auto_min_ml = 3;       // no seed: enclosed soft tissue at least this big is a tumor
+  double tumor_auto_opening_mm = 5;   // ... after an opening that removes vessels
+  double tumor_ball_step_mm = 5;      // seeded growth: the ball around the seed grows by this
+  double tumor_ball_max_mm = 60;      // ... up to this radius
+  double tumor_ball_saturation = 0.15;  // ... and stops when the region grows this little relative to the ball
+  double tumor_max_ml = 400;          // a grown tumor larger than this has leaked
+};
+
+struct SegmentResult {
+  LabelVolume labels;
+  bool tumor_found = false;
+  std::string tumor_method;           // "seed", "mask", "enclosed", "none"
+  double airway_threshold_hu = 0;     // threshold the adaptive airway growing settled on
+  Vec3d trachea_seed_mm{0, 0, 0};
+  bool lungs_were_joined = false;     // left and right touched and were split
+  std::vector<std::string> notes;
+  std::vector<std::pair<std::string, double>> timings_s;
+};
+
+using InfoFn = std::function<void(const std::string&)>;
+
+// tumor_seed_mm: physical point in the CT frame; tumor_mask: a mask already on the CT grid.
+SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p,
+                             const std::optional<Vec3d>& tumor_seed_mm,
+                             const LabelVolume* tumor_mask, const InfoFn& info);
+
+}  // namespace lungmps::seg

@@ -1,0 +1,34 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+
+# lungmps_test(<name> LABEL <label> SOURCES ... LIBS ...)
+function(lungmps_test name)
+  cmake_parse_arguments(T "" "LABEL;TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main lungmps_warnings ${T_LIBS})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  # Default paths; the environment variables of the same names override them.
+  target_compile_definitions(${name} PRIVATE
+    LUNGMPS_SHARED_DATA_DEFAULT="${LUNGMPS_SHARED_DATA}"
+    LUNGMPS_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}"
+    LUNGMPS_BIN_DIR_DEFAULT="${PROJECT_BINARY_DIR}/bin")
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 300)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT})
+endfunction()
+
+lungmps_test(unit_core_tests LABEL unit
+  SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp
+  LIBS lungmps_pipeline)
+lungmps_test(unit_segmentation_tests LABEL unit
+  SOURCES unit/morphology_test.cpp
+  LIBS lungmps_segmentation)
+lungmps_test(validation_segmentation_tests LABEL validation
+  SOURCES validation/segment_phantom_test.cpp validation/sample_ct_test.cpp
+  LIBS lungmps_segmentation)
+lungmps_test(pipeline_segment_tests LABEL pipeline TIMEOUT 600
+  SOURCES pipeline/segment_data_test.cpp
+  LIBS lungmps_segmentation lungmps_pipeline)

@@ -1,0 +1,106 @@
+// Segmentation on the shared real data (skipped when ../shared/data is absent) and the
+// lungmps-segment command line on bad input.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
+#include "segmentation/segment_lungs.hpp"
+#include "test_env.hpp"
+
+using namespace lungmps;
+using namespace lungmps::seg;
+namespace fs = std::filesystem;
+
+namespace {
+nlohmann::json read_json(const fs::path& p) {
+  std::ifstream f(p);
+  return nlohmann::json::parse(f);
+}
+std::string segment_bin() { return (test::bin_dir() / "lungmps-segment").string(); }
+}  // namespace
+
+TEST(SegmentRealData, TciaDicomLungsAirwaysAndTumorFromSeed) {
+  LUNGMPS_REQUIRE_SHARED("tcia-lung-dx-a0001/dicom");
+  const auto out = test::scratch("tcia");
+  const std::string cmd = segment_bin() + " --ct " + (test::shared_data() / "tcia-lung-dx-a0001/dicom").string() +
+                          " --tumor-seed 45,200,-201 --out " + out.string() + " 2>" + (out / "stderr.txt").string();
+  ASSERT_EQ(test::run(cmd), 0) << cmd;
+  const auto j = read_json(out / "segment.json");
+  const auto& L = j["results"]["labels"];
+  std::printf("TCIA: right %.0f ml, left %.0f ml, airways %.1f ml, tumor %.1f ml, wall %.1f s\n",
+              L["right_lung"]["volume_ml"].get<double>(), L["left_lung"]["volume_ml"].get<double>(),
+              L["airways"]["volume_ml"].get<double>(), L["tumor"]["volume_ml"].get<double>(),
+              j["wall_time_s"].get<double>());
+  for (const char* lung : {"right_lung", "left_lung"}) {
+    EXPECT_GE(L[lung]["volume_ml"].get<double>(), 1000.0) << lung;
+    EXPECT_LE(L[lung]["volume_ml"].get<double>(), 4000.0) << lung;
+  }
+  EXPECT_GT(L["right_lung"]["centroid_mm"][0].get<double>(), L["left_lung"]["centroid_mm"][0].get<double>() - 1e9);
+  // LPS: the right lung has the smaller x.
+  EXPECT_LT(L["right_lung"]["centroid_mm"][0].get<double>(), L["left_lung"]["centroid_mm"][0].get<double>());
+  EXPECT_GT(L["airways"]["volume_ml"].get<double>(), 5.0);
+  EXPECT_LT(L["airways"]["volume_ml"].get<double>(), 250.0);
+  // The mass: a few to tens of ml, around the seed, not spread into the chest wall.
+  const double tv = L["tumor"]["volume_ml"].get<double>();
+  EXPECT_GT(tv, 2.0);
+  EXPECT_LT(tv, 150.0);
+  const auto& bb = L["tumor"]["bbox_mm"];
+  for (int a = 0; a < 3; ++a) EXPECT_LT(bb[1][a].get<double>() - bb[0][a].get<double>(), 90.0) << "axis " << a;
+  const double seed[3] = {45, 200, -201};
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(L["tumor"]["centroid_mm"][a].get<double>(), seed[a], 30.0) << "axis " << a;
+  fs::remove_all(out);
+}
+
+TEST(SegmentRealData, ElastixRightLungAgainstReferenceMask) {
+  LUNGMPS_REQUIRE_SHARED("elastix-3dct-lung/3DCT_lung_baseline_small.mha");
+  const auto d = test::shared_data() / "elastix-3dct-lung";
+  const auto ct = read_ct((d / "3DCT_lung_baseline_small.mha").string());
+  const auto res = segment_thorax(ct, SegmentParams{}, std::nullopt, nullptr, [](const std::string&) {});
+  const auto ref = read_labels((d / "3DCT_lung_baseline_mask.mha").string());
+  // One physical frame: our labels resampled onto the reference grid.
+  const auto ours = resample_nearest(res.labels, ref.grid);
+  LabelVolume right = select_label(ours, 1), refm = select_label(ref, 0);
+  const double dsc = dice(right, 1, refm, 1);
+  const auto sd = surface_distance(right, 1, refm, 1);
+  std::printf("elastix right lung: Dice %.4f, mean surface distance %.3f mm, p95 %.2f mm\n", dsc, sd.mean_mm, sd.p95_mm);
+  EXPECT_GE(dsc, 0.95);
+  EXPECT_LE(sd.mean_mm, 1.5);
+}
+
+TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
+  const auto out = test::scratch("segbad");
+  // Missing file.
+  EXPECT_EQ(test::run(segment_bin() + " --ct /nonexistent.nii.gz --out " + out.string() + " 2>/dev/null"), 2);
+  EXPECT_FALSE(fs::exists(out / "labels.nii.gz"));
+  EXPECT_FALSE(fs::exists(out / "segment.json"));
+  // Missing --out.
+  EXPECT_EQ(test::run(segment_bin() + " --ct x.nii.gz 2>/dev/null"), 1);
+  // Unknown parameter key.
+  {
+    std::ofstream(out / "p.json") << R"({"air_treshold_hu": -400})";
+    EXPECT_EQ(test::run(segment_bin() + " --ct x --params " + (out / "p.json").string() + " --out " + out.string() +
+                        " 2>" + (out / "err.txt").string()),
+              1);
+    std::ifstream e(out / "err.txt");
+    std::string all((std::istreambuf_iterator<char>(e)), {});
+    EXPECT_NE(all.find("air_treshold_hu"), std::string::npos) << all;
+  }
+  // A label map is not a CT.
+  ImageGrid g;
+  g.size = {8, 8, 8};
+  LabelVolume lab(g, 1);
+  write_labels((out / "mask.nii.gz").string(), lab);
+  EXPECT_EQ(test::run(segment_bin() + " --ct " + (out / "mask.nii.gz").string() + " --out " + (out / "o").string() + " 2>/dev/null"), 2);
+  EXPECT_FALSE(fs::exists(out / "o" / "labels.nii.gz"));
+  // A CT without lungs (all soft tissue): numerical failure, no labels.
+  CtVolume soft(g, 40);
+  write_ct((out / "soft.nii.gz").string(), soft);
+  soft.data[0] = -1000;
+  write_ct((out / "soft.nii.gz").string(), soft);
+  EXPECT_EQ(test::run(segment_bin() + " --ct " + (out / "soft.nii.gz").string() + " --out " + (out / "o2").string() + " 2>/dev/null"), 3);
+  EXPECT_FALSE(fs::exists(out / "o2" / "labels.nii.gz"));
+  fs::remove_all(out);
+}
