@@ -19,3 +19,4 @@ endfunction()
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
+lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)

@@ -21,9 +21,12 @@ seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS)) $(if $(TUMOR_SEED)
 .DELETE_ON_ERROR:
 
 # ---- demo: the whole chain on the committed phantom -------------------------------------------
-demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json
+SPACING ?= 5
+
+demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json $(OUT)/voxelize/voxelize.json
 	@echo ""
 	@echo "lungmps demo results in $(OUT):"
+	@echo "  particles (ParaView): $(OUT)/voxelize/particles.vtu"
 	@echo "  labels (ITK-SNAP/3D Slicer/ParaView): $(OUT)/segment_exhale/labels.nii.gz, $(OUT)/segment_inhale/labels.nii.gz"
 	@echo "  quick looks: $(OUT)/segment_exhale/segment_overview.png, $(OUT)/segment_inhale/segment_overview.png"
 	@echo "  summaries: $(OUT)/segment_exhale/segment.json, $(OUT)/segment_inhale/segment.json"
@@ -33,6 +36,9 @@ $(OUT)/segment_exhale/segment.json: $(SAMPLE)/exhale_ct.nii.gz $(BIN)/lungmps-se
 
 $(OUT)/segment_inhale/segment.json: $(SAMPLE)/inhale_ct.nii.gz $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
 	$(BIN)/lungmps-segment --ct $< --out $(@D) $(common) $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
+
+$(OUT)/voxelize/voxelize.json: $(OUT)/segment_exhale/segment.json $(BIN)/lungmps-voxelize
+	$(BIN)/lungmps-voxelize --labels $(OUT)/segment_exhale/labels.nii.gz --spacing-mm $(SPACING) --out $(@D) $(common)
 
 # ---- run: a user's own data --------------------------------------------------------------------
 ifneq ($(CT),)

@@ -32,3 +32,9 @@ lungmps_test(validation_segmentation_tests LABEL validation
 lungmps_test(pipeline_segment_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/segment_data_test.cpp
   LIBS lungmps_segmentation lungmps_pipeline)
+lungmps_test(unit_particles_tests LABEL unit
+  SOURCES unit/particles_test.cpp unit/vtu_io_test.cpp
+  LIBS lungmps_particles_io)
+lungmps_test(pipeline_voxelize_tests LABEL pipeline
+  SOURCES pipeline/voxelize_data_test.cpp
+  LIBS lungmps_particles_io)

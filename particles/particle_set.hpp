@@ -1,0 +1,43 @@
+#pragma once
+// A particle set as a structure of arrays, in the reference configuration.
+//
+// On disk and here, positions are millimetres in the patient (LPS) frame of the image the set came
+// from; the solver converts to SI with units::mm_to_si when it builds its own state.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+
+namespace lungmps {
+
+// A point of interest (a gold marker, a landmark) carried by the particles: its position is
+// sum_k weight_k * x(particle_k) in any configuration.
+struct Marker {
+  std::string name;
+  Vec3d position_mm{0, 0, 0};             // reference position
+  std::vector<std::uint32_t> particles;   // indices into the set
+  std::vector<double> weights;            // sum to 1
+};
+
+struct ParticleSet {
+  std::vector<double> x, y, z;            // reference positions, mm (LPS)
+  std::vector<std::int64_t> id;
+  std::vector<std::uint8_t> label;
+  std::vector<double> volume_mm3;
+  std::vector<std::uint8_t> surface;      // 1: a lattice neighbour lies outside the kept labels
+  std::vector<float> nx, ny, nz;          // outward unit normal (surface particles; 0 inside)
+  std::vector<float> depth_mm;            // distance below the surface
+  double spacing_mm = 0;                  // lattice spacing
+  Mat3d lattice_axes{1, 0, 0, 0, 1, 0, 0, 0, 1};  // columns: lattice axes in the patient frame
+  std::vector<Marker> markers;
+
+  std::size_t size() const { return x.size(); }
+  void resize(std::size_t n);
+  Vec3d position(std::size_t i) const { return {x[i], y[i], z[i]}; }
+  // Throws InputError naming `source` when arrays disagree in length or hold NaN/Inf.
+  void validate(const std::string& source) const;
+};
+
+}  // namespace lungmps

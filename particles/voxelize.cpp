@@ -1,0 +1,251 @@
+#include "particles/voxelize.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <unordered_map>
+
+#include "particles/error.hpp"
+
+namespace lungmps {
+
+namespace {
+
+// Lattice node (a,b,c) -> physical centre: corner of voxel 0 + D * S * (a+0.5, b+0.5, c+0.5).
+struct Lattice {
+  const ImageGrid& g;
+  double S;
+  std::array<std::size_t, 3> n;
+  Vec3d corner_index;  // continuous index of the voxel-0 corner: (-0.5, -0.5, -0.5)
+  Vec3d centre(std::size_t a, std::size_t b, std::size_t c) const {
+    return g.to_physical(-0.5 + S * (double(a) + 0.5) / g.spacing[0], -0.5 + S * (double(b) + 0.5) / g.spacing[1],
+                         -0.5 + S * (double(c) + 0.5) / g.spacing[2]);
+  }
+  // Continuous lattice coordinate of a physical point (node centres at integers).
+  Vec3d coord(const Vec3d& p) const {
+    const auto idx = g.to_index(p);
+    return {(idx[0] + 0.5) * g.spacing[0] / S - 0.5, (idx[1] + 0.5) * g.spacing[1] / S - 0.5,
+            (idx[2] + 0.5) * g.spacing[2] / S - 0.5};
+  }
+  std::size_t linear(std::size_t a, std::size_t b, std::size_t c) const { return a + n[0] * (b + n[1] * c); }
+};
+
+bool kept(std::uint8_t l, const std::vector<std::uint8_t>& keep) {
+  if (l == 0) return false;
+  if (keep.empty()) return l != 3;
+  return std::find(keep.begin(), keep.end(), l) != keep.end();
+}
+
+}  // namespace
+
+std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double S) {
+  std::array<std::size_t, 3> n;
+  for (int a = 0; a < 3; ++a) n[a] = std::max<std::size_t>(1, std::size_t(std::floor(double(g.size[a]) * g.spacing[a] / S + 1e-9)));
+  return n;
+}
+
+double sample_trilinear(const Volume<float>& v, const Vec3d& p) {
+  const auto& g = v.grid;
+  const auto idx = g.to_index(p);
+  double f[3];
+  long i0[3];
+  for (int a = 0; a < 3; ++a) {
+    const double c = std::clamp(idx[a], 0.0, double(g.size[a] - 1));
+    i0[a] = std::min(long(std::floor(c)), long(g.size[a]) - 2);
+    if (g.size[a] < 2) i0[a] = 0;
+    f[a] = g.size[a] < 2 ? 0 : c - double(i0[a]);
+  }
+  double s = 0;
+  for (int dz = 0; dz < 2; ++dz)
+    for (int dy = 0; dy < 2; ++dy)
+      for (int dx = 0; dx < 2; ++dx) {
+        const long a = std::min(i0[0] + dx, long(g.size[0]) - 1), b = std::min(i0[1] + dy, long(g.size[1]) - 1),
+                   c = std::min(i0[2] + dz, long(g.size[2]) - 1);
+        const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+        s += w * v.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
+      }
+  return s;
+}
+
+ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, const Volume<float>* sdf) {
+  const auto& g = labels.grid;
+  const double S = opt.spacing_mm;
+  Lattice L{g, S, lattice_size(g, S), {-0.5, -0.5, -0.5}};
+  const std::size_t nn = L.n[0] * L.n[1] * L.n[2];
+  std::vector<std::uint8_t> node_label(nn, 0);
+
+  if (opt.rule == LabelRule::centre) {
+#pragma omp parallel for schedule(static)
+    for (long c = 0; c < long(L.n[2]); ++c)
+      for (std::size_t b = 0; b < L.n[1]; ++b)
+        for (std::size_t a = 0; a < L.n[0]; ++a) {
+          const auto idx = g.to_index(L.centre(a, b, std::size_t(c)));
+          const long i = std::lround(idx[0]), j = std::lround(idx[1]), k = std::lround(idx[2]);
+          if (!g.inside(i, j, k)) continue;
+          const auto l = labels.data[g.linear(std::size_t(i), std::size_t(j), std::size_t(k))];
+          if (kept(l, opt.keep)) node_label[L.linear(a, b, std::size_t(c))] = l;
+        }
+  } else {
+    // Majority: histogram of voxel labels per lattice cell.
+    std::vector<std::array<std::uint32_t, 6>> small;  // fast path for labels 0..4 (+ other)
+    std::unordered_map<std::size_t, std::map<std::uint8_t, std::uint32_t>> other;
+    small.assign(nn, {0, 0, 0, 0, 0, 0});
+    for (std::size_t k = 0; k < g.size[2]; ++k)
+      for (std::size_t j = 0; j < g.size[1]; ++j)
+        for (std::size_t i = 0; i < g.size[0]; ++i) {
+          const double a = (double(i) + 0.5) * g.spacing[0] / S, b = (double(j) + 0.5) * g.spacing[1] / S,
+                       c = (double(k) + 0.5) * g.spacing[2] / S;
+          const std::size_t ia = std::size_t(a), ib = std::size_t(b), ic = std::size_t(c);
+          if (ia >= L.n[0] || ib >= L.n[1] || ic >= L.n[2]) continue;
+          const auto l = labels.data[g.linear(i, j, k)];
+          const std::size_t node = L.linear(ia, ib, ic);
+          if (l < 5) ++small[node][l];
+          else ++other[node][l];
+        }
+    for (std::size_t node = 0; node < nn; ++node) {
+      std::uint32_t best = 0;
+      std::uint8_t bl = 0;
+      for (std::uint8_t l = 0; l < 5; ++l)
+        if (small[node][l] > best) { best = small[node][l]; bl = l; }
+      auto it = other.find(node);
+      if (it != other.end())
+        for (const auto& [l, cnt] : it->second)
+          if (cnt > best) { best = cnt; bl = l; }
+      if (kept(bl, opt.keep)) node_label[node] = bl;
+    }
+  }
+
+  // Particles in lattice order (z slowest): neighbours in memory are neighbours in space.
+  std::vector<std::int64_t> node_particle(nn, -1);
+  ParticleSet ps;
+  ps.spacing_mm = S;
+  ps.lattice_axes = g.direction;
+  std::size_t count = 0;
+  for (std::size_t q = 0; q < nn; ++q)
+    if (node_label[q]) node_particle[q] = std::int64_t(count++);
+  ps.resize(count);
+  const double vol = S * S * S;
+  const long off[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+#pragma omp parallel for schedule(static)
+  for (long c = 0; c < long(L.n[2]); ++c)
+    for (std::size_t b = 0; b < L.n[1]; ++b)
+      for (std::size_t a = 0; a < L.n[0]; ++a) {
+        const std::size_t q = L.linear(a, b, std::size_t(c));
+        const std::int64_t p = node_particle[q];
+        if (p < 0) continue;
+        const std::size_t i = std::size_t(p);
+        const auto pos = L.centre(a, b, std::size_t(c));
+        ps.x[i] = pos[0];
+        ps.y[i] = pos[1];
+        ps.z[i] = pos[2];
+        ps.id[i] = std::int64_t(q);  // the lattice node index: stable across runs
+        ps.label[i] = node_label[q];
+        ps.volume_mm3[i] = vol;
+        bool surf = false;
+        double lat[3] = {0, 0, 0};
+        for (const auto& o : off) {
+          const long na = long(a) + o[0], nb = long(b) + o[1], nc = c + o[2];
+          const bool out = na < 0 || nb < 0 || nc < 0 || na >= long(L.n[0]) || nb >= long(L.n[1]) || nc >= long(L.n[2]) ||
+                           node_particle[L.linear(std::size_t(na), std::size_t(nb), std::size_t(nc))] < 0;
+          if (out) {
+            surf = true;
+            for (int d = 0; d < 3; ++d) lat[d] += double(o[d]);
+          }
+        }
+        ps.surface[i] = surf;
+        double nrm[3] = {0, 0, 0};
+        if (surf) {
+          if (sdf) {
+            const double h = 0.5 * S;
+            for (int d = 0; d < 3; ++d) {
+              Vec3d pp = pos, pm = pos;
+              pp[std::size_t(d)] += h;
+              pm[std::size_t(d)] -= h;
+              nrm[d] = sample_trilinear(*sdf, pp) - sample_trilinear(*sdf, pm);
+            }
+          }
+          double len = std::sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+          if (!(len > 1e-12)) {
+            // From the lattice: the directions to the missing neighbours, in the patient frame.
+            for (int d = 0; d < 3; ++d)
+              nrm[d] = g.direction[std::size_t(d) * 3 + 0] * lat[0] + g.direction[std::size_t(d) * 3 + 1] * lat[1] +
+                       g.direction[std::size_t(d) * 3 + 2] * lat[2];
+            len = std::sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+          }
+          if (len > 1e-12)
+            for (double& v : nrm) v /= len;
+        }
+        ps.nx[i] = float(nrm[0]);
+        ps.ny[i] = float(nrm[1]);
+        ps.nz[i] = float(nrm[2]);
+        ps.depth_mm[i] = sdf ? float(std::max(0.0, -sample_trilinear(*sdf, pos))) : 0.f;
+      }
+  if (!sdf) {
+    // Depth from the lattice: breadth-first distance (in lattice steps) to a surface particle.
+    std::vector<int> d(count, -1);
+    std::vector<std::size_t> frontier;
+    for (std::size_t i = 0; i < count; ++i)
+      if (ps.surface[i]) { d[i] = 0; frontier.push_back(i); }
+    std::vector<std::size_t> node_of(count);
+    for (std::size_t q = 0; q < nn; ++q)
+      if (node_particle[q] >= 0) node_of[std::size_t(node_particle[q])] = q;
+    for (int step = 1; !frontier.empty(); ++step) {
+      std::vector<std::size_t> next;
+      for (auto i : frontier) {
+        const std::size_t q = node_of[i];
+        const long a = long(q % L.n[0]), b = long((q / L.n[0]) % L.n[1]), c = long(q / (L.n[0] * L.n[1]));
+        for (const auto& o : off) {
+          const long na = a + o[0], nb = b + o[1], nc = c + o[2];
+          if (na < 0 || nb < 0 || nc < 0 || na >= long(L.n[0]) || nb >= long(L.n[1]) || nc >= long(L.n[2])) continue;
+          const auto p = node_particle[L.linear(std::size_t(na), std::size_t(nb), std::size_t(nc))];
+          if (p < 0 || d[std::size_t(p)] >= 0) continue;
+          d[std::size_t(p)] = step;
+          next.push_back(std::size_t(p));
+        }
+      }
+      frontier.swap(next);
+    }
+    for (std::size_t i = 0; i < count; ++i) ps.depth_mm[i] = float(std::max(0, d[i]) * S);
+  }
+  return ps;
+}
+
+void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::pair<std::string, Vec3d>>& markers) {
+  const double S = ps.spacing_mm;
+  Lattice L{g, S, lattice_size(g, S), {-0.5, -0.5, -0.5}};
+  std::unordered_map<std::int64_t, std::uint32_t> by_node;
+  for (std::size_t i = 0; i < ps.size(); ++i) by_node[ps.id[i]] = std::uint32_t(i);
+  for (const auto& [name, p] : markers) {
+    const auto c = L.coord(p);
+    long c0[3];
+    double f[3];
+    for (int a = 0; a < 3; ++a) {
+      c0[a] = long(std::floor(c[a]));
+      f[a] = c[a] - double(c0[a]);
+    }
+    Marker m;
+    m.name = name;
+    m.position_mm = p;
+    double wsum = 0;
+    for (int dz = 0; dz < 2; ++dz)
+      for (int dy = 0; dy < 2; ++dy)
+        for (int dx = 0; dx < 2; ++dx) {
+          const long a = c0[0] + dx, b = c0[1] + dy, cc = c0[2] + dz;
+          if (a < 0 || b < 0 || cc < 0 || a >= long(L.n[0]) || b >= long(L.n[1]) || cc >= long(L.n[2])) continue;
+          auto it = by_node.find(std::int64_t(L.linear(std::size_t(a), std::size_t(b), std::size_t(cc))));
+          if (it == by_node.end()) continue;
+          const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+          if (w <= 0) continue;
+          m.particles.push_back(it->second);
+          m.weights.push_back(w);
+          wsum += w;
+        }
+    if (m.particles.empty() || wsum < 1e-6)
+      throw InputError("marker " + name + " at (" + std::to_string(p[0]) + ", " + std::to_string(p[1]) + ", " +
+                       std::to_string(p[2]) + ") mm is outside the particle set");
+    for (auto& w : m.weights) w /= wsum;
+    ps.markers.push_back(std::move(m));
+  }
+}
+
+}  // namespace lungmps

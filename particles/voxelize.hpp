@@ -1,0 +1,43 @@
+#pragma once
+// Label map -> particles on a uniform lattice of spacing S in the image's physical frame (the
+// lattice axes are the image axes; the first lattice cell starts at the corner of voxel 0).
+//
+// A lattice cell becomes a particle when its label is one of `keep`:
+//  * rule "centre": the label of the voxel that contains the cell centre (nearest voxel);
+//  * rule "majority": the most frequent label among the voxels whose centres lie in the cell
+//    (background counts; ties go to the smaller label value).
+// Each particle carries id, reference position (mm), label, volume S^3, a surface flag (one of its
+// 6 lattice neighbours is not a particle or lies outside the image), an outward unit normal on
+// the surface (the gradient of the signed distance of the kept mask when given, else the sum of
+// the directions to the missing lattice neighbours), and its depth below the surface.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "particles/grid.hpp"
+#include "particles/particle_set.hpp"
+
+namespace lungmps {
+
+enum class LabelRule { centre, majority };
+
+struct VoxelizeOptions {
+  double spacing_mm = 5;
+  std::vector<std::uint8_t> keep;  // empty: every non-zero label except 3 (airways)
+  LabelRule rule = LabelRule::centre;
+};
+
+// sdf_mm: signed distance (mm, negative inside) of the kept mask on the label grid, or null.
+ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, const Volume<float>* sdf_mm);
+
+// The lattice size voxelize would use (to check limits before allocating).
+std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double spacing_mm);
+
+// Attaches markers: trilinear weights over the 8 lattice nodes around each marker that are
+// particles (renormalised). A marker with no particle node around it is an InputError naming it.
+void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::pair<std::string, Vec3d>>& markers);
+
+// Trilinear interpolation of a float volume at a physical point (clamped to the grid).
+double sample_trilinear(const Volume<float>& v, const Vec3d& p_mm);
+
+}  // namespace lungmps

@@ -1,0 +1,299 @@
+#include "particles/vtu_io.hpp"
+
+#include <vtkCellArray.h>
+#include <vtkCellType.h>
+#include <vtkDoubleArray.h>
+#include <vtkFieldData.h>
+#include <vtkFloatArray.h>
+#include <vtkIdTypeArray.h>
+#include <vtkInformation.h>
+#include <vtkInformationVector.h>
+#include <vtkNew.h>
+#include <vtkPointData.h>
+#include <vtkPoints.h>
+#include <vtkSmartPointer.h>
+#include <vtkStringArray.h>
+#include <vtkTypeInt64Array.h>
+#include <vtkUnsignedCharArray.h>
+#include <vtkUnstructuredGrid.h>
+#include <vtkXMLUnstructuredGridReader.h>
+#include <vtkXMLUnstructuredGridWriter.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "particles/error.hpp"
+
+namespace lungmps {
+
+namespace {
+
+vtkSmartPointer<vtkUnstructuredGrid> make_grid(const std::vector<double>& x, const std::vector<double>& y,
+                                               const std::vector<double>& z) {
+  const vtkIdType n = vtkIdType(x.size());
+  auto grid = vtkSmartPointer<vtkUnstructuredGrid>::New();
+  vtkNew<vtkPoints> pts;
+  pts->SetDataTypeToDouble();
+  pts->SetNumberOfPoints(n);
+  for (vtkIdType i = 0; i < n; ++i) pts->SetPoint(i, x[std::size_t(i)], y[std::size_t(i)], z[std::size_t(i)]);
+  grid->SetPoints(pts);
+  vtkNew<vtkIdTypeArray> conn;
+  conn->SetNumberOfValues(n);
+  vtkNew<vtkIdTypeArray> offs;
+  offs->SetNumberOfValues(n + 1);
+  for (vtkIdType i = 0; i < n; ++i) {
+    conn->SetValue(i, i);
+    offs->SetValue(i, i);
+  }
+  offs->SetValue(n, n);
+  vtkNew<vtkCellArray> cells;
+  cells->SetData(offs, conn);
+  grid->SetCells(VTK_VERTEX, cells);
+  return grid;
+}
+
+void add_array(vtkDataSetAttributes* pd, const VtuArray& a) {
+  vtkSmartPointer<vtkDataArray> arr;
+  if (!a.f64.empty()) {
+    auto d = vtkSmartPointer<vtkDoubleArray>::New();
+    d->SetNumberOfComponents(a.components);
+    d->SetNumberOfTuples(vtkIdType(a.f64.size()) / a.components);
+    for (std::size_t i = 0; i < a.f64.size(); ++i) d->SetValue(vtkIdType(i), a.f64[i]);
+    arr = d;
+  } else if (!a.f32.empty()) {
+    auto d = vtkSmartPointer<vtkFloatArray>::New();
+    d->SetNumberOfComponents(a.components);
+    d->SetNumberOfTuples(vtkIdType(a.f32.size()) / a.components);
+    for (std::size_t i = 0; i < a.f32.size(); ++i) d->SetValue(vtkIdType(i), a.f32[i]);
+    arr = d;
+  } else if (!a.u8.empty()) {
+    auto d = vtkSmartPointer<vtkUnsignedCharArray>::New();
+    d->SetNumberOfComponents(a.components);
+    d->SetNumberOfTuples(vtkIdType(a.u8.size()) / a.components);
+    for (std::size_t i = 0; i < a.u8.size(); ++i) d->SetValue(vtkIdType(i), a.u8[i]);
+    arr = d;
+  } else {
+    auto d = vtkSmartPointer<vtkTypeInt64Array>::New();
+    d->SetNumberOfComponents(a.components);
+    d->SetNumberOfTuples(vtkIdType(a.i64.size()) / a.components);
+    for (std::size_t i = 0; i < a.i64.size(); ++i) d->SetValue(vtkIdType(i), a.i64[i]);
+    arr = d;
+  }
+  arr->SetName(a.name.c_str());
+  pd->AddArray(arr);
+}
+
+void write_grid(const std::string& path, vtkUnstructuredGrid* grid) {
+  vtkNew<vtkXMLUnstructuredGridWriter> w;
+  w->SetFileName(path.c_str());
+  w->SetInputData(grid);
+  w->SetDataModeToAppended();
+  w->EncodeAppendedDataOff();
+  w->SetCompressorTypeToZLib();
+  if (w->Write() != 1) throw InputError(path + ": cannot write the .vtu file");
+}
+
+vtkSmartPointer<vtkUnstructuredGrid> read_grid(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw InputError(path + ": no such file");
+  vtkNew<vtkXMLUnstructuredGridReader> r;
+  if (!r->CanReadFile(path.c_str())) throw InputError(path + ": not a VTK XML unstructured grid (.vtu) file");
+  r->SetFileName(path.c_str());
+  r->Update();
+  if (r->GetErrorCode() != 0) throw InputError(path + ": cannot read the .vtu file (truncated or corrupt?)");
+  auto g = vtkSmartPointer<vtkUnstructuredGrid>(r->GetOutput());
+  if (!g || !g->GetPoints()) throw InputError(path + ": the .vtu file has no points");
+  return g;
+}
+
+vtkDataArray* need(vtkUnstructuredGrid* g, const std::string& path, const char* name, int comps) {
+  auto* a = g->GetPointData()->GetArray(name);
+  if (!a) throw InputError(path + ": point array '" + name + "' is missing");
+  if (a->GetNumberOfComponents() != comps)
+    throw InputError(path + ": point array '" + name + "' has " + std::to_string(a->GetNumberOfComponents()) +
+                     " components, expected " + std::to_string(comps));
+  if (a->GetNumberOfTuples() != g->GetNumberOfPoints())
+    throw InputError(path + ": point array '" + name + "' has " + std::to_string(a->GetNumberOfTuples()) + " values for " +
+                     std::to_string(g->GetNumberOfPoints()) + " points");
+  return a;
+}
+
+}  // namespace
+
+void write_points_vtu(const std::string& path, const std::vector<double>& x, const std::vector<double>& y,
+                      const std::vector<double>& z, const std::vector<VtuArray>& arrays,
+                      const std::map<std::string, double>& field) {
+  auto grid = make_grid(x, y, z);
+  for (const auto& a : arrays) add_array(grid->GetPointData(), a);
+  for (const auto& [k, v] : field) {
+    vtkNew<vtkDoubleArray> d;
+    d->SetName(k.c_str());
+    d->InsertNextValue(v);
+    grid->GetFieldData()->AddArray(d);
+  }
+  write_grid(path, grid);
+}
+
+void write_particles_vtu(const std::string& path, const ParticleSet& ps) {
+  const std::size_t n = ps.size();
+  std::vector<VtuArray> arrays(6);
+  arrays[0].name = "id";
+  arrays[0].i64 = ps.id;
+  arrays[1].name = "label";
+  arrays[1].u8 = ps.label;
+  arrays[2].name = "volume_mm3";
+  arrays[2].f64 = ps.volume_mm3;
+  arrays[3].name = "surface";
+  arrays[3].u8 = ps.surface;
+  arrays[4].name = "normal";
+  arrays[4].components = 3;
+  arrays[4].f32.resize(3 * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    arrays[4].f32[3 * i] = ps.nx[i];
+    arrays[4].f32[3 * i + 1] = ps.ny[i];
+    arrays[4].f32[3 * i + 2] = ps.nz[i];
+  }
+  arrays[5].name = "depth_mm";
+  arrays[5].f32 = ps.depth_mm;
+  auto grid = make_grid(ps.x, ps.y, ps.z);
+  if (n == 0) throw InputError(path + ": refusing to write an empty particle set");
+  for (const auto& a : arrays) add_array(grid->GetPointData(), a);
+  auto* fd = grid->GetFieldData();
+  {
+    vtkNew<vtkDoubleArray> d;
+    d->SetName("spacing_mm");
+    d->InsertNextValue(ps.spacing_mm);
+    fd->AddArray(d);
+    vtkNew<vtkDoubleArray> ax;
+    ax->SetName("lattice_axes");
+    for (double v : ps.lattice_axes) ax->InsertNextValue(v);
+    fd->AddArray(ax);
+    vtkNew<vtkDoubleArray> sv;
+    sv->SetName("lungmps_schema_version");
+    sv->InsertNextValue(1);
+    fd->AddArray(sv);
+  }
+  if (!ps.markers.empty()) {
+    vtkNew<vtkStringArray> names;
+    names->SetName("marker_name");
+    vtkNew<vtkDoubleArray> pos;
+    pos->SetName("marker_position_mm");
+    pos->SetNumberOfComponents(3);
+    vtkNew<vtkTypeInt64Array> offs, parts;
+    offs->SetName("marker_offsets");
+    parts->SetName("marker_particle");
+    vtkNew<vtkDoubleArray> w;
+    w->SetName("marker_weight");
+    offs->InsertNextValue(0);
+    for (const auto& m : ps.markers) {
+      names->InsertNextValue(m.name);
+      pos->InsertNextTuple3(m.position_mm[0], m.position_mm[1], m.position_mm[2]);
+      for (std::size_t k = 0; k < m.particles.size(); ++k) {
+        parts->InsertNextValue(m.particles[k]);
+        w->InsertNextValue(m.weights[k]);
+      }
+      offs->InsertNextValue(parts->GetNumberOfValues());
+    }
+    fd->AddArray(names);
+    fd->AddArray(pos);
+    fd->AddArray(offs);
+    fd->AddArray(parts);
+    fd->AddArray(w);
+  }
+  write_grid(path, grid);
+}
+
+ParticleSet read_particles_vtu(const std::string& path) {
+  auto g = read_grid(path);
+  const vtkIdType n = g->GetNumberOfPoints();
+  ParticleSet ps;
+  ps.resize(std::size_t(n));
+  auto* id = need(g, path, "id", 1);
+  auto* label = need(g, path, "label", 1);
+  auto* vol = need(g, path, "volume_mm3", 1);
+  auto* surf = need(g, path, "surface", 1);
+  auto* nrm = need(g, path, "normal", 3);
+  auto* depth = need(g, path, "depth_mm", 1);
+  for (vtkIdType i = 0; i < n; ++i) {
+    double p[3];
+    g->GetPoint(i, p);
+    const std::size_t k = std::size_t(i);
+    ps.x[k] = p[0];
+    ps.y[k] = p[1];
+    ps.z[k] = p[2];
+    ps.id[k] = std::int64_t(id->GetTuple1(i));
+    const double l = label->GetTuple1(i);
+    if (!(l >= 0 && l <= 255 && l == std::floor(l))) throw InputError(path + ": point array 'label' holds " + std::to_string(l));
+    ps.label[k] = std::uint8_t(l);
+    ps.volume_mm3[k] = vol->GetTuple1(i);
+    ps.surface[k] = surf->GetTuple1(i) != 0;
+    const double* v = nrm->GetTuple3(i);
+    ps.nx[k] = float(v[0]);
+    ps.ny[k] = float(v[1]);
+    ps.nz[k] = float(v[2]);
+    ps.depth_mm[k] = float(depth->GetTuple1(i));
+  }
+  auto* fd = g->GetFieldData();
+  if (auto* s = fd->GetArray("spacing_mm")) ps.spacing_mm = s->GetTuple1(0);
+  if (!(ps.spacing_mm > 0)) throw InputError(path + ": field 'spacing_mm' is missing or not positive");
+  if (auto* ax = fd->GetArray("lattice_axes"); ax && ax->GetNumberOfTuples() == 9)
+    for (int a = 0; a < 9; ++a) ps.lattice_axes[std::size_t(a)] = ax->GetTuple1(a);
+  auto* names = vtkStringArray::SafeDownCast(fd->GetAbstractArray("marker_name"));
+  if (names) {
+    auto* pos = fd->GetArray("marker_position_mm");
+    auto* offs = fd->GetArray("marker_offsets");
+    auto* parts = fd->GetArray("marker_particle");
+    auto* w = fd->GetArray("marker_weight");
+    if (!pos || !offs || !parts || !w || offs->GetNumberOfTuples() != names->GetNumberOfValues() + 1)
+      throw InputError(path + ": marker field arrays are incomplete");
+    for (vtkIdType m = 0; m < names->GetNumberOfValues(); ++m) {
+      Marker mk;
+      mk.name = names->GetValue(m);
+      const double* p = pos->GetTuple3(m);
+      mk.position_mm = {p[0], p[1], p[2]};
+      for (auto k = vtkIdType(offs->GetTuple1(m)); k < vtkIdType(offs->GetTuple1(m + 1)); ++k) {
+        const double pi = parts->GetTuple1(k);
+        if (pi < 0 || pi >= double(n)) throw InputError(path + ": marker " + mk.name + " refers to a particle out of range");
+        mk.particles.push_back(std::uint32_t(pi));
+        mk.weights.push_back(w->GetTuple1(k));
+      }
+      ps.markers.push_back(std::move(mk));
+    }
+  }
+  ps.validate(path);
+  return ps;
+}
+
+VtuData read_points_vtu(const std::string& path) {
+  auto g = read_grid(path);
+  VtuData d;
+  const vtkIdType n = g->GetNumberOfPoints();
+  d.x.resize(std::size_t(n));
+  d.y.resize(std::size_t(n));
+  d.z.resize(std::size_t(n));
+  for (vtkIdType i = 0; i < n; ++i) {
+    double p[3];
+    g->GetPoint(i, p);
+    d.x[std::size_t(i)] = p[0];
+    d.y[std::size_t(i)] = p[1];
+    d.z[std::size_t(i)] = p[2];
+  }
+  auto* pd = g->GetPointData();
+  for (int a = 0; a < pd->GetNumberOfArrays(); ++a) {
+    auto* arr = pd->GetArray(a);
+    if (!arr || !arr->GetName()) continue;
+    const int c = arr->GetNumberOfComponents();
+    std::vector<double> v(std::size_t(n) * std::size_t(c));
+    for (vtkIdType i = 0; i < n; ++i)
+      for (int k = 0; k < c; ++k) v[std::size_t(i) * std::size_t(c) + std::size_t(k)] = arr->GetComponent(i, k);
+    d.arrays[arr->GetName()] = std::move(v);
+    d.components[arr->GetName()] = c;
+  }
+  auto* fd = g->GetFieldData();
+  for (int a = 0; a < fd->GetNumberOfArrays(); ++a) {
+    auto* arr = fd->GetArray(a);
+    if (arr && arr->GetName() && arr->GetNumberOfTuples() >= 1) d.field[arr->GetName()] = arr->GetComponent(0, 0);
+  }
+  return d;
+}
+
+}  // namespace lungmps

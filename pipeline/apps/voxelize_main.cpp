@@ -1,0 +1,136 @@
+// lungmps-voxelize: label map -> particles on a uniform lattice (DIR/particles.vtu).
+#include <algorithm>
+#include <cmath>
+
+#include "particles/error.hpp"
+#include "particles/voxelize.hpp"
+#include "particles/vtu_io.hpp"
+#include "pipeline/atomic_file.hpp"
+#include "pipeline/csv.hpp"
+#include "pipeline/stage.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/itk_ops.hpp"
+#include "segmentation/metrics.hpp"
+
+using namespace lungmps;
+
+int main(int argc, char** argv) {
+  StageDef def;
+  def.name = "voxelize";
+  def.description =
+      "Turns a label map into particles on a uniform lattice of spacing S in the image's physical frame\n"
+      "(DIR/particles.vtu: vertex cells with id, label, volume_mm3, surface, normal, depth_mm; opens in ParaView).\n"
+      "A particle's label is the label at its lattice cell centre (--label-rule centre, default) or the most\n"
+      "frequent label among the voxels in its cell (--label-rule majority). Normals come from the gradient of\n"
+      "the smoothed signed distance of the kept mask. Markers are stored as interpolation weights.";
+  def.options = {{"labels", "FILE", "label map (NIfTI, MetaImage, NRRD; lungmps-segment's labels.nii.gz)", true},
+                 {"spacing-mm", "S", "lattice spacing in mm (default 5)", false},
+                 {"keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", false},
+                 {"label-rule", "RULE", "centre (default) or majority", false},
+                 {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
+                 {"allow-upsample", "", "allow a spacing finer than the voxels", false},
+                 {"max-particles", "N", "allow more than 20 million particles, up to N", false}};
+  def.run = [&](StageContext& ctx) {
+    const std::string lp = ctx.arg("labels");
+    ctx.add_input("labels", lp);
+    VoxelizeOptions opt;
+    opt.spacing_mm = parse_number_list("spacing-mm", ctx.arg_or("spacing-mm", "5"), 1)[0];
+    if (!(opt.spacing_mm > 0)) throw UsageError("--spacing-mm must be positive");
+    const std::string rule = ctx.arg_or("label-rule", "centre");
+    if (rule == "centre") opt.rule = LabelRule::centre;
+    else if (rule == "majority") opt.rule = LabelRule::majority;
+    else throw UsageError("--label-rule '" + rule + "' is not known (known: centre, majority)");
+    const auto labels = seg::read_labels(lp);
+    const auto& g = labels.grid;
+    std::vector<std::size_t> count(256, 0);
+    for (auto l : labels.data) ++count[l];
+    std::string present;
+    for (int l = 1; l < 256; ++l)
+      if (count[std::size_t(l)]) present += (present.empty() ? "" : ",") + std::to_string(l);
+    if (ctx.has("keep")) {
+      for (double k : parse_number_list("keep", ctx.arg("keep"))) {
+        if (k < 1 || k > 255 || k != std::floor(k)) throw UsageError("--keep: " + std::to_string(k) + " is not a label (1..255)");
+        if (!count[std::size_t(k)])
+          throw UsageError("--keep: label " + std::to_string(int(k)) + " is absent from " + lp + " (present: " +
+                           (present.empty() ? "none" : present) + ")");
+        opt.keep.push_back(std::uint8_t(k));
+      }
+    }
+    const double vmin = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
+    if (opt.spacing_mm < vmin - 1e-9 && !ctx.has("allow-upsample"))
+      throw UsageError("--spacing-mm " + std::to_string(opt.spacing_mm) + " is finer than the voxels of " + lp + " (" +
+                       std::to_string(vmin) + " mm); add --allow-upsample to do it anyway");
+    LabelVolume kept(g);
+    std::size_t kept_vox = 0;
+    for (std::size_t i = 0; i < labels.data.size(); ++i) {
+      const auto l = labels.data[i];
+      const bool k = l && (opt.keep.empty() ? l != 3 : std::find(opt.keep.begin(), opt.keep.end(), l) != opt.keep.end());
+      kept.data[i] = k;
+      kept_vox += k;
+    }
+    if (!kept_vox) throw InputError(lp + ": the kept labels are empty (present: " + (present.empty() ? "none" : present) + ")");
+    const double kept_ml = double(kept_vox) * g.voxel_volume_mm3() / 1000.0;
+    const double expected = kept_ml * 1000.0 / std::pow(opt.spacing_mm, 3);
+    double max_particles = 20e6;
+    if (ctx.has("max-particles")) max_particles = parse_number_list("max-particles", ctx.arg("max-particles"), 1)[0];
+    if (expected > max_particles)
+      throw UsageError("about " + std::to_string(long(expected)) + " particles at " + std::to_string(opt.spacing_mm) +
+                       " mm exceed the limit of " + std::to_string(long(max_particles)) + " (raise it with --max-particles N)");
+    ctx.log.info("labels " + lp + ": kept " + std::to_string(kept_ml) + " ml; lattice " + std::to_string(opt.spacing_mm) +
+                 " mm, about " + std::to_string(long(expected)) + " particles");
+    // Normals from the smoothed signed distance of the kept mask.
+    auto sdf = seg::gaussian_smooth(seg::signed_distance_mm(kept), std::max(vmin, 0.5 * opt.spacing_mm));
+    auto ps = voxelize(labels, opt, &sdf);
+    if (ps.size() == 0)
+      throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) + " mm (the kept labels are smaller than a lattice cell)");
+    if (ctx.has("markers")) {
+      ctx.add_input("markers", ctx.arg("markers"));
+      std::vector<std::pair<std::string, Vec3d>> mk;
+      for (const auto& p : read_points_csv(ctx.arg("markers"))) mk.push_back({p.name, p.p});
+      attach_markers(ps, g, mk);
+    }
+    write_atomic(ctx.output("particles.vtu"), [&](const std::string& t) { write_particles_vtu(t, ps); });
+    ctx.add_output("particles.vtu");
+
+    // Per-label summary against the label map.
+    nlohmann::json per = nlohmann::json::object();
+    std::vector<std::size_t> pc(256, 0), sc(256, 0);
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      ++pc[ps.label[i]];
+      sc[ps.label[i]] += ps.surface[i];
+      const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
+      for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], p[a]); hi[a] = std::max(hi[a], p[a]); }
+    }
+    const double pv = std::pow(opt.spacing_mm, 3) / 1000.0;
+    for (int l = 1; l < 256; ++l) {
+      if (!pc[std::size_t(l)]) continue;
+      const double mask_ml = double(count[std::size_t(l)]) * g.voxel_volume_mm3() / 1000.0;
+      std::string name = seg::label_name(std::uint8_t(l));
+      if (name == "other") name = "label_" + std::to_string(l);
+      per[name] = {{"label", l},
+                   {"particles", pc[std::size_t(l)]},
+                   {"surface_particles", sc[std::size_t(l)]},
+                   {"particle_volume_ml", double(pc[std::size_t(l)]) * pv},
+                   {"mask_volume_ml", mask_ml},
+                   {"volume_ratio", double(pc[std::size_t(l)]) * pv / mask_ml}};
+    }
+    std::size_t surf = 0;
+    for (auto s : ps.surface) surf += s;
+    nlohmann::json markers = nlohmann::json::array();
+    for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
+    ctx.results = {{"particles", ps.size()},
+                   {"surface_particles", surf},
+                   {"spacing_mm", opt.spacing_mm},
+                   {"label_rule", rule},
+                   {"particle_volume_ml", double(ps.size()) * pv},
+                   {"kept_mask_volume_ml", kept_ml},
+                   {"volume_ratio", double(ps.size()) * pv / kept_ml},
+                   {"bbox_mm", {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}},
+                   {"labels", per},
+                   {"markers", markers}};
+    ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface), volume ratio " +
+                 std::to_string(double(ps.size()) * pv / kept_ml));
+  };
+  return run_stage(def, argc, argv);
+}

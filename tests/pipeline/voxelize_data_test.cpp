@@ -1,0 +1,72 @@
+// lungmps-voxelize on sample_ct and on the shared Learn2Reg mask.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "particles/vtu_io.hpp"
+#include "test_env.hpp"
+
+using namespace lungmps;
+namespace fs = std::filesystem;
+
+namespace {
+nlohmann::json run_voxelize(const std::string& labels, double spacing, const std::string& name, const std::string& extra = "") {
+  const auto out = test::scratch(name);
+  const std::string cmd = (test::bin_dir() / "lungmps-voxelize").string() + " --labels " + labels + " --spacing-mm " +
+                          std::to_string(spacing) + " --out " + out.string() + " " + extra + " 2>" + (out / "err.txt").string();
+  EXPECT_EQ(test::run(cmd), 0) << cmd;
+  std::ifstream f(out / "voxelize.json");
+  auto j = nlohmann::json::parse(f);
+  j["out"] = out.string();
+  return j;
+}
+}  // namespace
+
+TEST(VoxelizeStage, SampleCtAt5mmKeepsTheVolume) {
+  const auto j = run_voxelize((test::source_dir() / "sample_ct/exhale_labels.nii.gz").string(), 5, "vox-sample");
+  const auto& r = j["results"];
+  std::printf("sample_ct exhale 5 mm: %zu particles, volume ratio %.4f\n", r["particles"].get<std::size_t>(),
+              r["volume_ratio"].get<double>());
+  EXPECT_NEAR(r["volume_ratio"].get<double>(), 1.0, 0.03);
+  EXPECT_GT(r["particles"].get<std::size_t>(), 10000u);
+  EXPECT_LT(r["particles"].get<std::size_t>(), 60000u);
+  for (const char* l : {"right_lung", "left_lung", "tumor"}) {
+    ASSERT_TRUE(r["labels"].contains(l)) << l;
+    EXPECT_NEAR(r["labels"][l]["volume_ratio"].get<double>(), 1.0, l == std::string("tumor") ? 0.15 : 0.03) << l;
+  }
+  const auto ps = read_particles_vtu(j["out"].get<std::string>() + "/particles.vtu");
+  EXPECT_EQ(ps.size(), r["particles"].get<std::size_t>());
+  fs::remove_all(j["out"].get<std::string>());
+}
+
+TEST(VoxelizeStage, Learn2RegMaskAt5And2mm) {
+  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
+  const auto path = (test::shared_data() / "learn2reg-lungct-012/case_012_exp.nii.gz").string();
+  for (double s : {5.0, 2.0}) {
+    const auto j = run_voxelize(path, s, "vox-l2r");
+    const auto& r = j["results"];
+    std::printf("learn2reg exp %.0f mm: %zu particles, volume ratio %.4f, wall %.2f s\n", s,
+                r["particles"].get<std::size_t>(), r["volume_ratio"].get<double>(), j["wall_time_s"].get<double>());
+    EXPECT_NEAR(r["volume_ratio"].get<double>(), 1.0, 0.03);
+    fs::remove_all(j["out"].get<std::string>());
+  }
+}
+
+TEST(VoxelizeStage, BadInputIsRefusedWithoutOutput) {
+  const auto out = test::scratch("vox-bad");
+  const std::string bin = (test::bin_dir() / "lungmps-voxelize").string();
+  const std::string lab = (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string();
+  EXPECT_EQ(test::run(bin + " --labels " + lab + " --keep 7 --out " + out.string() + " 2>/dev/null"), 1);
+  EXPECT_EQ(test::run(bin + " --labels " + lab + " --spacing-mm 1 --out " + out.string() + " 2>/dev/null"), 1);
+  EXPECT_EQ(test::run(bin + " --labels " + lab + " --spacing-mm 0.2 --allow-upsample --out " + out.string() + " 2>/dev/null"), 1);
+  EXPECT_EQ(test::run(bin + " --labels " + (test::source_dir() / "sample_ct/exhale_ct.nii.gz").string() + " --out " +
+                      out.string() + " 2>/dev/null"), 2);
+  {
+    std::ofstream(out / "m.csv") << "name,x_mm,y_mm,z_mm\nS6,500,0,0\n";
+  }
+  EXPECT_EQ(test::run(bin + " --labels " + lab + " --markers " + (out / "m.csv").string() + " --out " + out.string() + " 2>/dev/null"), 2);
+  EXPECT_FALSE(fs::exists(out / "particles.vtu"));
+  EXPECT_FALSE(fs::exists(out / "voxelize.json"));
+  fs::remove_all(out);
+}

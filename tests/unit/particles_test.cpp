@@ -1,0 +1,195 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "particles/error.hpp"
+#include "particles/neighbours.hpp"
+#include "particles/voxelize.hpp"
+
+using namespace lungmps;
+
+namespace {
+struct Pts {
+  std::vector<double> x, y, z;
+};
+Pts lattice(int n, double h) {
+  Pts p;
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        p.x.push_back(i * h);
+        p.y.push_back(j * h);
+        p.z.push_back(k * h);
+      }
+  return p;
+}
+// Exact number of lattice points (other than the origin) within r lattice units.
+std::size_t exact_count(double r) {
+  std::size_t c = 0;
+  const int R = int(std::ceil(r));
+  for (int k = -R; k <= R; ++k)
+    for (int j = -R; j <= R; ++j)
+      for (int i = -R; i <= R; ++i)
+        if ((i || j || k) && i * i + j * j + k * k <= r * r + 1e-9) ++c;
+  return c;
+}
+}  // namespace
+
+TEST(Neighbours, InteriorCountsEqualExactLatticeCounts) {
+  const double h = 0.005;
+  const int n = 12;
+  const auto p = lattice(n, h);
+  for (double r : {1.0, 1.5, 2.1, 3.1}) {
+    const auto nl = build_neighbours(p.x.data(), p.y.data(), p.z.data(), p.x.size(), r * h);
+    const int c = n / 2;
+    const std::size_t centre = std::size_t(c + n * (c + n * c));
+    EXPECT_EQ(nl.count(centre), exact_count(r)) << "radius " << r;
+  }
+  EXPECT_EQ(exact_count(2.1), 32u);  // spec section 2 table
+  EXPECT_EQ(exact_count(3.1), 122u);
+}
+
+TEST(Neighbours, SymmetricSortedNoDuplicatesAndEdgesFound) {
+  const double h = 1.0;
+  const auto p = lattice(7, h);
+  const auto nl = build_neighbours(p.x.data(), p.y.data(), p.z.data(), p.x.size(), 2.1 * h);
+  for (std::size_t i = 0; i < nl.size(); ++i) {
+    std::set<std::uint32_t> seen;
+    for (auto q = nl.start[i]; q < nl.start[i + 1]; ++q) {
+      const auto j = nl.index[q];
+      EXPECT_NE(j, i);
+      EXPECT_TRUE(seen.insert(j).second) << "duplicate";
+      if (q > nl.start[i]) {
+        EXPECT_LT(nl.index[q - 1], j);
+      }
+      // symmetric: i is in j's list
+      bool found = false;
+      for (auto r = nl.start[j]; r < nl.start[j + 1]; ++r) found |= nl.index[r] == i;
+      EXPECT_TRUE(found);
+    }
+  }
+  // A corner particle: the lattice points of the positive octant within 2.1.
+  std::size_t corner = 0;
+  for (int k = 0; k <= 2; ++k)
+    for (int j = 0; j <= 2; ++j)
+      for (int i = 0; i <= 2; ++i)
+        if ((i || j || k) && i * i + j * j + k * k <= 2.1 * 2.1) ++corner;
+  EXPECT_EQ(nl.count(0), corner);
+}
+
+TEST(Neighbours, PointsOnCellBordersAreFound) {
+  // Radius equal to the spacing: neighbours lie exactly on the cell borders.
+  std::vector<double> x = {0, 1, 2, 0, 0}, y = {0, 0, 0, 1, 0}, z = {0, 0, 0, 0, 1};
+  const auto nl = build_neighbours(x.data(), y.data(), z.data(), x.size(), 1.0);
+  EXPECT_EQ(nl.count(0), 3u);
+  EXPECT_EQ(nl.count(1), 2u);
+  EXPECT_EQ(nl.count(2), 1u);
+}
+
+namespace {
+LabelVolume sphere_labels(double r_mm, double vox, std::uint8_t lab) {
+  ImageGrid g;
+  const std::size_t n = std::size_t(std::ceil(2 * r_mm / vox)) + 6;
+  g.size = {n, n, n};
+  g.spacing = {vox, vox, vox};
+  const double c = 0.5 * double(n - 1) * vox;
+  g.origin = {-c, -c, -c};
+  LabelVolume v(g);
+  for (std::size_t k = 0; k < n; ++k)
+    for (std::size_t j = 0; j < n; ++j)
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        if (p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r_mm * r_mm) v.at(i, j, k) = lab;
+      }
+  return v;
+}
+}  // namespace
+
+TEST(Voxelize, SphereVolumeSurfaceAndNormals) {
+  const auto lab = sphere_labels(40, 1.0, 1);
+  VoxelizeOptions opt;
+  opt.spacing_mm = 4;
+  const auto ps = voxelize(lab, opt, nullptr);
+  const double vol = double(ps.size()) * 64.0;
+  const double exact = 4.0 / 3.0 * M_PI * 40 * 40 * 40;
+  EXPECT_NEAR(vol / exact, 1.0, 0.03);
+  std::size_t surf = 0;
+  double worst_dot = 1;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (!ps.surface[i]) {
+      EXPECT_EQ(ps.nx[i], 0.f);
+      continue;
+    }
+    ++surf;
+    const double r = std::sqrt(ps.x[i] * ps.x[i] + ps.y[i] * ps.y[i] + ps.z[i] * ps.z[i]);
+    EXPECT_GT(r, 40 - 2 * 4.0);
+    const double dot = (ps.x[i] * ps.nx[i] + ps.y[i] * ps.ny[i] + ps.z[i] * ps.nz[i]) / r;
+    worst_dot = std::min(worst_dot, dot);
+  }
+  EXPECT_GT(surf, 0u);
+  EXPECT_GT(worst_dot, 0.3);  // lattice normals point outwards
+}
+
+TEST(Voxelize, CentreAndMajorityRulesDiffer) {
+  // A 2x2x2-voxel cell per particle (spacing 2 mm over 1 mm voxels): label 1 fills 3 of the 8
+  // voxels, including the one at the cell centre (the centre (0.5,0.5,0.5) rounds to voxel 1,1,1).
+  ImageGrid g;
+  g.size = {2, 2, 2};
+  g.spacing = {1, 1, 1};
+  LabelVolume v(g);
+  v.at(1, 1, 1) = 1;
+  v.at(0, 1, 1) = 1;
+  v.at(1, 0, 1) = 1;
+  VoxelizeOptions opt;
+  opt.spacing_mm = 2;
+  opt.rule = LabelRule::centre;
+  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 1u);
+  opt.rule = LabelRule::majority;
+  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 0u);  // background holds 5 of 8 voxels
+  v.at(0, 0, 1) = 2;
+  v.at(0, 0, 0) = 2;
+  v.at(1, 0, 0) = 2;
+  v.at(0, 1, 0) = 2;
+  const auto ps = voxelize(v, opt, nullptr);
+  ASSERT_EQ(ps.size(), 1u);
+  EXPECT_EQ(ps.label[0], 2);  // 4 voxels of 2 against 3 of 1 and 1 of background
+}
+
+TEST(Voxelize, AirwaysLeftOutByDefaultAndKeepList) {
+  auto lab = sphere_labels(10, 1.0, 1);
+  for (std::size_t i = 0; i < lab.data.size() / 2; ++i)
+    if (lab.data[i]) lab.data[i] = 3;
+  VoxelizeOptions opt;
+  opt.spacing_mm = 2;
+  const auto a = voxelize(lab, opt, nullptr);
+  for (auto l : a.label) EXPECT_EQ(l, 1);
+  opt.keep = {3};
+  const auto b = voxelize(lab, opt, nullptr);
+  ASSERT_GT(b.size(), 0u);
+  for (auto l : b.label) EXPECT_EQ(l, 3);
+}
+
+TEST(Voxelize, MarkersInterpolateAndOutsideFails) {
+  const auto lab = sphere_labels(20, 1.0, 1);
+  VoxelizeOptions opt;
+  opt.spacing_mm = 2;
+  auto ps = voxelize(lab, opt, nullptr);
+  attach_markers(ps, lab.grid, {{"m1", {1.3, -2.7, 4.1}}});
+  ASSERT_EQ(ps.markers.size(), 1u);
+  const auto& m = ps.markers[0];
+  EXPECT_EQ(m.particles.size(), 8u);
+  Vec3d p{0, 0, 0};
+  double ws = 0;
+  for (std::size_t k = 0; k < m.particles.size(); ++k) {
+    p[0] += m.weights[k] * ps.x[m.particles[k]];
+    p[1] += m.weights[k] * ps.y[m.particles[k]];
+    p[2] += m.weights[k] * ps.z[m.particles[k]];
+    ws += m.weights[k];
+  }
+  EXPECT_NEAR(ws, 1.0, 1e-12);
+  EXPECT_NEAR(p[0], 1.3, 1e-9);
+  EXPECT_NEAR(p[1], -2.7, 1e-9);
+  EXPECT_NEAR(p[2], 4.1, 1e-9);
+  EXPECT_THROW(attach_markers(ps, lab.grid, {{"far", {100, 0, 0}}}), InputError);
+}
