@@ -1,0 +1,13 @@
+# The MPS solid solver: Eigen and particles/ only (no ITK, no VTK), so its tests build fast.
+add_library(lungmps_solver STATIC
+  model.cpp
+  mps_song.cpp
+  tl_corrected.cpp
+  viscosity.cpp
+  scene.cpp
+  registry.cpp
+  simulation.cpp
+)
+target_include_directories(lungmps_solver PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)
+target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3>)

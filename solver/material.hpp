@@ -1,0 +1,29 @@
+#pragma once
+// Linear-elastic constants with Kelvin-Voigt viscosity, per label (spec 1.2):
+//   lambda = E nu / ((1 + nu)(1 - 2 nu)),  mu = E / (2 (1 + nu)),  K = lambda + 2 mu / 3
+//   c_p = sqrt((lambda + 2 mu) / rho),  c_s = sqrt(mu / rho)
+// The seeds' viscosity kappa (m^2/s) is kinematic: the term is rho kappa Laplacian(v), so the
+// dynamic viscosity is eta = rho kappa (spec 1.3, item 1).
+#include <cmath>
+#include <string>
+
+namespace lungmps::solver {
+
+struct Material {
+  std::string name;
+  double youngs_modulus_pa = 780;
+  double poisson_ratio = 0.46;
+  double density_kg_m3 = 960;
+  double viscosity_m2_s = 0;  // kinematic
+
+  double lambda() const {
+    return youngs_modulus_pa * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio));
+  }
+  double mu() const { return youngs_modulus_pa / (2 * (1 + poisson_ratio)); }
+  double bulk() const { return lambda() + 2 * mu() / 3; }
+  double eta() const { return density_kg_m3 * viscosity_m2_s; }
+  double c_p() const { return std::sqrt((lambda() + 2 * mu()) / density_kg_m3); }
+  double c_s() const { return std::sqrt(mu() / density_kg_m3); }
+};
+
+}  // namespace lungmps::solver

@@ -1,0 +1,45 @@
+#pragma once
+// The discrete model the solver integrates, in SI units, in the total-Lagrangian form: reference
+// positions, neighbour lists and every per-pair constant are built once and never rebuilt.
+// Structure of arrays throughout; the neighbour lists are compressed rows (particles/neighbours).
+#include <cstdint>
+#include <vector>
+
+#include "particles/neighbours.hpp"
+#include "particles/particle_set.hpp"
+#include "solver/material.hpp"
+
+namespace lungmps::solver {
+
+struct Model {
+  std::size_t n = 0;
+  double dl = 0;                        // lattice spacing (m)
+  double support = 0;                   // neighbour radius (m)
+  std::vector<double> X, Y, Z;          // reference positions (m)
+  std::vector<double> volume, mass, inertia;  // m^3, kg, kg m^2 (I = m dl^2 / 6)
+  std::vector<std::uint8_t> label;
+  std::vector<std::uint8_t> surface;
+  std::vector<float> nx, ny, nz;        // reference outward normals
+  std::vector<std::uint16_t> mat;       // index into materials
+  std::vector<Material> materials;
+  // Per particle material constants (copied out of materials for the inner loops).
+  std::vector<double> lam, mu, eta, rho;
+  // Reference neighbours within `support`. Per-pair constants (r0 = X_j - X_i, |r0|, weights,
+  // kernel gradients) are recomputed from the reference positions in the loops rather than
+  // stored: 4 bytes per pair instead of 40-80, and the recomputation is cheaper than the memory
+  // traffic it saves (spec 8.3).
+  NeighbourList nb;
+  double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
+  // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
+  std::vector<std::uint8_t> fixed_mask;
+};
+
+// Builds the model from a particle set (mm on disk -> SI here, through units::mm_to_si).
+// `support_dl` is the neighbour radius in lattice spacings; `material_of_label[l]` indexes materials.
+Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Material>& materials,
+                  const std::vector<int>& material_of_label);
+
+// MPS weight w(r) = re / r - 1 (r <= re), evaluated at reference distances (spec 1.3 item 7).
+inline double mps_weight(double r, double re) { return r > 0 && r <= re ? re / r - 1 : 0; }
+
+}  // namespace lungmps::solver

@@ -1,0 +1,159 @@
+#include "solver/mps_song.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace lungmps::solver {
+
+namespace {
+constexpr double kD = 3.0;
+
+// Per-pair kinematics shared by the force, energy and stress kernels.
+struct Pair {
+  double r[3], r0[3], Rr0[3], u[3];
+  double rlen, r0len, w0;
+};
+
+inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::size_t j, Pair& p) {
+  p.r[0] = s.x[j] - s.x[i];
+  p.r[1] = s.y[j] - s.y[i];
+  p.r[2] = s.z[j] - s.z[i];
+  p.r0[0] = m.X[j] - m.X[i];
+  p.r0[1] = m.Y[j] - m.Y[i];
+  p.r0[2] = m.Z[j] - m.Z[i];
+  p.r0len = std::sqrt(p.r0[0] * p.r0[0] + p.r0[1] * p.r0[1] + p.r0[2] * p.r0[2]);
+  p.rlen = std::sqrt(p.r[0] * p.r[0] + p.r[1] * p.r[1] + p.r[2] * p.r[2]);
+  p.w0 = mps_weight(p.r0len, m.support);
+  // Sign-aligned quaternion average (q and -q are the same rotation; spec 1.3 item 8).
+  const double dot = s.qw[i] * s.qw[j] + s.qx[i] * s.qx[j] + s.qy[i] * s.qy[j] + s.qz[i] * s.qz[j];
+  const double sg = dot < 0 ? -1.0 : 1.0;
+  double w = s.qw[i] + sg * s.qw[j], x = s.qx[i] + sg * s.qx[j], y = s.qy[i] + sg * s.qy[j], z = s.qz[i] + sg * s.qz[j];
+  const double inv = 1.0 / std::sqrt(w * w + x * x + y * y + z * z);
+  w *= inv;
+  x *= inv;
+  y *= inv;
+  z *= inv;
+  double R[9];
+  quat_to_matrix(w, x, y, z, R);
+  for (int a = 0; a < 3; ++a) {
+    p.Rr0[a] = R[3 * a] * p.r0[0] + R[3 * a + 1] * p.r0[1] + R[3 * a + 2] * p.r0[2];
+    p.u[a] = p.r[a] - p.Rr0[a];
+  }
+}
+
+inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, double w0, double r0len) {
+  const double mu = m.mu[i] + m.mu[j] > 0 ? 2 * m.mu[i] * m.mu[j] / (m.mu[i] + m.mu[j]) : 0.0;
+  const double V = 0.5 * (m.volume[i] + m.volume[j]);
+  return V * (4 * kD * mu / m.n0) * w0 / (r0len * r0len);
+}
+
+}  // namespace
+
+void MpsSong::setup(const Model& m) {
+  m_ = &m;
+  eps_.assign(m.n, 0);
+  pres_.assign(m.n, 0);
+}
+
+double MpsSong::omega_max(const Model& m) const {
+  double w = 0;
+  for (const auto& mt : m.materials) w = std::max(w, std::max(std::sqrt(24.0) * mt.c_s(), 1.05 * mt.c_p()));
+  return w / m.dl;
+}
+
+void MpsSong::volumetric_strain(const State& s) {
+  const Model& m = *m_;
+  for_each_particle(m.n, [&](std::size_t i) {
+    double e = 0;
+    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+      const std::size_t j = m.nb.index[q];
+      const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
+      const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
+      const double r = std::sqrt(rx * rx + ry * ry + rz * rz), r0 = std::sqrt(ax * ax + ay * ay + az * az);
+      e += mps_weight(r0, m.support) * (r - r0) / r0;
+    }
+    eps_[i] = (kD / m.n0) * e;
+    pres_[i] = -m.lam[i] * eps_[i];
+  });
+}
+
+void MpsSong::forces(const State& s, Forces& f) {
+  const Model& m = *m_;
+  volumetric_strain(s);
+  for_each_particle(m.n, [&](std::size_t i) {
+    double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
+    const double VPi = m.volume[i] * pres_[i];
+    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+      const std::size_t j = m.nb.index[q];
+      Pair p;
+      pair_kinematics(m, s, i, j, p);
+      const double k = pair_stiffness(m, i, j, p.w0, p.r0len);
+      const double fs[3] = {k * p.u[0], k * p.u[1], k * p.u[2]};
+      const double cp = -(kD / m.n0) * (VPi + m.volume[j] * pres_[j]) * p.w0 / (p.r0len * p.rlen);
+      fx += fs[0] + cp * p.r[0];
+      fy += fs[1] + cp * p.r[1];
+      fz += fs[2] + cp * p.r[2];
+      tx += 0.5 * (p.Rr0[1] * fs[2] - p.Rr0[2] * fs[1]);
+      ty += 0.5 * (p.Rr0[2] * fs[0] - p.Rr0[0] * fs[2]);
+      tz += 0.5 * (p.Rr0[0] * fs[1] - p.Rr0[1] * fs[0]);
+    }
+    f.fx[i] = fx;
+    f.fy[i] = fy;
+    f.fz[i] = fz;
+    f.tx[i] = tx;
+    f.ty[i] = ty;
+    f.tz[i] = tz;
+  });
+}
+
+double MpsSong::strain_energy(const State& s) {
+  const Model& m = *m_;
+  volumetric_strain(s);
+  return sum_over_particles(m.n, [&](std::size_t i) {
+    double e = 0.5 * m.volume[i] * m.lam[i] * eps_[i] * eps_[i];
+    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+      Pair p;
+      pair_kinematics(m, s, i, m.nb.index[q], p);
+      const double k = pair_stiffness(m, i, m.nb.index[q], p.w0, p.r0len);
+      e += 0.25 * k * (p.u[0] * p.u[0] + p.u[1] * p.u[1] + p.u[2] * p.u[2]);  // each pair seen twice
+    }
+    return e;
+  });
+}
+
+void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) {
+  const Model& m = *m_;
+  volumetric_strain(s);
+  pressure.resize(m.n);
+  von_mises.resize(m.n);
+  // Strain tensor eps_i = sym[(d/n0) sum_j w0 u_ij (x) r0_ij / |r0_ij|^2] (spec 1.3 item 4),
+  // stress sigma = lambda tr(eps) I + 2 mu eps.
+  for_each_particle(m.n, [&](std::size_t i) {
+    double E[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+      Pair p;
+      pair_kinematics(m, s, i, m.nb.index[q], p);
+      const double c = (kD / m.n0) * p.w0 / (p.r0len * p.r0len);
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) E[3 * a + b] += c * p.u[a] * p.r0[b];
+    }
+    double sym[9];
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) sym[3 * a + b] = 0.5 * (E[3 * a + b] + E[3 * b + a]);
+    const double tr = eps_[i];  // volumetric strain from the rotation-invariant pair form
+    double sig[9];
+    for (int a = 0; a < 9; ++a) sig[a] = 2 * m.mu[i] * sym[a];
+    for (int a = 0; a < 3; ++a) sig[4 * a] += m.lam[i] * tr;
+    const double mean = (sig[0] + sig[4] + sig[8]) / 3;
+    double j2 = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        const double d = sig[3 * a + b] - (a == b ? mean : 0.0);
+        j2 += d * d;
+      }
+    pressure[i] = pres_[i];
+    von_mises[i] = std::sqrt(1.5 * j2);
+  });
+}
+
+}  // namespace lungmps::solver

@@ -1,0 +1,90 @@
+#pragma once
+// The scene: validated JSON (schema_version 1) read into typed structs. Everything is chosen by
+// name from one registry (registry.hpp); an unknown name fails and lists the known ones.
+//
+// {
+//   "schema_version": 1,
+//   "description": "...",
+//   "formulation": {"type": "mps_song"} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1},
+//   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto)},
+//   "time": {"end_s": 1.3},
+//   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
+//                          "density_kg_m3": 960, "viscosity_m2_s": 0.013}, ...},
+//   "loads": [{"type": "bottom_pressure", "pressure_pa": 100, "profile": "smoothstep", "ramp_s": 1.3}, ...],
+//   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]}],
+//   "output": {"frame_interval_s": 0.05, "marker_interval_s": 0.01, "checkpoint_every_steps": 0},
+//   "stability": {"max_stretch": 3, "min_stretch": 0.2}
+// }
+#include <array>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "particles/config.hpp"
+#include "solver/material.hpp"
+
+namespace lungmps::solver {
+
+struct Profile {
+  std::string kind = "smoothstep";  // constant | linear | smoothstep | csv
+  double ramp_s = 1;
+  std::vector<std::pair<double, double>> table;  // csv: (time s, factor)
+  double factor(double t) const;
+};
+
+struct Region {
+  std::vector<long> labels;               // empty: all
+  bool has_box = false;
+  std::array<double, 3> box_min_mm{0, 0, 0}, box_max_mm{0, 0, 0};
+  double top_mm = 0;                      // > 0: only particles within this of their label's top (S)
+  double bottom_mm = 0;                   // > 0: only particles within this of their label's bottom
+};
+
+struct LoadSpec {
+  std::string type;
+  double magnitude = 0;                   // Pa (surface loads)
+  std::array<double, 3> vector{0, 0, 0};  // traction direction / body acceleration
+  double max_angle_deg = 60;              // bottom_pressure: surfaces facing down within this angle
+  bool radial = false;                    // surface_radial: along the radius from the label centroid
+                                          // (the seeds) instead of the consistent surface normal
+  Region region;
+  Profile profile;
+};
+
+struct ConstraintSpec {
+  std::string type;
+  Region region;
+  std::string components = "xyz";         // fixed
+  bool surface_only = true;               // rib_cage
+  double lr_mm = 2, ap_mm = 4;            // rib_cage caps
+};
+
+struct SceneConfig {
+  int schema_version = 1;
+  std::string description;
+  std::string formulation = "mps_song";
+  std::string stress_model = "svk";
+  double hourglass_alpha = 0.1;
+  std::string integrator = "semi_implicit";
+  double safety = 0.5;
+  double dt_s = 0;                        // 0: automatic
+  double end_time_s = 1;
+  double relax_tolerance = 1e-6;          // relax: stop when the residual force falls below this x load
+  long relax_max_steps = 200000;
+  std::vector<Material> materials;
+  std::vector<std::vector<long>> material_labels;
+  std::vector<LoadSpec> loads;
+  std::vector<ConstraintSpec> constraints;
+  double frame_interval_s = 0.05;
+  double marker_interval_s = 0.01;
+  long checkpoint_every_steps = 0;        // 0: at each frame
+  double max_stretch = 3, min_stretch = 0.2;
+  nlohmann::json effective;               // the effective scene, defaults filled in
+};
+
+// Reads and validates; errors name the file and the key. `base_dir` resolves relative CSV paths.
+SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, const std::string& base_dir);
+SceneConfig read_scene_file(const std::string& path);
+
+}  // namespace lungmps::solver

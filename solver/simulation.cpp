@@ -1,0 +1,823 @@
+#include "solver/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "particles/error.hpp"
+#include "particles/units.hpp"
+#include "solver/registry.hpp"
+
+namespace lungmps::solver {
+
+namespace {
+
+// Superior/inferior extent (mm) of each label, for regions relative to the top or bottom.
+struct LabelExtent {
+  std::array<double, 256> zmin, zmax;
+  explicit LabelExtent(const ParticleSet& ps) {
+    zmin.fill(1e300);
+    zmax.fill(-1e300);
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      zmin[ps.label[i]] = std::min(zmin[ps.label[i]], ps.z[i]);
+      zmax[ps.label[i]] = std::max(zmax[ps.label[i]], ps.z[i]);
+    }
+  }
+};
+
+bool in_region(const Region& g, const ParticleSet& ps, const LabelExtent& ext, std::size_t i) {
+  if (!g.labels.empty() && std::find(g.labels.begin(), g.labels.end(), long(ps.label[i])) == g.labels.end()) return false;
+  if (g.top_mm > 0 && ps.z[i] < ext.zmax[ps.label[i]] - g.top_mm) return false;
+  if (g.bottom_mm > 0 && ps.z[i] > ext.zmin[ps.label[i]] + g.bottom_mm) return false;
+  if (g.has_box) {
+    const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
+    for (int a = 0; a < 3; ++a)
+      if (p[a] < g.box_min_mm[std::size_t(a)] || p[a] > g.box_max_mm[std::size_t(a)]) return false;
+  }
+  return true;
+}
+
+std::string fmt(double x) {
+  std::ostringstream s;
+  s.precision(3);
+  s << x;
+  return s.str();
+}
+
+// q <- exp(1/2 w dt) (x) q, exact for constant w over the step; keeps |q| = 1.
+inline void rotate_quaternion(double& qw, double& qx, double& qy, double& qz, double wx, double wy, double wz, double dt) {
+  const double wn = std::sqrt(wx * wx + wy * wy + wz * wz);
+  if (wn * dt < 1e-300) return;
+  const double h = 0.5 * wn * dt, c = std::cos(h), sn = std::sin(h) / wn;
+  const double aw = c, ax = wx * sn, ay = wy * sn, az = wz * sn;
+  const double nw = aw * qw - ax * qx - ay * qy - az * qz;
+  const double nx = aw * qx + ax * qw + ay * qz - az * qy;
+  const double ny = aw * qy - ax * qz + ay * qw + az * qx;
+  const double nz = aw * qz + ax * qy - ay * qx + az * qw;
+  const double inv = 1.0 / std::sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+  qw = nw * inv;
+  qx = nx * inv;
+  qy = ny * inv;
+  qz = nz * inv;
+}
+
+}  // namespace
+
+Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene) : scene_(scene) {
+  // Materials by label: every label the particles carry needs one.
+  std::vector<int> mat_of_label(256, -1);
+  for (std::size_t m = 0; m < scene_.materials.size(); ++m)
+    for (long l : scene_.material_labels[m]) mat_of_label[std::size_t(l)] = int(m);
+  std::vector<std::size_t> count(256, 0);
+  for (auto l : ps.label) ++count[l];
+  for (int l = 0; l < 256; ++l)
+    if (count[std::size_t(l)] && mat_of_label[std::size_t(l)] < 0) {
+      std::string known;
+      for (const auto& m : scene_.materials) known += (known.empty() ? "" : ", ") + m.name;
+      throw UsageError("the particles carry label " + std::to_string(l) + " (" + std::to_string(count[std::size_t(l)]) +
+                       " particles) but no scene material lists it (materials: " + known + ")");
+    }
+  form_ = make_formulation(scene_);
+  model_ = build_model(ps, form_->support_dl(), scene_.materials, mat_of_label);
+  form_->setup(model_);
+  build_constraints(ps);
+  {
+    bool any = false;
+    for (double e : model_.eta) any |= e > 0;
+    if (any) visc_ = std::make_unique<Viscosity>(model_);
+  }
+  // State: at rest in the reference configuration.
+  const std::size_t n = model_.n;
+  state_.x = model_.X;
+  state_.y = model_.Y;
+  state_.z = model_.Z;
+  state_.vx.assign(n, 0);
+  state_.vy.assign(n, 0);
+  state_.vz.assign(n, 0);
+  if (form_->has_rotation()) {
+    state_.qw.assign(n, 1);
+    state_.qx.assign(n, 0);
+    state_.qy.assign(n, 0);
+    state_.qz.assign(n, 0);
+    state_.wx.assign(n, 0);
+    state_.wy.assign(n, 0);
+    state_.wz.assign(n, 0);
+  }
+  f_.resize(n, form_->has_rotation());
+  f2_.resize(n, form_->has_rotation());
+  build_loads(ps);
+  choose_dt();
+}
+
+void Simulation::build_constraints(const ParticleSet& ps) {
+  const std::size_t n = model_.n;
+  const LabelExtent ext(ps);
+  for (std::size_t c = 0; c < scene_.constraints.size(); ++c) {
+    const auto& cs = scene_.constraints[c];
+    std::size_t hit = 0;
+    if (cs.type == "fixed") {
+      std::uint8_t mask = 0;
+      for (char ch : cs.components) mask |= std::uint8_t(1u << (ch - 'x'));
+      for (std::size_t i = 0; i < n; ++i)
+        if (in_region(cs.region, ps, ext, i)) { model_.fixed_mask[i] |= mask; ++hit; }
+    } else {  // rib_cage
+      RibCage rc;
+      rc.cap_x = units::mm_to_si(cs.lr_mm);
+      rc.cap_y = units::mm_to_si(cs.ap_mm);
+      for (std::size_t i = 0; i < n; ++i)
+        if ((!cs.surface_only || ps.surface[i]) && in_region(cs.region, ps, ext, i)) rc.idx.push_back(std::uint32_t(i));
+      hit = rc.idx.size();
+      cages_.push_back(std::move(rc));
+    }
+    if (!hit) throw UsageError("constraints[" + std::to_string(c) + "] (" + cs.type + ") applies to no particle");
+  }
+  for (std::size_t i = 0; i < n; ++i)
+    if (model_.fixed_mask[i] != 7) free_.push_back(std::uint32_t(i));
+}
+
+void Simulation::build_loads(const ParticleSet& ps) {
+  if (scene_.loads.empty()) return;
+  const std::size_t n = model_.n;
+  const LabelExtent ext(ps);
+  // Consistent nodal forces (spec 4.5): for a uniform stress sigma, f_i = -f_int_i of the uniform
+  // strain C^-1 sigma of the same particles with one material, so that the uniform state is in
+  // exact discrete equilibrium with the load (the patch test), for either formulation. For
+  // sigma = I this is the nodal area vector A_i of a unit pleural pressure.
+  Model um = model_;
+  {
+    std::vector<std::size_t> per(um.materials.size(), 0);
+    for (auto mi : um.mat) ++per[mi];
+    const auto ref = um.materials[std::size_t(std::max_element(per.begin(), per.end()) - per.begin())];
+    std::fill(um.lam.begin(), um.lam.end(), ref.lambda());
+    std::fill(um.mu.begin(), um.mu.end(), ref.mu());
+    for (auto& mt : um.materials) mt = ref;
+  }
+  auto uf = make_formulation(scene_);
+  uf->setup(um);
+  const Material ref = um.materials[0];
+  auto nodal_forces = [&](const double sig[9], std::vector<double>& ox, std::vector<double>& oy, std::vector<double>& oz) {
+    // eps = ((1 + nu) sigma - nu tr(sigma) I) / E, applied with a small scale delta.
+    const double delta = 1e-6, E = ref.youngs_modulus_pa, nu = ref.poisson_ratio;
+    const double tr = sig[0] + sig[4] + sig[8];
+    double e[9];
+    for (int k = 0; k < 9; ++k) e[k] = delta * ((1 + nu) * sig[k] - (k % 4 == 0 ? nu * tr : 0.0)) / E;
+    State st;
+    st.x.resize(n);
+    st.y.resize(n);
+    st.z.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double X = um.X[i], Y = um.Y[i], Z = um.Z[i];
+      st.x[i] = X + e[0] * X + e[1] * Y + e[2] * Z;
+      st.y[i] = Y + e[3] * X + e[4] * Y + e[5] * Z;
+      st.z[i] = Z + e[6] * X + e[7] * Y + e[8] * Z;
+    }
+    if (uf->has_rotation()) {
+      st.qw.assign(n, 1);
+      st.qx.assign(n, 0);
+      st.qy.assign(n, 0);
+      st.qz.assign(n, 0);
+    }
+    Forces fo;
+    fo.resize(n, uf->has_rotation());
+    uf->forces(st, fo);
+    ox.resize(n);
+    oy.resize(n);
+    oz.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      ox[i] = -fo.fx[i] / delta;
+      oy[i] = -fo.fy[i] / delta;
+      oz[i] = -fo.fz[i] / delta;
+    }
+  };
+  std::vector<double> ax, ay, az;
+  {
+    const double I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    nodal_forces(I, ax, ay, az);
+  }
+  // Label centroids for radial directions.
+  std::map<int, std::array<double, 4>> cen;
+  for (std::size_t i = 0; i < n; ++i) {
+    auto& c = cen[ps.label[i]];
+    c[0] += model_.X[i];
+    c[1] += model_.Y[i];
+    c[2] += model_.Z[i];
+    c[3] += 1;
+  }
+  for (std::size_t li = 0; li < scene_.loads.size(); ++li) {
+    const auto& ld = scene_.loads[li];
+    NodalLoad nl;
+    nl.type = ld.type;
+    nl.profile = ld.profile;
+    auto add = [&](std::size_t i, double fx, double fy, double fz) {
+      nl.idx.push_back(std::uint32_t(i));
+      nl.fx.push_back(fx);
+      nl.fy.push_back(fy);
+      nl.fz.push_back(fz);
+      nl.total_n += std::sqrt(fx * fx + fy * fy + fz * fz);
+    };
+    const double cosmax = std::cos(ld.max_angle_deg * 3.14159265358979323846 / 180);
+    // Surface loads act on every particle with a non-zero area vector (the near-surface layers
+    // within the support carry part of a consistent load, with either sign), not only on the
+    // particles flagged as surface.
+    double amax = 0;
+    for (std::size_t i = 0; i < n; ++i) amax = std::max(amax, std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
+    std::vector<std::uint8_t> take(n, 0);
+    std::vector<double> tx, ty, tz;
+    if (ld.type == "surface_traction") {
+      // Uniaxial stress along the traction direction: its consistent nodal forces.
+      double sig[9];
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) sig[3 * r + c] = ld.vector[std::size_t(r)] * ld.vector[std::size_t(c)];
+      nodal_forces(sig, tx, ty, tz);
+    }
+    if (ld.type == "bottom_pressure") {
+      // The lower surface: surface particles whose area vector points down within the angle, and
+      // the near-surface particles around them (within the support).
+      std::vector<std::uint8_t> seed(n, 0);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
+        if (ps.surface[i] && A > 1e-6 * amax && -az[i] / A >= cosmax && in_region(ld.region, ps, ext, i)) seed[i] = 1;
+      }
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!seed[i]) continue;
+        take[i] = 1;
+        for (auto q = model_.nb.start[i]; q < model_.nb.start[i + 1]; ++q)
+          if (in_region(ld.region, ps, ext, model_.nb.index[q])) take[model_.nb.index[q]] = 1;
+      }
+    } else {
+      for (std::size_t i = 0; i < n; ++i) take[i] = in_region(ld.region, ps, ext, i);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!take[i]) continue;
+      if (ld.type == "body_force") {
+        add(i, model_.mass[i] * ld.vector[0], model_.mass[i] * ld.vector[1], model_.mass[i] * ld.vector[2]);
+        continue;
+      }
+      const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
+      if (!(A > 1e-9 * amax)) continue;
+      if (ld.type == "surface_radial") {
+        const auto& c = cen[ps.label[i]];
+        double r[3] = {model_.X[i] - c[0] / c[3], model_.Y[i] - c[1] / c[3], model_.Z[i] - c[2] / c[3]};
+        const double rl = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+        if (!(rl > 0)) continue;
+        for (double& v : r) v /= rl;
+        if (!ld.radial) {
+          add(i, ld.magnitude * ax[i], ld.magnitude * ay[i], ld.magnitude * az[i]);
+          continue;
+        }
+        const double w = ax[i] * r[0] + ay[i] * r[1] + az[i] * r[2];
+        add(i, ld.magnitude * w * r[0], ld.magnitude * w * r[1], ld.magnitude * w * r[2]);
+      } else if (ld.type == "bottom_pressure") {
+        add(i, ld.magnitude * ax[i], ld.magnitude * ay[i], ld.magnitude * az[i]);
+      } else if (ld.type == "surface_traction") {
+        add(i, ld.magnitude * tx[i], ld.magnitude * ty[i], ld.magnitude * tz[i]);
+      }
+    }
+    if (nl.idx.empty()) throw UsageError("loads[" + std::to_string(li) + "] (" + ld.type + ") applies to no particle");
+    loads_.push_back(std::move(nl));
+  }
+}
+
+double Simulation::measure_omega_max(int iterations) {
+  // Power iteration on M^-1 K (K by a directional difference of the internal force, rotations
+  // included), from a fixed pseudo-random start: the highest discrete frequency of this particle
+  // set, surfaces and mixed materials included.
+  const Model& m = model_;
+  const std::size_t n = m.n;
+  const bool rot = form_->has_rotation();
+  const int dof = rot ? 6 : 3;
+  std::vector<double> v(std::size_t(dof) * n);
+  std::uint64_t seed = 0x9e3779b97f4a7c15ULL;
+  for (auto& a : v) {
+    seed ^= seed << 13;
+    seed ^= seed >> 7;
+    seed ^= seed << 17;
+    a = double(seed % 2000001) / 1e6 - 1;
+  }
+  for (std::size_t i = 0; i < n; ++i)
+    if (m.fixed_mask[i] == 7)
+      for (int c = 0; c < dof; ++c) v[std::size_t(dof) * i + std::size_t(c)] = 0;
+  // Mass-weighted coordinates: dx_i = eps xi_i / sqrt(m_i), dtheta_i = eps xi_i / sqrt(I_i).
+  double lam = 0;
+  const double eps = 1e-7 * m.dl * std::sqrt(m.mass[0]);
+  State s = state_;
+  Forces fo;
+  fo.resize(n, rot);
+  for (int it = 0; it < iterations; ++it) {
+    double nn = 0;
+    for (double a : v) nn += a * a;
+    nn = std::sqrt(nn);
+    if (!(nn > 0)) break;
+    for (double& a : v) a /= nn;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double* w = &v[std::size_t(dof) * i];
+      const double cm = eps / std::sqrt(m.mass[i]);
+      s.x[i] = m.X[i] + cm * w[0];
+      s.y[i] = m.Y[i] + cm * w[1];
+      s.z[i] = m.Z[i] + cm * w[2];
+      if (rot) {
+        const double ci = eps / std::sqrt(m.inertia[i]);
+        const double a = ci * w[3], b = ci * w[4], c = ci * w[5];
+        const double q = std::sqrt(1 + 0.25 * (a * a + b * b + c * c));
+        s.qw[i] = 1 / q;
+        s.qx[i] = 0.5 * a / q;
+        s.qy[i] = 0.5 * b / q;
+        s.qz[i] = 0.5 * c / q;
+      }
+    }
+    form_->forces(s, fo);
+    double r = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      double* w = &v[std::size_t(dof) * i];
+      const double cm = 1 / (eps * std::sqrt(m.mass[i]));
+      double k[6] = {-fo.fx[i] * cm, -fo.fy[i] * cm, -fo.fz[i] * cm, 0, 0, 0};
+      if (rot) {
+        const double ci = 1 / (eps * std::sqrt(m.inertia[i]));
+        k[3] = -fo.tx[i] * ci;
+        k[4] = -fo.ty[i] * ci;
+        k[5] = -fo.tz[i] * ci;
+      }
+      const bool fixed = m.fixed_mask[i] == 7;
+      for (int c = 0; c < dof; ++c) {
+        r += w[c] * k[c];
+        w[c] = fixed ? 0 : k[c];
+      }
+    }
+    lam = r;
+  }
+  return lam > 0 ? std::sqrt(lam) : 0;
+}
+
+void Simulation::choose_dt() {
+  const std::string& in = scene_.integrator;
+  // The lattice estimate of the formulation and the measured highest frequency of this set,
+  // with a 10 % margin on the measurement (power iteration approaches it from below).
+  dt_.omega_lattice = form_->omega_max(model_);
+  dt_.omega_measured = measure_omega_max(model_.n > 200000 ? 30 : 60);
+  dt_.omega_max = std::max(dt_.omega_lattice, 1.1 * dt_.omega_measured);
+  dt_.elastic_limit_s = (in == "rk4" ? 2 * std::sqrt(2.0) : 2.0) / dt_.omega_max;
+  dt_.viscous_limit_s = std::numeric_limits<double>::infinity();
+  if (visc_ && in != "semi_implicit" && in != "relax")
+    dt_.viscous_limit_s = (in == "rk4" ? 2.785 : 2.0) / visc_->max_rate();
+  const double limit = std::min(dt_.elastic_limit_s, dt_.viscous_limit_s);
+  const std::string which = dt_.viscous_limit_s < dt_.elastic_limit_s ? "viscous" : "elastic";
+  double cp = 0, nu = 0, E = 0;
+  for (const auto& m : model_.materials)
+    if (m.c_p() > cp) { cp = m.c_p(); nu = m.poisson_ratio; E = m.youngs_modulus_pa; }
+  if (scene_.dt_s > 0) {
+    if (scene_.dt_s > limit)
+      throw UsageError("integrator.dt_s = " + fmt(scene_.dt_s) + " s exceeds the " + which + " limit " + fmt(limit) +
+                       " s of " + in + (which == "elastic" ? " set by E " + fmt(E) + " Pa, nu " + fmt(nu) + " (omega_max " +
+                                                                 fmt(dt_.omega_max) + " rad/s)"
+                                                           : " set by the viscosity"));
+    dt_.dt_s = scene_.dt_s;
+    dt_.limited_by = "user";
+  } else {
+    dt_.dt_s = scene_.safety * limit;
+    dt_.limited_by = which;
+  }
+  if (in == "relax") {
+    total_steps_ = scene_.relax_max_steps;
+  } else {
+    total_steps_ = std::max(1L, long(std::ceil(scene_.end_time_s / dt_.dt_s - 1e-9)));
+    if (dt_.limited_by != "user") dt_.dt_s = scene_.end_time_s / double(total_steps_);
+  }
+}
+
+void Simulation::add_external(const State& s, double t, Forces& f) const {
+  for (const auto& l : loads_) {
+    const double k = load_scale_ * l.profile.factor(t);
+    if (k == 0) continue;
+    for (std::size_t q = 0; q < l.idx.size(); ++q) {
+      const auto i = l.idx[q];
+      f.fx[i] += k * l.fx[q];
+      f.fy[i] += k * l.fy[q];
+      f.fz[i] += k * l.fz[q];
+    }
+  }
+  (void)s;
+}
+
+double Simulation::external_power(const State& s, double t) const {
+  double p = 0;
+  for (const auto& l : loads_) {
+    const double k = load_scale_ * l.profile.factor(t);
+    for (std::size_t q = 0; q < l.idx.size(); ++q) {
+      const auto i = l.idx[q];
+      p += k * (l.fx[q] * s.vx[i] + l.fy[q] * s.vy[i] + l.fz[q] * s.vz[i]);
+    }
+  }
+  return p;
+}
+
+void Simulation::total_forces(const State& s, double t, Forces& f, bool with_viscosity) {
+  form_->forces(s, f);
+  if (with_viscosity && visc_) dissipated_ -= 0;  // accounted by the caller (power needs v)
+  if (with_viscosity && visc_) last_visc_power_ = visc_->add_forces(s, f);
+  add_external(s, t, f);
+}
+
+void Simulation::kick(State& s, const Forces& f, double dt) const {
+  const Model& m = model_;
+  const bool rot = s.has_rotation();
+  for_each_particle(m.n, [&](std::size_t i) {
+    const std::uint8_t fm = m.fixed_mask[i];
+    const double c = dt / m.mass[i];
+    if (!(fm & 1)) s.vx[i] += c * f.fx[i];
+    if (!(fm & 2)) s.vy[i] += c * f.fy[i];
+    if (!(fm & 4)) s.vz[i] += c * f.fz[i];
+    if (rot && fm != 7) {
+      const double ci = dt / m.inertia[i];
+      s.wx[i] += ci * f.tx[i];
+      s.wy[i] += ci * f.ty[i];
+      s.wz[i] += ci * f.tz[i];
+    }
+  });
+}
+
+void Simulation::zero_fixed_velocities(State& s) const {
+  const Model& m = model_;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const std::uint8_t fm = m.fixed_mask[i];
+    if (!fm) continue;
+    if (fm & 1) s.vx[i] = 0;
+    if (fm & 2) s.vy[i] = 0;
+    if (fm & 4) s.vz[i] = 0;
+  }
+}
+
+void Simulation::drift_rotations(State& s, double dt) const {
+  if (!s.has_rotation()) return;
+  for_each_particle(model_.n, [&](std::size_t i) {
+    rotate_quaternion(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.wx[i], s.wy[i], s.wz[i], dt);
+  });
+}
+
+void Simulation::apply_constraints(State& s) const {
+  // Rib cage (spec 9): after the drift, clamp the LR and AP displacement and zero the velocity
+  // component that points further out. No penalty forces, so dt is unaffected.
+  for (const auto& rc : cages_) {
+    for (auto i : rc.idx) {
+      const double ux = s.x[i] - model_.X[i], uy = s.y[i] - model_.Y[i];
+      if (ux > rc.cap_x) { s.x[i] = model_.X[i] + rc.cap_x; if (s.vx[i] > 0) s.vx[i] = 0; }
+      else if (ux < -rc.cap_x) { s.x[i] = model_.X[i] - rc.cap_x; if (s.vx[i] < 0) s.vx[i] = 0; }
+      if (uy > rc.cap_y) { s.y[i] = model_.Y[i] + rc.cap_y; if (s.vy[i] > 0) s.vy[i] = 0; }
+      else if (uy < -rc.cap_y) { s.y[i] = model_.Y[i] - rc.cap_y; if (s.vy[i] < 0) s.vy[i] = 0; }
+    }
+  }
+}
+
+void Simulation::step_symplectic(bool verlet) {
+  State& s = state_;
+  const double dt = dt_.dt_s;
+  if (!verlet) {
+    total_forces(s, s.t, f_, true);
+    kick(s, f_, dt);
+  } else {
+    if (!f_valid_) total_forces(s, s.t, f_, true);
+    kick(s, f_, 0.5 * dt);
+  }
+  for_each_particle(model_.n, [&](std::size_t i) {
+    s.x[i] += dt * s.vx[i];
+    s.y[i] += dt * s.vy[i];
+    s.z[i] += dt * s.vz[i];
+  });
+  drift_rotations(s, dt);
+  apply_constraints(s);
+  if (verlet) {
+    total_forces(s, s.t + dt, f_, true);
+    kick(s, f_, 0.5 * dt);
+    f_valid_ = true;
+  }
+  if (visc_) dissipated_ -= last_visc_power_ * dt;
+}
+
+void Simulation::step_semi_implicit() {
+  State& s = state_;
+  const double dt = dt_.dt_s;
+  total_forces(s, s.t, f_, false);
+  kick(s, f_, dt);
+  if (visc_) {
+    visc_->implicit_update(s, dt);
+    dissipated_ += visc_->last_dissipation();
+  }
+  for_each_particle(model_.n, [&](std::size_t i) {
+    s.x[i] += dt * s.vx[i];
+    s.y[i] += dt * s.vy[i];
+    s.z[i] += dt * s.vz[i];
+  });
+  drift_rotations(s, dt);
+  apply_constraints(s);
+}
+
+void Simulation::step_rk4() {
+  // Classical RK4 on (x, v, q, w); quaternions renormalised at every stage (spec 1.3 item 8).
+  const double dt = dt_.dt_s;
+  const State y0 = state_;
+  const Model& m = model_;
+  const bool rot = y0.has_rotation();
+  const std::size_t n = m.n;
+  struct Deriv {
+    std::vector<double> dx, dy, dz, dvx, dvy, dvz, dqw, dqx, dqy, dqz, dwx, dwy, dwz;
+  };
+  auto derivative = [&](const State& s, double t, Deriv& d) {
+    total_forces(s, t, f2_, true);
+    d.dx = s.vx;
+    d.dy = s.vy;
+    d.dz = s.vz;
+    d.dvx.resize(n);
+    d.dvy.resize(n);
+    d.dvz.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint8_t fm = m.fixed_mask[i];
+      d.dvx[i] = (fm & 1) ? 0 : f2_.fx[i] / m.mass[i];
+      d.dvy[i] = (fm & 2) ? 0 : f2_.fy[i] / m.mass[i];
+      d.dvz[i] = (fm & 4) ? 0 : f2_.fz[i] / m.mass[i];
+    }
+    if (rot) {
+      d.dqw.resize(n);
+      d.dqx.resize(n);
+      d.dqy.resize(n);
+      d.dqz.resize(n);
+      d.dwx.resize(n);
+      d.dwy.resize(n);
+      d.dwz.resize(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        // dq/dt = 1/2 (0, w) (x) q
+        const double wx = s.wx[i], wy = s.wy[i], wz = s.wz[i];
+        d.dqw[i] = 0.5 * (-wx * s.qx[i] - wy * s.qy[i] - wz * s.qz[i]);
+        d.dqx[i] = 0.5 * (wx * s.qw[i] + wy * s.qz[i] - wz * s.qy[i]);
+        d.dqy[i] = 0.5 * (-wx * s.qz[i] + wy * s.qw[i] + wz * s.qx[i]);
+        d.dqz[i] = 0.5 * (wx * s.qy[i] - wy * s.qx[i] + wz * s.qw[i]);
+        const bool fixed = m.fixed_mask[i] == 7;
+        d.dwx[i] = fixed ? 0 : f2_.tx[i] / m.inertia[i];
+        d.dwy[i] = fixed ? 0 : f2_.ty[i] / m.inertia[i];
+        d.dwz[i] = fixed ? 0 : f2_.tz[i] / m.inertia[i];
+      }
+    }
+    return last_visc_power_;
+  };
+  auto advance = [&](const State& base, const Deriv& d, double h, State& out) {
+    out = base;
+    for (std::size_t i = 0; i < n; ++i) {
+      out.x[i] += h * d.dx[i];
+      out.y[i] += h * d.dy[i];
+      out.z[i] += h * d.dz[i];
+      out.vx[i] += h * d.dvx[i];
+      out.vy[i] += h * d.dvy[i];
+      out.vz[i] += h * d.dvz[i];
+      if (rot) {
+        out.qw[i] += h * d.dqw[i];
+        out.qx[i] += h * d.dqx[i];
+        out.qy[i] += h * d.dqy[i];
+        out.qz[i] += h * d.dqz[i];
+        const double inv = 1 / std::sqrt(out.qw[i] * out.qw[i] + out.qx[i] * out.qx[i] + out.qy[i] * out.qy[i] + out.qz[i] * out.qz[i]);
+        out.qw[i] *= inv;
+        out.qx[i] *= inv;
+        out.qy[i] *= inv;
+        out.qz[i] *= inv;
+        out.wx[i] += h * d.dwx[i];
+        out.wy[i] += h * d.dwy[i];
+        out.wz[i] += h * d.dwz[i];
+      }
+    }
+  };
+  Deriv k1, k2, k3, k4;
+  State tmp;
+  const double p1 = derivative(y0, y0.t, k1);
+  advance(y0, k1, 0.5 * dt, tmp);
+  const double p2 = derivative(tmp, y0.t + 0.5 * dt, k2);
+  advance(y0, k2, 0.5 * dt, tmp);
+  const double p3 = derivative(tmp, y0.t + 0.5 * dt, k3);
+  advance(y0, k3, dt, tmp);
+  const double p4 = derivative(tmp, y0.t + dt, k4);
+  State& s = state_;
+  auto comb = [&](std::vector<double>& v, const std::vector<double>& a, const std::vector<double>& b,
+                  const std::vector<double>& c, const std::vector<double>& d) {
+    for (std::size_t i = 0; i < n; ++i) v[i] += dt / 6 * (a[i] + 2 * b[i] + 2 * c[i] + d[i]);
+  };
+  comb(s.x, k1.dx, k2.dx, k3.dx, k4.dx);
+  comb(s.y, k1.dy, k2.dy, k3.dy, k4.dy);
+  comb(s.z, k1.dz, k2.dz, k3.dz, k4.dz);
+  comb(s.vx, k1.dvx, k2.dvx, k3.dvx, k4.dvx);
+  comb(s.vy, k1.dvy, k2.dvy, k3.dvy, k4.dvy);
+  comb(s.vz, k1.dvz, k2.dvz, k3.dvz, k4.dvz);
+  if (rot) {
+    comb(s.qw, k1.dqw, k2.dqw, k3.dqw, k4.dqw);
+    comb(s.qx, k1.dqx, k2.dqx, k3.dqx, k4.dqx);
+    comb(s.qy, k1.dqy, k2.dqy, k3.dqy, k4.dqy);
+    comb(s.qz, k1.dqz, k2.dqz, k3.dqz, k4.dqz);
+    comb(s.wx, k1.dwx, k2.dwx, k3.dwx, k4.dwx);
+    comb(s.wy, k1.dwy, k2.dwy, k3.dwy, k4.dwy);
+    comb(s.wz, k1.dwz, k2.dwz, k3.dwz, k4.dwz);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double inv = 1 / std::sqrt(s.qw[i] * s.qw[i] + s.qx[i] * s.qx[i] + s.qy[i] * s.qy[i] + s.qz[i] * s.qz[i]);
+      s.qw[i] *= inv;
+      s.qx[i] *= inv;
+      s.qy[i] *= inv;
+      s.qz[i] *= inv;
+    }
+  }
+  apply_constraints(s);
+  if (visc_) dissipated_ -= dt / 6 * (p1 + 2 * p2 + 2 * p3 + p4);
+}
+
+void Simulation::step_relax() {
+  // Dynamic relaxation with adaptive viscous damping (Papadrakakis 1981; spec 6.2): the loads at
+  // their final value, damped symplectic steps v <- ((1 - c dt/2) v + dt a) / (1 + c dt/2), and
+  // c = 2 omega_min with omega_min^2 from the Rayleigh quotient of the last increment,
+  // -dx.df / dx.M dx. (Kinetic damping, zeroing velocities at kinetic-energy peaks, pumps energy
+  // into the highest modes of symplectic Euler at omega dt ~ 1 and was dropped.)
+  State& s = state_;
+  const Model& m = model_;
+  const double dt = dt_.dt_s;
+  const double tend = scene_.end_time_s;
+  total_forces(s, tend, f_, false);
+  double res = 0, load = 0;
+  for (auto i : free_) {
+    const std::uint8_t fm = m.fixed_mask[i];
+    if (!(fm & 1)) res += f_.fx[i] * f_.fx[i];
+    if (!(fm & 2)) res += f_.fy[i] * f_.fy[i];
+    if (!(fm & 4)) res += f_.fz[i] * f_.fz[i];
+  }
+  for (const auto& l : loads_) {
+    const double k = load_scale_ * l.profile.factor(tend);
+    for (std::size_t q = 0; q < l.idx.size(); ++q) load += k * k * (l.fx[q] * l.fx[q] + l.fy[q] * l.fy[q] + l.fz[q] * l.fz[q]);
+  }
+  residual_ = load > 0 ? std::sqrt(res / load) : std::sqrt(res);
+  if (residual_ < scene_.relax_tolerance && s.step > 0) { relax_done_ = true; return; }
+  if (relax_prev_x_.empty()) {
+    relax_c_ = 0.1 * dt_.omega_max;
+  } else {
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < m.n; ++i) {
+      const double dx = s.x[i] - relax_prev_x_[3 * i], dy = s.y[i] - relax_prev_x_[3 * i + 1], dz = s.z[i] - relax_prev_x_[3 * i + 2];
+      num -= dx * (f_.fx[i] - relax_prev_f_[3 * i]) + dy * (f_.fy[i] - relax_prev_f_[3 * i + 1]) + dz * (f_.fz[i] - relax_prev_f_[3 * i + 2]);
+      den += m.mass[i] * (dx * dx + dy * dy + dz * dz);
+    }
+    if (den > 0 && num > 0) relax_c_ = std::min(2 * std::sqrt(num / den), 2 * dt_.omega_max);
+  }
+  relax_prev_x_.resize(3 * m.n);
+  relax_prev_f_.resize(3 * m.n);
+  for (std::size_t i = 0; i < m.n; ++i) {
+    relax_prev_x_[3 * i] = s.x[i];
+    relax_prev_x_[3 * i + 1] = s.y[i];
+    relax_prev_x_[3 * i + 2] = s.z[i];
+    relax_prev_f_[3 * i] = f_.fx[i];
+    relax_prev_f_[3 * i + 1] = f_.fy[i];
+    relax_prev_f_[3 * i + 2] = f_.fz[i];
+  }
+  const double a = (1 - 0.5 * relax_c_ * dt) / (1 + 0.5 * relax_c_ * dt), b = dt / (1 + 0.5 * relax_c_ * dt);
+  const bool rot = s.has_rotation();
+  for_each_particle(m.n, [&](std::size_t i) {
+    const std::uint8_t fm = m.fixed_mask[i];
+    s.vx[i] = (fm & 1) ? 0 : a * s.vx[i] + b * f_.fx[i] / m.mass[i];
+    s.vy[i] = (fm & 2) ? 0 : a * s.vy[i] + b * f_.fy[i] / m.mass[i];
+    s.vz[i] = (fm & 4) ? 0 : a * s.vz[i] + b * f_.fz[i] / m.mass[i];
+    if (rot && fm != 7) {
+      s.wx[i] = a * s.wx[i] + b * f_.tx[i] / m.inertia[i];
+      s.wy[i] = a * s.wy[i] + b * f_.ty[i] / m.inertia[i];
+      s.wz[i] = a * s.wz[i] + b * f_.tz[i] / m.inertia[i];
+    }
+    s.x[i] += dt * s.vx[i];
+    s.y[i] += dt * s.vy[i];
+    s.z[i] += dt * s.vz[i];
+  });
+  drift_rotations(s, dt);
+  apply_constraints(s);
+}
+
+void Simulation::step() {
+  const std::string& in = scene_.integrator;
+  const double w0 = 0;
+  (void)w0;
+  const double p_before = external_power(state_, state_.t);
+  if (in == "symplectic_euler") step_symplectic(false);
+  else if (in == "velocity_verlet") step_symplectic(true);
+  else if (in == "semi_implicit") step_semi_implicit();
+  else if (in == "rk4") step_rk4();
+  else if (in == "relax") {
+    step_relax();
+    if (relax_done_) return;
+  }
+  const double tnew = in == "relax" ? scene_.end_time_s : state_.t + dt_.dt_s;
+  work_ += 0.5 * dt_.dt_s * (p_before + external_power(state_, tnew));
+  if (in != "relax") state_.t += dt_.dt_s;
+  ++state_.step;
+  if (state_.step % 10 == 0) check_state(false);
+}
+
+void Simulation::check_state(bool pairs) {
+  const State& s = state_;
+  const Model& m = model_;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i]) || !std::isfinite(s.z[i]) || !std::isfinite(s.vx[i]) ||
+        !std::isfinite(s.vy[i]) || !std::isfinite(s.vz[i]))
+      throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): particle " + std::to_string(i) +
+                           " has a non-finite position or velocity: the run blew up (dt " + fmt(dt_.dt_s) +
+                           " s too large for the material, or a load too large)");
+  }
+  if (!pairs) return;
+  for (std::size_t i = 0; i < m.n; ++i)
+    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+      const std::size_t j = m.nb.index[q];
+      const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
+      const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
+      const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
+      if (ratio > scene_.max_stretch || ratio < scene_.min_stretch)
+        throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
+                             std::to_string(i) + " and " + std::to_string(j) + " is " +
+                             (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +
+                             " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) +
+                             "): the load is too large for the material, or the run is unstable");
+    }
+}
+
+Energies Simulation::energies() {
+  Energies e;
+  const State& s = state_;
+  const Model& m = model_;
+  e.kinetic = sum_over_particles(m.n, [&](std::size_t i) {
+    double k = m.mass[i] * (s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i]);
+    if (s.has_rotation()) k += m.inertia[i] * (s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i]);
+    return 0.5 * k;
+  });
+  e.strain = form_->strain_energy(s);
+  e.external_work = work_;
+  e.dissipated = dissipated_;
+  return e;
+}
+
+namespace {
+template <typename T>
+void put(std::vector<char>& b, const T& v) {
+  const char* p = reinterpret_cast<const char*>(&v);
+  b.insert(b.end(), p, p + sizeof(T));
+}
+void put_vec(std::vector<char>& b, const std::vector<double>& v) {
+  put(b, std::uint64_t(v.size()));
+  const char* p = reinterpret_cast<const char*>(v.data());
+  b.insert(b.end(), p, p + v.size() * sizeof(double));
+}
+template <typename T>
+void get(const std::vector<char>& b, std::size_t& o, T& v) {
+  if (o + sizeof(T) > b.size()) throw InputError("checkpoint: truncated");
+  std::memcpy(&v, b.data() + o, sizeof(T));
+  o += sizeof(T);
+}
+void get_vec(const std::vector<char>& b, std::size_t& o, std::vector<double>& v) {
+  std::uint64_t n;
+  get(b, o, n);
+  if (o + n * sizeof(double) > b.size()) throw InputError("checkpoint: truncated");
+  v.resize(n);
+  std::memcpy(v.data(), b.data() + o, n * sizeof(double));
+  o += n * sizeof(double);
+}
+}  // namespace
+
+std::vector<char> Simulation::save() const {
+  std::vector<char> b;
+  const char magic[8] = {'L', 'M', 'P', 'S', 'C', 'K', 'P', '1'};
+  b.insert(b.end(), magic, magic + 8);
+  put(b, std::uint64_t(model_.n));
+  put(b, state_.t);
+  put(b, state_.step);
+  put(b, work_);
+  put(b, dissipated_);
+  put(b, prev_ke_);
+  put(b, residual_);
+  put(b, std::uint8_t(relax_done_));
+  put(b, std::uint8_t(f_valid_));
+  for (const auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx,
+                        &state_.qy, &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
+    put_vec(b, *v);
+  return b;
+}
+
+void Simulation::load(const std::vector<char>& b) {
+  if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP1", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
+  std::size_t o = 8;
+  std::uint64_t n;
+  get(b, o, n);
+  if (n != model_.n) throw InputError("checkpoint: holds " + std::to_string(n) + " particles, the model has " + std::to_string(model_.n));
+  get(b, o, state_.t);
+  get(b, o, state_.step);
+  get(b, o, work_);
+  get(b, o, dissipated_);
+  get(b, o, prev_ke_);
+  get(b, o, residual_);
+  std::uint8_t rd, fv;
+  get(b, o, rd);
+  get(b, o, fv);
+  relax_done_ = rd;
+  f_valid_ = fv;
+  for (auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx, &state_.qy,
+                  &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
+    get_vec(b, o, *v);
+}
+
+}  // namespace lungmps::solver

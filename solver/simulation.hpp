@@ -1,0 +1,119 @@
+#pragma once
+// A simulation: the model built from a particle set and a scene, its formulation, the terms the
+// scene names (and only those), loads, constraints, the integrator, the time-step limits, the
+// energy balance and the stability watch. It never touches a file format: frames and samples go
+// to callbacks; checkpoints are plain byte buffers the caller stores.
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "particles/particle_set.hpp"
+#include "solver/formulation.hpp"
+#include "solver/scene.hpp"
+#include "solver/viscosity.hpp"
+
+namespace lungmps::solver {
+
+// A load as dead nodal forces (reference directions) scaled by its time profile.
+struct NodalLoad {
+  std::string type;
+  Profile profile;
+  std::vector<std::uint32_t> idx;
+  std::vector<double> fx, fy, fz;  // full-scale forces (N)
+  double total_n = 0;              // sum of |f| at full scale
+};
+
+struct RibCage {
+  std::vector<std::uint32_t> idx;
+  double cap_x = 0, cap_y = 0;     // m
+};
+
+struct TimeStepInfo {
+  double omega_max = 0;            // rad/s, elastic, used
+  double omega_lattice = 0;        // the formulation's perfect-lattice estimate
+  double omega_measured = 0;       // power iteration on this particle set
+  double elastic_limit_s = 0;      // undamped limit of the integrator
+  double viscous_limit_s = 0;      // explicit viscosity limit (inf when implicit or off)
+  double dt_s = 0;                 // used
+  std::string limited_by;          // "elastic" | "viscous" | "user"
+  double courant_seed_s = 0;       // the seeds' 0.2 dl / U_max, reported only (not a limit)
+};
+
+struct Energies {
+  double kinetic = 0, strain = 0, external_work = 0, dissipated = 0;
+};
+
+struct StepReport {
+  long step;
+  double t;
+};
+
+class Simulation {
+ public:
+  Simulation(const ParticleSet& ps, const SceneConfig& scene);
+
+  const Model& model() const { return model_; }
+  const State& state() const { return state_; }
+  State& state() { return state_; }
+  const SceneConfig& scene() const { return scene_; }
+  const TimeStepInfo& dt_info() const { return dt_; }
+  Formulation& formulation() { return *form_; }
+  const std::vector<NodalLoad>& loads() const { return loads_; }
+  bool viscosity_on() const { return bool(visc_); }
+  long total_steps() const { return total_steps_; }
+
+  // One integrator step; throws NumericalError from the stability watch.
+  void step();
+  // The stability watch over positions, velocities and pair stretch (also run by step()).
+  void check_state(bool pairs);
+  Energies energies();
+  double load_factor_scale() const { return load_scale_; }
+  void set_load_scale(double s) { load_scale_ = s; }  // calibration: scales every load
+  // relax: the residual force relative to the load (converged when below the tolerance).
+  double residual() const { return residual_; }
+  bool relax_converged() const { return relax_done_; }
+
+  // Internal + external forces (+ explicit viscosity when `with_viscosity`) at state s, time t.
+  void total_forces(const State& s, double t, Forces& f, bool with_viscosity);
+  double external_power(const State& s, double t) const;
+
+  // Checkpoint: the exact state and energy accumulators (bit-identical resume).
+  std::vector<char> save() const;
+  void load(const std::vector<char>& buf);
+
+ private:
+  void build_loads(const ParticleSet& ps);
+  void build_constraints(const ParticleSet& ps);
+  void choose_dt();
+  double measure_omega_max(int iterations);
+  void apply_constraints(State& s) const;
+  void zero_fixed_velocities(State& s) const;
+  void add_external(const State& s, double t, Forces& f) const;
+  void drift_rotations(State& s, double dt) const;
+  void kick(State& s, const Forces& f, double dt) const;
+  void step_symplectic(bool verlet);
+  void step_semi_implicit();
+  void step_rk4();
+  void step_relax();
+
+  SceneConfig scene_;
+  Model model_;
+  std::unique_ptr<Formulation> form_;
+  std::unique_ptr<Viscosity> visc_;
+  std::vector<NodalLoad> loads_;
+  std::vector<RibCage> cages_;
+  State state_;
+  Forces f_, f2_;
+  bool f_valid_ = false;  // velocity Verlet: forces of the current state
+  TimeStepInfo dt_;
+  double work_ = 0, dissipated_ = 0, last_visc_power_ = 0;
+  double load_scale_ = 1;
+  double residual_ = 1, prev_ke_ = 0, relax_c_ = 0;
+  std::vector<double> relax_prev_x_, relax_prev_f_;
+  bool relax_done_ = false;
+  long total_steps_ = 0;
+  std::vector<std::uint32_t> free_;  // particles with at least one free component
+};
+
+}  // namespace lungmps::solver

@@ -1,0 +1,39 @@
+#pragma once
+// Kelvin-Voigt viscosity eta Laplacian(v), eta = rho kappa (spec 1.3 item 1), with the MPS
+// Laplacian on the reference neighbours (constant in the total-Lagrangian form):
+//   f^v_i = sum_j (2 d * 2 / (S_i + S_j)) eta_ij V_ij w0_ij (v_j - v_i),   S_i = sum_j w0_ij |r0_ij|^2
+// (S_i = lambda0 n0 inside; the pair mean of S keeps the operator consistent at a surface, where
+// the plain lambda0 n0 under-counts, and the matrix symmetric). eta_ij and V_ij are pair means. Explicitly it is one more neighbour pass; implicitly
+// (integrator semi_implicit) it is the constant symmetric matrix C of the same sum, and each step
+// solves (M - dt C) v_new = M v* per component (Eigen sparse Cholesky, or CG for large sets).
+#include <memory>
+#include <vector>
+
+#include "solver/model.hpp"
+#include "solver/state.hpp"
+
+namespace lungmps::solver {
+
+class Viscosity {
+ public:
+  explicit Viscosity(const Model& m);
+  // Adds f^v to f; returns the dissipated power sum_i f^v_i . v_i (<= 0).
+  double add_forces(const State& s, Forces& f) const;
+  // Spectral radius of the kinematic operator (1/m_i) C (1/s per unit dt), for the explicit limit.
+  double max_rate() const { return max_rate_; }
+  // Backward-Euler velocity update v <- (M - dt C)^-1 M v for the free components.
+  void implicit_update(State& s, double dt);
+  double last_dissipation() const { return last_dissipation_; }
+
+ private:
+  double coefficient(std::size_t i, std::size_t j) const;
+  const Model& m_;
+  std::vector<double> moment_;  // S_i
+  double max_rate_ = 0;
+  double last_dissipation_ = 0;
+  struct Solver;
+  std::shared_ptr<Solver> solver_;
+  double solver_dt_ = -1;
+};
+
+}  // namespace lungmps::solver

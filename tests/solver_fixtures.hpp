@@ -1,0 +1,67 @@
+#pragma once
+// Particle sets and scenes for the solver tests, made in code (mm on disk, like voxelize makes).
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "particles/particle_set.hpp"
+#include "solver/scene.hpp"
+
+namespace lungmps::test {
+
+// A block of nx x ny x nz particles at cell centres, spacing dl_mm, corner at the origin.
+inline ParticleSet block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1) {
+  ParticleSet ps;
+  ps.spacing_mm = dl_mm;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        ps.x.push_back((i + 0.5) * dl_mm);
+        ps.y.push_back((j + 0.5) * dl_mm);
+        ps.z.push_back((k + 0.5) * dl_mm);
+        ps.id.push_back(std::int64_t(ps.x.size() - 1));
+        ps.label.push_back(label);
+        ps.volume_mm3.push_back(dl_mm * dl_mm * dl_mm);
+        const bool s = i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
+        ps.surface.push_back(s);
+        ps.nx.push_back(0);
+        ps.ny.push_back(0);
+        ps.nz.push_back(0);
+        ps.depth_mm.push_back(0);
+      }
+  return ps;
+}
+
+// Lattice points within radius R (in spacings) of the origin; surface = a 6-neighbour missing.
+inline ParticleSet sphere(double R_dl, double dl_mm, std::uint8_t label = 1) {
+  ParticleSet ps;
+  ps.spacing_mm = dl_mm;
+  const int n = int(std::ceil(R_dl)) + 1;
+  auto inside = [&](int i, int j, int k) { return i * i + j * j + k * k <= R_dl * R_dl; };
+  for (int k = -n; k <= n; ++k)
+    for (int j = -n; j <= n; ++j)
+      for (int i = -n; i <= n; ++i) {
+        if (!inside(i, j, k)) continue;
+        ps.x.push_back(i * dl_mm);
+        ps.y.push_back(j * dl_mm);
+        ps.z.push_back(k * dl_mm);
+        ps.id.push_back(std::int64_t(ps.x.size() - 1));
+        ps.label.push_back(label);
+        ps.volume_mm3.push_back(dl_mm * dl_mm * dl_mm);
+        const bool s = !inside(i + 1, j, k) || !inside(i - 1, j, k) || !inside(i, j + 1, k) || !inside(i, j - 1, k) ||
+                       !inside(i, j, k + 1) || !inside(i, j, k - 1);
+        ps.surface.push_back(s);
+        ps.nx.push_back(0);
+        ps.ny.push_back(0);
+        ps.nz.push_back(0);
+        ps.depth_mm.push_back(0);
+      }
+  return ps;
+}
+
+inline nlohmann::json material(double E, double nu, double rho, double kappa = 0, std::vector<int> labels = {1}) {
+  return {{"labels", labels}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}, {"viscosity_m2_s", kappa}};
+}
+
+inline solver::SceneConfig scene(const nlohmann::json& j) { return solver::read_scene(j, "test-scene", "."); }
+
+}  // namespace lungmps::test
