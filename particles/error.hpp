@@ -6,7 +6,7 @@
 
 namespace lungmps {
 
-enum class ExitCode : int { ok = 0, usage = 1, input = 2, numerical = 3 };
+enum class ExitCode : int { ok = 0, usage = 1, input = 2, numerical = 3, interrupted = 130 };
 
 class Error : public std::runtime_error {
  public:

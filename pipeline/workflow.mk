@@ -22,10 +22,14 @@ seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS)) $(if $(TUMOR_SEED)
 
 # ---- demo: the whole chain on the committed phantom -------------------------------------------
 SPACING ?= 5
+SCENE   ?= pipeline/scenes/seed001_inspiration.json
 
-demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json $(OUT)/voxelize/voxelize.json
+demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json $(OUT)/voxelize/voxelize.json \
+      $(OUT)/simulate/simulate.json
 	@echo ""
 	@echo "lungmps demo results in $(OUT):"
+	@echo "  inspiration time series (ParaView): $(OUT)/simulate/series.pvd (final state $(OUT)/simulate/final.vtu)"
+	@echo "  energy balance: $(OUT)/simulate/energy.csv; run summary: $(OUT)/simulate/simulate.json"
 	@echo "  particles (ParaView): $(OUT)/voxelize/particles.vtu"
 	@echo "  labels (ITK-SNAP/3D Slicer/ParaView): $(OUT)/segment_exhale/labels.nii.gz, $(OUT)/segment_inhale/labels.nii.gz"
 	@echo "  quick looks: $(OUT)/segment_exhale/segment_overview.png, $(OUT)/segment_inhale/segment_overview.png"
@@ -39,6 +43,9 @@ $(OUT)/segment_inhale/segment.json: $(SAMPLE)/inhale_ct.nii.gz $(BIN)/lungmps-se
 
 $(OUT)/voxelize/voxelize.json: $(OUT)/segment_exhale/segment.json $(BIN)/lungmps-voxelize
 	$(BIN)/lungmps-voxelize --labels $(OUT)/segment_exhale/labels.nii.gz --spacing-mm $(SPACING) --out $(@D) $(common)
+
+$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(BIN)/lungmps-simulate
+	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) --out $(@D) $(common)
 
 # ---- run: a user's own data --------------------------------------------------------------------
 ifneq ($(CT),)

@@ -457,18 +457,33 @@ void Simulation::drift_rotations(State& s, double dt) const {
   });
 }
 
-void Simulation::apply_constraints(State& s) const {
+void Simulation::apply_constraints(State& s) {
   // Rib cage (spec 9): after the drift, clamp the LR and AP displacement and zero the velocity
-  // component that points further out. No penalty forces, so dt is unaffected.
+  // component that points further out. No penalty forces, so dt is unaffected. The projection is
+  // not an energy-neutral operation: the work of the last forces over the position correction is
+  // booked as constraint work, the kinetic energy removed as dissipated, so the energy balance
+  // still closes.
+  double work = 0, lost = 0;
   for (const auto& rc : cages_) {
     for (auto i : rc.idx) {
       const double ux = s.x[i] - model_.X[i], uy = s.y[i] - model_.Y[i];
-      if (ux > rc.cap_x) { s.x[i] = model_.X[i] + rc.cap_x; if (s.vx[i] > 0) s.vx[i] = 0; }
-      else if (ux < -rc.cap_x) { s.x[i] = model_.X[i] - rc.cap_x; if (s.vx[i] < 0) s.vx[i] = 0; }
-      if (uy > rc.cap_y) { s.y[i] = model_.Y[i] + rc.cap_y; if (s.vy[i] > 0) s.vy[i] = 0; }
-      else if (uy < -rc.cap_y) { s.y[i] = model_.Y[i] - rc.cap_y; if (s.vy[i] < 0) s.vy[i] = 0; }
+      const double m = model_.mass[i];
+      if (ux > rc.cap_x || ux < -rc.cap_x) {
+        const double nx = model_.X[i] + (ux > 0 ? rc.cap_x : -rc.cap_x);
+        work += f_.fx[i] * (nx - s.x[i]);
+        s.x[i] = nx;
+        if (s.vx[i] * ux > 0) { lost += 0.5 * m * s.vx[i] * s.vx[i]; s.vx[i] = 0; }
+      }
+      if (uy > rc.cap_y || uy < -rc.cap_y) {
+        const double ny = model_.Y[i] + (uy > 0 ? rc.cap_y : -rc.cap_y);
+        work += f_.fy[i] * (ny - s.y[i]);
+        s.y[i] = ny;
+        if (s.vy[i] * uy > 0) { lost += 0.5 * m * s.vy[i] * s.vy[i]; s.vy[i] = 0; }
+      }
     }
   }
+  constraint_work_ -= work;
+  dissipated_ += lost;
 }
 
 void Simulation::step_symplectic(bool verlet) {
@@ -748,6 +763,7 @@ Energies Simulation::energies() {
   });
   e.strain = form_->strain_energy(s);
   e.external_work = work_;
+  e.constraint_work = constraint_work_;
   e.dissipated = dissipated_;
   return e;
 }
@@ -792,8 +808,11 @@ std::vector<char> Simulation::save() const {
   put(b, residual_);
   put(b, std::uint8_t(relax_done_));
   put(b, std::uint8_t(f_valid_));
+  put(b, relax_c_);
+  put(b, constraint_work_);
   for (const auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx,
-                        &state_.qy, &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
+                        &state_.qy, &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz,
+                        &relax_prev_x_, &relax_prev_f_})
     put_vec(b, *v);
   return b;
 }
@@ -815,8 +834,11 @@ void Simulation::load(const std::vector<char>& b) {
   get(b, o, fv);
   relax_done_ = rd;
   f_valid_ = fv;
+  get(b, o, relax_c_);
+  get(b, o, constraint_work_);
   for (auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx, &state_.qy,
-                  &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
+                  &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz,
+                  &relax_prev_x_, &relax_prev_f_})
     get_vec(b, o, *v);
 }
 

@@ -42,6 +42,7 @@ struct TimeStepInfo {
 
 struct Energies {
   double kinetic = 0, strain = 0, external_work = 0, dissipated = 0;
+  double constraint_work = 0;  // work of the rib-cage projection (position corrections)
 };
 
 struct StepReport {
@@ -87,7 +88,7 @@ class Simulation {
   void build_constraints(const ParticleSet& ps);
   void choose_dt();
   double measure_omega_max(int iterations);
-  void apply_constraints(State& s) const;
+  void apply_constraints(State& s);
   void zero_fixed_velocities(State& s) const;
   void add_external(const State& s, double t, Forces& f) const;
   void drift_rotations(State& s, double dt) const;
@@ -107,7 +108,7 @@ class Simulation {
   Forces f_, f2_;
   bool f_valid_ = false;  // velocity Verlet: forces of the current state
   TimeStepInfo dt_;
-  double work_ = 0, dissipated_ = 0, last_visc_power_ = 0;
+  double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;
   double load_scale_ = 1;
   double residual_ = 1, prev_ke_ = 0, relax_c_ = 0;
   std::vector<double> relax_prev_x_, relax_prev_f_;

@@ -1,7 +1,6 @@
 #include "solver/viscosity.hpp"
 
 #include <Eigen/IterativeLinearSolvers>
-#include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <array>
 #include <cmath>
@@ -12,15 +11,17 @@ namespace lungmps::solver {
 
 namespace {
 constexpr double kD = 3.0;
-constexpr std::size_t kDirectLimit = 120000;  // particles: sparse Cholesky below, CG above
+using RowMatrix = Eigen::SparseMatrix<double, Eigen::RowMajor>;
 }  // namespace
 
+// (M - dt C) is symmetric positive definite and well conditioned (its condition number is about
+// 1 + dt nu |L|), so Eigen's Jacobi-preconditioned conjugate gradient, warm-started from the
+// explicit velocity, converges in a few iterations; with a row-major matrix and both triangles
+// Eigen runs its products on all OpenMP threads. One matrix per displacement component, because
+// prescribed components differ.
 struct Viscosity::Solver {
-  // One factorisation per distinct set of prescribed components.
-  std::array<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>, 3> llt;
-  std::array<Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper>, 3> cg;
-  std::array<Eigen::SparseMatrix<double>, 3> A;
-  bool direct = true;
+  std::array<RowMatrix, 3> A;
+  std::array<Eigen::ConjugateGradient<RowMatrix, Eigen::Lower | Eigen::Upper>, 3> cg;
 };
 
 double Viscosity::coefficient(std::size_t i, std::size_t j) const {
@@ -78,7 +79,6 @@ void Viscosity::implicit_update(State& s, double dt) {
   const std::size_t n = m.n;
   if (!solver_ || dt != solver_dt_) {
     solver_ = std::make_shared<Solver>();
-    solver_->direct = n <= kDirectLimit;
     for (int c = 0; c < 3; ++c) {
       std::vector<Eigen::Triplet<double>> t;
       t.reserve(m.nb.pairs() + n);
@@ -95,16 +95,11 @@ void Viscosity::implicit_update(State& s, double dt) {
         t.emplace_back(int(i), int(i), diag);
       }
       auto& A = solver_->A[std::size_t(c)];
-      A.resize(long(n), long(n));
+      A.resize(Eigen::Index(n), Eigen::Index(n));
       A.setFromTriplets(t.begin(), t.end());
-      if (solver_->direct) {
-        solver_->llt[std::size_t(c)].compute(A);
-        if (solver_->llt[std::size_t(c)].info() != Eigen::Success)
-          throw NumericalError("viscosity: the implicit matrix could not be factorised");
-      } else {
-        solver_->cg[std::size_t(c)].setTolerance(1e-10);
-        solver_->cg[std::size_t(c)].compute(A);
-      }
+      solver_->cg[std::size_t(c)].setTolerance(1e-9);
+      solver_->cg[std::size_t(c)].setMaxIterations(1000);
+      solver_->cg[std::size_t(c)].compute(A);
     }
     solver_dt_ = dt;
   }
@@ -113,14 +108,12 @@ void Viscosity::implicit_update(State& s, double dt) {
   for (int c = 0; c < 3; ++c) {
     Eigen::VectorXd b = Eigen::VectorXd::Zero(Eigen::Index(n));
     for (std::size_t i = 0; i < n; ++i) b[long(i)] = (m.fixed_mask[i] & (1u << c)) ? 0.0 : m.mass[i] * (*comp[c])[i];
-    Eigen::VectorXd v;
-    if (solver_->direct) {
-      v = solver_->llt[std::size_t(c)].solve(b);
-    } else {
-      Eigen::VectorXd guess = Eigen::VectorXd::Zero(Eigen::Index(n));
-      for (std::size_t i = 0; i < n; ++i) guess[long(i)] = (*comp[c])[i];
-      v = solver_->cg[std::size_t(c)].solveWithGuess(b, guess);
-    }
+    Eigen::VectorXd guess = Eigen::VectorXd::Zero(Eigen::Index(n));
+    for (std::size_t i = 0; i < n; ++i) guess[long(i)] = (m.fixed_mask[i] & (1u << c)) ? 0.0 : (*comp[c])[i];
+    const Eigen::VectorXd v = solver_->cg[std::size_t(c)].solveWithGuess(b, guess);
+    if (solver_->cg[std::size_t(c)].info() != Eigen::Success)
+      throw NumericalError("viscosity: the implicit velocity solve did not converge (error " +
+                           std::to_string(solver_->cg[std::size_t(c)].error()) + ")");
     for (std::size_t i = 0; i < n; ++i) {
       const double old = (*comp[c])[i];
       // Dissipated energy of this step: (M v_old - M v_new) . v_new

@@ -41,3 +41,9 @@ lungmps_test(pipeline_voxelize_tests LABEL pipeline
 lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
   SOURCES validation/solver_validation_test.cpp
   LIBS lungmps_solver)
+lungmps_test(unit_scene_tests LABEL unit
+  SOURCES unit/scene_test.cpp
+  LIBS lungmps_solver)
+lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
+  SOURCES pipeline/simulate_stage_test.cpp
+  LIBS lungmps_particles_io)

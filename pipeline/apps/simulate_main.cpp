@@ -1,0 +1,353 @@
+// lungmps-simulate: particles.vtu + scene.json -> series.pvd + frames/*.vtu, final.vtu,
+// markers.csv, energy.csv, simulate.json.
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <cstring>
+#include <sstream>
+
+#include "particles/error.hpp"
+#include "particles/stop.hpp"
+#include "particles/units.hpp"
+#include "particles/vtu_io.hpp"
+#include "pipeline/atomic_file.hpp"
+#include "pipeline/sha256.hpp"
+#include "pipeline/stage.hpp"
+#include "solver/registry.hpp"
+#include "solver/simulation.hpp"
+
+using namespace lungmps;
+using namespace lungmps::solver;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Driver {
+  long next_frame = 0;
+  long next_marker = 0;
+  std::vector<double> frame_times;
+  std::vector<std::string> marker_rows, energy_rows;
+  double umax_speed = 0;
+  std::string particles_sha, scene_sha;
+  nlohmann::json to_json() const {
+    return {{"next_frame", next_frame}, {"next_marker", next_marker}, {"frame_times", frame_times},
+            {"marker_rows", marker_rows}, {"energy_rows", energy_rows}, {"umax_speed", umax_speed},
+            {"particles_sha", particles_sha}, {"scene_sha", scene_sha}};
+  }
+  void from_json(const nlohmann::json& j) {
+    next_frame = j.at("next_frame");
+    next_marker = j.at("next_marker");
+    frame_times = j.at("frame_times").get<std::vector<double>>();
+    marker_rows = j.at("marker_rows").get<std::vector<std::string>>();
+    energy_rows = j.at("energy_rows").get<std::vector<std::string>>();
+    umax_speed = j.at("umax_speed");
+    particles_sha = j.at("particles_sha");
+    scene_sha = j.at("scene_sha");
+  }
+};
+
+std::string pvd(const std::vector<double>& times) {
+  std::ostringstream s;
+  s.precision(10);
+  s << "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n  <Collection>\n";
+  for (std::size_t k = 0; k < times.size(); ++k) {
+    char name[64];
+    std::snprintf(name, sizeof name, "frames/frame_%06zu.vtu", k);
+    s << "    <DataSet timestep=\"" << times[k] << "\" group=\"\" part=\"0\" file=\"" << name << "\"/>\n";
+  }
+  s << "  </Collection>\n</VTKFile>\n";
+  return s.str();
+}
+
+void write_state_vtu(const std::string& path, Simulation& sim, const ParticleSet& ps) {
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  const std::size_t n = m.n;
+  std::vector<double> x(n), y(n), z(n);
+  VtuArray id{"id", 1, {}, {}, {}, ps.id}, label{"label", 1, {}, {}, ps.label, {}};
+  VtuArray disp{"displacement_mm", 3, std::vector<double>(3 * n), {}, {}, {}};
+  VtuArray vel{"velocity_m_s", 3, {}, std::vector<float>(3 * n), {}, {}};
+  VtuArray pres{"pressure_pa", 1, {}, std::vector<float>(n), {}, {}};
+  VtuArray vm{"von_mises_pa", 1, {}, std::vector<float>(n), {}, {}};
+  std::vector<double> p, v;
+  sim.formulation().stress_fields(s, p, v);
+  for (std::size_t i = 0; i < n; ++i) {
+    x[i] = units::si_to_mm(s.x[i]);
+    y[i] = units::si_to_mm(s.y[i]);
+    z[i] = units::si_to_mm(s.z[i]);
+    disp.f64[3 * i] = units::si_to_mm(s.x[i] - m.X[i]);
+    disp.f64[3 * i + 1] = units::si_to_mm(s.y[i] - m.Y[i]);
+    disp.f64[3 * i + 2] = units::si_to_mm(s.z[i] - m.Z[i]);
+    vel.f32[3 * i] = float(s.vx[i]);
+    vel.f32[3 * i + 1] = float(s.vy[i]);
+    vel.f32[3 * i + 2] = float(s.vz[i]);
+    pres.f32[i] = float(p[i]);
+    vm.f32[i] = float(v[i]);
+  }
+  write_points_vtu(path, x, y, z, {id, label, disp, vel, pres, vm}, {{"TimeValue", s.t}});
+}
+
+Vec3d marker_position_mm(const Simulation& sim, const Marker& mk) {
+  Vec3d p{0, 0, 0};
+  for (std::size_t k = 0; k < mk.particles.size(); ++k) {
+    const auto i = mk.particles[k];
+    p[0] += mk.weights[k] * units::si_to_mm(sim.state().x[i]);
+    p[1] += mk.weights[k] * units::si_to_mm(sim.state().y[i]);
+    p[2] += mk.weights[k] * units::si_to_mm(sim.state().z[i]);
+  }
+  return p;
+}
+
+std::vector<char> read_bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::vector<char>((std::istreambuf_iterator<char>(f)), {});
+}
+
+// Per-label motion summary: mean/max displacement, SI motion at the apex and base (top and bottom
+// tenth of the label's SI extent), best-fit affine volume change and centroid shift.
+nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  nlohmann::json out = nlohmann::json::object();
+  for (int l = 1; l < 256; ++l) {
+    std::vector<std::size_t> idx;
+    for (std::size_t i = 0; i < m.n; ++i)
+      if (ps.label[i] == l) idx.push_back(i);
+    if (idx.empty()) continue;
+    double zmin = 1e300, zmax = -1e300, umean = 0, umax = 0;
+    Eigen::Vector3d c0 = Eigen::Vector3d::Zero(), c1 = Eigen::Vector3d::Zero();
+    for (auto i : idx) {
+      zmin = std::min(zmin, m.Z[i]);
+      zmax = std::max(zmax, m.Z[i]);
+      const Eigen::Vector3d u(s.x[i] - m.X[i], s.y[i] - m.Y[i], s.z[i] - m.Z[i]);
+      umean += u.norm() / double(idx.size());
+      umax = std::max(umax, u.norm());
+      c0 += Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) / double(idx.size());
+      c1 += Eigen::Vector3d(s.x[i], s.y[i], s.z[i]) / double(idx.size());
+    }
+    double apex = 0, base = 0;
+    int na = 0, nb = 0;
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero(), B = Eigen::Matrix3d::Zero();
+    for (auto i : idx) {
+      const double uz = s.z[i] - m.Z[i];
+      if (m.Z[i] >= zmax - 0.1 * (zmax - zmin)) { apex += std::fabs(uz); ++na; }
+      if (m.Z[i] <= zmin + 0.1 * (zmax - zmin)) { base += std::fabs(uz); ++nb; }
+      const Eigen::Vector3d X = Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) - c0, x = Eigen::Vector3d(s.x[i], s.y[i], s.z[i]) - c1;
+      A += x * X.transpose();
+      B += X * X.transpose();
+    }
+    const double J = idx.size() >= 4 ? (A * B.inverse()).determinant() : 1.0;
+    const std::string name = l == 1 ? "right_lung" : l == 2 ? "left_lung" : l == 3 ? "airways" : l == 4 ? "tumor" : "label_" + std::to_string(l);
+    const Eigen::Vector3d dc = (c1 - c0) * 1e3;
+    out[name] = {{"particles", idx.size()},
+                 {"mean_displacement_mm", units::si_to_mm(umean)},
+                 {"max_displacement_mm", units::si_to_mm(umax)},
+                 {"apex_si_displacement_mm", na ? units::si_to_mm(apex / na) : 0.0},
+                 {"base_si_displacement_mm", nb ? units::si_to_mm(base / nb) : 0.0},
+                 {"affine_volume_change", J - 1},
+                 {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
+                 {"centroid_shift_norm_mm", dc.norm()}};
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  StageDef def;
+  def.name = "simulate";
+  def.description =
+      "Runs the viscoelastic MPS solid solver on a particle set through the scene (validated JSON, see\n"
+      "pipeline/scenes/). Writes series.pvd (physical times) + frames/frame_NNNNNN.vtu (displacement_mm,\n"
+      "velocity_m_s, pressure_pa, von_mises_pa, label), final.vtu, markers.csv, energy.csv and simulate.json.\n"
+      "A checkpoint is kept; --resume continues a killed run to the same final state.";
+  def.options = {{"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
+                 {"scene", "FILE", "scene JSON (schema_version 1)", true},
+                 {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
+                 {"resume", "", "continue from DIR/checkpoint.bin", false}};
+  def.run = [&](StageContext& ctx) {
+    const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
+    ctx.add_input("particles", pp);
+    ctx.add_input("scene", sp);
+    const auto scene = read_scene_file(sp);
+    write_json_atomic(ctx.output("scene.effective.json"), scene.effective);
+    const auto ps = read_particles_vtu(pp);
+    ctx.log.info("particles " + pp + ": " + std::to_string(ps.size()) + " at " + std::to_string(ps.spacing_mm) + " mm");
+    Simulation sim(ps, scene);
+    const auto& dt = sim.dt_info();
+    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().nb.pairs()) +
+                 " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
+                 ", measured " + std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " +
+                 dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity"));
+
+    Driver drv;
+    drv.particles_sha = ctx.inputs[0]["sha256"];
+    drv.scene_sha = ctx.inputs[1]["sha256"];
+    const fs::path ckpt = ctx.output("checkpoint.bin");
+    if (ctx.has("resume")) {
+      if (!fs::exists(ckpt)) {
+        ctx.log.warn("--resume: no checkpoint in " + ctx.out.string() + "; starting from the beginning");
+      } else {
+        const auto bytes = read_bytes(ckpt);
+        std::uint64_t len = 0;
+        if (bytes.size() < 8) throw InputError(ckpt.string() + ": truncated checkpoint");
+        std::memcpy(&len, bytes.data(), 8);
+        if (8 + len > bytes.size()) throw InputError(ckpt.string() + ": truncated checkpoint");
+        sim.load(std::vector<char>(bytes.begin() + 8, bytes.begin() + 8 + long(len)));
+        drv.from_json(nlohmann::json::parse(std::string(bytes.begin() + 8 + long(len), bytes.end())));
+        if (drv.particles_sha != ctx.inputs[0]["sha256"] || drv.scene_sha != ctx.inputs[1]["sha256"])
+          throw UsageError("--resume: " + ckpt.string() + " belongs to other particles or another scene");
+        ctx.log.info("resumed at step " + std::to_string(sim.state().step) + ", t " + std::to_string(sim.state().t) + " s");
+      }
+    }
+    fs::create_directories(ctx.output("frames"));
+    const bool relax = scene.integrator == "relax";
+    const long total = sim.total_steps();
+    const long max_steps = ctx.has("max-steps") ? long(parse_number_list("max-steps", ctx.arg("max-steps"), 1)[0]) : -1;
+    const long ck_every = scene.checkpoint_every_steps;
+    auto checkpoint = [&]() {
+      const auto b = sim.save();
+      const std::string j = drv.to_json().dump();
+      write_atomic(ckpt, [&](const std::string& t) {
+        std::ofstream f(t, std::ios::binary);
+        const std::uint64_t len = b.size();
+        f.write(reinterpret_cast<const char*>(&len), 8);
+        f.write(b.data(), std::streamsize(b.size()));
+        f.write(j.data(), std::streamsize(j.size()));
+        if (!f) throw InputError(ckpt.string() + ": cannot write the checkpoint");
+      });
+    };
+    auto write_frame = [&]() {
+      char name[64];
+      std::snprintf(name, sizeof name, "frames/frame_%06ld.vtu", drv.next_frame);
+      sim.check_state(true);
+      write_atomic(ctx.output(name), [&](const std::string& t) { write_state_vtu(t, sim, ps); });
+      drv.frame_times.push_back(sim.state().t);
+      ++drv.next_frame;
+      write_text_atomic(ctx.output("series.pvd"), pvd(drv.frame_times));
+      const auto e = sim.energies();
+      char row[256];
+      std::snprintf(row, sizeof row, "%.6f,%ld,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e", sim.state().t, sim.state().step, e.kinetic, e.strain,
+                    e.external_work, e.constraint_work, e.dissipated,
+                    e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated);
+      drv.energy_rows.push_back(row);
+      // Energy watch: the stored and kinetic energy cannot exceed the work done on the body.
+      if (!relax && e.external_work > 0 && e.kinetic + e.strain > 1.1 * (e.external_work + std::max(0.0, e.constraint_work)) + 1e-12)
+        throw NumericalError("step " + std::to_string(sim.state().step) + " (t " + std::to_string(sim.state().t) +
+                             " s): kinetic + strain energy " + std::to_string(e.kinetic + e.strain) +
+                             " J exceeds the work done " + std::to_string(e.external_work) + " J: the run is unstable (dt too large)");
+    };
+    auto sample_markers = [&]() {
+      for (const auto& mk : ps.markers) {
+        const auto p = marker_position_mm(sim, mk);
+        char row[512];
+        std::snprintf(row, sizeof row, "%.6f,%s,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f", sim.state().t, mk.name.c_str(), p[0], p[1], p[2],
+                      p[0] - mk.position_mm[0], p[1] - mk.position_mm[1], p[2] - mk.position_mm[2]);
+        drv.marker_rows.push_back(row);
+      }
+      ++drv.next_marker;
+    };
+    if (sim.state().step == 0 && drv.next_frame == 0) {
+      write_frame();
+      sample_markers();
+    }
+    const double t0 = ctx.log.elapsed_s();
+    const long step0 = sim.state().step;
+    bool stopped = false;
+    while (true) {
+      const auto& s = sim.state();
+      if (relax ? sim.relax_converged() || s.step >= total : s.t >= scene.end_time_s - 1e-9 * scene.end_time_s) break;
+      if (max_steps >= 0 && s.step >= max_steps) { stopped = true; break; }
+      if (stop_requested()) {
+        checkpoint();
+        throw Error(ExitCode::interrupted, "interrupted at step " + std::to_string(s.step) + " (t " + std::to_string(s.t) +
+                                               " s); checkpoint written, continue with --resume");
+      }
+      sim.step();
+      if (!relax) {
+        if (s.t >= double(drv.next_marker) * scene.marker_interval_s - 1e-9 * scene.marker_interval_s) sample_markers();
+        const bool frame_due = s.t >= double(drv.next_frame) * scene.frame_interval_s - 1e-9 * scene.frame_interval_s;
+        if (frame_due) {
+          write_frame();
+          if (ck_every == 0) checkpoint();
+        }
+        if (ck_every > 0 && s.step % ck_every == 0) checkpoint();
+      } else if (s.step % 500 == 0) {
+        ctx.log.debug("relax step " + std::to_string(s.step) + " residual " + std::to_string(sim.residual()));
+        if (s.step % 5000 == 0) checkpoint();
+      }
+      const double frac = relax ? std::min(1.0, std::log(std::max(sim.residual(), 1e-30)) / std::log(scene.relax_tolerance))
+                                : s.t / scene.end_time_s;
+      ctx.log.progress(std::max(0.0, frac), "step " + std::to_string(s.step) + (relax ? "" : "/" + std::to_string(total)) +
+                                                 ", t " + std::to_string(s.t) + " s");
+    }
+    const double wall = ctx.log.elapsed_s() - t0;
+    const long steps_done = sim.state().step - step0;
+    if (stopped) {
+      checkpoint();
+      ctx.log.info("stopped at --max-steps " + std::to_string(max_steps) + "; checkpoint written, continue with --resume");
+      ctx.results = {{"status", "incomplete"}, {"step", sim.state().step}, {"t_s", sim.state().t}};
+      return;
+    }
+    if (relax) {
+      if (!sim.relax_converged())
+        throw NumericalError("relax did not converge in " + std::to_string(total) + " steps (residual " +
+                             std::to_string(sim.residual()) + ", tolerance " + std::to_string(scene.relax_tolerance) + ")");
+      write_frame();
+      sample_markers();
+    }
+    checkpoint();
+    write_atomic(ctx.output("final.vtu"), [&](const std::string& t) { write_state_vtu(t, sim, ps); });
+    std::string mk = "time_s,marker,x_mm,y_mm,z_mm,dx_mm,dy_mm,dz_mm\n";
+    for (const auto& r : drv.marker_rows) mk += r + "\n";
+    write_text_atomic(ctx.output("markers.csv"), mk);
+    std::string en = "time_s,step,kinetic_j,strain_j,external_work_j,constraint_work_j,dissipated_j,balance_j\n";
+    for (const auto& r : drv.energy_rows) en += r + "\n";
+    write_text_atomic(ctx.output("energy.csv"), en);
+    for (const char* o : {"series.pvd", "final.vtu", "markers.csv", "energy.csv", "scene.effective.json"}) ctx.add_output(o);
+
+    double umax = 0, vmax = 0;
+    const auto& m = sim.model();
+    const auto& s = sim.state();
+    for (std::size_t i = 0; i < m.n; ++i) {
+      umax = std::max(umax, std::sqrt(std::pow(s.x[i] - m.X[i], 2) + std::pow(s.y[i] - m.Y[i], 2) + std::pow(s.z[i] - m.Z[i], 2)));
+      vmax = std::max(vmax, std::sqrt(s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i]));
+    }
+    const double pss = wall > 0 ? double(steps_done) * double(m.n) / wall : 0;
+    const auto e = sim.energies();
+    nlohmann::json markers = nlohmann::json::object();
+    for (const auto& mkr : ps.markers) {
+      const auto p = marker_position_mm(sim, mkr);
+      markers[mkr.name] = {{"final_mm", p}, {"displacement_mm", {p[0] - mkr.position_mm[0], p[1] - mkr.position_mm[1], p[2] - mkr.position_mm[2]}}};
+    }
+    ctx.results = {{"status", "complete"},
+                   {"formulation", sim.formulation().name()},
+                   {"integrator", scene.integrator},
+                   {"particles", m.n},
+                   {"pairs", m.nb.pairs()},
+                   {"steps", s.step},
+                   {"simulated_time_s", s.t},
+                   {"dt", {{"dt_s", dt.dt_s}, {"limited_by", dt.limited_by}, {"elastic_limit_s", dt.elastic_limit_s},
+                           {"viscous_limit_s", std::isfinite(dt.viscous_limit_s) ? nlohmann::json(dt.viscous_limit_s) : nlohmann::json(nullptr)},
+                           {"omega_max_rad_s", dt.omega_max}, {"omega_lattice_rad_s", dt.omega_lattice},
+                           {"omega_measured_rad_s", dt.omega_measured},
+                           {"seed_courant_dt_s", vmax > 0 ? nlohmann::json(0.2 * m.dl / vmax) : nlohmann::json(nullptr)},
+                           {"note", "the seeds' 0.2 dl / U_max is reported only: it is not a stability limit"}}},
+                   {"solver_wall_time_s", wall},
+                   {"particle_steps_per_s", pss},
+                   {"max_displacement_mm", units::si_to_mm(umax)},
+                   {"energy_j", {{"kinetic", e.kinetic}, {"strain", e.strain}, {"external_work", e.external_work},
+                                 {"constraint_work", e.constraint_work}, {"dissipated", e.dissipated},
+                                 {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
+                   {"relax_residual", relax ? nlohmann::json(sim.residual()) : nlohmann::json(nullptr)},
+                   {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
+                   {"labels", motion_summary(sim, ps)},
+                   {"markers", markers},
+                   {"frames", drv.frame_times.size()}};
+    ctx.log.info(std::to_string(s.step) + " steps, " + std::to_string(pss / 1e6) + " M particle-steps/s, max displacement " +
+                 std::to_string(units::si_to_mm(umax)) + " mm");
+  };
+  return run_stage(def, argc, argv);
+}

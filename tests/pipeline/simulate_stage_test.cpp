@@ -1,0 +1,106 @@
+// lungmps-simulate end to end: sample_ct with the seed 001 scene, resume after an interruption,
+// and bad scenes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "particles/vtu_io.hpp"
+#include "solver_fixtures.hpp"
+#include "test_env.hpp"
+
+using namespace lungmps;
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+std::string bin(const char* s) { return (test::bin_dir() / s).string(); }
+json read_json(const fs::path& p) {
+  std::ifstream f(p);
+  return json::parse(f);
+}
+}  // namespace
+
+TEST(SimulateStage, SampleCtSeed001IsStableAndMovesTheBaseMost) {
+  const auto out = test::scratch("sim-sample");
+  const std::string lab = (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string();
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + lab + " --spacing-mm 5 --out " + (out / "vox").string() + " 2>/dev/null"), 0);
+  const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+                          (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --out " +
+                          (out / "sim").string() + " 2>" + (out / "err.txt").string();
+  ASSERT_EQ(test::run(cmd), 0) << cmd;
+  const auto j = read_json(out / "sim/simulate.json");
+  const auto& L = j["results"]["labels"];
+  for (const char* lung : {"right_lung", "left_lung"}) {
+    const double apex = L[lung]["apex_si_displacement_mm"], base = L[lung]["base_si_displacement_mm"];
+    std::printf("%s: SI apex %.2f mm, base %.2f mm\n", lung, apex, base);
+    EXPECT_GT(base, 3 * apex) << lung;
+    EXPECT_GT(base, 10.0) << lung;
+  }
+  const double dv = L["tumor"]["affine_volume_change"];
+  std::printf("tumor volume change %.3f %%, solver wall %.1f s, %.2f M particle-steps/s\n", 100 * dv,
+              j["results"]["solver_wall_time_s"].get<double>(), j["results"]["particle_steps_per_s"].get<double>() / 1e6);
+  EXPECT_LT(std::fabs(dv), 0.02);
+  // ParaView files: the series lists every frame, with physical times.
+  EXPECT_TRUE(fs::exists(out / "sim/series.pvd"));
+  EXPECT_TRUE(fs::exists(out / "sim/final.vtu"));
+  const auto fin = read_points_vtu((out / "sim/final.vtu").string());
+  EXPECT_TRUE(fin.arrays.count("displacement_mm"));
+  EXPECT_NEAR(fin.field.at("TimeValue"), 1.3, 1e-9);
+  fs::remove_all(out);
+}
+
+TEST(SimulateStage, ResumeEndsInTheSameStateAsAnUninterruptedRun) {
+  const auto out = test::scratch("sim-resume");
+  auto ps = test::sphere(4, 5.0);
+  write_particles_vtu((out / "p.vtu").string(), ps);
+  json scene = {{"schema_version", 1},
+                {"integrator", {{"type", "semi_implicit"}}},
+                {"time", {{"end_s", 0.2}}},
+                {"materials", {{"lung", test::material(780, 0.46, 960, 0.013)}}},
+                {"loads", json::array({{{"type", "surface_radial"}, {"traction_pa", 5}, {"profile", "smoothstep"}, {"ramp_s", 0.2}}})},
+                {"output", {{"frame_interval_s", 0.05}}}};
+  std::ofstream(out / "s.json") << scene.dump();
+  const std::string common = bin("lungmps-simulate") + " --particles " + (out / "p.vtu").string() + " --scene " + (out / "s.json").string();
+  ASSERT_EQ(test::run(common + " --out " + (out / "a").string() + " 2>/dev/null"), 0);
+  ASSERT_EQ(test::run(common + " --out " + (out / "b").string() + " --max-steps 37 2>/dev/null"), 0);
+  EXPECT_FALSE(fs::exists(out / "b/final.vtu"));
+  EXPECT_EQ(read_json(out / "b/simulate.json")["results"]["status"], "incomplete");
+  ASSERT_EQ(test::run(common + " --out " + (out / "b").string() + " --resume 2>/dev/null"), 0);
+  const auto a = read_points_vtu((out / "a/final.vtu").string()), b = read_points_vtu((out / "b/final.vtu").string());
+  ASSERT_EQ(a.x.size(), b.x.size());
+  for (std::size_t i = 0; i < a.x.size(); ++i) {
+    EXPECT_EQ(a.x[i], b.x[i]);
+    EXPECT_EQ(a.z[i], b.z[i]);
+  }
+  // The same series of frames, and markers/energy files of the same length.
+  EXPECT_EQ(read_json(out / "a/simulate.json")["results"]["frames"], read_json(out / "b/simulate.json")["results"]["frames"]);
+  fs::remove_all(out);
+}
+
+TEST(SimulateStage, BadScenesFailWithTheKeyAndNoOutput) {
+  const auto out = test::scratch("sim-bad");
+  write_particles_vtu((out / "p.vtu").string(), test::block(3, 3, 3, 5.0));
+  auto try_scene = [&](const json& s) {
+    std::ofstream(out / "s.json") << s.dump();
+    return test::run(bin("lungmps-simulate") + " --particles " + (out / "p.vtu").string() + " --scene " + (out / "s.json").string() +
+                     " --out " + (out / "o").string() + " 2>" + (out / "err.txt").string());
+  };
+  json s = {{"schema_version", 1}, {"time", {{"end_s", 0.1}}}, {"materials", {{"lung", test::material(780, 0.5, 960)}}}};
+  EXPECT_EQ(try_scene(s), 1);
+  {
+    std::ifstream e(out / "err.txt");
+    std::string all((std::istreambuf_iterator<char>(e)), {});
+    EXPECT_NE(all.find("poisson_ratio"), std::string::npos) << all;
+  }
+  s["materials"]["lung"]["poisson_ratio"] = 0.3;
+  s["integrator"] = {{"type", "euler"}};
+  EXPECT_EQ(try_scene(s), 1);
+  EXPECT_FALSE(fs::exists(out / "o/final.vtu"));
+  EXPECT_FALSE(fs::exists(out / "o/simulate.json"));
+  EXPECT_EQ(test::run(bin("lungmps-simulate") + " --particles /nonexistent.vtu --scene " + (out / "s.json").string() + " --out " +
+                      (out / "o").string() + " 2>/dev/null"),
+            2);
+  fs::remove_all(out);
+}

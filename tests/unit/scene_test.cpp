@@ -1,0 +1,106 @@
+#include <gtest/gtest.h>
+
+#include "particles/error.hpp"
+#include "solver/registry.hpp"
+#include "solver/scene.hpp"
+#include "solver/simulation.hpp"
+#include "solver_fixtures.hpp"
+
+using namespace lungmps;
+using namespace lungmps::solver;
+using nlohmann::json;
+
+namespace {
+json base() {
+  return {{"schema_version", 1}, {"time", {{"end_s", 0.01}}}, {"materials", {{"lung", test::material(780, 0.46, 960)}}}};
+}
+std::string usage_error(const json& j) {
+  try {
+    read_scene(j, "scene.json", ".");
+  } catch (const UsageError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Scene, ShippedScenesParse) {
+  for (const char* f : {"seed001_inspiration.json", "seed000_radial.json"}) {
+    const auto sc = read_scene_file(std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/pipeline/scenes/" + f);
+    EXPECT_EQ(sc.schema_version, 1) << f;
+    EXPECT_FALSE(sc.loads.empty()) << f;
+  }
+}
+
+TEST(Scene, UnknownNamesListTheKnownOnes) {
+  auto j = base();
+  j["integrator"] = {{"type", "leapfrog"}};
+  const auto m = usage_error(j);
+  EXPECT_NE(m.find("integrator.type"), std::string::npos) << m;
+  EXPECT_NE(m.find("semi_implicit"), std::string::npos) << m;
+  j = base();
+  j["loads"] = json::array({{{"type", "gravity"}}});
+  EXPECT_NE(usage_error(j).find("surface_radial"), std::string::npos);
+  j = base();
+  j["formulation"] = {{"type", "sph"}};
+  EXPECT_NE(usage_error(j).find("mps_song, tl_corrected"), std::string::npos);
+}
+
+TEST(Scene, PhysicalRangesAreChecked) {
+  auto j = base();
+  j["materials"]["lung"]["poisson_ratio"] = 0.5;
+  auto m = usage_error(j);
+  EXPECT_NE(m.find("materials.lung.poisson_ratio = 0.5 is out of range (-1, 0.5)"), std::string::npos) << m;
+  j = base();
+  j["materials"]["lung"]["youngs_modulus_pa"] = 0;
+  EXPECT_NE(usage_error(j).find("youngs_modulus_pa"), std::string::npos);
+  j = base();
+  j["time"]["end_s"] = -1;
+  EXPECT_NE(usage_error(j).find("time.end_s"), std::string::npos);
+  j = base();
+  j["time"]["end_s"] = "one";
+  EXPECT_NE(usage_error(j).find("must be a number"), std::string::npos);
+  j = base();
+  j["materials"]["lung"]["youngs_modulus"] = 5;
+  EXPECT_NE(usage_error(j).find("not a known key"), std::string::npos);
+  j = base();
+  j.erase("schema_version");
+  EXPECT_NE(usage_error(j).find("schema_version"), std::string::npos);
+}
+
+TEST(Scene, EveryParticleLabelNeedsAMaterial) {
+  auto ps = test::block(3, 3, 3, 5.0);
+  ps.label[4] = 4;
+  try {
+    Simulation sim(ps, read_scene(base(), "scene.json", "."));
+    FAIL();
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("label 4"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Scene, ProfilesRampAsDeclared) {
+  Profile p;
+  p.kind = "smoothstep";
+  p.ramp_s = 2;
+  EXPECT_DOUBLE_EQ(p.factor(0), 0);
+  EXPECT_NEAR(p.factor(1), 0.5, 1e-12);
+  EXPECT_DOUBLE_EQ(p.factor(3), 1);
+  p.kind = "linear";
+  EXPECT_NEAR(p.factor(0.5), 0.25, 1e-12);
+  p.kind = "csv";
+  p.table = {{0, 0}, {1, 2}, {2, 0}};
+  EXPECT_NEAR(p.factor(1.5), 1.0, 1e-12);
+  EXPECT_NEAR(p.factor(5), 0.0, 1e-12);
+}
+
+TEST(Scene, ATermTheSceneDoesNotNameIsNotBuilt) {
+  const auto ps = test::block(4, 4, 4, 5.0);
+  Simulation a(ps, read_scene(base(), "scene.json", "."));
+  EXPECT_FALSE(a.viscosity_on());
+  EXPECT_TRUE(a.loads().empty());
+  auto j = base();
+  j["materials"]["lung"]["viscosity_m2_s"] = 0.013;
+  Simulation b(ps, read_scene(j, "scene.json", "."));
+  EXPECT_TRUE(b.viscosity_on());
+}
