@@ -17,7 +17,13 @@ function(lungmps_stage name src)
   target_link_libraries(lungmps-${name} PRIVATE lungmps_pipeline lungmps_warnings ${ARGN})
 endfunction()
 
+# Surfaces (.vtp) for ParaView: VTK at this output edge only.
+find_package(VTK 9.1 REQUIRED COMPONENTS CommonCore CommonDataModel FiltersCore FiltersGeneral IOXML)
+add_library(lungmps_surfaces STATIC surfaces.cpp svg_plot.cpp)
+target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIBRARIES} lungmps_warnings)
+
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)
-lungmps_stage(simulate simulate_main.cpp lungmps_solver lungmps_particles_io)
+lungmps_stage(simulate simulate_main.cpp lungmps_solver lungmps_particles_io lungmps_segmentation)
+lungmps_stage(compare compare_main.cpp lungmps_surfaces lungmps_segmentation lungmps_particles_io)

@@ -4,7 +4,7 @@
 set -euo pipefail
 PKGS=(cmake g++ make pkg-config zlib1g-dev
       libinsighttoolkit5-dev libgdcm-tools
-      libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev)
+      libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev librsvg2-bin)
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -16,7 +16,7 @@ const std::vector<std::string>& integrator_names() {
   return v;
 }
 const std::vector<std::string>& load_names() {
-  static const std::vector<std::string> v = {"surface_radial", "bottom_pressure", "surface_traction", "body_force"};
+  static const std::vector<std::string> v = {"surface_radial", "bottom_pressure", "surface_traction", "body_force", "target_surface"};
   return v;
 }
 const std::vector<std::string>& constraint_names() {

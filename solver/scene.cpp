@@ -171,6 +171,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       if (!(n > 0)) l.fail("direction", "must not be zero");
       ld.vector = {d[0] / n, d[1] / n, d[2] / n};
+    } else if (ld.type == "target_surface") {
+      ld.stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
+                                                 "traction (Pa) per mm between a surface particle and its label's target surface");
     } else if (ld.type == "body_force") {
       const auto g = l.numbers("acceleration_m_s2", {}, 3, Range::any(), "body acceleration (m/s^2, patient frame)");
       if (g.size() != 3) l.fail("acceleration_m_s2", "is required (3 numbers)");

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "particles/config.hpp"
+#include "particles/grid.hpp"
 #include "solver/material.hpp"
 
 namespace lungmps::solver {
@@ -46,6 +47,7 @@ struct LoadSpec {
   double magnitude = 0;                   // Pa (surface loads)
   std::array<double, 3> vector{0, 0, 0};  // traction direction / body acceleration
   double max_angle_deg = 60;              // bottom_pressure: surfaces facing down within this angle
+  double stiffness_pa_per_mm = 0;         // target_surface: traction per mm of distance to the target
   bool radial = false;                    // surface_radial: along the radius from the label centroid
                                           // (the seeds) instead of the consistent surface normal
   Region region;
@@ -58,6 +60,19 @@ struct ConstraintSpec {
   std::string components = "xyz";         // fixed
   bool surface_only = true;               // rib_cage
   double lr_mm = 2, ap_mm = 4;            // rib_cage caps
+};
+
+// target_surface: per label, the signed distance (mm, negative inside) to the end-state surface of
+// that label, on an image grid in the patient frame (computed by the caller, e.g. from the
+// end-inspiration label map). The solver samples it; it never reads images itself.
+struct TargetSurfaces {
+  std::vector<std::uint8_t> labels;
+  std::vector<Volume<float>> sdf_mm;
+  const Volume<float>* find(std::uint8_t l) const {
+    for (std::size_t k = 0; k < labels.size(); ++k)
+      if (labels[k] == l) return &sdf_mm[k];
+    return nullptr;
+  }
 };
 
 struct SceneConfig {

@@ -10,6 +10,7 @@
 
 #include "particles/error.hpp"
 #include "particles/units.hpp"
+#include "particles/voxelize.hpp"
 #include "solver/registry.hpp"
 
 namespace lungmps::solver {
@@ -67,7 +68,7 @@ inline void rotate_quaternion(double& qw, double& qx, double& qy, double& qz, do
 
 }  // namespace
 
-Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene) : scene_(scene) {
+Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets) : scene_(scene) {
   // Materials by label: every label the particles carry needs one.
   std::vector<int> mat_of_label(256, -1);
   for (std::size_t m = 0; m < scene_.materials.size(); ++m)
@@ -109,7 +110,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene) : scene_
   }
   f_.resize(n, form_->has_rotation());
   f2_.resize(n, form_->has_rotation());
-  build_loads(ps);
+  build_loads(ps, targets);
   choose_dt();
 }
 
@@ -139,7 +140,7 @@ void Simulation::build_constraints(const ParticleSet& ps) {
     if (model_.fixed_mask[i] != 7) free_.push_back(std::uint32_t(i));
 }
 
-void Simulation::build_loads(const ParticleSet& ps) {
+void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* targets) {
   if (scene_.loads.empty()) return;
   const std::size_t n = model_.n;
   const LabelExtent ext(ps);
@@ -250,6 +251,29 @@ void Simulation::build_loads(const ParticleSet& ps) {
       }
     } else {
       for (std::size_t i = 0; i < n; ++i) take[i] = in_region(ld.region, ps, ext, i);
+    }
+    if (ld.type == "target_surface") {
+      if (!targets || targets->labels.empty())
+        throw UsageError("loads[" + std::to_string(li) + "] (target_surface) needs a target: give the end-state labels (--target-labels)");
+      if (target_fields_.labels.empty()) target_fields_ = *targets;
+      TargetLoad tl;
+      tl.profile = ld.profile;
+      tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!take[i] || !ps.surface[i]) continue;
+        const auto* f = target_fields_.find(ps.label[i]);
+        if (!f) continue;
+        tl.idx.push_back(std::uint32_t(i));
+        tl.area.push_back(std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
+        tl.sdf.push_back(f);
+        tl.nx.push_back(ps.nx[i]);
+        tl.ny.push_back(ps.ny[i]);
+        tl.nz.push_back(ps.nz[i]);
+      }
+      if (tl.idx.empty())
+        throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
+      targets_.push_back(std::move(tl));
+      continue;
     }
     for (std::size_t i = 0; i < n; ++i) {
       if (!take[i]) continue;
@@ -388,7 +412,39 @@ void Simulation::choose_dt() {
   }
 }
 
+namespace {
+// Signed distance (m) and its unit gradient at a point given in metres.
+inline double sdf_at(const Volume<float>& v, double x, double y, double z, double* g) {
+  const Vec3d p{units::si_to_mm(x), units::si_to_mm(y), units::si_to_mm(z)};
+  const double h = 0.5 * std::min({v.grid.spacing[0], v.grid.spacing[1], v.grid.spacing[2]});
+  double gr[3];
+  for (int a = 0; a < 3; ++a) {
+    Vec3d pp = p, pm = p;
+    pp[std::size_t(a)] += h;
+    pm[std::size_t(a)] -= h;
+    gr[a] = sample_trilinear(v, pp) - sample_trilinear(v, pm);
+  }
+  const double gl = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
+  for (int a = 0; a < 3; ++a) g[a] = gl > 0 ? gr[a] / gl : 0;
+  return units::mm_to_si(sample_trilinear(v, p));
+}
+}  // namespace
+
 void Simulation::add_external(const State& s, double t, Forces& f) const {
+  for (const auto& tl : targets_) {
+    const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
+    if (k == 0) continue;
+    for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+      const auto i = tl.idx[q];
+      double g[3];
+      const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
+      if (g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] < 0.5) continue;
+      const double c = -k * d * tl.area[q];
+      f.fx[i] += c * g[0];
+      f.fy[i] += c * g[1];
+      f.fz[i] += c * g[2];
+    }
+  }
   for (const auto& l : loads_) {
     const double k = load_scale_ * l.profile.factor(t);
     if (k == 0) continue;
@@ -404,6 +460,17 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
 
 double Simulation::external_power(const State& s, double t) const {
   double p = 0;
+  for (const auto& tl : targets_) {
+    const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
+    for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+      const auto i = tl.idx[q];
+      double g[3];
+      const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
+      if (g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] < 0.5) continue;
+      const double c = -k * d * tl.area[q];
+      p += c * (g[0] * s.vx[i] + g[1] * s.vy[i] + g[2] * s.vz[i]);
+    }
+  }
   for (const auto& l : loads_) {
     const double k = load_scale_ * l.profile.factor(t);
     for (std::size_t q = 0; q < l.idx.size(); ++q) {
@@ -659,9 +726,13 @@ void Simulation::step_relax() {
     if (!(fm & 2)) res += f_.fy[i] * f_.fy[i];
     if (!(fm & 4)) res += f_.fz[i] * f_.fz[i];
   }
-  for (const auto& l : loads_) {
-    const double k = load_scale_ * l.profile.factor(tend);
-    for (std::size_t q = 0; q < l.idx.size(); ++q) load += k * k * (l.fx[q] * l.fx[q] + l.fy[q] * l.fy[q] + l.fz[q] * l.fz[q]);
+  {
+    // The reference: the external force now (dead loads and target pulls alike).
+    std::fill(f2_.fx.begin(), f2_.fx.end(), 0.0);
+    std::fill(f2_.fy.begin(), f2_.fy.end(), 0.0);
+    std::fill(f2_.fz.begin(), f2_.fz.end(), 0.0);
+    add_external(s, tend, f2_);
+    for (std::size_t i = 0; i < m.n; ++i) load += f2_.fx[i] * f2_.fx[i] + f2_.fy[i] * f2_.fy[i] + f2_.fz[i] * f2_.fz[i];
   }
   residual_ = load > 0 ? std::sqrt(res / load) : std::sqrt(res);
   if (residual_ < scene_.relax_tolerance && s.step > 0) { relax_done_ = true; return; }

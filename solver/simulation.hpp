@@ -24,6 +24,20 @@ struct NodalLoad {
   double total_n = 0;              // sum of |f| at full scale
 };
 
+// target_surface: surface particles pulled along the gradient of their label's signed distance
+// to the target surface, f_i = -k d(x_i) |A_i| grad d / |grad d| (tangential sliding is free),
+// only where grad d agrees with the particle's own outward normal (within 60 degrees): a particle
+// whose closest target point lies sideways (across the heart border, say) is left to elasticity
+// instead of being dragged to the wrong part of the surface.
+struct TargetLoad {
+  Profile profile;
+  double k_pa_per_m = 0;
+  std::vector<std::uint32_t> idx;
+  std::vector<double> area;                 // |A_i| (m^2)
+  std::vector<const Volume<float>*> sdf;    // per particle: its label's field
+  std::vector<double> nx, ny, nz;           // reference outward normal of the particle
+};
+
 struct RibCage {
   std::vector<std::uint32_t> idx;
   double cap_x = 0, cap_y = 0;     // m
@@ -52,7 +66,7 @@ struct StepReport {
 
 class Simulation {
  public:
-  Simulation(const ParticleSet& ps, const SceneConfig& scene);
+  Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets = nullptr);
 
   const Model& model() const { return model_; }
   const State& state() const { return state_; }
@@ -84,7 +98,7 @@ class Simulation {
   void load(const std::vector<char>& buf);
 
  private:
-  void build_loads(const ParticleSet& ps);
+  void build_loads(const ParticleSet& ps, const TargetSurfaces* targets);
   void build_constraints(const ParticleSet& ps);
   void choose_dt();
   double measure_omega_max(int iterations);
@@ -103,6 +117,8 @@ class Simulation {
   std::unique_ptr<Formulation> form_;
   std::unique_ptr<Viscosity> visc_;
   std::vector<NodalLoad> loads_;
+  std::vector<TargetLoad> targets_;
+  TargetSurfaces target_fields_;
   std::vector<RibCage> cages_;
   State state_;
   Forces f_, f2_;

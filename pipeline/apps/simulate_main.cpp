@@ -15,6 +15,9 @@
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/sha256.hpp"
 #include "pipeline/stage.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/itk_ops.hpp"
+#include "segmentation/metrics.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
 
@@ -166,16 +169,36 @@ int main(int argc, char** argv) {
   def.options = {{"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
                  {"scene", "FILE", "scene JSON (schema_version 1)", true},
                  {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
-                 {"resume", "", "continue from DIR/checkpoint.bin", false}};
+                 {"resume", "", "continue from DIR/checkpoint.bin", false},
+                 {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false}};
   def.run = [&](StageContext& ctx) {
     const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
     ctx.add_input("particles", pp);
     ctx.add_input("scene", sp);
+    // (the checkpoint identifies its run by these two hashes)
     const auto scene = read_scene_file(sp);
     write_json_atomic(ctx.output("scene.effective.json"), scene.effective);
     const auto ps = read_particles_vtu(pp);
     ctx.log.info("particles " + pp + ": " + std::to_string(ps.size()) + " at " + std::to_string(ps.spacing_mm) + " mm");
-    Simulation sim(ps, scene);
+    TargetSurfaces targets;
+    if (ctx.has("target-labels")) {
+      ctx.add_input("target_labels", ctx.arg("target-labels"));
+      const auto end = seg::read_labels(ctx.arg("target-labels"));
+      std::vector<bool> in_particles(256, false);
+      for (auto l : ps.label) in_particles[l] = true;
+      std::vector<std::size_t> cnt(256, 0);
+      for (auto l : end.data) ++cnt[l];
+      for (int l = 1; l < 256; ++l) {
+        if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)]) continue;
+        targets.labels.push_back(std::uint8_t(l));
+        targets.sdf_mm.push_back(seg::signed_distance_mm(seg::select_label(end, std::uint8_t(l))));
+        ctx.log.info("target surface for label " + std::to_string(l) + ": " +
+                     std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
+      }
+      if (targets.labels.empty())
+        throw InputError(ctx.arg("target-labels") + ": shares no label with the particles");
+    }
+    Simulation sim(ps, scene, targets.labels.empty() ? nullptr : &targets);
     const auto& dt = sim.dt_info();
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().nb.pairs()) +
                  " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +

@@ -1,0 +1,30 @@
+#pragma once
+// A displacement field carried by particles, evaluated anywhere in the reference configuration by
+// moving least squares with a linear basis (exact for affine fields) over the particles within
+// 2 lattice spacings, weight (1 - (d/r)^2)^2. Used to move surfaces, landmarks and label maps.
+#include <cstdint>
+#include <vector>
+
+#include "particles/grid.hpp"
+#include "particles/particle_set.hpp"
+
+namespace lungmps {
+
+class DisplacementField {
+ public:
+  // u: displacement (mm) per particle of `ref`, interleaved x,y,z.
+  DisplacementField(const ParticleSet& ref, std::vector<double> u_mm);
+  // false when no particle lies within the support (the point is outside the particle set).
+  bool at(const Vec3d& p_mm, Vec3d* u_mm) const;
+  double radius_mm() const { return r_; }
+
+ private:
+  const ParticleSet& ps_;
+  std::vector<double> u_;
+  double r_, cell_;
+  Vec3d lo_;
+  long dims_[3];
+  std::vector<std::uint32_t> start_, order_;
+};
+
+}  // namespace lungmps

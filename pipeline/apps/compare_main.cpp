@@ -1,0 +1,351 @@
+// lungmps-compare: the simulated end state against the end-inspiration CT (labels, landmarks,
+// measured marker trajectories): report.json, surfaces (.vtp) and plots (.svg/.png).
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "particles/error.hpp"
+#include "particles/interpolate.hpp"
+#include "particles/voxelize.hpp"
+#include "particles/vtu_io.hpp"
+#include "pipeline/atomic_file.hpp"
+#include "pipeline/csv.hpp"
+#include "pipeline/stage.hpp"
+#include "pipeline/surfaces.hpp"
+#include "pipeline/svg_plot.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/itk_ops.hpp"
+#include "segmentation/metrics.hpp"
+#include "segmentation/morphology.hpp"
+
+using namespace lungmps;
+namespace fs = std::filesystem;
+
+namespace {
+
+nlohmann::json stats(std::vector<double> v) {
+  if (v.empty()) return nullptr;
+  double s = 0, s2 = 0;
+  for (double x : v) { s += x; s2 += x * x; }
+  const double n = double(v.size()), mean = s / n;
+  std::sort(v.begin(), v.end());
+  auto q = [&](double f) { return v[std::min(v.size() - 1, std::size_t(f * double(v.size() - 1) + 0.5))]; };
+  return {{"n", v.size()}, {"mean", mean}, {"sd", std::sqrt(std::max(0.0, s2 / n - mean * mean))}, {"median", q(0.5)},
+          {"p95", q(0.95)}, {"max", v.back()}};
+}
+
+// Moves the voxels of the start label map by the particle field into the end grid (nearest voxel),
+// then closes the small gaps that forward mapping leaves.
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u) {
+  LabelVolume out(target);
+  const auto& g = start.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const auto l = start.at(i, j, k);
+        if (!l || l == 3) continue;
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        Vec3d d;
+        if (!u.at(p, &d)) continue;
+        const auto idx = target.to_index({p[0] + d[0], p[1] + d[1], p[2] + d[2]});
+        const long a = std::lround(idx[0]), b = std::lround(idx[1]), c = std::lround(idx[2]);
+        if (target.inside(a, b, c)) out.at(std::size_t(a), std::size_t(b), std::size_t(c)) = l;
+      }
+  // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
+  LabelVolume res(target);
+  const double r = std::max({target.spacing[0], target.spacing[1], target.spacing[2]});
+  for (int l = 1; l < 256; ++l) {
+    bool any = false;
+    for (auto x : out.data) if (x == l) { any = true; break; }
+    if (!any) continue;
+    const auto m = seg::closing(seg::select_label(out, std::uint8_t(l)), r);
+    for (std::size_t q = 0; q < m.data.size(); ++q)
+      if (m.data[q] && (res.data[q] == 0 || out.data[q] == l)) res.data[q] = std::uint8_t(l);
+  }
+  return res;
+}
+
+struct Extent {
+  double si = 0, lr_upper = 0, lr_lower = 0, ap_upper = 0, ap_lower = 0;
+};
+// SI length of a label, and its LR and AP widths in the upper and lower thirds of its SI range.
+Extent extent(const LabelVolume& v, std::uint8_t l) {
+  const auto& g = v.grid;
+  std::vector<Vec3d> pts;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i)
+        if (v.at(i, j, k) == l) pts.push_back(g.to_physical(double(i), double(j), double(k)));
+  Extent e;
+  if (pts.empty()) return e;
+  double zlo = 1e300, zhi = -1e300;
+  for (const auto& p : pts) { zlo = std::min(zlo, p[2]); zhi = std::max(zhi, p[2]); }
+  e.si = zhi - zlo;
+  auto width = [&](double z0, double z1, int axis) {
+    double lo = 1e300, hi = -1e300;
+    for (const auto& p : pts)
+      if (p[2] >= z0 && p[2] <= z1) { lo = std::min(lo, p[std::size_t(axis)]); hi = std::max(hi, p[std::size_t(axis)]); }
+    return hi > lo ? hi - lo : 0.0;
+  };
+  const double third = e.si / 3;
+  e.lr_upper = width(zhi - third, zhi, 0);
+  e.ap_upper = width(zhi - third, zhi, 1);
+  e.lr_lower = width(zlo, zlo + third, 0);
+  e.ap_lower = width(zlo, zlo + third, 1);
+  return e;
+}
+
+nlohmann::json extent_json(const Extent& e) {
+  return {{"si_mm", e.si}, {"lr_upper_mm", e.lr_upper}, {"lr_lower_mm", e.lr_lower}, {"ap_upper_mm", e.ap_upper}, {"ap_lower_mm", e.ap_lower}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  StageDef def;
+  def.name = "compare";
+  def.description =
+      "Compares a simulated end state with the end-inspiration CT: volumes, Dice, surface distance, SI/RL/AP\n"
+      "expansion of each lung (upper and lower part), tumor volume and centroid shift, landmark error with\n"
+      "the no-motion baseline, marker RMSE against measured trajectories. Writes DIR/report.json,\n"
+      "surfaces (surface_<start|simulated|end>_<label>.vtp) and plots (.svg, .png).";
+  def.options = {{"initial", "FILE", "particles.vtu (the reference configuration)", true},
+                 {"final", "FILE", "final.vtu of lungmps-simulate", false},
+                 {"sim", "DIR", "a lungmps-simulate folder (final.vtu, markers.csv)", false},
+                 {"start-labels", "FILE", "label map of the start state (surfaces, warped labels, Dice)", false},
+                 {"end-labels", "FILE", "end-inspiration label map", false},
+                 {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
+                 {"landmarks-voxels", "", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels", false},
+                 {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false}};
+  def.run = [&](StageContext& ctx) {
+    const std::string ip = ctx.arg("initial");
+    std::string fp = ctx.arg_or("final", "");
+    const std::string simdir = ctx.arg_or("sim", "");
+    if (fp.empty() && simdir.empty()) throw UsageError("give --final FILE or --sim DIR");
+    if (fp.empty()) fp = (fs::path(simdir) / "final.vtu").string();
+    ctx.add_input("initial", ip);
+    ctx.add_input("final", fp);
+    const auto ps = read_particles_vtu(ip);
+    const auto fin = read_points_vtu(fp);
+    if (fin.x.size() != ps.size() || !fin.arrays.count("displacement_mm"))
+      throw InputError(fp + ": does not match " + ip + " (" + std::to_string(fin.x.size()) + " points for " +
+                       std::to_string(ps.size()) + " particles, or no displacement_mm)");
+    const DisplacementField field(ps, fin.arrays.at("displacement_mm"));
+    nlohmann::json rep = nlohmann::json::object();
+    std::vector<std::string> plots;
+
+    LabelVolume start, end, sim;
+    const bool has_start = ctx.has("start-labels"), has_end = ctx.has("end-labels");
+    if (has_start) { ctx.add_input("start_labels", ctx.arg("start-labels")); start = seg::read_labels(ctx.arg("start-labels")); }
+    if (has_end) { ctx.add_input("end_labels", ctx.arg("end-labels")); end = seg::read_labels(ctx.arg("end-labels")); }
+    if (has_start) sim = warp_labels(start, has_end ? end.grid : start.grid, field);
+
+    // Volumes, overlap, expansion, per label.
+    if (has_start) {
+      nlohmann::json per = nlohmann::json::object();
+      for (int l : {1, 2, 4}) {
+        const auto s0 = seg::label_stats(start, std::uint8_t(l));
+        if (!s0.voxels) continue;
+        const auto s1 = seg::label_stats(sim, std::uint8_t(l));
+        nlohmann::json j = {{"volume_start_ml", s0.volume_ml}, {"volume_simulated_ml", s1.volume_ml},
+                            {"extent_start", extent_json(extent(start, std::uint8_t(l)))},
+                            {"extent_simulated", extent_json(extent(sim, std::uint8_t(l)))},
+                            {"centroid_start_mm", s0.centroid_mm}, {"centroid_simulated_mm", s1.centroid_mm}};
+        if (has_end) {
+          const auto s2 = seg::label_stats(end, std::uint8_t(l));
+          j["volume_end_ml"] = s2.volume_ml;
+          j["centroid_end_mm"] = s2.centroid_mm;
+          j["extent_end"] = extent_json(extent(end, std::uint8_t(l)));
+          if (s2.voxels) {
+            j["dice_simulated_vs_end"] = seg::dice(sim, std::uint8_t(l), end, std::uint8_t(l));
+            j["dice_start_vs_end"] = seg::dice(seg::resample_nearest(start, end.grid), std::uint8_t(l), end, std::uint8_t(l));
+            const auto sd = seg::surface_distance(sim, std::uint8_t(l), end, std::uint8_t(l));
+            j["surface_distance_mm"] = {{"mean", sd.mean_mm}, {"p95", sd.p95_mm}, {"max", sd.max_mm}};
+          }
+        }
+        per[seg::label_name(std::uint8_t(l))] = j;
+      }
+      rep["labels"] = per;
+      if (per.contains("tumor")) {
+        auto& t = per["tumor"];
+        const Vec3d c0 = t["centroid_start_mm"], c1 = t["centroid_simulated_mm"];
+        nlohmann::json tj = {{"volume_change_simulated", t["volume_simulated_ml"].get<double>() / t["volume_start_ml"].get<double>() - 1},
+                             {"centroid_shift_simulated_mm", {c1[0] - c0[0], c1[1] - c0[1], c1[2] - c0[2]}}};
+        if (t.contains("centroid_end_mm")) {
+          const Vec3d c2 = t["centroid_end_mm"];
+          const Vec3d err{c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]};
+          tj["centroid_shift_end_mm"] = {c2[0] - c0[0], c2[1] - c0[1], c2[2] - c0[2]};
+          tj["centroid_error_mm"] = err;
+          tj["centroid_error_norm_mm"] = std::sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2]);
+          tj["volume_change_end"] = t["volume_end_ml"].get<double>() / t["volume_start_ml"].get<double>() - 1;
+        }
+        rep["tumor"] = tj;
+      }
+      // Surfaces: start, the same mesh moved, and the end CT; SI/AP/LR displacement and the signed
+      // distance to the end surface on each point.
+      std::vector<double> px, pz, pu;
+      for (int l : {1, 2, 4}) {
+        auto s = label_surface(start, std::uint8_t(l));
+        if (s.x.empty()) continue;
+        const std::string name = seg::label_name(std::uint8_t(l));
+        Surface moved = s;
+        std::vector<double> lr(s.x.size()), ap(s.x.size()), si(s.x.size()), dist(s.x.size(), 0);
+        Volume<float> esdf;
+        if (has_end) esdf = seg::signed_distance_mm(seg::select_label(end, std::uint8_t(l)));
+        for (std::size_t q = 0; q < s.x.size(); ++q) {
+          Vec3d d{0, 0, 0};
+          field.at({s.x[q], s.y[q], s.z[q]}, &d);
+          moved.x[q] += d[0];
+          moved.y[q] += d[1];
+          moved.z[q] += d[2];
+          lr[q] = d[0];
+          ap[q] = d[1];
+          si[q] = d[2];
+          if (has_end) dist[q] = sample_trilinear(esdf, {moved.x[q], moved.y[q], moved.z[q]});
+          if (l != 4) { px.push_back(s.x[q]); pz.push_back(s.z[q]); pu.push_back(d[2]); }
+        }
+        moved.arrays = {{"lr_displacement_mm", lr}, {"ap_displacement_mm", ap}, {"si_displacement_mm", si}};
+        if (has_end) moved.arrays.push_back({"distance_to_end_surface_mm", dist});
+        write_atomic(ctx.output("surface_start_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, s); });
+        write_atomic(ctx.output("surface_simulated_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, moved); });
+        ctx.add_output("surface_start_" + name + ".vtp");
+        ctx.add_output("surface_simulated_" + name + ".vtp");
+        if (has_end) {
+          const auto e = label_surface(end, std::uint8_t(l));
+          if (!e.x.empty()) {
+            write_atomic(ctx.output("surface_end_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, e); });
+            ctx.add_output("surface_end_" + name + ".vtp");
+          }
+        }
+      }
+      if (!px.empty())
+        for (auto& f : write_plot(ctx.out.string(), "si_displacement_surface",
+                                  scatter_colour_svg("SI displacement over the lung surface (coronal view, start positions)",
+                                                     "x (mm, patient left +)", "z (mm, superior +)", px, pz, pu, "u_SI (mm)")))
+          plots.push_back(f);
+    }
+
+    // Landmarks.
+    if (ctx.has("landmarks")) {
+      ctx.add_input("landmarks", ctx.arg("landmarks"));
+      auto pairs = read_point_pairs_csv(ctx.arg("landmarks"));
+      if (ctx.has("landmarks-voxels")) {
+        if (!has_start || !has_end) throw UsageError("--landmarks-voxels needs --start-labels and --end-labels (their index-to-physical transforms)");
+        for (auto& p : pairs) {
+          p.a = start.grid.to_physical(p.a[0], p.a[1], p.a[2]);
+          p.b = end.grid.to_physical(p.b[0], p.b[1], p.b[2]);
+        }
+      }
+      std::vector<double> err, base;
+      std::size_t outside = 0;
+      std::string rows = "name,x0_mm,y0_mm,z0_mm,x1_mm,y1_mm,z1_mm,predicted_x_mm,predicted_y_mm,predicted_z_mm,error_mm,no_motion_mm\n";
+      for (const auto& p : pairs) {
+        Vec3d d;
+        if (!field.at(p.a, &d)) { ++outside; continue; }
+        const Vec3d q{p.a[0] + d[0], p.a[1] + d[1], p.a[2] + d[2]};
+        const double e = std::sqrt(std::pow(q[0] - p.b[0], 2) + std::pow(q[1] - p.b[1], 2) + std::pow(q[2] - p.b[2], 2));
+        const double b = std::sqrt(std::pow(p.a[0] - p.b[0], 2) + std::pow(p.a[1] - p.b[1], 2) + std::pow(p.a[2] - p.b[2], 2));
+        err.push_back(e);
+        base.push_back(b);
+        char row[512];
+        std::snprintf(row, sizeof row, "%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2],
+                      p.b[0], p.b[1], p.b[2], q[0], q[1], q[2], e, b);
+        rows += row;
+      }
+      if (err.empty()) throw InputError(ctx.arg("landmarks") + ": no landmark lies inside the particle set");
+      write_text_atomic(ctx.output("landmark_errors.csv"), rows);
+      ctx.add_output("landmark_errors.csv");
+      rep["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}, {"outside_particles", outside}};
+      const double m = rep["landmarks"]["error_mm"]["mean"], b = rep["landmarks"]["no_motion_mm"]["mean"];
+      for (auto& f : write_plot(ctx.out.string(), "landmark_errors",
+                                histogram_svg("Landmark error (" + std::to_string(err.size()) + " points)", "error (mm)", err, 30,
+                                              {{"mean", m}, {"no-motion mean", b}})))
+        plots.push_back(f);
+      ctx.log.info("landmarks: mean error " + std::to_string(m) + " mm (no motion " + std::to_string(b) + " mm), " +
+                   std::to_string(outside) + " outside the particles");
+    }
+
+    // Markers against measured trajectories.
+    if (ctx.has("trajectories")) {
+      if (simdir.empty()) throw UsageError("--trajectories needs --sim DIR (its markers.csv)");
+      ctx.add_input("trajectories", ctx.arg("trajectories"));
+      std::map<std::string, std::vector<std::array<double, 4>>> simm, meas;
+      auto load = [](const std::string& path, std::size_t first, std::map<std::string, std::vector<std::array<double, 4>>>& out) {
+        std::ifstream f(path);
+        if (!f) throw InputError(path + ": cannot open the file");
+        std::string line;
+        int ln = 0;
+        while (std::getline(f, line)) {
+          ++ln;
+          auto v = split_csv_line(line);
+          if (v.size() < first + 3 || line.empty() || line[0] == '#') continue;
+          char* e = nullptr;
+          const double t = std::strtod(v[0].c_str(), &e);
+          if (e == v[0].c_str()) continue;  // header
+          out[v[1]].push_back({t, std::atof(v[first].c_str()), std::atof(v[first + 1].c_str()), std::atof(v[first + 2].c_str())});
+        }
+      };
+      load((fs::path(simdir) / "markers.csv").string(), 5, simm);
+      load(ctx.arg("trajectories"), 2, meas);
+      nlohmann::json mj = nlohmann::json::object();
+      std::vector<Series> series;
+      const char* cols[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"};
+      int ci = 0;
+      for (const auto& [name, mv] : meas) {
+        auto it = simm.find(name);
+        if (it == simm.end()) throw InputError(ctx.arg("trajectories") + ": marker " + name + " is not in the simulation's markers.csv");
+        const auto& sv = it->second;
+        double se = 0, emax = 0;
+        Series sm{name + " simulated SI", {}, {}, cols[ci % 4], false, false}, ms{name + " measured SI", {}, {}, cols[ci % 4], true, true};
+        for (const auto& r : mv) {
+          // Linear interpolation of the simulated trajectory at the measured time.
+          auto hi = std::lower_bound(sv.begin(), sv.end(), r[0], [](const auto& a, double t) { return a[0] < t; });
+          std::array<double, 4> s = hi == sv.end() ? sv.back() : *hi;
+          if (hi != sv.begin() && hi != sv.end()) {
+            const auto& lo = *(hi - 1);
+            const double w = (r[0] - lo[0]) / std::max(1e-12, (*hi)[0] - lo[0]);
+            for (int c = 1; c < 4; ++c) s[std::size_t(c)] = lo[std::size_t(c)] + w * ((*hi)[std::size_t(c)] - lo[std::size_t(c)]);
+          }
+          const double e = std::sqrt(std::pow(s[1] - r[1], 2) + std::pow(s[2] - r[2], 2) + std::pow(s[3] - r[3], 2));
+          se += e * e;
+          emax = std::max(emax, e);
+          ms.x.push_back(r[0]);
+          ms.y.push_back(r[3]);
+        }
+        for (const auto& r : sv) { sm.x.push_back(r[0]); sm.y.push_back(r[3]); }
+        series.push_back(sm);
+        series.push_back(ms);
+        ++ci;
+        mj[name] = {{"rmse_mm", std::sqrt(se / double(mv.size()))}, {"max_error_mm", emax}, {"samples", mv.size()}};
+      }
+      rep["markers"] = mj;
+      for (auto& f : write_plot(ctx.out.string(), "marker_trajectories",
+                                line_plot_svg("Marker SI displacement: simulated and measured", "time (s)", "SI displacement (mm)", series)))
+        plots.push_back(f);
+    }
+    // The wall time of each stage of the run, from their summaries beside the simulation.
+    if (!simdir.empty()) {
+      nlohmann::json w = nlohmann::json::object();
+      for (const auto& e : fs::directory_iterator(fs::path(simdir).parent_path())) {
+        if (!e.is_directory()) continue;
+        for (const char* st : {"segment", "voxelize", "simulate", "phantom"}) {
+          const auto f = e.path() / (std::string(st) + ".json");
+          if (!fs::exists(f)) continue;
+          std::ifstream in(f);
+          try {
+            w[e.path().filename().string()] = nlohmann::json::parse(in).value("wall_time_s", 0.0);
+          } catch (const std::exception&) {
+          }
+        }
+      }
+      rep["stage_wall_time_s"] = w;
+    }
+    for (const auto& p : plots) ctx.add_output(p);
+    write_json_atomic(ctx.output("report.json"), rep);
+    ctx.add_output("report.json");
+    ctx.results = rep;
+  };
+  return run_stage(def, argc, argv);
+}
