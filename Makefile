@@ -39,7 +39,7 @@ run: build
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS)
 
 bench: build
-	@if [ -x $(BIN)/lungmps-bench ]; then $(BIN)/lungmps-bench; else echo "no benchmark built yet"; fi
+	$(BIN)/lungmps-bench $(BUILD)/bench.csv
 
 # Regenerates the committed phantom in sample_ct/ (a test checks that it still matches).
 sample_ct: build

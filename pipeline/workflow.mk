@@ -22,12 +22,17 @@ seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS)) $(if $(TUMOR_SEED)
 
 # ---- demo: the whole chain on the committed phantom -------------------------------------------
 SPACING ?= 5
-SCENE   ?= pipeline/scenes/seed001_inspiration.json
+DRIVE   ?= surface
+SCENE   ?= $(if $(filter calibrated seed,$(DRIVE)),pipeline/scenes/seed001_inspiration.json,pipeline/scenes/surface_driven.json)
+TARGET_OPT = $(if $(filter calibrated seed,$(DRIVE)),,--target-labels $(OUT)/segment_inhale/labels.nii.gz)
 
 demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json $(OUT)/voxelize/voxelize.json \
-      $(OUT)/simulate/simulate.json
+      $(OUT)/simulate/simulate.json $(OUT)/compare/compare.json
 	@echo ""
-	@echo "lungmps demo results in $(OUT):"
+	@echo "lungmps demo results in $(OUT) (drive: $(DRIVE)):"
+	@echo "  report: $(OUT)/compare/report.json; landmark errors $(OUT)/compare/landmark_errors.csv"
+	@echo "  plots: $(OUT)/compare/landmark_errors.png, $(OUT)/compare/si_displacement_surface.png"
+	@echo "  surfaces (ParaView): $(OUT)/compare/surface_{start,simulated,end}_*.vtp"
 	@echo "  inspiration time series (ParaView): $(OUT)/simulate/series.pvd (final state $(OUT)/simulate/final.vtu)"
 	@echo "  energy balance: $(OUT)/simulate/energy.csv; run summary: $(OUT)/simulate/simulate.json"
 	@echo "  particles (ParaView): $(OUT)/voxelize/particles.vtu"
@@ -44,8 +49,13 @@ $(OUT)/segment_inhale/segment.json: $(SAMPLE)/inhale_ct.nii.gz $(BIN)/lungmps-se
 $(OUT)/voxelize/voxelize.json: $(OUT)/segment_exhale/segment.json $(BIN)/lungmps-voxelize
 	$(BIN)/lungmps-voxelize --labels $(OUT)/segment_exhale/labels.nii.gz --spacing-mm $(SPACING) --out $(@D) $(common)
 
-$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(BIN)/lungmps-simulate
-	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) --out $(@D) $(common)
+$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(OUT)/segment_inhale/segment.json $(SCENE) $(BIN)/lungmps-simulate
+	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) $(TARGET_OPT) --out $(@D) $(common)
+
+$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(BIN)/lungmps-compare
+	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate \
+	  --start-labels $(OUT)/segment_exhale/labels.nii.gz --end-labels $(SAMPLE)/inhale_labels.nii.gz \
+	  --landmarks $(SAMPLE)/landmarks.csv --out $(@D) $(common)
 
 # ---- run: a user's own data --------------------------------------------------------------------
 ifneq ($(CT),)

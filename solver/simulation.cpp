@@ -428,6 +428,12 @@ inline double sdf_at(const Volume<float>& v, double x, double y, double z, doubl
   for (int a = 0; a < 3; ++a) g[a] = gl > 0 ? gr[a] / gl : 0;
   return units::mm_to_si(sample_trilinear(v, p));
 }
+// The pull acts where the direction to the target agrees with the particle's own outward normal
+// (within 60 degrees); a particle without a normal is pulled regardless.
+inline bool target_direction_ok(const TargetLoad& tl, std::size_t q, const double* g) {
+  const double nn = tl.nx[q] * tl.nx[q] + tl.ny[q] * tl.ny[q] + tl.nz[q] * tl.nz[q];
+  return nn < 1e-12 || g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] >= 0.5 * std::sqrt(nn);
+}
 }  // namespace
 
 void Simulation::add_external(const State& s, double t, Forces& f) const {
@@ -438,7 +444,7 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
       const auto i = tl.idx[q];
       double g[3];
       const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
-      if (g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] < 0.5) continue;
+      if (!target_direction_ok(tl, q, g)) continue;
       const double c = -k * d * tl.area[q];
       f.fx[i] += c * g[0];
       f.fy[i] += c * g[1];
@@ -466,7 +472,7 @@ double Simulation::external_power(const State& s, double t) const {
       const auto i = tl.idx[q];
       double g[3];
       const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
-      if (g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] < 0.5) continue;
+      if (!target_direction_ok(tl, q, g)) continue;
       const double c = -k * d * tl.area[q];
       p += c * (g[0] * s.vx[i] + g[1] * s.vy[i] + g[2] * s.vz[i]);
     }

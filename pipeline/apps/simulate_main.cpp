@@ -18,6 +18,7 @@
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
+#include "segmentation/morphology.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
 
@@ -191,7 +192,10 @@ int main(int argc, char** argv) {
       for (int l = 1; l < 256; ++l) {
         if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
-        targets.sdf_mm.push_back(seg::signed_distance_mm(seg::select_label(end, std::uint8_t(l))));
+        // The pleural surface: the label with its airway canals and vessel gaps closed (10 mm) and
+        // filled, so that particles are pulled to the outer surface only.
+        const auto mask = seg::fill_holes(seg::closing(seg::select_label(end, std::uint8_t(l)), 10.0));
+        targets.sdf_mm.push_back(seg::signed_distance_mm(mask));
         ctx.log.info("target surface for label " + std::to_string(l) + ": " +
                      std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
       }

@@ -104,3 +104,36 @@ TEST(SimulateStage, BadScenesFailWithTheKeyAndNoOutput) {
             2);
   fs::remove_all(out);
 }
+
+// The whole chain on sample_ct, surface-driven, compared with the phantom's true end-inhale labels
+// and corresponding points.
+TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
+  const auto out = test::scratch("chain");
+  const auto s = test::source_dir() / "sample_ct";
+  auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
+  ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "exhale_ct.nii.gz").string() + " --out " + (out / "se").string()), 0);
+  ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "inhale_ct.nii.gz").string() + " --out " + (out / "si").string()), 0);
+  ASSERT_EQ(run(bin("lungmps-voxelize") + " --labels " + (out / "se/labels.nii.gz").string() + " --out " + (out / "vox").string()), 0);
+  ASSERT_EQ(run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+                (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " +
+                (out / "si/labels.nii.gz").string() + " --out " + (out / "sim").string()),
+            0);
+  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
+                " --landmarks " + (s / "landmarks.csv").string() + " --out " + (out / "cmp").string()),
+            0);
+  const auto r = read_json(out / "cmp/report.json");
+  const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
+  std::printf("sample_ct surface-driven: TRE %.2f mm (no motion %.2f), Dice right %.3f left %.3f, tumor centroid error %.2f mm\n", tre,
+              base, r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(),
+              r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), r["tumor"]["centroid_error_norm_mm"].get<double>());
+  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 3.9 mm,
+  // Dice 0.950/0.958, tumor 6.1 mm; asserted at that level so that a regression shows.
+  EXPECT_LT(tre, 4.5);
+  EXPECT_LT(tre, 0.35 * base);
+  EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.94);
+  EXPECT_GE(r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), 0.94);
+  EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
+  EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
+  fs::remove_all(out);
+}

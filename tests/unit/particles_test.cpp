@@ -193,3 +193,31 @@ TEST(Voxelize, MarkersInterpolateAndOutsideFails) {
   EXPECT_NEAR(p[2], 4.1, 1e-9);
   EXPECT_THROW(attach_markers(ps, lab.grid, {{"far", {100, 0, 0}}}), InputError);
 }
+
+#include "particles/interpolate.hpp"
+
+TEST(DisplacementField, ReproducesAnAffineFieldAndRefusesFarPoints) {
+  ImageGrid g;
+  g.size = {20, 20, 20};
+  g.spacing = {1, 1, 1};
+  LabelVolume v(g, 1);
+  VoxelizeOptions opt;
+  opt.spacing_mm = 2;
+  const auto ps = voxelize(v, opt, nullptr);
+  std::vector<double> u(3 * ps.size());
+  auto affine = [](double x, double y, double z, int c) {
+    const double A[3][3] = {{0.01, 0.002, 0}, {0, -0.02, 0.005}, {0.003, 0, 0.04}};
+    const double b[3] = {1, -2, 0.5};
+    return b[c] + A[c][0] * x + A[c][1] * y + A[c][2] * z;
+  };
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    for (int c = 0; c < 3; ++c) u[3 * i + std::size_t(c)] = affine(ps.x[i], ps.y[i], ps.z[i], c);
+  DisplacementField f(ps, u);
+  for (const Vec3d p : {Vec3d{3.3, 7.1, 9.9}, Vec3d{0.2, 0.2, 0.2}, Vec3d{18.9, 10, 1}}) {
+    Vec3d d;
+    ASSERT_TRUE(f.at(p, &d));
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(d[std::size_t(c)], affine(p[0], p[1], p[2], c), 1e-9);
+  }
+  Vec3d d;
+  EXPECT_FALSE(f.at({100, 100, 100}, &d));
+}

@@ -289,3 +289,48 @@ TEST(SolverValidation, HandDtAboveTheLimitIsRefusedWithTheLimit) {
     EXPECT_NE(w.find("nu 0.499"), std::string::npos) << w;
   }
 }
+
+// target_surface: a sphere pulled to a concentric sphere 2 % larger reaches it (the pull is a
+// penalty, so it lands short by about the tissue stress over the pull stiffness).
+TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
+  const double R = 8 * 5.0, grow = 0.02;  // mm
+  const auto ps = test::sphere(8, 5.0);
+  solver::TargetSurfaces t;
+  ImageGrid g;
+  g.size = {61, 61, 61};
+  g.spacing = {2, 2, 2};
+  g.origin = {-60, -60, -60};
+  Volume<float> sdf(g);
+  for (std::size_t k = 0; k < 61; ++k)
+    for (std::size_t j = 0; j < 61; ++j)
+      for (std::size_t i = 0; i < 61; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        sdf.at(i, j, k) = float(std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) - R * (1 + grow));
+      }
+  t.labels = {1};
+  t.sdf_mm = {sdf};
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "relax"}, {"tolerance", 1e-6}}},
+            {"time", {{"end_s", 1}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"profile", "constant"}}})}};
+  Simulation sim(ps, test::scene(j), &t);
+  run_to_end(sim, 50000);
+  ASSERT_TRUE(sim.relax_converged());
+  // The surface particles (on the lattice staircase, 35-40 mm out) land on the 40.8 mm sphere.
+  const auto& m = sim.model();
+  const double Rt = R * (1 + grow) * 1e-3;
+  double before = 0, after = 0;
+  int n = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (!ps.surface[i]) continue;
+    const double r0 = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
+    const double r1 = std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
+    before += std::fabs(r0 - Rt) * 1e3;
+    after += std::fabs(r1 - Rt) * 1e3;
+    ++n;
+  }
+  std::printf("target surface: mean distance of the surface particles to the target %.3f mm before, %.3f mm after\n", before / n, after / n);
+  EXPECT_LT(after / n, 0.5);
+  EXPECT_LT(after, 0.15 * before);
+}

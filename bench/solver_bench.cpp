@@ -1,0 +1,150 @@
+// lungmps-bench: particle-steps and pair interactions per second for each formulation and
+// integrator at about 10 thousand, 100 thousand and 1 million particles, with 1 and 2 threads;
+// bytes per particle; the cost of a term the scene leaves out; the seed-size scene end to end.
+// Prints a table and writes it as CSV (argument 1, default bench.csv).
+#include <omp.h>
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "particles/vtu_io.hpp"
+#include "solver/simulation.hpp"
+#include "solver_fixtures.hpp"
+
+using namespace lungmps;
+using namespace lungmps::solver;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double secs(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+json scene_for(const std::string& form, const std::string& integ, double kappa, double alpha) {
+  json f = form == "mps_song" ? json{{"type", form}} : json{{"type", form}, {"stress_model", "svk"}, {"hourglass_alpha", alpha}};
+  return {{"schema_version", 1},
+          {"formulation", f},
+          {"integrator", {{"type", integ}}},
+          {"time", {{"end_s", 10}}},
+          {"materials", {{"lung", test::material(780, 0.46, 960, kappa)}}},
+          {"loads", json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}, {"profile", "constant"}}})}};
+}
+
+std::size_t bytes_per_particle(const Simulation& s) {
+  const auto& m = s.model();
+  const auto& st = s.state();
+  std::size_t b = 0;
+  for (const auto* v : {&m.X, &m.Y, &m.Z, &m.volume, &m.mass, &m.inertia, &m.lam, &m.mu, &m.eta, &m.rho}) b += v->capacity() * 8;
+  b += m.nb.start.capacity() * 8 + m.nb.index.capacity() * 4 + m.label.capacity() + m.surface.capacity() + m.fixed_mask.capacity() +
+       m.mat.capacity() * 2 + 3 * m.nx.capacity() * 4;
+  for (const auto* v : {&st.x, &st.y, &st.z, &st.vx, &st.vy, &st.vz, &st.qw, &st.qx, &st.qy, &st.qz, &st.wx, &st.wy, &st.wz})
+    b += v->capacity() * 8;
+  b += 9 * 8 * m.n;  // force and torque accumulators, per-particle scratch (eps, P) of the formulation
+  return b / m.n;
+}
+
+struct Row {
+  std::string what;
+  std::size_t n;
+  int threads;
+  double steps_per_s, particle_steps_per_s, pairs_per_s;
+  std::size_t bytes;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string csv = argc > 1 ? argv[1] : "bench.csv";
+  const int maxt = omp_get_max_threads();
+  std::vector<Row> rows;
+  auto report = [&](const Row& r) {
+    rows.push_back(r);
+    std::printf("%-46s %9zu %3d %10.1f %12.3e %12.3e %8zu\n", r.what.c_str(), r.n, r.threads, r.steps_per_s, r.particle_steps_per_s,
+                r.pairs_per_s, r.bytes);
+    std::fflush(stdout);
+  };
+  std::printf("%-46s %9s %3s %10s %12s %12s %8s\n", "case", "particles", "thr", "steps/s", "part-steps/s", "pairs/s", "B/part");
+  const int sizes[] = {22, 46, 100};  // 10.6 k, 97 k, 1 M particles
+  for (int side : sizes) {
+    const auto ps = test::block(side, side, side, 5.0);
+    for (const char* form : {"mps_song", "tl_corrected"}) {
+      for (const char* integ : {"symplectic_euler", "semi_implicit", "rk4"}) {
+        if (side == 100 && std::string(integ) == "rk4") continue;
+        const double kappa = std::string(integ) == "semi_implicit" ? 0.013 : 0.0;
+        auto t0 = Clock::now();
+        Simulation sim(ps, test::scene(scene_for(form, integ, kappa, 0.1)));
+        const double setup = secs(t0, Clock::now());
+        for (int t : {1, maxt}) {
+          if (t > 1 && maxt == 1) break;
+          omp_set_num_threads(t);
+          sim.step();  // warm (the implicit matrix is built on the first step)
+          const int steps = side == 100 ? 3 : side == 46 ? 10 : 40;
+          auto a = Clock::now();
+          for (int k = 0; k < steps; ++k) sim.step();
+          const double dt = secs(a, Clock::now());
+          const double sps = steps / dt;
+          report({std::string(form) + " " + integ + (kappa > 0 ? " +visc" : ""), sim.model().n, t, sps, sps * double(sim.model().n),
+                  sps * double(sim.model().nb.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), bytes_per_particle(sim)});
+        }
+        if (side == 22) std::printf("    (setup incl. neighbour search and omega_max power iteration: %.2f s)\n", setup);
+      }
+    }
+  }
+  omp_set_num_threads(maxt);
+  // What a scene leaves out costs nothing: the same scene with a term off.
+  {
+    const auto ps = test::block(46, 46, 46, 5.0);
+    for (double kappa : {0.0, 0.013}) {
+      Simulation sim(ps, test::scene(scene_for("mps_song", "symplectic_euler", kappa, 0)));
+      sim.step();
+      auto a = Clock::now();
+      for (int k = 0; k < 10; ++k) sim.step();
+      const double sps = 10 / secs(a, Clock::now());
+      report({std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"), sim.model().n, maxt, sps,
+              sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
+    }
+    for (double alpha : {0.0, 0.1}) {
+      Simulation sim(ps, test::scene(scene_for("tl_corrected", "symplectic_euler", 0, alpha)));
+      sim.step();
+      auto a = Clock::now();
+      for (int k = 0; k < 10; ++k) sim.step();
+      const double sps = 10 / secs(a, Clock::now());
+      report({std::string("tl_corrected hourglass ") + (alpha > 0 ? "alpha 0.1" : "off (no branch)"), sim.model().n, maxt, sps,
+              sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
+    }
+  }
+  // The seed-size scene end to end: sample_ct at 5 mm with the seed 001 scene.
+  {
+    const std::string dir = LUNGMPS_SOURCE_DIR_DEFAULT;
+    const std::string vox = "/tmp/lungmps-bench-particles.vtu";
+    const std::string cmd = std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/build/bin/lungmps-voxelize --labels " + dir +
+                            "/sample_ct/exhale_labels.nii.gz --spacing-mm 5 --out /tmp/lungmps-bench-vox --force 2>/dev/null";
+    if (std::system(cmd.c_str()) == 0) {
+      const auto ps = read_particles_vtu("/tmp/lungmps-bench-vox/particles.vtu");
+      auto a = Clock::now();
+      Simulation sim(ps, read_scene_file(dir + "/pipeline/scenes/seed001_inspiration.json"));
+      while (sim.state().t < sim.scene().end_time_s - 1e-9) sim.step();
+      const double wall = secs(a, Clock::now());
+      std::printf("seed-size scene (sample_ct 5 mm, %zu particles, seed 001, 1.3 s): %.1f s wall, %ld steps (target: under 10 s)\n",
+                  sim.model().n, wall, sim.state().step);
+      report({"seed001 sample_ct 5 mm end to end (wall s in steps/s col)", sim.model().n, maxt, wall,
+              double(sim.state().step) * double(sim.model().n) / wall, 0, bytes_per_particle(sim)});
+    }
+    (void)vox;
+  }
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  std::printf("peak resident memory %.0f MB\n", double(ru.ru_maxrss) / 1024);
+  std::ofstream f(csv);
+  f << "case,particles,threads,steps_per_s,particle_steps_per_s,pair_interactions_per_s,bytes_per_particle\n";
+  for (const auto& r : rows)
+    f << r.what << "," << r.n << "," << r.threads << "," << r.steps_per_s << "," << r.particle_steps_per_s << "," << r.pairs_per_s << ","
+      << r.bytes << "\n";
+  std::printf("written %s\n", csv.c_str());
+  return 0;
+}
