@@ -35,6 +35,7 @@ test-unit test-validation test-pipeline: build
 demo: build
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)
 
+# make run CT=... [END_CT=...] OUT=... (or LABELS=/END_LABELS=), see pipeline/workflow.mk
 run: build
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS)
 

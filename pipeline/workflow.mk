@@ -1,80 +1,78 @@
-# The lungmps workflow: one target per stage, real file dependencies. A stage re-runs only when
-# its inputs or parameters change; each stage's summary <stage>.json is the file make tracks
-# (it is written last, and removed when a stage starts, so a failed stage is re-run).
+# The lungmps workflow: one target per stage with real file dependencies. A stage re-runs only
+# when its inputs, parameters or binary change; the file make tracks is each stage's summary
+# <stage>.json, written last and removed when the stage starts, so a failed stage runs again.
 #
-#   make -f pipeline/workflow.mk run BIN=build/bin CT=scan/ [END_CT=insp.nii.gz] OUT=out/patient1
-#   make -f pipeline/workflow.mk run BIN=build/bin LABELS=exp_labels.nii.gz [END_LABELS=...] OUT=...
+#   make run CT=scan/ END_CT=insp.nii.gz OUT=out/patient1 [LANDMARKS=points.csv] [TUMOR_SEED=x,y,z]
+#   make run LABELS=exp_labels.nii.gz END_LABELS=insp_labels.nii.gz LANDMARKS=case.csv LANDMARKS_VOXELS=1 OUT=...
+#   make demo                      (the same on sample_ct/, compared with the phantom's truth)
 #
-# Variables: CT, END_CT (CT at the start and end of inspiration), LABELS, END_LABELS (label maps
-# instead of CTs), TUMOR_SEED=x,y,z (mm), SEGMENT_PARAMS=file.json, THREADS.
+# CT / END_CT: start and end-inspiration CT (DICOM folder, NIfTI, MetaImage, NRRD), or LABELS /
+# END_LABELS: label maps instead. DRIVE: surface (default when an end state is given: each lung
+# pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
+# SEGMENT_PARAMS override the defaults. COMPARE_LABELS: the labels to judge against (default the
+# end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
 THREADS ?= 2
-SAMPLE  ?= sample_ct
+SPACING ?= 5
 SEGMENT_PARAMS ?=
 TUMOR_SEED ?=
+LANDMARKS ?=
+LANDMARKS_VOXELS ?=
 
-common = --threads $(THREADS)
-seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS)) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
+END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
+COMPARE_LABELS  ?= $(END_LABELS_FILE)
+DRIVE ?=
+EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(END_LABELS_FILE),surface,calibrated))
+ifeq ($(EFFECTIVE_DRIVE),surface)
+SCENE ?= pipeline/scenes/surface_driven.json
+TARGET := $(END_LABELS_FILE)
+else
+SCENE ?= pipeline/scenes/seed001_inspiration.json
+TARGET :=
+CALIBRATE := $(END_LABELS_FILE)
+endif
 
-.PHONY: demo run segment
+common   = --threads $(THREADS)
+seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
+
+.PHONY: run demo check-inputs
 .DELETE_ON_ERROR:
 
-# ---- demo: the whole chain on the committed phantom -------------------------------------------
-SPACING ?= 5
-DRIVE   ?= surface
-SCENE   ?= $(if $(filter calibrated seed,$(DRIVE)),pipeline/scenes/seed001_inspiration.json,pipeline/scenes/surface_driven.json)
-TARGET_OPT = $(if $(filter calibrated seed,$(DRIVE)),,--target-labels $(OUT)/segment_inhale/labels.nii.gz)
+demo:
+	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(BIN) OUT=$(OUT) THREADS=$(THREADS) \
+	  CT=sample_ct/exhale_ct.nii.gz END_CT=sample_ct/inhale_ct.nii.gz \
+	  COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=$(DRIVE)
 
-demo: $(OUT)/segment_exhale/segment.json $(OUT)/segment_inhale/segment.json $(OUT)/voxelize/voxelize.json \
-      $(OUT)/simulate/simulate.json $(OUT)/compare/compare.json
+run: check-inputs $(OUT)/compare/compare.json
 	@echo ""
-	@echo "lungmps demo results in $(OUT) (drive: $(DRIVE)):"
-	@echo "  report: $(OUT)/compare/report.json; landmark errors $(OUT)/compare/landmark_errors.csv"
-	@echo "  plots: $(OUT)/compare/landmark_errors.png, $(OUT)/compare/si_displacement_surface.png"
-	@echo "  surfaces (ParaView): $(OUT)/compare/surface_{start,simulated,end}_*.vtp"
-	@echo "  inspiration time series (ParaView): $(OUT)/simulate/series.pvd (final state $(OUT)/simulate/final.vtu)"
-	@echo "  energy balance: $(OUT)/simulate/energy.csv; run summary: $(OUT)/simulate/simulate.json"
-	@echo "  particles (ParaView): $(OUT)/voxelize/particles.vtu"
-	@echo "  labels (ITK-SNAP/3D Slicer/ParaView): $(OUT)/segment_exhale/labels.nii.gz, $(OUT)/segment_inhale/labels.nii.gz"
-	@echo "  quick looks: $(OUT)/segment_exhale/segment_overview.png, $(OUT)/segment_inhale/segment_overview.png"
-	@echo "  summaries: $(OUT)/segment_exhale/segment.json, $(OUT)/segment_inhale/segment.json"
+	@echo "lungmps results in $(OUT) (drive: $(EFFECTIVE_DRIVE), scene $(SCENE)):"
+	@echo "  report: $(OUT)/compare/report.json$(if $(LANDMARKS),; landmark errors $(OUT)/compare/landmark_errors.csv)"
+	@echo "  plots: $(OUT)/compare/*.png (and .svg)"
+	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp"
+	@echo "  labels: $(START_LABELS)$(if $(END_LABELS_FILE), and $(END_LABELS_FILE)); particles $(OUT)/voxelize/particles.vtu"
 
-$(OUT)/segment_exhale/segment.json: $(SAMPLE)/exhale_ct.nii.gz $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
-	$(BIN)/lungmps-segment --ct $< --out $(@D) $(common) $(seg_opts)
+check-inputs:
+	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
+	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 
-$(OUT)/segment_inhale/segment.json: $(SAMPLE)/inhale_ct.nii.gz $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
-	$(BIN)/lungmps-segment --ct $< --out $(@D) $(common) $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
-
-$(OUT)/voxelize/voxelize.json: $(OUT)/segment_exhale/segment.json $(BIN)/lungmps-voxelize
-	$(BIN)/lungmps-voxelize --labels $(OUT)/segment_exhale/labels.nii.gz --spacing-mm $(SPACING) --out $(@D) $(common)
-
-$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(OUT)/segment_inhale/segment.json $(SCENE) $(BIN)/lungmps-simulate
-	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) $(TARGET_OPT) --out $(@D) $(common)
-
-$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(BIN)/lungmps-compare
-	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate \
-	  --start-labels $(OUT)/segment_exhale/labels.nii.gz --end-labels $(SAMPLE)/inhale_labels.nii.gz \
-	  --landmarks $(SAMPLE)/landmarks.csv --out $(@D) $(common)
-
-# ---- run: a user's own data --------------------------------------------------------------------
-ifneq ($(CT),)
-START_LABELS := $(OUT)/segment/labels.nii.gz
 $(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
-	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_opts)
-$(START_LABELS): $(OUT)/segment/segment.json
-else
-START_LABELS := $(LABELS)
-endif
-ifneq ($(END_CT),)
-END_LABELS_FILE := $(OUT)/segment_end/labels.nii.gz
-$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
-	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
-$(END_LABELS_FILE): $(OUT)/segment_end/segment.json
-else
-END_LABELS_FILE := $(END_LABELS)
-endif
+	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+$(OUT)/segment/labels.nii.gz: $(OUT)/segment/segment.json ;
 
-run: $(START_LABELS) $(END_LABELS_FILE)
-	@test -n "$(START_LABELS)" || { echo "make run: give CT=... or LABELS=..." >&2; exit 1; }
-	@echo "results in $(OUT)"
+$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
+$(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
+
+$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize
+	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) --out $(@D) $(common)
+
+$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate
+	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
+	  $(if $(TARGET),--target-labels $(TARGET)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) --out $(@D) $(common)
+
+$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare
+	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \
+	  $(if $(COMPARE_LABELS),--end-labels $(COMPARE_LABELS)) $(if $(LANDMARKS),--landmarks $(LANDMARKS)) \
+	  $(if $(LANDMARKS_VOXELS),--landmarks-voxels) --out $(@D) $(common)

@@ -171,7 +171,8 @@ int main(int argc, char** argv) {
                  {"scene", "FILE", "scene JSON (schema_version 1)", true},
                  {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
                  {"resume", "", "continue from DIR/checkpoint.bin", false},
-                 {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false}};
+                 {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false},
+                 {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false}};
   def.run = [&](StageContext& ctx) {
     const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
     ctx.add_input("particles", pp);
@@ -202,7 +203,63 @@ int main(int argc, char** argv) {
       if (targets.labels.empty())
         throw InputError(ctx.arg("target-labels") + ": shares no label with the particles");
     }
+    // Calibration (seed style): one factor on every load, found with the secant method on the SI
+    // extent of the lungs, which is what a diaphragm load controls and what the seeds compare (a
+    // nu = 0.46 solid hardly changes volume, so matching the volume would drive the load to extremes).
+    double load_scale = 1;
+    nlohmann::json calibration = nullptr;
+    if (ctx.has("calibrate-to")) {
+      ctx.add_input("calibrate_to", ctx.arg("calibrate-to"));
+      const auto end = seg::read_labels(ctx.arg("calibrate-to"));
+      std::vector<int> lungs;
+      for (int l : {1, 2})
+        if (std::count(ps.label.begin(), ps.label.end(), std::uint8_t(l))) lungs.push_back(l);
+      if (lungs.empty()) throw InputError(pp + ": no lung particles (labels 1, 2) to calibrate");
+      auto particle_si = [&](const std::vector<double>& z, int l) {
+        double lo = 1e300, hi = -1e300;
+        for (std::size_t i = 0; i < ps.size(); ++i)
+          if (ps.label[i] == l) { lo = std::min(lo, z[i]); hi = std::max(hi, z[i]); }
+        return hi - lo;
+      };
+      double target_gain = 0;
+      for (int l : lungs) {
+        const auto st = seg::label_stats(end, std::uint8_t(l));
+        if (!st.voxels) throw InputError(ctx.arg("calibrate-to") + ": has no label " + std::to_string(l) + " to calibrate against");
+        const double end_si = st.bbox_max_mm[2] - st.bbox_min_mm[2] + end.grid.spacing[2];
+        target_gain += (end_si - (particle_si(ps.z, l) + ps.spacing_mm)) / double(lungs.size());
+      }
+      auto gain_at = [&](double scale) {
+        Simulation trial(ps, scene, targets.labels.empty() ? nullptr : &targets);
+        trial.set_load_scale(scale);
+        while (trial.state().t < scene.end_time_s - 1e-9 * scene.end_time_s && !trial.relax_converged()) trial.step();
+        std::vector<double> z(ps.size());
+        for (std::size_t i = 0; i < ps.size(); ++i) z[i] = units::si_to_mm(trial.state().z[i]);
+        double g = 0;
+        for (int l : lungs) g += (particle_si(z, l) - particle_si(ps.z, l)) / double(lungs.size());
+        return g;
+      };
+      nlohmann::json iters = nlohmann::json::array();
+      double s0 = 1, g0 = gain_at(s0);
+      iters.push_back({{"scale", s0}, {"si_gain_mm", g0}});
+      ctx.log.info("calibration: target SI gain " + std::to_string(target_gain) + " mm; scale 1 gives " + std::to_string(g0) + " mm");
+      double s1 = g0 != 0 ? s0 * target_gain / g0 : 2, g1 = 0;
+      for (int it = 0; it < 6; ++it) {
+        s1 = std::clamp(s1, 0.01, 100.0);
+        g1 = gain_at(s1);
+        iters.push_back({{"scale", s1}, {"si_gain_mm", g1}});
+        ctx.log.info("calibration: scale " + std::to_string(s1) + " gives " + std::to_string(g1) + " mm");
+        if (std::fabs(g1 - target_gain) < 0.25) break;
+        const double next = g1 != g0 ? s1 + (target_gain - g1) * (s1 - s0) / (g1 - g0) : s1 * 1.5;
+        s0 = s1;
+        g0 = g1;
+        s1 = next;
+      }
+      load_scale = s1;
+      calibration = {{"measure", "mean SI extent gain of the lungs (mm)"}, {"target_si_gain_mm", target_gain},
+                     {"iterations", iters}, {"load_scale", load_scale}, {"final_si_gain_mm", g1}};
+    }
     Simulation sim(ps, scene, targets.labels.empty() ? nullptr : &targets);
+    sim.set_load_scale(load_scale);
     const auto& dt = sim.dt_info();
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().nb.pairs()) +
                  " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
@@ -372,7 +429,8 @@ int main(int argc, char** argv) {
                    {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
                    {"labels", motion_summary(sim, ps)},
                    {"markers", markers},
-                   {"frames", drv.frame_times.size()}};
+                   {"frames", drv.frame_times.size()},
+                   {"calibration", calibration}};
     ctx.log.info(std::to_string(s.step) + " steps, " + std::to_string(pss / 1e6) + " M particle-steps/s, max displacement " +
                  std::to_string(units::si_to_mm(umax)) + " mm");
   };

@@ -229,11 +229,10 @@ TEST(SolverValidation, KelvinVoigtCreepCaseA) {
     worst = std::max(worst, std::fabs(u / us - ref));
     std::printf("creep t/tau %.1f: u/u_s %.4f, series %.4f\n", sim.state().t / tau, u / us, ref);
   }
-  // The issue asks 2 %. Measured 2.7 % at t = tau: the MPS Laplacian of the viscous term is not
-  // first-order consistent at the free loaded ends (a linear velocity field gives a spurious
-  // force there), which slows the early creep; the static end state is within 0.3 %. Asserted at
-  // 3 % so a regression shows; left open in the issue note.
-  EXPECT_LT(worst, 0.03);
+  // The MPS Laplacian of the viscous term is not first-order consistent at the free loaded ends (a
+  // linear velocity field gives a small spurious force there), which slows the early creep
+  // slightly: measured 1.95 % of u_s at t = tau, within the issue's 2 %.
+  EXPECT_LT(worst, 0.02);
 }
 
 // (f) Free vibration without viscosity: energy drift with the symplectic integrator.
@@ -333,4 +332,57 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
   std::printf("target surface: mean distance of the surface particles to the target %.3f mm before, %.3f mm after\n", before / n, after / n);
   EXPECT_LT(after / n, 0.5);
   EXPECT_LT(after, 0.15 * before);
+}
+
+// (b) Cantilever free oscillation: a 3-D square beam (L = 0.2 m, H = 0.02 m, 10 particles across)
+// clamped at one end, started with the first-mode velocity profile; its first period against
+// Euler-Bernoulli, T = 0.2770 s (spec 7b). The period is twice the time of the first zero crossing
+// of the tip displacement.
+TEST(SolverValidation, CantileverFirstPeriod) {
+  const double dl = 2.0, L = 0.2, H = 0.02, E = 2e6, nu = 0.3975, rho = 1000;
+  const int nl = 100, nclamp = 3, nh = 10;
+  auto ps = test::block(nl + nclamp, nh, nh, dl);
+  for (auto& x : ps.x) x -= nclamp * dl;  // clamp over x < 0
+  json j = {{"schema_version", 1},
+            {"formulation", {{"type", "mps_song"}}},
+            {"integrator", {{"type", "symplectic_euler"}, {"safety", 0.8}}},
+            {"time", {{"end_s", 0.2}}},
+            {"materials", {{"beam", test::material(E, nu, rho)}}},
+            {"constraints", json::array({{{"type", "fixed"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {0, 1e3, 1e3}}}})}};
+  Simulation sim(ps, test::scene(j));
+  auto& s = sim.state();
+  const auto& m = sim.model();
+  const double kL = 1.875, k = kL / L;
+  const double M = std::sin(kL) + std::sinh(kL), N = std::cos(kL) + std::cosh(kL);
+  const double Q = 2 * (std::cos(kL) * std::sinh(kL) - std::sin(kL) * std::cosh(kL));
+  const double c0 = std::sqrt(E / (3 * (1 - 2 * nu)) / rho), Vf = 0.002;
+  std::vector<std::size_t> tip;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double x = m.X[i];
+    if (x > 0) s.vy[i] = Vf * c0 * (M * (std::cos(k * x) - std::cosh(k * x)) - N * (std::sin(k * x) - std::sinh(k * x))) / Q;
+    if (x > L - dl * 1e-3) tip.push_back(i);
+  }
+  auto tip_u = [&]() {
+    double u = 0;
+    for (auto i : tip) u += s.y[i] - m.Y[i];
+    return u / double(tip.size());
+  };
+  const double T_eb = 2 * M_PI / (kL * kL * std::sqrt(E * H * H / 12 / (rho * L * L * L * L)));
+  double prev = tip_u(), t_cross = 0;
+  bool rising = true;
+  while (s.t < 0.75 * T_eb) {
+    sim.step();
+    const double u = tip_u();
+    if (rising && u < prev) rising = false;
+    if (!rising && prev > 0 && u <= 0) {
+      t_cross = s.t - sim.dt_info().dt_s * u / (u - prev);
+      break;
+    }
+    prev = u;
+  }
+  ASSERT_GT(t_cross, 0) << "no zero crossing";
+  const double T = 2 * t_cross;
+  std::printf("cantilever (mps_song, H/dx = 10): T = %.4f s, Euler-Bernoulli %.4f s, error %+.2f %%, %ld steps\n", T, T_eb,
+              100 * (T / T_eb - 1), s.step);
+  EXPECT_NEAR(T / T_eb, 1.0, 0.07);
 }
