@@ -171,6 +171,10 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       if (!(n > 0)) l.fail("direction", "must not be zero");
       ld.vector = {d[0] / n, d[1] / n, d[2] / n};
+      ld.distribution = l.choice("distribution", sc.formulation == "mps_song" ? "area" : "consistent", {"consistent", "area"},
+                                 "consistent: the nodal forces of the uniform uniaxial stress (exact for tl_corrected); area: the "
+                                 "traction times each surface particle's face area (for mps_song, whose surface is not first-order "
+                                 "consistent)");
     } else if (ld.type == "target_surface") {
       ld.stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
                                                  "traction (Pa) per mm between a surface particle and its label's target surface");

@@ -48,6 +48,7 @@ struct LoadSpec {
   std::array<double, 3> vector{0, 0, 0};  // traction direction / body acceleration
   double max_angle_deg = 60;              // bottom_pressure: surfaces facing down within this angle
   double stiffness_pa_per_mm = 0;         // target_surface: traction per mm of distance to the target
+  std::string distribution;               // surface_traction: "consistent" | "area" (default by formulation)
   bool radial = false;                    // surface_radial: along the radius from the label centroid
                                           // (the seeds) instead of the consistent surface normal
   Region region;

@@ -228,7 +228,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     for (std::size_t i = 0; i < n; ++i) amax = std::max(amax, std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
     std::vector<std::uint8_t> take(n, 0);
     std::vector<double> tx, ty, tz;
-    if (ld.type == "surface_traction") {
+    if (ld.type == "surface_traction" && ld.distribution != "area") {
       // Uniaxial stress along the traction direction: its consistent nodal forces.
       double sig[9];
       for (int r = 0; r < 3; ++r)
@@ -282,7 +282,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         continue;
       }
       const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
-      if (!(A > 1e-9 * amax)) continue;
+      if (!(A > 1e-9 * amax) && !(ld.type == "surface_traction" && ld.distribution == "area")) continue;
       if (ld.type == "surface_radial") {
         const auto& c = cen[ps.label[i]];
         double r[3] = {model_.X[i] - c[0] / c[3], model_.Y[i] - c[1] / c[3], model_.Z[i] - c[2] / c[3]};
@@ -298,7 +298,13 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       } else if (ld.type == "bottom_pressure") {
         add(i, ld.magnitude * ax[i], ld.magnitude * ay[i], ld.magnitude * az[i]);
       } else if (ld.type == "surface_traction") {
-        add(i, ld.magnitude * tx[i], ld.magnitude * ty[i], ld.magnitude * tz[i]);
+        if (ld.distribution == "area") {
+          if (!ps.surface[i]) continue;
+          const double a = std::cbrt(model_.volume[i]) * std::cbrt(model_.volume[i]);
+          add(i, ld.magnitude * a * ld.vector[0], ld.magnitude * a * ld.vector[1], ld.magnitude * a * ld.vector[2]);
+        } else {
+          add(i, ld.magnitude * tx[i], ld.magnitude * ty[i], ld.magnitude * tz[i]);
+        }
       }
     }
     if (nl.idx.empty()) throw UsageError("loads[" + std::to_string(li) + "] (" + ld.type + ") applies to no particle");
