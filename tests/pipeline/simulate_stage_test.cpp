@@ -137,3 +137,47 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
   fs::remove_all(out);
 }
+
+// A run killed with SIGKILL mid-way leaves its lock: a second run refuses without --force; the
+// resumed run ends bit for bit where an uninterrupted run ends. Same thread count: identical
+// outputs; another thread count: the same within round-off.
+TEST(SimulateStage, KillResumeLockAndDeterminism) {
+  const auto out = test::scratch("sim-kill");
+  write_particles_vtu((out / "p.vtu").string(), test::sphere(7, 5.0));
+  json scene = {{"schema_version", 1},
+                {"integrator", {{"type", "semi_implicit"}}},
+                {"time", {{"end_s", 0.6}}},
+                {"materials", {{"lung", test::material(780, 0.46, 960, 0.013)}}},
+                {"loads", json::array({{{"type", "surface_radial"}, {"traction_pa", 5}, {"profile", "smoothstep"}, {"ramp_s", 0.6}}})},
+                {"output", {{"frame_interval_s", 0.05}, {"checkpoint_every_steps", 20}}}};
+  std::ofstream(out / "s.json") << scene.dump();
+  const std::string common = bin("lungmps-simulate") + " --particles " + (out / "p.vtu").string() + " --scene " + (out / "s.json").string();
+  ASSERT_EQ(test::run(common + " --threads 2 --out " + (out / "a").string() + " 2>/dev/null"), 0);
+  ASSERT_EQ(test::run(common + " --threads 2 --out " + (out / "a2").string() + " 2>/dev/null"), 0);
+  ASSERT_EQ(test::run(common + " --threads 1 --out " + (out / "one").string() + " 2>/dev/null"), 0);
+  // Kill the run once it has written a checkpoint.
+  const std::string b = (out / "b").string();
+  ASSERT_EQ(test::run("(" + common + " --threads 2 --out " + b + " 2>/dev/null & echo $! > " + b + ".pid; wait) >/dev/null 2>&1 &"), 0);
+  for (int k = 0; k < 600 && !fs::exists(out / "b/checkpoint.bin"); ++k) test::run("sleep 0.05");
+  test::run("kill -9 $(cat " + b + ".pid) 2>/dev/null; sleep 0.3");
+  ASSERT_TRUE(fs::exists(out / "b/checkpoint.bin"));
+  const bool finished = fs::exists(out / "b/simulate.json");
+  if (!finished) {
+    EXPECT_FALSE(fs::exists(out / "b/final.vtu"));
+    EXPECT_EQ(test::run(common + " --threads 2 --out " + b + " --resume 2>/dev/null"), 1);  // the stale lock
+    ASSERT_EQ(test::run(common + " --threads 2 --out " + b + " --resume --force 2>/dev/null"), 0);
+  }
+  const auto A = read_points_vtu((out / "a/final.vtu").string()), A2 = read_points_vtu((out / "a2/final.vtu").string());
+  const auto B = read_points_vtu((out / "b/final.vtu").string()), O = read_points_vtu((out / "one/final.vtu").string());
+  double worst = 0;
+  for (std::size_t i = 0; i < A.x.size(); ++i) {
+    EXPECT_EQ(A.x[i], A2.x[i]);
+    EXPECT_EQ(A.x[i], B.x[i]);
+    EXPECT_EQ(A.z[i], B.z[i]);
+    worst = std::max(worst, std::fabs(A.arrays.at("displacement_mm")[3 * i] - O.arrays.at("displacement_mm")[3 * i]));
+  }
+  std::printf("kill/resume: %s; 1 vs 2 threads: max displacement difference %.2e mm\n", finished ? "finished before the kill" : "resumed",
+              worst);
+  EXPECT_LT(worst, 1e-6);
+  fs::remove_all(out);
+}
