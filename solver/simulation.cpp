@@ -529,6 +529,16 @@ void Simulation::zero_fixed_velocities(State& s) const {
   }
 }
 
+void Simulation::drift(State& s, double dt) {
+  for_each_particle(model_.n, [&](std::size_t i) {
+    s.x[i] += dt * s.vx[i];
+    s.y[i] += dt * s.vy[i];
+    s.z[i] += dt * s.vz[i];
+  });
+  drift_rotations(s, dt);
+  apply_constraints(s);
+}
+
 void Simulation::drift_rotations(State& s, double dt) const {
   if (!s.has_rotation()) return;
   for_each_particle(model_.n, [&](std::size_t i) {
@@ -575,13 +585,7 @@ void Simulation::step_symplectic(bool verlet) {
     if (!f_valid_) total_forces(s, s.t, f_, true);
     kick(s, f_, 0.5 * dt);
   }
-  for_each_particle(model_.n, [&](std::size_t i) {
-    s.x[i] += dt * s.vx[i];
-    s.y[i] += dt * s.vy[i];
-    s.z[i] += dt * s.vz[i];
-  });
-  drift_rotations(s, dt);
-  apply_constraints(s);
+  drift(s, dt);
   if (verlet) {
     total_forces(s, s.t + dt, f_, true);
     kick(s, f_, 0.5 * dt);
@@ -599,13 +603,7 @@ void Simulation::step_semi_implicit() {
     visc_->implicit_update(s, dt);
     dissipated_ += visc_->last_dissipation();
   }
-  for_each_particle(model_.n, [&](std::size_t i) {
-    s.x[i] += dt * s.vx[i];
-    s.y[i] += dt * s.vy[i];
-    s.z[i] += dt * s.vz[i];
-  });
-  drift_rotations(s, dt);
-  apply_constraints(s);
+  drift(s, dt);
 }
 
 void Simulation::step_rk4() {

@@ -106,6 +106,8 @@ class Simulation {
   void zero_fixed_velocities(State& s) const;
   void add_external(const State& s, double t, Forces& f) const;
   void drift_rotations(State& s, double dt) const;
+  // x += dt v, rotations, then the constraints.
+  void drift(State& s, double dt);
   void kick(State& s, const Forces& f, double dt) const;
   void step_symplectic(bool verlet);
   void step_semi_implicit();
