@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build demo test test-unit test-validation test-pipeline bench sample_ct clean help
+.PHONY: all deps configure build demo test test-unit test-validation test-pipeline bench stability sample_ct clean help run
 
 all: build
 
@@ -41,6 +41,9 @@ run: build
 
 bench: build
 	$(BIN)/lungmps-bench $(BUILD)/bench.csv
+
+stability: build
+	$(BIN)/lungmps-bench --stability docs/stability.md
 
 # Regenerates the committed phantom in sample_ct/ (a test checks that it still matches).
 sample_ct: build

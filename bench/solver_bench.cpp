@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "particles/vtu_io.hpp"
+#include "stability_suite.hpp"
 #include "solver/simulation.hpp"
 #include "solver_fixtures.hpp"
 
@@ -59,6 +60,18 @@ struct Row {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 2 && std::string(argv[1]) == "--stability") {
+    // The stiff and extreme cases as a markdown table (docs/stability.md).
+    const auto cases = test::stability_suite();
+    std::string md = "# Stiff and extreme cases\n\nWritten by `build/bin/lungmps-bench --stability docs/stability.md` (`make stability`):\n"
+                     "a sphere of radius 5 spacings (515 particles, 5 mm, mps_song) under outward traction, Lame error of the\n"
+                     "interior u_r/r for the static (relax) cases. Each case runs stable, is refused before it starts, or is\n"
+                     "stopped with a message that names the step and the quantity; no NaN reaches an output.\n\n";
+    md += test::stability_table(cases);
+    std::ofstream(argv[2]) << md;
+    std::printf("%s", md.c_str());
+    return 0;
+  }
   const std::string csv = argc > 1 ? argv[1] : "bench.csv";
   const int maxt = omp_get_max_threads();
   std::vector<Row> rows;

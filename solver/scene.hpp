@@ -69,6 +69,10 @@ struct ConstraintSpec {
 struct TargetSurfaces {
   std::vector<std::uint8_t> labels;
   std::vector<Volume<float>> sdf_mm;
+  // Optional: distance (mm) to the airways; particles closer than `clearance_mm` at the start are
+  // not pulled (the hila are tethered by the bronchi, not by the pleura).
+  Volume<float> airway_distance_mm;
+  double clearance_mm = 0;
   const Volume<float>* find(std::uint8_t l) const {
     for (std::size_t k = 0; k < labels.size(); ++k)
       if (labels[k] == l) return &sdf_mm[k];

@@ -259,10 +259,12 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       TargetLoad tl;
       tl.profile = ld.profile;
       tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
+      const bool clear = target_fields_.clearance_mm > 0 && !target_fields_.airway_distance_mm.data.empty();
       for (std::size_t i = 0; i < n; ++i) {
         if (!take[i] || !ps.surface[i]) continue;
         const auto* f = target_fields_.find(ps.label[i]);
         if (!f) continue;
+        if (clear && sample_trilinear(target_fields_.airway_distance_mm, ps.position(i)) < target_fields_.clearance_mm) continue;
         tl.idx.push_back(std::uint32_t(i));
         tl.area.push_back(std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
         tl.sdf.push_back(f);

@@ -202,6 +202,11 @@ int main(int argc, char** argv) {
       }
       if (targets.labels.empty())
         throw InputError(ctx.arg("target-labels") + ": shares no label with the particles");
+      if (cnt[3]) {
+        targets.airway_distance_mm = seg::signed_distance_mm(seg::select_label(end, 3));
+        targets.clearance_mm = 10;
+        ctx.log.info("target surface: particles within 10 mm of the airways are not pulled");
+      }
     }
     // Calibration (seed style): one factor on every load, found with the secant method on the SI
     // extent of the lungs, which is what a diaphragm load controls and what the seeds compare (a

@@ -388,3 +388,31 @@ TEST(SolverValidation, CantileverFirstPeriod) {
               100 * (T / T_eb - 1), s.step);
   EXPECT_NEAR(T / T_eb, 1.0, 0.07);
 }
+
+#include "stability_suite.hpp"
+
+// Stiff and extreme cases: stable with the error reported, refused naming the limit, or stopped
+// naming the step and the quantity; never a NaN in the state.
+TEST(SolverValidation, StiffAndExtremeCases) {
+  const auto cases = test::stability_suite();
+  std::printf("%s", test::stability_table(cases).c_str());
+  for (const auto& c : cases) {
+    EXPECT_TRUE(c.finite) << c.name;
+    if (c.outcome == "refused") {
+      EXPECT_NE(c.message.find("limit"), std::string::npos) << c.name << ": " << c.message;
+    }
+    if (c.outcome == "stopped") {
+      EXPECT_NE(c.message.find("step"), std::string::npos) << c.name << ": " << c.message;
+    }
+    if (c.name.rfind("nu ", 0) == 0 || c.name.rfind("load x10", 0) == 0) {
+      EXPECT_EQ(c.outcome, "stable") << c.name << ": " << c.message;
+      EXPECT_LT(std::fabs(c.error), 0.01) << c.name;
+    }
+    if (c.name.rfind("dt 2", 0) == 0) {
+      EXPECT_EQ(c.outcome, "refused") << c.name;
+    }
+    if (c.name.rfind("dt 0.5", 0) == 0 || c.name.rfind("stiff core", 0) == 0 || c.name.rfind("viscosity", 0) == 0) {
+      EXPECT_EQ(c.outcome, "stable") << c.name << ": " << c.message;
+    }
+  }
+}
