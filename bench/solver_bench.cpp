@@ -134,7 +134,6 @@ int main(int argc, char** argv) {
   // The seed-size scene end to end: sample_ct at 5 mm with the seed 001 scene.
   {
     const std::string dir = LUNGMPS_SOURCE_DIR_DEFAULT;
-    const std::string vox = "/tmp/lungmps-bench-particles.vtu";
     const std::string cmd = std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/build/bin/lungmps-voxelize --labels " + dir +
                             "/sample_ct/exhale_labels.nii.gz --spacing-mm 5 --out /tmp/lungmps-bench-vox --force 2>/dev/null";
     if (std::system(cmd.c_str()) == 0) {
@@ -148,7 +147,6 @@ int main(int argc, char** argv) {
       report({"seed001 sample_ct 5 mm end to end (wall s in steps/s col)", sim.model().n, maxt, wall,
               double(sim.state().step) * double(sim.model().n) / wall, 0, bytes_per_particle(sim)});
     }
-    (void)vox;
   }
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);

@@ -497,7 +497,6 @@ double Simulation::external_power(const State& s, double t) const {
 
 void Simulation::total_forces(const State& s, double t, Forces& f, bool with_viscosity) {
   form_->forces(s, f);
-  if (with_viscosity && visc_) dissipated_ -= 0;  // accounted by the caller (power needs v)
   if (with_viscosity && visc_) last_visc_power_ = visc_->add_forces(s, f);
   add_external(s, t, f);
 }
@@ -791,8 +790,6 @@ void Simulation::step_relax() {
 
 void Simulation::step() {
   const std::string& in = scene_.integrator;
-  const double w0 = 0;
-  (void)w0;
   const double p_before = external_power(state_, state_.t);
   if (in == "symplectic_euler") step_symplectic(false);
   else if (in == "velocity_verlet") step_symplectic(true);
@@ -887,7 +884,6 @@ std::vector<char> Simulation::save() const {
   put(b, state_.step);
   put(b, work_);
   put(b, dissipated_);
-  put(b, prev_ke_);
   put(b, residual_);
   put(b, std::uint8_t(relax_done_));
   put(b, std::uint8_t(f_valid_));
@@ -910,7 +906,6 @@ void Simulation::load(const std::vector<char>& b) {
   get(b, o, state_.step);
   get(b, o, work_);
   get(b, o, dissipated_);
-  get(b, o, prev_ke_);
   get(b, o, residual_);
   std::uint8_t rd, fv;
   get(b, o, rd);

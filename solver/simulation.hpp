@@ -128,7 +128,7 @@ class Simulation {
   TimeStepInfo dt_;
   double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;
   double load_scale_ = 1;
-  double residual_ = 1, prev_ke_ = 0, relax_c_ = 0;
+  double residual_ = 1, relax_c_ = 0;
   std::vector<double> relax_prev_x_, relax_prev_f_;
   bool relax_done_ = false;
   long total_steps_ = 0;

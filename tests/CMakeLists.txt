@@ -16,8 +16,15 @@ function(lungmps_test name)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
+  # Validation and pipeline tests run the solver on all cores: they take both ctest slots, so that
+  # two of them never share the two cores (OpenMP teams oversubscribed slow down several-fold).
+  if(T_LABEL STREQUAL "unit")
+    set(T_PROCS 1)
+  else()
+    set(T_PROCS 2)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT})
+    PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
 endfunction()
 
 lungmps_test(unit_core_tests LABEL unit

@@ -33,11 +33,10 @@ struct Driver {
   long next_marker = 0;
   std::vector<double> frame_times;
   std::vector<std::string> marker_rows, energy_rows;
-  double umax_speed = 0;
   std::string particles_sha, scene_sha;
   nlohmann::json to_json() const {
     return {{"next_frame", next_frame}, {"next_marker", next_marker}, {"frame_times", frame_times},
-            {"marker_rows", marker_rows}, {"energy_rows", energy_rows}, {"umax_speed", umax_speed},
+            {"marker_rows", marker_rows}, {"energy_rows", energy_rows},
             {"particles_sha", particles_sha}, {"scene_sha", scene_sha}};
   }
   void from_json(const nlohmann::json& j) {
@@ -46,7 +45,6 @@ struct Driver {
     frame_times = j.at("frame_times").get<std::vector<double>>();
     marker_rows = j.at("marker_rows").get<std::vector<std::string>>();
     energy_rows = j.at("energy_rows").get<std::vector<std::string>>();
-    umax_speed = j.at("umax_speed");
     particles_sha = j.at("particles_sha");
     scene_sha = j.at("scene_sha");
   }

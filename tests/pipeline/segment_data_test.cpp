@@ -104,3 +104,25 @@ TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
   EXPECT_FALSE(fs::exists(out / "o2" / "labels.nii.gz"));
   fs::remove_all(out);
 }
+
+TEST(SegmentCli, TumorMaskIsResampledIntoTheCtFrame) {
+  const auto out = test::scratch("segmask");
+  const auto truth = read_labels((test::source_dir() / "sample_ct/exhale_labels.nii.gz").string());
+  // The tumor on a grid of its own: half the spacing, shifted origin (nearest-neighbour resampling).
+  ImageGrid g = truth.grid;
+  for (int a = 0; a < 3; ++a) {
+    g.spacing[std::size_t(a)] *= 0.5;
+    g.size[std::size_t(a)] *= 2;
+    g.origin[std::size_t(a)] -= 0.25 * truth.grid.spacing[std::size_t(a)];
+  }
+  const auto mask = select_label(resample_nearest(truth, g), 4);
+  write_labels((out / "tumor.nii.gz").string(), mask);
+  ASSERT_EQ(test::run(segment_bin() + " --ct " + (test::source_dir() / "sample_ct/exhale_ct.nii.gz").string() + " --tumor-mask " +
+                      (out / "tumor.nii.gz").string() + " --out " + (out / "o").string() + " 2>/dev/null"),
+            0);
+  const auto lab = read_labels((out / "o/labels.nii.gz").string());
+  const double d = dice(lab, 4, truth, 4);
+  std::printf("tumor from a mask on another grid: Dice %.4f\n", d);
+  EXPECT_GE(d, 0.98);
+  fs::remove_all(out);
+}
