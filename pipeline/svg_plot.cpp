@@ -92,6 +92,11 @@ std::string line_plot_svg(const std::string& title, const std::string& xl, const
       for (std::size_t i = 0; i < s.x.size(); ++i) o << f.X(s.x[i]) << "," << f.Y(s.y[i]) << " ";
       o << "\"/>\n";
     }
+    for (std::size_t i = 0; i < s.point_labels.size() && i < s.x.size(); ++i)
+      o << "<circle cx=\"" << f.X(s.x[i]) << "\" cy=\"" << f.Y(s.y[i]) << "\" r=\"3.5\" fill=\"" << s.colour << "\"/><text x=\""
+        << f.X(s.x[i]) + 6 << "\" y=\"" << f.Y(s.y[i]) - 6 << "\" font-size=\"11\" fill=\"" << s.colour << "\">" << esc(s.point_labels[i])
+        << "</text>\n";
+    if (s.label.empty()) continue;
     const double ly = T + 15 + 20 * row++;
     o << "<line x1=\"" << W - R + 10 << "\" y1=\"" << ly << "\" x2=\"" << W - R + 35 << "\" y2=\"" << ly << "\" stroke=\"" << s.colour
       << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << "/>";

@@ -12,6 +12,7 @@ struct Series {
   std::string colour = "#1f77b4";
   bool dashed = false;
   bool points = false;
+  std::vector<std::string> point_labels;  // when given: each point drawn and labelled
 };
 
 std::string line_plot_svg(const std::string& title, const std::string& xlabel, const std::string& ylabel,

@@ -298,7 +298,7 @@ int main(int argc, char** argv) {
         if (it == simm.end()) throw InputError(ctx.arg("trajectories") + ": marker " + name + " is not in the simulation's markers.csv");
         const auto& sv = it->second;
         double se = 0, emax = 0;
-        Series sm{name + " simulated SI", {}, {}, cols[ci % 4], false, false}, ms{name + " measured SI", {}, {}, cols[ci % 4], true, true};
+        Series sm{name + " simulated SI", {}, {}, cols[ci % 4], false, false, {}}, ms{name + " measured SI", {}, {}, cols[ci % 4], true, true, {}};
         for (const auto& r : mv) {
           // Linear interpolation of the simulated trajectory at the measured time.
           auto hi = std::lower_bound(sv.begin(), sv.end(), r[0], [](const auto& a, double t) { return a[0] < t; });

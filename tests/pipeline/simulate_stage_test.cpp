@@ -181,3 +181,18 @@ TEST(SimulateStage, KillResumeLockAndDeterminism) {
   EXPECT_LT(worst, 1e-6);
   fs::remove_all(out);
 }
+
+// lungmps-study: error against run time; the error falls with resolution.
+TEST(StudyStage, ErrorFallsWithResolution) {
+  const auto out = test::scratch("study");
+  ASSERT_EQ(test::run(bin("lungmps-study") + " --resolutions 8,16 --integrators semi_implicit --out " + out.string() + " 2>/dev/null"), 0);
+  const auto j = read_json(out / "study.json");
+  const auto& runs = j["results"]["runs"];
+  ASSERT_EQ(runs.size(), 2u);
+  std::printf("study: error %.4f at 8, %.4f at 16 particles along L\n", runs[0]["error"].get<double>(), runs[1]["error"].get<double>());
+  EXPECT_LT(runs[1]["error"].get<double>(), runs[0]["error"].get<double>());
+  EXPECT_LT(runs[1]["error"].get<double>(), 0.15);
+  EXPECT_TRUE(fs::exists(out / "study.csv"));
+  EXPECT_TRUE(fs::exists(out / "study.svg"));
+  fs::remove_all(out);
+}
