@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build demo test test-unit test-validation test-pipeline bench stability sample_ct clean help run
+.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize bench stability sample_ct clean help run
 
 all: build
 
@@ -42,6 +42,17 @@ run: build
 bench: build
 	$(BIN)/lungmps-bench $(BUILD)/bench.csv
 
+# AddressSanitizer + UndefinedBehaviorSanitizer build of the unit tests and the fast solver
+# validation cases (build-sanitize/).
+SAN_TESTS := unit_core_tests unit_particles_tests unit_scene_tests validation_solver_tests
+test-sanitize: configure
+	cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DCMAKE_CXX_FLAGS="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
+	  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined"
+	cmake --build build-sanitize -j$(JOBS) --target $(SAN_TESTS)
+	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	  ctest --output-on-failure -j$(JOBS) -R '^(Config|Sha256|AtomicFile|Csv|Grid|Units|Neighbours|Voxelize|VtuIo|DisplacementField|Scene)\.|SolverValidation\.(RigidRotation|LameSphere|EnergyConserved|HandDt|TargetSurface|StiffAndExtreme)'
+
 stability: build
 	$(BIN)/lungmps-bench --stability docs/stability.md
 
@@ -51,4 +62,4 @@ sample_ct: build
 	cp $(BUILD)/sample_ct_new/*.nii.gz $(BUILD)/sample_ct_new/landmarks.csv $(BUILD)/sample_ct_new/phantom.json sample_ct/
 
 clean:
-	rm -rf $(BUILD) out
+	rm -rf $(BUILD) build-sanitize out
