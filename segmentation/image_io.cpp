@@ -9,6 +9,9 @@
 #include <itkImageSeriesReader.h>
 #include <itkMetaDataObject.h>
 
+#include <chrono>
+#include <random>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -205,5 +208,64 @@ LabelVolume read_labels(const std::string& path) {
 void write_labels(const std::string& path, const LabelVolume& v) { write_volume(path, v); }
 void write_ct(const std::string& path, const CtVolume& v) { write_volume(path, v); }
 void write_float(const std::string& path, const Volume<float>& v) { write_volume(path, v); }
+
+void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid, const std::string& modality) {
+  fs::create_directories(dir);
+  const auto& g = v.grid;
+  // UIDs under the 2.25 root (a UUID-like integer), unique per call and slice.
+  std::mt19937_64 rng(std::uint64_t(std::chrono::steady_clock::now().time_since_epoch().count()) ^ std::random_device{}());
+  struct {
+    std::mt19937_64& r;
+    std::string Generate() { return "2.25." + std::to_string(r() >> 1) + std::to_string(r() % 1000000000ULL); }
+  } gen{rng};
+  const std::string series = series_uid.empty() ? gen.Generate() : series_uid;
+  const std::string study = gen.Generate();
+  using Slice = itk::Image<std::int16_t, 2>;
+  for (std::size_t k = 0; k < g.size[2]; ++k) {
+    auto img = Slice::New();
+    Slice::RegionType region;
+    region.SetSize(0, g.size[0]);
+    region.SetSize(1, g.size[1]);
+    img->SetRegions(region);
+    Slice::SpacingType sp;
+    sp[0] = g.spacing[0];
+    sp[1] = g.spacing[1];
+    img->SetSpacing(sp);
+    img->Allocate();
+    std::copy(v.data.begin() + long(k * g.size[0] * g.size[1]), v.data.begin() + long((k + 1) * g.size[0] * g.size[1]),
+              img->GetBufferPointer());
+    auto io = itk::GDCMImageIO::New();
+    io->KeepOriginalUIDOn();
+    auto& d = img->GetMetaDataDictionary();
+    const auto p = g.to_physical(0, 0, double(k));
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "%.6f\\%.6f\\%.6f", p[0], p[1], p[2]);
+    itk::EncapsulateMetaData<std::string>(d, "0020|0032", buf);
+    std::snprintf(buf, sizeof buf, "%.6f\\%.6f\\%.6f\\%.6f\\%.6f\\%.6f", g.direction[0], g.direction[3], g.direction[6], g.direction[1],
+                  g.direction[4], g.direction[7]);
+    itk::EncapsulateMetaData<std::string>(d, "0020|0037", buf);
+    std::snprintf(buf, sizeof buf, "%.6f\\%.6f", g.spacing[1], g.spacing[0]);
+    itk::EncapsulateMetaData<std::string>(d, "0028|0030", buf);
+    itk::EncapsulateMetaData<std::string>(d, "0018|0050", std::to_string(g.spacing[2]));
+    itk::EncapsulateMetaData<std::string>(d, "0020|000e", series);
+    itk::EncapsulateMetaData<std::string>(d, "0020|000d", study);
+    itk::EncapsulateMetaData<std::string>(d, "0008|0018", gen.Generate());
+    itk::EncapsulateMetaData<std::string>(d, "0008|0060", modality);
+    itk::EncapsulateMetaData<std::string>(d, "0020|0013", std::to_string(k + 1));
+    itk::EncapsulateMetaData<std::string>(d, "0028|1052", "0");
+    itk::EncapsulateMetaData<std::string>(d, "0028|1053", "1");
+    char name[64];
+    std::snprintf(name, sizeof name, "slice_%04zu.dcm", k);
+    auto w = itk::ImageFileWriter<Slice>::New();
+    w->SetInput(img);
+    w->SetImageIO(io);
+    w->SetFileName((fs::path(dir) / name).string());
+    try {
+      w->Update();
+    } catch (const itk::ExceptionObject& e) {
+      throw InputError(dir + ": cannot write the DICOM series (" + std::string(e.GetDescription()) + ")");
+    }
+  }
+}
 
 }  // namespace lungmps::seg

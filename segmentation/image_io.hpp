@@ -28,4 +28,10 @@ void write_labels(const std::string& path, const LabelVolume& v);
 void write_ct(const std::string& path, const CtVolume& v);
 void write_float(const std::string& path, const Volume<float>& v);
 
+// Writes a CT as a DICOM series, one file per slice (slice_0000.dcm ...), with the positions,
+// orientation, spacing, series UID and modality tags a reader needs. For tests and for handing the
+// phantom to DICOM tools; `series_uid` empty: a new one.
+void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid = "",
+                        const std::string& modality = "CT");
+
 }  // namespace lungmps::seg

@@ -2,9 +2,11 @@
 // lungmps-segment command line on bad input.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "particles/error.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
@@ -124,5 +126,75 @@ TEST(SegmentCli, TumorMaskIsResampledIntoTheCtFrame) {
   const double d = dice(lab, 4, truth, 4);
   std::printf("tumor from a mask on another grid: Dice %.4f\n", d);
   EXPECT_GE(d, 0.98);
+  fs::remove_all(out);
+}
+
+// DICOM input: a series whose file names are not in slice order is read in position order with
+// its frame; a missing slice, a duplicated slice, two series in one folder and a non-CT modality
+// are refused with a line that names the problem.
+TEST(SegmentCli, DicomSeriesOrderGapsDuplicatesSeriesAndModality) {
+  const auto out = test::scratch("dicom");
+  ImageGrid g;
+  g.size = {24, 20, 12};
+  g.spacing = {1.5, 1.5, 3.0};
+  g.origin = {-10, -20, -300};
+  CtVolume ct(g);
+  for (std::size_t i = 0; i < ct.data.size(); ++i) ct.data[i] = std::int16_t(-1000 + 7 * (i % 300));
+  const auto d = out / "series";
+  write_dicom_series(d.string(), ct, "1.2.826.0.1.3680043.2.1125.1");
+  // Reverse the file names: the order must come from the positions.
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(d)) files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (std::size_t k = 0; k < files.size(); ++k) fs::rename(files[k], d / ("x" + std::to_string(100 - k) + ".dcm"));
+  CtReadInfo info;
+  const auto back = read_ct(d.string(), "", &info);
+  EXPECT_EQ(info.slices, 12u);
+  ASSERT_EQ(back.grid.size, g.size);
+  EXPECT_NEAR(back.grid.spacing[2], 3.0, 1e-6);
+  EXPECT_NEAR(back.grid.origin[2], -300, 1e-4);
+  EXPECT_EQ(back.at(5, 7, 9), ct.at(5, 7, 9));
+  auto fails_with = [&](const fs::path& dir, const std::string& what) {
+    try {
+      read_ct(dir.string());
+      ADD_FAILURE() << dir << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  // Missing slice.
+  const auto gap = out / "gap";
+  fs::create_directories(gap);
+  for (const auto& e : fs::directory_iterator(d)) fs::copy(e.path(), gap / e.path().filename());
+  fs::remove(gap / "x95.dcm");
+  fails_with(gap, "slice is missing");
+  // Duplicated slice: the same slice written again under another instance UID.
+  const auto dup = out / "dup";
+  write_dicom_series(dup.string(), ct, "1.2.826.0.1.3680043.2.1125.2");
+  {
+    CtVolume one = ct;
+    ImageGrid g1 = g;
+    g1.size[2] = 1;
+    one.grid = g1;
+    one.data.resize(g.size[0] * g.size[1]);
+    write_dicom_series((out / "dup1").string(), one, "1.2.826.0.1.3680043.2.1125.2");
+    fs::copy(out / "dup1/slice_0000.dcm", dup / "extra.dcm");
+  }
+  fails_with(dup, "duplicates");
+  // Two series in one folder, and --series to pick one.
+  const auto two = out / "two";
+  write_dicom_series(two.string(), ct, "1.2.826.0.1.3680043.2.1125.3");
+  {
+    CtVolume other = ct;
+    for (auto& x : other.data) x = 40;
+    write_dicom_series((out / "tmp2").string(), other, "1.2.826.0.1.3680043.2.1125.4");
+    for (const auto& e : fs::directory_iterator(out / "tmp2")) fs::copy(e.path(), two / ("b_" + e.path().filename().string()));
+  }
+  fails_with(two, "holds 2 DICOM series");
+  EXPECT_EQ(read_ct(two.string(), "1.2.826.0.1.3680043.2.1125.4").at(3, 3, 3), 40);
+  // Not a CT.
+  const auto mr = out / "mr";
+  write_dicom_series(mr.string(), ct, "", "MR");
+  fails_with(mr, "modality MR");
   fs::remove_all(out);
 }
