@@ -20,6 +20,31 @@ void ParticleSet::resize(std::size_t n) {
   depth_mm.resize(n);
 }
 
+void ParticleSet::push(double x_mm, double y_mm, double z_mm, std::uint8_t lab, double vol_mm3, bool surf) {
+  x.push_back(x_mm);
+  y.push_back(y_mm);
+  z.push_back(z_mm);
+  id.push_back(std::int64_t(id.size()));
+  label.push_back(lab);
+  volume_mm3.push_back(vol_mm3);
+  surface.push_back(surf);
+  nx.push_back(0);
+  ny.push_back(0);
+  nz.push_back(0);
+  depth_mm.push_back(0);
+}
+
+ParticleSet lattice_block(int nx, int ny, int nz, double dl, std::uint8_t label) {
+  ParticleSet ps;
+  ps.spacing_mm = dl;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i)
+        ps.push((i + 0.5) * dl, (j + 0.5) * dl, (k + 0.5) * dl, label, dl * dl * dl,
+                i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1);
+  return ps;
+}
+
 void ParticleSet::validate(const std::string& source) const {
   const std::size_t n = x.size();
   if (y.size() != n || z.size() != n || id.size() != n || label.size() != n || volume_mm3.size() != n ||

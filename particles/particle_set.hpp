@@ -35,9 +35,15 @@ struct ParticleSet {
 
   std::size_t size() const { return x.size(); }
   void resize(std::size_t n);
+  // Appends one particle (id = its index, zero normal and depth).
+  void push(double x_mm, double y_mm, double z_mm, std::uint8_t lab, double vol_mm3, bool surf);
   Vec3d position(std::size_t i) const { return {x[i], y[i], z[i]}; }
   // Throws InputError naming `source` when arrays disagree in length or hold NaN/Inf.
   void validate(const std::string& source) const;
 };
+
+// A block of nx x ny x nz particles at cell centres of spacing dl_mm, corner at the origin; the
+// surface flag marks the outer layer (verification scenes, benchmarks).
+ParticleSet lattice_block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1);
 
 }  // namespace lungmps

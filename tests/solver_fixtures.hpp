@@ -10,25 +10,7 @@ namespace lungmps::test {
 
 // A block of nx x ny x nz particles at cell centres, spacing dl_mm, corner at the origin.
 inline ParticleSet block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1) {
-  ParticleSet ps;
-  ps.spacing_mm = dl_mm;
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i) {
-        ps.x.push_back((i + 0.5) * dl_mm);
-        ps.y.push_back((j + 0.5) * dl_mm);
-        ps.z.push_back((k + 0.5) * dl_mm);
-        ps.id.push_back(std::int64_t(ps.x.size() - 1));
-        ps.label.push_back(label);
-        ps.volume_mm3.push_back(dl_mm * dl_mm * dl_mm);
-        const bool s = i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
-        ps.surface.push_back(s);
-        ps.nx.push_back(0);
-        ps.ny.push_back(0);
-        ps.nz.push_back(0);
-        ps.depth_mm.push_back(0);
-      }
-  return ps;
+  return lattice_block(nx, ny, nz, dl_mm, label);
 }
 
 // Lattice points within radius R (in spacings) of the origin; surface = a 6-neighbour missing.
@@ -41,19 +23,9 @@ inline ParticleSet sphere(double R_dl, double dl_mm, std::uint8_t label = 1) {
     for (int j = -n; j <= n; ++j)
       for (int i = -n; i <= n; ++i) {
         if (!inside(i, j, k)) continue;
-        ps.x.push_back(i * dl_mm);
-        ps.y.push_back(j * dl_mm);
-        ps.z.push_back(k * dl_mm);
-        ps.id.push_back(std::int64_t(ps.x.size() - 1));
-        ps.label.push_back(label);
-        ps.volume_mm3.push_back(dl_mm * dl_mm * dl_mm);
         const bool s = !inside(i + 1, j, k) || !inside(i - 1, j, k) || !inside(i, j + 1, k) || !inside(i, j - 1, k) ||
                        !inside(i, j, k + 1) || !inside(i, j, k - 1);
-        ps.surface.push_back(s);
-        ps.nx.push_back(0);
-        ps.ny.push_back(0);
-        ps.nz.push_back(0);
-        ps.depth_mm.push_back(0);
+        ps.push(i * dl_mm, j * dl_mm, k * dl_mm, label, dl_mm * dl_mm * dl_mm, s);
       }
   return ps;
 }

@@ -44,27 +44,6 @@ double kv_series(double t, double L, double M, double eta, double rho) {
   return 1 - sum;
 }
 
-ParticleSet bar(int nx, int ny, double dl_mm) {
-  ParticleSet ps;
-  ps.spacing_mm = dl_mm;
-  for (int k = 0; k < ny; ++k)
-    for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i) {
-        ps.x.push_back((i + 0.5) * dl_mm);
-        ps.y.push_back((j + 0.5) * dl_mm);
-        ps.z.push_back((k + 0.5) * dl_mm);
-        ps.id.push_back(std::int64_t(ps.x.size() - 1));
-        ps.label.push_back(1);
-        ps.volume_mm3.push_back(dl_mm * dl_mm * dl_mm);
-        ps.surface.push_back(i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == ny - 1);
-        ps.nx.push_back(0);
-        ps.ny.push_back(0);
-        ps.nz.push_back(0);
-        ps.depth_mm.push_back(0);
-      }
-  return ps;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -117,7 +96,7 @@ int main(int argc, char** argv) {
                       {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
                                                    {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.01 * dl, -1e3, -1e3}},
                                                     {"box_max_mm", {xm + 0.01 * dl, 1e3, 1e3}}}})}};
-        const auto ps = bar(nx, 3, dl);
+        const auto ps = lattice_block(nx, 3, 3, dl);
         const auto t0 = std::chrono::steady_clock::now();
         Simulation sim(ps, read_scene(scene, "study", "."));
         const auto& m = sim.model();
