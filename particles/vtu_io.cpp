@@ -52,33 +52,21 @@ vtkSmartPointer<vtkUnstructuredGrid> make_grid(const std::vector<double>& x, con
   return grid;
 }
 
+template <typename VtkArray, typename T>
+vtkSmartPointer<vtkDataArray> make_array(const std::vector<T>& v, int components) {
+  auto d = vtkSmartPointer<VtkArray>::New();
+  d->SetNumberOfComponents(components);
+  d->SetNumberOfTuples(vtkIdType(v.size()) / components);
+  for (std::size_t i = 0; i < v.size(); ++i) d->SetValue(vtkIdType(i), v[i]);
+  return d;
+}
+
 void add_array(vtkDataSetAttributes* pd, const VtuArray& a) {
   vtkSmartPointer<vtkDataArray> arr;
-  if (!a.f64.empty()) {
-    auto d = vtkSmartPointer<vtkDoubleArray>::New();
-    d->SetNumberOfComponents(a.components);
-    d->SetNumberOfTuples(vtkIdType(a.f64.size()) / a.components);
-    for (std::size_t i = 0; i < a.f64.size(); ++i) d->SetValue(vtkIdType(i), a.f64[i]);
-    arr = d;
-  } else if (!a.f32.empty()) {
-    auto d = vtkSmartPointer<vtkFloatArray>::New();
-    d->SetNumberOfComponents(a.components);
-    d->SetNumberOfTuples(vtkIdType(a.f32.size()) / a.components);
-    for (std::size_t i = 0; i < a.f32.size(); ++i) d->SetValue(vtkIdType(i), a.f32[i]);
-    arr = d;
-  } else if (!a.u8.empty()) {
-    auto d = vtkSmartPointer<vtkUnsignedCharArray>::New();
-    d->SetNumberOfComponents(a.components);
-    d->SetNumberOfTuples(vtkIdType(a.u8.size()) / a.components);
-    for (std::size_t i = 0; i < a.u8.size(); ++i) d->SetValue(vtkIdType(i), a.u8[i]);
-    arr = d;
-  } else {
-    auto d = vtkSmartPointer<vtkTypeInt64Array>::New();
-    d->SetNumberOfComponents(a.components);
-    d->SetNumberOfTuples(vtkIdType(a.i64.size()) / a.components);
-    for (std::size_t i = 0; i < a.i64.size(); ++i) d->SetValue(vtkIdType(i), a.i64[i]);
-    arr = d;
-  }
+  if (!a.f64.empty()) arr = make_array<vtkDoubleArray>(a.f64, a.components);
+  else if (!a.f32.empty()) arr = make_array<vtkFloatArray>(a.f32, a.components);
+  else if (!a.u8.empty()) arr = make_array<vtkUnsignedCharArray>(a.u8, a.components);
+  else arr = make_array<vtkTypeInt64Array>(a.i64, a.components);
   arr->SetName(a.name.c_str());
   pd->AddArray(arr);
 }

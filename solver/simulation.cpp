@@ -442,6 +442,16 @@ inline bool target_direction_ok(const TargetLoad& tl, std::size_t q, const doubl
   const double nn = tl.nx[q] * tl.nx[q] + tl.ny[q] * tl.ny[q] + tl.nz[q] * tl.nz[q];
   return nn < 1e-12 || g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] >= 0.5 * std::sqrt(nn);
 }
+// The pull of target load entry q at stiffness k (N), f = -k d |A| grad d; false where it does not act.
+inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& s, double k, double* f) {
+  const auto i = tl.idx[q];
+  double g[3];
+  const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
+  if (!target_direction_ok(tl, q, g)) return false;
+  const double c = -k * d * tl.area[q];
+  for (int a = 0; a < 3; ++a) f[a] = c * g[a];
+  return true;
+}
 }  // namespace
 
 void Simulation::add_external(const State& s, double t, Forces& f) const {
@@ -449,14 +459,12 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
     const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
     if (k == 0) continue;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+      double fp[3];
+      if (!target_pull(tl, q, s, k, fp)) continue;
       const auto i = tl.idx[q];
-      double g[3];
-      const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
-      if (!target_direction_ok(tl, q, g)) continue;
-      const double c = -k * d * tl.area[q];
-      f.fx[i] += c * g[0];
-      f.fy[i] += c * g[1];
-      f.fz[i] += c * g[2];
+      f.fx[i] += fp[0];
+      f.fy[i] += fp[1];
+      f.fz[i] += fp[2];
     }
   }
   for (const auto& l : loads_) {
@@ -469,7 +477,6 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
       f.fz[i] += k * l.fz[q];
     }
   }
-  (void)s;
 }
 
 double Simulation::external_power(const State& s, double t) const {
@@ -477,12 +484,10 @@ double Simulation::external_power(const State& s, double t) const {
   for (const auto& tl : targets_) {
     const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+      double fp[3];
+      if (!target_pull(tl, q, s, k, fp)) continue;
       const auto i = tl.idx[q];
-      double g[3];
-      const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
-      if (!target_direction_ok(tl, q, g)) continue;
-      const double c = -k * d * tl.area[q];
-      p += c * (g[0] * s.vx[i] + g[1] * s.vy[i] + g[2] * s.vz[i]);
+      p += fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
     }
   }
   for (const auto& l : loads_) {
@@ -729,21 +734,25 @@ void Simulation::step_relax() {
   const Model& m = model_;
   const double dt = dt_.dt_s;
   const double tend = scene_.end_time_s;
-  total_forces(s, tend, f_, false);
+  // The external force alone (dead loads and target pulls alike) is the reference of the
+  // residual; added to the internal force it is the total.
+  std::fill(f2_.fx.begin(), f2_.fx.end(), 0.0);
+  std::fill(f2_.fy.begin(), f2_.fy.end(), 0.0);
+  std::fill(f2_.fz.begin(), f2_.fz.end(), 0.0);
+  add_external(s, tend, f2_);
+  form_->forces(s, f_);
   double res = 0, load = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    load += f2_.fx[i] * f2_.fx[i] + f2_.fy[i] * f2_.fy[i] + f2_.fz[i] * f2_.fz[i];
+    f_.fx[i] += f2_.fx[i];
+    f_.fy[i] += f2_.fy[i];
+    f_.fz[i] += f2_.fz[i];
+  }
   for (auto i : free_) {
     const std::uint8_t fm = m.fixed_mask[i];
     if (!(fm & 1)) res += f_.fx[i] * f_.fx[i];
     if (!(fm & 2)) res += f_.fy[i] * f_.fy[i];
     if (!(fm & 4)) res += f_.fz[i] * f_.fz[i];
-  }
-  {
-    // The reference: the external force now (dead loads and target pulls alike).
-    std::fill(f2_.fx.begin(), f2_.fx.end(), 0.0);
-    std::fill(f2_.fy.begin(), f2_.fy.end(), 0.0);
-    std::fill(f2_.fz.begin(), f2_.fz.end(), 0.0);
-    add_external(s, tend, f2_);
-    for (std::size_t i = 0; i < m.n; ++i) load += f2_.fx[i] * f2_.fx[i] + f2_.fy[i] * f2_.fy[i] + f2_.fz[i] * f2_.fz[i];
   }
   residual_ = load > 0 ? std::sqrt(res / load) : std::sqrt(res);
   if (residual_ < scene_.relax_tolerance && s.step > 0) { relax_done_ = true; return; }
@@ -790,7 +799,8 @@ void Simulation::step_relax() {
 
 void Simulation::step() {
   const std::string& in = scene_.integrator;
-  const double p_before = external_power(state_, state_.t);
+  // The power at the start of this step is the one at the end of the last (same state and time).
+  const double p_before = power_valid_ && last_power_t_ == state_.t ? last_power_ : external_power(state_, state_.t);
   if (in == "symplectic_euler") step_symplectic(false);
   else if (in == "velocity_verlet") step_symplectic(true);
   else if (in == "semi_implicit") step_semi_implicit();
@@ -800,7 +810,10 @@ void Simulation::step() {
     if (relax_done_) return;
   }
   const double tnew = in == "relax" ? scene_.end_time_s : state_.t + dt_.dt_s;
-  work_ += 0.5 * dt_.dt_s * (p_before + external_power(state_, tnew));
+  last_power_ = external_power(state_, tnew);
+  last_power_t_ = tnew;
+  power_valid_ = true;
+  work_ += 0.5 * dt_.dt_s * (p_before + last_power_);
   if (in != "relax") state_.t += dt_.dt_s;
   ++state_.step;
   if (state_.step % 10 == 0) check_state(false);
@@ -899,6 +912,7 @@ std::vector<char> Simulation::save() const {
 void Simulation::load(const std::vector<char>& b) {
   if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP1", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
   std::size_t o = 8;
+  power_valid_ = false;
   std::uint64_t n;
   get(b, o, n);
   if (n != model_.n) throw InputError("checkpoint: holds " + std::to_string(n) + " particles, the model has " + std::to_string(model_.n));

@@ -70,7 +70,7 @@ class Simulation {
 
   const Model& model() const { return model_; }
   const State& state() const { return state_; }
-  State& state() { return state_; }
+  State& state() { return state_; }  // set the initial state through this, before the first step
   const SceneConfig& scene() const { return scene_; }
   const TimeStepInfo& dt_info() const { return dt_; }
   Formulation& formulation() { return *form_; }
@@ -84,7 +84,7 @@ class Simulation {
   void check_state(bool pairs);
   Energies energies();
   double load_factor_scale() const { return load_scale_; }
-  void set_load_scale(double s) { load_scale_ = s; }  // calibration: scales every load
+  void set_load_scale(double s) { load_scale_ = s; power_valid_ = false; }  // calibration: scales every load
   // relax: the residual force relative to the load (converged when below the tolerance).
   double residual() const { return residual_; }
   bool relax_converged() const { return relax_done_; }
@@ -127,6 +127,8 @@ class Simulation {
   bool f_valid_ = false;  // velocity Verlet: forces of the current state
   TimeStepInfo dt_;
   double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;
+  double last_power_ = 0, last_power_t_ = -1;  // external power at the end of the last step, and its time
+  bool power_valid_ = false;  // ... for the current state (false after load() or a new scale)
   double load_scale_ = 1;
   double residual_ = 1, relax_c_ = 0;
   std::vector<double> relax_prev_x_, relax_prev_f_;
