@@ -13,12 +13,23 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(LUNGMPS_DEVELOPER "Treat warnings as errors" OFF)
 option(LUNGMPS_BUILD_TESTS "Build the tests" ON)
+option(LUNGMPS_FUZZ "Build the libFuzzer targets (clang; make fuzz)" OFF)
 set(LUNGMPS_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
     "Folder with the shared public CT data (tests that need it skip when it is absent)")
 
 add_library(lungmps_warnings INTERFACE)
 target_compile_options(lungmps_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter
                        $<$<BOOL:${LUNGMPS_DEVELOPER}>:-Werror>)
+
+if(LUNGMPS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LUNGMPS_FUZZ needs clang (CC=clang CXX=clang++); make fuzz sets it up")
+  endif()
+  # Coverage for libFuzzer and the sanitizers on every translation unit of ours.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(LUNGMPS_FUZZING)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.9 REQUIRED)
@@ -36,6 +47,9 @@ endif()
 add_subdirectory(segmentation) # ITK only here (and thin image I/O)
 add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, stage mains
 
+if(LUNGMPS_BUILD_TESTS OR LUNGMPS_FUZZ)
+  add_subdirectory(tests/fuzz)  # the fuzz entries (unit_fuzz_tests, make fuzz)
+endif()
 if(LUNGMPS_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

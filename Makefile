@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize bench stability sample_ct clean help run
+.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability sample_ct clean help run
 
 all: build
 
@@ -13,6 +13,7 @@ help:
 	@echo "make demo    set up, build, run the whole pipeline on sample_ct/ (results in $(OUT))"
 	@echo "make test    set up, build, run every test (ctest labels: unit, validation, pipeline)"
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
+	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
 
 deps:
@@ -42,16 +43,24 @@ run: build
 bench: build
 	$(BIN)/lungmps-bench $(BUILD)/bench.csv
 
-# AddressSanitizer + UndefinedBehaviorSanitizer build of the unit tests and the fast solver
-# validation cases (build-sanitize/).
-SAN_TESTS := unit_core_tests unit_particles_tests unit_scene_tests validation_solver_tests
+# AddressSanitizer + UndefinedBehaviorSanitizer build of the unit tests, the fuzz entries' seeds,
+# mutations and regressions, and the fast solver validation cases (build-sanitize/). Known leaks
+# inside VTK and ITK readers are suppressed by name (tests/fuzz/lsan.supp).
+SAN_TESTS := unit_core_tests unit_particles_tests unit_scene_tests unit_fuzz_tests validation_solver_tests
 test-sanitize: configure
 	cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_FLAGS="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined"
 	cmake --build build-sanitize -j$(JOBS) --target $(SAN_TESTS)
-	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	  ctest --output-on-failure -j$(JOBS) -R '^(Config|Sha256|AtomicFile|Csv|Grid|Units|Neighbours|Voxelize|VtuIo|DisplacementField|Scene)\.|SolverValidation\.(RigidRotation|LameSphere|EnergyConserved|HandDt|TargetSurface|StiffAndExtreme)'
+	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:fast_unwind_on_malloc=0 UBSAN_OPTIONS=print_stacktrace=1 \
+	  LSAN_OPTIONS=suppressions=$(abspath tests/fuzz/lsan.supp):print_suppressions=0 \
+	  ctest --output-on-failure -j$(JOBS) -R '^(Config|Sha256|AtomicFile|Csv|Grid|Units|Neighbours|Voxelize|VtuIo|DisplacementField|Scene|FuzzEntries)\.|SolverValidation\.(RigidRotation|LameSphere|EnergyConserved|HandDt|TargetSurface|StiffAndExtreme)'
+
+# libFuzzer targets for every reader of a user's file (clang, ASan+UBSan, build-fuzz/);
+# FUZZ_SECONDS per target (default 60), e.g. make fuzz FUZZ_SECONDS=600.
+fuzz: build
+	@scripts/install-deps.sh --fuzz
+	@LUNGMPS_ITK_LIB=$(abspath $(BUILD))/segmentation/liblungmps_itk.a scripts/fuzz.sh
 
 stability: build
 	$(BIN)/lungmps-bench --stability docs/stability.md
@@ -62,4 +71,4 @@ sample_ct: build
 	cp $(BUILD)/sample_ct_new/*.nii.gz $(BUILD)/sample_ct_new/landmarks.csv $(BUILD)/sample_ct_new/phantom.json sample_ct/
 
 clean:
-	rm -rf $(BUILD) build-sanitize out
+	rm -rf $(BUILD) build-sanitize build-fuzz out

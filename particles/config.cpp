@@ -1,5 +1,7 @@
 #include "particles/config.hpp"
 
+#include <filesystem>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -36,17 +38,26 @@ std::string Range::str() const {
   return a + ", " + b;
 }
 
-ConfigReader::ConfigReader(const nlohmann::json& doc, std::string source)
-    : obj_(&doc), sh_(std::make_shared<Shared>()) {
+namespace {
+// What an absent object reads as; static, so that copies of a reader never point into each other.
+const nlohmann::json& empty_object() {
+  static const nlohmann::json e = nlohmann::json::object();
+  return e;
+}
+}  // namespace
+
+ConfigReader::ConfigReader(const nlohmann::json& doc, std::string source) : sh_(std::make_shared<Shared>()) {
   sh_->source = std::move(source);
   if (!doc.is_object() && !doc.is_null())
     throw UsageError(sh_->source + ": the top level must be a JSON object");
-  if (doc.is_null()) obj_ = &empty_;
+  // The reader owns its document: a temporary may be passed.
+  sh_->doc = doc.is_null() ? nlohmann::json::object() : doc;
+  obj_ = &sh_->doc;
 }
 
 ConfigReader::ConfigReader(const nlohmann::json* obj, std::shared_ptr<Shared> sh, std::string path)
     : obj_(obj), sh_(std::move(sh)), path_(std::move(path)) {
-  if (!obj_) obj_ = &empty_;
+  if (!obj_) obj_ = &empty_object();
 }
 
 std::string ConfigReader::where(const std::string& key) const {
@@ -237,11 +248,12 @@ const nlohmann::json& ConfigReader::effective() const { return sh_->effective; }
 std::vector<std::string> ConfigReader::help_lines() const { return sh_->help; }
 
 nlohmann::json read_json_file(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw InputError(path + ": no such file");
   std::ifstream f(path);
-  if (!f) throw UsageError(path + ": cannot open the file");
+  if (!f) throw InputError(path + ": cannot open the file");
   try {
     return nlohmann::json::parse(f, nullptr, true, /*ignore_comments=*/true);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // syntax errors, and numbers beyond double (1e999)
     throw UsageError(path + ": not valid JSON (" + std::string(e.what()) + ")");
   }
 }

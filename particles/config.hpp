@@ -62,6 +62,7 @@ class ConfigReader {
 
  private:
   struct Shared {
+    nlohmann::json doc;  // the document read (children point into it)
     nlohmann::json effective = nlohmann::json::object();
     std::vector<std::string> help;
     std::string source;
@@ -76,10 +77,10 @@ class ConfigReader {
   std::shared_ptr<Shared> sh_;
   std::string path_;  // json pointer to this object, "" for the root
   std::vector<std::string> read_;
-  nlohmann::json empty_ = nlohmann::json::object();
 };
 
-// Parses a JSON file; a missing or malformed file throws UsageError naming it.
+// Parses a JSON file (// comments allowed); a missing file throws InputError, a malformed one
+// UsageError, both naming it.
 nlohmann::json read_json_file(const std::string& path);
 
 }  // namespace lungmps

@@ -19,10 +19,15 @@
 #include <vtkXMLUnstructuredGridReader.h>
 #include <vtkXMLUnstructuredGridWriter.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "particles/error.hpp"
+#include "particles/stderr_capture.hpp"
 
 namespace lungmps {
 
@@ -81,13 +86,107 @@ void write_grid(const std::string& path, vtkUnstructuredGrid* grid) {
   if (w->Write() != 1) throw InputError(path + ": cannot write the .vtu file");
 }
 
+// The sizes a .vtu header promises, checked against the file before VTK allocates for them: a
+// corrupt NumberOfPoints would otherwise make the reader ask for any amount of memory. Zlib packs
+// at most about 1032:1, so N values of at least 1 byte each need N / 1100 bytes of file.
+void check_vtu_header(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::string head(std::size_t(1) << 20, '\0');
+  f.read(&head[0], std::streamsize(head.size()));
+  head.resize(std::size_t(f.gcount()));
+  const auto end = head.find("<AppendedData");
+  if (end != std::string::npos) head.resize(end);
+  const double bytes = double(std::filesystem::file_size(path));
+  // Attribute values VTK 9.1's reader dereferences without checking (an unknown format="..."
+  // crashed it in ReadXMLInformation: found by make fuzz).
+  const struct {
+    const char* attr;
+    std::vector<std::string> known;
+  } words[] = {{"format", {"ascii", "binary", "appended"}},
+               {"header_type", {"UInt32", "UInt64"}},
+               {"byte_order", {"LittleEndian", "BigEndian"}},
+               {"compressor", {"vtkZLibDataCompressor", "vtkLZ4DataCompressor", "vtkLZMADataCompressor"}},
+               {"encoding", {"raw", "base64"}},
+               {"type", {"UnstructuredGrid", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Float32",
+                         "Float64", "String", "Bit", "Char", "IdType"}}};
+  for (const auto& w : words) {
+    const std::string key = std::string(" ") + w.attr + "=\"";
+    for (auto at = head.find(key); at != std::string::npos; at = head.find(key, at + 1)) {
+      const auto b = at + key.size(), e = head.find('"', b);
+      const std::string v = head.substr(b, e == std::string::npos ? std::string::npos : e - b);
+      if (std::find(w.known.begin(), w.known.end(), v) == w.known.end())
+        throw InputError(path + ": " + w.attr + "=\"" + v.substr(0, 40) + "\" is not a VTK XML value (corrupt?)");
+    }
+  }
+  const struct {
+    const char* key;
+    double limit;
+  } checks[] = {{"NumberOfPoints", 1100 * bytes}, {"NumberOfCells", 1100 * bytes}, {"NumberOfTuples", 1100 * bytes},
+                {"NumberOfComponents", 1024}};
+  for (const auto& c : checks) {
+    const std::string key = std::string(c.key) + "=\"";
+    for (auto at = head.find(key); at != std::string::npos; at = head.find(key, at + 1)) {
+      const double n = std::strtod(head.c_str() + at + key.size(), nullptr);
+      if (!(n >= 0 && n <= c.limit))
+        throw InputError(path + ": the header gives " + c.key + " " + std::to_string(n) + ", more than a file of " +
+                         std::to_string(long(bytes)) + " bytes can hold (corrupt?)");
+    }
+  }
+}
+
+// The appended binary blocks of a VTK XML file: each array's header (a byte count, or with a
+// compressor: block count, block size, last block size and the compressed sizes) must fit in the
+// file and promise no more than zlib can unpack from it, before VTK allocates for it.
+void check_vtu_appended(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  const std::string all((std::istreambuf_iterator<char>(f)), {});
+  const auto app = all.find("<AppendedData");
+  if (app == std::string::npos) return;
+  const auto enc = all.find("encoding=\"raw\"", app);
+  const auto underscore = all.find('_', app);
+  if (enc == std::string::npos || underscore == std::string::npos || enc > underscore) return;  // base64: VTK checks
+  const std::size_t base = underscore + 1;
+  const std::string head = all.substr(0, app);
+  const bool wide = head.find("header_type=\"UInt64\"") != std::string::npos;
+  const bool compressed = head.find("compressor=\"") != std::string::npos;
+  const std::size_t w = wide ? 8 : 4;
+  auto word = [&](std::size_t at) -> double {
+    if (at + w > all.size()) throw InputError(path + ": appended data header at byte " + std::to_string(at) + " runs past the end of the file (truncated?)");
+    std::uint64_t v = 0;
+    std::memcpy(&v, all.data() + at, w);  // little-endian hosts; the writer's byte order
+    return double(v);
+  };
+  const double room = double(all.size());
+  for (auto at = head.find("offset=\""); at != std::string::npos; at = head.find("offset=\"", at + 1)) {
+    const double off = std::strtod(head.c_str() + at + 8, nullptr);
+    if (!(off >= 0 && base + off < room)) throw InputError(path + ": an array's offset " + std::to_string(off) + " lies outside the file (truncated?)");
+    const std::size_t h = base + std::size_t(off);
+    if (!compressed) {
+      if (word(h) > room) throw InputError(path + ": an array claims " + std::to_string(word(h)) + " bytes, more than the file holds (corrupt?)");
+      continue;
+    }
+    const double nblocks = word(h), block = word(h + w), last = word(h + 2 * w);
+    if (nblocks * double(w) > room || block > room * 1100 || last > block)
+      throw InputError(path + ": the compressed block header at byte " + std::to_string(h) + " is not valid (corrupt?)");
+    double packed = 0;
+    for (std::size_t b = 0; b < std::size_t(nblocks); ++b) packed += word(h + (3 + b) * w);
+    if (packed > room || nblocks * block > room * 1100)
+      throw InputError(path + ": the compressed block header at byte " + std::to_string(h) + " promises more data than the file holds (corrupt?)");
+  }
+}
+
 vtkSmartPointer<vtkUnstructuredGrid> read_grid(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": no such file");
+  check_vtu_header(path);
+  check_vtu_appended(path);
+  StderrCapture quiet;  // VTK's parser logs its errors on stderr; a stage's error is one line
   vtkNew<vtkXMLUnstructuredGridReader> r;
   if (!r->CanReadFile(path.c_str())) throw InputError(path + ": not a VTK XML unstructured grid (.vtu) file");
   r->SetFileName(path.c_str());
   r->Update();
-  if (r->GetErrorCode() != 0) throw InputError(path + ": cannot read the .vtu file (truncated or corrupt?)");
+  const std::string said = quiet.release();
+  if (r->GetErrorCode() != 0 || said.find("ERR|") != std::string::npos || said.find("rror") != std::string::npos)
+    throw InputError(path + ": cannot read the .vtu file (truncated or corrupt?)");
   auto g = vtkSmartPointer<vtkUnstructuredGrid>(r->GetOutput());
   if (!g || !g->GetPoints()) throw InputError(path + ": the .vtu file has no points");
   return g;

@@ -31,20 +31,25 @@ bool to_number(const std::string& s, double* d) {
 }
 
 template <typename Row>
-void read_rows(const std::string& path, Row&& row) {
+void read_rows(const std::string& path, Row&& row, bool allow_empty = false) {
   std::ifstream f(path);
   if (!f) throw InputError(path + ": cannot open the file");
   std::string line;
   int ln = 0;
   bool any = false;
+  int header = 0;
   while (std::getline(f, line)) {
     ++ln;
     if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
     auto fields = split_csv_line(line);
-    if (!row(fields, ln, !any)) continue;
+    if (!row(fields, ln, !any && header == 0)) {
+      header = ln;
+      continue;
+    }
     any = true;
   }
-  if (!any) throw InputError(path + ": no data rows");
+  if (!any && !allow_empty)
+    throw InputError(path + ": no data rows" + (header ? " (line " + std::to_string(header) + " was read as a header)" : std::string()));
 }
 
 Vec3d vec_at(const std::string& path, int ln, const std::vector<std::string>& f, std::size_t at) {
@@ -68,6 +73,23 @@ std::vector<NamedPoint> read_points_csv(const std::string& path) {
     return true;
   });
   return pts;
+}
+
+MarkerSeries read_marker_series_csv(const std::string& path, std::size_t value_column, bool allow_empty) {
+  MarkerSeries out;
+  read_rows(path, [&](const std::vector<std::string>& f, int ln, bool first) {
+    double t;
+    if (first && (f.empty() || !to_number(f[0], &t))) return false;  // header
+    if (f.size() < value_column + 3)
+      throw InputError(path + ":" + std::to_string(ln) + ": expected at least " + std::to_string(value_column + 3) + " fields, got " +
+                       std::to_string(f.size()));
+    if (!to_number(f[0], &t) || !std::isfinite(t)) throw InputError(path + ":" + std::to_string(ln) + ": time '" + f[0] + "' is not a finite number");
+    if (f[1].empty()) throw InputError(path + ":" + std::to_string(ln) + ": the marker name is empty");
+    const Vec3d v = vec_at(path, ln, f, value_column);
+    out[f[1]].push_back({t, v[0], v[1], v[2]});
+    return true;
+  }, allow_empty);
+  return out;
 }
 
 std::vector<PointPair> read_point_pairs_csv(const std::string& path) {

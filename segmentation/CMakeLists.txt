@@ -1,16 +1,39 @@
-# Segmentation and image I/O: the only library that includes ITK headers (image_io.cpp, itk_ops.cpp).
+# Segmentation and image I/O. ITK headers are included by two translation units only
+# (image_io.cpp, itk_ops.cpp), which form lungmps_itk; the rest is plain C++ on lungmps volumes.
+find_package(ZLIB REQUIRED)
 find_package(ITK 5.2 REQUIRED COMPONENTS
   ITKCommon ITKIOImageBase ITKIOGDCM ITKIONIFTI ITKIOMeta ITKIONRRD
   ITKConnectedComponents ITKDistanceMap ITKLabelMap ITKSmoothing ITKImageGrid)
-include(${ITK_USE_FILE})
+
+# The image-file checks ITK's readers let through (no ITK).
+add_library(lungmps_image_files STATIC image_files.cpp)
+target_include_directories(lungmps_image_files PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(lungmps_image_files PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
+
+if(LUNGMPS_FUZZ)
+  # Debian's ITK headers accept g++ only (itk_compiler_detection.h), so the clang fuzz build links
+  # the g++-built lungmps_itk of the normal build (make fuzz builds it first). ITK itself is not
+  # instrumented either way; our own checks (image_files.cpp) are.
+  set(LUNGMPS_ITK_LIB "${PROJECT_SOURCE_DIR}/build/segmentation/liblungmps_itk.a" CACHE FILEPATH
+      "liblungmps_itk.a built by g++ (the normal build), for the clang fuzz build")
+  if(NOT EXISTS ${LUNGMPS_ITK_LIB})
+    message(FATAL_ERROR "${LUNGMPS_ITK_LIB} is missing: build the normal tree first (make build)")
+  endif()
+  add_library(lungmps_itk STATIC IMPORTED GLOBAL)
+  set_target_properties(lungmps_itk PROPERTIES IMPORTED_LOCATION ${LUNGMPS_ITK_LIB})
+  target_link_libraries(lungmps_itk INTERFACE lungmps_image_files lungmps_particles ${ITK_LIBRARIES})
+else()
+  include(${ITK_USE_FILE})
+  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp)
+  target_include_directories(lungmps_itk PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(lungmps_itk PUBLIC lungmps_image_files lungmps_particles PRIVATE ${ITK_LIBRARIES} lungmps_warnings)
+endif()
 
 add_library(lungmps_segmentation STATIC
-  image_io.cpp
-  itk_ops.cpp
   phantom.cpp
   morphology.cpp
   segment_lungs.cpp
   metrics.cpp
 )
 target_include_directories(lungmps_segmentation PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(lungmps_segmentation PUBLIC lungmps_particles PRIVATE ${ITK_LIBRARIES} lungmps_warnings)
+target_link_libraries(lungmps_segmentation PUBLIC lungmps_itk lungmps_particles PRIVATE lungmps_warnings)

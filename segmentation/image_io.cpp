@@ -18,6 +18,8 @@
 #include <sstream>
 
 #include "particles/error.hpp"
+#include "particles/stderr_capture.hpp"
+#include "segmentation/image_files.hpp"
 #include "segmentation/itk_convert.hpp"
 
 namespace lungmps::seg {
@@ -26,24 +28,47 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// ITK descriptions may span lines; a stage's error is one line.
+std::string one_line(const std::string& text) {
+  std::string s = text;
+  std::replace(s.begin(), s.end(), '\n', ' ');
+  while (!s.empty() && s.back() == ' ') s.pop_back();
+  return s;
+}
+
 void check_readable_volume(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
+  StderrCapture quiet;  // ITK, MetaIO and the NIfTI library print their own warnings
   auto io = itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::ImageIOFactory::FileModeEnum::ReadMode);
   if (!io) throw InputError(path + ": not an image format lungmps reads (DICOM folder, .nii/.nii.gz, .mha/.mhd, .nrrd)");
   try {
     io->SetFileName(path);
     io->ReadImageInformation();
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot read the image header (" + std::string(e.GetDescription()) + ")");
+    throw InputError(path + ": cannot read the image header (" + one_line(e.GetDescription()) + ")");
   }
   if (io->GetNumberOfDimensions() < 3)
     throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image; a 3-D volume is needed");
+  for (unsigned a = 3; a < io->GetNumberOfDimensions(); ++a)
+    if (io->GetDimensions(a) > 1)
+      throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
+                       " volumes along axis " + std::to_string(a) + "; one 3-D volume is needed (e.g. one phase of a 4-D CT)");
   if (io->GetNumberOfComponents() != 1)
     throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; a scalar image is needed");
   for (unsigned a = 0; a < 3; ++a)
     if (io->GetDimensions(a) < 2)
       throw InputError(path + ": axis " + std::to_string(a) + " has " + std::to_string(io->GetDimensions(a)) +
                        " voxel(s); a 3-D volume is needed");
+  std::uint64_t payload = 0;
+  try {
+    payload = std::uint64_t(io->GetImageSizeInBytes());  // throws on an unknown pixel type
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot read the image header (" + one_line(e.GetDescription()) + ")");
+  }
+  // A header may promise any size: refuse what no CT is before anything is allocated.
+  const double voxels = double(io->GetDimensions(0)) * double(io->GetDimensions(1)) * double(io->GetDimensions(2));
+  if (voxels > 4e9) throw InputError(path + ": the header gives " + std::to_string(voxels) + " voxels; that is not a CT lungmps can hold");
+  check_image_file(path, payload);
 }
 
 template <typename T>
@@ -51,11 +76,16 @@ Volume<T> read_volume(const std::string& path) {
   check_readable_volume(path);
   auto reader = itk::ImageFileReader<Image3<T>>::New();
   reader->SetFileName(path);
+  StderrCapture quiet;
   try {
     reader->Update();
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot read the image (" + std::string(e.GetDescription()) + ")");
+    throw InputError(path + ": cannot read the image (" + one_line(e.GetDescription()) + ")");
   }
+  const std::string said = quiet.release();
+  // MetaIO reports a short read on stderr only.
+  if (said.find("not read completely") != std::string::npos || said.find("Cannot open data file") != std::string::npos)
+    throw InputError(path + ": cannot read the image data (" + StderrCapture::first_line(said) + ")");
   return from_itk<T>(reader->GetOutput());
 }
 
@@ -84,17 +114,18 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
   names->SetUseSeriesDetails(true);
   names->SetDirectory(dir);
   std::vector<std::string> uids;
+  StderrCapture quiet;  // GDCM and ITK print warnings of their own
   try {
     uids = names->GetSeriesUIDs();
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(dir + ": cannot scan the DICOM folder (" + std::string(e.GetDescription()) + ")");
+    throw InputError(dir + ": cannot scan the DICOM folder (" + one_line(e.GetDescription()) + ")");
   }
   if (uids.empty()) throw InputError(dir + ": no DICOM series found in the folder");
   std::string uid = want_uid;
   if (uid.empty()) {
     if (uids.size() > 1) {
       std::string list;
-      for (const auto& u : uids) list += "\n  " + u + " (" + std::to_string(names->GetFileNames(u).size()) + " files)";
+      for (const auto& u : uids) list += (list.empty() ? " " : ", ") + u + " (" + std::to_string(names->GetFileNames(u).size()) + " files)";
       throw InputError(dir + ": holds " + std::to_string(uids.size()) + " DICOM series; pick one with --series UID:" + list);
     }
     uid = uids[0];
@@ -115,7 +146,7 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
   try {
     reader->Update();
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(dir + ": cannot read the DICOM series (" + std::string(e.GetDescription()) + ")");
+    throw InputError(dir + ": cannot read the DICOM series (" + one_line(e.GetDescription()) + ")");
   }
   const std::string modality = tag(io->GetMetaDataDictionary(), "0008|0060");
   if (!modality.empty() && modality != "CT")
@@ -252,6 +283,7 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const std::st
     itk::EncapsulateMetaData<std::string>(d, "0008|0018", gen.Generate());
     itk::EncapsulateMetaData<std::string>(d, "0008|0060", modality);
     itk::EncapsulateMetaData<std::string>(d, "0020|0013", std::to_string(k + 1));
+    itk::EncapsulateMetaData<std::string>(d, "0028|0004", "MONOCHROME2");
     itk::EncapsulateMetaData<std::string>(d, "0028|1052", "0");
     itk::EncapsulateMetaData<std::string>(d, "0028|1053", "1");
     char name[64];

@@ -107,6 +107,39 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
 
 }  // namespace
 
+SegmentParams read_segment_params(ConfigReader& r) {
+  SegmentParams p;
+  p.air_threshold_hu = r.number("air_threshold_hu", p.air_threshold_hu, Range::closed(-1000, 0), "lung/air below this");
+  p.outside_air_hu = r.number("outside_air_hu", p.outside_air_hu, Range::closed(-1100, -500),
+                              "air touching the image side with a mean below this is outside the body");
+  p.min_lung_ml = r.number("min_lung_ml", p.min_lung_ml, Range::closed(1, 5000));
+  p.airway_start_hu = r.number("airway_start_hu", p.airway_start_hu, Range::closed(-1100, -500));
+  p.airway_stop_hu = r.number("airway_stop_hu", p.airway_stop_hu, Range::closed(-1100, -500));
+  p.airway_step_hu = r.number("airway_step_hu", p.airway_step_hu, Range::closed(1, 100));
+  p.airway_max_ml = r.number("airway_max_ml", p.airway_max_ml, Range::closed(1, 2000));
+  p.split_max_erosion_mm = r.number("split_max_erosion_mm", p.split_max_erosion_mm, Range::closed(0, 50),
+                                    "joined lungs: deepest erosion tried to separate them");
+  p.split_min_lr_mm = r.number("split_min_lr_mm", p.split_min_lr_mm, Range::closed(0, 300),
+                               "joined lungs: the two cores must be this far apart left-right");
+  p.closing_mm = r.number("closing_mm", p.closing_mm, Range::closed(0, 30), "closing radius for the hila");
+  p.smoothing_radius = int(r.integer("smoothing_radius", p.smoothing_radius, 0, 5, "binary median radius, voxels"));
+  p.tumor_low_hu = r.number("tumor_low_hu", p.tumor_low_hu, Range::closed(-1000, 500));
+  p.tumor_high_hu = r.number("tumor_high_hu", p.tumor_high_hu, Range::closed(-500, 3000));
+  p.tumor_hull_mm = r.number("tumor_hull_mm", p.tumor_hull_mm, Range::closed(0, 60));
+  p.tumor_opening_mm = r.number("tumor_opening_mm", p.tumor_opening_mm, Range::closed(0, 20));
+  p.tumor_auto_min_ml = r.number("tumor_auto_min_ml", p.tumor_auto_min_ml, Range::closed(0.01, 1000));
+  p.tumor_auto_opening_mm = r.number("tumor_auto_opening_mm", p.tumor_auto_opening_mm, Range::closed(0, 20),
+                                     "no seed: opening that separates a tumor from vessels");
+  p.tumor_ball_step_mm = r.number("tumor_ball_step_mm", p.tumor_ball_step_mm, Range::closed(1, 20));
+  p.tumor_ball_max_mm = r.number("tumor_ball_max_mm", p.tumor_ball_max_mm, Range::closed(5, 200));
+  p.tumor_ball_saturation = r.number("tumor_ball_saturation", p.tumor_ball_saturation, Range::closed(0, 1),
+                                     "seeded growth stops when the region grows this little relative to the ball");
+  p.tumor_max_ml = r.number("tumor_max_ml", p.tumor_max_ml, Range::closed(1, 5000));
+  if (p.airway_stop_hu < p.airway_start_hu) r.fail("airway_stop_hu", "must not be below airway_start_hu");
+  if (p.tumor_high_hu <= p.tumor_low_hu) r.fail("tumor_high_hu", "must be above tumor_low_hu");
+  return p;
+}
+
 SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p, const std::optional<Vec3d>& tumor_seed_mm,
                              const LabelVolume* tumor_mask, const InfoFn& info) {
   SegmentResult r;

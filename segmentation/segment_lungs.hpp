@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "particles/config.hpp"
 #include "particles/grid.hpp"
 
 namespace lungmps::seg {
@@ -45,6 +46,9 @@ struct SegmentResult {
   std::vector<std::string> notes;
   std::vector<std::pair<std::string, double>> timings_s;
 };
+
+// The stage's parameter file (lungmps-segment --params): every key typed and range-checked.
+SegmentParams read_segment_params(ConfigReader& r);
 
 using InfoFn = std::function<void(const std::string&)>;
 

@@ -7,6 +7,7 @@ add_library(lungmps_solver STATIC
   scene.cpp
   registry.cpp
   simulation.cpp
+  verification.cpp
 )
 target_include_directories(lungmps_solver PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)

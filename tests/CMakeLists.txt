@@ -54,3 +54,9 @@ lungmps_test(unit_scene_tests LABEL unit
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp
   LIBS lungmps_particles_io)
+lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
+  SOURCES pipeline/bad_input_corpus_test.cpp
+  LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)
+lungmps_test(unit_fuzz_tests LABEL unit
+  SOURCES unit/fuzz_regression_test.cpp
+  LIBS lungmps_fuzz_entries)

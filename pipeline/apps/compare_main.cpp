@@ -271,24 +271,12 @@ int main(int argc, char** argv) {
     if (ctx.has("trajectories")) {
       if (simdir.empty()) throw UsageError("--trajectories needs --sim DIR (its markers.csv)");
       ctx.add_input("trajectories", ctx.arg("trajectories"));
-      std::map<std::string, std::vector<std::array<double, 4>>> simm, meas;
-      auto load = [](const std::string& path, std::size_t first, std::map<std::string, std::vector<std::array<double, 4>>>& out) {
-        std::ifstream f(path);
-        if (!f) throw InputError(path + ": cannot open the file");
-        std::string line;
-        int ln = 0;
-        while (std::getline(f, line)) {
-          ++ln;
-          auto v = split_csv_line(line);
-          if (v.size() < first + 3 || line.empty() || line[0] == '#') continue;
-          char* e = nullptr;
-          const double t = std::strtod(v[0].c_str(), &e);
-          if (e == v[0].c_str()) continue;  // header
-          out[v[1]].push_back({t, std::atof(v[first].c_str()), std::atof(v[first + 1].c_str()), std::atof(v[first + 2].c_str())});
-        }
-      };
-      load((fs::path(simdir) / "markers.csv").string(), 5, simm);
-      load(ctx.arg("trajectories"), 2, meas);
+      const MarkerSeries meas = read_marker_series_csv(ctx.arg("trajectories"), 2);
+      const std::string simcsv = (fs::path(simdir) / "markers.csv").string();
+      const MarkerSeries simm = read_marker_series_csv(simcsv, 5, /*allow_empty=*/true);
+      if (simm.empty())
+        throw InputError(ctx.arg("trajectories") + ": the simulation has no markers (" + simcsv +
+                         " is empty); give the markers to lungmps-voxelize --markers");
       nlohmann::json mj = nlohmann::json::object();
       std::vector<Series> series;
       const char* cols[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"};

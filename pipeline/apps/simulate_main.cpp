@@ -292,7 +292,12 @@ int main(int argc, char** argv) {
     fs::create_directories(ctx.output("frames"));
     const bool relax = scene.integrator == "relax";
     const long total = sim.total_steps();
-    const long max_steps = ctx.has("max-steps") ? long(parse_number_list("max-steps", ctx.arg("max-steps"), 1)[0]) : -1;
+    long max_steps = -1;
+    if (ctx.has("max-steps")) {
+      const double m = parse_number_list("max-steps", ctx.arg("max-steps"), 1)[0];
+      if (!(m >= 1 && m <= 1e12 && m == std::floor(m))) throw UsageError("--max-steps: must be a whole number >= 1, not " + ctx.arg("max-steps"));
+      max_steps = long(m);
+    }
     const long ck_every = scene.checkpoint_every_steps;
     auto checkpoint = [&]() {
       const auto b = sim.save();

@@ -1,6 +1,13 @@
-// lungmps-study: error against run time. Runs one verification scene at several resolutions with
-// several integrators and writes DIR/study.csv and DIR/study.svg/.png (error against wall time,
-// one curve per integrator, points labelled by resolution).
+// lungmps-study: error against run time. Runs one verification case (--case) at several
+// resolutions, one curve per integrator or formulation, and writes DIR/study.csv and
+// DIR/study.svg/.png (error against wall time, points labelled by resolution).
+//
+// Case "bar" (spec 7a): the uniaxial bar of solver/verification.hpp, statically (relax); the
+// resolution is particles across the section; the errors are the end displacement against
+// sigma L / E and the width change of the middle section against -nu eps b; one curve per
+// formulation (--formulations, default mps_song,tl_corrected) and quantity.
+// Case "cantilever" (spec 7b): the 3-D beam of solver/verification.hpp; the resolution is
+// particles across the thickness; the error is the first period against Euler-Bernoulli.
 //
 // Scene "creep_b": the Kelvin-Voigt bar in uniaxial strain with the lung values of the spec, 7d
 // case B (L = 0.05 m, E 780 Pa, nu 0.46, rho 960, eta = 12.48 Pa s: underdamped), step traction;
@@ -19,6 +26,7 @@
 #include "pipeline/svg_plot.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
+#include "solver/verification.hpp"
 
 using namespace lungmps;
 using namespace lungmps::solver;
@@ -26,22 +34,76 @@ using nlohmann::json;
 
 namespace {
 
-double kv_series(double t, double L, double M, double eta, double rho) {
-  double sum = 0;
-  for (int n = 1; n <= 400; ++n) {
-    const double k = (2 * n - 1) * M_PI / (2 * L);
-    const double b = eta * k * k / rho, c = M * k * k / rho, disc = b * b / 4 - c;
-    double g;
-    if (disc > 0) {
-      const double s = std::sqrt(disc), r1 = -b / 2 + s, r2 = -b / 2 - s;
-      g = (-r2 * std::exp(r1 * t) + r1 * std::exp(r2 * t)) / (r1 - r2);
-    } else {
-      const double w = std::sqrt(-disc);
-      g = std::exp(-b / 2 * t) * (std::cos(w * t) + b / (2 * w) * std::sin(w * t));
+using verify::kv_series;
+
+std::vector<std::string> split_names(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream ss(text);
+  std::string s;
+  while (std::getline(ss, s, ',')) out.push_back(s);
+  return out;
+}
+
+const char* kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"};
+
+// The verification cases with a formulation axis (bar, cantilever): one run per formulation and
+// resolution, each row of the CSV and each point of the plot from `row` (error, extra columns).
+void run_formulation_case(StageContext& ctx, const std::string& cs, const std::vector<int>& res) {
+  const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
+  for (const auto& f : forms)
+    if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear")
+      throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear)");
+  const bool bar = cs == "bar";
+  std::string csv = bar ? "# reference: delta = sigma L / E and db = -nu eps b (solver-spec 7a); errors relative\n"
+                          "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
+                        : "# reference: Euler-Bernoulli first period T = 0.2770 s (solver-spec 7b); error = T / T_EB - 1\n"
+                          "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error\n";
+  std::vector<Series> series;
+  json table = json::array();
+  int colour = 0;
+  for (const auto& f : forms) {
+    Series ax{f + (bar ? " axial" : ""), {}, {}, kColours[colour++ % 6], false, false, {}};
+    Series lat{f + " lateral", {}, {}, kColours[colour++ % 6], false, false, {}};
+    for (int n : res) {
+      char row[320];
+      json rec = {{"formulation", f}, {"particles_across", n}};
+      if (bar) {
+        const auto r = verify::uniaxial_bar(f, n);
+        if (!r.converged) throw NumericalError("bar " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
+        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.3f,%.6f,%.6f\n", f.c_str(), n, r.particles, r.steps, r.wall_s, r.axial_error,
+                      r.lateral_error);
+        ax.x.push_back(r.wall_s);
+        ax.y.push_back(std::fabs(r.axial_error));
+        lat.x.push_back(r.wall_s);
+        lat.y.push_back(std::fabs(r.lateral_error));
+        lat.point_labels.push_back(std::to_string(n));
+        rec.update({{"particles", r.particles}, {"steps", r.steps}, {"wall_s", r.wall_s}, {"axial_error", r.axial_error},
+                    {"lateral_error", r.lateral_error}});
+      } else {
+        const auto r = verify::cantilever(f, n);
+        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f\n", f.c_str(), n, r.particles, r.steps, r.dt_s, r.wall_s,
+                      r.period_s, r.error);
+        ax.x.push_back(r.wall_s);
+        ax.y.push_back(std::fabs(r.error));
+        rec.update({{"particles", r.particles}, {"steps", r.steps}, {"dt_s", r.dt_s}, {"wall_s", r.wall_s}, {"period_s", r.period_s},
+                    {"error", r.error}});
+      }
+      ax.point_labels.push_back(std::to_string(n));
+      csv += row;
+      ctx.log.info(std::string(row, std::strlen(row) - 1));
+      table.push_back(rec);
     }
-    sum += 8.0 / ((2 * n - 1) * (2 * n - 1) * M_PI * M_PI) * g;
+    series.push_back(ax);
+    if (bar) series.push_back(lat);
   }
-  return 1 - sum;
+  write_text_atomic(ctx.output("study.csv"), csv);
+  ctx.add_output("study.csv");
+  const std::string title = bar ? "Uniaxial bar (spec 7a): |error| vs wall time; points: particles across"
+                                : "Cantilever (spec 7b): |T/T_EB - 1| vs wall time; points: particles across";
+  for (const auto& p : write_plot(ctx.out.string(), "study", line_plot_svg(title, "wall time (s)", "|relative error|", series)))
+    ctx.add_output(p);
+  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, solver-spec 7a" : "Euler-Bernoulli, solver-spec 7b"},
+                 {"runs", table}};
 }
 
 }  // namespace
@@ -50,16 +112,30 @@ int main(int argc, char** argv) {
   StageDef def;
   def.name = "study";
   def.description =
-      "Error against run time: the Kelvin-Voigt bar of solver-spec 7d case B (lung values) at several resolutions\n"
-      "(--resolutions: particles along L) with several integrators (--integrators), against the series solution.\n"
+      "Error against run time of a verification case (--case) at several resolutions:\n"
+      "  creep_b     the Kelvin-Voigt bar of solver-spec 7d case B (lung values) against its series solution;\n"
+      "              resolutions: particles along L (default 10,14,20,28); one curve per --integrators\n"
+      "  bar         the uniaxial bar of spec 7a, static; resolutions: particles across (default 5,9,13,17);\n"
+      "              one curve per --formulations and quantity (end displacement, width change)\n"
+      "  cantilever  the 3-D beam of spec 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {{"resolutions", "N1,N2,..", "particles along L (default 10,14,20,28)", false},
-                 {"integrators", "I1,I2,..", "default semi_implicit,symplectic_euler,rk4", false}};
+  def.options = {{"case", "NAME", "creep_b (default), bar or cantilever", false},
+                 {"resolutions", "N1,N2,..", "see above", false},
+                 {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
+                 {"formulations", "F1,F2,..", "bar, cantilever: default mps_song,tl_corrected", false}};
   def.run = [&](StageContext& ctx) {
+    const std::string cs = ctx.arg_or("case", "creep_b");
+    if (cs != "creep_b" && cs != "bar" && cs != "cantilever")
+      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever)");
     std::vector<int> res;
-    for (double v : parse_number_list("resolutions", ctx.arg_or("resolutions", "10,14,20,28")))
+    const char* def_res = cs == "creep_b" ? "10,14,20,28" : cs == "bar" ? "5,9,13,17" : "6,10,14,20";
+    for (double v : parse_number_list("resolutions", ctx.arg_or("resolutions", def_res)))
       if (v >= 4 && v == std::floor(v)) res.push_back(int(v));
       else throw UsageError("--resolutions: " + std::to_string(v) + " is not an integer of at least 4");
+    if (cs != "creep_b") {
+      run_formulation_case(ctx, cs, res);
+      return;
+    }
     std::vector<std::string> integ;
     {
       std::stringstream ss(ctx.arg_or("integrators", "semi_implicit,symplectic_euler,rk4"));
@@ -75,10 +151,9 @@ int main(int argc, char** argv) {
     std::string csv = "# reference: series solution of solver-spec 7d case B; error = max over t of |u/u_s - series|\n"
                       "integrator,particles_along_L,particles,steps,dt_s,wall_s,error\n";
     std::vector<Series> series;
-    const char* cols[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"};
     json table = json::array();
     for (std::size_t ii = 0; ii < integ.size(); ++ii) {
-      Series s{integ[ii], {}, {}, cols[ii % 4], false, false, {}};
+      Series s{integ[ii], {}, {}, kColours[ii % 6], false, false, {}};
       for (int n : res) {
         const double dl = L * 1e3 / n;
         const int nx = 2 * n + 1;

@@ -7,6 +7,7 @@
 
 #include "particles/error.hpp"
 #include "solver/simulation.hpp"
+#include "solver/verification.hpp"
 #include "solver_fixtures.hpp"
 
 using namespace lungmps;
@@ -107,23 +108,7 @@ TEST(SolverValidation, LameSphereUnderRadialTraction) {
 }
 
 namespace {
-// Equal and opposite end tractions on a bar along x (consistent nodal forces over the layers
-// within the support of each end face); by symmetry the middle cross-section does not move in x,
-// so half the bar is the classical bar fixed at one end, without a support boundary layer.
-// tl_corrected: consistent nodal forces over the layers within the support of the face;
-// mps_song: the traction times the face area of each particle of the end layer (its default).
-json end_tractions(double sigma, double dl, int nx, bool consistent = true) {
-  const double xend = nx * dl, depth = consistent ? 3 * dl : dl;
-  json t = json::array();
-  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {1, 0, 0}},
-               {"box_min_mm", {xend - depth, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 1e3}}, {"profile", "constant"}});
-  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {-1, 0, 0}},
-               {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {depth, 1e3, 1e3}}, {"profile", "constant"}});
-  return t;
-}
-json pin(const std::string& comps, double x, double y, double z) {
-  return {{"type", "fixed"}, {"components", comps}, {"box_min_mm", {x - 0.1, y - 0.1, z - 0.1}}, {"box_max_mm", {x + 0.1, y + 0.1, z + 0.1}}};
-}
+using verify::end_tractions;
 double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
   const auto& m = sim.model();
   double u = 0;
@@ -134,73 +119,24 @@ double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
 }
 }  // namespace
 
-// (a) Uniaxial bar, static: delta = sigma L / E, lateral contraction -nu eps b.
+// (a) Uniaxial bar, static: delta = sigma L / E, lateral contraction -nu eps b (9 particles across;
+// lungmps-study --case bar runs it at other resolutions).
 TEST(SolverValidation, UniaxialBarStatic) {
-  const double E = 780, nu = 0.46, sigma = 0.78, dl = 2.5;  // 0.1 % strain: linear theory
-  const int nx = 41, ny = 9, nz = 9;
   for (std::string f : {"tl_corrected", "mps_song"}) {
-    const auto ps = test::block(nx, ny, nz, dl);
-    const double xm = 20.5 * dl, ym = 4.5 * dl, zm = 4.5 * dl;
-    // Rigid modes only: the centre of the middle section, and two points of it for rotations.
-    json cons = json::array({pin("xyz", xm, ym, zm), pin("xy", xm, ym, 8.5 * dl), pin("x", xm, 8.5 * dl, zm)});
-    json j = {{"schema_version", 1},
-              {"formulation", formulation(f, 0.1)},
-              {"integrator", {{"type", "relax"}, {"tolerance", 1e-7}}},
-              {"time", {{"end_s", 1}}},
-              {"materials", {{"lung", test::material(E, nu, 960)}}},
-              {"loads", end_tractions(sigma, dl, nx, f == "tl_corrected")},
-              {"constraints", cons}};
-    Simulation sim(ps, test::scene(j));
-    run_to_end(sim);
-    ASSERT_TRUE(sim.relax_converged()) << f;
-    const auto& m = sim.model();
-    const auto& s = sim.state();
-    const double delta = mean_ux(sim, (nx - 1) * dl, 1e9) - mean_ux(sim, -1e9, dl);
-    double ylo = 0, yhi = 0;
-    int nl = 0, nh = 0;
-    for (std::size_t i = 0; i < m.n; ++i) {
-      if (std::fabs(m.X[i] * 1e3 - xm) > 0.1) continue;  // the middle cross-section
-      if (m.Y[i] * 1e3 < dl) { ylo += s.y[i] - m.Y[i]; ++nl; }
-      if (m.Y[i] * 1e3 > (ny - 1) * dl) { yhi += s.y[i] - m.Y[i]; ++nh; }
-    }
-    const double eps = sigma / E, L = (nx - 1) * dl * 1e-3, b = (ny - 1) * dl * 1e-3;
-    const double db = yhi / nh - ylo / nl;
-    const double e_ax = delta / (eps * L) - 1, e_lat = db / (-nu * eps * b) - 1;
-    std::printf("bar %s: axial error %+.3f %%, lateral error %+.3f %%, %ld steps\n", f.c_str(), 100 * e_ax, 100 * e_lat,
-                sim.state().step);
+    const auto r = verify::uniaxial_bar(f, 9);
+    ASSERT_TRUE(r.converged) << f;
+    std::printf("bar %s: axial error %+.3f %%, lateral error %+.3f %%, %ld steps\n", f.c_str(), 100 * r.axial_error,
+                100 * r.lateral_error, r.steps);
     // The issue: 0.5 % / 2 % (tl_corrected), 5 % / 5 % (mps_song). mps_song's lateral contraction,
     // measured between the outermost particle rows of the middle section, is +10.5 % at 9
-    // particles across (its free lateral faces are softer: n < n0 there); asserted at 12 % so a
-    // regression shows, and left open in the issue note.
-    EXPECT_LT(std::fabs(e_ax), f == "tl_corrected" ? 0.005 : 0.05);
-    EXPECT_LT(std::fabs(e_lat), f == "tl_corrected" ? 0.02 : 0.12);
+    // particles across (its free lateral faces are softer: n < n0 there, spec 7a) and falls with
+    // resolution (lungmps-study --case bar); asserted at 12 % here so that a regression shows.
+    EXPECT_LT(std::fabs(r.axial_error), f == "tl_corrected" ? 0.005 : 0.05);
+    EXPECT_LT(std::fabs(r.lateral_error), f == "tl_corrected" ? 0.02 : 0.12);
   }
 }
 
-namespace {
-// Kelvin-Voigt bar in uniaxial strain, fixed at x = 0, step traction at x = L (spec 7d):
-// u(L,t) = (s L / M)[1 - sum_n 8/((2n-1)^2 pi^2) g_n(t)],  g'' + (eta k^2/rho) g' + (M k^2/rho) g = 0.
-double kv_series(double t, double L, double M, double eta, double rho) {
-  double sum = 0;
-  for (int n = 1; n <= 400; ++n) {
-    const double k = (2 * n - 1) * M_PI / (2 * L);
-    const double b = eta * k * k / rho, c = M * k * k / rho;  // g'' + b g' + c g = 0
-    const double disc = b * b / 4 - c;
-    double g;
-    if (disc > 0) {
-      const double s = std::sqrt(disc), r1 = -b / 2 + s, r2 = -b / 2 - s;
-      // g = A e^{r1 t} + B e^{r2 t}, A + B = 1, r1 A + r2 B = 0
-      const double A = -r2 / (r1 - r2), B = r1 / (r1 - r2);
-      g = A * std::exp(r1 * t) + B * std::exp(r2 * t);
-    } else {
-      const double w = std::sqrt(-disc);
-      g = std::exp(-b / 2 * t) * (std::cos(w * t) + b / (2 * w) * std::sin(w * t));
-    }
-    sum += 8.0 / ((2 * n - 1) * (2 * n - 1) * M_PI * M_PI) * g;
-  }
-  return 1 - sum;  // u / u_static
-}
-}  // namespace
+using verify::kv_series;
 
 // (d) Kelvin-Voigt creep, case A (overdamped): within 2 % of u_s at every output time. The bar of
 // length 2L with opposite step tractions at both ends is, by symmetry, the bar fixed at x = 0.
@@ -217,7 +153,7 @@ TEST(SolverValidation, KelvinVoigtCreepCaseA) {
             {"integrator", {{"type", "semi_implicit"}}},
             {"time", {{"end_s", 5 * tau}}},
             {"materials", {{"lung", test::material(E, nu, rho, eta / rho)}}},
-            {"loads", end_tractions(sigma, dl, nx)},
+            {"loads", end_tractions(sigma, dl, nx, true)},
             {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
                                          {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.1, -1, -1}},
                                           {"box_max_mm", {xm + 0.1, 1e3, 1e3}}}})}};
@@ -341,52 +277,11 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
 // Euler-Bernoulli, T = 0.2770 s (spec 7b). The period is twice the time of the first zero crossing
 // of the tip displacement.
 TEST(SolverValidation, CantileverFirstPeriod) {
-  const double dl = 2.0, L = 0.2, H = 0.02, E = 2e6, nu = 0.3975, rho = 1000;
-  const int nl = 100, nclamp = 3, nh = 10;
-  auto ps = test::block(nl + nclamp, nh, nh, dl);
-  for (auto& x : ps.x) x -= nclamp * dl;  // clamp over x < 0
-  json j = {{"schema_version", 1},
-            {"formulation", {{"type", "mps_song"}}},
-            {"integrator", {{"type", "symplectic_euler"}, {"safety", 0.8}}},
-            {"time", {{"end_s", 0.2}}},
-            {"materials", {{"beam", test::material(E, nu, rho)}}},
-            {"constraints", json::array({{{"type", "fixed"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {0, 1e3, 1e3}}}})}};
-  Simulation sim(ps, test::scene(j));
-  auto& s = sim.state();
-  const auto& m = sim.model();
-  const double kL = 1.875, k = kL / L;
-  const double M = std::sin(kL) + std::sinh(kL), N = std::cos(kL) + std::cosh(kL);
-  const double Q = 2 * (std::cos(kL) * std::sinh(kL) - std::sin(kL) * std::cosh(kL));
-  const double c0 = std::sqrt(E / (3 * (1 - 2 * nu)) / rho), Vf = 0.002;
-  std::vector<std::size_t> tip;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    const double x = m.X[i];
-    if (x > 0) s.vy[i] = Vf * c0 * (M * (std::cos(k * x) - std::cosh(k * x)) - N * (std::sin(k * x) - std::sinh(k * x))) / Q;
-    if (x > L - dl * 1e-3) tip.push_back(i);
-  }
-  auto tip_u = [&]() {
-    double u = 0;
-    for (auto i : tip) u += s.y[i] - m.Y[i];
-    return u / double(tip.size());
-  };
-  const double T_eb = 2 * M_PI / (kL * kL * std::sqrt(E * H * H / 12 / (rho * L * L * L * L)));
-  double prev = tip_u(), t_cross = 0;
-  bool rising = true;
-  while (s.t < 0.75 * T_eb) {
-    sim.step();
-    const double u = tip_u();
-    if (rising && u < prev) rising = false;
-    if (!rising && prev > 0 && u <= 0) {
-      t_cross = s.t - sim.dt_info().dt_s * u / (u - prev);
-      break;
-    }
-    prev = u;
-  }
-  ASSERT_GT(t_cross, 0) << "no zero crossing";
-  const double T = 2 * t_cross;
-  std::printf("cantilever (mps_song, H/dx = 10): T = %.4f s, Euler-Bernoulli %.4f s, error %+.2f %%, %ld steps\n", T, T_eb,
-              100 * (T / T_eb - 1), s.step);
-  EXPECT_NEAR(T / T_eb, 1.0, 0.07);
+  const auto r = verify::cantilever("mps_song", 10);
+  ASSERT_TRUE(std::isfinite(r.error)) << "no zero crossing";
+  std::printf("cantilever (mps_song, H/dx = 10): T = %.4f s, Euler-Bernoulli %.4f s, error %+.2f %%, %ld steps\n", r.period_s,
+              r.reference_s, 100 * r.error, r.steps);
+  EXPECT_NEAR(r.period_s / r.reference_s, 1.0, 0.07);
 }
 
 #include "stability_suite.hpp"

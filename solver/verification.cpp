@@ -1,0 +1,173 @@
+#include "solver/verification.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+#include "particles/particle_set.hpp"
+#include "solver/scene.hpp"
+#include "solver/simulation.hpp"
+
+namespace lungmps::solver::verify {
+
+using nlohmann::json;
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+json pin(const std::string& comps, double x, double y, double z) {
+  return {{"type", "fixed"}, {"components", comps}, {"box_min_mm", {x - 0.1, y - 0.1, z - 0.1}}, {"box_max_mm", {x + 0.1, y + 0.1, z + 0.1}}};
+}
+
+double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
+  const auto& m = sim.model();
+  double u = 0;
+  int c = 0;
+  for (std::size_t i = 0; i < m.n; ++i)
+    if (m.X[i] * 1e3 > xlo_mm && m.X[i] * 1e3 < xhi_mm) {
+      u += sim.state().x[i] - m.X[i];
+      ++c;
+    }
+  return c ? u / c : 0.0;
+}
+
+void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t0) {
+  r.particles = sim.model().n;
+  r.steps = sim.state().step;
+  r.dt_s = sim.dt_info().dt_s;
+  r.wall_s = seconds_since(t0);
+}
+
+}  // namespace
+
+double kv_series(double t, double L, double M, double eta, double rho) {
+  double sum = 0;
+  for (int n = 1; n <= 400; ++n) {
+    const double k = (2 * n - 1) * M_PI / (2 * L);
+    const double b = eta * k * k / rho, c = M * k * k / rho, disc = b * b / 4 - c;
+    double g;
+    if (disc > 0) {  // g = A e^{r1 t} + B e^{r2 t}, A + B = 1, r1 A + r2 B = 0
+      const double s = std::sqrt(disc), r1 = -b / 2 + s, r2 = -b / 2 - s;
+      g = (-r2 * std::exp(r1 * t) + r1 * std::exp(r2 * t)) / (r1 - r2);
+    } else {
+      const double w = std::sqrt(-disc);
+      g = std::exp(-b / 2 * t) * (std::cos(w * t) + b / (2 * w) * std::sin(w * t));
+    }
+    sum += 8.0 / ((2 * n - 1) * (2 * n - 1) * M_PI * M_PI) * g;
+  }
+  return 1 - sum;
+}
+
+json end_tractions(double sigma, double dl, int nx, bool consistent) {
+  const double xend = nx * dl, depth = consistent ? 3 * dl : dl;
+  json t = json::array();
+  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {1, 0, 0}},
+               {"box_min_mm", {xend - depth, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 1e3}}, {"profile", "constant"}});
+  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {-1, 0, 0}},
+               {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {depth, 1e3, 1e3}}, {"profile", "constant"}});
+  return t;
+}
+
+json formulation(const std::string& name) {
+  if (name == "tl_corrected") return {{"type", name}, {"stress_model", "svk"}, {"hourglass_alpha", 0.1}};
+  if (name == "tl_linear") return {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}};
+  return {{"type", name}};
+}
+
+BarResult uniaxial_bar(const std::string& f, int across) {
+  const double E = 780, nu = 0.46, sigma = 0.78;  // 0.1 % strain: linear theory
+  const double dl = 22.5 / across;
+  int nx = int(std::lround(102.5 / dl));
+  if (nx % 2 == 0) ++nx;  // a middle layer of particles
+  const int ny = across, nz = across;
+  const auto ps = lattice_block(nx, ny, nz, dl);
+  const double xm = 0.5 * nx * dl, ym = 0.5 * ny * dl, zm = 0.5 * nz * dl;
+  const double yo = (ny - 0.5) * dl, zo = (nz - 0.5) * dl;  // the outermost rows
+  // Rigid modes only: a point of the middle section fully held, two more against rotations.
+  const double yc = ny % 2 ? ym : ym - 0.5 * dl, zc = nz % 2 ? zm : zm - 0.5 * dl;
+  json cons = json::array({pin("xyz", xm, yc, zc), pin("xy", xm, yc, zo), pin("x", xm, yo, zc)});
+  const bool tl = f != "mps_song";
+  json j = {{"schema_version", 1},
+            {"formulation", formulation(f)},
+            {"integrator", {{"type", "relax"}, {"tolerance", 1e-7}}},
+            {"time", {{"end_s", 1}}},
+            {"materials", {{"bar", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", 960}}}}},
+            {"loads", end_tractions(sigma, dl, nx, tl)},
+            {"constraints", cons}};
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, "uniaxial bar", "."));
+  while (!sim.relax_converged() && sim.state().step < 2000000) sim.step();
+  BarResult r;
+  fill(r, sim, t0);
+  r.converged = sim.relax_converged();
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  const double delta = mean_ux(sim, (nx - 1) * dl, 1e9) - mean_ux(sim, -1e9, dl);
+  double ylo = 0, yhi = 0;
+  int nl = 0, nh = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (std::fabs(m.X[i] * 1e3 - xm) > 0.1) continue;  // the middle cross-section
+    if (m.Y[i] * 1e3 < dl) { ylo += s.y[i] - m.Y[i]; ++nl; }
+    if (m.Y[i] * 1e3 > (ny - 1) * dl) { yhi += s.y[i] - m.Y[i]; ++nh; }
+  }
+  const double eps = sigma / E, L = (nx - 1) * dl * 1e-3, b = (ny - 1) * dl * 1e-3;
+  r.axial_error = delta / (eps * L) - 1;
+  r.lateral_error = (yhi / nh - ylo / nl) / (-nu * eps * b) - 1;
+  return r;
+}
+
+CantileverResult cantilever(const std::string& f, int across, const std::string& integrator) {
+  const double L = 0.2, H = 0.02, E = 2e6, nu = 0.3975, rho = 1000;
+  const double dl = H * 1e3 / across;
+  const int nl = int(std::lround(L * 1e3 / dl)), nclamp = 3;
+  auto ps = lattice_block(nl + nclamp, across, across, dl);
+  for (auto& x : ps.x) x -= nclamp * dl;  // clamped over x < 0
+  json j = {{"schema_version", 1},
+            {"formulation", formulation(f)},
+            {"integrator", {{"type", integrator}, {"safety", 0.8}}},
+            {"time", {{"end_s", 0.2}}},
+            {"materials", {{"beam", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}},
+            {"constraints", json::array({{{"type", "fixed"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {0, 1e3, 1e3}}}})}};
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, "cantilever", "."));
+  auto& s = sim.state();
+  const auto& m = sim.model();
+  const double kL = 1.875, k = kL / L;
+  const double M = std::sin(kL) + std::sinh(kL), N = std::cos(kL) + std::cosh(kL);
+  const double Q = 2 * (std::cos(kL) * std::sinh(kL) - std::sin(kL) * std::cosh(kL));
+  const double c0 = std::sqrt(E / (3 * (1 - 2 * nu)) / rho), Vf = 0.002;
+  std::vector<std::size_t> tip;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double x = m.X[i];
+    if (x > 0) s.vy[i] = Vf * c0 * (M * (std::cos(k * x) - std::cosh(k * x)) - N * (std::sin(k * x) - std::sinh(k * x))) / Q;
+    if (x > L - dl * 1e-3) tip.push_back(i);
+  }
+  auto tip_u = [&]() {
+    double u = 0;
+    for (auto i : tip) u += s.y[i] - m.Y[i];
+    return u / double(tip.size());
+  };
+  CantileverResult r;
+  r.reference_s = 2 * M_PI / (kL * kL * std::sqrt(E * H * H / 12 / (rho * L * L * L * L)));
+  double prev = tip_u(), t_cross = 0;
+  bool rising = true;
+  while (s.t < 0.75 * r.reference_s) {
+    sim.step();
+    const double u = tip_u();
+    if (rising && u < prev) rising = false;
+    if (!rising && prev > 0 && u <= 0) {
+      t_cross = s.t - sim.dt_info().dt_s * u / (u - prev);
+      break;
+    }
+    prev = u;
+  }
+  fill(r, sim, t0);
+  r.period_s = 2 * t_cross;
+  r.error = t_cross > 0 ? r.period_s / r.reference_s - 1 : std::nan("");
+  return r;
+}
+
+}  // namespace lungmps::solver::verify

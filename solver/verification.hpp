@@ -1,0 +1,49 @@
+#pragma once
+// Analytic verification cases of solver-spec.md section 7 as functions, shared by the validation
+// tests (which assert the tolerances at one resolution) and lungmps-study (which runs them
+// at several resolutions and plots error against wall time).
+#include <cstddef>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace lungmps::solver::verify {
+
+// Kelvin-Voigt bar in uniaxial strain, fixed at x = 0, step traction at x = L (spec 7d): the series
+// solution u(L,t) / u_static = 1 - sum_n 8/((2n-1)^2 pi^2) g_n(t), g'' + (eta k^2/rho) g' + (M k^2/rho) g = 0.
+double kv_series(double t, double L, double M, double eta, double rho);
+
+// Equal and opposite end tractions on a bar along x of nx particles: consistent nodal forces over
+// the layers within the support of each end (depth 3 dl), or traction times face area on the end
+// layer (depth dl; mps_song's default). By symmetry the middle section does not move in x.
+nlohmann::json end_tractions(double sigma_pa, double dl_mm, int nx, bool consistent);
+
+// The "formulation" object of a scene by a short name: mps_song, tl_corrected (SVK, hourglass
+// alpha 0.1), tl_linear (linear, alpha 0).
+nlohmann::json formulation(const std::string& name);
+
+struct Run {
+  std::size_t particles = 0;
+  long steps = 0;
+  double dt_s = 0, wall_s = 0;
+};
+
+// (a) Uniaxial bar, static (dynamic relaxation): E 780 Pa, nu 0.46, 0.1 % strain; cross-section
+// 22.5 mm with `across` particles, length about 4.5 times that. Errors are relative: the end
+// displacement against sigma L / E, the width change of the middle section (its outermost rows)
+// against -nu eps b.
+struct BarResult : Run {
+  double axial_error = 0, lateral_error = 0;
+  bool converged = false;
+};
+BarResult uniaxial_bar(const std::string& formulation, int across);
+
+// (b) Cantilever free oscillation: a 3-D square beam, L = 0.2 m, H = 0.02 m with `across` particles
+// across, clamped over three layers, started with the first-mode velocity profile of the spec; the
+// period is twice the first zero crossing of the mean tip displacement, against Euler-Bernoulli
+// T = 0.2770 s.
+struct CantileverResult : Run {
+  double period_s = 0, reference_s = 0, error = 0;
+};
+CantileverResult cantilever(const std::string& formulation, int across, const std::string& integrator = "symplectic_euler");
+
+}  // namespace lungmps::solver::verify
