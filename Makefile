@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability sample_ct clean help run
+.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample sample_ct clean help run
 
 all: build
 
@@ -14,6 +14,7 @@ help:
 	@echo "make test    set up, build, run every test (ctest labels: unit, validation, pipeline)"
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
+	@echo "make study   error against run time of the verification cases (out/study/)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
 
 deps:
@@ -61,6 +62,23 @@ test-sanitize: configure
 fuzz: build
 	@scripts/install-deps.sh --fuzz
 	@LUNGMPS_ITK_LIB=$(abspath $(BUILD))/segmentation/liblungmps_itk.a scripts/fuzz.sh
+
+# Error against run time of the verification cases (docs/study.md): out/study/<case>/study.{csv,svg,png}.
+study: build
+	$(BIN)/lungmps-study --case creep_b --out out/study/creep_b
+	$(BIN)/lungmps-study --case bar --out out/study/bar
+	$(BIN)/lungmps-study --case cantilever --formulations mps_song --out out/study/cantilever
+
+# The workflow on sample_ct/ (labels, surface-driven) at several spacings, then the runs' mean
+# landmark error against wall time (out/study/sample_ct/).
+STUDY_SPACINGS ?= 10 7 5 3.5
+study-sample: build
+	@for s in $(STUDY_SPACINGS); do \
+	  $(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS) SPACING=$$s \
+	    LABELS=sample_ct/exhale_labels.nii.gz END_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv \
+	    OUT=out/study/sample_ct/s$$s > /dev/null || exit 1; done
+	$(BIN)/lungmps-study --case runs --runs $$(echo $(STUDY_SPACINGS) | sed 's|\([^ ]*\)|out/study/sample_ct/s\1|g; s| |,|g') \
+	  --out out/study/sample_ct/summary --force
 
 stability: build
 	$(BIN)/lungmps-bench --stability docs/stability.md

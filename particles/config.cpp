@@ -60,10 +60,32 @@ ConfigReader::ConfigReader(const nlohmann::json* obj, std::shared_ptr<Shared> sh
   if (!obj_) obj_ = &empty_object();
 }
 
+namespace {
+// JSON-pointer tokens: a user's key (a material's name) may hold '~' or '/' (found by make fuzz).
+std::string pointer_token(const std::string& key) {
+  std::string t;
+  for (char c : key) {
+    if (c == '~') t += "~0";
+    else if (c == '/') t += "~1";
+    else t += c;
+  }
+  return t;
+}
+}  // namespace
+
 std::string ConfigReader::where(const std::string& key) const {
-  std::string p = path_;
-  std::replace(p.begin(), p.end(), '/', '.');
-  if (!p.empty() && p[0] == '.') p.erase(0, 1);
+  // "/materials/lung~1left/poisson_ratio" -> "materials.lung/left.poisson_ratio"
+  std::string p;
+  for (std::size_t i = 0; i < path_.size(); ++i) {
+    if (path_[i] == '/') {
+      if (!p.empty()) p += '.';
+    } else if (path_[i] == '~' && i + 1 < path_.size()) {
+      p += path_[i + 1] == '1' ? '/' : '~';
+      ++i;
+    } else {
+      p += path_[i];
+    }
+  }
   return sh_->source + ": " + (p.empty() ? key : (key.empty() ? p : p + "." + key));
 }
 
@@ -209,7 +231,7 @@ ConfigReader ConfigReader::child(const std::string& key, bool required) {
   if (!v && required) fail(key, "is required (an object)");
   if (v && !v->is_object()) fail(key, "must be an object, got " + v->dump());
   eff_node()[key] = nlohmann::json::object();
-  return ConfigReader(v, sh_, path_ + "/" + key);
+  return ConfigReader(v, sh_, path_ + "/" + pointer_token(key));
 }
 
 std::vector<ConfigReader> ConfigReader::children(const std::string& key, bool required) {
@@ -222,7 +244,7 @@ std::vector<ConfigReader> ConfigReader::children(const std::string& key, bool re
   for (std::size_t i = 0; i < v->size(); ++i) {
     if (!(*v)[i].is_object()) fail(key + "[" + std::to_string(i) + "]", "must be an object");
     eff_node()[key].push_back(nlohmann::json::object());
-    out.push_back(ConfigReader(&(*v)[i], sh_, path_ + "/" + key + "/" + std::to_string(i)));
+    out.push_back(ConfigReader(&(*v)[i], sh_, path_ + "/" + pointer_token(key) + "/" + std::to_string(i)));
   }
   return out;
 }

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # make fuzz: builds the libFuzzer targets with clang (AddressSanitizer + UBSan) in build-fuzz/,
 # runs each for FUZZ_SECONDS (default 60), FUZZ_JOBS at a time, from the seed corpus plus what
-# earlier runs found (build-fuzz/corpus/), and prints executions and crashes per target.
+# earlier runs found (build-fuzz/corpus/), and prints executions and crashes per target. Each
+# target runs in libFuzzer's fork mode, which goes on after a finding, so that every finding of
+# the run is written.
 # Crash inputs land in build-fuzz/crashes/<target>/; copy them to tests/fuzz/regressions/<target>/
 # once fixed, so that unit_fuzz_tests replays them.
 set -euo pipefail
@@ -31,6 +33,7 @@ run_one() {
   TMPDIR=$PWD/$B/tmp/$t ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1:fast_unwind_on_malloc=$unwind \
     LSAN_OPTIONS=suppressions=$PWD/tests/fuzz/lsan.supp:print_suppressions=0 UBSAN_OPTIONS=print_stacktrace=1 \
     $B/bin/fuzz_$t -max_total_time="$SECS" -rss_limit_mb=2048 -timeout=30 -print_final_stats=1 \
+      -fork=1 -ignore_crashes=1 -ignore_ooms=1 -ignore_timeouts=1 \
       -artifact_prefix=$B/crashes/$t/ $B/corpus/$t $B/seeds/$t > $B/logs/$t.log 2>&1 || true
 }
 export -f run_one; export B SECS
@@ -38,8 +41,10 @@ printf '%s\n' $TARGETS | xargs -P "$JOBS" -I{} bash -c 'run_one {}'
 printf '%-12s %8s %12s %10s %8s %8s\n' target seconds executions exec/s corpus crashes
 bad=0
 for t in $TARGETS; do
-  execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' $B/logs/$t.log | awk '{print $2}' | tail -1 || true)
-  rate=$(grep -o 'stat::average_exec_per_sec: [0-9]*' $B/logs/$t.log | awk '{print $2}' | tail -1 || true)
+  # fork mode: the parent's last "#N: cov: ... exec/s: R ..." line has the totals.
+  last=$(grep -E '^#[0-9]+: cov' $B/logs/$t.log | tail -1 || true)
+  execs=$(echo "$last" | sed -E 's/^#([0-9]+):.*/\1/')
+  rate=$(echo "$last" | grep -oE 'exec/s: [0-9]+' | awk '{print $2}')
   corpus=$(ls $B/corpus/$t | wc -l)
   crashes=$(ls $B/crashes/$t 2>/dev/null | wc -l)
   printf '%-12s %8s %12s %10s %8s %8s\n' "$t" "$SECS" "${execs:-?}" "${rate:-?}" "$corpus" "$crashes"

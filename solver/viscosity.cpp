@@ -1,9 +1,11 @@
 #include "solver/viscosity.hpp"
 
-#include <Eigen/IterativeLinearSolvers>
-#include <Eigen/SparseCore>
+#include <omp.h>
+
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <string>
 
 #include "particles/error.hpp"
 
@@ -11,18 +13,41 @@ namespace lungmps::solver {
 
 namespace {
 constexpr double kD = 3.0;
-using RowMatrix = Eigen::SparseMatrix<double, Eigen::RowMajor>;
 }  // namespace
 
 // (M - dt C) is symmetric positive definite and well conditioned (its condition number is about
-// 1 + dt nu |L|), so Eigen's Jacobi-preconditioned conjugate gradient, warm-started from the
-// explicit velocity, converges in a few iterations; with a row-major matrix and both triangles
-// Eigen runs its products on all OpenMP threads. One matrix per displacement component, because
-// prescribed components differ.
+// 1 + dt nu |L|), so a Jacobi-preconditioned conjugate gradient, warm-started from the explicit
+// velocity, converges in a few iterations. The three velocity components share one matrix (the
+// coefficients dt c_ij stored along the reference neighbour list, no index array of its own) and
+// one pass over it per iteration: the three CGs run side by side. A prescribed component is held
+// at zero in every CG vector, which drops its row and column (the masked operator is still SPD).
+// Dot products are summed per thread in a fixed order, so results are bit-identical run to run.
 struct Viscosity::Solver {
-  std::array<RowMatrix, 3> A;
-  std::array<Eigen::ConjugateGradient<RowMatrix, Eigen::Lower | Eigen::Upper>, 3> cg;
+  std::vector<double> offdiag;  // dt c_ij, along m.nb
+  std::vector<double> diag;     // m_i + dt sum_j c_ij
 };
+
+namespace {
+
+// Per-thread partial sums of three dot products, added in thread order (deterministic).
+template <typename Kernel>
+std::array<double, 3> sum3(std::size_t n, Kernel&& k) {
+  const int nt = omp_get_max_threads();
+  std::vector<std::array<double, 3>> part(std::size_t(nt), {0, 0, 0});
+#pragma omp parallel
+  {
+    std::array<double, 3> p = {0, 0, 0};
+#pragma omp for schedule(static)
+    for (long i = 0; i < long(n); ++i) k(std::size_t(i), p);
+    part[std::size_t(omp_get_thread_num())] = p;
+  }
+  std::array<double, 3> s = {0, 0, 0};
+  for (const auto& p : part)
+    for (int c = 0; c < 3; ++c) s[std::size_t(c)] += p[std::size_t(c)];
+  return s;
+}
+
+}  // namespace
 
 double Viscosity::coefficient(std::size_t i, std::size_t j) const {
   const double dx = m_.X[j] - m_.X[i], dy = m_.Y[j] - m_.Y[i], dz = m_.Z[j] - m_.Z[i];
@@ -79,49 +104,122 @@ void Viscosity::implicit_update(State& s, double dt) {
   const std::size_t n = m.n;
   if (!solver_ || dt != solver_dt_) {
     solver_ = std::make_shared<Solver>();
-    for (int c = 0; c < 3; ++c) {
-      std::vector<Eigen::Triplet<double>> t;
-      t.reserve(m.nb.pairs() + n);
-      for (std::size_t i = 0; i < n; ++i) {
-        const bool fi = m.fixed_mask[i] & (1u << c);
-        if (fi) { t.emplace_back(int(i), int(i), 1.0); continue; }
-        double diag = m.mass[i];
-        for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-          const std::size_t j = m.nb.index[q];
-          const double cij = coefficient(i, j);
-          diag += dt * cij;
-          if (!(m.fixed_mask[j] & (1u << c))) t.emplace_back(int(i), int(j), -dt * cij);
-        }
-        t.emplace_back(int(i), int(i), diag);
+    solver_->offdiag.resize(m.nb.index.size());
+    solver_->diag.resize(n);
+    for_each_particle(n, [&](std::size_t i) {
+      double d = m.mass[i];
+      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+        const double c = dt * coefficient(i, m.nb.index[q]);
+        solver_->offdiag[q] = c;
+        d += c;
       }
-      auto& A = solver_->A[std::size_t(c)];
-      A.resize(Eigen::Index(n), Eigen::Index(n));
-      A.setFromTriplets(t.begin(), t.end());
-      solver_->cg[std::size_t(c)].setTolerance(1e-9);
-      solver_->cg[std::size_t(c)].setMaxIterations(1000);
-      solver_->cg[std::size_t(c)].compute(A);
-    }
+      solver_->diag[i] = d;
+    });
     solver_dt_ = dt;
   }
-  std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
-  double diss = 0;
-  for (int c = 0; c < 3; ++c) {
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(Eigen::Index(n));
-    for (std::size_t i = 0; i < n; ++i) b[long(i)] = (m.fixed_mask[i] & (1u << c)) ? 0.0 : m.mass[i] * (*comp[c])[i];
-    Eigen::VectorXd guess = Eigen::VectorXd::Zero(Eigen::Index(n));
-    for (std::size_t i = 0; i < n; ++i) guess[long(i)] = (m.fixed_mask[i] & (1u << c)) ? 0.0 : (*comp[c])[i];
-    const Eigen::VectorXd v = solver_->cg[std::size_t(c)].solveWithGuess(b, guess);
-    if (solver_->cg[std::size_t(c)].info() != Eigen::Success)
-      throw NumericalError("viscosity: the implicit velocity solve did not converge (error " +
-                           std::to_string(solver_->cg[std::size_t(c)].error()) + ")");
-    for (std::size_t i = 0; i < n; ++i) {
-      const double old = (*comp[c])[i];
-      // Dissipated energy of this step: (M v_old - M v_new) . v_new
-      diss += m.mass[i] * (old - v[long(i)]) * v[long(i)];
-      (*comp[c])[i] = v[long(i)];
+  const auto& od = solver_->offdiag;
+  const auto& dg = solver_->diag;
+  auto free_c = [&](std::size_t i, int c) { return !(m.fixed_mask[i] & (1u << c)); };
+  // Component-interleaved vectors (x, y, z per particle): one pass reads a neighbour's three.
+  std::vector<double> v(3 * n), r(3 * n), z(3 * n), p(3 * n), ap(3 * n);
+  const std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
+  for_each_particle(n, [&](std::size_t i) {
+    for (int c = 0; c < 3; ++c) v[3 * i + std::size_t(c)] = free_c(i, c) ? (*comp[c])[i] : 0.0;
+  });
+  // y = A x on the free components (x is zero on the prescribed ones).
+  auto apply = [&](const std::vector<double>& x, std::vector<double>& y) {
+    for_each_particle(n, [&](std::size_t i) {
+      double sx = 0, sy = 0, sz = 0;
+      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+        const std::size_t j = 3 * std::size_t(m.nb.index[q]);
+        sx += od[q] * x[j];
+        sy += od[q] * x[j + 1];
+        sz += od[q] * x[j + 2];
+      }
+      const double s3[3] = {sx, sy, sz};
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t k = 3 * i + std::size_t(c);
+        y[k] = free_c(i, c) ? dg[i] * x[k] - s3[c] : 0.0;
+      }
+    });
+  };
+  // r = M v* - A v (the warm start is v*), z = D^-1 r, p = z.
+  apply(v, ap);
+  auto rz = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t k = 3 * i + std::size_t(c);
+      const double b = free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0;
+      r[k] = b - ap[k];
+      z[k] = r[k] / dg[i];
+      p[k] = z[k];
+      acc[std::size_t(c)] += r[k] * z[k];
     }
+  });
+  const auto bb = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+    for (int c = 0; c < 3; ++c) {
+      const double b = free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0;
+      acc[std::size_t(c)] += b * b;
+    }
+  });
+  const double tol2 = 1e-18;  // relative residual 1e-9, as before
+  std::array<bool, 3> done;
+  auto converged = [&](const std::array<double, 3>& rr) {
+    bool all = true;
+    for (int c = 0; c < 3; ++c) {
+      done[std::size_t(c)] = rr[std::size_t(c)] <= tol2 * std::max(bb[std::size_t(c)], 1e-300);
+      all = all && done[std::size_t(c)];
+    }
+    return all;
+  };
+  auto rr = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+    for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += r[3 * i + std::size_t(c)] * r[3 * i + std::size_t(c)];
+  });
+  int it = 0;
+  const int max_it = 1000;
+  for (; it < max_it && !converged(rr); ++it) {
+    apply(p, ap);
+    const auto pap = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += p[3 * i + std::size_t(c)] * ap[3 * i + std::size_t(c)];
+    });
+    std::array<double, 3> alpha;
+    for (int c = 0; c < 3; ++c)
+      alpha[std::size_t(c)] = done[std::size_t(c)] || pap[std::size_t(c)] <= 0 ? 0.0 : rz[std::size_t(c)] / pap[std::size_t(c)];
+    const auto rz_new = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t k = 3 * i + std::size_t(c);
+        v[k] += alpha[std::size_t(c)] * p[k];
+        r[k] -= alpha[std::size_t(c)] * ap[k];
+        z[k] = r[k] / dg[i];
+        acc[std::size_t(c)] += r[k] * z[k];
+      }
+    });
+    for_each_particle(n, [&](std::size_t i) {
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t k = 3 * i + std::size_t(c);
+        const double beta = rz[std::size_t(c)] > 0 ? rz_new[std::size_t(c)] / rz[std::size_t(c)] : 0.0;
+        p[k] = z[k] + beta * p[k];
+      }
+    });
+    rz = rz_new;
+    rr = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += r[3 * i + std::size_t(c)] * r[3 * i + std::size_t(c)];
+    });
   }
-  last_dissipation_ = diss;
+  if (!converged(rr) || !std::isfinite(rr[0] + rr[1] + rr[2]))
+    throw NumericalError("viscosity: the implicit velocity solve did not converge in " + std::to_string(max_it) +
+                         " iterations (relative residual " + std::to_string(std::sqrt(std::max({rr[0] / bb[0], rr[1] / bb[1], rr[2] / bb[2]}))) + ")");
+  last_iterations_ = it;
+  std::vector<double>* out[3] = {&s.vx, &s.vy, &s.vz};
+  last_dissipation_ = sum_over_particles(n, [&](std::size_t i) {
+    double d = 0;
+    for (int c = 0; c < 3; ++c) {
+      const double old = (*out[c])[i], nv = v[3 * i + std::size_t(c)];
+      // Dissipated energy of this step: (M v_old - M v_new) . v_new
+      if (free_c(i, c)) d += m.mass[i] * (old - nv) * nv;
+      (*out[c])[i] = nv;
+    }
+    return d;
+  });
 }
 
 }  // namespace lungmps::solver

@@ -5,7 +5,7 @@
 // (S_i = lambda0 n0 inside; the pair mean of S keeps the operator consistent at a surface, where
 // the plain lambda0 n0 under-counts, and the matrix symmetric). eta_ij and V_ij are pair means. Explicitly it is one more neighbour pass; implicitly
 // (integrator semi_implicit) it is the constant symmetric matrix C of the same sum, and each step
-// solves (M - dt C) v_new = M v* per component (Eigen sparse Cholesky, or CG for large sets).
+// solves (M - dt C) v_new = M v* for the three components at once (Jacobi-preconditioned CG).
 #include <memory>
 #include <vector>
 
@@ -24,6 +24,7 @@ class Viscosity {
   // Backward-Euler velocity update v <- (M - dt C)^-1 M v for the free components.
   void implicit_update(State& s, double dt);
   double last_dissipation() const { return last_dissipation_; }
+  int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
 
  private:
   double coefficient(std::size_t i, std::size_t j) const;
@@ -31,6 +32,7 @@ class Viscosity {
   std::vector<double> moment_;  // S_i
   double max_rate_ = 0;
   double last_dissipation_ = 0;
+  int last_iterations_ = 0;
   struct Solver;
   std::shared_ptr<Solver> solver_;
   double solver_dt_ = -1;

@@ -18,8 +18,11 @@
 #include <chrono>
 #include <cstring>
 #include <cmath>
+#include <filesystem>
+#include <map>
 #include <sstream>
 
+#include "particles/config.hpp"
 #include "particles/error.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/stage.hpp"
@@ -31,6 +34,7 @@
 using namespace lungmps;
 using namespace lungmps::solver;
 using nlohmann::json;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -106,6 +110,65 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
                  {"runs", table}};
 }
 
+// Case "runs": finished workflow runs (make run / make study-sample), each a folder with
+// voxelize/, simulate/ and compare/; error = the mean landmark error of compare/report.json
+// against the wall time of voxelize + simulate, one curve per integrator.
+void run_runs_case(StageContext& ctx) {
+  if (!ctx.has("runs")) throw UsageError("--case runs needs --runs DIR1,DIR2,.. (folders of make run)");
+  std::map<std::string, Series> curves;
+  std::string csv =
+      "# error: mean landmark error (mm) of compare/report.json; wall: voxelize + simulate (s)\n"
+      "run,integrator,spacing_mm,particles,steps,wall_s,landmark_error_mm,no_motion_mm,p95_mm,dice_right,dice_left,tumor_centroid_error_mm\n";
+  json table = json::array();
+  for (const auto& dir : split_names(ctx.arg("runs"))) {
+    const fs::path d(dir);
+    for (const char* f : {"voxelize/voxelize.json", "simulate/simulate.json", "compare/report.json"})
+      if (!fs::exists(d / f)) throw InputError((d / f).string() + ": missing (is " + dir + " a finished run?)");
+    const json vox = read_json_file((d / "voxelize/voxelize.json").string());
+    const json sim = read_json_file((d / "simulate/simulate.json").string());
+    const json rep = read_json_file((d / "compare/report.json").string());
+    ctx.add_input("run " + dir, (d / "compare/report.json").string());
+    if (!rep.contains("landmarks")) throw InputError((d / "compare/report.json").string() + ": no landmark errors (run with LANDMARKS=)");
+    auto num = [](const json& j, std::initializer_list<const char*> path) {
+      const json* p = &j;
+      for (const char* k : path) {
+        if (!p->is_object() || !p->contains(k)) return std::nan("");
+        p = &(*p)[k];
+      }
+      return p->is_number() ? p->get<double>() : std::nan("");
+    };
+    const double wall = num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"});
+    const double err = num(rep, {"landmarks", "error_mm", "mean"});
+    const std::string integ = sim["results"].value("integrator", std::string("?"));
+    const double spacing = num(vox, {"results", "spacing_mm"});
+    char row[512];
+    std::snprintf(row, sizeof row, "%s,%s,%g,%.0f,%.0f,%.2f,%.3f,%.3f,%.3f,%.4f,%.4f,%.3f\n", dir.c_str(), integ.c_str(), spacing,
+                  num(sim, {"results", "particles"}), num(sim, {"results", "steps"}), wall, err,
+                  num(rep, {"landmarks", "no_motion_mm", "mean"}), num(rep, {"landmarks", "error_mm", "p95"}),
+                  num(rep, {"labels", "right_lung", "dice_simulated_vs_end"}), num(rep, {"labels", "left_lung", "dice_simulated_vs_end"}),
+                  num(rep, {"tumor", "centroid_error_norm_mm"}));
+    csv += row;
+    ctx.log.info(std::string(row, std::strlen(row) - 1));
+    auto& c = curves[integ];
+    if (c.label.empty()) c = Series{integ, {}, {}, kColours[curves.size() % 6], false, false, {}};
+    c.x.push_back(wall);
+    c.y.push_back(err);
+    char lab[32];
+    std::snprintf(lab, sizeof lab, "%g mm", spacing);
+    c.point_labels.push_back(lab);
+    table.push_back({{"run", dir}, {"integrator", integ}, {"spacing_mm", spacing}, {"wall_s", wall}, {"landmark_error_mm", err}});
+  }
+  std::vector<Series> series;
+  for (auto& [k, c] : curves) series.push_back(c);
+  write_text_atomic(ctx.output("study.csv"), csv);
+  ctx.add_output("study.csv");
+  for (const auto& p : write_plot(ctx.out.string(), "study",
+                                  line_plot_svg("Workflow runs: mean landmark error vs wall time; points: particle spacing", "wall time (s)",
+                                                "mean landmark error (mm)", series)))
+    ctx.add_output(p);
+  ctx.results = {{"case", "runs"}, {"reference", "landmarks of each run's compare/report.json"}, {"runs", table}};
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -118,15 +181,22 @@ int main(int argc, char** argv) {
       "  bar         the uniaxial bar of spec 7a, static; resolutions: particles across (default 5,9,13,17);\n"
       "              one curve per --formulations and quantity (end displacement, width change)\n"
       "  cantilever  the 3-D beam of spec 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
+      "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
+      "              of voxelize + simulate, one curve per integrator\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {{"case", "NAME", "creep_b (default), bar or cantilever", false},
+  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever or runs", false},
+                 {"runs", "D1,D2,..", "case runs: finished make-run folders (voxelize/, simulate/, compare/ with landmarks)", false},
                  {"resolutions", "N1,N2,..", "see above", false},
                  {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
                  {"formulations", "F1,F2,..", "bar, cantilever: default mps_song,tl_corrected", false}};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.arg_or("case", "creep_b");
-    if (cs != "creep_b" && cs != "bar" && cs != "cantilever")
-      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever)");
+    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "runs")
+      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, runs)");
+    if (cs == "runs") {
+      run_runs_case(ctx);
+      return;
+    }
     std::vector<int> res;
     const char* def_res = cs == "creep_b" ? "10,14,20,28" : cs == "bar" ? "5,9,13,17" : "6,10,14,20";
     for (double v : parse_number_list("resolutions", ctx.arg_or("resolutions", def_res)))

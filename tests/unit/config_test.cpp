@@ -71,3 +71,17 @@ TEST(Config, RangeKinds) {
   EXPECT_FALSE(Range::positive().contains(0.0));
   EXPECT_FALSE(Range::any().contains(std::nan("")));
 }
+
+// A name chosen by the user (a material) may hold '/' or '~': the effective document keeps it, and
+// messages name it as written (make fuzz found a '~' that broke the JSON pointer of the path).
+TEST(Config, KeysWithSlashAndTildeAreKeptAndNamed) {
+  json doc = {{"materials", {{"lung/left~1", {{"poisson_ratio", 0.7}}}, {"a~b", {{"poisson_ratio", 0.3}}}}}};
+  ConfigReader r(doc, "scene.json");
+  auto ms = r.child("materials");
+  auto ab = ms.child("a~b");
+  EXPECT_DOUBLE_EQ(ab.number("poisson_ratio", 0.3, Range::half_open(-1, 0.5)), 0.3);
+  auto m = ms.child("lung/left~1");
+  const auto msg = usage_message([&] { m.number("poisson_ratio", 0.3, Range::half_open(-1, 0.5)); });
+  EXPECT_NE(msg.find("scene.json: materials.lung/left~1.poisson_ratio"), std::string::npos) << msg;
+  EXPECT_DOUBLE_EQ(r.effective()["materials"]["a~b"]["poisson_ratio"].get<double>(), 0.3);
+}
