@@ -44,9 +44,9 @@ for t in $TARGETS; do
   # fork mode: the parent's last "#N: cov: ... exec/s: R ..." line has the totals.
   last=$(grep -E '^#[0-9]+: cov' $B/logs/$t.log | tail -1 || true)
   execs=$(echo "$last" | sed -E 's/^#([0-9]+):.*/\1/')
-  rate=$(echo "$last" | grep -oE 'exec/s: [0-9]+' | awk '{print $2}')
+  rate=$(echo "$last" | grep -oE 'exec/s:? [0-9]+' | awk '{print $2}' || true)
   corpus=$(ls $B/corpus/$t | wc -l)
-  crashes=$(ls $B/crashes/$t 2>/dev/null | wc -l)
+  crashes=$(ls $B/crashes/$t 2>/dev/null | wc -l || true)
   printf '%-12s %8s %12s %10s %8s %8s\n' "$t" "$SECS" "${execs:-?}" "${rate:-?}" "$corpus" "$crashes"
   [ "$crashes" -eq 0 ] || bad=1
 done

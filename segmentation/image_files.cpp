@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cstring>
+#include <cmath>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -98,54 +100,110 @@ void check_nifti(const std::string& path, std::uint64_t payload) {
     throw InputError(path + ": truncated: " + std::to_string(have) + " bytes of data where the header needs " + std::to_string(need));
 }
 
-void check_metaimage(const std::string& path, std::uint64_t payload) {
+struct MetaHeader {
+  std::map<std::string, std::string> field;
+  std::uint64_t header_end = 0;
+};
+
+std::string trim(std::string s) {
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.pop_back();
+  std::size_t b = 0;
+  while (b < s.size() && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+  return s.substr(b);
+}
+
+// The MetaImage header, strictly: "Key = Value" lines of printable text up to ElementDataFile,
+// NDims 1..4, DimSize and ElementSpacing/ElementSize positive, ElementDataFile LOCAL or one file
+// name. ITK's MetaIO reads far less strictly and divides by zero, loops or reads a garbage file
+// name on what it lets through (found by make fuzz).
+MetaHeader read_metaimage_header(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw InputError(path + ": cannot open the file");
-  std::string line, data_file;
-  bool compressed = false;
-  long header_size = 0;
-  std::uint64_t header_end = 0;
-  // The header is text up to and including the ElementDataFile line.
-  for (int n = 0; n < 200 && std::getline(f, line); ++n) {
+  MetaHeader h;
+  std::string line;
+  int n = 0;
+  for (; n < 200 && std::getline(f, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    for (char c : line)
+      if (static_cast<unsigned char>(c) < 32 || static_cast<unsigned char>(c) > 126)
+        throw InputError(path + ": header line " + std::to_string(n + 1) + " holds non-text bytes (not a MetaImage header, or corrupt)");
+    if (trim(line).empty()) continue;
     const auto eq = line.find('=');
-    if (eq == std::string::npos) continue;
-    auto trim = [](std::string s) {
-      while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.pop_back();
-      std::size_t b = 0;
-      while (b < s.size() && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
-      return s.substr(b);
-    };
+    if (eq == std::string::npos) throw InputError(path + ": header line " + std::to_string(n + 1) + " is not 'Key = Value'");
     const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
-    if (key == "CompressedData") compressed = value == "True" || value == "true" || value == "1";
-    if (key == "HeaderSize") header_size = std::atol(value.c_str());
+    h.field[key] = value;
     if (key == "ElementDataFile") {
-      data_file = value;
-      header_end = std::uint64_t(f.tellg());
+      h.header_end = std::uint64_t(f.tellg());
       break;
     }
   }
-  if (data_file.empty()) return;  // ITK's own checks apply
-  if (compressed) {
-    // Deflate packs at most about 1032:1: a header cannot promise more than that from its file.
-    if (data_file == "LOCAL" && (fs::file_size(path) - header_end) * 1100 < payload)
-      throw InputError(path + ": the header promises " + std::to_string(payload) + " bytes of voxel data; " +
-                       std::to_string(fs::file_size(path) - header_end) + " compressed bytes cannot hold them");
-    return;
+  if (!h.field.count("ElementDataFile")) throw InputError(path + ": the MetaImage header has no ElementDataFile line");
+  auto numbers = [&](const std::string& key) {
+    std::vector<double> v;
+    std::istringstream is(h.field.at(key));
+    std::string tok;
+    while (is >> tok) {
+      char* end = nullptr;
+      const double x = std::strtod(tok.c_str(), &end);
+      if (!end || *end != '\0' || !std::isfinite(x)) throw InputError(path + ": " + key + " '" + h.field.at(key) + "' is not a list of numbers");
+      v.push_back(x);
+    }
+    return v;
+  };
+  if (!h.field.count("NDims")) throw InputError(path + ": the MetaImage header has no NDims");
+  const auto nd = numbers("NDims");
+  if (nd.size() != 1 || nd[0] < 1 || nd[0] > 4 || nd[0] != std::floor(nd[0]))
+    throw InputError(path + ": NDims '" + h.field["NDims"] + "' is not 1 to 4");
+  const std::size_t dims = std::size_t(nd[0]);
+  if (!h.field.count("DimSize")) throw InputError(path + ": the MetaImage header has no DimSize");
+  const auto ds = numbers("DimSize");
+  if (ds.size() != dims) throw InputError(path + ": DimSize has " + std::to_string(ds.size()) + " values for NDims " + std::to_string(dims));
+  for (double d : ds)
+    if (d < 1 || d > 1e6 || d != std::floor(d)) throw InputError(path + ": DimSize '" + h.field["DimSize"] + "' is not positive whole numbers");
+  for (const char* key : {"ElementSpacing", "ElementSize"})
+    if (h.field.count(key)) {
+      const auto sp = numbers(key);
+      if (sp.size() < dims) throw InputError(path + ": " + key + " has " + std::to_string(sp.size()) + " values for NDims " + std::to_string(dims));
+      for (double x : sp)
+        if (!(x > 0)) throw InputError(path + ": " + key + " '" + h.field[key] + "' is not positive");
+    }
+  if (h.field.count("CompressedDataSize")) {
+    const auto c = numbers("CompressedDataSize");
+    if (c.size() != 1 || !(c[0] > 0)) throw InputError(path + ": CompressedDataSize '" + h.field["CompressedDataSize"] + "' is not positive");
   }
-  if (data_file == "LOCAL") {
-    const std::uint64_t have = fs::file_size(path) - header_end;
-    if (have < payload)
-      throw InputError(path + ": truncated: " + std::to_string(have) + " bytes of data where the header needs " + std::to_string(payload));
-    return;
-  }
-  if (data_file == "LIST" || data_file.find('%') != std::string::npos) return;
-  const fs::path raw = fs::path(path).parent_path() / data_file;
-  if (!fs::exists(raw)) throw InputError(path + ": its data file " + raw.string() + " does not exist");
-  const std::uint64_t have = fs::file_size(raw);
-  if (have < payload + std::uint64_t(std::max(0L, header_size)))
-    throw InputError(raw.string() + ": truncated: " + std::to_string(have) + " bytes where " + path + " needs " + std::to_string(payload));
+  const std::string& df = h.field["ElementDataFile"];
+  if (df.empty() || df == "LIST" || df.find('%') != std::string::npos || df.rfind("LIST", 0) == 0)
+    throw InputError(path + ": ElementDataFile '" + df + "': lungmps reads LOCAL data or one data file, not lists or patterns");
+  return h;
 }
 
+void check_metaimage(const std::string& path, std::uint64_t payload) {
+  const MetaHeader h = read_metaimage_header(path);
+  auto flag = [&](const char* key) {
+    auto it = h.field.find(key);
+    return it != h.field.end() && (it->second == "True" || it->second == "true" || it->second == "1");
+  };
+  const bool compressed = flag("CompressedData");
+  const std::string& data_file = h.field.at("ElementDataFile");
+  std::error_code ec;
+  const std::uint64_t file_bytes = fs::file_size(path, ec);
+  if (ec) throw InputError(path + ": cannot read its size");
+  const std::uint64_t local = file_bytes > h.header_end ? file_bytes - h.header_end : 0;
+  if (data_file == "LOCAL") {
+    // Deflate packs at most about 1032:1: a header cannot promise more than that from its file.
+    if (compressed ? local * 1100 < payload : local < payload)
+      throw InputError(path + ": truncated: " + std::to_string(local) + (compressed ? " compressed" : "") + " bytes of data where the header needs " +
+                       std::to_string(payload));
+    return;
+  }
+  const fs::path raw = fs::path(data_file).is_absolute() ? fs::path(data_file) : fs::path(path).parent_path() / data_file;
+  if (!fs::is_regular_file(raw, ec)) throw InputError(path + ": its data file " + raw.string() + " does not exist");
+  const std::uint64_t have = fs::file_size(raw, ec);
+  long header_size = 0;
+  if (h.field.count("HeaderSize")) header_size = std::atol(h.field.at("HeaderSize").c_str());
+  if (ec || (compressed ? have * 1100 < payload : have < payload + std::uint64_t(std::max(0L, header_size))))
+    throw InputError(raw.string() + ": truncated: " + std::to_string(have) + " bytes where " + path + " needs " + std::to_string(payload));
+}
 
 void check_nrrd(const std::string& path, std::uint64_t payload) {
   std::ifstream f(path, std::ios::binary);
@@ -180,6 +238,10 @@ void check_nrrd(const std::string& path, std::uint64_t payload) {
 }
 
 }  // namespace
+
+void check_image_header(const std::string& path) {
+  if (ends_with(path, ".mha") || ends_with(path, ".mhd")) (void)read_metaimage_header(path);
+}
 
 void check_image_file(const std::string& path, std::uint64_t payload_bytes) {
   if (ends_with(path, ".nii") || ends_with(path, ".nii.gz")) check_nifti(path, payload_bytes);

@@ -38,6 +38,7 @@ std::string one_line(const std::string& text) {
 
 void check_readable_volume(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
+  check_image_header(path);
   StderrCapture quiet;  // ITK, MetaIO and the NIfTI library print their own warnings
   auto io = itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::ImageIOFactory::FileModeEnum::ReadMode);
   if (!io) throw InputError(path + ": not an image format lungmps reads (DICOM folder, .nii/.nii.gz, .mha/.mhd, .nrrd)");
@@ -59,6 +60,13 @@ void check_readable_volume(const std::string& path) {
     if (io->GetDimensions(a) < 2)
       throw InputError(path + ": axis " + std::to_string(a) + " has " + std::to_string(io->GetDimensions(a)) +
                        " voxel(s); a 3-D volume is needed");
+  for (unsigned a = 0; a < 3; ++a) {
+    if (!(io->GetSpacing(a) > 0) || !std::isfinite(io->GetSpacing(a)))
+      throw InputError(path + ": voxel spacing " + std::to_string(io->GetSpacing(a)) + " along axis " + std::to_string(a) + " is not positive");
+    if (!std::isfinite(io->GetOrigin(a))) throw InputError(path + ": the origin is not finite");
+    for (unsigned b = 0; b < 3; ++b)
+      if (!std::isfinite(io->GetDirection(a)[b])) throw InputError(path + ": the direction matrix is not finite");
+  }
   std::uint64_t payload = 0;
   try {
     payload = std::uint64_t(io->GetImageSizeInBytes());  // throws on an unknown pixel type
