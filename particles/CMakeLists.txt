@@ -6,6 +6,7 @@ add_library(lungmps_particles STATIC
   neighbours.cpp
   voxelize.cpp
   interpolate.cpp
+  vtk_xml_check.cpp
 )
 target_include_directories(lungmps_particles PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_particles PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen OpenMP::OpenMP_CXX

@@ -20,6 +20,7 @@
 #include <vtkXMLUnstructuredGridWriter.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -28,6 +29,7 @@
 
 #include "particles/error.hpp"
 #include "particles/stderr_capture.hpp"
+#include "particles/vtk_xml_check.hpp"
 
 namespace lungmps {
 
@@ -86,99 +88,9 @@ void write_grid(const std::string& path, vtkUnstructuredGrid* grid) {
   if (w->Write() != 1) throw InputError(path + ": cannot write the .vtu file");
 }
 
-// The sizes a .vtu header promises, checked against the file before VTK allocates for them: a
-// corrupt NumberOfPoints would otherwise make the reader ask for any amount of memory. Zlib packs
-// at most about 1032:1, so N values of at least 1 byte each need N / 1100 bytes of file.
-void check_vtu_header(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  std::string head(std::size_t(1) << 20, '\0');
-  f.read(&head[0], std::streamsize(head.size()));
-  head.resize(std::size_t(f.gcount()));
-  const auto end = head.find("<AppendedData");
-  if (end != std::string::npos) head.resize(end);
-  const double bytes = double(std::filesystem::file_size(path));
-  // Attribute values VTK 9.1's reader dereferences without checking (an unknown format="..."
-  // crashed it in ReadXMLInformation: found by make fuzz).
-  const struct {
-    const char* attr;
-    std::vector<std::string> known;
-  } words[] = {{"format", {"ascii", "binary", "appended"}},
-               {"header_type", {"UInt32", "UInt64"}},
-               {"byte_order", {"LittleEndian", "BigEndian"}},
-               {"compressor", {"vtkZLibDataCompressor", "vtkLZ4DataCompressor", "vtkLZMADataCompressor"}},
-               {"encoding", {"raw", "base64"}},
-               {"type", {"UnstructuredGrid", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Float32",
-                         "Float64", "String", "Bit", "Char", "IdType"}}};
-  for (const auto& w : words) {
-    const std::string key = std::string(" ") + w.attr + "=\"";
-    for (auto at = head.find(key); at != std::string::npos; at = head.find(key, at + 1)) {
-      const auto b = at + key.size(), e = head.find('"', b);
-      const std::string v = head.substr(b, e == std::string::npos ? std::string::npos : e - b);
-      if (std::find(w.known.begin(), w.known.end(), v) == w.known.end())
-        throw InputError(path + ": " + w.attr + "=\"" + v.substr(0, 40) + "\" is not a VTK XML value (corrupt?)");
-    }
-  }
-  const struct {
-    const char* key;
-    double limit;
-  } checks[] = {{"NumberOfPoints", 1100 * bytes}, {"NumberOfCells", 1100 * bytes}, {"NumberOfTuples", 1100 * bytes},
-                {"NumberOfComponents", 1024}};
-  for (const auto& c : checks) {
-    const std::string key = std::string(c.key) + "=\"";
-    for (auto at = head.find(key); at != std::string::npos; at = head.find(key, at + 1)) {
-      const double n = std::strtod(head.c_str() + at + key.size(), nullptr);
-      if (!(n >= 0 && n <= c.limit))
-        throw InputError(path + ": the header gives " + c.key + " " + std::to_string(n) + ", more than a file of " +
-                         std::to_string(long(bytes)) + " bytes can hold (corrupt?)");
-    }
-  }
-}
-
-// The appended binary blocks of a VTK XML file: each array's header (a byte count, or with a
-// compressor: block count, block size, last block size and the compressed sizes) must fit in the
-// file and promise no more than zlib can unpack from it, before VTK allocates for it.
-void check_vtu_appended(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  const std::string all((std::istreambuf_iterator<char>(f)), {});
-  const auto app = all.find("<AppendedData");
-  if (app == std::string::npos) return;
-  const auto enc = all.find("encoding=\"raw\"", app);
-  const auto underscore = all.find('_', app);
-  if (enc == std::string::npos || underscore == std::string::npos || enc > underscore) return;  // base64: VTK checks
-  const std::size_t base = underscore + 1;
-  const std::string head = all.substr(0, app);
-  const bool wide = head.find("header_type=\"UInt64\"") != std::string::npos;
-  const bool compressed = head.find("compressor=\"") != std::string::npos;
-  const std::size_t w = wide ? 8 : 4;
-  auto word = [&](std::size_t at) -> double {
-    if (at + w > all.size()) throw InputError(path + ": appended data header at byte " + std::to_string(at) + " runs past the end of the file (truncated?)");
-    std::uint64_t v = 0;
-    std::memcpy(&v, all.data() + at, w);  // little-endian hosts; the writer's byte order
-    return double(v);
-  };
-  const double room = double(all.size());
-  for (auto at = head.find("offset=\""); at != std::string::npos; at = head.find("offset=\"", at + 1)) {
-    const double off = std::strtod(head.c_str() + at + 8, nullptr);
-    if (!(off >= 0 && base + off < room)) throw InputError(path + ": an array's offset " + std::to_string(off) + " lies outside the file (truncated?)");
-    const std::size_t h = base + std::size_t(off);
-    if (!compressed) {
-      if (word(h) > room) throw InputError(path + ": an array claims " + std::to_string(word(h)) + " bytes, more than the file holds (corrupt?)");
-      continue;
-    }
-    const double nblocks = word(h), block = word(h + w), last = word(h + 2 * w);
-    if (nblocks * double(w) > room || block > room * 1100 || last > block)
-      throw InputError(path + ": the compressed block header at byte " + std::to_string(h) + " is not valid (corrupt?)");
-    double packed = 0;
-    for (std::size_t b = 0; b < std::size_t(nblocks); ++b) packed += word(h + (3 + b) * w);
-    if (packed > room || nblocks * block > room * 1100)
-      throw InputError(path + ": the compressed block header at byte " + std::to_string(h) + " promises more data than the file holds (corrupt?)");
-  }
-}
-
 vtkSmartPointer<vtkUnstructuredGrid> read_grid(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": no such file");
-  check_vtu_header(path);
-  check_vtu_appended(path);
+  check_vtk_xml_file(path);
   StderrCapture quiet;  // VTK's parser logs its errors on stderr; a stage's error is one line
   vtkNew<vtkXMLUnstructuredGridReader> r;
   if (!r->CanReadFile(path.c_str())) throw InputError(path + ": not a VTK XML unstructured grid (.vtu) file");
@@ -320,29 +232,39 @@ ParticleSet read_particles_vtu(const std::string& path) {
     ps.depth_mm[k] = float(depth->GetTuple1(i));
   }
   auto* fd = g->GetFieldData();
-  if (auto* s = fd->GetArray("spacing_mm")) ps.spacing_mm = s->GetTuple1(0);
-  if (!(ps.spacing_mm > 0)) throw InputError(path + ": field 'spacing_mm' is missing or not positive");
-  if (auto* ax = fd->GetArray("lattice_axes"); ax && ax->GetNumberOfTuples() == 9)
+  if (auto* s = fd->GetArray("spacing_mm"); s && s->GetNumberOfTuples() >= 1 && s->GetNumberOfComponents() == 1)
+    ps.spacing_mm = s->GetTuple1(0);
+  if (!(ps.spacing_mm > 0) || !std::isfinite(ps.spacing_mm)) throw InputError(path + ": field 'spacing_mm' is missing or not positive");
+  if (auto* ax = fd->GetArray("lattice_axes"); ax && ax->GetNumberOfTuples() == 9 && ax->GetNumberOfComponents() == 1)
     for (int a = 0; a < 9; ++a) ps.lattice_axes[std::size_t(a)] = ax->GetTuple1(a);
   auto* names = vtkStringArray::SafeDownCast(fd->GetAbstractArray("marker_name"));
   if (names) {
+    // Every size and index checked before use: the field arrays come from the user's file.
     auto* pos = fd->GetArray("marker_position_mm");
     auto* offs = fd->GetArray("marker_offsets");
     auto* parts = fd->GetArray("marker_particle");
     auto* w = fd->GetArray("marker_weight");
-    if (!pos || !offs || !parts || !w || offs->GetNumberOfTuples() != names->GetNumberOfValues() + 1)
-      throw InputError(path + ": marker field arrays are incomplete");
-    for (vtkIdType m = 0; m < names->GetNumberOfValues(); ++m) {
+    const vtkIdType nm = names->GetNumberOfValues();
+    if (!pos || !offs || !parts || !w || offs->GetNumberOfTuples() != nm + 1 || pos->GetNumberOfComponents() != 3 ||
+        pos->GetNumberOfTuples() != nm || offs->GetNumberOfComponents() != 1 || parts->GetNumberOfComponents() != 1 ||
+        w->GetNumberOfComponents() != 1 || parts->GetNumberOfTuples() != w->GetNumberOfTuples())
+      throw InputError(path + ": marker field arrays are incomplete or of the wrong shape");
+    const double npairs = double(parts->GetNumberOfTuples());
+    for (vtkIdType m = 0; m < nm; ++m) {
       Marker mk;
       mk.name = names->GetValue(m);
+      const double a0 = offs->GetTuple1(m), a1 = offs->GetTuple1(m + 1);
+      if (!(a0 >= 0 && a1 >= a0 && a1 <= npairs)) throw InputError(path + ": marker " + mk.name + " has invalid offsets");
       const double* p = pos->GetTuple3(m);
       mk.position_mm = {p[0], p[1], p[2]};
-      for (auto k = vtkIdType(offs->GetTuple1(m)); k < vtkIdType(offs->GetTuple1(m + 1)); ++k) {
-        const double pi = parts->GetTuple1(k);
-        if (pi < 0 || pi >= double(n)) throw InputError(path + ": marker " + mk.name + " refers to a particle out of range");
+      for (auto k = vtkIdType(a0); k < vtkIdType(a1); ++k) {
+        const double pi = parts->GetTuple1(k), wk = w->GetTuple1(k);
+        if (!(pi >= 0 && pi < double(n))) throw InputError(path + ": marker " + mk.name + " refers to a particle out of range");
+        if (!std::isfinite(wk)) throw InputError(path + ": marker " + mk.name + " has a non-finite weight");
         mk.particles.push_back(std::uint32_t(pi));
-        mk.weights.push_back(w->GetTuple1(k));
+        mk.weights.push_back(wk);
       }
+      if (!std::isfinite(p[0] + p[1] + p[2])) throw InputError(path + ": marker " + mk.name + " has a non-finite position");
       ps.markers.push_back(std::move(mk));
     }
   }
@@ -368,6 +290,9 @@ VtuData read_points_vtu(const std::string& path) {
   for (int a = 0; a < pd->GetNumberOfArrays(); ++a) {
     auto* arr = pd->GetArray(a);
     if (!arr || !arr->GetName()) continue;
+    if (arr->GetNumberOfTuples() != n)
+      throw InputError(path + ": point array '" + arr->GetName() + "' has " + std::to_string(arr->GetNumberOfTuples()) + " values for " +
+                       std::to_string(n) + " points");
     const int c = arr->GetNumberOfComponents();
     std::vector<double> v(std::size_t(n) * std::size_t(c));
     for (vtkIdType i = 0; i < n; ++i)

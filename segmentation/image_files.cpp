@@ -64,7 +64,8 @@ T get(const std::string& h, std::size_t off, bool swap) {
   return v;
 }
 
-void check_nifti(const std::string& path, std::uint64_t payload) {
+// payload_known false: the header only (before ITK reads it).
+void check_nifti(const std::string& path, std::uint64_t payload, bool payload_known = true) {
   const bool gz = ends_with(path, ".gz");
   // The header first (at most 540 bytes), then the whole stream when the size must be counted.
   const std::string head = read_gz(path, 540);
@@ -78,6 +79,19 @@ void check_nifti(const std::string& path, std::uint64_t payload) {
   else throw InputError(path + ": not a NIfTI header (sizeof_hdr is " + std::to_string(raw) + ", 348 or 540 expected)");
   std::uint64_t offset = 0;
   if (version == 1) {
+    // dim[0] 1..7 and dim[1..dim0] >= 1; every float of the geometry finite (pixdim, scaling,
+    // the quaternion and the affine): ITK's NIfTI reader aborts (vnl assert_finite) on a
+    // non-finite orientation (found by make fuzz).
+    const int nd = get<std::int16_t>(head, 40, swap);
+    if (nd < 1 || nd > 7) throw InputError(path + ": NIfTI dim[0] = " + std::to_string(nd) + " is not 1 to 7 (corrupt header)");
+    for (int k = 1; k <= nd; ++k)
+      if (get<std::int16_t>(head, std::size_t(40 + 2 * k), swap) < 1)
+        throw InputError(path + ": NIfTI dim[" + std::to_string(k) + "] is not positive (corrupt header)");
+    for (std::size_t off = 76; off < 140; off += 4)
+      if (!std::isfinite(get<float>(head, off, swap))) throw InputError(path + ": the NIfTI header holds a non-finite number at byte " + std::to_string(off));
+    for (std::size_t off = 256; off < 328; off += 4)
+      if (!std::isfinite(get<float>(head, off, swap)))
+        throw InputError(path + ": the NIfTI orientation (quatern/qoffset/srow) holds a non-finite number at byte " + std::to_string(off));
     const std::string magic = head.substr(344, 4);
     if (magic == std::string("ni1\0", 4)) return;  // header/image pair: ITK reads the .img
     if (magic != std::string("n+1\0", 4))
@@ -92,6 +106,7 @@ void check_nifti(const std::string& path, std::uint64_t payload) {
     if (vo < 540) throw InputError(path + ": NIfTI-2 vox_offset " + std::to_string(vo) + " is not valid");
     offset = std::uint64_t(vo);
   }
+  if (!payload_known) return;
   const std::uint64_t need = offset + payload;
   std::uint64_t have = 0;
   if (gz) have = read_gz(path, need).size();
@@ -241,6 +256,7 @@ void check_nrrd(const std::string& path, std::uint64_t payload) {
 
 void check_image_header(const std::string& path) {
   if (ends_with(path, ".mha") || ends_with(path, ".mhd")) (void)read_metaimage_header(path);
+  else if (ends_with(path, ".nii") || ends_with(path, ".nii.gz")) check_nifti(path, 0, false);
 }
 
 void check_image_file(const std::string& path, std::uint64_t payload_bytes) {
