@@ -136,6 +136,18 @@ TEST(SolverValidation, UniaxialBarStatic) {
   }
 }
 
+// (a) at a finer resolution: mps_song's surface softening falls like 1/N across (lateral error
+// +21 %, +10.5 %, +6.9 %, +5.1 % at 5, 9, 13, 17 across: lungmps-study --case bar); at 21
+// particles across both quantities are within the 5 %.
+TEST(SolverValidation, UniaxialBarMpsSongFine) {
+  const auto r = verify::uniaxial_bar("mps_song", 21);
+  ASSERT_TRUE(r.converged);
+  std::printf("bar mps_song, 21 across: axial error %+.3f %%, lateral error %+.3f %%, %zu particles, %ld steps\n", 100 * r.axial_error,
+              100 * r.lateral_error, r.particles, r.steps);
+  EXPECT_LT(std::fabs(r.axial_error), 0.05);
+  EXPECT_LT(std::fabs(r.lateral_error), 0.05);
+}
+
 using verify::kv_series;
 
 // (d) Kelvin-Voigt creep, case A (overdamped): within 2 % of u_s at every output time. The bar of
