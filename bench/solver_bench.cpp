@@ -112,24 +112,20 @@ int main(int argc, char** argv) {
   // What a scene leaves out costs nothing: the same scene with a term off.
   {
     const auto ps = test::block(46, 46, 46, 5.0);
-    for (double kappa : {0.0, 0.013}) {
-      Simulation sim(ps, test::scene(scene_for("mps_song", "symplectic_euler", kappa, 0)));
+    auto time_scene = [&](const std::string& label, const nlohmann::json& scene) {
+      Simulation sim(ps, test::scene(scene));
       sim.step();
       auto a = Clock::now();
       for (int k = 0; k < 10; ++k) sim.step();
       const double sps = 10 / secs(a, Clock::now());
-      report({std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"), sim.model().n, maxt, sps,
-              sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
-    }
-    for (double alpha : {0.0, 0.1}) {
-      Simulation sim(ps, test::scene(scene_for("tl_corrected", "symplectic_euler", 0, alpha)));
-      sim.step();
-      auto a = Clock::now();
-      for (int k = 0; k < 10; ++k) sim.step();
-      const double sps = 10 / secs(a, Clock::now());
-      report({std::string("tl_corrected hourglass ") + (alpha > 0 ? "alpha 0.1" : "off (no branch)"), sim.model().n, maxt, sps,
-              sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
-    }
+      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
+    };
+    for (double kappa : {0.0, 0.013})
+      time_scene(std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"),
+                 scene_for("mps_song", "symplectic_euler", kappa, 0));
+    for (double alpha : {0.0, 0.1})
+      time_scene(std::string("tl_corrected hourglass ") + (alpha > 0 ? "alpha 0.1" : "off (no branch)"),
+                 scene_for("tl_corrected", "symplectic_euler", 0, alpha));
   }
   // The seed-size scene end to end: sample_ct at 5 mm with the seed 001 scene.
   {

@@ -22,6 +22,15 @@ json pin(const std::string& comps, double x, double y, double z) {
   return {{"type", "fixed"}, {"components", comps}, {"box_min_mm", {x - 0.1, y - 0.1, z - 0.1}}, {"box_max_mm", {x + 0.1, y + 0.1, z + 0.1}}};
 }
 
+void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t0) {
+  r.particles = sim.model().n;
+  r.steps = sim.state().step;
+  r.dt_s = sim.dt_info().dt_s;
+  r.wall_s = seconds_since(t0);
+}
+
+}  // namespace
+
 double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
   const auto& m = sim.model();
   double u = 0;
@@ -31,17 +40,8 @@ double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
       u += sim.state().x[i] - m.X[i];
       ++c;
     }
-  return c ? u / c : 0.0;
+  return c ? u / c : std::nan("");  // no particle in the slab: NaN, so that a caller's check fails
 }
-
-void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t0) {
-  r.particles = sim.model().n;
-  r.steps = sim.state().step;
-  r.dt_s = sim.dt_info().dt_s;
-  r.wall_s = seconds_since(t0);
-}
-
-}  // namespace
 
 double kv_series(double t, double L, double M, double eta, double rho) {
   double sum = 0;
@@ -71,8 +71,8 @@ json end_tractions(double sigma, double dl, int nx, bool consistent) {
   return t;
 }
 
-json formulation(const std::string& name) {
-  if (name == "tl_corrected") return {{"type", name}, {"stress_model", "svk"}, {"hourglass_alpha", 0.1}};
+json formulation(const std::string& name, double hourglass_alpha) {
+  if (name == "tl_corrected") return {{"type", name}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}};
   if (name == "tl_linear") return {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}};
   return {{"type", name}};
 }

@@ -6,6 +6,10 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+namespace lungmps::solver {
+class Simulation;
+}
+
 namespace lungmps::solver::verify {
 
 // Kelvin-Voigt bar in uniaxial strain, fixed at x = 0, step traction at x = L (spec 7d): the series
@@ -17,9 +21,12 @@ double kv_series(double t, double L, double M, double eta, double rho);
 // layer (depth dl; mps_song's default). By symmetry the middle section does not move in x.
 nlohmann::json end_tractions(double sigma_pa, double dl_mm, int nx, bool consistent);
 
-// The "formulation" object of a scene by a short name: mps_song, tl_corrected (SVK, hourglass
-// alpha 0.1), tl_linear (linear, alpha 0).
-nlohmann::json formulation(const std::string& name);
+// The "formulation" object of a scene by a short name: mps_song, tl_corrected (SVK, Ganzenmueller
+// penalty hourglass_alpha), tl_linear (linear stress, no penalty).
+nlohmann::json formulation(const std::string& name, double hourglass_alpha = 0.1);
+
+// Mean x displacement (m) of the particles whose reference x lies in (xlo_mm, xhi_mm).
+double mean_ux(const solver::Simulation& sim, double xlo_mm, double xhi_mm);
 
 struct Run {
   std::size_t particles = 0;

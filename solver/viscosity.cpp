@@ -143,23 +143,26 @@ void Viscosity::implicit_update(State& s, double dt) {
       }
     });
   };
-  // r = M v* - A v (the warm start is v*), z = D^-1 r, p = z.
+  // Right-hand side b = M v* on the free components.
+  auto rhs = [&](std::size_t i, int c) { return free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0; };
+  auto norm2 = [&](const std::vector<double>& x) {
+    return sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += x[3 * i + std::size_t(c)] * x[3 * i + std::size_t(c)];
+    });
+  };
+  // r = b - A v (the warm start is v*), z = D^-1 r, p = z.
   apply(v, ap);
   auto rz = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
     for (int c = 0; c < 3; ++c) {
       const std::size_t k = 3 * i + std::size_t(c);
-      const double b = free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0;
-      r[k] = b - ap[k];
+      r[k] = rhs(i, c) - ap[k];
       z[k] = r[k] / dg[i];
       p[k] = z[k];
       acc[std::size_t(c)] += r[k] * z[k];
     }
   });
   const auto bb = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-    for (int c = 0; c < 3; ++c) {
-      const double b = free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0;
-      acc[std::size_t(c)] += b * b;
-    }
+    for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += rhs(i, c) * rhs(i, c);
   });
   const double tol2 = 1e-18;  // relative residual 1e-9, as before
   std::array<bool, 3> done;
@@ -171,9 +174,7 @@ void Viscosity::implicit_update(State& s, double dt) {
     }
     return all;
   };
-  auto rr = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-    for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += r[3 * i + std::size_t(c)] * r[3 * i + std::size_t(c)];
-  });
+  auto rr = norm2(r);
   int it = 0;
   const int max_it = 1000;
   for (; it < max_it && !converged(rr); ++it) {
@@ -201,9 +202,7 @@ void Viscosity::implicit_update(State& s, double dt) {
       }
     });
     rz = rz_new;
-    rr = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += r[3 * i + std::size_t(c)] * r[3 * i + std::size_t(c)];
-    });
+    rr = norm2(r);
   }
   if (!converged(rr) || !std::isfinite(rr[0] + rr[1] + rr[2]))
     throw NumericalError("viscosity: the implicit velocity solve did not converge in " + std::to_string(max_it) +

@@ -229,15 +229,12 @@ int main(int argc, char** argv) {
         const int nx = 2 * n + 1;
         const double xm = n * dl + 0.5 * dl, xend = nx * dl;
         json scene = {{"schema_version", 1},
-                      {"formulation", {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}}},
+                      {"formulation", verify::formulation("tl_linear")},
                       {"integrator", {{"type", integ[ii]}}},
                       {"time", {{"end_s", 0.16}}},
                       {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho},
                                                {"viscosity_m2_s", eta / rho}}}}},
-                      {"loads", json::array({{{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {1, 0, 0}},
-                                              {"box_min_mm", {xend - 3 * dl, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 1e3}}, {"profile", "constant"}},
-                                             {{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {-1, 0, 0}},
-                                              {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {3 * dl, 1e3, 1e3}}, {"profile", "constant"}}})},
+                      {"loads", verify::end_tractions(sigma, dl, nx, true)},
                       {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
                                                    {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.01 * dl, -1e3, -1e3}},
                                                     {"box_max_mm", {xm + 0.01 * dl, 1e3, 1e3}}}})}};
@@ -248,12 +245,9 @@ int main(int argc, char** argv) {
         double worst = 0;
         for (double t : times) {
           while (sim.state().t < t - 1e-12) sim.step();
-          double u = 0;
-          int c = 0;
-          for (std::size_t i = 0; i < m.n; ++i)
-            if (m.X[i] * 1e3 > xend - dl) { u += sim.state().x[i] - m.X[i]; ++c; }
+          const double u = verify::mean_ux(sim, xend - dl, 1e9);
           const double us = sigma * (n * dl * 1e-3) / M;
-          worst = std::max(worst, std::fabs(u / c / us - kv_series(sim.state().t, n * dl * 1e-3, M, eta, rho)));
+          worst = std::max(worst, std::fabs(u / us - kv_series(sim.state().t, n * dl * 1e-3, M, eta, rho)));
         }
         const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         char row[256];

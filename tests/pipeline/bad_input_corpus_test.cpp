@@ -35,10 +35,7 @@ struct Case {
   std::function<void(const fs::path& out)> prep = {};  // puts files into the output folder first
 };
 
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(f)), {});
-}
+using test::slurp;
 void spit(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
 
 // The outputs that would tell a user or a Makefile that a stage finished.

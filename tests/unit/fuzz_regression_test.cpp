@@ -14,10 +14,7 @@ namespace fs = std::filesystem;
 using namespace lungmps;
 
 namespace {
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(f)), {});
-}
+using test::slurp;
 bool call(fuzz::Entry e, const std::string& s) { return e(reinterpret_cast<const std::uint8_t*>(s.data()), s.size()); }
 }  // namespace
 

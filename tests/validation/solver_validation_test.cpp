@@ -16,10 +16,7 @@ using nlohmann::json;
 
 namespace {
 
-json formulation(const std::string& f, double alpha = 0.1) {
-  if (f == "tl_corrected") return {{"type", f}, {"stress_model", "svk"}, {"hourglass_alpha", alpha}};
-  return {{"type", f}};
-}
+using verify::formulation;
 
 void run_to_end(Simulation& sim, long max_steps = 10000000) {
   for (long k = 0; k < max_steps; ++k) {
@@ -37,8 +34,7 @@ TEST(SolverValidation, RigidRotationGivesNoInternalForce) {
   Eigen::Quaterniond qq(Q);
   for (std::string f : {"mps_song", "tl_corrected", "tl_linear"}) {
     json j = {{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.46, 960)}}}};
-    j["formulation"] = f == "tl_linear" ? json{{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}}
-                                        : formulation(f, 0.1);
+    j["formulation"] = formulation(f, 0.1);
     Simulation sim(ps, test::scene(j));
     auto& s = sim.state();
     const auto& m = sim.model();
@@ -107,17 +103,8 @@ TEST(SolverValidation, LameSphereUnderRadialTraction) {
   }
 }
 
-namespace {
 using verify::end_tractions;
-double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
-  const auto& m = sim.model();
-  double u = 0;
-  int c = 0;
-  for (std::size_t i = 0; i < m.n; ++i)
-    if (m.X[i] * 1e3 > xlo_mm && m.X[i] * 1e3 < xhi_mm) { u += sim.state().x[i] - m.X[i]; ++c; }
-  return u / c;
-}
-}  // namespace
+using verify::mean_ux;
 
 // (a) Uniaxial bar, static: delta = sigma L / E, lateral contraction -nu eps b (9 particles across;
 // lungmps-study --case bar runs it at other resolutions).
