@@ -21,12 +21,16 @@ struct Marker {
   std::vector<double> weights;            // sum to 1
 };
 
+constexpr std::uint8_t kOpenSurface = 2;
+
 struct ParticleSet {
   std::vector<double> x, y, z;            // reference positions, mm (LPS)
   std::vector<std::int64_t> id;
   std::vector<std::uint8_t> label;
   std::vector<double> volume_mm3;
-  std::vector<std::uint8_t> surface;      // 1: a lattice neighbour lies outside the kept labels
+  std::vector<std::uint8_t> surface;      // 1: a lattice neighbour lies outside the kept labels;
+                                          // kOpenSurface: the tissue was cut there by the scan's field
+                                          // of view and goes on beyond it (no surface load or pull)
   std::vector<float> nx, ny, nz;          // outward unit normal (surface particles; 0 inside)
   std::vector<float> depth_mm;            // distance below the surface
   double spacing_mm = 0;                  // lattice spacing

@@ -36,6 +36,46 @@ bool kept(std::uint8_t l, const std::vector<std::uint8_t>& keep) {
   return std::find(keep.begin(), keep.end(), l) != keep.end();
 }
 
+// The label at a continuous index. A node that lies on a face, edge or corner between voxels (a
+// lattice of twice the voxel pitch from the image corner puts every node there) takes the most
+// frequent label of the 2, 4 or 8 voxels around it; a tie between tissue and background goes to
+// tissue on the even nodes of the lattice's checkerboard and to background on the odd ones, so
+// that neither the volume nor the position is biased (rounding half away from zero moved every
+// particle half a voxel against the tissue; tissue on every tie added 2-3 % of volume).
+std::uint8_t label_at_centre(const LabelVolume& labels, const Vec3d& idx, bool even_node) {
+  const auto& g = labels.grid;
+  long lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    const double f = idx[a] - std::floor(idx[a]);
+    if (std::fabs(f - 0.5) < 1e-6) {
+      lo[a] = long(std::floor(idx[a]));
+      hi[a] = lo[a] + 1;
+    } else {
+      lo[a] = hi[a] = std::lround(idx[a]);
+    }
+  }
+  std::uint8_t cand[8];
+  int nc = 0;
+  for (long k = lo[2]; k <= hi[2]; ++k)
+    for (long j = lo[1]; j <= hi[1]; ++j)
+      for (long i = lo[0]; i <= hi[0]; ++i)
+        if (g.inside(i, j, k)) cand[nc++] = labels.data[g.linear(std::size_t(i), std::size_t(j), std::size_t(k))];
+  std::uint8_t best = 0;
+  int best_n = 0;
+  for (int p = 0; p < nc; ++p) {
+    int cnt = 0;
+    for (int q = 0; q < nc; ++q) cnt += cand[q] == cand[p];
+    const bool better = cnt > best_n || (cnt == best_n && cand[p] != 0 && (best == 0 || cand[p] < best));
+    if (better) { best = cand[p]; best_n = cnt; }
+  }
+  if (best != 0 && !even_node) {
+    int background = 0;
+    for (int q = 0; q < nc; ++q) background += cand[q] == 0;
+    if (background == best_n) return 0;
+  }
+  return best;
+}
+
 }  // namespace
 
 std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double S) {
@@ -80,9 +120,7 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
       for (std::size_t b = 0; b < L.n[1]; ++b)
         for (std::size_t a = 0; a < L.n[0]; ++a) {
           const auto idx = g.to_index(L.centre(a, b, std::size_t(c)));
-          const long i = std::lround(idx[0]), j = std::lround(idx[1]), k = std::lround(idx[2]);
-          if (!g.inside(i, j, k)) continue;
-          const auto l = labels.data[g.linear(std::size_t(i), std::size_t(j), std::size_t(k))];
+          const auto l = label_at_centre(labels, idx, (a + b + std::size_t(c)) % 2 == 0);
           if (kept(l, opt.keep)) node_label[L.linear(a, b, std::size_t(c))] = l;
         }
   } else {
@@ -126,6 +164,7 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
   ps.resize(count);
   const double vol = S * S * S;
   const long off[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<double> open_dir(3 * count, 0.0);  // sum of the missing neighbours' directions (patient frame)
 #pragma omp parallel for schedule(static)
   for (long c = 0; c < long(L.n[2]); ++c)
     for (std::size_t b = 0; b < L.n[1]; ++b)
@@ -142,17 +181,23 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
         ps.label[i] = node_label[q];
         ps.volume_mm3[i] = vol;
         bool surf = false;
+        bool at_border = false;
         double lat[3] = {0, 0, 0};
         for (const auto& o : off) {
           const long na = long(a) + o[0], nb = long(b) + o[1], nc = c + o[2];
-          const bool out = na < 0 || nb < 0 || nc < 0 || na >= long(L.n[0]) || nb >= long(L.n[1]) || nc >= long(L.n[2]) ||
-                           node_particle[L.linear(std::size_t(na), std::size_t(nb), std::size_t(nc))] < 0;
+          const bool beyond = na < 0 || nb < 0 || nc < 0 || na >= long(L.n[0]) || nb >= long(L.n[1]) || nc >= long(L.n[2]);
+          const bool out = beyond || node_particle[L.linear(std::size_t(na), std::size_t(nb), std::size_t(nc))] < 0;
           if (out) {
             surf = true;
+            at_border = at_border || beyond;
             for (int d = 0; d < 3; ++d) lat[d] += double(o[d]);
           }
         }
-        ps.surface[i] = surf;
+        // Tissue that reaches the edge of the image goes on beyond it: an open boundary.
+        ps.surface[i] = at_border ? kOpenSurface : std::uint8_t(surf);
+        open_dir[3 * i] = g.direction[0] * lat[0] + g.direction[1] * lat[1] + g.direction[2] * lat[2];
+        open_dir[3 * i + 1] = g.direction[3] * lat[0] + g.direction[4] * lat[1] + g.direction[5] * lat[2];
+        open_dir[3 * i + 2] = g.direction[6] * lat[0] + g.direction[7] * lat[1] + g.direction[8] * lat[2];
         double nrm[3] = {0, 0, 0};
         if (surf) {
           if (sdf) {
@@ -180,6 +225,18 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
         ps.nz[i] = float(nrm[2]);
         ps.depth_mm[i] = sdf ? float(std::max(0.0, -sample_trilinear(*sdf, pos))) : 0.f;
       }
+  for (const auto& o : opt.open) {
+    double top = -1e300;
+    for (std::size_t i = 0; i < count; ++i) top = std::max(top, ps.x[i] * o[0] + ps.y[i] * o[1] + ps.z[i] * o[2]);
+    for (std::size_t i = 0; i < count; ++i) {
+      if (!ps.surface[i]) continue;
+      const double* d = &open_dir[3 * i];
+      const double len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      const bool facing = len > 0 && (d[0] * o[0] + d[1] * o[1] + d[2] * o[2]) >= 0.5 * len;
+      const double band = opt.open_depth_mm > 0 ? opt.open_depth_mm : S;
+      if (facing && ps.x[i] * o[0] + ps.y[i] * o[1] + ps.z[i] * o[2] >= top - band - 1e-9) ps.surface[i] = kOpenSurface;
+    }
+  }
   if (!sdf) {
     // Depth from the lattice: breadth-first distance (in lattice steps) to a surface particle.
     std::vector<int> d(count, -1);
@@ -246,6 +303,48 @@ void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::
     for (auto& w : m.weights) w /= wsum;
     ps.markers.push_back(std::move(m));
   }
+}
+
+LabelVolume particle_mask(const ParticleSet& ps, const ImageGrid& grid, const std::vector<std::uint8_t>& labels) {
+  LabelVolume m(grid);
+  const double h = 0.5 * ps.spacing_mm;
+  const auto& A = ps.lattice_axes;  // columns
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (std::find(labels.begin(), labels.end(), ps.label[i]) == labels.end()) continue;
+    const Vec3d c = ps.position(i);
+    // Index box of the cube's eight corners.
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int corner = 0; corner < 8; ++corner) {
+      Vec3d p = c;
+      for (int a = 0; a < 3; ++a) {
+        const double sgn = (corner >> a) & 1 ? h : -h;
+        for (int r = 0; r < 3; ++r) p[std::size_t(r)] += sgn * A[std::size_t(r) * 3 + std::size_t(a)];
+      }
+      const auto idx = grid.to_index(p);
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], idx[a]);
+        hi[a] = std::max(hi[a], idx[a]);
+      }
+    }
+    long l[3], u[3];
+    for (int a = 0; a < 3; ++a) {
+      l[a] = std::max(0L, long(std::ceil(lo[a] - 1e-9)));
+      u[a] = std::min(long(grid.size[a]) - 1, long(std::floor(hi[a] + 1e-9)));
+    }
+    for (long k = l[2]; k <= u[2]; ++k)
+      for (long j = l[1]; j <= u[1]; ++j)
+        for (long ii = l[0]; ii <= u[0]; ++ii) {
+          const auto p = grid.to_physical(double(ii), double(j), double(k));
+          bool in = true;
+          for (int a = 0; a < 3 && in; ++a) {
+            double s = 0;
+            for (int r = 0; r < 3; ++r) s += (p[std::size_t(r)] - c[std::size_t(r)]) * A[std::size_t(r) * 3 + std::size_t(a)];
+            in = s >= -h - 1e-9 && s < h - 1e-9;
+          }
+          if (in) m.at(std::size_t(ii), std::size_t(j), std::size_t(k)) = 1;
+        }
+  }
+  return m;
 }
 
 }  // namespace lungmps

@@ -3,11 +3,13 @@
 // lattice axes are the image axes; the first lattice cell starts at the corner of voxel 0).
 //
 // A lattice cell becomes a particle when its label is one of `keep`:
-//  * rule "centre": the label of the voxel that contains the cell centre (nearest voxel);
+//  * rule "centre": the label of the voxel that contains the cell centre (nearest voxel; a centre on
+//    a face, edge or corner between voxels takes the most frequent of their labels, tissue first);
 //  * rule "majority": the most frequent label among the voxels whose centres lie in the cell
 //    (background counts; ties go to the smaller label value).
-// Each particle carries id, reference position (mm), label, volume S^3, a surface flag (one of its
-// 6 lattice neighbours is not a particle or lies outside the image), an outward unit normal on
+// Each particle carries id, reference position (mm), label, volume S^3, a surface flag (1: one of
+// its 6 lattice neighbours is not a particle; kOpenSurface: one lies beyond the image edge, so the
+// scan cut the tissue there, or on a side named open), an outward unit normal on
 // the surface (the gradient of the signed distance of the kept mask when given, else the sum of
 // the directions to the missing lattice neighbours), and its depth below the surface.
 #include <functional>
@@ -25,6 +27,11 @@ struct VoxelizeOptions {
   double spacing_mm = 5;
   std::vector<std::uint8_t> keep;  // empty: every non-zero label except 3 (airways)
   LabelRule rule = LabelRule::centre;
+  // Open sides: unit directions in the patient frame (e.g. superior {0, 0, 1}) along which the scan
+  // cut the tissue. A surface particle whose missing lattice neighbours lie that way, within
+  // open_depth_mm (default one spacing) of the particles' extreme along it, is marked kOpenSurface.
+  std::vector<Vec3d> open;
+  double open_depth_mm = 0;
 };
 
 // sdf_mm: signed distance (mm, negative inside) of the kept mask on the label grid, or null.
@@ -36,6 +43,10 @@ std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double spacing_mm);
 // Attaches markers: trilinear weights over the 8 lattice nodes around each marker that are
 // particles (renormalised). A marker with no particle node around it is an InputError naming it.
 void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::pair<std::string, Vec3d>>& markers);
+
+// The inverse: the voxels of `grid` whose centres lie in the lattice cell (a cube of side
+// spacing_mm along the lattice axes) of a particle with one of `labels`, as a 0/1 mask.
+LabelVolume particle_mask(const ParticleSet& ps, const ImageGrid& grid, const std::vector<std::uint8_t>& labels);
 
 // Trilinear interpolation of a float volume at a physical point (clamped to the grid).
 double sample_trilinear(const Volume<float>& v, const Vec3d& p_mm);

@@ -219,7 +219,10 @@ ParticleSet read_particles_vtu(const std::string& path) {
     if (!(l >= 0 && l <= 255 && l == std::floor(l))) throw InputError(path + ": point array 'label' holds " + std::to_string(l));
     ps.label[k] = std::uint8_t(l);
     ps.volume_mm3[k] = vol->GetTuple1(i);
-    ps.surface[k] = surf->GetTuple1(i) != 0;
+    const double sf = surf->GetTuple1(i);
+    if (!(sf == 0 || sf == 1 || sf == kOpenSurface))
+      throw InputError(path + ": point array 'surface' holds " + std::to_string(sf) + " (0 inside, 1 surface, 2 open)");
+    ps.surface[k] = std::uint8_t(sf);
     const double* v = nrm->GetTuple3(i);
     ps.nx[k] = float(v[0]);
     ps.ny[k] = float(v[1]);

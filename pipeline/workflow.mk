@@ -9,7 +9,9 @@
 # CT / END_CT: start and end-inspiration CT (DICOM folder, NIfTI, MetaImage, NRRD), or LABELS /
 # END_LABELS: label maps instead. DRIVE: surface (default when an end state is given: each lung
 # pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
-# SEGMENT_PARAMS override the defaults. COMPARE_LABELS: the labels to judge against (default the
+# SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
+# lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
+# spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway. COMPARE_LABELS: the labels to judge against (default the
 # end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
@@ -19,6 +21,8 @@ SEGMENT_PARAMS ?=
 TUMOR_SEED ?=
 LANDMARKS ?=
 LANDMARKS_VOXELS ?=
+OPEN ?=
+OPEN_DEPTH_MM ?=
 
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
 END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
@@ -66,7 +70,7 @@ $(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARA
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
 $(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize
-	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) --out $(@D) $(common)
+	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM)) --out $(@D) $(common)
 
 $(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \

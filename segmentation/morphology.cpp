@@ -1,6 +1,7 @@
 #include "segmentation/morphology.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "segmentation/itk_ops.hpp"
@@ -24,6 +25,58 @@ LabelVolume erode(const LabelVolume& m, double r_mm) {
   LabelVolume out(m.grid);
   for (std::size_t i = 0; i < m.data.size(); ++i) out.data[i] = m.data[i] && !grown.data[i];
   return out;
+}
+
+Volume<float> surface_signed_distance_mm(const LabelVolume& m) {
+  // Unsigned parts with one meaning each: Maurer's map is positive outside as the distance to the
+  // nearest foreground voxel centre (its inside values follow a contour convention of its own), so
+  // the inside part is the outside part of the complement.
+  std::size_t fg = 0;
+  for (auto x : m.data) fg += x != 0;
+  const auto& g = m.grid;
+  Volume<float> d(g);
+  const double big = double(g.size[0]) * g.spacing[0] + double(g.size[1]) * g.spacing[1] + double(g.size[2]) * g.spacing[2];
+  if (fg == 0 || fg == m.data.size()) {
+    for (auto& x : d.data) x = float(fg ? -big : big);
+    return d;
+  }
+  LabelVolume inv(g);
+  for (std::size_t i = 0; i < m.data.size(); ++i) inv.data[i] = !m.data[i];
+  const auto out = signed_distance_mm(m), in = signed_distance_mm(inv);
+  for (std::size_t i = 0; i < d.data.size(); ++i) d.data[i] = m.data[i] ? -in.data[i] : out.data[i];
+  const Volume<float> raw = d;
+  const long n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
+  const double hmin = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
+#pragma omp parallel for schedule(static)
+  for (long k = 0; k < n[2]; ++k)
+    for (long j = 0; j < n[1]; ++j)
+      for (long i = 0; i < n[0]; ++i) {
+        const long c[3] = {i, j, k};
+        double gr[3];  // gradient of the voxel-centre map, central where both neighbours exist
+        for (int a = 0; a < 3; ++a) {
+          long lo[3] = {i, j, k}, hi[3] = {i, j, k};
+          lo[a] = std::max(0L, c[a] - 1);
+          hi[a] = std::min(n[a] - 1, c[a] + 1);
+          const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
+          gr[a] = span > 0 ? (raw.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2])) -
+                              raw.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2]))) / span
+                           : 0.0;
+        }
+        const double gl = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
+        double h = hmin;
+        if (gl > 1e-9) {
+          double q = 0;
+          for (int a = 0; a < 3; ++a) {
+            const double c2 = gr[a] / gl / g.spacing[std::size_t(a)];
+            q += c2 * c2;
+          }
+          h = 1 / std::sqrt(q);
+        }
+        const std::size_t lin = g.linear(std::size_t(i), std::size_t(j), std::size_t(k));
+        const double v = raw.data[lin];
+        d.data[lin] = float(v > 0 ? v - 0.5 * h : v + 0.5 * h);
+      }
+  return d;
 }
 
 LabelVolume closing(const LabelVolume& m, double r_mm) { return erode(dilate(m, r_mm), r_mm); }

@@ -10,6 +10,13 @@ LabelVolume dilate(const LabelVolume& m, double r_mm);
 LabelVolume erode(const LabelVolume& m, double r_mm);
 LabelVolume closing(const LabelVolume& m, double r_mm);
 LabelVolume opening(const LabelVolume& m, double r_mm);
+// Signed distance (mm) to the surface of mask != 0 as a continuous position would see it: the voxel
+// faces between foreground and background (where the label map's iso-0.5 surface lies), not the
+// boundary voxel centres. With d the distance from a voxel centre to the nearest centre of the other
+// side (background to foreground outside, foreground to background inside), the surface lies half a
+// voxel pitch short of it: sign * (d - h_n / 2), with h_n = 1 / |(g_x/h_x, g_y/h_y, g_z/h_z)| the
+// pitch along the unit gradient g of the map (h_x for a face across x). Negative inside.
+Volume<float> surface_signed_distance_mm(const LabelVolume& m);
 // Fills background regions of each slice across image axis `ax` that do not reach the slice border.
 LabelVolume fill_holes_2d(const LabelVolume& m, int ax);
 

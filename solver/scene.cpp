@@ -178,6 +178,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
     } else if (ld.type == "target_surface") {
       ld.stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
                                                  "traction (Pa) per mm between a surface particle and its label's target surface");
+      ld.max_pull_mm = l.number("max_pull_mm", 0, Range::non_negative(),
+                                "the traction saturates at stiffness x this distance (mm; 0: no limit), so that a particle whose "
+                                "target disagrees with its neighbours' (a thin wedge of tissue, a fold) is not crushed");
     } else if (ld.type == "body_force") {
       const auto g = l.numbers("acceleration_m_s2", {}, 3, Range::any(), "body acceleration (m/s^2, patient frame)");
       if (g.size() != 3) l.fail("acceleration_m_s2", "is required (3 numbers)");

@@ -48,6 +48,7 @@ struct LoadSpec {
   std::array<double, 3> vector{0, 0, 0};  // traction direction / body acceleration
   double max_angle_deg = 60;              // bottom_pressure: surfaces facing down within this angle
   double stiffness_pa_per_mm = 0;         // target_surface: traction per mm of distance to the target
+  double max_pull_mm = 0;                 // target_surface: traction saturates beyond this (0: never)
   std::string distribution;               // surface_traction: "consistent" | "area" (default by formulation)
   bool radial = false;                    // surface_radial: along the radius from the label centroid
                                           // (the seeds) instead of the consistent surface normal
@@ -66,9 +67,17 @@ struct ConstraintSpec {
 // target_surface: per label, the signed distance (mm, negative inside) to the end-state surface of
 // that label, on an image grid in the patient frame (computed by the caller, e.g. from the
 // end-inspiration label map). The solver samples it; it never reads images itself.
+//
+// Optional start_sdf_mm (same labels, same order): the signed distance to the start surface of each
+// label. Given, the target surface moves from the start to the end surface as the load's profile
+// goes from 0 to 1 (the level sets of (1 - s) d_start + s d_end) at a constant stiffness, so every
+// particle stays close to its moving target and is never pulled across the body towards a far end
+// surface; not given, the end surface is the target from the start and the profile ramps the
+// stiffness instead.
 struct TargetSurfaces {
   std::vector<std::uint8_t> labels;
   std::vector<Volume<float>> sdf_mm;
+  std::vector<Volume<float>> start_sdf_mm;
   // Optional: distance (mm) to the airways; particles closer than `clearance_mm` at the start are
   // not pulled (the hila are tethered by the bronchi, not by the pleura).
   Volume<float> airway_distance_mm;
@@ -76,6 +85,11 @@ struct TargetSurfaces {
   const Volume<float>* find(std::uint8_t l) const {
     for (std::size_t k = 0; k < labels.size(); ++k)
       if (labels[k] == l) return &sdf_mm[k];
+    return nullptr;
+  }
+  const Volume<float>* find_start(std::uint8_t l) const {
+    for (std::size_t k = 0; k < labels.size() && k < start_sdf_mm.size(); ++k)
+      if (labels[k] == l) return &start_sdf_mm[k];
     return nullptr;
   }
 };

@@ -255,30 +255,56 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     if (ld.type == "target_surface") {
       if (!targets || targets->labels.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface) needs a target: give the end-state labels (--target-labels)");
-      if (target_fields_.labels.empty()) target_fields_ = *targets;
+      if (target_fields_.labels.empty()) {
+        target_fields_ = *targets;
+        for (const auto& f : target_fields_.sdf_mm) packed_.emplace_back(f);
+        for (const auto& f : target_fields_.start_sdf_mm) packed_.emplace_back(f);
+      }
+      auto packed = [&](const Volume<float>* f) -> const GradientField* {
+        const auto& a = target_fields_.sdf_mm;
+        const auto& b = target_fields_.start_sdf_mm;
+        for (std::size_t k = 0; k < a.size(); ++k)
+          if (f == &a[k]) return &packed_[k];
+        for (std::size_t k = 0; k < b.size(); ++k)
+          if (f == &b[k]) return &packed_[a.size() + k];
+        return nullptr;
+      };
       TargetLoad tl;
       tl.profile = ld.profile;
       tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
+      tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
       const bool clear = target_fields_.clearance_mm > 0 && !target_fields_.airway_distance_mm.data.empty();
       for (std::size_t i = 0; i < n; ++i) {
-        if (!take[i] || !ps.surface[i]) continue;
+        if (!take[i] || !ps.surface[i] || ps.surface[i] == kOpenSurface) continue;
         const auto* f = target_fields_.find(ps.label[i]);
         if (!f) continue;
         if (clear && sample_trilinear(target_fields_.airway_distance_mm, ps.position(i)) < target_fields_.clearance_mm) continue;
+        const auto* f0 = target_fields_.find_start(ps.label[i]);
         tl.idx.push_back(std::uint32_t(i));
         tl.area.push_back(std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
-        tl.sdf.push_back(f);
+        tl.depth.push_back(units::mm_to_si(double(ps.depth_mm[i])));
+        tl.sdf.push_back(packed(f));
+        if (f0) {
+          tl.sdf0.push_back(packed(f0));
+          tl.phi0.push_back(units::mm_to_si(sample_trilinear(*f0, ps.position(i))));
+        }
         tl.nx.push_back(ps.nx[i]);
         tl.ny.push_back(ps.ny[i]);
         tl.nz.push_back(ps.nz[i]);
       }
       if (tl.idx.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
+      tl.morph = tl.sdf0.size() == tl.idx.size();
+      if (!tl.morph) {
+        tl.sdf0.clear();
+        tl.phi0.clear();
+      }
       targets_.push_back(std::move(tl));
       continue;
     }
     for (std::size_t i = 0; i < n; ++i) {
       if (!take[i]) continue;
+      if (ps.surface[i] == kOpenSurface && ld.type != "body_force") continue;  // cut tissue carries no surface load
       if (ld.type == "body_force") {
         add(i, model_.mass[i] * ld.vector[0], model_.mass[i] * ld.vector[1], model_.mass[i] * ld.vector[2]);
         continue;
@@ -312,6 +338,61 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     if (nl.idx.empty()) throw UsageError("loads[" + std::to_string(li) + "] (" + ld.type + ") applies to no particle");
     loads_.push_back(std::move(nl));
   }
+}
+
+GradientField::GradientField(const Volume<float>& f) : grid(f.grid), v(4 * f.data.size()) {
+  const auto& g = grid;
+  const long n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
+#pragma omp parallel for schedule(static)
+  for (long k = 0; k < n[2]; ++k)
+    for (long j = 0; j < n[1]; ++j)
+      for (long i = 0; i < n[0]; ++i) {
+        const long c[3] = {i, j, k};
+        double di[3];  // index-space derivative per mm of that axis
+        for (int a = 0; a < 3; ++a) {
+          long lo[3] = {i, j, k}, hi[3] = {i, j, k};
+          lo[a] = std::max(0L, c[a] - 1);
+          hi[a] = std::min(n[a] - 1, c[a] + 1);
+          const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
+          di[a] = span > 0 ? (double(f.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2]))) -
+                              double(f.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2])))) / span
+                           : 0.0;
+        }
+        const std::size_t lin = g.linear(std::size_t(i), std::size_t(j), std::size_t(k));
+        float* o = &v[4 * lin];
+        o[0] = f.data[lin];
+        for (int r = 0; r < 3; ++r) {
+          double s = 0;
+          for (int a = 0; a < 3; ++a) s += g.direction[std::size_t(r) * 3 + std::size_t(a)] * di[a];
+          o[1 + r] = float(s);
+        }
+      }
+}
+
+double GradientField::at(const Vec3d& p, double* grad) const {
+  const auto& g = grid;
+  const auto idx = g.to_index(p);
+  double f[3];
+  long i0[3];
+  for (int a = 0; a < 3; ++a) {
+    const double c = std::clamp(idx[a], 0.0, double(g.size[a] - 1));
+    i0[a] = g.size[a] < 2 ? 0 : std::min(long(std::floor(c)), long(g.size[a]) - 2);
+    f[a] = g.size[a] < 2 ? 0 : c - double(i0[a]);
+  }
+  double acc[4] = {0, 0, 0, 0};
+  for (int dz = 0; dz < 2; ++dz)
+    for (int dy = 0; dy < 2; ++dy) {
+      const long b = std::min(i0[1] + dy, long(g.size[1]) - 1), c = std::min(i0[2] + dz, long(g.size[2]) - 1);
+      const double wyz = (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+      for (int dx = 0; dx < 2; ++dx) {
+        const long a = std::min(i0[0] + dx, long(g.size[0]) - 1);
+        const double w = wyz * (dx ? f[0] : 1 - f[0]);
+        const float* o = &v[4 * g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
+        for (int q = 0; q < 4; ++q) acc[q] += w * double(o[q]);
+      }
+    }
+  for (int r = 0; r < 3; ++r) grad[r] = acc[1 + r];
+  return acc[0];
 }
 
 double Simulation::measure_omega_max(int iterations) {
@@ -422,33 +503,37 @@ void Simulation::choose_dt() {
 
 namespace {
 // Signed distance (m) and its unit gradient at a point given in metres.
-inline double sdf_at(const Volume<float>& v, double x, double y, double z, double* g) {
-  const Vec3d p{units::si_to_mm(x), units::si_to_mm(y), units::si_to_mm(z)};
-  const double h = 0.5 * std::min({v.grid.spacing[0], v.grid.spacing[1], v.grid.spacing[2]});
-  double gr[3];
-  for (int a = 0; a < 3; ++a) {
-    Vec3d pp = p, pm = p;
-    pp[std::size_t(a)] += h;
-    pm[std::size_t(a)] -= h;
-    gr[a] = sample_trilinear(v, pp) - sample_trilinear(v, pm);
-  }
-  const double gl = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
-  for (int a = 0; a < 3; ++a) g[a] = gl > 0 ? gr[a] / gl : 0;
-  return units::mm_to_si(sample_trilinear(v, p));
-}
 // The pull acts where the direction to the target agrees with the particle's own outward normal
 // (within 60 degrees); a particle without a normal is pulled regardless.
 inline bool target_direction_ok(const TargetLoad& tl, std::size_t q, const double* g) {
   const double nn = tl.nx[q] * tl.nx[q] + tl.ny[q] * tl.ny[q] + tl.nz[q] * tl.nz[q];
   return nn < 1e-12 || g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] >= 0.5 * std::sqrt(nn);
 }
-// The pull of target load entry q at stiffness k (N), f = -k d |A| grad d; false where it does not act.
-inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& s, double k, double* f) {
+// The pull of target load entry q at time t and stiffness k (N): f = -k (d - d*) |A| grad d / |grad d|
+// (see TargetLoad). False where it does not act.
+inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, double t, double k, double* f,
+                        double* residual_mm = nullptr) {
   const auto i = tl.idx[q];
+  const Vec3d p{units::si_to_mm(st.x[i]), units::si_to_mm(st.y[i]), units::si_to_mm(st.z[i])};
   double g[3];
-  const double d = sdf_at(*tl.sdf[q], s.x[i], s.y[i], s.z[i], g);
+  double d = tl.sdf[q]->at(p, g);
+  double want = -units::si_to_mm(tl.depth[q]);
+  if (tl.morph) {
+    const double s = tl.profile.factor(t);
+    double g0[3];
+    const double d0 = tl.sdf0[q]->at(p, g0);
+    d = (1 - s) * d0 + s * d;
+    for (int a = 0; a < 3; ++a) g[a] = (1 - s) * g0[a] + s * g[a];
+    want = units::si_to_mm(tl.phi0[q]);
+  }
+  const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  if (!(gl > 0)) return false;
+  for (double& a : g) a /= gl;
   if (!target_direction_ok(tl, q, g)) return false;
-  const double c = -k * d * tl.area[q];
+  if (residual_mm) *residual_mm = std::fabs(d - want);
+  double gap = units::mm_to_si(d - want);
+  if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
+  const double c = -k * gap * tl.area[q];
   for (int a = 0; a < 3; ++a) f[a] = c * g[a];
   return true;
 }
@@ -456,11 +541,11 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& s, dou
 
 void Simulation::add_external(const State& s, double t, Forces& f) const {
   for (const auto& tl : targets_) {
-    const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
+    const double k = load_scale_ * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
     if (k == 0) continue;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double fp[3];
-      if (!target_pull(tl, q, s, k, fp)) continue;
+      if (!target_pull(tl, q, s, t, k, fp)) continue;
       const auto i = tl.idx[q];
       f.fx[i] += fp[0];
       f.fy[i] += fp[1];
@@ -479,13 +564,33 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
   }
 }
 
+Simulation::TargetResidual Simulation::target_residual() const {
+  TargetResidual r;
+  std::vector<double> d;
+  for (const auto& tl : targets_) {
+    r.particles += tl.idx.size();
+    for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+      double f[3], res = 0;
+      if (target_pull(tl, q, state_, state_.t, 1.0, f, &res)) d.push_back(res);
+    }
+  }
+  r.acting = d.size();
+  if (d.empty()) return r;
+  std::sort(d.begin(), d.end());
+  for (double x : d) r.mean_mm += x;
+  r.mean_mm /= double(d.size());
+  r.p95_mm = d[std::min(d.size() - 1, std::size_t(0.95 * double(d.size())))];
+  r.max_mm = d.back();
+  return r;
+}
+
 double Simulation::external_power(const State& s, double t) const {
   double p = 0;
   for (const auto& tl : targets_) {
-    const double k = load_scale_ * tl.profile.factor(t) * tl.k_pa_per_m;
+    const double k = load_scale_ * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double fp[3];
-      if (!target_pull(tl, q, s, k, fp)) continue;
+      if (!target_pull(tl, q, s, t, k, fp)) continue;
       const auto i = tl.idx[q];
       p += fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
     }

@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <deque>
 #include <vector>
 
 #include "particles/particle_set.hpp"
@@ -25,16 +26,35 @@ struct NodalLoad {
 };
 
 // target_surface: surface particles pulled along the gradient of their label's signed distance
-// to the target surface, f_i = -k d(x_i) |A_i| grad d / |grad d| (tangential sliding is free),
+// to the target surface, f_i = -k (d(x_i) - d*_i) |A_i| grad d / |grad d| (tangential sliding is
+// free), where d*_i is the value the particle should read: it keeps its depth below the surface.
+// With start fields (TargetSurfaces::start_sdf_mm) the field is d = (1 - s) d_start + s d_end, s the
+// profile, and d*_i = d_start(X_i), at a constant k; without, d = d_end, d*_i = -depth_i and k is
+// ramped by the profile; the distance d - d* saturates at max_pull (if set),
 // only where grad d agrees with the particle's own outward normal (within 60 degrees): a particle
 // whose closest target point lies sideways (across the heart border, say) is left to elasticity
 // instead of being dragged to the wrong part of the surface.
+// A signed distance field packed for the pull: per voxel its value (mm) and its gradient (per mm,
+// patient frame; central differences), so that one trilinear pass over the eight corners gives both,
+// and the gradient is continuous across cell faces.
+struct GradientField {
+  ImageGrid grid;
+  std::vector<float> v;  // 4 per voxel
+  explicit GradientField(const Volume<float>& f);
+  double at(const Vec3d& p_mm, double* grad) const;
+};
+
 struct TargetLoad {
   Profile profile;
   double k_pa_per_m = 0;
   std::vector<std::uint32_t> idx;
   std::vector<double> area;                 // |A_i| (m^2)
-  std::vector<const Volume<float>*> sdf;    // per particle: its label's field
+  std::vector<double> depth;                // the particle's depth below its start surface (m)
+  std::vector<const GradientField*> sdf;    // per particle: its label's field
+  std::vector<const GradientField*> sdf0;   // per particle: its label's start field (morph only)
+  std::vector<double> phi0;                 // d_start(X_i) (m, morph only)
+  bool morph = false;
+  double max_pull_m = 0;                    // saturation distance (0: none)
   std::vector<double> nx, ny, nz;           // reference outward normal of the particle
 };
 
@@ -89,6 +109,14 @@ class Simulation {
   double residual() const { return residual_; }
   bool relax_converged() const { return relax_done_; }
 
+  // target_surface loads at the current state: how many particles they hold, how many the pull
+  // acts on, and |d - d*| over those (mm), the distance still to go.
+  struct TargetResidual {
+    std::size_t particles = 0, acting = 0;
+    double mean_mm = 0, p95_mm = 0, max_mm = 0;
+  };
+  TargetResidual target_residual() const;
+
   // Internal + external forces (+ explicit viscosity when `with_viscosity`) at state s, time t.
   void total_forces(const State& s, double t, Forces& f, bool with_viscosity);
   double external_power(const State& s, double t) const;
@@ -121,6 +149,7 @@ class Simulation {
   std::vector<NodalLoad> loads_;
   std::vector<TargetLoad> targets_;
   TargetSurfaces target_fields_;
+  std::deque<GradientField> packed_;        // the target fields, packed (stable addresses)
   std::vector<RibCage> cages_;
   State state_;
   Forces f_, f2_;

@@ -193,7 +193,7 @@ int main(int argc, char** argv) {
         Surface moved = s;
         std::vector<double> lr(s.x.size()), ap(s.x.size()), si(s.x.size()), dist(s.x.size(), 0);
         Volume<float> esdf;
-        if (has_end) esdf = seg::signed_distance_mm(seg::select_label(end, std::uint8_t(l)));
+        if (has_end) esdf = seg::surface_signed_distance_mm(seg::select_label(end, std::uint8_t(l)));
         for (std::size_t q = 0; q < s.x.size(); ++q) {
           Vec3d d{0, 0, 0};
           field.at({s.x[q], s.y[q], s.z[q]}, &d);

@@ -11,6 +11,7 @@
 #include "particles/error.hpp"
 #include "particles/stop.hpp"
 #include "particles/units.hpp"
+#include "particles/voxelize.hpp"
 #include "particles/vtu_io.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/sha256.hpp"
@@ -109,6 +110,14 @@ std::vector<char> read_bytes(const fs::path& p) {
 
 // Per-label motion summary: mean/max displacement, SI motion at the apex and base (top and bottom
 // tenth of the label's SI extent), best-fit affine volume change and centroid shift.
+// What the target_surface loads hold at the end: null without them.
+nlohmann::json target_summary(const Simulation& sim) {
+  const auto r = sim.target_residual();
+  if (!r.particles) return nullptr;
+  return {{"particles", r.particles}, {"pulled", r.acting},
+          {"distance_to_go_mm", {{"mean", r.mean_mm}, {"p95", r.p95_mm}, {"max", r.max_mm}}}};
+}
+
 nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
   const auto& m = sim.model();
   const auto& s = sim.state();
@@ -186,20 +195,49 @@ int main(int argc, char** argv) {
       const auto end = seg::read_labels(ctx.arg("target-labels"));
       std::vector<bool> in_particles(256, false);
       for (auto l : ps.label) in_particles[l] = true;
+      // Only the labels a target_surface load pulls (a load without labels pulls every label).
+      std::vector<bool> pulled(256, false);
+      for (const auto& ld : scene.loads) {
+        if (ld.type != "target_surface") continue;
+        if (ld.region.labels.empty()) std::fill(pulled.begin(), pulled.end(), true);
+        for (long l : ld.region.labels)
+          if (l >= 0 && l < 256) pulled[std::size_t(l)] = true;
+      }
       std::vector<std::size_t> cnt(256, 0);
       for (auto l : end.data) ++cnt[l];
       for (int l = 1; l < 256; ++l) {
-        if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)]) continue;
+        if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)] || !pulled[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
         // The pleural surface: the label with its airway canals and vessel gaps closed (10 mm) and
         // filled, so that particles are pulled to the outer surface only.
         const auto mask = seg::fill_holes(seg::closing(seg::select_label(end, std::uint8_t(l)), 10.0));
-        targets.sdf_mm.push_back(seg::signed_distance_mm(mask));
+        targets.sdf_mm.push_back(seg::surface_signed_distance_mm(mask));
+        // The start surface of the same label, from the particles themselves (their lattice cells
+        // on the end grid, closed and filled alike, smoothed over half a spacing): the target moves
+        // from it to the end surface along the load's profile.
+        const auto start = seg::fill_holes(seg::closing(particle_mask(ps, end.grid, {std::uint8_t(l)}), 10.0));
+        targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));
+        {
+          // How far the end surface lies outside the start surface, over this label's surface particles.
+          double sum = 0, sum_abs = 0;
+          std::size_t k = 0;
+          for (std::size_t i = 0; i < ps.size(); ++i) {
+            if (ps.label[i] != l || ps.surface[i] != 1) continue;
+            const double d = sample_trilinear(targets.start_sdf_mm.back(), ps.position(i)) - sample_trilinear(targets.sdf_mm.back(), ps.position(i));
+            sum += d;
+            sum_abs += std::fabs(d);
+            ++k;
+          }
+          if (k)
+            ctx.log.info("target surface for label " + std::to_string(l) + ": the end surface lies " + std::to_string(sum / double(k)) +
+                         " mm outside the start surface on average over " + std::to_string(k) + " surface particles (mean |.| " +
+                         std::to_string(sum_abs / double(k)) + " mm)");
+        }
         ctx.log.info("target surface for label " + std::to_string(l) + ": " +
                      std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
       }
       if (targets.labels.empty())
-        throw InputError(ctx.arg("target-labels") + ": shares no label with the particles");
+        throw InputError(ctx.arg("target-labels") + ": shares no label with the particles that a target_surface load pulls");
       if (cnt[3]) {
         targets.airway_distance_mm = seg::signed_distance_mm(seg::select_label(end, 3));
         targets.clearance_mm = 10;
@@ -434,6 +472,7 @@ int main(int argc, char** argv) {
                                  {"constraint_work", e.constraint_work}, {"dissipated", e.dissipated},
                                  {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
                    {"relax_residual", relax ? nlohmann::json(sim.residual()) : nlohmann::json(nullptr)},
+                   {"target_surface", target_summary(sim)},
                    {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
                    {"labels", motion_summary(sim, ps)},
                    {"markers", markers},

@@ -10,6 +10,7 @@
 #include "pipeline/stage.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
+#include "segmentation/morphology.hpp"
 #include "segmentation/metrics.hpp"
 
 using namespace lungmps;
@@ -28,6 +29,8 @@ int main(int argc, char** argv) {
                  {"keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", false},
                  {"label-rule", "RULE", "centre (default) or majority", false},
                  {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
+                 {"open", "SIDES", "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles there are marked open (surface = 2) and get no surface load or pull", false},
+                 {"open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", false},
                  {"allow-upsample", "", "allow a spacing finer than the voxels", false},
                  {"max-particles", "N", "allow more than 20 million particles, up to N", false}};
   def.run = [&](StageContext& ctx) {
@@ -40,6 +43,28 @@ int main(int argc, char** argv) {
     if (rule == "centre") opt.rule = LabelRule::centre;
     else if (rule == "majority") opt.rule = LabelRule::majority;
     else throw UsageError("--label-rule '" + rule + "' is not known (known: centre, majority)");
+    if (ctx.has("open")) {
+      std::string list = ctx.arg("open");
+      std::size_t p0 = 0;
+      while (p0 <= list.size()) {
+        const auto p1 = std::min(list.find(',', p0), list.size());
+        const std::string side = list.substr(p0, p1 - p0);
+        // LPS: x to the patient's left, y posterior, z superior.
+        if (side == "superior") opt.open.push_back({0, 0, 1});
+        else if (side == "inferior") opt.open.push_back({0, 0, -1});
+        else if (side == "left") opt.open.push_back({1, 0, 0});
+        else if (side == "right") opt.open.push_back({-1, 0, 0});
+        else if (side == "posterior") opt.open.push_back({0, 1, 0});
+        else if (side == "anterior") opt.open.push_back({0, -1, 0});
+        else throw UsageError("--open: '" + side + "' is not a side (known: superior, inferior, left, right, anterior, posterior)");
+        p0 = p1 + 1;
+      }
+    }
+    if (ctx.has("open-depth-mm")) {
+      if (!ctx.has("open")) throw UsageError("--open-depth-mm needs --open");
+      opt.open_depth_mm = parse_number_list("open-depth-mm", ctx.arg("open-depth-mm"), 1)[0];
+      if (!(opt.open_depth_mm > 0)) throw UsageError("--open-depth-mm must be positive");
+    }
     const auto labels = seg::read_labels(lp);
     const auto& g = labels.grid;
     std::vector<std::size_t> count(256, 0);
@@ -79,7 +104,7 @@ int main(int argc, char** argv) {
     ctx.log.info("labels " + lp + ": kept " + std::to_string(kept_ml) + " ml; lattice " + std::to_string(opt.spacing_mm) +
                  " mm, about " + std::to_string(long(expected)) + " particles");
     // Normals from the smoothed signed distance of the kept mask.
-    auto sdf = seg::gaussian_smooth(seg::signed_distance_mm(kept), std::max(vmin, 0.5 * opt.spacing_mm));
+    auto sdf = seg::gaussian_smooth(seg::surface_signed_distance_mm(kept), std::max(vmin, 0.5 * opt.spacing_mm));
     auto ps = voxelize(labels, opt, &sdf);
     if (ps.size() == 0)
       throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) + " mm (the kept labels are smaller than a lattice cell)");
@@ -98,7 +123,7 @@ int main(int argc, char** argv) {
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
     for (std::size_t i = 0; i < ps.size(); ++i) {
       ++pc[ps.label[i]];
-      sc[ps.label[i]] += ps.surface[i];
+      sc[ps.label[i]] += ps.surface[i] != 0;
       const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
       for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], p[a]); hi[a] = std::max(hi[a], p[a]); }
     }
@@ -115,12 +140,17 @@ int main(int argc, char** argv) {
                    {"mask_volume_ml", mask_ml},
                    {"volume_ratio", double(pc[std::size_t(l)]) * pv / mask_ml}};
     }
-    std::size_t surf = 0;
-    for (auto s : ps.surface) surf += s;
+    std::size_t surf = 0, open = 0;
+    for (auto s : ps.surface) {
+      surf += s != 0;
+      open += s == kOpenSurface;
+    }
     nlohmann::json markers = nlohmann::json::array();
     for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
     ctx.results = {{"particles", ps.size()},
                    {"surface_particles", surf},
+                   {"open_surface_particles", open},
+                   {"open_sides", ctx.has("open") ? nlohmann::json(ctx.arg("open")) : nlohmann::json(nullptr)},
                    {"spacing_mm", opt.spacing_mm},
                    {"label_rule", rule},
                    {"particle_volume_ml", double(ps.size()) * pv},
@@ -129,7 +159,7 @@ int main(int argc, char** argv) {
                    {"bbox_mm", {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}},
                    {"labels", per},
                    {"markers", markers}};
-    ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface), volume ratio " +
+    ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface, " + std::to_string(open) + " of them open), volume ratio " +
                  std::to_string(double(ps.size()) * pv / kept_ml));
   };
   return run_stage(def, argc, argv);

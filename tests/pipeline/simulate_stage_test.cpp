@@ -127,12 +127,16 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   std::printf("sample_ct surface-driven: TRE %.2f mm (no motion %.2f), Dice right %.3f left %.3f, tumor centroid error %.2f mm\n", tre,
               base, r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(),
               r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), r["tumor"]["centroid_error_norm_mm"].get<double>());
-  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 3.9 mm,
-  // Dice 0.950/0.958, tumor 6.1 mm; asserted at that level so that a regression shows.
-  EXPECT_LT(tre, 4.5);
-  EXPECT_LT(tre, 0.35 * base);
-  EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.94);
-  EXPECT_GE(r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), 0.94);
+  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 2.35 mm,
+  // Dice 0.974/0.967, tumor 3.9 mm; asserted near that level so that a regression shows.
+  EXPECT_LT(tre, 2.7);
+  EXPECT_LT(tre, 0.2 * base);
+  EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.96);
+  EXPECT_GE(r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), 0.96);
+  EXPECT_LT(r["tumor"]["centroid_error_norm_mm"].get<double>(), 4.5);
+  // The pull holds the surface on its target.
+  const auto sj = read_json(out / "sim/simulate.json");
+  EXPECT_LT(sj["results"]["target_surface"]["distance_to_go_mm"]["mean"].get<double>(), 0.3);
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
   fs::remove_all(out);
@@ -196,3 +200,34 @@ TEST(StudyStage, ErrorFallsWithResolution) {
   EXPECT_TRUE(fs::exists(out / "study.svg"));
   fs::remove_all(out);
 }
+
+// Learn2Reg case 12 (real lungs, expiration -> inspiration, 2115 corresponding points), surface-driven
+// with the expiration scan's cut apex open, as the README's `make run` does it, at 7 mm (the README's
+// 5 mm run gives 7.45 mm; 7 mm gives 7.49 mm in half the time).
+TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
+  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
+  const auto d = test::shared_data() / "learn2reg-lungct-012";
+  const auto out = test::scratch("l2r");
+  auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
+  ASSERT_EQ(run(bin("lungmps-voxelize") + " --labels " + (d / "case_012_exp.nii.gz").string() +
+                " --spacing-mm 7 --open superior --open-depth-mm 30 --out " + (out / "vox").string()),
+            0);
+  ASSERT_EQ(run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+                (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " +
+                (d / "case_012_insp.nii.gz").string() + " --out " + (out / "sim").string()),
+            0);
+  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                " --start-labels " + (d / "case_012_exp.nii.gz").string() + " --end-labels " + (d / "case_012_insp.nii.gz").string() +
+                " --landmarks " + (d / "case_012.csv").string() + " --landmarks-voxels --out " + (out / "cmp").string()),
+            0);
+  const auto r = read_json(out / "cmp/report.json");
+  const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
+  std::printf("learn2reg case 12 surface-driven: TRE %.2f mm (no motion %.2f) over %d points\n", tre, base,
+              r["landmarks"]["error_mm"]["n"].get<int>());
+  // Issue target: TRE <= 4 mm. Reached so far: 7.49 mm; asserted near that level so that a regression shows.
+  EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
+  EXPECT_NEAR(base, 11.70, 0.05);
+  EXPECT_LT(tre, 8.0);
+  fs::remove_all(out);
+}
+

@@ -72,3 +72,48 @@ TEST(Morphology, SignedDistanceIsInMillimetres) {
   EXPECT_NEAR(d.at(15, 10, 10), 3.0, 1e-4);
   EXPECT_LT(d.at(5, 10, 10), 0.0);
 }
+
+TEST(Morphology, SurfaceSignedDistanceIsZeroOnTheVoxelFaces) {
+  // Foreground i < 10 at 0.5 mm: the surface is the face at index 9.5, x = 4.75 mm.
+  auto m = cube(21, 0.5);
+  for (std::size_t k = 0; k < 21; ++k)
+    for (std::size_t j = 0; j < 21; ++j)
+      for (std::size_t i = 0; i < 10; ++i) m.at(i, j, k) = 1;
+  const auto d = surface_signed_distance_mm(m);
+  EXPECT_NEAR(d.at(15, 10, 10), 2.75, 1e-4);
+  EXPECT_NEAR(d.at(10, 10, 10), 0.25, 1e-4);
+  EXPECT_NEAR(d.at(9, 10, 10), -0.25, 1e-4);
+  EXPECT_NEAR(d.at(5, 10, 10), -2.25, 1e-4);
+}
+
+TEST(Morphology, SurfaceSignedDistanceUsesThePitchAcrossTheFace) {
+  // Anisotropic voxels (1 x 1 x 3 mm): a face across z is 1.5 mm from the last voxel centre.
+  ImageGrid g;
+  g.size = {9, 9, 12};
+  g.spacing = {1, 1, 3};
+  LabelVolume m(g);
+  for (std::size_t k = 0; k < 6; ++k)
+    for (std::size_t j = 0; j < 9; ++j)
+      for (std::size_t i = 0; i < 9; ++i) m.at(i, j, k) = 1;
+  const auto d = surface_signed_distance_mm(m);
+  EXPECT_NEAR(d.at(4, 4, 5), -1.5, 1e-4);
+  EXPECT_NEAR(d.at(4, 4, 8), 7.5, 1e-4);  // centre at z = 24, face at 16.5
+}
+
+TEST(Morphology, SurfaceSignedDistanceOfABallMatchesItsRadius) {
+  // Voxels whose centre lies within 10 mm of the centre (1 mm voxels). Their staircase surface
+  // crosses the x axis at 10.5 mm, but its nearest point to the centre is the corner (9.5, 0.5, 0)
+  // of the face between voxels (10, 0, 0) and (10, 1, 0): 9.51 mm away.
+  auto m = cube(41, 1.0);
+  for (std::size_t k = 0; k < 41; ++k)
+    for (std::size_t j = 0; j < 41; ++j)
+      for (std::size_t i = 0; i < 41; ++i) {
+        const double x = double(i) - 20, y = double(j) - 20, z = double(k) - 20;
+        m.at(i, j, k) = x * x + y * y + z * z <= 100;
+      }
+  const auto d = surface_signed_distance_mm(m);
+  EXPECT_NEAR(d.at(20, 20, 20), -std::hypot(9.5, 0.5), 0.1);
+  EXPECT_NEAR(d.at(25, 20, 20), -std::hypot(4.5, 0.5), 0.1);
+  EXPECT_NEAR(d.at(35, 20, 20), 4.5, 1e-4);
+  EXPECT_NEAR(d.at(31, 31, 20), std::sqrt(2.0) * 11 - 10.5, 0.5);
+}

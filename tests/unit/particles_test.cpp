@@ -132,28 +132,101 @@ TEST(Voxelize, SphereVolumeSurfaceAndNormals) {
 }
 
 TEST(Voxelize, CentreAndMajorityRulesDiffer) {
-  // A 2x2x2-voxel cell per particle (spacing 2 mm over 1 mm voxels): label 1 fills 3 of the 8
-  // voxels, including the one at the cell centre (the centre (0.5,0.5,0.5) rounds to voxel 1,1,1).
+  // A 3x3x3-voxel cell per particle (spacing 3 mm over 1 mm voxels): label 1 fills 3 of the 27
+  // voxels, including the one at the cell centre (voxel 1,1,1).
   ImageGrid g;
-  g.size = {2, 2, 2};
+  g.size = {3, 3, 3};
   g.spacing = {1, 1, 1};
   LabelVolume v(g);
   v.at(1, 1, 1) = 1;
   v.at(0, 1, 1) = 1;
   v.at(1, 0, 1) = 1;
   VoxelizeOptions opt;
-  opt.spacing_mm = 2;
+  opt.spacing_mm = 3;
   opt.rule = LabelRule::centre;
   EXPECT_EQ(voxelize(v, opt, nullptr).size(), 1u);
   opt.rule = LabelRule::majority;
-  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 0u);  // background holds 5 of 8 voxels
-  v.at(0, 0, 1) = 2;
-  v.at(0, 0, 0) = 2;
-  v.at(1, 0, 0) = 2;
-  v.at(0, 1, 0) = 2;
+  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 0u);  // background holds 24 of 27 voxels
+  for (std::size_t k = 0; k < 3; ++k)
+    for (std::size_t j = 0; j < 3; ++j)
+      for (std::size_t i = 0; i < 3; ++i)
+        if (k == 0 || (k == 1 && j == 2)) v.at(i, j, k) = 2;  // 12 voxels of label 2
+  v.at(2, 1, 1) = 2;
   const auto ps = voxelize(v, opt, nullptr);
   ASSERT_EQ(ps.size(), 1u);
-  EXPECT_EQ(ps.label[0], 2);  // 4 voxels of 2 against 3 of 1 and 1 of background
+  EXPECT_EQ(ps.label[0], 2);  // 13 voxels of 2 against 3 of 1 and 11 of background
+}
+
+TEST(Voxelize, CentreRuleOnVoxelFacesKeepsPositionAndVolume) {
+  // A lattice of twice the voxel pitch from the image corner puts every node on a face between
+  // voxels. A block whose faces fall on node positions must come out where it is and as large as it
+  // is: rounding half away from zero moved it by half a voxel (1.25 mm), tissue on every tie made
+  // it one node layer larger.
+  ImageGrid g;
+  g.size = {48, 48, 20};
+  g.spacing = {2.5, 2.5, 3.0};
+  g.origin = {-60, -60, -30};
+  LabelVolume v(g);
+  double cx = 0, cy = 0, n = 0;
+  for (std::size_t k = 3; k < 13; ++k)  // 30 mm: six lattice layers
+    for (std::size_t j = 9; j <= 30; ++j)
+      for (std::size_t i = 9; i <= 30; ++i) {
+        v.at(i, j, k) = 1;
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        cx += p[0];
+        cy += p[1];
+        ++n;
+      }
+  VoxelizeOptions opt;
+  opt.spacing_mm = 5;
+  const auto ps = voxelize(v, opt, nullptr);
+  double px = 0, py = 0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    px += ps.x[i];
+    py += ps.y[i];
+  }
+  px /= double(ps.size());
+  py /= double(ps.size());
+  std::printf("block centre (%.3f, %.3f) mm, particles (%.3f, %.3f) mm, volume ratio %.4f\n", cx / n, cy / n, px, py,
+              double(ps.size()) * 125 / (n * g.voxel_volume_mm3()));
+  EXPECT_NEAR(px, cx / n, 0.1);
+  EXPECT_NEAR(py, cy / n, 0.1);
+  EXPECT_NEAR(double(ps.size()) * 125 / (n * g.voxel_volume_mm3()), 1.0, 0.03);
+}
+
+TEST(Voxelize, OpenSidesAndTheImageEdge) {
+  // A slab that fills the image in x (cut by the image edges there) and stops inside it in y and z.
+  ImageGrid g;
+  g.size = {20, 20, 20};
+  g.spacing = {1, 1, 1};
+  LabelVolume v(g);
+  for (std::size_t k = 4; k < 16; ++k)
+    for (std::size_t j = 4; j < 16; ++j)
+      for (std::size_t i = 0; i < 20; ++i) v.at(i, j, k) = 1;
+  VoxelizeOptions opt;
+  opt.spacing_mm = 2;
+  auto count = [](const ParticleSet& ps, std::uint8_t s) {
+    std::size_t c = 0;
+    for (auto x : ps.surface) c += x == s;
+    return c;
+  };
+  const auto a = voxelize(v, opt, nullptr);
+  // The two x ends (6 x 6 particles each) are open; the four other faces are surface.
+  EXPECT_EQ(count(a, kOpenSurface), 72u);
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a.surface[i] == kOpenSurface) {
+      EXPECT_TRUE(a.x[i] < 2 || a.x[i] > 17) << a.x[i];
+    }
+  }
+  // Superior (+z) named open too: its top layer joins them (8 x 6 more between the x ends).
+  opt.open = {{0, 0, 1}};
+  const auto b = voxelize(v, opt, nullptr);
+  EXPECT_EQ(count(b, kOpenSurface), 72u + 48u);
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    if (b.surface[i] == kOpenSurface && b.x[i] > 2 && b.x[i] < 17) {
+      EXPECT_GT(b.z[i], 13.0);
+    }
+  }
 }
 
 TEST(Voxelize, AirwaysLeftOutByDefaultAndKeepList) {

@@ -271,6 +271,63 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
   EXPECT_LT(after, 0.15 * before);
 }
 
+// target_surface with a start field: the target moves from the start surface (a sphere of
+// 42.5 mm, the particles' cell surface) to a sphere 2 mm larger as the profile goes from 0 to 1, and
+// each surface particle keeps its depth: it ends 2 mm further out (within the penalty's shortfall),
+// interior particles less.
+TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMotion) {
+  const double R0 = 8 * 5.0 + 2.5, grow = 2.0;  // mm
+  const auto ps = test::sphere(8, 5.0);
+  ImageGrid g;
+  g.size = {61, 61, 61};
+  g.spacing = {2, 2, 2};
+  g.origin = {-60, -60, -60};
+  Volume<float> s0(g), s1(g);
+  for (std::size_t k = 0; k < 61; ++k)
+    for (std::size_t j = 0; j < 61; ++j)
+      for (std::size_t i = 0; i < 61; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        const double r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+        s0.at(i, j, k) = float(r - R0);
+        s1.at(i, j, k) = float(r - R0 - grow);
+      }
+  solver::TargetSurfaces t;
+  t.labels = {1};
+  t.sdf_mm = {s1};
+  t.start_sdf_mm = {s0};
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "semi_implicit"}}},
+            {"time", {{"end_s", 1.5}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
+                                    {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
+  Simulation sim(ps, test::scene(j), &t);
+  run_to_end(sim);
+  const auto& m = sim.model();
+  double surf = 0, inner = 0;
+  int ns = 0, ni = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double r0 = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
+    const double r1 = std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
+    if (ps.surface[i]) {
+      surf += (r1 - r0) * 1e3;
+      ++ns;
+    } else if (r0 < 0.02) {
+      inner += (r1 - r0) * 1e3;
+      ++ni;
+    }
+  }
+  const auto res = sim.target_residual();
+  std::printf("target morph: surface particles moved out %.3f mm (target %.1f), those within 20 mm %.3f mm; distance to go %.3f mm\n",
+              surf / ns, grow, inner / ni, res.mean_mm);
+  EXPECT_NEAR(surf / ns, grow, 0.15);
+  EXPECT_GT(inner / ni, 0.0);
+  EXPECT_LT(inner / ni, grow);
+  // A penalty lands short by about the tissue stress over the stiffness (about 100 Pa / 1000 Pa/mm).
+  EXPECT_LT(res.mean_mm, 0.2);
+  EXPECT_EQ(res.acting, res.particles);
+}
+
 // (b) Cantilever free oscillation: a 3-D square beam (L = 0.2 m, H = 0.02 m, 10 particles across)
 // clamped at one end, started with the first-mode velocity profile; its first period against
 // Euler-Bernoulli, T = 0.2770 s (spec 7b). The period is twice the time of the first zero crossing
