@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample sample_ct clean help run
+.PHONY: all deps configure build stages demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample sample_ct clean help run
 
 all: build
 
@@ -34,11 +34,16 @@ test: build
 test-unit test-validation test-pipeline: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) -L $(subst test-,,$@)
 
-demo: build
+# The workflow needs the four stage binaries only (not the tests): a fresh clone's demo builds those.
+STAGES := lungmps-segment lungmps-voxelize lungmps-simulate lungmps-compare
+stages: configure
+	cmake --build $(BUILD) -j$(JOBS) --target $(STAGES)
+
+demo: stages
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)
 
 # make run CT=... [END_CT=...] OUT=... (or LABELS=/END_LABELS=), see pipeline/workflow.mk
-run: build
+run: stages
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS)
 
 bench: build

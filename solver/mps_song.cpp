@@ -1,5 +1,7 @@
 #include "solver/mps_song.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -53,6 +55,7 @@ void MpsSong::setup(const Model& m) {
   m_ = &m;
   eps_.assign(m.n, 0);
   pres_.assign(m.n, 0);
+  pairs_.build(m.nb, omp_get_max_threads());
 }
 
 double MpsSong::omega_max(const Model& m) const {
@@ -63,16 +66,18 @@ double MpsSong::omega_max(const Model& m) const {
 
 void MpsSong::volumetric_strain(const State& s) {
   const Model& m = *m_;
+  // The pair term w0 (|r| - |r0|) / |r0| is symmetric: once per pair, to both ends.
+  std::fill(eps_.begin(), eps_.end(), 0.0);
+  pairs_.run([&](std::size_t i, std::size_t j) {
+    const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
+    const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
+    const double r = std::sqrt(rx * rx + ry * ry + rz * rz), r0 = std::sqrt(ax * ax + ay * ay + az * az);
+    const double e = mps_weight(r0, m.support) * (r - r0) / r0;
+    eps_[i] += e;
+    eps_[j] += e;
+  });
   for_each_particle(m.n, [&](std::size_t i) {
-    double e = 0;
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
-      const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
-      const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
-      const double r = std::sqrt(rx * rx + ry * ry + rz * rz), r0 = std::sqrt(ax * ax + ay * ay + az * az);
-      e += mps_weight(r0, m.support) * (r - r0) / r0;
-    }
-    eps_[i] = (kD / m.n0) * e;
+    eps_[i] *= kD / m.n0;
     pres_[i] = -m.lam[i] * eps_[i];
   });
 }
@@ -80,29 +85,31 @@ void MpsSong::volumetric_strain(const State& s) {
 void MpsSong::forces(const State& s, Forces& f) {
   const Model& m = *m_;
   volumetric_strain(s);
-  for_each_particle(m.n, [&](std::size_t i) {
-    double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
-    const double VPi = m.volume[i] * pres_[i];
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
-      Pair p;
-      pair_kinematics(m, s, i, j, p);
-      const double k = pair_stiffness(m, i, j, p.w0, p.r0len);
-      const double fs[3] = {k * p.u[0], k * p.u[1], k * p.u[2]};
-      const double cp = -(kD / m.n0) * (VPi + m.volume[j] * pres_[j]) * p.w0 / (p.r0len * p.rlen);
-      fx += fs[0] + cp * p.r[0];
-      fy += fs[1] + cp * p.r[1];
-      fz += fs[2] + cp * p.r[2];
-      tx += 0.5 * (p.Rr0[1] * fs[2] - p.Rr0[2] * fs[1]);
-      ty += 0.5 * (p.Rr0[2] * fs[0] - p.Rr0[0] * fs[2]);
-      tz += 0.5 * (p.Rr0[0] * fs[1] - p.Rr0[1] * fs[0]);
-    }
-    f.fx[i] = fx;
-    f.fy[i] = fy;
-    f.fz[i] = fz;
-    f.tx[i] = tx;
-    f.ty[i] = ty;
-    f.tz[i] = tz;
+  f.zero();
+  // Once per pair: (j, i) has r, r0 and u of opposite sign and the same qbar, k and pressure
+  // factor, so f_j gets -f_ij, and T_j the same torque as T_i.
+  pairs_.run([&](std::size_t i, std::size_t j) {
+    Pair p;
+    pair_kinematics(m, s, i, j, p);
+    const double k = pair_stiffness(m, i, j, p.w0, p.r0len);
+    const double fs[3] = {k * p.u[0], k * p.u[1], k * p.u[2]};
+    const double cp = -(kD / m.n0) * (m.volume[i] * pres_[i] + m.volume[j] * pres_[j]) * p.w0 / (p.r0len * p.rlen);
+    const double fx = fs[0] + cp * p.r[0], fy = fs[1] + cp * p.r[1], fz = fs[2] + cp * p.r[2];
+    const double tx = 0.5 * (p.Rr0[1] * fs[2] - p.Rr0[2] * fs[1]);
+    const double ty = 0.5 * (p.Rr0[2] * fs[0] - p.Rr0[0] * fs[2]);
+    const double tz = 0.5 * (p.Rr0[0] * fs[1] - p.Rr0[1] * fs[0]);
+    f.fx[i] += fx;
+    f.fy[i] += fy;
+    f.fz[i] += fz;
+    f.fx[j] -= fx;
+    f.fy[j] -= fy;
+    f.fz[j] -= fz;
+    f.tx[i] += tx;
+    f.ty[i] += ty;
+    f.tz[i] += tz;
+    f.tx[j] += tx;
+    f.ty[j] += ty;
+    f.tz[j] += tz;
   });
 }
 

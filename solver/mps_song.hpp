@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "solver/formulation.hpp"
+#include "solver/pair_loop.hpp"
 
 namespace lungmps::solver {
 
@@ -38,6 +39,7 @@ class MpsSong : public Formulation {
   void volumetric_strain(const State& s);
   const Model* m_ = nullptr;
   std::vector<double> eps_, pres_;
+  PairLoop pairs_;  // the force and strain loops, once per pair
 };
 
 // Rotation matrix (row-major) of a unit quaternion (w, x, y, z).

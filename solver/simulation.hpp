@@ -96,6 +96,7 @@ class Simulation {
   Formulation& formulation() { return *form_; }
   const std::vector<NodalLoad>& loads() const { return loads_; }
   bool viscosity_on() const { return bool(visc_); }
+  const Viscosity* viscosity() const { return visc_.get(); }
   long total_steps() const { return total_steps_; }
 
   // One integrator step; throws NumericalError from the stability watch.

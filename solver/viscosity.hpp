@@ -25,6 +25,8 @@ class Viscosity {
   void implicit_update(State& s, double dt);
   double last_dissipation() const { return last_dissipation_; }
   int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
+  long total_iterations() const { return total_iterations_; }
+  long updates() const { return updates_; }
 
  private:
   double coefficient(std::size_t i, std::size_t j) const;
@@ -33,6 +35,7 @@ class Viscosity {
   double max_rate_ = 0;
   double last_dissipation_ = 0;
   int last_iterations_ = 0;
+  long total_iterations_ = 0, updates_ = 0;
   struct Solver;
   std::shared_ptr<Solver> solver_;
   double solver_dt_ = -1;

@@ -473,6 +473,10 @@ int main(int argc, char** argv) {
                                  {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
                    {"relax_residual", relax ? nlohmann::json(sim.residual()) : nlohmann::json(nullptr)},
                    {"target_surface", target_summary(sim)},
+                   {"viscosity_cg", sim.viscosity() && sim.viscosity()->updates()
+                                        ? nlohmann::json({{"updates", sim.viscosity()->updates()},
+                                                          {"mean_iterations", double(sim.viscosity()->total_iterations()) / double(sim.viscosity()->updates())}})
+                                        : nlohmann::json(nullptr)},
                    {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
                    {"labels", motion_summary(sim, ps)},
                    {"markers", markers},

@@ -1,0 +1,80 @@
+#pragma once
+// The one loop over pairs, each pair once: for a kernel whose pair term is antisymmetric (a force
+// f_ij = -f_ji) or symmetric (a volumetric-strain term), the pair is evaluated for i < j and both
+// ends are updated, which halves the arithmetic of a gather over all neighbours of every particle.
+//
+// Races: the particles are split into contiguous index slabs (lattice order puts a z-layer range in
+// each); when no pair spans more than two adjacent slabs (checked once, in the reference
+// configuration), the even slabs run side by side, then the odd ones, and a slab only writes to
+// itself and the next one. Each slab's order is fixed, so results are bit-identical run to run at
+// one thread count. A set too thin for 2T slabs gets fewer (down to one: sequential).
+#include <omp.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+#include "particles/neighbours.hpp"
+
+namespace lungmps::solver {
+
+class PairLoop {
+ public:
+  PairLoop() = default;
+  PairLoop(const NeighbourList& nb, int threads) { build(nb, threads); }
+
+  void build(const NeighbourList& nb, int threads) {
+    nb_ = &nb;
+    const std::size_t n = nb.size();
+    below_.assign(n, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      std::uint32_t c = 0;
+      for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) c += nb.index[q] < i;
+      below_[i] = c;
+    }
+    for (long ns = 2L * std::max(1, threads); ns >= 1; ns -= (ns > 2 ? 2 : 1)) {
+      bounds_.assign(std::size_t(ns) + 1, 0);
+      for (long s = 0; s <= ns; ++s) bounds_[std::size_t(s)] = n * std::size_t(s) / std::size_t(ns);
+      if (ns == 1 || spans_at_most_two()) break;
+    }
+  }
+  std::size_t slabs() const { return bounds_.empty() ? 0 : bounds_.size() - 1; }
+  // First neighbour slot of i with index > i (the neighbour rows are sorted).
+  std::uint64_t upper(std::size_t i) const { return nb_->start[i] + below_[i]; }
+
+  // k(i, j) once for every pair i < j.
+  template <typename Kernel>
+  void run(Kernel&& k) const {
+    run_slots([&](std::size_t i, std::size_t j, std::uint64_t) { k(i, j); });
+  }
+  // k(i, j, q) with q the pair's slot in i's neighbour row (for per-pair data stored along it).
+  template <typename Kernel>
+  void run_slots(Kernel&& k) const {
+    const auto& nb = *nb_;
+    const long ns = long(slabs());
+    for (long phase = 0; phase < 2; ++phase) {
+#pragma omp parallel for schedule(static, 1)
+      for (long s = phase; s < ns; s += 2)
+        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i)
+          for (auto q = upper(i); q < nb.start[i + 1]; ++q) k(i, std::size_t(nb.index[q]), q);
+    }
+  }
+
+ private:
+  bool spans_at_most_two() const {
+    const auto& nb = *nb_;
+    std::size_t s = 0;
+    for (std::size_t i = 0; i < nb.size(); ++i) {
+      while (i >= bounds_[s + 1]) ++s;
+      const std::size_t limit = s + 2 < bounds_.size() ? bounds_[s + 2] : nb.size();
+      for (auto q = upper(i); q < nb.start[i + 1]; ++q)
+        if (nb.index[q] >= limit) return false;
+    }
+    return true;
+  }
+  const NeighbourList* nb_ = nullptr;
+  std::vector<std::uint32_t> below_;
+  std::vector<std::size_t> bounds_;
+};
+
+}  // namespace lungmps::solver
