@@ -995,7 +995,7 @@ void get_vec(const std::vector<char>& b, std::size_t& o, std::vector<double>& v)
 
 std::vector<char> Simulation::save() const {
   std::vector<char> b;
-  const char magic[8] = {'L', 'M', 'P', 'S', 'C', 'K', 'P', '1'};
+  const char magic[8] = {'L', 'M', 'P', 'S', 'C', 'K', 'P', '2'};
   b.insert(b.end(), magic, magic + 8);
   put(b, std::uint64_t(model_.n));
   put(b, state_.t);
@@ -1011,11 +1011,14 @@ std::vector<char> Simulation::save() const {
                         &state_.qy, &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz,
                         &relax_prev_x_, &relax_prev_f_})
     put_vec(b, *v);
+  put_vec(b, visc_ ? visc_->warm_start() : std::vector<double>());
   return b;
 }
 
 void Simulation::load(const std::vector<char>& b) {
-  if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP1", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
+  if (b.size() >= 8 && std::memcmp(b.data(), "LMPSCKP1", 8) == 0)
+    throw InputError("checkpoint: written by an older lungmps (format 1, before the viscosity warm start); run again without --resume");
+  if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP2", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
   std::size_t o = 8;
   power_valid_ = false;
   std::uint64_t n;
@@ -1037,6 +1040,10 @@ void Simulation::load(const std::vector<char>& b) {
                   &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz,
                   &relax_prev_x_, &relax_prev_f_})
     get_vec(b, o, *v);
+  std::vector<double> warm;
+  get_vec(b, o, warm);
+  if (!warm.empty() && warm.size() != 3 * model_.n) throw InputError("checkpoint: the viscosity warm start has the wrong size");
+  if (visc_) visc_->set_warm_start(std::move(warm));
 }
 
 }  // namespace lungmps::solver

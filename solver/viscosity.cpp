@@ -123,8 +123,13 @@ void Viscosity::implicit_update(State& s, double dt) {
   // Component-interleaved vectors (x, y, z per particle): one pass reads a neighbour's three.
   std::vector<double> v(3 * n), r(3 * n), z(3 * n), p(3 * n), ap(3 * n);
   const std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
+  // Warm start: v* plus the last step's change (the loading changes slowly from step to step).
+  const bool warm = prev_dv_.size() == 3 * n;
   for_each_particle(n, [&](std::size_t i) {
-    for (int c = 0; c < 3; ++c) v[3 * i + std::size_t(c)] = free_c(i, c) ? (*comp[c])[i] : 0.0;
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t k = 3 * i + std::size_t(c);
+      v[k] = free_c(i, c) ? (*comp[c])[i] + (warm ? prev_dv_[k] : 0.0) : 0.0;
+    }
   });
   // y = A x on the free components (x is zero on the prescribed ones). A gather (each row summed in
   // registers) beats the once-per-pair scatter here (PairLoop): measured 2.8-3.4 s against 4.1 s for
@@ -154,7 +159,7 @@ void Viscosity::implicit_update(State& s, double dt) {
       for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += x[3 * i + std::size_t(c)] * x[3 * i + std::size_t(c)];
     });
   };
-  // r = b - A v (the warm start is v*), z = D^-1 r, p = z.
+  // r = b - A v, z = D^-1 r, p = z.
   apply(v, ap);
   auto rz = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
     for (int c = 0; c < 3; ++c) {
@@ -215,10 +220,12 @@ void Viscosity::implicit_update(State& s, double dt) {
   total_iterations_ += it;
   ++updates_;
   std::vector<double>* out[3] = {&s.vx, &s.vy, &s.vz};
+  prev_dv_.resize(3 * n);
   last_dissipation_ = sum_over_particles(n, [&](std::size_t i) {
     double d = 0;
     for (int c = 0; c < 3; ++c) {
       const double old = (*out[c])[i], nv = v[3 * i + std::size_t(c)];
+      prev_dv_[3 * i + std::size_t(c)] = free_c(i, c) ? nv - old : 0.0;
       // Dissipated energy of this step: (M v_old - M v_new) . v_new
       if (free_c(i, c)) d += m.mass[i] * (old - nv) * nv;
       (*out[c])[i] = nv;

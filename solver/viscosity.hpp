@@ -27,6 +27,10 @@ class Viscosity {
   int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
   long total_iterations() const { return total_iterations_; }
   long updates() const { return updates_; }
+  // The last update's velocity change (3 per particle, interleaved), the next solve's warm start;
+  // part of a checkpoint so that a resumed run repeats the same iterations.
+  const std::vector<double>& warm_start() const { return prev_dv_; }
+  void set_warm_start(std::vector<double> dv) { prev_dv_ = std::move(dv); }
 
  private:
   double coefficient(std::size_t i, std::size_t j) const;
@@ -36,6 +40,7 @@ class Viscosity {
   double last_dissipation_ = 0;
   int last_iterations_ = 0;
   long total_iterations_ = 0, updates_ = 0;
+  std::vector<double> prev_dv_;
   struct Solver;
   std::shared_ptr<Solver> solver_;
   double solver_dt_ = -1;
