@@ -34,10 +34,10 @@ test: build
 test-unit test-validation test-pipeline: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) -L $(subst test-,,$@)
 
-# The workflow needs the four stage binaries only (not the tests): a fresh clone's demo builds those.
-STAGES := lungmps-segment lungmps-voxelize lungmps-simulate lungmps-compare
+# The workflow needs the four stage binaries only (not the tests): a fresh clone's demo builds those
+# (CMake target `stages`: lungmps-segment, -voxelize, -simulate, -compare).
 stages: configure
-	cmake --build $(BUILD) -j$(JOBS) --target $(STAGES)
+	cmake --build $(BUILD) -j$(JOBS) --target stages
 
 demo: stages
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)

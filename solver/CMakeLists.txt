@@ -7,8 +7,13 @@ add_library(lungmps_solver STATIC
   scene.cpp
   registry.cpp
   simulation.cpp
-  verification.cpp
 )
 target_include_directories(lungmps_solver PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)
 target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3>)
+
+# The verification cases (spec section 7) for the validation tests and lungmps-study, apart from the
+# solver so that the stage binaries do not build them.
+add_library(lungmps_verification STATIC verification.cpp)
+target_link_libraries(lungmps_verification PUBLIC lungmps_solver PRIVATE lungmps_warnings)
+target_compile_options(lungmps_verification PRIVATE $<$<CONFIG:Release>:-O3>)

@@ -47,7 +47,7 @@ lungmps_test(pipeline_voxelize_tests LABEL pipeline
   LIBS lungmps_particles_io)
 lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
   SOURCES validation/solver_validation_test.cpp
-  LIBS lungmps_solver)
+  LIBS lungmps_verification)
 lungmps_test(unit_scene_tests LABEL unit
   SOURCES unit/scene_test.cpp
   LIBS lungmps_solver)

@@ -1,6 +1,5 @@
 // lungmps-simulate: particles.vtu + scene.json -> series.pvd + frames/*.vtu, final.vtu,
 // markers.csv, energy.csv, simulate.json.
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -128,30 +127,44 @@ nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
       if (ps.label[i] == l) idx.push_back(i);
     if (idx.empty()) continue;
     double zmin = 1e300, zmax = -1e300, umean = 0, umax = 0;
-    Eigen::Vector3d c0 = Eigen::Vector3d::Zero(), c1 = Eigen::Vector3d::Zero();
+    double c0[3] = {0, 0, 0}, c1[3] = {0, 0, 0};
+    const double w = 1.0 / double(idx.size());
     for (auto i : idx) {
       zmin = std::min(zmin, m.Z[i]);
       zmax = std::max(zmax, m.Z[i]);
-      const Eigen::Vector3d u(s.x[i] - m.X[i], s.y[i] - m.Y[i], s.z[i] - m.Z[i]);
-      umean += u.norm() / double(idx.size());
-      umax = std::max(umax, u.norm());
-      c0 += Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) / double(idx.size());
-      c1 += Eigen::Vector3d(s.x[i], s.y[i], s.z[i]) / double(idx.size());
+      const double u = std::sqrt((s.x[i] - m.X[i]) * (s.x[i] - m.X[i]) + (s.y[i] - m.Y[i]) * (s.y[i] - m.Y[i]) +
+                                 (s.z[i] - m.Z[i]) * (s.z[i] - m.Z[i]));
+      umean += u * w;
+      umax = std::max(umax, u);
+      const double X[3] = {m.X[i], m.Y[i], m.Z[i]}, x[3] = {s.x[i], s.y[i], s.z[i]};
+      for (int a = 0; a < 3; ++a) {
+        c0[a] += X[a] * w;
+        c1[a] += x[a] * w;
+      }
     }
     double apex = 0, base = 0;
     int na = 0, nb = 0;
-    Eigen::Matrix3d A = Eigen::Matrix3d::Zero(), B = Eigen::Matrix3d::Zero();
+    // Affine fit x - c1 = F (X - c0) by least squares: F = A B^-1 with A = sum x X^T, B = sum X X^T,
+    // so det F = det A / det B.
+    double A[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, B[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
     for (auto i : idx) {
       const double uz = s.z[i] - m.Z[i];
       if (m.Z[i] >= zmax - 0.1 * (zmax - zmin)) { apex += std::fabs(uz); ++na; }
       if (m.Z[i] <= zmin + 0.1 * (zmax - zmin)) { base += std::fabs(uz); ++nb; }
-      const Eigen::Vector3d X = Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) - c0, x = Eigen::Vector3d(s.x[i], s.y[i], s.z[i]) - c1;
-      A += x * X.transpose();
-      B += X * X.transpose();
+      const double X[3] = {m.X[i] - c0[0], m.Y[i] - c0[1], m.Z[i] - c0[2]}, x[3] = {s.x[i] - c1[0], s.y[i] - c1[1], s.z[i] - c1[2]};
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+          A[3 * r + c] += x[r] * X[c];
+          B[3 * r + c] += X[r] * X[c];
+        }
     }
-    const double J = idx.size() >= 4 ? (A * B.inverse()).determinant() : 1.0;
+    auto det3 = [](const double* M) {
+      return M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) + M[2] * (M[3] * M[7] - M[4] * M[6]);
+    };
+    const double dB = det3(B);
+    const double J = idx.size() >= 4 && dB != 0 ? det3(A) / dB : 1.0;
     const std::string name = l == 1 ? "right_lung" : l == 2 ? "left_lung" : l == 3 ? "airways" : l == 4 ? "tumor" : "label_" + std::to_string(l);
-    const Eigen::Vector3d dc = (c1 - c0) * 1e3;
+    const double dc[3] = {(c1[0] - c0[0]) * 1e3, (c1[1] - c0[1]) * 1e3, (c1[2] - c0[2]) * 1e3};
     out[name] = {{"particles", idx.size()},
                  {"mean_displacement_mm", units::si_to_mm(umean)},
                  {"max_displacement_mm", units::si_to_mm(umax)},
@@ -159,7 +172,7 @@ nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
                  {"base_si_displacement_mm", nb ? units::si_to_mm(base / nb) : 0.0},
                  {"affine_volume_change", J - 1},
                  {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
-                 {"centroid_shift_norm_mm", dc.norm()}};
+                 {"centroid_shift_norm_mm", std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2])}};
   }
   return out;
 }
