@@ -257,8 +257,42 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface) needs a target: give the end-state labels (--target-labels)");
       if (target_fields_.labels.empty()) {
         target_fields_ = *targets;
-        for (const auto& f : target_fields_.sdf_mm) packed_.emplace_back(f);
-        for (const auto& f : target_fields_.start_sdf_mm) packed_.emplace_back(f);
+        // The box the pulled particles can reach: their start positions and the end surfaces of
+        // their labels, grown by 20 mm; the fields are packed on it only.
+        const auto& g0 = target_fields_.sdf_mm.front().grid;
+        double lo_mm[3] = {1e300, 1e300, 1e300}, hi_mm[3] = {-1e300, -1e300, -1e300};
+        auto grow_box = [&](const Vec3d& p) {
+          for (int a = 0; a < 3; ++a) {
+            lo_mm[a] = std::min(lo_mm[a], p[std::size_t(a)]);
+            hi_mm[a] = std::max(hi_mm[a], p[std::size_t(a)]);
+          }
+        };
+        for (std::size_t i = 0; i < n; ++i)
+          if (ps.surface[i] && target_fields_.find(ps.label[i])) grow_box(ps.position(i));
+        for (const auto& f : target_fields_.sdf_mm)
+          for (std::size_t k = 0; k < f.grid.size[2]; ++k)
+            for (std::size_t j = 0; j < f.grid.size[1]; ++j)
+              for (std::size_t i = 0; i < f.grid.size[0]; ++i)
+                if (f.at(i, j, k) <= 0) grow_box(f.grid.to_physical(double(i), double(j), double(k)));
+        std::array<long, 3> blo{0, 0, 0}, bhi{long(g0.size[0]), long(g0.size[1]), long(g0.size[2])};
+        if (lo_mm[0] <= hi_mm[0]) {
+          double ilo[3] = {1e300, 1e300, 1e300}, ihi[3] = {-1e300, -1e300, -1e300};
+          for (int c = 0; c < 8; ++c) {
+            const Vec3d p{(c & 1 ? hi_mm[0] + 20 : lo_mm[0] - 20), (c & 2 ? hi_mm[1] + 20 : lo_mm[1] - 20),
+                          (c & 4 ? hi_mm[2] + 20 : lo_mm[2] - 20)};
+            const auto idx = g0.to_index(p);
+            for (int a = 0; a < 3; ++a) {
+              ilo[a] = std::min(ilo[a], idx[a]);
+              ihi[a] = std::max(ihi[a], idx[a]);
+            }
+          }
+          for (int a = 0; a < 3; ++a) {
+            blo[std::size_t(a)] = std::clamp(long(std::floor(ilo[a])), 0L, long(g0.size[std::size_t(a)]) - 1);
+            bhi[std::size_t(a)] = std::clamp(long(std::ceil(ihi[a])) + 1, blo[std::size_t(a)] + 1, long(g0.size[std::size_t(a)]));
+          }
+        }
+        for (const auto& f : target_fields_.sdf_mm) packed_.emplace_back(f, blo, bhi);
+        for (const auto& f : target_fields_.start_sdf_mm) packed_.emplace_back(f, blo, bhi);
       }
       auto packed = [&](const Volume<float>* f) -> const GradientField* {
         const auto& a = target_fields_.sdf_mm;
@@ -340,30 +374,32 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
   }
 }
 
-GradientField::GradientField(const Volume<float>& f) : grid(f.grid), v(4 * f.data.size()) {
-  const auto& g = grid;
-  const long n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
+GradientField::GradientField(const Volume<float>& f, const std::array<long, 3>& lo, const std::array<long, 3>& hi) : grid(f.grid) {
+  const auto& src = f.grid;
+  for (int a = 0; a < 3; ++a) grid.size[std::size_t(a)] = std::size_t(hi[std::size_t(a)] - lo[std::size_t(a)]);
+  grid.origin = src.to_physical(double(lo[0]), double(lo[1]), double(lo[2]));
+  v.resize(4 * grid.size[0] * grid.size[1] * grid.size[2]);
+  const long n[3] = {long(src.size[0]), long(src.size[1]), long(src.size[2])};
 #pragma omp parallel for schedule(static)
-  for (long k = 0; k < n[2]; ++k)
-    for (long j = 0; j < n[1]; ++j)
-      for (long i = 0; i < n[0]; ++i) {
+  for (long k = lo[2]; k < hi[2]; ++k)
+    for (long j = lo[1]; j < hi[1]; ++j)
+      for (long i = lo[0]; i < hi[0]; ++i) {
         const long c[3] = {i, j, k};
-        double di[3];  // index-space derivative per mm of that axis
+        double di[3];  // index-space derivative per mm of that axis (on the source grid)
         for (int a = 0; a < 3; ++a) {
-          long lo[3] = {i, j, k}, hi[3] = {i, j, k};
-          lo[a] = std::max(0L, c[a] - 1);
-          hi[a] = std::min(n[a] - 1, c[a] + 1);
-          const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
-          di[a] = span > 0 ? (double(f.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2]))) -
-                              double(f.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2])))) / span
+          long l[3] = {i, j, k}, h[3] = {i, j, k};
+          l[a] = std::max(0L, c[a] - 1);
+          h[a] = std::min(n[a] - 1, c[a] + 1);
+          const double span = double(h[a] - l[a]) * src.spacing[std::size_t(a)];
+          di[a] = span > 0 ? (double(f.at(std::size_t(h[0]), std::size_t(h[1]), std::size_t(h[2]))) -
+                              double(f.at(std::size_t(l[0]), std::size_t(l[1]), std::size_t(l[2])))) / span
                            : 0.0;
         }
-        const std::size_t lin = g.linear(std::size_t(i), std::size_t(j), std::size_t(k));
-        float* o = &v[4 * lin];
-        o[0] = f.data[lin];
+        float* o = &v[4 * grid.linear(std::size_t(i - lo[0]), std::size_t(j - lo[1]), std::size_t(k - lo[2]))];
+        o[0] = f.at(std::size_t(i), std::size_t(j), std::size_t(k));
         for (int r = 0; r < 3; ++r) {
           double s = 0;
-          for (int a = 0; a < 3; ++a) s += g.direction[std::size_t(r) * 3 + std::size_t(a)] * di[a];
+          for (int a = 0; a < 3; ++a) s += src.direction[std::size_t(r) * 3 + std::size_t(a)] * di[a];
           o[1 + r] = float(s);
         }
       }

@@ -36,11 +36,12 @@ struct NodalLoad {
 // instead of being dragged to the wrong part of the surface.
 // A signed distance field packed for the pull: per voxel its value (mm) and its gradient (per mm,
 // patient frame; central differences), so that one trilinear pass over the eight corners gives both,
-// and the gradient is continuous across cell faces.
+// and the gradient is continuous across cell faces. Kept on the index box [lo, hi) of the source
+// grid only (the region the pulled particles can reach), 16 bytes per voxel.
 struct GradientField {
   ImageGrid grid;
   std::vector<float> v;  // 4 per voxel
-  explicit GradientField(const Volume<float>& f);
+  GradientField(const Volume<float>& f, const std::array<long, 3>& lo, const std::array<long, 3>& hi);
   double at(const Vec3d& p_mm, double* grad) const;
 };
 
