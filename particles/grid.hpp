@@ -78,6 +78,22 @@ struct Volume {
   const T& at(std::size_t i, std::size_t j, std::size_t k) const { return data[grid.linear(i, j, k)]; }
 };
 
+// Derivative of v along each image axis at voxel (i, j, k), per mm of that axis: central where both
+// neighbours exist, one-sided at the border, 0 across an axis of one voxel.
+inline void central_difference(const Volume<float>& v, long i, long j, long k, double* di) {
+  const auto& g = v.grid;
+  const long c[3] = {i, j, k}, n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
+  for (int a = 0; a < 3; ++a) {
+    long lo[3] = {i, j, k}, hi[3] = {i, j, k};
+    lo[a] = c[a] > 0 ? c[a] - 1 : 0;
+    hi[a] = c[a] + 1 < n[a] ? c[a] + 1 : n[a] - 1;
+    const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
+    di[a] = span > 0 ? (double(v.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2]))) -
+                        double(v.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2])))) / span
+                     : 0.0;
+  }
+}
+
 using LabelVolume = Volume<std::uint8_t>;
 using CtVolume = Volume<std::int16_t>;
 

@@ -84,8 +84,7 @@ std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double S) {
   return n;
 }
 
-double sample_trilinear(const Volume<float>& v, const Vec3d& p) {
-  const auto& g = v.grid;
+TrilinearCell trilinear_cell(const ImageGrid& g, const Vec3d& p) {
   const auto idx = g.to_index(p);
   double f[3];
   long i0[3];
@@ -95,15 +94,23 @@ double sample_trilinear(const Volume<float>& v, const Vec3d& p) {
     if (g.size[a] < 2) i0[a] = 0;
     f[a] = g.size[a] < 2 ? 0 : c - double(i0[a]);
   }
-  double s = 0;
+  TrilinearCell cell;
+  int q = 0;
   for (int dz = 0; dz < 2; ++dz)
     for (int dy = 0; dy < 2; ++dy)
-      for (int dx = 0; dx < 2; ++dx) {
+      for (int dx = 0; dx < 2; ++dx, ++q) {
         const long a = std::min(i0[0] + dx, long(g.size[0]) - 1), b = std::min(i0[1] + dy, long(g.size[1]) - 1),
                    c = std::min(i0[2] + dz, long(g.size[2]) - 1);
-        const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-        s += w * v.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
+        cell.weight[q] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+        cell.voxel[q] = g.linear(std::size_t(a), std::size_t(b), std::size_t(c));
       }
+  return cell;
+}
+
+double sample_trilinear(const Volume<float>& v, const Vec3d& p) {
+  const auto cell = trilinear_cell(v.grid, p);
+  double s = 0;
+  for (int q = 0; q < 8; ++q) s += cell.weight[q] * v.data[cell.voxel[q]];
   return s;
 }
 
@@ -195,9 +202,11 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
         }
         // Tissue that reaches the edge of the image goes on beyond it: an open boundary.
         ps.surface[i] = at_border ? kOpenSurface : std::uint8_t(surf);
-        open_dir[3 * i] = g.direction[0] * lat[0] + g.direction[1] * lat[1] + g.direction[2] * lat[2];
-        open_dir[3 * i + 1] = g.direction[3] * lat[0] + g.direction[4] * lat[1] + g.direction[5] * lat[2];
-        open_dir[3 * i + 2] = g.direction[6] * lat[0] + g.direction[7] * lat[1] + g.direction[8] * lat[2];
+        // The directions to the missing neighbours, in the patient frame (open sides, fallback normal).
+        double* missing = &open_dir[3 * i];
+        for (int d = 0; d < 3; ++d)
+          missing[d] = g.direction[std::size_t(d) * 3 + 0] * lat[0] + g.direction[std::size_t(d) * 3 + 1] * lat[1] +
+                       g.direction[std::size_t(d) * 3 + 2] * lat[2];
         double nrm[3] = {0, 0, 0};
         if (surf) {
           if (sdf) {
@@ -211,10 +220,8 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
           }
           double len = std::sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
           if (!(len > 1e-12)) {
-            // From the lattice: the directions to the missing neighbours, in the patient frame.
-            for (int d = 0; d < 3; ++d)
-              nrm[d] = g.direction[std::size_t(d) * 3 + 0] * lat[0] + g.direction[std::size_t(d) * 3 + 1] * lat[1] +
-                       g.direction[std::size_t(d) * 3 + 2] * lat[2];
+            // From the lattice: the directions to the missing neighbours.
+            for (int d = 0; d < 3; ++d) nrm[d] = missing[d];
             len = std::sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
           }
           if (len > 1e-12)

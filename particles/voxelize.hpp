@@ -48,6 +48,14 @@ void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::
 // spacing_mm along the lattice axes) of a particle with one of `labels`, as a 0/1 mask.
 LabelVolume particle_mask(const ParticleSet& ps, const ImageGrid& grid, const std::vector<std::uint8_t>& labels);
 
+// The eight voxels (linear indices) around a physical point and their trilinear weights, clamped
+// to the grid; sample_trilinear and the solver's packed target fields interpolate through it.
+struct TrilinearCell {
+  std::size_t voxel[8];
+  double weight[8];
+};
+TrilinearCell trilinear_cell(const ImageGrid& g, const Vec3d& p_mm);
+
 // Trilinear interpolation of a float volume at a physical point (clamped to the grid).
 double sample_trilinear(const Volume<float>& v, const Vec3d& p_mm);
 

@@ -11,8 +11,8 @@
 # pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
-# spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway. COMPARE_LABELS: the labels to judge against (default the
-# end labels). Every result lands under OUT.
+# spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway.
+# COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
 THREADS ?= 2

@@ -51,17 +51,8 @@ Volume<float> surface_signed_distance_mm(const LabelVolume& m) {
   for (long k = 0; k < n[2]; ++k)
     for (long j = 0; j < n[1]; ++j)
       for (long i = 0; i < n[0]; ++i) {
-        const long c[3] = {i, j, k};
-        double gr[3];  // gradient of the voxel-centre map, central where both neighbours exist
-        for (int a = 0; a < 3; ++a) {
-          long lo[3] = {i, j, k}, hi[3] = {i, j, k};
-          lo[a] = std::max(0L, c[a] - 1);
-          hi[a] = std::min(n[a] - 1, c[a] + 1);
-          const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
-          gr[a] = span > 0 ? (raw.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2])) -
-                              raw.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2]))) / span
-                           : 0.0;
-        }
+        double gr[3];  // gradient of the voxel-centre map
+        central_difference(raw, i, j, k, gr);
         const double gl = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
         double h = hmin;
         if (gl > 1e-9) {

@@ -87,11 +87,6 @@ struct TargetSurfaces {
       if (labels[k] == l) return &sdf_mm[k];
     return nullptr;
   }
-  const Volume<float>* find_start(std::uint8_t l) const {
-    for (std::size_t k = 0; k < labels.size() && k < start_sdf_mm.size(); ++k)
-      if (labels[k] == l) return &start_sdf_mm[k];
-    return nullptr;
-  }
 };
 
 struct SceneConfig {

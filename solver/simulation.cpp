@@ -255,11 +255,13 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     if (ld.type == "target_surface") {
       if (!targets || targets->labels.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface) needs a target: give the end-state labels (--target-labels)");
-      if (target_fields_.labels.empty()) {
-        target_fields_ = *targets;
+      const auto& T = *targets;
+      const bool morph = T.start_sdf_mm.size() == T.labels.size();
+      if (packed_.empty()) {
         // The box the pulled particles can reach: their start positions and the end surfaces of
-        // their labels, grown by 20 mm; the fields are packed on it only.
-        const auto& g0 = target_fields_.sdf_mm.front().grid;
+        // their labels, grown by 20 mm; the fields are packed on it only (end fields first, then
+        // the start fields, in label order).
+        const auto& g0 = T.sdf_mm.front().grid;
         double lo_mm[3] = {1e300, 1e300, 1e300}, hi_mm[3] = {-1e300, -1e300, -1e300};
         auto grow_box = [&](const Vec3d& p) {
           for (int a = 0; a < 3; ++a) {
@@ -268,8 +270,8 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
           }
         };
         for (std::size_t i = 0; i < n; ++i)
-          if (ps.surface[i] && target_fields_.find(ps.label[i])) grow_box(ps.position(i));
-        for (const auto& f : target_fields_.sdf_mm)
+          if (ps.surface[i] && T.find(ps.label[i])) grow_box(ps.position(i));
+        for (const auto& f : T.sdf_mm)
           for (std::size_t k = 0; k < f.grid.size[2]; ++k)
             for (std::size_t j = 0; j < f.grid.size[1]; ++j)
               for (std::size_t i = 0; i < f.grid.size[0]; ++i)
@@ -291,36 +293,30 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
             bhi[std::size_t(a)] = std::clamp(long(std::ceil(ihi[a])) + 1, blo[std::size_t(a)] + 1, long(g0.size[std::size_t(a)]));
           }
         }
-        for (const auto& f : target_fields_.sdf_mm) packed_.emplace_back(f, blo, bhi);
-        for (const auto& f : target_fields_.start_sdf_mm) packed_.emplace_back(f, blo, bhi);
+        for (const auto& f : T.sdf_mm) packed_.emplace_back(f, blo, bhi);
+        if (morph)
+          for (const auto& f : T.start_sdf_mm) packed_.emplace_back(f, blo, bhi);
       }
-      auto packed = [&](const Volume<float>* f) -> const GradientField* {
-        const auto& a = target_fields_.sdf_mm;
-        const auto& b = target_fields_.start_sdf_mm;
-        for (std::size_t k = 0; k < a.size(); ++k)
-          if (f == &a[k]) return &packed_[k];
-        for (std::size_t k = 0; k < b.size(); ++k)
-          if (f == &b[k]) return &packed_[a.size() + k];
-        return nullptr;
-      };
       TargetLoad tl;
       tl.profile = ld.profile;
       tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
       tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
-      const bool clear = target_fields_.clearance_mm > 0 && !target_fields_.airway_distance_mm.data.empty();
+      tl.morph = morph;
+      const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
       for (std::size_t i = 0; i < n; ++i) {
         if (!take[i] || !ps.surface[i] || ps.surface[i] == kOpenSurface) continue;
-        const auto* f = target_fields_.find(ps.label[i]);
-        if (!f) continue;
-        if (clear && sample_trilinear(target_fields_.airway_distance_mm, ps.position(i)) < target_fields_.clearance_mm) continue;
-        const auto* f0 = target_fields_.find_start(ps.label[i]);
+        const auto k = std::size_t(std::find(T.labels.begin(), T.labels.end(), ps.label[i]) - T.labels.begin());
+        if (k == T.labels.size()) continue;
+        if (clear && sample_trilinear(T.airway_distance_mm, ps.position(i)) < T.clearance_mm) continue;
         tl.idx.push_back(std::uint32_t(i));
         tl.area.push_back(std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
         tl.depth.push_back(units::mm_to_si(double(ps.depth_mm[i])));
-        tl.sdf.push_back(packed(f));
-        if (f0) {
-          tl.sdf0.push_back(packed(f0));
-          tl.phi0.push_back(units::mm_to_si(sample_trilinear(*f0, ps.position(i))));
+        tl.sdf.push_back(&packed_[k]);
+        if (morph) {
+          const GradientField* f0 = &packed_[T.labels.size() + k];
+          double g[3];
+          tl.sdf0.push_back(f0);
+          tl.phi0.push_back(units::mm_to_si(f0->at(ps.position(i), g)));
         }
         tl.nx.push_back(ps.nx[i]);
         tl.ny.push_back(ps.ny[i]);
@@ -328,11 +324,6 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       }
       if (tl.idx.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
-      tl.morph = tl.sdf0.size() == tl.idx.size();
-      if (!tl.morph) {
-        tl.sdf0.clear();
-        tl.phi0.clear();
-      }
       targets_.push_back(std::move(tl));
       continue;
     }
@@ -379,22 +370,12 @@ GradientField::GradientField(const Volume<float>& f, const std::array<long, 3>& 
   for (int a = 0; a < 3; ++a) grid.size[std::size_t(a)] = std::size_t(hi[std::size_t(a)] - lo[std::size_t(a)]);
   grid.origin = src.to_physical(double(lo[0]), double(lo[1]), double(lo[2]));
   v.resize(4 * grid.size[0] * grid.size[1] * grid.size[2]);
-  const long n[3] = {long(src.size[0]), long(src.size[1]), long(src.size[2])};
 #pragma omp parallel for schedule(static)
   for (long k = lo[2]; k < hi[2]; ++k)
     for (long j = lo[1]; j < hi[1]; ++j)
       for (long i = lo[0]; i < hi[0]; ++i) {
-        const long c[3] = {i, j, k};
-        double di[3];  // index-space derivative per mm of that axis (on the source grid)
-        for (int a = 0; a < 3; ++a) {
-          long l[3] = {i, j, k}, h[3] = {i, j, k};
-          l[a] = std::max(0L, c[a] - 1);
-          h[a] = std::min(n[a] - 1, c[a] + 1);
-          const double span = double(h[a] - l[a]) * src.spacing[std::size_t(a)];
-          di[a] = span > 0 ? (double(f.at(std::size_t(h[0]), std::size_t(h[1]), std::size_t(h[2]))) -
-                              double(f.at(std::size_t(l[0]), std::size_t(l[1]), std::size_t(l[2])))) / span
-                           : 0.0;
-        }
+        double di[3];  // per mm along each image axis of the source grid
+        central_difference(f, i, j, k, di);
         float* o = &v[4 * grid.linear(std::size_t(i - lo[0]), std::size_t(j - lo[1]), std::size_t(k - lo[2]))];
         o[0] = f.at(std::size_t(i), std::size_t(j), std::size_t(k));
         for (int r = 0; r < 3; ++r) {
@@ -406,27 +387,12 @@ GradientField::GradientField(const Volume<float>& f, const std::array<long, 3>& 
 }
 
 double GradientField::at(const Vec3d& p, double* grad) const {
-  const auto& g = grid;
-  const auto idx = g.to_index(p);
-  double f[3];
-  long i0[3];
-  for (int a = 0; a < 3; ++a) {
-    const double c = std::clamp(idx[a], 0.0, double(g.size[a] - 1));
-    i0[a] = g.size[a] < 2 ? 0 : std::min(long(std::floor(c)), long(g.size[a]) - 2);
-    f[a] = g.size[a] < 2 ? 0 : c - double(i0[a]);
-  }
+  const auto cell = trilinear_cell(grid, p);
   double acc[4] = {0, 0, 0, 0};
-  for (int dz = 0; dz < 2; ++dz)
-    for (int dy = 0; dy < 2; ++dy) {
-      const long b = std::min(i0[1] + dy, long(g.size[1]) - 1), c = std::min(i0[2] + dz, long(g.size[2]) - 1);
-      const double wyz = (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-      for (int dx = 0; dx < 2; ++dx) {
-        const long a = std::min(i0[0] + dx, long(g.size[0]) - 1);
-        const double w = wyz * (dx ? f[0] : 1 - f[0]);
-        const float* o = &v[4 * g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
-        for (int q = 0; q < 4; ++q) acc[q] += w * double(o[q]);
-      }
-    }
+  for (int c = 0; c < 8; ++c) {
+    const float* o = &v[4 * cell.voxel[c]];
+    for (int q = 0; q < 4; ++q) acc[q] += cell.weight[c] * double(o[q]);
+  }
   for (int r = 0; r < 3; ++r) grad[r] = acc[1 + r];
   return acc[0];
 }
@@ -538,7 +504,11 @@ void Simulation::choose_dt() {
 }
 
 namespace {
-// Signed distance (m) and its unit gradient at a point given in metres.
+// The stiffness of a target load at time t: the profile moves the target (morph) or ramps the
+// stiffness (no start fields).
+inline double target_stiffness(const TargetLoad& tl, double t, double load_scale) {
+  return load_scale * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
+}
 // The pull acts where the direction to the target agrees with the particle's own outward normal
 // (within 60 degrees); a particle without a normal is pulled regardless.
 inline bool target_direction_ok(const TargetLoad& tl, std::size_t q, const double* g) {
@@ -577,7 +547,7 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
 
 void Simulation::add_external(const State& s, double t, Forces& f) const {
   for (const auto& tl : targets_) {
-    const double k = load_scale_ * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
+    const double k = target_stiffness(tl, t, load_scale_);
     if (k == 0) continue;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double fp[3];
@@ -623,7 +593,7 @@ Simulation::TargetResidual Simulation::target_residual() const {
 double Simulation::external_power(const State& s, double t) const {
   double p = 0;
   for (const auto& tl : targets_) {
-    const double k = load_scale_ * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
+    const double k = target_stiffness(tl, t, load_scale_);
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double fp[3];
       if (!target_pull(tl, q, s, t, k, fp)) continue;

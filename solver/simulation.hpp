@@ -150,7 +150,6 @@ class Simulation {
   std::unique_ptr<Viscosity> visc_;
   std::vector<NodalLoad> loads_;
   std::vector<TargetLoad> targets_;
-  TargetSurfaces target_fields_;
   std::deque<GradientField> packed_;        // the target fields, packed (stable addresses)
   std::vector<RibCage> cages_;
   State state_;

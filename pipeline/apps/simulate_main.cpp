@@ -107,8 +107,6 @@ std::vector<char> read_bytes(const fs::path& p) {
   return std::vector<char>((std::istreambuf_iterator<char>(f)), {});
 }
 
-// Per-label motion summary: mean/max displacement, SI motion at the apex and base (top and bottom
-// tenth of the label's SI extent), best-fit affine volume change and centroid shift.
 // What the target_surface loads hold at the end: null without them.
 nlohmann::json target_summary(const Simulation& sim) {
   const auto r = sim.target_residual();
@@ -117,6 +115,8 @@ nlohmann::json target_summary(const Simulation& sim) {
           {"distance_to_go_mm", {{"mean", r.mean_mm}, {"p95", r.p95_mm}, {"max", r.max_mm}}}};
 }
 
+// Per-label motion summary: mean/max displacement, SI motion at the apex and base (top and bottom
+// tenth of the label's SI extent), best-fit affine volume change and centroid shift.
 nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
   const auto& m = sim.model();
   const auto& s = sim.state();
@@ -218,17 +218,17 @@ int main(int argc, char** argv) {
       }
       std::vector<std::size_t> cnt(256, 0);
       for (auto l : end.data) ++cnt[l];
+      // The pleural surface: a label with its airway canals and vessel gaps closed (10 mm) and
+      // filled, so that particles are pulled to the outer surface only; start and end alike.
+      auto pleural = [](const LabelVolume& m) { return seg::fill_holes(seg::closing(m, 10.0)); };
       for (int l = 1; l < 256; ++l) {
         if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)] || !pulled[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
-        // The pleural surface: the label with its airway canals and vessel gaps closed (10 mm) and
-        // filled, so that particles are pulled to the outer surface only.
-        const auto mask = seg::fill_holes(seg::closing(seg::select_label(end, std::uint8_t(l)), 10.0));
-        targets.sdf_mm.push_back(seg::surface_signed_distance_mm(mask));
+        targets.sdf_mm.push_back(seg::surface_signed_distance_mm(pleural(seg::select_label(end, std::uint8_t(l)))));
         // The start surface of the same label, from the particles themselves (their lattice cells
-        // on the end grid, closed and filled alike, smoothed over half a spacing): the target moves
-        // from it to the end surface along the load's profile.
-        const auto start = seg::fill_holes(seg::closing(particle_mask(ps, end.grid, {std::uint8_t(l)}), 10.0));
+        // on the end grid, smoothed over half a spacing): the target moves from it to the end
+        // surface along the load's profile.
+        const auto start = pleural(particle_mask(ps, end.grid, {std::uint8_t(l)}));
         targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));
         {
           // How far the end surface lies outside the start surface, over this label's surface particles.

@@ -105,6 +105,26 @@ TEST(SimulateStage, BadScenesFailWithTheKeyAndNoOutput) {
   fs::remove_all(out);
 }
 
+// Start labels -> voxelize (with `vox_args`) -> simulate surface-driven to `target` -> compare with
+// `truth` and `landmarks` (compare's `landmark_args`), in out/vox, out/sim, out/cmp; stderr to
+// out/err.txt. False (with the step named in the failure) where a stage fails.
+static ::testing::AssertionResult surface_driven_chain(const fs::path& out, const fs::path& start, const std::string& vox_args,
+                                                const fs::path& target, const fs::path& truth, const fs::path& landmarks,
+                                                const std::string& landmark_args) {
+  auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
+  if (run(bin("lungmps-voxelize") + " --labels " + start.string() + vox_args + " --out " + (out / "vox").string()) != 0)
+    return ::testing::AssertionFailure() << "voxelize failed";
+  if (run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+          (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " + target.string() +
+          " --out " + (out / "sim").string()) != 0)
+    return ::testing::AssertionFailure() << "simulate failed";
+  if (run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+          " --start-labels " + start.string() + " --end-labels " + truth.string() + " --landmarks " + landmarks.string() +
+          landmark_args + " --out " + (out / "cmp").string()) != 0)
+    return ::testing::AssertionFailure() << "compare failed";
+  return ::testing::AssertionSuccess();
+}
+
 // The whole chain on sample_ct, surface-driven, compared with the phantom's true end-inhale labels
 // and corresponding points.
 TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
@@ -113,22 +133,15 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
   ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "exhale_ct.nii.gz").string() + " --out " + (out / "se").string()), 0);
   ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "inhale_ct.nii.gz").string() + " --out " + (out / "si").string()), 0);
-  ASSERT_EQ(run(bin("lungmps-voxelize") + " --labels " + (out / "se/labels.nii.gz").string() + " --out " + (out / "vox").string()), 0);
-  ASSERT_EQ(run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
-                (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " +
-                (out / "si/labels.nii.gz").string() + " --out " + (out / "sim").string()),
-            0);
-  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
-                " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
-                " --landmarks " + (s / "landmarks.csv").string() + " --out " + (out / "cmp").string()),
-            0);
+  ASSERT_TRUE(surface_driven_chain(out, out / "se/labels.nii.gz", "", out / "si/labels.nii.gz", s / "inhale_labels.nii.gz",
+                                   s / "landmarks.csv", ""));
   const auto r = read_json(out / "cmp/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("sample_ct surface-driven: TRE %.2f mm (no motion %.2f), Dice right %.3f left %.3f, tumor centroid error %.2f mm\n", tre,
               base, r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(),
               r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), r["tumor"]["centroid_error_norm_mm"].get<double>());
-  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 2.35 mm,
-  // Dice 0.974/0.967, tumor 3.9 mm; asserted near that level so that a regression shows.
+  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 2.27 mm,
+  // Dice 0.974/0.968, tumor 3.8 mm; asserted near that level so that a regression shows.
   EXPECT_LT(tre, 2.7);
   EXPECT_LT(tre, 0.2 * base);
   EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.96);
@@ -208,18 +221,8 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
   const auto d = test::shared_data() / "learn2reg-lungct-012";
   const auto out = test::scratch("l2r");
-  auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
-  ASSERT_EQ(run(bin("lungmps-voxelize") + " --labels " + (d / "case_012_exp.nii.gz").string() +
-                " --spacing-mm 7 --open superior --open-depth-mm 30 --out " + (out / "vox").string()),
-            0);
-  ASSERT_EQ(run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
-                (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " +
-                (d / "case_012_insp.nii.gz").string() + " --out " + (out / "sim").string()),
-            0);
-  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
-                " --start-labels " + (d / "case_012_exp.nii.gz").string() + " --end-labels " + (d / "case_012_insp.nii.gz").string() +
-                " --landmarks " + (d / "case_012.csv").string() + " --landmarks-voxels --out " + (out / "cmp").string()),
-            0);
+  ASSERT_TRUE(surface_driven_chain(out, d / "case_012_exp.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30",
+                                   d / "case_012_insp.nii.gz", d / "case_012_insp.nii.gz", d / "case_012.csv", " --landmarks-voxels"));
   const auto r = read_json(out / "cmp/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("learn2reg case 12 surface-driven: TRE %.2f mm (no motion %.2f) over %d points\n", tre, base,

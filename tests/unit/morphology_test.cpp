@@ -13,6 +13,14 @@ LabelVolume cube(std::size_t n, double sp) {
   g.spacing = {sp, sp, sp};
   return LabelVolume(g);
 }
+// A 21^3 cube at 0.5 mm whose voxels i < 10 are foreground: a flat face at index 9.5 (4.75 mm).
+LabelVolume half_space() {
+  auto m = cube(21, 0.5);
+  for (std::size_t k = 0; k < 21; ++k)
+    for (std::size_t j = 0; j < 21; ++j)
+      for (std::size_t i = 0; i < 10; ++i) m.at(i, j, k) = 1;
+  return m;
+}
 std::size_t count(const LabelVolume& v) {
   std::size_t c = 0;
   for (auto x : v.data) c += x != 0;
@@ -63,11 +71,7 @@ TEST(Morphology, ConnectedComponentsSortedBySize) {
 }
 
 TEST(Morphology, SignedDistanceIsInMillimetres) {
-  auto m = cube(21, 0.5);
-  for (std::size_t k = 0; k < 21; ++k)
-    for (std::size_t j = 0; j < 21; ++j)
-      for (std::size_t i = 0; i < 10; ++i) m.at(i, j, k) = 1;
-  const auto d = signed_distance_mm(m);
+  const auto d = signed_distance_mm(half_space());
   // Voxel 15 is 6 voxels (3 mm) from the last foreground voxel (9).
   EXPECT_NEAR(d.at(15, 10, 10), 3.0, 1e-4);
   EXPECT_LT(d.at(5, 10, 10), 0.0);
@@ -75,11 +79,7 @@ TEST(Morphology, SignedDistanceIsInMillimetres) {
 
 TEST(Morphology, SurfaceSignedDistanceIsZeroOnTheVoxelFaces) {
   // Foreground i < 10 at 0.5 mm: the surface is the face at index 9.5, x = 4.75 mm.
-  auto m = cube(21, 0.5);
-  for (std::size_t k = 0; k < 21; ++k)
-    for (std::size_t j = 0; j < 21; ++j)
-      for (std::size_t i = 0; i < 10; ++i) m.at(i, j, k) = 1;
-  const auto d = surface_signed_distance_mm(m);
+  const auto d = surface_signed_distance_mm(half_space());
   EXPECT_NEAR(d.at(15, 10, 10), 2.75, 1e-4);
   EXPECT_NEAR(d.at(10, 10, 10), 0.25, 1e-4);
   EXPECT_NEAR(d.at(9, 10, 10), -0.25, 1e-4);
