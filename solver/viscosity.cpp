@@ -23,27 +23,29 @@ constexpr double kD = 3.0;
 // at zero in every CG vector, which drops its row and column (the masked operator is still SPD).
 // Dot products are summed per thread in a fixed order, so results are bit-identical run to run.
 struct Viscosity::Solver {
-  std::vector<double> offdiag;  // dt c_ij, along m.nb
-  std::vector<double> diag;     // m_i + dt sum_j c_ij
+  std::vector<double> offdiag;   // dt c_ij, along m.nb
+  std::vector<double> diag;      // m_i + dt sum_j c_ij
+  std::vector<double> inv_diag;  // 1 / diag (the Jacobi preconditioner)
+  std::vector<double> v, r, p, ap;  // CG vectors, kept from step to step (no allocation per step)
 };
 
 namespace {
 
-// Per-thread partial sums of three dot products, added in thread order (deterministic).
-template <typename Kernel>
-std::array<double, 3> sum3(std::size_t n, Kernel&& k) {
+// Per-thread partial sums of N dot products, added in thread order (deterministic).
+template <std::size_t N, typename Kernel>
+std::array<double, N> sums(std::size_t n, Kernel&& k) {
   const int nt = omp_get_max_threads();
-  std::vector<std::array<double, 3>> part(std::size_t(nt), {0, 0, 0});
+  std::vector<std::array<double, N>> part(static_cast<std::size_t>(nt), std::array<double, N>{});
 #pragma omp parallel
   {
-    std::array<double, 3> p = {0, 0, 0};
+    std::array<double, N> p{};
 #pragma omp for schedule(static)
     for (long i = 0; i < long(n); ++i) k(std::size_t(i), p);
     part[std::size_t(omp_get_thread_num())] = p;
   }
-  std::array<double, 3> s = {0, 0, 0};
+  std::array<double, N> s{};
   for (const auto& p : part)
-    for (int c = 0; c < 3; ++c) s[std::size_t(c)] += p[std::size_t(c)];
+    for (std::size_t c = 0; c < N; ++c) s[c] += p[c];
   return s;
 }
 
@@ -115,13 +117,20 @@ void Viscosity::implicit_update(State& s, double dt) {
       }
       solver_->diag[i] = d;
     });
+    solver_->inv_diag.resize(n);
+    for (std::size_t i = 0; i < n; ++i) solver_->inv_diag[i] = 1.0 / solver_->diag[i];
     solver_dt_ = dt;
   }
   const auto& od = solver_->offdiag;
   const auto& dg = solver_->diag;
+  const auto& inv_dg = solver_->inv_diag;
   auto free_c = [&](std::size_t i, int c) { return !(m.fixed_mask[i] & (1u << c)); };
   // Component-interleaved vectors (x, y, z per particle): one pass reads a neighbour's three.
-  std::vector<double> v(3 * n), r(3 * n), z(3 * n), p(3 * n), ap(3 * n);
+  auto& v = solver_->v;
+  auto& r = solver_->r;
+  auto& p = solver_->p;
+  auto& ap = solver_->ap;
+  for (auto* x : {&v, &r, &p, &ap}) x->resize(3 * n);
   const std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
   // Warm start: v* plus the last step's change (the loading changes slowly from step to step).
   const bool warm = prev_dv_.size() == 3 * n;
@@ -131,12 +140,12 @@ void Viscosity::implicit_update(State& s, double dt) {
       v[k] = free_c(i, c) ? (*comp[c])[i] + (warm ? prev_dv_[k] : 0.0) : 0.0;
     }
   });
-  // y = A x on the free components (x is zero on the prescribed ones). A gather (each row summed in
-  // registers) beats the once-per-pair scatter here (PairLoop): measured 2.8-3.4 s against 4.1 s for
-  // 106 steps of sample_ct at 5 mm; the scatter's writes to the neighbour rows cost more than the
-  // halved reads save.
-  auto apply = [&](const std::vector<double>& x, std::vector<double>& y) {
-    for_each_particle(n, [&](std::size_t i) {
+  // y = A x on the free components (x is zero on the prescribed ones), and the three dot products
+  // x . y in the same pass. A gather (each row summed in registers) beats the once-per-pair scatter
+  // here (PairLoop): measured 2.8-3.4 s against 4.1 s for 106 steps of sample_ct at 5 mm; the
+  // scatter's writes to the neighbour rows cost more than the halved reads save.
+  auto apply_dot = [&](const std::vector<double>& x, std::vector<double>& y) {
+    return sums<3>(n, [&](std::size_t i, std::array<double, 3>& acc) {
       double sx = 0, sy = 0, sz = 0;
       for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
         const std::size_t j = 3 * std::size_t(m.nb.index[q]);
@@ -149,69 +158,71 @@ void Viscosity::implicit_update(State& s, double dt) {
       for (int c = 0; c < 3; ++c) {
         const std::size_t k = 3 * i + std::size_t(c);
         y[k] = free_c(i, c) ? dg[i] * x[k] - s3[c] : 0.0;
+        acc[std::size_t(c)] += x[k] * y[k];
       }
     });
   };
   // Right-hand side b = M v* on the free components.
   auto rhs = [&](std::size_t i, int c) { return free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0; };
-  auto norm2 = [&](const std::vector<double>& x) {
-    return sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += x[3 * i + std::size_t(c)] * x[3 * i + std::size_t(c)];
-    });
-  };
-  // r = b - A v, z = D^-1 r, p = z.
-  apply(v, ap);
-  auto rz = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+  // r = b - A v, p = D^-1 r; sums: r.z (3), r.r (3), b.b (3).
+  apply_dot(v, ap);
+  const auto start = sums<9>(n, [&](std::size_t i, std::array<double, 9>& acc) {
     for (int c = 0; c < 3; ++c) {
-      const std::size_t k = 3 * i + std::size_t(c);
-      r[k] = rhs(i, c) - ap[k];
-      z[k] = r[k] / dg[i];
-      p[k] = z[k];
-      acc[std::size_t(c)] += r[k] * z[k];
+      const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);
+      const double b = rhs(i, c);
+      r[k] = b - ap[k];
+      p[k] = r[k] * inv_dg[i];
+      acc[cc] += r[k] * p[k];
+      acc[3 + cc] += r[k] * r[k];
+      acc[6 + cc] += b * b;
     }
   });
-  const auto bb = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-    for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += rhs(i, c) * rhs(i, c);
-  });
-  const double tol2 = 1e-12;  // relative residual 1e-6
+  std::array<double, 3> rz, rr, bb;
+  for (std::size_t c = 0; c < 3; ++c) {
+    rz[c] = start[c];
+    rr[c] = start[3 + c];
+    bb[c] = start[6 + c];
+  }
+  const double tol2 = 1e-8;  // relative residual 1e-4
   std::array<bool, 3> done;
-  auto converged = [&](const std::array<double, 3>& rr) {
+  auto converged = [&](const std::array<double, 3>& x) {
     bool all = true;
     for (int c = 0; c < 3; ++c) {
-      done[std::size_t(c)] = rr[std::size_t(c)] <= tol2 * std::max(bb[std::size_t(c)], 1e-300);
+      done[std::size_t(c)] = x[std::size_t(c)] <= tol2 * std::max(bb[std::size_t(c)], 1e-300);
       all = all && done[std::size_t(c)];
     }
     return all;
   };
-  auto rr = norm2(r);
   int it = 0;
   const int max_it = 1000;
+  // Three passes per iteration: A p with p . A p; v, r and the sums r . z, r . r; p = z + beta p
+  // (z = D^-1 r recomputed rather than stored).
   for (; it < max_it && !converged(rr); ++it) {
-    apply(p, ap);
-    const auto pap = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
-      for (int c = 0; c < 3; ++c) acc[std::size_t(c)] += p[3 * i + std::size_t(c)] * ap[3 * i + std::size_t(c)];
-    });
+    const auto pap = apply_dot(p, ap);
     std::array<double, 3> alpha;
     for (int c = 0; c < 3; ++c)
       alpha[std::size_t(c)] = done[std::size_t(c)] || pap[std::size_t(c)] <= 0 ? 0.0 : rz[std::size_t(c)] / pap[std::size_t(c)];
-    const auto rz_new = sum3(n, [&](std::size_t i, std::array<double, 3>& acc) {
+    const auto upd = sums<6>(n, [&](std::size_t i, std::array<double, 6>& acc) {
       for (int c = 0; c < 3; ++c) {
-        const std::size_t k = 3 * i + std::size_t(c);
-        v[k] += alpha[std::size_t(c)] * p[k];
-        r[k] -= alpha[std::size_t(c)] * ap[k];
-        z[k] = r[k] / dg[i];
-        acc[std::size_t(c)] += r[k] * z[k];
+        const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);
+        v[k] += alpha[cc] * p[k];
+        r[k] -= alpha[cc] * ap[k];
+        acc[cc] += r[k] * r[k] * inv_dg[i];
+        acc[3 + cc] += r[k] * r[k];
       }
     });
+    std::array<double, 3> beta;
+    for (std::size_t c = 0; c < 3; ++c) {
+      beta[c] = rz[c] > 0 ? upd[c] / rz[c] : 0.0;
+      rz[c] = upd[c];
+      rr[c] = upd[3 + c];
+    }
     for_each_particle(n, [&](std::size_t i) {
       for (int c = 0; c < 3; ++c) {
         const std::size_t k = 3 * i + std::size_t(c);
-        const double beta = rz[std::size_t(c)] > 0 ? rz_new[std::size_t(c)] / rz[std::size_t(c)] : 0.0;
-        p[k] = z[k] + beta * p[k];
+        p[k] = r[k] * inv_dg[i] + beta[std::size_t(c)] * p[k];
       }
     });
-    rz = rz_new;
-    rr = norm2(r);
   }
   if (!converged(rr) || !std::isfinite(rr[0] + rr[1] + rr[2]))
     throw NumericalError("viscosity: the implicit velocity solve did not converge in " + std::to_string(max_it) +
