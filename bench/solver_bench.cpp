@@ -3,7 +3,7 @@
 // bytes per particle; the cost of a term the scene leaves out; the seed-size scene end to end.
 // Prints a table and writes it as CSV (argument 1, default bench.csv).
 #include <omp.h>
-#include <sys/resource.h>
+#include <malloc.h>
 
 #include <chrono>
 #include <cmath>
@@ -36,25 +36,42 @@ json scene_for(const std::string& form, const std::string& integ, double kappa, 
           {"loads", json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}, {"profile", "constant"}}})}};
 }
 
-std::size_t bytes_per_particle(const Simulation& s) {
-  const auto& m = s.model();
-  const auto& st = s.state();
-  std::size_t b = 0;
-  for (const auto* v : {&m.X, &m.Y, &m.Z, &m.volume, &m.mass, &m.inertia, &m.lam, &m.mu, &m.eta, &m.rho}) b += v->capacity() * 8;
-  b += m.nb.start.capacity() * 8 + m.nb.index.capacity() * 4 + m.label.capacity() + m.surface.capacity() + m.fixed_mask.capacity() +
-       m.mat.capacity() * 2 + 3 * m.nx.capacity() * 4;
-  for (const auto* v : {&st.x, &st.y, &st.z, &st.vx, &st.vy, &st.vz, &st.qw, &st.qx, &st.qy, &st.qz, &st.wx, &st.wy, &st.wz})
-    b += v->capacity() * 8;
-  b += 9 * 8 * m.n;  // force and torque accumulators, per-particle scratch (eps, P) of the formulation
-  return b / m.n;
+// Memory of one case, measured rather than counted: the process's resident set before the case is
+// built and its peak (VmHWM, reset through /proc/self/clear_refs) and current resident set after
+// it ran. Freed memory is handed back first (malloc_trim) and large blocks always come from mmap
+// (set in main), so a case does not reuse what an earlier one left in the heap. The figures are the
+// solver's whole footprint: model, state, neighbour list, the formulation's per-particle arrays,
+// the implicit matrix and the CG vectors; the peak includes the neighbour search of the setup.
+long proc_status_kb(const char* key) {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  const std::string k = std::string(key) + ":";
+  while (std::getline(f, line))
+    if (line.compare(0, k.size(), k) == 0) return std::stol(line.substr(k.size()));
+  return -1;
 }
+
+struct MemoryProbe {
+  long base_kb = 0;
+  MemoryProbe() {
+    malloc_trim(0);
+    std::ofstream("/proc/self/clear_refs") << "5";  // reset the peak resident set to the current one
+    base_kb = proc_status_kb("VmRSS");
+  }
+  // (resident now, peak) minus the resident set at construction, in bytes per particle.
+  std::pair<std::size_t, std::size_t> per_particle(std::size_t n) const {
+    const long now = proc_status_kb("VmRSS"), peak = proc_status_kb("VmHWM");
+    auto per = [&](long kb) { return kb > base_kb ? std::size_t(double(kb - base_kb) * 1024.0 / double(n)) : std::size_t(0); };
+    return {per(now), per(peak)};
+  }
+};
 
 struct Row {
   std::string what;
   std::size_t n;
   int threads;
   double steps_per_s, particle_steps_per_s, pairs_per_s;
-  std::size_t bytes;
+  std::size_t bytes, peak_bytes;  // resident and peak bytes per particle (0: not measured)
 };
 
 }  // namespace
@@ -73,15 +90,16 @@ int main(int argc, char** argv) {
     return 0;
   }
   const std::string csv = argc > 1 ? argv[1] : "bench.csv";
+  mallopt(M_MMAP_THRESHOLD, 1 << 20);  // large arrays from mmap, returned on free (see MemoryProbe)
   const int maxt = omp_get_max_threads();
   std::vector<Row> rows;
   auto report = [&](const Row& r) {
     rows.push_back(r);
-    std::printf("%-46s %9zu %3d %10.1f %12.3e %12.3e %8zu\n", r.what.c_str(), r.n, r.threads, r.steps_per_s, r.particle_steps_per_s,
-                r.pairs_per_s, r.bytes);
+    std::printf("%-46s %9zu %3d %10.1f %12.3e %12.3e %8zu %8zu\n", r.what.c_str(), r.n, r.threads, r.steps_per_s, r.particle_steps_per_s,
+                r.pairs_per_s, r.bytes, r.peak_bytes);
     std::fflush(stdout);
   };
-  std::printf("%-46s %9s %3s %10s %12s %12s %8s\n", "case", "particles", "thr", "steps/s", "part-steps/s", "pairs/s", "B/part");
+  std::printf("%-46s %9s %3s %10s %12s %12s %8s %8s\n", "case", "particles", "thr", "steps/s", "part-steps/s", "pairs/s", "B/part", "peak B/p");
   const int sizes[] = {22, 46, 100};  // 10.6 k, 97 k, 1 M particles
   for (int side : sizes) {
     const auto ps = test::block(side, side, side, 5.0);
@@ -89,6 +107,7 @@ int main(int argc, char** argv) {
       for (const char* integ : {"symplectic_euler", "semi_implicit", "rk4"}) {
         if (side == 100 && std::string(integ) == "rk4") continue;
         const double kappa = std::string(integ) == "semi_implicit" ? 0.013 : 0.0;
+        const MemoryProbe probe;
         auto t0 = Clock::now();
         Simulation sim(ps, test::scene(scene_for(form, integ, kappa, 0.1)));
         const double setup = secs(t0, Clock::now());
@@ -96,13 +115,14 @@ int main(int argc, char** argv) {
           if (t > 1 && maxt == 1) break;
           omp_set_num_threads(t);
           sim.step();  // warm (the implicit matrix is built on the first step)
-          const int steps = side == 100 ? 3 : side == 46 ? 10 : 40;
+          const int steps = side == 100 ? 5 : side == 46 ? 10 : 40;
           auto a = Clock::now();
           for (int k = 0; k < steps; ++k) sim.step();
           const double dt = secs(a, Clock::now());
           const double sps = steps / dt;
+          const auto mem = probe.per_particle(sim.model().n);
           report({std::string(form) + " " + integ + (kappa > 0 ? " +visc" : ""), sim.model().n, t, sps, sps * double(sim.model().n),
-                  sps * double(sim.model().nb.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), bytes_per_particle(sim)});
+                  sps * double(sim.model().nb.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), mem.first, mem.second});
         }
         if (side == 22) std::printf("    (setup incl. neighbour search and omega_max power iteration: %.2f s)\n", setup);
       }
@@ -113,12 +133,14 @@ int main(int argc, char** argv) {
   {
     const auto ps = test::block(46, 46, 46, 5.0);
     auto time_scene = [&](const std::string& label, const nlohmann::json& scene) {
+      const MemoryProbe probe;
       Simulation sim(ps, test::scene(scene));
       sim.step();
       auto a = Clock::now();
       for (int k = 0; k < 10; ++k) sim.step();
       const double sps = 10 / secs(a, Clock::now());
-      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), bytes_per_particle(sim)});
+      const auto mem = probe.per_particle(sim.model().n);
+      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), mem.first, mem.second});
     };
     for (double kappa : {0.0, 0.013})
       time_scene(std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"),
@@ -134,24 +156,23 @@ int main(int argc, char** argv) {
                             "/sample_ct/exhale_labels.nii.gz --spacing-mm 5 --out /tmp/lungmps-bench-vox --force 2>/dev/null";
     if (std::system(cmd.c_str()) == 0) {
       const auto ps = read_particles_vtu("/tmp/lungmps-bench-vox/particles.vtu");
+      const MemoryProbe probe;
       auto a = Clock::now();
       Simulation sim(ps, read_scene_file(dir + "/pipeline/scenes/seed001_inspiration.json"));
       while (sim.state().t < sim.scene().end_time_s - 1e-9) sim.step();
       const double wall = secs(a, Clock::now());
       std::printf("seed-size scene (sample_ct 5 mm, %zu particles, seed 001, 1.3 s): %.1f s wall, %ld steps (target: under 10 s)\n",
                   sim.model().n, wall, sim.state().step);
+      const auto mem = probe.per_particle(sim.model().n);
       report({"seed001 sample_ct 5 mm end to end (wall s in steps/s col)", sim.model().n, maxt, wall,
-              double(sim.state().step) * double(sim.model().n) / wall, 0, bytes_per_particle(sim)});
+              double(sim.state().step) * double(sim.model().n) / wall, 0, mem.first, mem.second});
     }
   }
-  struct rusage ru;
-  getrusage(RUSAGE_SELF, &ru);
-  std::printf("peak resident memory %.0f MB\n", double(ru.ru_maxrss) / 1024);
   std::ofstream f(csv);
-  f << "case,particles,threads,steps_per_s,particle_steps_per_s,pair_interactions_per_s,bytes_per_particle\n";
+  f << "case,particles,threads,steps_per_s,particle_steps_per_s,pair_interactions_per_s,bytes_per_particle,peak_bytes_per_particle\n";
   for (const auto& r : rows)
     f << r.what << "," << r.n << "," << r.threads << "," << r.steps_per_s << "," << r.particle_steps_per_s << "," << r.pairs_per_s << ","
-      << r.bytes << "\n";
+      << r.bytes << "," << r.peak_bytes << "\n";
   std::printf("written %s\n", csv.c_str());
   return 0;
 }

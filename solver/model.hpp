@@ -41,5 +41,7 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
 
 // MPS weight w(r) = re / r - 1 (r <= re), evaluated at reference distances (spec 1.3 item 7).
 inline double mps_weight(double r, double re) { return r > 0 && r <= re ? re / r - 1 : 0; }
+// The same weight when 1/r is at hand (the per-pair kernels need 1/|r0| anyway): no division.
+inline double mps_weight_inv(double r, double inv_r, double re) { return r > 0 && r <= re ? re * inv_r - 1 : 0; }
 
 }  // namespace lungmps::solver

@@ -10,10 +10,13 @@ namespace lungmps::solver {
 namespace {
 constexpr double kD = 3.0;
 
-// Per-pair kinematics shared by the force, energy and stress kernels.
+// Per-pair kinematics shared by the force, energy and stress kernels. Written for the force pass,
+// which runs it once per pair per step: two square roots and two divisions (1/|r0| serves the
+// weight re/|r0| - 1 and 1/|r0|^2; the mean rotation's matrix is built from the unnormalised
+// quaternion sum with the factor 2/|q|^2 instead of normalising it).
 struct Pair {
   double r[3], r0[3], Rr0[3], u[3];
-  double rlen, r0len, w0;
+  double rlen, r0len, inv_r0, w0;
 };
 
 inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::size_t j, Pair& p) {
@@ -23,30 +26,33 @@ inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::
   p.r0[0] = m.X[j] - m.X[i];
   p.r0[1] = m.Y[j] - m.Y[i];
   p.r0[2] = m.Z[j] - m.Z[i];
-  p.r0len = std::sqrt(p.r0[0] * p.r0[0] + p.r0[1] * p.r0[1] + p.r0[2] * p.r0[2]);
+  const double r02 = p.r0[0] * p.r0[0] + p.r0[1] * p.r0[1] + p.r0[2] * p.r0[2];
+  p.r0len = std::sqrt(r02);
+  p.inv_r0 = 1.0 / p.r0len;
   p.rlen = std::sqrt(p.r[0] * p.r[0] + p.r[1] * p.r[1] + p.r[2] * p.r[2]);
-  p.w0 = mps_weight(p.r0len, m.support);
-  // Sign-aligned quaternion average (q and -q are the same rotation; spec 1.3 item 8).
+  p.w0 = mps_weight_inv(p.r0len, p.inv_r0, m.support);
+  // Sign-aligned quaternion average (q and -q are the same rotation; spec 1.3 item 8):
+  // q = q_i + sign q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic terms of q].
   const double dot = s.qw[i] * s.qw[j] + s.qx[i] * s.qx[j] + s.qy[i] * s.qy[j] + s.qz[i] * s.qz[j];
   const double sg = dot < 0 ? -1.0 : 1.0;
-  double w = s.qw[i] + sg * s.qw[j], x = s.qx[i] + sg * s.qx[j], y = s.qy[i] + sg * s.qy[j], z = s.qz[i] + sg * s.qz[j];
-  const double inv = 1.0 / std::sqrt(w * w + x * x + y * y + z * z);
-  w *= inv;
-  x *= inv;
-  y *= inv;
-  z *= inv;
-  double R[9];
-  quat_to_matrix(w, x, y, z, R);
+  const double w = s.qw[i] + sg * s.qw[j], x = s.qx[i] + sg * s.qx[j], y = s.qy[i] + sg * s.qy[j], z = s.qz[i] + sg * s.qz[j];
+  const double k = 2.0 / (w * w + x * x + y * y + z * z);
+  const double R[9] = {1 - k * (y * y + z * z), k * (x * y - w * z),     k * (x * z + w * y),
+                       k * (x * y + w * z),     1 - k * (x * x + z * z), k * (y * z - w * x),
+                       k * (x * z - w * y),     k * (y * z + w * x),     1 - k * (x * x + y * y)};
   for (int a = 0; a < 3; ++a) {
     p.Rr0[a] = R[3 * a] * p.r0[0] + R[3 * a + 1] * p.r0[1] + R[3 * a + 2] * p.r0[2];
     p.u[a] = p.r[a] - p.Rr0[a];
   }
 }
 
-inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, double w0, double r0len) {
-  const double mu = m.mu[i] + m.mu[j] > 0 ? 2 * m.mu[i] * m.mu[j] / (m.mu[i] + m.mu[j]) : 0.0;
+// k_ij = V_ij (4 d mu_ij / n0) w0 / |r0|^2 with mu_ij the harmonic mean (mu_i itself inside one
+// material: no division).
+inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, const Pair& p) {
+  const double mi = m.mu[i], mj = m.mu[j];
+  const double mu = mi == mj ? mi : (mi + mj > 0 ? 2 * mi * mj / (mi + mj) : 0.0);
   const double V = 0.5 * (m.volume[i] + m.volume[j]);
-  return V * (4 * kD * mu / m.n0) * w0 / (r0len * r0len);
+  return V * (4 * kD * mu / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
 }
 
 }  // namespace
@@ -72,7 +78,9 @@ void MpsSong::volumetric_strain(const State& s) {
     const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
     const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
     const double r = std::sqrt(rx * rx + ry * ry + rz * rz), r0 = std::sqrt(ax * ax + ay * ay + az * az);
-    const double e = mps_weight(r0, m.support) * (r - r0) / r0;
+    const double inv_r0 = 1.0 / r0;
+    const double w0 = mps_weight_inv(r0, inv_r0, m.support);
+    const double e = w0 * (r * inv_r0 - 1);
     eps_[i] += e;
     eps_[j] += e;
   });
@@ -91,9 +99,9 @@ void MpsSong::forces(const State& s, Forces& f) {
   pairs_.run([&](std::size_t i, std::size_t j) {
     Pair p;
     pair_kinematics(m, s, i, j, p);
-    const double k = pair_stiffness(m, i, j, p.w0, p.r0len);
+    const double k = pair_stiffness(m, i, j, p);
     const double fs[3] = {k * p.u[0], k * p.u[1], k * p.u[2]};
-    const double cp = -(kD / m.n0) * (m.volume[i] * pres_[i] + m.volume[j] * pres_[j]) * p.w0 / (p.r0len * p.rlen);
+    const double cp = -(kD / m.n0) * (m.volume[i] * pres_[i] + m.volume[j] * pres_[j]) * p.w0 * p.inv_r0 / p.rlen;
     const double fx = fs[0] + cp * p.r[0], fy = fs[1] + cp * p.r[1], fz = fs[2] + cp * p.r[2];
     const double tx = 0.5 * (p.Rr0[1] * fs[2] - p.Rr0[2] * fs[1]);
     const double ty = 0.5 * (p.Rr0[2] * fs[0] - p.Rr0[0] * fs[2]);
@@ -121,7 +129,7 @@ double MpsSong::strain_energy(const State& s) {
     for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
       Pair p;
       pair_kinematics(m, s, i, m.nb.index[q], p);
-      const double k = pair_stiffness(m, i, m.nb.index[q], p.w0, p.r0len);
+      const double k = pair_stiffness(m, i, m.nb.index[q], p);
       e += 0.25 * k * (p.u[0] * p.u[0] + p.u[1] * p.u[1] + p.u[2] * p.u[2]);  // each pair seen twice
     }
     return e;
@@ -140,7 +148,7 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
     for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
       Pair p;
       pair_kinematics(m, s, i, m.nb.index[q], p);
-      const double c = (kD / m.n0) * p.w0 / (p.r0len * p.r0len);
+      const double c = (kD / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
       for (int a = 0; a < 3; ++a)
         for (int b = 0; b < 3; ++b) E[3 * a + b] += c * p.u[a] * p.r0[b];
     }

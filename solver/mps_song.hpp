@@ -42,17 +42,4 @@ class MpsSong : public Formulation {
   PairLoop pairs_;  // the force and strain loops, once per pair
 };
 
-// Rotation matrix (row-major) of a unit quaternion (w, x, y, z).
-inline void quat_to_matrix(double w, double x, double y, double z, double* R) {
-  R[0] = 1 - 2 * (y * y + z * z);
-  R[1] = 2 * (x * y - w * z);
-  R[2] = 2 * (x * z + w * y);
-  R[3] = 2 * (x * y + w * z);
-  R[4] = 1 - 2 * (x * x + z * z);
-  R[5] = 2 * (y * z - w * x);
-  R[6] = 2 * (x * z - w * y);
-  R[7] = 2 * (y * z + w * x);
-  R[8] = 1 - 2 * (x * x + y * y);
-}
-
 }  // namespace lungmps::solver

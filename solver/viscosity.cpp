@@ -23,7 +23,7 @@ constexpr double kD = 3.0;
 // at zero in every CG vector, which drops its row and column (the masked operator is still SPD).
 // Dot products are summed per thread in a fixed order, so results are bit-identical run to run.
 struct Viscosity::Solver {
-  std::vector<double> offdiag;   // dt c_ij, along m.nb
+  std::vector<float> offdiag;    // dt c_ij, along m.nb (single precision: 4 bytes per neighbour, not 8)
   std::vector<double> diag;      // m_i + dt sum_j c_ij
   std::vector<double> inv_diag;  // 1 / diag (the Jacobi preconditioner)
   std::vector<double> v, r, p, ap;  // CG vectors, kept from step to step (no allocation per step)
@@ -111,9 +111,9 @@ void Viscosity::implicit_update(State& s, double dt) {
     for_each_particle(n, [&](std::size_t i) {
       double d = m.mass[i];
       for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-        const double c = dt * coefficient(i, m.nb.index[q]);
+        const float c = float(dt * coefficient(i, m.nb.index[q]));
         solver_->offdiag[q] = c;
-        d += c;
+        d += double(c);
       }
       solver_->diag[i] = d;
     });
@@ -149,7 +149,7 @@ void Viscosity::implicit_update(State& s, double dt) {
       double sx = 0, sy = 0, sz = 0;
       for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
         const std::size_t j = 3 * std::size_t(m.nb.index[q]);
-        const double c = od[q];
+        const double c = double(od[q]);
         sx += c * x[j];
         sy += c * x[j + 1];
         sz += c * x[j + 2];
