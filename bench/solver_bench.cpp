@@ -89,7 +89,21 @@ int main(int argc, char** argv) {
     std::printf("%s", md.c_str());
     return 0;
   }
-  const std::string csv = argc > 1 ? argv[1] : "bench.csv";
+  // lungmps-bench [CSV] [--only TEXT]: --only runs the cases whose name contains TEXT (for example
+  // "mps_song semi_implicit" or "seed001"), the whole table otherwise.
+  std::string csv = "bench.csv", only;
+  for (int a = 1; a < argc; ++a) {
+    const std::string arg = argv[a];
+    if (arg == "--only" && a + 1 < argc)
+      only = argv[++a];
+    else if (!arg.empty() && arg[0] != '-')
+      csv = arg;
+    else {
+      std::fprintf(stderr, "lungmps-bench: unknown option %s (usage: lungmps-bench [CSV] [--only TEXT])\n", arg.c_str());
+      return 2;
+    }
+  }
+  auto wanted = [&](const std::string& name) { return only.empty() || name.find(only) != std::string::npos; };
   mallopt(M_MMAP_THRESHOLD, 1 << 20);  // large arrays from mmap, returned on free (see MemoryProbe)
   const int maxt = omp_get_max_threads();
   std::vector<Row> rows;
@@ -107,6 +121,7 @@ int main(int argc, char** argv) {
       for (const char* integ : {"symplectic_euler", "semi_implicit", "rk4"}) {
         if (side == 100 && std::string(integ) == "rk4") continue;
         const double kappa = std::string(integ) == "semi_implicit" ? 0.013 : 0.0;
+        if (!wanted(std::string(form) + " " + integ + (kappa > 0 ? " +visc" : ""))) continue;
         const MemoryProbe probe;
         auto t0 = Clock::now();
         Simulation sim(ps, test::scene(scene_for(form, integ, kappa, 0.1)));
@@ -133,6 +148,7 @@ int main(int argc, char** argv) {
   {
     const auto ps = test::block(46, 46, 46, 5.0);
     auto time_scene = [&](const std::string& label, const nlohmann::json& scene) {
+      if (!wanted(label)) return;
       const MemoryProbe probe;
       Simulation sim(ps, test::scene(scene));
       sim.step();
@@ -150,7 +166,7 @@ int main(int argc, char** argv) {
                  scene_for("tl_corrected", "symplectic_euler", 0, alpha));
   }
   // The seed-size scene end to end: sample_ct at 5 mm with the seed 001 scene.
-  {
+  if (wanted("seed001 sample_ct 5 mm end to end")) {
     const std::string dir = LUNGMPS_SOURCE_DIR_DEFAULT;
     const std::string cmd = std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/build/bin/lungmps-voxelize --labels " + dir +
                             "/sample_ct/exhale_labels.nii.gz --spacing-mm 5 --out /tmp/lungmps-bench-vox --force 2>/dev/null";

@@ -48,13 +48,11 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
     for (std::size_t i = 0; i < n; ++i) order[fill[cid[i]]++] = std::uint32_t(i);
   }
   const double r2 = radius * radius * (1 + 1e-9);
-  std::vector<std::vector<std::uint32_t>> rows(n);
-#pragma omp parallel for schedule(dynamic, 256)
-  for (long ii = 0; ii < long(n); ++ii) {
-    const std::size_t i = std::size_t(ii);
+  // Two passes over the same cells: count each row, then fill it in place in the final index array
+  // (no per-particle vectors: the search's peak memory is the result plus the cell tables).
+  auto for_each_neighbour = [&](std::size_t i, auto&& visit) {
     long c[3];
     cell_of(i, c);
-    auto& row = rows[i];
     for (long dz = -1; dz <= 1; ++dz)
       for (long dy = -1; dy <= 1; ++dy)
         for (long dx = -1; dx <= 1; ++dx) {
@@ -65,14 +63,26 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
             const std::uint32_t j = order[q];
             if (j == i) continue;
             const double ex = x[j] - x[i], ey = y[j] - y[i], ez = z[j] - z[i];
-            if (ex * ex + ey * ey + ez * ez <= r2) row.push_back(j);
+            if (ex * ex + ey * ey + ez * ez <= r2) visit(j);
           }
         }
-    std::sort(row.begin(), row.end());
+  };
+#pragma omp parallel for schedule(dynamic, 256)
+  for (long ii = 0; ii < long(n); ++ii) {
+    std::uint64_t count = 0;
+    for_each_neighbour(std::size_t(ii), [&](std::uint32_t) { ++count; });
+    nl.start[std::size_t(ii) + 1] = count;
   }
-  for (std::size_t i = 0; i < n; ++i) nl.start[i + 1] = nl.start[i] + rows[i].size();
+  std::partial_sum(nl.start.begin(), nl.start.end(), nl.start.begin());
   nl.index.resize(nl.start[n]);
-  for (std::size_t i = 0; i < n; ++i) std::copy(rows[i].begin(), rows[i].end(), nl.index.begin() + long(nl.start[i]));
+#pragma omp parallel for schedule(dynamic, 256)
+  for (long ii = 0; ii < long(n); ++ii) {
+    const std::size_t i = std::size_t(ii);
+    auto* out = nl.index.data() + nl.start[i];
+    std::size_t k = 0;
+    for_each_neighbour(i, [&](std::uint32_t j) { out[k++] = j; });
+    std::sort(out, out + k);
+  }
   return nl;
 }
 

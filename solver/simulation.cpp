@@ -108,8 +108,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
     state_.wy.assign(n, 0);
     state_.wz.assign(n, 0);
   }
-  f_.resize(n, form_->has_rotation());
-  f2_.resize(n, form_->has_rotation());
+  f_.resize(n, form_->has_rotation());  // f2_ only for the integrators that use it (rk4, relax)
   build_loads(ps, targets);
   choose_dt();
 }
@@ -419,9 +418,10 @@ double Simulation::measure_omega_max(int iterations) {
   // Mass-weighted coordinates: dx_i = eps xi_i / sqrt(m_i), dtheta_i = eps xi_i / sqrt(I_i).
   double lam = 0;
   const double eps = 1e-7 * m.dl * std::sqrt(m.mass[0]);
-  State s = state_;
-  Forces fo;
-  fo.resize(n, rot);
+  // It runs on the simulation's own state and force buffer (no copies: the setup's peak memory),
+  // which the constructor calls it on at rest in the reference configuration, and puts them back.
+  State& s = state_;
+  Forces& fo = f_;
   for (int it = 0; it < iterations; ++it) {
     double nn = 0;
     for (double a : v) nn += a * a;
@@ -464,6 +464,14 @@ double Simulation::measure_omega_max(int iterations) {
     }
     lam = r;
   }
+  s.x = m.X;
+  s.y = m.Y;
+  s.z = m.Z;
+  if (rot) {
+    std::fill(s.qw.begin(), s.qw.end(), 1.0);
+    for (auto* q : {&s.qx, &s.qy, &s.qz}) std::fill(q->begin(), q->end(), 0.0);
+  }
+  fo.zero();
   return lam > 0 ? std::sqrt(lam) : 0;
 }
 
@@ -733,6 +741,7 @@ void Simulation::step_rk4() {
   struct Deriv {
     std::vector<double> dx, dy, dz, dvx, dvy, dvz, dqw, dqx, dqy, dqz, dwx, dwy, dwz;
   };
+  if (f2_.fx.size() != n) f2_.resize(n, rot);
   auto derivative = [&](const State& s, double t, Deriv& d) {
     total_forces(s, t, f2_, true);
     d.dx = s.vx;
@@ -847,6 +856,7 @@ void Simulation::step_relax() {
   const double tend = scene_.end_time_s;
   // The external force alone (dead loads and target pulls alike) is the reference of the
   // residual; added to the internal force it is the total.
+  if (f2_.fx.size() != m.n) f2_.resize(m.n, false);
   std::fill(f2_.fx.begin(), f2_.fx.end(), 0.0);
   std::fill(f2_.fy.begin(), f2_.fy.end(), 0.0);
   std::fill(f2_.fz.begin(), f2_.fz.end(), 0.0);

@@ -131,7 +131,7 @@ class Simulation {
   void build_loads(const ParticleSet& ps, const TargetSurfaces* targets);
   void build_constraints(const ParticleSet& ps);
   void choose_dt();
-  double measure_omega_max(int iterations);
+  double measure_omega_max(int iterations);  // constructor only: the state is at rest in the reference configuration
   void apply_constraints(State& s);
   void zero_fixed_velocities(State& s) const;
   void add_external(const State& s, double t, Forces& f) const;
