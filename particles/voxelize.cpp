@@ -160,6 +160,29 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
     }
   }
 
+  if (opt.thin_axes > 0) {
+    // Drop whiskers: nodes with no tissue neighbour on either side along thin_axes of the axes.
+    auto filled = [&](std::size_t a, std::size_t b, std::size_t c, int ax, long d) {
+      long p[3] = {long(a), long(b), long(c)};
+      p[ax] += d;
+      if (p[ax] < 0 || std::size_t(p[ax]) >= L.n[std::size_t(ax)]) return false;
+      return node_label[L.linear(std::size_t(p[0]), std::size_t(p[1]), std::size_t(p[2]))] != 0;
+    };
+    for (;;) {
+      std::vector<std::size_t> thin;
+      for (std::size_t c = 0; c < L.n[2]; ++c)
+        for (std::size_t b = 0; b < L.n[1]; ++b)
+          for (std::size_t a = 0; a < L.n[0]; ++a) {
+            if (!node_label[L.linear(a, b, c)]) continue;
+            int t = 0;
+            for (int ax = 0; ax < 3; ++ax) t += !filled(a, b, c, ax, 1) && !filled(a, b, c, ax, -1);
+            if (t >= opt.thin_axes) thin.push_back(L.linear(a, b, c));
+          }
+      if (thin.empty()) break;
+      for (auto q : thin) node_label[q] = 0;
+    }
+  }
+
   // Particles in lattice order (z slowest): neighbours in memory are neighbours in space.
   std::vector<std::int64_t> node_particle(nn, -1);
   ParticleSet ps;

@@ -32,6 +32,11 @@ struct VoxelizeOptions {
   // open_depth_mm (default one spacing) of the particles' extreme along it, is marked kOpenSurface.
   std::vector<Vec3d> open;
   double open_depth_mm = 0;
+  // Whiskers: lattice nodes that are one site thick along at least `thin_axes` of the three lattice
+  // axes (2: lines and isolated points; 1: sheets as well) are dropped, repeatedly, until none is
+  // left; 0 keeps every node. They are staircase fragments of the label map a lattice can resolve
+  // but a particle solid cannot carry (a line of particles slides and folds under a surface pull).
+  int thin_axes = 0;
 };
 
 // sdf_mm: signed distance (mm, negative inside) of the kept mask on the label grid, or null.

@@ -12,6 +12,8 @@
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway.
+# DROP_THIN=1: lungmps-voxelize --drop-thin 1 (tissue one lattice site thick is dropped; the surface
+# pull folds such sheets at fine spacings: sample_ct at 3.5 mm needs it). Default 0: keep every node.
 # COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
@@ -23,6 +25,7 @@ LANDMARKS ?=
 LANDMARKS_VOXELS ?=
 OPEN ?=
 OPEN_DEPTH_MM ?=
+DROP_THIN ?= 0
 
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
 END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
@@ -70,7 +73,7 @@ $(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARA
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
 $(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize
-	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM)) --out $(@D) $(common)
+	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM)) --out $(@D) $(common)
 
 $(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
                  {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
                  {"open", "SIDES", "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles there are marked open (surface = 2) and get no surface load or pull", false},
                  {"open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", false},
+                 {"drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all; default 0)", false},
                  {"allow-upsample", "", "allow a spacing finer than the voxels", false},
                  {"max-particles", "N", "allow more than 20 million particles, up to N", false}};
   def.run = [&](StageContext& ctx) {
@@ -64,6 +65,11 @@ int main(int argc, char** argv) {
       if (!ctx.has("open")) throw UsageError("--open-depth-mm needs --open");
       opt.open_depth_mm = parse_number_list("open-depth-mm", ctx.arg("open-depth-mm"), 1)[0];
       if (!(opt.open_depth_mm > 0)) throw UsageError("--open-depth-mm must be positive");
+    }
+    if (ctx.has("drop-thin")) {
+      const double t = parse_number_list("drop-thin", ctx.arg("drop-thin"), 1)[0];
+      if (!(t == 0 || t == 1 || t == 2 || t == 3)) throw UsageError("--drop-thin must be 0, 1, 2 or 3");
+      opt.thin_axes = int(t);
     }
     const auto labels = seg::read_labels(lp);
     const auto& g = labels.grid;

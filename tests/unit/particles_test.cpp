@@ -229,6 +229,37 @@ TEST(Voxelize, OpenSidesAndTheImageEdge) {
   }
 }
 
+TEST(Voxelize, DropThinRemovesSheetsLinesAndLonePointsOnly) {
+  // A 6 x 6 x 6 block of tissue with a fin on its top (one voxel thick in x, 6 x 3 in y, z), a line
+  // of 3 voxels along x out of its +x face, and a lone voxel apart; lattice = voxels (1 mm). A layer
+  // on a face is the block's own surface (tissue on one side): only tissue with none on either side
+  // along an axis is thin along it.
+  ImageGrid g;
+  g.size = {20, 12, 12};
+  g.spacing = {1, 1, 1};
+  LabelVolume v(g);
+  for (std::size_t k = 2; k < 8; ++k)
+    for (std::size_t j = 2; j < 8; ++j)
+      for (std::size_t i = 2; i < 8; ++i) v.at(i, j, k) = 1;
+  for (std::size_t k = 8; k < 11; ++k)
+    for (std::size_t j = 2; j < 8; ++j) v.at(4, j, k) = 1;  // the fin: one site thick in x
+  for (std::size_t i = 8; i < 11; ++i) v.at(i, 4, 4) = 1;    // the line
+  v.at(16, 9, 9) = 1;                                       // the lone point
+  VoxelizeOptions opt;
+  opt.spacing_mm = 1;
+  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 216u + 18u + 3u + 1u);
+  opt.thin_axes = 2;  // lines (thin in y and z) and lone points; the fin is thin in x only
+  EXPECT_EQ(voxelize(v, opt, nullptr).size(), 216u + 18u);
+  opt.thin_axes = 1;  // the fin too; the block, thick along every axis, stays whole
+  const auto ps = voxelize(v, opt, nullptr);
+  ASSERT_EQ(ps.size(), 216u);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    EXPECT_GT(ps.x[i], 1.9);
+    EXPECT_LT(ps.x[i], 8.1);
+    EXPECT_LT(ps.z[i], 8.1);
+  }
+}
+
 TEST(Voxelize, AirwaysLeftOutByDefaultAndKeepList) {
   auto lab = sphere_labels(10, 1.0, 1);
   for (std::size_t i = 0; i < lab.data.size() / 2; ++i)
