@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <set>
 
@@ -104,6 +105,18 @@ LabelVolume sphere_labels(double r_mm, double vox, std::uint8_t lab) {
       }
   return v;
 }
+
+// A 1 mm grid of the given size with label 1 on the voxel box [lo, hi) (indices).
+LabelVolume box_labels(std::array<std::size_t, 3> size, std::array<std::size_t, 3> lo, std::array<std::size_t, 3> hi) {
+  ImageGrid g;
+  g.size = size;
+  g.spacing = {1, 1, 1};
+  LabelVolume v(g);
+  for (std::size_t k = lo[2]; k < hi[2]; ++k)
+    for (std::size_t j = lo[1]; j < hi[1]; ++j)
+      for (std::size_t i = lo[0]; i < hi[0]; ++i) v.at(i, j, k) = 1;
+  return v;
+}
 }  // namespace
 
 TEST(Voxelize, SphereVolumeSurfaceAndNormals) {
@@ -196,13 +209,7 @@ TEST(Voxelize, CentreRuleOnVoxelFacesKeepsPositionAndVolume) {
 
 TEST(Voxelize, OpenSidesAndTheImageEdge) {
   // A slab that fills the image in x (cut by the image edges there) and stops inside it in y and z.
-  ImageGrid g;
-  g.size = {20, 20, 20};
-  g.spacing = {1, 1, 1};
-  LabelVolume v(g);
-  for (std::size_t k = 4; k < 16; ++k)
-    for (std::size_t j = 4; j < 16; ++j)
-      for (std::size_t i = 0; i < 20; ++i) v.at(i, j, k) = 1;
+  const auto v = box_labels({20, 20, 20}, {0, 4, 4}, {20, 16, 16});
   VoxelizeOptions opt;
   opt.spacing_mm = 2;
   auto count = [](const ParticleSet& ps, std::uint8_t s) {
@@ -234,13 +241,7 @@ TEST(Voxelize, DropThinRemovesSheetsLinesAndLonePointsOnly) {
   // of 3 voxels along x out of its +x face, and a lone voxel apart; lattice = voxels (1 mm). A layer
   // on a face is the block's own surface (tissue on one side): only tissue with none on either side
   // along an axis is thin along it.
-  ImageGrid g;
-  g.size = {20, 12, 12};
-  g.spacing = {1, 1, 1};
-  LabelVolume v(g);
-  for (std::size_t k = 2; k < 8; ++k)
-    for (std::size_t j = 2; j < 8; ++j)
-      for (std::size_t i = 2; i < 8; ++i) v.at(i, j, k) = 1;
+  auto v = box_labels({20, 12, 12}, {2, 2, 2}, {8, 8, 8});
   for (std::size_t k = 8; k < 11; ++k)
     for (std::size_t j = 2; j < 8; ++j) v.at(4, j, k) = 1;  // the fin: one site thick in x
   for (std::size_t i = 8; i < 11; ++i) v.at(i, 4, 4) = 1;    // the line
