@@ -12,8 +12,9 @@
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway.
-# DROP_THIN=1: lungmps-voxelize --drop-thin 1 (tissue one lattice site thick is dropped; the surface
-# pull folds such sheets at fine spacings: sample_ct at 3.5 mm needs it). Default 0: keep every node.
+# DROP_THIN: lungmps-voxelize --drop-thin (1, the default for the surface drive: tissue one lattice
+# site thick is dropped, as the surface pull folds such sheets until a pair is crushed; 0, the
+# default for the calibrated drive: every node kept).
 # COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
@@ -25,7 +26,6 @@ LANDMARKS ?=
 LANDMARKS_VOXELS ?=
 OPEN ?=
 OPEN_DEPTH_MM ?=
-DROP_THIN ?= 0
 
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
 END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
@@ -35,10 +35,12 @@ EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(END_LABELS_FILE),surface,calibrated))
 ifeq ($(EFFECTIVE_DRIVE),surface)
 SCENE ?= pipeline/scenes/surface_driven.json
 TARGET := $(END_LABELS_FILE)
+DROP_THIN ?= 1
 else
 SCENE ?= pipeline/scenes/seed001_inspiration.json
 TARGET :=
 CALIBRATE := $(END_LABELS_FILE)
+DROP_THIN ?= 0
 endif
 
 common   = --threads $(THREADS)

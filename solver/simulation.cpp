@@ -1011,7 +1011,7 @@ void get_vec(const std::vector<char>& b, std::size_t& o, std::vector<double>& v)
 
 std::vector<char> Simulation::save() const {
   std::vector<char> b;
-  const char magic[8] = {'L', 'M', 'P', 'S', 'C', 'K', 'P', '2'};
+  const char magic[8] = {'L', 'M', 'P', 'S', 'C', 'K', 'P', '3'};
   b.insert(b.end(), magic, magic + 8);
   put(b, std::uint64_t(model_.n));
   put(b, state_.t);
@@ -1028,13 +1028,16 @@ std::vector<char> Simulation::save() const {
                         &relax_prev_x_, &relax_prev_f_})
     put_vec(b, *v);
   put_vec(b, visc_ ? visc_->warm_start() : std::vector<double>());
+  put_vec(b, visc_ ? visc_->warm_start_before() : std::vector<double>());
   return b;
 }
 
 void Simulation::load(const std::vector<char>& b) {
   if (b.size() >= 8 && std::memcmp(b.data(), "LMPSCKP1", 8) == 0)
     throw InputError("checkpoint: written by an older lungmps (format 1, before the viscosity warm start); run again without --resume");
-  if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP2", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
+  if (b.size() >= 8 && std::memcmp(b.data(), "LMPSCKP2", 8) == 0)
+    throw InputError("checkpoint: written by an older lungmps (format 2, before the extrapolated viscosity warm start); run again without --resume");
+  if (b.size() < 8 || std::memcmp(b.data(), "LMPSCKP3", 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");
   std::size_t o = 8;
   power_valid_ = false;
   std::uint64_t n;
@@ -1056,10 +1059,12 @@ void Simulation::load(const std::vector<char>& b) {
                   &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz,
                   &relax_prev_x_, &relax_prev_f_})
     get_vec(b, o, *v);
-  std::vector<double> warm;
+  std::vector<double> warm, warm_before;
   get_vec(b, o, warm);
-  if (!warm.empty() && warm.size() != 3 * model_.n) throw InputError("checkpoint: the viscosity warm start has the wrong size");
-  if (visc_) visc_->set_warm_start(std::move(warm));
+  get_vec(b, o, warm_before);
+  for (const auto* w : {&warm, &warm_before})
+    if (!w->empty() && w->size() != 3 * model_.n) throw InputError("checkpoint: the viscosity warm start has the wrong size");
+  if (visc_) visc_->set_warm_start(std::move(warm), std::move(warm_before));
 }
 
 }  // namespace lungmps::solver

@@ -132,12 +132,15 @@ void Viscosity::implicit_update(State& s, double dt) {
   auto& ap = solver_->ap;
   for (auto* x : {&v, &r, &p, &ap}) x->resize(3 * n);
   const std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
-  // Warm start: v* plus the last step's change (the loading changes slowly from step to step).
-  const bool warm = prev_dv_.size() == 3 * n;
+  // Warm start: v* plus the change extrapolated from the last two steps' (the loading changes
+  // smoothly from step to step): 7.8 -> 5.7 iterations per step on the seed scene, against the
+  // last change alone.
+  const bool warm = prev_dv_.size() == 3 * n, warm2 = warm && prev2_dv_.size() == 3 * n;
   for_each_particle(n, [&](std::size_t i) {
     for (int c = 0; c < 3; ++c) {
       const std::size_t k = 3 * i + std::size_t(c);
-      v[k] = free_c(i, c) ? (*comp[c])[i] + (warm ? prev_dv_[k] : 0.0) : 0.0;
+      const double g = warm2 ? 2 * prev_dv_[k] - prev2_dv_[k] : warm ? prev_dv_[k] : 0.0;
+      v[k] = free_c(i, c) ? (*comp[c])[i] + g : 0.0;
     }
   });
   // y = A x on the free components (x is zero on the prescribed ones), and the three dot products
@@ -231,6 +234,7 @@ void Viscosity::implicit_update(State& s, double dt) {
   total_iterations_ += it;
   ++updates_;
   std::vector<double>* out[3] = {&s.vx, &s.vy, &s.vz};
+  prev2_dv_.swap(prev_dv_);  // the last change becomes the one before
   prev_dv_.resize(3 * n);
   last_dissipation_ = sum_over_particles(n, [&](std::size_t i) {
     double d = 0;

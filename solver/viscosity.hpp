@@ -27,10 +27,15 @@ class Viscosity {
   int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
   long total_iterations() const { return total_iterations_; }
   long updates() const { return updates_; }
-  // The last update's velocity change (3 per particle, interleaved), the next solve's warm start;
-  // part of a checkpoint so that a resumed run repeats the same iterations.
+  // The last two updates' velocity changes (3 per particle, interleaved): the next solve starts
+  // from v* + 2 dv_last - dv_before (linear extrapolation; v* + dv_last after one update). Part of
+  // a checkpoint so that a resumed run repeats the same iterations.
   const std::vector<double>& warm_start() const { return prev_dv_; }
-  void set_warm_start(std::vector<double> dv) { prev_dv_ = std::move(dv); }
+  const std::vector<double>& warm_start_before() const { return prev2_dv_; }
+  void set_warm_start(std::vector<double> last, std::vector<double> before) {
+    prev_dv_ = std::move(last);
+    prev2_dv_ = std::move(before);
+  }
 
  private:
   double coefficient(std::size_t i, std::size_t j) const;
@@ -40,7 +45,7 @@ class Viscosity {
   double last_dissipation_ = 0;
   int last_iterations_ = 0;
   long total_iterations_ = 0, updates_ = 0;
-  std::vector<double> prev_dv_;
+  std::vector<double> prev_dv_, prev2_dv_;  // the last and the one before
   struct Solver;
   std::shared_ptr<Solver> solver_;
   double solver_dt_ = -1;

@@ -133,15 +133,17 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
   ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "exhale_ct.nii.gz").string() + " --out " + (out / "se").string()), 0);
   ASSERT_EQ(run(bin("lungmps-segment") + " --ct " + (s / "inhale_ct.nii.gz").string() + " --out " + (out / "si").string()), 0);
-  ASSERT_TRUE(surface_driven_chain(out, out / "se/labels.nii.gz", "", out / "si/labels.nii.gz", s / "inhale_labels.nii.gz",
+  // --drop-thin 1 as in the workflow's surface drive (make demo): without it a sheet of single
+  // particles under the diaphragm can fold until a pair is crushed.
+  ASSERT_TRUE(surface_driven_chain(out, out / "se/labels.nii.gz", " --drop-thin 1", out / "si/labels.nii.gz", s / "inhale_labels.nii.gz",
                                    s / "landmarks.csv", ""));
   const auto r = read_json(out / "cmp/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("sample_ct surface-driven: TRE %.2f mm (no motion %.2f), Dice right %.3f left %.3f, tumor centroid error %.2f mm\n", tre,
               base, r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(),
               r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), r["tumor"]["centroid_error_norm_mm"].get<double>());
-  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 2.27 mm,
-  // Dice 0.974/0.968, tumor 3.8 mm; asserted near that level so that a regression shows.
+  // Issue targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm. Reached so far: TRE 2.21 mm,
+  // Dice 0.970/0.965, tumor 3.6 mm; asserted near that level so that a regression shows.
   EXPECT_LT(tre, 2.7);
   EXPECT_LT(tre, 0.2 * base);
   EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.96);
@@ -221,6 +223,8 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
   const auto d = test::shared_data() / "learn2reg-lungct-012";
   const auto out = test::scratch("l2r");
+  // Every lattice node kept (--drop-thin 0; the workflow's surface drive drops thin tissue: 7.76 mm
+  // at 7 mm, 2104 points inside the particles): the path of a user's own voxelize.
   ASSERT_TRUE(surface_driven_chain(out, d / "case_012_exp.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30",
                                    d / "case_012_insp.nii.gz", d / "case_012_insp.nii.gz", d / "case_012.csv", " --landmarks-voxels"));
   const auto r = read_json(out / "cmp/report.json");
