@@ -45,9 +45,32 @@ endif
 
 common   = --threads $(THREADS)
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
+seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
+cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels)
 
-.PHONY: run demo check-inputs
+# A stage's options and input paths from the command line (SPACING=, OPEN=, SCENE=, ...) are
+# prerequisites too: each stage has a stamp under $(OUT)/.args that is rewritten only when they
+# change, so that a new SPACING re-runs voxelize and what follows, and the same command twice runs
+# nothing.
+define stamp
+@mkdir -p $(@D); printf '%s\n' '$(1)' | cmp -s - $@ || printf '%s\n' '$(1)' > $@
+endef
+
+.PHONY: run demo check-inputs FORCE
 .DELETE_ON_ERROR:
+
+FORCE:
+$(OUT)/.args/segment: FORCE
+	$(call stamp,$(CT) $(seg_args))
+$(OUT)/.args/segment_end: FORCE
+	$(call stamp,$(END_CT) $(seg_opts))
+$(OUT)/.args/voxelize: FORCE
+	$(call stamp,$(START_LABELS) $(vox_args))
+$(OUT)/.args/simulate: FORCE
+	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(CALIBRATE))
+$(OUT)/.args/compare: FORCE
+	$(call stamp,$(COMPARE_LABELS) $(LANDMARKS) $(cmp_args))
 
 demo:
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(BIN) OUT=$(OUT) THREADS=$(THREADS) \
@@ -66,22 +89,22 @@ check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 
-$(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
-	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+$(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment
+	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_args)
 $(OUT)/segment/labels.nii.gz: $(OUT)/segment/segment.json ;
 
-$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment_end
 	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
-$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize
-	$(BIN)/lungmps-voxelize --labels $(START_LABELS) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM)) --out $(@D) $(common)
+$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize $(OUT)/.args/voxelize
+	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
-$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate
+$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate $(OUT)/.args/simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
 	  $(if $(TARGET),--target-labels $(TARGET)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) --out $(@D) $(common)
 
-$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare
+$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \
 	  $(if $(COMPARE_LABELS),--end-labels $(COMPARE_LABELS)) $(if $(LANDMARKS),--landmarks $(LANDMARKS)) \
-	  $(if $(LANDMARKS_VOXELS),--landmarks-voxels) --out $(@D) $(common)
+	  $(cmp_args) --out $(@D) $(common)
