@@ -121,7 +121,8 @@ int main(int argc, char** argv) {
       for (const char* integ : {"symplectic_euler", "semi_implicit", "rk4"}) {
         if (side == 100 && std::string(integ) == "rk4") continue;
         const double kappa = std::string(integ) == "semi_implicit" ? 0.013 : 0.0;
-        if (!wanted(std::string(form) + " " + integ + (kappa > 0 ? " +visc" : ""))) continue;
+        const std::string name = std::string(form) + " " + integ + (kappa > 0 ? " +visc" : "");
+        if (!wanted(name)) continue;
         const MemoryProbe probe;
         auto t0 = Clock::now();
         Simulation sim(ps, test::scene(scene_for(form, integ, kappa, 0.1)));
@@ -136,7 +137,7 @@ int main(int argc, char** argv) {
           const double dt = secs(a, Clock::now());
           const double sps = steps / dt;
           const auto mem = probe.per_particle(sim.model().n);
-          report({std::string(form) + " " + integ + (kappa > 0 ? " +visc" : ""), sim.model().n, t, sps, sps * double(sim.model().n),
+          report({name, sim.model().n, t, sps, sps * double(sim.model().n),
                   sps * double(sim.model().nb.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), mem.first, mem.second});
         }
         if (side == 22) std::printf("    (setup incl. neighbour search and omega_max power iteration: %.2f s)\n", setup);

@@ -82,10 +82,11 @@ struct TargetSurfaces {
   // not pulled (the hila are tethered by the bronchi, not by the pleura).
   Volume<float> airway_distance_mm;
   double clearance_mm = 0;
-  const Volume<float>* find(std::uint8_t l) const {
-    for (std::size_t k = 0; k < labels.size(); ++k)
-      if (labels[k] == l) return &sdf_mm[k];
-    return nullptr;
+  // The position of label l in `labels` (and its fields), labels.size() where it has none.
+  std::size_t index_of(std::uint8_t l) const {
+    std::size_t k = 0;
+    while (k < labels.size() && labels[k] != l) ++k;
+    return k;
   }
 };
 

@@ -269,7 +269,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
           }
         };
         for (std::size_t i = 0; i < n; ++i)
-          if (ps.surface[i] && T.find(ps.label[i])) grow_box(ps.position(i));
+          if (ps.surface[i] && T.index_of(ps.label[i]) < T.labels.size()) grow_box(ps.position(i));
         for (const auto& f : T.sdf_mm)
           for (std::size_t k = 0; k < f.grid.size[2]; ++k)
             for (std::size_t j = 0; j < f.grid.size[1]; ++j)
@@ -304,7 +304,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
       for (std::size_t i = 0; i < n; ++i) {
         if (!take[i] || !ps.surface[i] || ps.surface[i] == kOpenSurface) continue;
-        const auto k = std::size_t(std::find(T.labels.begin(), T.labels.end(), ps.label[i]) - T.labels.begin());
+        const std::size_t k = T.index_of(ps.label[i]);
         if (k == T.labels.size()) continue;
         if (clear && sample_trilinear(T.airway_distance_mm, ps.position(i)) < T.clearance_mm) continue;
         tl.idx.push_back(std::uint32_t(i));
