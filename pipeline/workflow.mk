@@ -15,6 +15,9 @@
 # DROP_THIN: lungmps-voxelize --drop-thin (1, the default for the surface drive: tissue one lattice
 # site thick is dropped, as the surface pull folds such sheets until a pair is crushed; 0, the
 # default for the calibrated drive: every node kept).
+# START_SURFACE: where the surface drive's targets start: labels (the default: the start label
+# map's surfaces, so that each surface particle keeps its offset from the true surface) or cells
+# (the particles' own lattice cells).
 # COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
@@ -26,6 +29,7 @@ LANDMARKS ?=
 LANDMARKS_VOXELS ?=
 OPEN ?=
 OPEN_DEPTH_MM ?=
+START_SURFACE ?= labels
 
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
 END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
@@ -48,6 +52,7 @@ seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
 vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
 cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels)
+start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
 
 # A stage's options and input paths from the command line (SPACING=, OPEN=, SCENE=, ...) are
 # prerequisites too: each stage has a stamp under $(OUT)/.args that is rewritten only when they
@@ -68,7 +73,7 @@ $(OUT)/.args/segment_end: FORCE
 $(OUT)/.args/voxelize: FORCE
 	$(call stamp,$(START_LABELS) $(vox_args))
 $(OUT)/.args/simulate: FORCE
-	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(CALIBRATE))
+	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE))
 $(OUT)/.args/compare: FORCE
 	$(call stamp,$(COMPARE_LABELS) $(LANDMARKS) $(cmp_args))
 
@@ -87,6 +92,7 @@ run: check-inputs $(OUT)/compare/compare.json
 
 check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
+	@case "$(START_SURFACE)" in labels|cells) ;; *) echo "make run: START_SURFACE=$(START_SURFACE): give labels or cells" >&2; exit 1;; esac
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 
 $(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment
@@ -102,7 +108,7 @@ $(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize $(OUT)/.a
 
 $(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate $(OUT)/.args/simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
-	  $(if $(TARGET),--target-labels $(TARGET)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) --out $(@D) $(common)
+	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) --out $(@D) $(common)
 
 $(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \

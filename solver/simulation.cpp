@@ -302,13 +302,40 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
       tl.morph = morph;
       const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
+      const double face2 = 1.01 * model_.dl * model_.dl;
       for (std::size_t i = 0; i < n; ++i) {
-        if (!take[i] || !ps.surface[i] || ps.surface[i] == kOpenSurface) continue;
+        if (!take[i] || ps.surface[i] == kOpenSurface) continue;
         const std::size_t k = T.index_of(ps.label[i]);
         if (k == T.labels.size()) continue;
+        // A particle on the body's surface has the consistent area vector of a unit pressure. One
+        // inside the body but on the boundary of its own label (a tumor in a lung: a face
+        // neighbour of another label) has the lattice's, dl^2 times the sum of the unit directions
+        // to those neighbours, with that direction as its normal; it is pulled only with start
+        // fields, and only where it lies on its label's own start surface (within one spacing), so
+        // that the lung around an embedded tumor (inside the lung's filled surface) is not.
+        double area = 0, nrm[3] = {ps.nx[i], ps.ny[i], ps.nz[i]};
+        if (ps.surface[i]) {
+          area = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
+        } else if (morph) {
+          double lat[3] = {0, 0, 0};
+          for (auto q = model_.nb.start[i]; q < model_.nb.start[i + 1]; ++q) {
+            const auto j = model_.nb.index[q];
+            if (ps.label[j] == ps.label[i]) continue;
+            const double r[3] = {model_.X[j] - model_.X[i], model_.Y[j] - model_.Y[i], model_.Z[j] - model_.Z[i]};
+            const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            if (r2 > face2) continue;
+            for (int a = 0; a < 3; ++a) lat[a] += r[a] / std::sqrt(r2);
+          }
+          const double len = std::sqrt(lat[0] * lat[0] + lat[1] * lat[1] + lat[2] * lat[2]);
+          double g[3];
+          if (len < 1e-9 || packed_[T.labels.size() + k].at(ps.position(i), g) < -ps.spacing_mm) continue;
+          area = model_.dl * model_.dl * len;
+          for (int a = 0; a < 3; ++a) nrm[a] = lat[a] / len;
+        }
+        if (!(area > 0)) continue;
         if (clear && sample_trilinear(T.airway_distance_mm, ps.position(i)) < T.clearance_mm) continue;
         tl.idx.push_back(std::uint32_t(i));
-        tl.area.push_back(std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]));
+        tl.area.push_back(area);
         tl.depth.push_back(units::mm_to_si(double(ps.depth_mm[i])));
         tl.sdf.push_back(&packed_[k]);
         if (morph) {
@@ -317,9 +344,10 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
           tl.sdf0.push_back(f0);
           tl.phi0.push_back(units::mm_to_si(f0->at(ps.position(i), g)));
         }
-        tl.nx.push_back(ps.nx[i]);
-        tl.ny.push_back(ps.ny[i]);
-        tl.nz.push_back(ps.nz[i]);
+        tl.nx.push_back(nrm[0]);
+        tl.ny.push_back(nrm[1]);
+        tl.nz.push_back(nrm[2]);
+        if (!ps.surface[i]) ++tl.interface;
       }
       if (tl.idx.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
@@ -583,6 +611,7 @@ Simulation::TargetResidual Simulation::target_residual() const {
   std::vector<double> d;
   for (const auto& tl : targets_) {
     r.particles += tl.idx.size();
+    r.interface += tl.interface;
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double f[3], res = 0;
       if (target_pull(tl, q, state_, state_.t, 1.0, f, &res)) d.push_back(res);

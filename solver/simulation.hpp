@@ -57,6 +57,7 @@ struct TargetLoad {
   bool morph = false;
   double max_pull_m = 0;                    // saturation distance (0: none)
   std::vector<double> nx, ny, nz;           // reference outward normal of the particle
+  std::size_t interface = 0;                // pulled particles inside the body, on their label's boundary
 };
 
 struct RibCage {
@@ -114,7 +115,7 @@ class Simulation {
   // target_surface loads at the current state: how many particles they hold, how many the pull
   // acts on, and |d - d*| over those (mm), the distance still to go.
   struct TargetResidual {
-    std::size_t particles = 0, acting = 0;
+    std::size_t particles = 0, acting = 0, interface = 0;  // interface: inside the body, on their label's boundary
     double mean_mm = 0, p95_mm = 0, max_mm = 0;
   };
   TargetResidual target_residual() const;

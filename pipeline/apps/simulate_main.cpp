@@ -111,7 +111,7 @@ std::vector<char> read_bytes(const fs::path& p) {
 nlohmann::json target_summary(const Simulation& sim) {
   const auto r = sim.target_residual();
   if (!r.particles) return nullptr;
-  return {{"particles", r.particles}, {"pulled", r.acting},
+  return {{"particles", r.particles}, {"interface_particles", r.interface}, {"pulled", r.acting},
           {"distance_to_go_mm", {{"mean", r.mean_mm}, {"p95", r.p95_mm}, {"max", r.max_mm}}}};
 }
 
@@ -192,6 +192,7 @@ int main(int argc, char** argv) {
                  {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
                  {"resume", "", "continue from DIR/checkpoint.bin", false},
                  {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false},
+                 {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
                  {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false}};
   def.run = [&](StageContext& ctx) {
     const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
@@ -203,9 +204,16 @@ int main(int argc, char** argv) {
     const auto ps = read_particles_vtu(pp);
     ctx.log.info("particles " + pp + ": " + std::to_string(ps.size()) + " at " + std::to_string(ps.spacing_mm) + " mm");
     TargetSurfaces targets;
+    if (ctx.has("start-labels") && !ctx.has("target-labels"))
+      throw UsageError("--start-labels needs --target-labels (it only sets where the target surfaces start)");
     if (ctx.has("target-labels")) {
       ctx.add_input("target_labels", ctx.arg("target-labels"));
       const auto end = seg::read_labels(ctx.arg("target-labels"));
+      LabelVolume start_labels;
+      if (ctx.has("start-labels")) {
+        ctx.add_input("start_labels", ctx.arg("start-labels"));
+        start_labels = seg::resample_nearest(seg::read_labels(ctx.arg("start-labels")), end.grid);
+      }
       std::vector<bool> in_particles(256, false);
       for (auto l : ps.label) in_particles[l] = true;
       // Only the labels a target_surface load pulls (a load without labels pulls every label).
@@ -225,11 +233,21 @@ int main(int argc, char** argv) {
         if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)] || !pulled[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
         targets.sdf_mm.push_back(seg::surface_signed_distance_mm(pleural(seg::select_label(end, std::uint8_t(l)))));
-        // The start surface of the same label, from the particles themselves (their lattice cells
-        // on the end grid, smoothed over half a spacing): the target moves from it to the end
-        // surface along the load's profile.
-        const auto start = pleural(particle_mask(ps, end.grid, {std::uint8_t(l)}));
-        targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));
+        // The start surface of the same label: from the start label map when given (on the end
+        // grid), so that the particles keep their offsets from the true start surface and move by
+        // the surface's motion; otherwise from the particles themselves (their lattice cells on the
+        // end grid, smoothed over half a spacing). The target moves from it to the end surface
+        // along the load's profile.
+        if (!start_labels.data.empty()) {
+          const auto start = pleural(seg::select_label(start_labels, std::uint8_t(l)));
+          if (std::find(start.data.begin(), start.data.end(), std::uint8_t(1)) == start.data.end())
+            throw InputError(ctx.arg("start-labels") + ": has no voxel of label " + std::to_string(l) +
+                             ", which the particles carry and a target_surface load pulls (give the label map the particles came from)");
+          targets.start_sdf_mm.push_back(seg::surface_signed_distance_mm(start));
+        } else {
+          const auto start = pleural(particle_mask(ps, end.grid, {std::uint8_t(l)}));
+          targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));
+        }
         {
           // How far the end surface lies outside the start surface, over this label's surface particles.
           double sum = 0, sum_abs = 0;

@@ -138,6 +138,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     write_labels(I("no_lungs.nii.gz"), none);
     LabelVolume other(g, 9);
     write_labels(I("only_label9.nii.gz"), other);
+    LabelVolume ones(g, 1);
+    write_labels(I("all_label1.nii.gz"), ones);
   }
   // ---- DICOM folders ----
   {
@@ -205,6 +207,9 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     spit(in / file, s.dump(2));
   };
   scene_with("scene_ok.json", [](json&) {});
+  scene_with("scene_target.json", [](json& s) {
+    s["loads"] = json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"labels", {1}}}});
+  });
   scene_with("scene_nu05.json", [](json& s) { s["materials"]["lung"]["poisson_ratio"] = 0.5; });
   scene_with("scene_nu07.json", [](json& s) { s["materials"]["lung"]["poisson_ratio"] = 0.7; });
   scene_with("scene_E0.json", [](json& s) { s["materials"]["lung"]["youngs_modulus_pa"] = 0; });
@@ -338,6 +343,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       {"simulate", "negative frame interval", "--particles " + p + " --scene " + I("scene_frame_neg.json"), "frame_interval_s", {1}},
       {"simulate", "blow-up", "--particles " + p + " --scene " + I("scene_blowup.json"), "step", {3}},
       {"simulate", "target labels missing", "--particles " + p + " --scene " + ok_scene + " --target-labels " + I("nothere.nii.gz"), "nothere.nii.gz", {1, 2}},
+      {"simulate", "start labels without target labels", "--particles " + p + " --scene " + ok_scene + " --start-labels " + sample_lab, "start-labels", {1}},
+      {"simulate", "start labels missing", "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") +
+       " --start-labels " + I("nothere.nii.gz"), "nothere.nii.gz", {1, 2}},
+      {"simulate", "start labels without the pulled label", "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " +
+       I("all_label1.nii.gz") + " --start-labels " + I("only_label9.nii.gz"), "only_label9.nii.gz", {2}},
       {"simulate", "resume from a corrupt checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},
        [&](const fs::path& out) { fs::create_directories(out); spit(out / "checkpoint.bin", std::string(100, 'k')); }},
       {"simulate", "resume from a truncated checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},

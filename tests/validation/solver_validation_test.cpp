@@ -25,6 +25,23 @@ void run_to_end(Simulation& sim, long max_steps = 10000000) {
   }
 }
 
+// A signed-distance field sampled on a 2 mm grid over [-60, 60] mm^3: f(x, y, z) in mm.
+template <typename F>
+Volume<float> field_mm(F f) {
+  ImageGrid g;
+  g.size = {61, 61, 61};
+  g.spacing = {2, 2, 2};
+  g.origin = {-60, -60, -60};
+  Volume<float> v(g);
+  for (std::size_t k = 0; k < 61; ++k)
+    for (std::size_t j = 0; j < 61; ++j)
+      for (std::size_t i = 0; i < 61; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        v.at(i, j, k) = float(f(p[0], p[1], p[2]));
+      }
+  return v;
+}
+
 }  // namespace
 
 // (e) A rigid rotation gives no internal force; a non-objective strain would.
@@ -232,19 +249,8 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
   const double R = 8 * 5.0, grow = 0.02;  // mm
   const auto ps = test::sphere(8, 5.0);
   solver::TargetSurfaces t;
-  ImageGrid g;
-  g.size = {61, 61, 61};
-  g.spacing = {2, 2, 2};
-  g.origin = {-60, -60, -60};
-  Volume<float> sdf(g);
-  for (std::size_t k = 0; k < 61; ++k)
-    for (std::size_t j = 0; j < 61; ++j)
-      for (std::size_t i = 0; i < 61; ++i) {
-        const auto p = g.to_physical(double(i), double(j), double(k));
-        sdf.at(i, j, k) = float(std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) - R * (1 + grow));
-      }
   t.labels = {1};
-  t.sdf_mm = {sdf};
+  t.sdf_mm = {field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - R * (1 + grow); })};
   json j = {{"schema_version", 1},
             {"integrator", {{"type", "relax"}, {"tolerance", 1e-6}}},
             {"time", {{"end_s", 1}}},
@@ -278,23 +284,10 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
 TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMotion) {
   const double R0 = 8 * 5.0 + 2.5, grow = 2.0;  // mm
   const auto ps = test::sphere(8, 5.0);
-  ImageGrid g;
-  g.size = {61, 61, 61};
-  g.spacing = {2, 2, 2};
-  g.origin = {-60, -60, -60};
-  Volume<float> s0(g), s1(g);
-  for (std::size_t k = 0; k < 61; ++k)
-    for (std::size_t j = 0; j < 61; ++j)
-      for (std::size_t i = 0; i < 61; ++i) {
-        const auto p = g.to_physical(double(i), double(j), double(k));
-        const double r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
-        s0.at(i, j, k) = float(r - R0);
-        s1.at(i, j, k) = float(r - R0 - grow);
-      }
   solver::TargetSurfaces t;
   t.labels = {1};
-  t.sdf_mm = {s1};
-  t.start_sdf_mm = {s0};
+  t.sdf_mm = {field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - R0 - grow; })};
+  t.start_sdf_mm = {field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - R0; })};
   json j = {{"schema_version", 1},
             {"integrator", {{"type", "semi_implicit"}}},
             {"time", {{"end_s", 1.5}}},
@@ -326,6 +319,78 @@ TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMot
   // A penalty lands short by about the tissue stress over the stiffness (about 100 Pa / 1000 Pa/mm).
   EXPECT_LT(res.mean_mm, 0.2);
   EXPECT_EQ(res.acting, res.particles);
+}
+
+// target_surface on a label embedded in another (a tumor in a lung): the inner ball's boundary
+// particles (face neighbours of the outer label, inside the body) are pulled from their start
+// surface to the same ball moved 3 mm along z, while the outer surface is held on its own start
+// surface. The ball's boundary lands on the moved sphere, each particle at its start offset from it
+// (within the penalty's shortfall); the outer particles next to the ball are not pulled (they lie
+// deep inside their own label's surface). The pull is normal only, so the boundary may slide along
+// the sphere: the ball's centroid follows by two thirds or more of the shift (equal stiffness).
+TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
+  const double R0 = 8 * 5.0 + 2.5, Rb = 15.0, shift = 3.0;  // mm
+  auto ps = test::sphere(8, 5.0);
+  std::size_t inner = 0, outer_surface = 0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (std::sqrt(ps.x[i] * ps.x[i] + ps.y[i] * ps.y[i] + ps.z[i] * ps.z[i]) < Rb) {
+      ps.label[i] = 4;
+      ++inner;
+    }
+    outer_surface += ps.surface[i] != 0;
+  }
+  const auto outer = field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - R0; });
+  solver::TargetSurfaces t;
+  t.labels = {1, 4};
+  t.sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z - shift) - Rb; })};
+  t.start_sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - Rb; })};
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "semi_implicit"}}},
+            {"time", {{"end_s", 1.2}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}, {"tumor", test::material(780, 0.3, 960, 0.013, {4})}}},
+            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 5000}, {"max_pull_mm", 0},
+                                    {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
+  Simulation sim(ps, test::scene(j), &t);
+  run_to_end(sim);
+  const auto res = sim.target_residual();
+  const auto& m = sim.model();
+  const auto& st = sim.state();
+  double c[3] = {0, 0, 0}, c_out = 0, shell = 0;
+  std::size_t n_shell = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double d[3] = {st.x[i] - m.X[i], st.y[i] - m.Y[i], st.z[i] - m.Z[i]};
+    if (ps.label[i] == 4) {
+      for (int a = 0; a < 3; ++a) c[a] += d[a] * 1e3 / double(inner);
+      // A boundary particle (a face neighbour outside the ball): its distance to the moved sphere
+      // against its start distance to the start sphere.
+      bool boundary = false;
+      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+        const auto k = m.nb.index[q];
+        const double r = std::hypot(m.X[k] - m.X[i], m.Y[k] - m.Y[i], m.Z[k] - m.Z[i]);
+        boundary = boundary || (ps.label[k] != 4 && r < 1.01 * m.dl);
+      }
+      if (!boundary) continue;
+      const double X[3] = {m.X[i] * 1e3, m.Y[i] * 1e3, m.Z[i] * 1e3}, x[3] = {st.x[i] * 1e3, st.y[i] * 1e3, st.z[i] * 1e3 - shift};
+      shell += std::fabs(std::hypot(x[0], x[1], x[2]) - std::hypot(X[0], X[1], X[2]));
+      ++n_shell;
+    } else if (ps.surface[i]) {
+      c_out += d[2] * 1e3 / double(outer_surface);
+    }
+  }
+  shell /= double(n_shell);
+  std::printf("embedded target: %zu pulled, %zu of them on the ball's boundary (%zu ball particles, %zu on its boundary); boundary "
+              "off its target %.3f mm; ball centroid moved (%.3f, %.3f, %.3f) mm (sphere moved 0, 0, %.1f); outer surface %.3f mm "
+              "in z\n",
+              res.particles, res.interface, inner, n_shell, shell, c[0], c[1], c[2], shift, c_out);
+  // The outer surface and the ball's boundary shell (more than half of a 93-particle ball), not
+  // the outer label's particles around the ball.
+  EXPECT_EQ(res.particles - res.interface, outer_surface);
+  EXPECT_EQ(res.interface, n_shell);
+  EXPECT_LT(shell, 0.1);
+  EXPECT_GT(c[2], 2.0 / 3.0 * shift);
+  EXPECT_LT(c[2], shift);
+  EXPECT_LT(std::fabs(c[0]) + std::fabs(c[1]), 0.05);
+  EXPECT_LT(std::fabs(c_out), 0.2);
 }
 
 // (b) Cantilever free oscillation: a 3-D square beam (L = 0.2 m, H = 0.02 m, 10 particles across)
