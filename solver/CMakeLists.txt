@@ -10,7 +10,8 @@ add_library(lungmps_solver STATIC
 )
 target_include_directories(lungmps_solver PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)
-target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3>)
+# -fno-math-errno: sqrt may then be a vector instruction (nothing here reads errno).
+target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3> -fno-math-errno)
 
 # The verification cases (spec section 7) for the validation tests and lungmps-study, apart from the
 # solver so that the stage binaries do not build them.

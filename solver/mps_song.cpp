@@ -10,10 +10,10 @@ namespace lungmps::solver {
 namespace {
 constexpr double kD = 3.0;
 
-// Per-pair kinematics shared by the force, energy and stress kernels. Written for the force pass,
-// which runs it once per pair per step: two square roots and two divisions (1/|r0| serves the
-// weight re/|r0| - 1 and 1/|r0|^2; the mean rotation's matrix is built from the unnormalised
-// quaternion sum with the factor 2/|q|^2 instead of normalising it).
+// Per-pair kinematics of the energy and stress kernels (the force pass has the same equations in
+// chunk_forces_body, in SIMD lanes): two square roots and two divisions (1/|r0| serves the weight
+// re/|r0| - 1 and 1/|r0|^2; the mean rotation's matrix is built from the unnormalised quaternion
+// sum with the factor 2/|q|^2 instead of normalising it).
 struct Pair {
   double r[3], r0[3], Rr0[3], u[3];
   double rlen, r0len, inv_r0, w0;
@@ -55,6 +55,91 @@ inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, const
   return V * (4 * kD * mu / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
 }
 
+// The force pass a row at a time: the upper pairs of particle i are gathered into a chunk of
+// contiguous arrays, the pair terms computed over the chunk in SIMD lanes (the same equations as
+// pair_kinematics, pair_stiffness and MpsSong::forces, branch-free), then scattered. The compute
+// loop is compiled for AVX-512, AVX2 + FMA and the baseline, chosen once at run time.
+constexpr int kChunk = 16;
+struct Chunk {
+  alignas(64) double rx[kChunk], ry[kChunk], rz[kChunk], ax[kChunk], ay[kChunk], az[kChunk];
+  alignas(64) double qw[kChunk], qx[kChunk], qy[kChunk], qz[kChunk], mu[kChunk], vol[kChunk], vp[kChunk];
+  alignas(64) double fx[kChunk], fy[kChunk], fz[kChunk], tx[kChunk], ty[kChunk], tz[kChunk];
+};
+struct RowConst {
+  double qw, qx, qy, qz, mu, vol, vp;  // particle i: orientation, shear modulus, volume, V_i P_i
+  double re, ck, cp;                   // support, 4 d / n0, d / n0
+};
+
+__attribute__((always_inline)) inline void chunk_forces_body(int m, const RowConst& c, Chunk& b) {
+  for (int q = 0; q < m; ++q) {
+    const double ax = b.ax[q], ay = b.ay[q], az = b.az[q], rx = b.rx[q], ry = b.ry[q], rz = b.rz[q];
+    const double r0 = std::sqrt(ax * ax + ay * ay + az * az), inv_r0 = 1.0 / r0;
+    const double rlen = std::sqrt(rx * rx + ry * ry + rz * rz);
+    const double w0 = std::max(0.0, c.re * inv_r0 - 1);  // re/|r0| - 1 inside the support, 0 beyond
+    const double dot = c.qw * b.qw[q] + c.qx * b.qx[q] + c.qy * b.qy[q] + c.qz * b.qz[q];
+    const double sg = std::copysign(1.0, dot);
+    const double w = c.qw + sg * b.qw[q], x = c.qx + sg * b.qx[q], y = c.qy + sg * b.qy[q], z = c.qz + sg * b.qz[q];
+    const double k = 2.0 / (w * w + x * x + y * y + z * z);
+    const double R00 = 1 - k * (y * y + z * z), R01 = k * (x * y - w * z), R02 = k * (x * z + w * y);
+    const double R10 = k * (x * y + w * z), R11 = 1 - k * (x * x + z * z), R12 = k * (y * z - w * x);
+    const double R20 = k * (x * z - w * y), R21 = k * (y * z + w * x), R22 = 1 - k * (x * x + y * y);
+    const double px = R00 * ax + R01 * ay + R02 * az, py = R10 * ax + R11 * ay + R12 * az, pz = R20 * ax + R21 * ay + R22 * az;
+    const double mj = b.mu[q], msum = c.mu + mj;
+    const double mu = 2 * c.mu * mj / std::max(msum, 1e-300);  // harmonic mean (0 where both are 0)
+    const double ks = 0.5 * (c.vol + b.vol[q]) * c.ck * mu * w0 * inv_r0 * inv_r0;
+    const double sx = ks * (rx - px), sy = ks * (ry - py), sz = ks * (rz - pz);
+    const double cpf = -c.cp * (c.vp + b.vp[q]) * w0 * inv_r0 / rlen;
+    b.fx[q] = sx + cpf * rx;
+    b.fy[q] = sy + cpf * ry;
+    b.fz[q] = sz + cpf * rz;
+    b.tx[q] = 0.5 * (py * sz - pz * sy);
+    b.ty[q] = 0.5 * (pz * sx - px * sz);
+    b.tz[q] = 0.5 * (px * sy - py * sx);
+  }
+}
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_forces_avx512(int m, const RowConst& c, Chunk& b) {
+  chunk_forces_body(m, c, b);
+}
+__attribute__((target("avx2,fma"))) void chunk_forces_avx2(int m, const RowConst& c, Chunk& b) { chunk_forces_body(m, c, b); }
+void chunk_forces_base(int m, const RowConst& c, Chunk& b) { chunk_forces_body(m, c, b); }
+
+// The volumetric strain's pair term w0 (|r| - |r0|) / |r0| over a chunk (r in rx.., r0 in ax..,
+// the result in fx).
+__attribute__((always_inline)) inline void chunk_strain_body(int m, const RowConst& c, Chunk& b) {
+  for (int q = 0; q < m; ++q) {
+    const double ax = b.ax[q], ay = b.ay[q], az = b.az[q], rx = b.rx[q], ry = b.ry[q], rz = b.rz[q];
+    const double r0 = std::sqrt(ax * ax + ay * ay + az * az), inv_r0 = 1.0 / r0;
+    const double r = std::sqrt(rx * rx + ry * ry + rz * rz);
+    b.fx[q] = std::max(0.0, c.re * inv_r0 - 1) * (r * inv_r0 - 1);
+  }
+}
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_strain_avx512(int m, const RowConst& c, Chunk& b) {
+  chunk_strain_body(m, c, b);
+}
+__attribute__((target("avx2,fma"))) void chunk_strain_avx2(int m, const RowConst& c, Chunk& b) { chunk_strain_body(m, c, b); }
+void chunk_strain_base(int m, const RowConst& c, Chunk& b) { chunk_strain_body(m, c, b); }
+
+using ChunkKernel = void (*)(int, const RowConst&, Chunk&);
+// The widest of the three builds of a chunk kernel that this CPU runs.
+ChunkKernel pick(ChunkKernel avx512, ChunkKernel avx2, ChunkKernel base) {
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl")) return avx512;
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return avx2;
+  return base;
+}
+// Gathers the upper pairs [q, q + len) of row i into b: r = x_j - x_i, r0 = X_j - X_i.
+inline void gather_r(const Model& m, const State& s, std::size_t i, std::uint64_t q, int len, Chunk& b) {
+  for (int l = 0; l < len; ++l) {
+    const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+    b.rx[l] = s.x[j] - s.x[i];
+    b.ry[l] = s.y[j] - s.y[i];
+    b.rz[l] = s.z[j] - s.z[i];
+    b.ax[l] = m.X[j] - m.X[i];
+    b.ay[l] = m.Y[j] - m.Y[i];
+    b.az[l] = m.Z[j] - m.Z[i];
+  }
+}
+
 }  // namespace
 
 void MpsSong::setup(const Model& m) {
@@ -74,15 +159,22 @@ void MpsSong::volumetric_strain(const State& s) {
   const Model& m = *m_;
   // The pair term w0 (|r| - |r0|) / |r0| is symmetric: once per pair, to both ends.
   std::fill(eps_.begin(), eps_.end(), 0.0);
-  pairs_.run([&](std::size_t i, std::size_t j) {
-    const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
-    const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
-    const double r = std::sqrt(rx * rx + ry * ry + rz * rz), r0 = std::sqrt(ax * ax + ay * ay + az * az);
-    const double inv_r0 = 1.0 / r0;
-    const double w0 = mps_weight_inv(r0, inv_r0, m.support);
-    const double e = w0 * (r * inv_r0 - 1);
-    eps_[i] += e;
-    eps_[j] += e;
+  static const ChunkKernel chunk_strain = pick(chunk_strain_avx512, chunk_strain_avx2, chunk_strain_base);
+  pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
+    Chunk b;
+    RowConst c{};
+    c.re = m.support;
+    double ei = 0;
+    for (auto q = q0; q < q1; q += kChunk) {
+      const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
+      gather_r(m, s, i, q, len, b);
+      chunk_strain(len, c, b);
+      for (int l = 0; l < len; ++l) {
+        ei += b.fx[l];
+        eps_[m.nb.index[q + std::uint64_t(l)]] += b.fx[l];
+      }
+    }
+    eps_[i] += ei;
   });
   for_each_particle(m.n, [&](std::size_t i) {
     eps_[i] *= kD / m.n0;
@@ -96,28 +188,48 @@ void MpsSong::forces(const State& s, Forces& f) {
   f.zero();
   // Once per pair: (j, i) has r, r0 and u of opposite sign and the same qbar, k and pressure
   // factor, so f_j gets -f_ij, and T_j the same torque as T_i.
-  pairs_.run([&](std::size_t i, std::size_t j) {
-    Pair p;
-    pair_kinematics(m, s, i, j, p);
-    const double k = pair_stiffness(m, i, j, p);
-    const double fs[3] = {k * p.u[0], k * p.u[1], k * p.u[2]};
-    const double cp = -(kD / m.n0) * (m.volume[i] * pres_[i] + m.volume[j] * pres_[j]) * p.w0 * p.inv_r0 / p.rlen;
-    const double fx = fs[0] + cp * p.r[0], fy = fs[1] + cp * p.r[1], fz = fs[2] + cp * p.r[2];
-    const double tx = 0.5 * (p.Rr0[1] * fs[2] - p.Rr0[2] * fs[1]);
-    const double ty = 0.5 * (p.Rr0[2] * fs[0] - p.Rr0[0] * fs[2]);
-    const double tz = 0.5 * (p.Rr0[0] * fs[1] - p.Rr0[1] * fs[0]);
-    f.fx[i] += fx;
-    f.fy[i] += fy;
-    f.fz[i] += fz;
-    f.fx[j] -= fx;
-    f.fy[j] -= fy;
-    f.fz[j] -= fz;
-    f.tx[i] += tx;
-    f.ty[i] += ty;
-    f.tz[i] += tz;
-    f.tx[j] += tx;
-    f.ty[j] += ty;
-    f.tz[j] += tz;
+  static const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
+  pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
+    Chunk b;
+    const RowConst c{s.qw[i], s.qx[i], s.qy[i], s.qz[i], m.mu[i], m.volume[i], m.volume[i] * pres_[i], m.support, 4 * kD / m.n0, kD / m.n0};
+    double fi[6] = {0, 0, 0, 0, 0, 0};
+    for (auto q = q0; q < q1; q += kChunk) {
+      const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
+      gather_r(m, s, i, q, len, b);
+      for (int l = 0; l < len; ++l) {
+        const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+        b.qw[l] = s.qw[j];
+        b.qx[l] = s.qx[j];
+        b.qy[l] = s.qy[j];
+        b.qz[l] = s.qz[j];
+        b.mu[l] = m.mu[j];
+        b.vol[l] = m.volume[j];
+        b.vp[l] = m.volume[j] * pres_[j];
+      }
+      chunk_forces(len, c, b);
+      // (j, i) has the opposite force and the same torque.
+      for (int l = 0; l < len; ++l) {
+        const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+        fi[0] += b.fx[l];
+        fi[1] += b.fy[l];
+        fi[2] += b.fz[l];
+        fi[3] += b.tx[l];
+        fi[4] += b.ty[l];
+        fi[5] += b.tz[l];
+        f.fx[j] -= b.fx[l];
+        f.fy[j] -= b.fy[l];
+        f.fz[j] -= b.fz[l];
+        f.tx[j] += b.tx[l];
+        f.ty[j] += b.ty[l];
+        f.tz[j] += b.tz[l];
+      }
+    }
+    f.fx[i] += fi[0];
+    f.fy[i] += fi[1];
+    f.fz[i] += fi[2];
+    f.tx[i] += fi[3];
+    f.ty[i] += fi[4];
+    f.tz[i] += fi[5];
   });
 }
 

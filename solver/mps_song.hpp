@@ -39,7 +39,7 @@ class MpsSong : public Formulation {
   void volumetric_strain(const State& s);
   const Model* m_ = nullptr;
   std::vector<double> eps_, pres_;
-  PairLoop pairs_;  // the force and strain loops, once per pair
+  PairLoop pairs_;  // the force and strain loops, once per pair, a row at a time
 };
 
 }  // namespace lungmps::solver

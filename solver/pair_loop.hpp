@@ -42,24 +42,18 @@ class PairLoop {
   // First neighbour slot of i with index > i (the neighbour rows are sorted).
   std::uint64_t upper(std::size_t i) const { return nb_->start[i] + below_[i]; }
 
-  // k(i, j) once for every pair i < j.
+  // k(i, q0, q1) once per particle i with its upper slots [q0, q1) (the pairs i < j of its row),
+  // for kernels that work on a row at a time (gather, compute in SIMD lanes, scatter).
   template <typename Kernel>
-  void run(Kernel&& k) const {
-    run_slots([&](std::size_t i, std::size_t j, std::uint64_t) { k(i, j); });
-  }
-  // k(i, j, q) with q the pair's slot in i's neighbour row (for per-pair data stored along it).
-  template <typename Kernel>
-  void run_slots(Kernel&& k) const {
+  void run_rows(Kernel&& k) const {
     const auto& nb = *nb_;
     const long ns = long(slabs());
     for (long phase = 0; phase < 2; ++phase) {
 #pragma omp parallel for schedule(static, 1)
       for (long s = phase; s < ns; s += 2)
-        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i)
-          for (auto q = upper(i); q < nb.start[i + 1]; ++q) k(i, std::size_t(nb.index[q]), q);
+        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i) k(i, upper(i), nb.start[i + 1]);
     }
   }
-
  private:
   bool spans_at_most_two() const {
     const auto& nb = *nb_;
