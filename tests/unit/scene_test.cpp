@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include "particles/error.hpp"
+#include "particles/neighbours.hpp"
+#include "solver/pair_loop.hpp"
 #include "solver/registry.hpp"
 #include "solver/scene.hpp"
 #include "solver/simulation.hpp"
@@ -103,4 +105,31 @@ TEST(Scene, ATermTheSceneDoesNotNameIsNotBuilt) {
   j["materials"]["lung"]["viscosity_m2_s"] = 0.013;
   Simulation b(ps, read_scene(j, "scene.json", "."));
   EXPECT_TRUE(b.viscosity_on());
+}
+
+// The pair loop visits every reference pair i < j exactly once, a row at a time, at any thread
+// count (the upper slots of each row, never a lower one).
+TEST(PairLoop, VisitsEveryPairOnceRowByRow) {
+  const auto ps = test::sphere(6, 5.0);
+  std::vector<double> x(ps.x), y(ps.y), z(ps.z);
+  const auto nb = build_neighbours(x.data(), y.data(), z.data(), ps.size(), 2.1 * 5.0);
+  for (int threads : {1, 2, 3}) {
+    solver::PairLoop loop(nb, threads);
+    std::vector<int> seen(nb.pairs(), 0);  // each slot is written by the slab that holds its row
+    loop.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
+      for (auto q = q0; q < q1; ++q) seen[q] += nb.index[q] > i ? 1 : 100;  // a lower slot would count 100
+    });
+    std::size_t upper = 0, visited = 0;
+    for (std::size_t i = 0; i < ps.size(); ++i)
+      for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) {
+        const bool up = nb.index[q] > i;
+        upper += up;
+        visited += std::size_t(seen[q]);
+        EXPECT_EQ(seen[q], up ? 1 : 0);
+      }
+    EXPECT_EQ(visited, upper);
+    EXPECT_EQ(2 * upper, nb.pairs());
+    EXPECT_GE(loop.slabs(), 1u);
+    EXPECT_LE(loop.slabs(), std::size_t(2 * threads));
+  }
 }
