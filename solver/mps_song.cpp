@@ -3,7 +3,10 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+
+#include "particles/error.hpp"
 
 namespace lungmps::solver {
 
@@ -120,12 +123,25 @@ __attribute__((target("avx2,fma"))) void chunk_strain_avx2(int m, const RowConst
 void chunk_strain_base(int m, const RowConst& c, Chunk& b) { chunk_strain_body(m, c, b); }
 
 using ChunkKernel = void (*)(int, const RowConst&, Chunk&);
-// The widest of the three builds of a chunk kernel that this CPU runs.
-ChunkKernel pick(ChunkKernel avx512, ChunkKernel avx2, ChunkKernel base) {
+enum class Isa { base, avx2, avx512 };
+std::string pair_kernel_isa_name(Isa i) { return i == Isa::avx512 ? "avx512" : i == Isa::avx2 ? "avx2" : "base"; }
+Isa widest_isa() {
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl")) return avx512;
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return avx2;
-  return base;
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl")) return Isa::avx512;
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Isa::avx2;
+  return Isa::base;
+}
+std::atomic<Isa>& isa_in_use() {
+  static std::atomic<Isa> isa{widest_isa()};
+  return isa;
+}
+// The build of a chunk kernel chosen by set_pair_kernel_isa (by default the widest this CPU runs).
+ChunkKernel pick(ChunkKernel avx512, ChunkKernel avx2, ChunkKernel base) {
+  switch (isa_in_use().load(std::memory_order_relaxed)) {
+    case Isa::avx512: return avx512;
+    case Isa::avx2: return avx2;
+    default: return base;
+  }
 }
 // Gathers the upper pairs [q, q + len) of row i into b: r = x_j - x_i, r0 = X_j - X_i.
 inline void gather_r(const Model& m, const State& s, std::size_t i, std::uint64_t q, int len, Chunk& b) {
@@ -141,6 +157,20 @@ inline void gather_r(const Model& m, const State& s, std::size_t i, std::uint64_
 }
 
 }  // namespace
+
+void set_pair_kernel_isa(const std::string& name) {
+  const Isa widest = widest_isa();
+  Isa want;
+  if (name == "auto") want = widest;
+  else if (name == "avx512") want = Isa::avx512;
+  else if (name == "avx2") want = Isa::avx2;
+  else if (name == "base") want = Isa::base;
+  else throw UsageError("pair kernel build '" + name + "': unknown (known: auto, avx512, avx2, base)");
+  if (int(want) > int(widest)) throw UsageError("pair kernel build '" + name + "': this CPU runs at most '" + pair_kernel_isa_name(widest) + "'");
+  isa_in_use().store(want);
+}
+
+std::string pair_kernel_isa() { return pair_kernel_isa_name(isa_in_use().load()); }
 
 void MpsSong::setup(const Model& m) {
   m_ = &m;
@@ -159,7 +189,7 @@ void MpsSong::volumetric_strain(const State& s) {
   const Model& m = *m_;
   // The pair term w0 (|r| - |r0|) / |r0| is symmetric: once per pair, to both ends.
   std::fill(eps_.begin(), eps_.end(), 0.0);
-  static const ChunkKernel chunk_strain = pick(chunk_strain_avx512, chunk_strain_avx2, chunk_strain_base);
+  const ChunkKernel chunk_strain = pick(chunk_strain_avx512, chunk_strain_avx2, chunk_strain_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
     RowConst c{};
@@ -188,7 +218,7 @@ void MpsSong::forces(const State& s, Forces& f) {
   f.zero();
   // Once per pair: (j, i) has r, r0 and u of opposite sign and the same qbar, k and pressure
   // factor, so f_j gets -f_ij, and T_j the same torque as T_i.
-  static const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
+  const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
     const RowConst c{s.qw[i], s.qx[i], s.qy[i], s.qz[i], m.mu[i], m.volume[i], m.volume[i] * pres_[i], m.support, 4 * kD / m.n0, kD / m.n0};

@@ -15,12 +15,19 @@
 // mu_ij is the harmonic mean of the two particles' shear moduli, V_ij the mean volume.
 // Where this differs from the seeds' printed equations (2 d mu / n0, P_hat = min P_j, current
 // distances in w) the seeds are wrong: spec 1.3 items 3, 6, 7.
+#include <string>
 #include <vector>
 
 #include "solver/formulation.hpp"
 #include "solver/pair_loop.hpp"
 
 namespace lungmps::solver {
+
+// Which build of mps_song's SIMD pair kernels runs: "auto" (the default: the widest this CPU runs),
+// "avx512", "avx2" (with FMA) or "base" (any x86-64). Throws UsageError for an unknown name or one
+// this CPU cannot run. pair_kernel_isa() names the build in use.
+void set_pair_kernel_isa(const std::string& name);
+std::string pair_kernel_isa();
 
 class MpsSong : public Formulation {
  public:

@@ -19,6 +19,7 @@
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
+#include "solver/mps_song.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
 
@@ -193,9 +194,11 @@ int main(int argc, char** argv) {
                  {"resume", "", "continue from DIR/checkpoint.bin", false},
                  {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false},
                  {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
-                 {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false}};
+                 {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
+                 {"pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (default, the widest this CPU runs), avx512, avx2, base", false}};
   def.run = [&](StageContext& ctx) {
     const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
+    if (ctx.has("pair-kernels")) set_pair_kernel_isa(ctx.arg("pair-kernels"));
     ctx.add_input("particles", pp);
     ctx.add_input("scene", sp);
     // (the checkpoint identifies its run by these two hashes)
@@ -336,7 +339,8 @@ int main(int argc, char** argv) {
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().nb.pairs()) +
                  " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
                  ", measured " + std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " +
-                 dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity"));
+                 dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
+                 (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
 
     Driver drv;
     drv.particles_sha = ctx.inputs[0]["sha256"];
@@ -498,6 +502,7 @@ int main(int argc, char** argv) {
                            {"note", "the seeds' 0.2 dl / U_max is reported only: it is not a stability limit"}}},
                    {"solver_wall_time_s", wall},
                    {"particle_steps_per_s", pss},
+                   {"pair_kernels", pair_kernel_isa()},
                    {"max_displacement_mm", units::si_to_mm(umax)},
                    {"energy_j", {{"kinetic", e.kinetic}, {"strain", e.strain}, {"external_work", e.external_work},
                                  {"constraint_work", e.constraint_work}, {"dissipated", e.dissipated},

@@ -358,6 +358,7 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
        }},
       {"simulate", "resume with another particle file", "--particles " + I("other_count.vtu") + " --scene " + ok_scene + " --resume", "checkpoint", {2},
        [&](const fs::path& out) { fs::create_directories(out); fs::copy(in / "sim_ok" / "checkpoint.bin", out / "checkpoint.bin"); }},
+      {"simulate", "unknown pair-kernel build", "--particles " + p + " --scene " + ok_scene + " --pair-kernels sse9", "sse9", {1}},
       {"simulate", "max-steps negative", "--particles " + p + " --scene " + ok_scene + " --max-steps -3", "max-steps", {1}},
       // compare
       {"compare", "missing initial", "--initial " + I("nothere.vtu") + " --final " + fin, "nothere.vtu", {2}},
