@@ -247,6 +247,19 @@ int main(int argc, char** argv) {
             throw InputError(ctx.arg("start-labels") + ": has no voxel of label " + std::to_string(l) +
                              ", which the particles carry and a target_surface load pulls (give the label map the particles came from)");
           targets.start_sdf_mm.push_back(seg::surface_signed_distance_mm(start));
+          // The particles must have come from this map: each of this label's particles lies inside
+          // its start surface (its cell centre within the label; allow one spacing for the
+          // lattice's staircase and dropped thin tissue).
+          std::size_t outside = 0, of = 0;
+          for (std::size_t i = 0; i < ps.size(); ++i) {
+            if (ps.label[i] != l) continue;
+            ++of;
+            outside += sample_trilinear(targets.start_sdf_mm.back(), ps.position(i)) > ps.spacing_mm;
+          }
+          if (outside > of / 20)
+            throw InputError(ctx.arg("start-labels") + ": " + std::to_string(outside) + " of the " + std::to_string(of) +
+                             " particles of label " + std::to_string(l) + " lie more than one spacing outside its label " +
+                             std::to_string(l) + " (give the label map the particles came from)");
         } else {
           const auto start = pleural(particle_mask(ps, end.grid, {std::uint8_t(l)}));
           targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));

@@ -140,6 +140,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     write_labels(I("only_label9.nii.gz"), other);
     LabelVolume ones(g, 1);
     write_labels(I("all_label1.nii.gz"), ones);
+    LabelVolume corner(g, 0);  // label 1 in one corner only, away from p.vtu's particles
+    for (std::size_t k = 0; k < 4; ++k)
+      for (std::size_t j = 0; j < 4; ++j)
+        for (std::size_t i = 0; i < 4; ++i) corner.at(i, j, k) = 1;
+    write_labels(I("label1_corner.nii.gz"), corner);
   }
   // ---- DICOM folders ----
   {
@@ -348,6 +353,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
        " --start-labels " + I("nothere.nii.gz"), "nothere.nii.gz", {1, 2}},
       {"simulate", "start labels without the pulled label", "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " +
        I("all_label1.nii.gz") + " --start-labels " + I("only_label9.nii.gz"), "only_label9.nii.gz", {2}},
+      {"simulate", "start labels the particles did not come from", "--particles " + p + " --scene " + I("scene_target.json") +
+       " --target-labels " + I("all_label1.nii.gz") + " --start-labels " + I("label1_corner.nii.gz"), "label1_corner.nii.gz", {2}},
       {"simulate", "resume from a corrupt checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},
        [&](const fs::path& out) { fs::create_directories(out); spit(out / "checkpoint.bin", std::string(100, 'k')); }},
       {"simulate", "resume from a truncated checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},
