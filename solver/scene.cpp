@@ -123,6 +123,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
     sc.integrator = g.has("type") ? known_type(g, integrator_names(), "integrator") : g.text("type", "semi_implicit");
     sc.safety = g.number("safety", 0.5, Range::open(0, 1), "fraction of the stability limit used for dt");
     sc.dt_s = g.number("dt_s", 0, Range::non_negative(), "time step (0: automatic from the stability limits)");
+    if (sc.integrator == "semi_implicit")
+      sc.viscosity_tolerance = g.number("viscosity_tolerance", 1e-3, Range::open(0, 0.1),
+                                        "relative residual of the implicit viscosity solve (CG) at convergence");
     if (sc.integrator == "relax") {
       sc.relax_tolerance = g.number("tolerance", 1e-6, Range::open(0, 1), "residual force / load force at convergence");
       sc.relax_max_steps = g.integer("max_steps", 200000, 1, 100000000, "step limit");

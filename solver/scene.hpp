@@ -6,7 +6,7 @@
 //   "schema_version": 1,
 //   "description": "...",
 //   "formulation": {"type": "mps_song"} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1},
-//   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto)},
+//   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3},
 //   "time": {"end_s": 1.3},
 //   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
 //                          "density_kg_m3": 960, "viscosity_m2_s": 0.013}, ...},
@@ -101,6 +101,7 @@ struct SceneConfig {
   double dt_s = 0;                        // 0: automatic
   double end_time_s = 1;
   double relax_tolerance = 1e-6;          // relax: stop when the residual force falls below this x load
+  double viscosity_tolerance = 1e-3;      // semi_implicit: relative residual of the viscosity CG
   long relax_max_steps = 200000;
   std::vector<Material> materials;
   std::vector<std::vector<long>> material_labels;

@@ -754,7 +754,7 @@ void Simulation::step_semi_implicit() {
   total_forces(s, s.t, f_, false);
   kick(s, f_, dt);
   if (visc_) {
-    visc_->implicit_update(s, dt);
+    visc_->implicit_update(s, dt, scene_.viscosity_tolerance);
     dissipated_ += visc_->last_dissipation();
   }
   drift(s, dt);

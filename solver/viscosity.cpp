@@ -18,7 +18,9 @@ constexpr double kD = 3.0;
 // (M - dt C) is symmetric positive definite and well conditioned (its condition number is about
 // 1 + dt nu |L|), so a Jacobi-preconditioned conjugate gradient, warm-started from the explicit
 // velocity plus the change extrapolated from the last two steps, converges in a few iterations
-// (5.7 per step on the seed scene, to a relative residual of 1e-4). The three velocity components share one matrix (the
+// (3.2 per step on the seed scene to the default relative residual of 1e-3, the scene's
+// integrator.viscosity_tolerance: the displacement field then differs from a 1e-6 solve's by at most
+// 0.6 um of 24 mm, where halving dt moves it by 134 um). The three velocity components share one matrix (the
 // coefficients dt c_ij stored along the reference neighbour list, no index array of its own) and
 // one pass over it per iteration: the three CGs run side by side. A prescribed component is held
 // at zero in every CG vector, which drops its row and column (the masked operator is still SPD).
@@ -102,7 +104,7 @@ double Viscosity::add_forces(const State& s, Forces& f) const {
   return p;
 }
 
-void Viscosity::implicit_update(State& s, double dt) {
+void Viscosity::implicit_update(State& s, double dt, double tolerance) {
   const Model& m = m_;
   const std::size_t n = m.n;
   if (!solver_ || dt != solver_dt_) {
@@ -187,7 +189,7 @@ void Viscosity::implicit_update(State& s, double dt) {
     rr[c] = start[3 + c];
     bb[c] = start[6 + c];
   }
-  const double tol2 = 1e-8;  // relative residual 1e-4
+  const double tol2 = tolerance * tolerance;
   std::array<bool, 3> done;
   auto converged = [&](const std::array<double, 3>& x) {
     bool all = true;

@@ -22,7 +22,8 @@ class Viscosity {
   // Spectral radius of the kinematic operator (1/m_i) C (1/s per unit dt), for the explicit limit.
   double max_rate() const { return max_rate_; }
   // Backward-Euler velocity update v <- (M - dt C)^-1 M v for the free components.
-  void implicit_update(State& s, double dt);
+  // The CG stops at ||r|| <= tolerance ||M v*|| per component.
+  void implicit_update(State& s, double dt, double tolerance);
   double last_dissipation() const { return last_dissipation_; }
   int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
   long total_iterations() const { return total_iterations_; }

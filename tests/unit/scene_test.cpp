@@ -204,3 +204,17 @@ TEST(PairKernels, EveryBuildGivesTheSameForces) {
     EXPECT_NE(std::string(e.what()).find("auto, avx512, avx2, base"), std::string::npos) << e.what();
   }
 }
+
+// The viscosity CG's tolerance: 1e-3 by default for semi_implicit, written back with the effective
+// parameters, range-checked, and not a key of the other integrators.
+TEST(Scene, ViscosityToleranceDefaultRangeAndOwner) {
+  json j = base();
+  j["integrator"] = {{"type", "semi_implicit"}};
+  const auto sc = read_scene(j, "scene.json", ".");
+  EXPECT_DOUBLE_EQ(sc.viscosity_tolerance, 1e-3);
+  EXPECT_DOUBLE_EQ(sc.effective["integrator"]["viscosity_tolerance"].get<double>(), 1e-3);
+  j["integrator"]["viscosity_tolerance"] = 0.5;
+  EXPECT_NE(usage_error(j).find("viscosity_tolerance"), std::string::npos) << usage_error(j);
+  j["integrator"] = {{"type", "symplectic_euler"}, {"viscosity_tolerance", 1e-4}};
+  EXPECT_NE(usage_error(j).find("viscosity_tolerance"), std::string::npos) << usage_error(j);
+}
