@@ -22,6 +22,26 @@ struct Pair {
   double rlen, r0len, inv_r0, w0;
 };
 
+// R_ij r0 with R_ij the sign-aligned mean rotation of q_i and q_j (q and -q are the same rotation;
+// spec 1.3 item 8): q = q_i + sign(q_i . q_j) q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic
+// terms of q]. Branch-free, so that the chunk kernel below vectorizes.
+__attribute__((always_inline)) inline void mean_rotation_apply(double wi, double xi, double yi, double zi, double wj, double xj,
+                                                               double yj, double zj, double ax, double ay, double az, double& px,
+                                                               double& py, double& pz) {
+  const double sg = std::copysign(1.0, wi * wj + xi * xj + yi * yj + zi * zj);
+  const double w = wi + sg * wj, x = xi + sg * xj, y = yi + sg * yj, z = zi + sg * zj;
+  const double k = 2.0 / (w * w + x * x + y * y + z * z);
+  const double R00 = 1 - k * (y * y + z * z), R01 = k * (x * y - w * z), R02 = k * (x * z + w * y);
+  const double R10 = k * (x * y + w * z), R11 = 1 - k * (x * x + z * z), R12 = k * (y * z - w * x);
+  const double R20 = k * (x * z - w * y), R21 = k * (y * z + w * x), R22 = 1 - k * (x * x + y * y);
+  px = R00 * ax + R01 * ay + R02 * az;
+  py = R10 * ax + R11 * ay + R12 * az;
+  pz = R20 * ax + R21 * ay + R22 * az;
+}
+
+// mu_ij: the harmonic mean of the two shear moduli (0 where both are 0), branch-free.
+__attribute__((always_inline)) inline double pair_shear_modulus(double mi, double mj) { return 2 * mi * mj / std::max(mi + mj, 1e-300); }
+
 inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::size_t j, Pair& p) {
   p.r[0] = s.x[j] - s.x[i];
   p.r[1] = s.y[j] - s.y[i];
@@ -34,34 +54,23 @@ inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::
   p.inv_r0 = 1.0 / p.r0len;
   p.rlen = std::sqrt(p.r[0] * p.r[0] + p.r[1] * p.r[1] + p.r[2] * p.r[2]);
   p.w0 = mps_weight_inv(p.r0len, p.inv_r0, m.support);
-  // Sign-aligned quaternion average (q and -q are the same rotation; spec 1.3 item 8):
-  // q = q_i + sign q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic terms of q].
-  const double dot = s.qw[i] * s.qw[j] + s.qx[i] * s.qx[j] + s.qy[i] * s.qy[j] + s.qz[i] * s.qz[j];
-  const double sg = dot < 0 ? -1.0 : 1.0;
-  const double w = s.qw[i] + sg * s.qw[j], x = s.qx[i] + sg * s.qx[j], y = s.qy[i] + sg * s.qy[j], z = s.qz[i] + sg * s.qz[j];
-  const double k = 2.0 / (w * w + x * x + y * y + z * z);
-  const double R[9] = {1 - k * (y * y + z * z), k * (x * y - w * z),     k * (x * z + w * y),
-                       k * (x * y + w * z),     1 - k * (x * x + z * z), k * (y * z - w * x),
-                       k * (x * z - w * y),     k * (y * z + w * x),     1 - k * (x * x + y * y)};
-  for (int a = 0; a < 3; ++a) {
-    p.Rr0[a] = R[3 * a] * p.r0[0] + R[3 * a + 1] * p.r0[1] + R[3 * a + 2] * p.r0[2];
-    p.u[a] = p.r[a] - p.Rr0[a];
-  }
+  mean_rotation_apply(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.qw[j], s.qx[j], s.qy[j], s.qz[j], p.r0[0], p.r0[1], p.r0[2], p.Rr0[0],
+                      p.Rr0[1], p.Rr0[2]);
+  for (int a = 0; a < 3; ++a) p.u[a] = p.r[a] - p.Rr0[a];
 }
 
-// k_ij = V_ij (4 d mu_ij / n0) w0 / |r0|^2 with mu_ij the harmonic mean (mu_i itself inside one
-// material: no division).
+// k_ij = V_ij (4 d mu_ij / n0) w0 / |r0|^2.
 inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, const Pair& p) {
-  const double mi = m.mu[i], mj = m.mu[j];
-  const double mu = mi == mj ? mi : (mi + mj > 0 ? 2 * mi * mj / (mi + mj) : 0.0);
+  const double mu = pair_shear_modulus(m.mu[i], m.mu[j]);
   const double V = 0.5 * (m.volume[i] + m.volume[j]);
   return V * (4 * kD * mu / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
 }
 
 // The force pass a row at a time: the upper pairs of particle i are gathered into a chunk of
-// contiguous arrays, the pair terms computed over the chunk in SIMD lanes (the same equations as
-// pair_kinematics, pair_stiffness and MpsSong::forces, branch-free), then scattered. The compute
-// loop is compiled for AVX-512, AVX2 + FMA and the baseline, chosen once at run time.
+// contiguous arrays, the pair terms computed over the chunk in SIMD lanes (the equations of
+// pair_kinematics and pair_stiffness, sharing their rotation and modulus helpers, branch-free), then
+// scattered. The compute loop is compiled for AVX-512, AVX2 + FMA and the baseline; the build is
+// picked at each pass from set_pair_kernel_isa's choice (by default the widest this CPU runs).
 constexpr int kChunk = 16;
 struct Chunk {
   alignas(64) double rx[kChunk], ry[kChunk], rz[kChunk], ax[kChunk], ay[kChunk], az[kChunk];
@@ -79,16 +88,9 @@ __attribute__((always_inline)) inline void chunk_forces_body(int m, const RowCon
     const double r0 = std::sqrt(ax * ax + ay * ay + az * az), inv_r0 = 1.0 / r0;
     const double rlen = std::sqrt(rx * rx + ry * ry + rz * rz);
     const double w0 = std::max(0.0, c.re * inv_r0 - 1);  // re/|r0| - 1 inside the support, 0 beyond
-    const double dot = c.qw * b.qw[q] + c.qx * b.qx[q] + c.qy * b.qy[q] + c.qz * b.qz[q];
-    const double sg = std::copysign(1.0, dot);
-    const double w = c.qw + sg * b.qw[q], x = c.qx + sg * b.qx[q], y = c.qy + sg * b.qy[q], z = c.qz + sg * b.qz[q];
-    const double k = 2.0 / (w * w + x * x + y * y + z * z);
-    const double R00 = 1 - k * (y * y + z * z), R01 = k * (x * y - w * z), R02 = k * (x * z + w * y);
-    const double R10 = k * (x * y + w * z), R11 = 1 - k * (x * x + z * z), R12 = k * (y * z - w * x);
-    const double R20 = k * (x * z - w * y), R21 = k * (y * z + w * x), R22 = 1 - k * (x * x + y * y);
-    const double px = R00 * ax + R01 * ay + R02 * az, py = R10 * ax + R11 * ay + R12 * az, pz = R20 * ax + R21 * ay + R22 * az;
-    const double mj = b.mu[q], msum = c.mu + mj;
-    const double mu = 2 * c.mu * mj / std::max(msum, 1e-300);  // harmonic mean (0 where both are 0)
+    double px, py, pz;
+    mean_rotation_apply(c.qw, c.qx, c.qy, c.qz, b.qw[q], b.qx[q], b.qy[q], b.qz[q], ax, ay, az, px, py, pz);
+    const double mu = pair_shear_modulus(c.mu, b.mu[q]);
     const double ks = 0.5 * (c.vol + b.vol[q]) * c.ck * mu * w0 * inv_r0 * inv_r0;
     const double sx = ks * (rx - px), sy = ks * (ry - py), sz = ks * (rz - pz);
     const double cpf = -c.cp * (c.vp + b.vp[q]) * w0 * inv_r0 / rlen;

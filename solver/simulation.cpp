@@ -327,22 +327,26 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
             for (int a = 0; a < 3; ++a) lat[a] += r[a] / std::sqrt(r2);
           }
           const double len = std::sqrt(lat[0] * lat[0] + lat[1] * lat[1] + lat[2] * lat[2]);
-          double g[3];
-          if (len < 1e-9 || packed_[T.labels.size() + k].at(ps.position(i), g) < -ps.spacing_mm) continue;
+          if (len < 1e-9) continue;
           area = model_.dl * model_.dl * len;
           for (int a = 0; a < 3; ++a) nrm[a] = lat[a] / len;
         }
         if (!(area > 0)) continue;
+        const GradientField* f0 = morph ? &packed_[T.labels.size() + k] : nullptr;
+        double phi0_mm = 0;
+        if (f0) {
+          double g[3];
+          phi0_mm = f0->at(ps.position(i), g);
+        }
+        if (!ps.surface[i] && phi0_mm < -ps.spacing_mm) continue;
         if (clear && sample_trilinear(T.airway_distance_mm, ps.position(i)) < T.clearance_mm) continue;
         tl.idx.push_back(std::uint32_t(i));
         tl.area.push_back(area);
         tl.depth.push_back(units::mm_to_si(double(ps.depth_mm[i])));
         tl.sdf.push_back(&packed_[k]);
-        if (morph) {
-          const GradientField* f0 = &packed_[T.labels.size() + k];
-          double g[3];
+        if (f0) {
           tl.sdf0.push_back(f0);
-          tl.phi0.push_back(units::mm_to_si(f0->at(ps.position(i), g)));
+          tl.phi0.push_back(units::mm_to_si(phi0_mm));
         }
         tl.nx.push_back(nrm[0]);
         tl.ny.push_back(nrm[1]);
