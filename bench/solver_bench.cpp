@@ -138,7 +138,7 @@ int main(int argc, char** argv) {
           const double sps = steps / dt;
           const auto mem = probe.per_particle(sim.model().n);
           report({name, sim.model().n, t, sps, sps * double(sim.model().n),
-                  sps * double(sim.model().nb.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), mem.first, mem.second});
+                  sps * double(sim.model().pairs.pairs()) * (std::string(integ) == "rk4" ? 4 : 1), mem.first, mem.second});
         }
         if (side == 22) std::printf("    (setup incl. neighbour search and omega_max power iteration: %.2f s)\n", setup);
       }
@@ -157,7 +157,7 @@ int main(int argc, char** argv) {
       for (int k = 0; k < 10; ++k) sim.step();
       const double sps = 10 / secs(a, Clock::now());
       const auto mem = probe.per_particle(sim.model().n);
-      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().nb.pairs()), mem.first, mem.second});
+      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().pairs.pairs()), mem.first, mem.second});
     };
     for (double kappa : {0.0, 0.013})
       time_scene(std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"),

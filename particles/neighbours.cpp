@@ -8,8 +8,9 @@
 
 namespace lungmps {
 
-NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius) {
+NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius, Rows rows) {
   NeighbourList nl;
+  nl.rows = rows;
   nl.start.assign(n + 1, 0);
   if (n == 0) return nl;
   if (!(radius > 0)) throw UsageError("neighbour search: the radius must be positive");
@@ -48,6 +49,7 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
     for (std::size_t i = 0; i < n; ++i) order[fill[cid[i]]++] = std::uint32_t(i);
   }
   const double r2 = radius * radius * (1 + 1e-9);
+  const bool upper = rows == Rows::upper;
   // Two passes over the same cells: count each row, then fill it in place in the final index array
   // (no per-particle vectors: the search's peak memory is the result plus the cell tables).
   auto for_each_neighbour = [&](std::size_t i, auto&& visit) {
@@ -61,7 +63,7 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
           const std::size_t k = std::size_t(a + dims[0] * (b + dims[1] * d));
           for (std::uint32_t q = cell_start[k]; q < cell_start[k + 1]; ++q) {
             const std::uint32_t j = order[q];
-            if (j == i) continue;
+            if (j == i || (upper && j < i)) continue;
             const double ex = x[j] - x[i], ey = y[j] - y[i], ez = z[j] - z[i];
             if (ex * ex + ey * ey + ez * ez <= r2) visit(j);
           }
@@ -82,6 +84,27 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
     std::size_t k = 0;
     for_each_neighbour(i, [&](std::uint32_t j) { out[k++] = j; });
     std::sort(out, out + k);
+  }
+  return nl;
+}
+
+NeighbourList full_rows(const NeighbourList& up) {
+  if (up.rows != Rows::upper) throw UsageError("full_rows: the list already has full rows");
+  const std::size_t n = up.size();
+  NeighbourList nl;
+  nl.start.assign(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    nl.start[i + 1] += up.count(i);
+    for (auto q = up.start[i]; q < up.start[i + 1]; ++q) ++nl.start[std::size_t(up.index[q]) + 1];
+  }
+  std::partial_sum(nl.start.begin(), nl.start.end(), nl.start.begin());
+  nl.index.resize(nl.start[n]);
+  // Rows i ascending: each row's lower part is filled in increasing order, before its upper part.
+  std::vector<std::uint64_t> fill(nl.start.begin(), nl.start.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t lower = std::size_t(nl.start[i + 1] - nl.start[i]) - up.count(i);
+    std::copy(up.index.begin() + long(up.start[i]), up.index.begin() + long(up.start[i + 1]), nl.index.begin() + long(nl.start[i] + lower));
+    for (auto q = up.start[i]; q < up.start[i + 1]; ++q) nl.index[fill[up.index[q]]++] = std::uint32_t(i);
   }
   return nl;
 }

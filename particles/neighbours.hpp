@@ -1,23 +1,34 @@
 #pragma once
 // Fixed-radius neighbour search with a cell list (cell size = radius, 27 cells), built once in
 // the reference configuration and stored as compressed rows (CSR): the neighbours of i are
-// index[start[i] .. start[i+1]), sorted, without i itself. The lists are symmetric.
+// index[start[i] .. start[i+1]), sorted, without i itself. Full rows are symmetric (j in row i iff
+// i in row j); upper rows keep only j > i, each pair once, half the memory (the solver's pair
+// loops visit each pair once and update both ends).
 #include <cstddef>
 #include <cstdint>
 #include <vector>
 
 namespace lungmps {
 
+enum class Rows { full, upper };
+
 struct NeighbourList {
   std::vector<std::uint64_t> start;  // size n + 1
   std::vector<std::uint32_t> index;
+  Rows rows = Rows::full;
   std::size_t size() const { return start.empty() ? 0 : start.size() - 1; }
   std::size_t count(std::size_t i) const { return std::size_t(start[i + 1] - start[i]); }
-  std::size_t pairs() const { return index.size(); }
+  std::size_t entries() const { return index.size(); }
+  // Distinct pairs {i, j}: the entries of upper rows, half those of full rows.
+  std::size_t pairs() const { return rows == Rows::upper ? index.size() : index.size() / 2; }
 };
 
 // Neighbours within `radius` (|x_j - x_i| <= radius, with a relative tolerance of 1e-9 so lattice
 // points exactly on the sphere are included) of n points given as separate coordinate arrays.
-NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius);
+NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius,
+                               Rows rows = Rows::full);
+
+// The full rows of an upper list (each row: the lower neighbours, then the upper ones, sorted).
+NeighbourList full_rows(const NeighbourList& upper);
 
 }  // namespace lungmps

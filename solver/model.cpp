@@ -8,6 +8,12 @@
 
 namespace lungmps::solver {
 
+std::vector<Model::Constants> material_constants(const std::vector<Material>& materials) {
+  std::vector<Model::Constants> c;
+  for (const auto& mt : materials) c.push_back({mt.lambda(), mt.mu(), mt.eta()});
+  return c;
+}
+
 Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Material>& materials,
                   const std::vector<int>& material_of_label) {
   Model m;
@@ -16,22 +22,13 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
   m.dl = units::mm_to_si(ps.spacing_mm);
   m.support = support_dl * m.dl;
   m.materials = materials;
+  m.constants = material_constants(materials);
   m.X.resize(m.n);
   m.Y.resize(m.n);
   m.Z.resize(m.n);
   m.volume.resize(m.n);
   m.mass.resize(m.n);
-  m.inertia.resize(m.n);
   m.mat.resize(m.n);
-  m.lam.resize(m.n);
-  m.mu.resize(m.n);
-  m.eta.resize(m.n);
-  m.rho.resize(m.n);
-  m.label = ps.label;
-  m.surface = ps.surface;
-  m.nx = ps.nx;
-  m.ny = ps.ny;
-  m.nz = ps.nz;
   m.fixed_mask.assign(m.n, 0);
   for (std::size_t i = 0; i < m.n; ++i) {
     m.X[i] = units::mm_to_si(ps.x[i]);
@@ -43,25 +40,31 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
     const auto& mt = materials[std::size_t(mi)];
     m.volume[i] = units::mm3_to_si(ps.volume_mm3[i]);
     m.mass[i] = mt.density_kg_m3 * m.volume[i];
-    m.inertia[i] = m.mass[i] * m.dl * m.dl / 6;
-    m.lam[i] = mt.lambda();
-    m.mu[i] = mt.mu();
-    m.eta[i] = mt.eta();
-    m.rho[i] = mt.density_kg_m3;
   }
-  m.nb = build_neighbours(m.X.data(), m.Y.data(), m.Z.data(), m.n, m.support);
-  // n0 and lambda0 from the fullest (interior) particle of the actual set (spec 2).
+  m.pairs = build_neighbours(m.X.data(), m.Y.data(), m.Z.data(), m.n, m.support, Rows::upper);
+  // n0 and lambda0 from the fullest (interior) particle of the actual set (spec 2): the weight sums
+  // of each particle, accumulated over its pairs at both ends.
   double best_n = 0, best_s2 = 0;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    double ni = 0, s2 = 0;
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
-      const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
-      const double r = std::sqrt(dx * dx + dy * dy + dz * dz), w = mps_weight(r, m.support);
-      ni += w;
-      s2 += r * r * w;
-    }
-    if (ni > best_n * (1 + 1e-12)) { best_n = ni; best_s2 = s2; }
+  auto id_of = [&](std::size_t i) { return ps.id.size() == m.n ? ps.id[i] : std::int64_t(i); };
+  {
+    std::vector<double> ni(m.n, 0.0), s2(m.n, 0.0);
+    for (std::size_t i = 0; i < m.n; ++i)
+      for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
+        const std::size_t j = m.pairs.index[q];
+        const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
+        const double r2 = dx * dx + dy * dy + dz * dz, w = mps_weight(std::sqrt(r2), m.support);
+        // Two particles at one place have no reference direction (1/|r0| in every pair kernel).
+        if (r2 < 1e-6 * m.dl * m.dl)
+          throw InputError("particles " + std::to_string(id_of(i)) + " and " + std::to_string(id_of(j)) + " lie " +
+                           std::to_string(units::si_to_mm(std::sqrt(r2))) + " mm apart (spacing " + std::to_string(ps.spacing_mm) +
+                           " mm): duplicated or overlapping particles");
+        ni[i] += w;
+        ni[j] += w;
+        s2[i] += r2 * w;
+        s2[j] += r2 * w;
+      }
+    for (std::size_t i = 0; i < m.n; ++i)
+      if (ni[i] > best_n * (1 + 1e-12)) { best_n = ni[i]; best_s2 = s2[i]; }
   }
   m.n0 = best_n;
   m.lambda0 = best_n > 0 ? best_s2 / best_n : 0;

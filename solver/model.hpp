@@ -16,23 +16,32 @@ struct Model {
   double dl = 0;                        // lattice spacing (m)
   double support = 0;                   // neighbour radius (m)
   std::vector<double> X, Y, Z;          // reference positions (m)
-  std::vector<double> volume, mass, inertia;  // m^3, kg, kg m^2 (I = m dl^2 / 6)
-  std::vector<std::uint8_t> label;
-  std::vector<std::uint8_t> surface;
-  std::vector<float> nx, ny, nz;        // reference outward normals
+  std::vector<double> volume, mass;     // m^3, kg
   std::vector<std::uint16_t> mat;       // index into materials
   std::vector<Material> materials;
-  // Per particle material constants (copied out of materials for the inner loops).
-  std::vector<double> lam, mu, eta, rho;
-  // Reference neighbours within `support`. Per-pair constants (r0 = X_j - X_i, |r0|, weights,
+  // Each material's constants for the inner loops, looked up through mat (2 bytes per particle,
+  // not 32: the table stays in cache).
+  struct Constants {
+    double lam = 0, mu = 0, eta = 0;  // Pa, Pa, Pa s
+  };
+  std::vector<Constants> constants;   // parallel to materials
+  double lam_of(std::size_t i) const { return constants[mat[i]].lam; }
+  double mu_of(std::size_t i) const { return constants[mat[i]].mu; }
+  double eta_of(std::size_t i) const { return constants[mat[i]].eta; }
+  double inertia_of(std::size_t i) const { return mass[i] * dl * dl / 6; }  // I = m dl^2 / 6 (kg m^2)
+  // The reference pairs within `support`, each once: upper rows (j > i) of the neighbour list, 4
+  // bytes per pair; every pair loop updates both ends (PairLoop), and a kernel that needs whole
+  // rows builds them (full_rows: tl_corrected). Per-pair constants (r0 = X_j - X_i, |r0|, weights,
   // kernel gradients) are recomputed from the reference positions in the loops rather than
-  // stored: 4 bytes per pair instead of 40-80, and the recomputation is cheaper than the memory
-  // traffic it saves (spec 8.3).
-  NeighbourList nb;
+  // stored: the recomputation is cheaper than the memory traffic it saves (spec 8.3).
+  NeighbourList pairs;
   double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
   // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
   std::vector<std::uint8_t> fixed_mask;
 };
+
+// The constants of each material.
+std::vector<Model::Constants> material_constants(const std::vector<Material>& materials);
 
 // Builds the model from a particle set (mm on disk -> SI here, through units::mm_to_si).
 // `support_dl` is the neighbour radius in lattice spacings; `material_of_label[l]` indexes materials.

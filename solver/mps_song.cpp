@@ -61,7 +61,7 @@ inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::
 
 // k_ij = V_ij (4 d mu_ij / n0) w0 / |r0|^2.
 inline double pair_stiffness(const Model& m, std::size_t i, std::size_t j, const Pair& p) {
-  const double mu = pair_shear_modulus(m.mu[i], m.mu[j]);
+  const double mu = pair_shear_modulus(m.mu_of(i), m.mu_of(j));
   const double V = 0.5 * (m.volume[i] + m.volume[j]);
   return V * (4 * kD * mu / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
 }
@@ -148,7 +148,7 @@ ChunkKernel pick(ChunkKernel avx512, ChunkKernel avx2, ChunkKernel base) {
 // Gathers the upper pairs [q, q + len) of row i into b: r = x_j - x_i, r0 = X_j - X_i.
 inline void gather_r(const Model& m, const State& s, std::size_t i, std::uint64_t q, int len, Chunk& b) {
   for (int l = 0; l < len; ++l) {
-    const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+    const std::size_t j = m.pairs.index[q + std::uint64_t(l)];
     b.rx[l] = s.x[j] - s.x[i];
     b.ry[l] = s.y[j] - s.y[i];
     b.rz[l] = s.z[j] - s.z[i];
@@ -177,8 +177,7 @@ std::string pair_kernel_isa() { return pair_kernel_isa_name(isa_in_use().load())
 void MpsSong::setup(const Model& m) {
   m_ = &m;
   eps_.assign(m.n, 0);
-  pres_.assign(m.n, 0);
-  pairs_.build(m.nb, omp_get_max_threads());
+  pairs_.build(m.pairs, omp_get_max_threads());
 }
 
 double MpsSong::omega_max(const Model& m) const {
@@ -203,15 +202,13 @@ void MpsSong::volumetric_strain(const State& s) {
       chunk_strain(len, c, b);
       for (int l = 0; l < len; ++l) {
         ei += b.fx[l];
-        eps_[m.nb.index[q + std::uint64_t(l)]] += b.fx[l];
+        eps_[m.pairs.index[q + std::uint64_t(l)]] += b.fx[l];
       }
     }
     eps_[i] += ei;
   });
-  for_each_particle(m.n, [&](std::size_t i) {
-    eps_[i] *= kD / m.n0;
-    pres_[i] = -m.lam[i] * eps_[i];
-  });
+  // (P_i = -lambda_i eps_i is formed where it is used: no array of its own.)
+  for_each_particle(m.n, [&](std::size_t i) { eps_[i] *= kD / m.n0; });
 }
 
 void MpsSong::forces(const State& s, Forces& f) {
@@ -223,25 +220,26 @@ void MpsSong::forces(const State& s, Forces& f) {
   const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
-    const RowConst c{s.qw[i], s.qx[i], s.qy[i], s.qz[i], m.mu[i], m.volume[i], m.volume[i] * pres_[i], m.support, 4 * kD / m.n0, kD / m.n0};
+    const RowConst c{s.qw[i], s.qx[i], s.qy[i], s.qz[i], m.mu_of(i), m.volume[i], -m.volume[i] * m.lam_of(i) * eps_[i], m.support, 4 * kD / m.n0, kD / m.n0};
     double fi[6] = {0, 0, 0, 0, 0, 0};
     for (auto q = q0; q < q1; q += kChunk) {
       const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
       gather_r(m, s, i, q, len, b);
       for (int l = 0; l < len; ++l) {
-        const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+        const std::size_t j = m.pairs.index[q + std::uint64_t(l)];
         b.qw[l] = s.qw[j];
         b.qx[l] = s.qx[j];
         b.qy[l] = s.qy[j];
         b.qz[l] = s.qz[j];
-        b.mu[l] = m.mu[j];
+        const auto& mc = m.constants[m.mat[j]];
+        b.mu[l] = mc.mu;
         b.vol[l] = m.volume[j];
-        b.vp[l] = m.volume[j] * pres_[j];
+        b.vp[l] = -m.volume[j] * mc.lam * eps_[j];
       }
       chunk_forces(len, c, b);
       // (j, i) has the opposite force and the same torque.
       for (int l = 0; l < len; ++l) {
-        const std::size_t j = m.nb.index[q + std::uint64_t(l)];
+        const std::size_t j = m.pairs.index[q + std::uint64_t(l)];
         fi[0] += b.fx[l];
         fi[1] += b.fy[l];
         fi[2] += b.fz[l];
@@ -269,12 +267,12 @@ double MpsSong::strain_energy(const State& s) {
   const Model& m = *m_;
   volumetric_strain(s);
   return sum_over_particles(m.n, [&](std::size_t i) {
-    double e = 0.5 * m.volume[i] * m.lam[i] * eps_[i] * eps_[i];
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+    double e = 0.5 * m.volume[i] * m.lam_of(i) * eps_[i] * eps_[i];
+    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
       Pair p;
-      pair_kinematics(m, s, i, m.nb.index[q], p);
-      const double k = pair_stiffness(m, i, m.nb.index[q], p);
-      e += 0.25 * k * (p.u[0] * p.u[0] + p.u[1] * p.u[1] + p.u[2] * p.u[2]);  // each pair seen twice
+      pair_kinematics(m, s, i, m.pairs.index[q], p);
+      const double k = pair_stiffness(m, i, m.pairs.index[q], p);
+      e += 0.5 * k * (p.u[0] * p.u[0] + p.u[1] * p.u[1] + p.u[2] * p.u[2]);
     }
     return e;
   });
@@ -286,31 +284,34 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
   pressure.resize(m.n);
   von_mises.resize(m.n);
   // Strain tensor eps_i = sym[(d/n0) sum_j w0 u_ij (x) r0_ij / |r0_ij|^2] (spec 1.3 item 4),
-  // stress sigma = lambda tr(eps) I + 2 mu eps.
-  for_each_particle(m.n, [&](std::size_t i) {
-    double E[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
+  // stress sigma = lambda tr(eps) I + 2 mu eps. The pair (j, i) has u and r0 of opposite sign, so
+  // the same term: once per pair, to both ends (the six components xx, yy, zz, xy, xz, yz).
+  std::vector<double> sym(6 * m.n, 0.0);
+  pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
+    for (auto q = q0; q < q1; ++q) {
+      const std::size_t j = m.pairs.index[q];
       Pair p;
-      pair_kinematics(m, s, i, m.nb.index[q], p);
+      pair_kinematics(m, s, i, j, p);
       const double c = (kD / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) E[3 * a + b] += c * p.u[a] * p.r0[b];
-    }
-    double sym[9];
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) sym[3 * a + b] = 0.5 * (E[3 * a + b] + E[3 * b + a]);
-    const double tr = eps_[i];  // volumetric strain from the rotation-invariant pair form
-    double sig[9];
-    for (int a = 0; a < 9; ++a) sig[a] = 2 * m.mu[i] * sym[a];
-    for (int a = 0; a < 3; ++a) sig[4 * a] += m.lam[i] * tr;
-    const double mean = (sig[0] + sig[4] + sig[8]) / 3;
-    double j2 = 0;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        const double d = sig[3 * a + b] - (a == b ? mean : 0.0);
-        j2 += d * d;
+      const double t[6] = {c * p.u[0] * p.r0[0], c * p.u[1] * p.r0[1], c * p.u[2] * p.r0[2],
+                           0.5 * c * (p.u[0] * p.r0[1] + p.u[1] * p.r0[0]), 0.5 * c * (p.u[0] * p.r0[2] + p.u[2] * p.r0[0]),
+                           0.5 * c * (p.u[1] * p.r0[2] + p.u[2] * p.r0[1])};
+      for (int a = 0; a < 6; ++a) {
+        sym[6 * i + std::size_t(a)] += t[a];
+        sym[6 * j + std::size_t(a)] += t[a];
       }
-    pressure[i] = pres_[i];
+    }
+  });
+  for_each_particle(m.n, [&](std::size_t i) {
+    const double* e = &sym[6 * i];
+    const double tr = eps_[i];  // volumetric strain from the rotation-invariant pair form
+    const double two_mu = 2 * m.mu_of(i);
+    const double sig[6] = {two_mu * e[0] + m.lam_of(i) * tr, two_mu * e[1] + m.lam_of(i) * tr, two_mu * e[2] + m.lam_of(i) * tr,
+                           two_mu * e[3], two_mu * e[4], two_mu * e[5]};
+    const double mean = (sig[0] + sig[1] + sig[2]) / 3;
+    const double d0 = sig[0] - mean, d1 = sig[1] - mean, d2 = sig[2] - mean;
+    const double j2 = d0 * d0 + d1 * d1 + d2 * d2 + 2 * (sig[3] * sig[3] + sig[4] * sig[4] + sig[5] * sig[5]);
+    pressure[i] = -m.lam_of(i) * eps_[i];
     von_mises[i] = std::sqrt(1.5 * j2);
   });
 }

@@ -45,7 +45,7 @@ class MpsSong : public Formulation {
  private:
   void volumetric_strain(const State& s);
   const Model* m_ = nullptr;
-  std::vector<double> eps_, pres_;
+  std::vector<double> eps_;  // volumetric strain per particle
   PairLoop pairs_;  // the force and strain loops, once per pair, a row at a time
 };
 

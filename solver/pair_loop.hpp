@@ -11,9 +11,11 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <vector>
 
+#include "particles/error.hpp"
 #include "particles/neighbours.hpp"
 
 namespace lungmps::solver {
@@ -23,15 +25,11 @@ class PairLoop {
   PairLoop() = default;
   PairLoop(const NeighbourList& nb, int threads) { build(nb, threads); }
 
+  // `nb` must have upper rows (Model::pairs).
   void build(const NeighbourList& nb, int threads) {
+    if (nb.rows != Rows::upper) throw UsageError("PairLoop: the neighbour list must have upper rows (each pair once)");
     nb_ = &nb;
     const std::size_t n = nb.size();
-    below_.assign(n, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      std::uint32_t c = 0;
-      for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) c += nb.index[q] < i;
-      below_[i] = c;
-    }
     for (long ns = 2L * std::max(1, threads); ns >= 1; ns -= (ns > 2 ? 2 : 1)) {
       bounds_.assign(std::size_t(ns) + 1, 0);
       for (long s = 0; s <= ns; ++s) bounds_[std::size_t(s)] = n * std::size_t(s) / std::size_t(ns);
@@ -39,8 +37,6 @@ class PairLoop {
     }
   }
   std::size_t slabs() const { return bounds_.empty() ? 0 : bounds_.size() - 1; }
-  // First neighbour slot of i with index > i (the neighbour rows are sorted).
-  std::uint64_t upper(std::size_t i) const { return nb_->start[i] + below_[i]; }
 
   // k(i, q0, q1) once per particle i with its upper slots [q0, q1) (the pairs i < j of its row),
   // for kernels that work on a row at a time (gather, compute in SIMD lanes, scatter).
@@ -51,9 +47,30 @@ class PairLoop {
     for (long phase = 0; phase < 2; ++phase) {
 #pragma omp parallel for schedule(static, 1)
       for (long s = phase; s < ns; s += 2)
-        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i) k(i, upper(i), nb.start[i + 1]);
+        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i) k(i, nb.start[i], nb.start[i + 1]);
     }
   }
+  // The same with N sums: k(i, q0, q1, acc) adds to acc (std::array<double, N>); the sums of each
+  // slab are added in slab order, so the result is bit-identical run to run.
+  template <std::size_t N, typename Kernel>
+  std::array<double, N> sum_rows(Kernel&& k) const {
+    const auto& nb = *nb_;
+    const long ns = long(slabs());
+    std::vector<std::array<double, N>> part(std::size_t(ns), std::array<double, N>{});
+    for (long phase = 0; phase < 2; ++phase) {
+#pragma omp parallel for schedule(static, 1)
+      for (long s = phase; s < ns; s += 2) {
+        std::array<double, N> acc{};
+        for (std::size_t i = bounds_[std::size_t(s)]; i < bounds_[std::size_t(s) + 1]; ++i) k(i, nb.start[i], nb.start[i + 1], acc);
+        part[std::size_t(s)] = acc;
+      }
+    }
+    std::array<double, N> sum{};
+    for (const auto& a : part)
+      for (std::size_t c = 0; c < N; ++c) sum[c] += a[c];
+    return sum;
+  }
+
  private:
   bool spans_at_most_two() const {
     const auto& nb = *nb_;
@@ -61,13 +78,12 @@ class PairLoop {
     for (std::size_t i = 0; i < nb.size(); ++i) {
       while (i >= bounds_[s + 1]) ++s;
       const std::size_t limit = s + 2 < bounds_.size() ? bounds_[s + 2] : nb.size();
-      for (auto q = upper(i); q < nb.start[i + 1]; ++q)
+      for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q)
         if (nb.index[q] >= limit) return false;
     }
     return true;
   }
   const NeighbourList* nb_ = nullptr;
-  std::vector<std::uint32_t> below_;
   std::vector<std::size_t> bounds_;
 };
 

@@ -88,7 +88,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   build_constraints(ps);
   {
     bool any = false;
-    for (double e : model_.eta) any |= e > 0;
+    for (std::size_t i = 0; i < model_.n; ++i) any |= model_.eta_of(i) > 0;
     if (any) visc_ = std::make_unique<Viscosity>(model_);
   }
   // State: at rest in the reference configuration.
@@ -147,42 +147,54 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
   // strain C^-1 sigma of the same particles with one material, so that the uniform state is in
   // exact discrete equilibrium with the load (the patch test), for either formulation. For
   // sigma = I this is the nodal area vector A_i of a unit pleural pressure.
-  Model um = model_;
+  //
+  // No copy of the model (the setup's peak memory): where the particles carry more than one
+  // material, model_'s material table is swapped for one of the commonest material's while the
+  // loads are built and put back when this returns (or throws); the strained states are set in the
+  // simulation's own state and force buffer, which are put back at rest.
+  struct OneMaterial {
+    Model& m;
+    std::vector<Material> materials;
+    std::vector<Model::Constants> constants;
+    bool swapped = false;
+    ~OneMaterial() {
+      if (!swapped) return;
+      m.materials.swap(materials);
+      m.constants.swap(constants);
+    }
+  } one{model_, {}, {}};
+  Material ref;
   {
-    std::vector<std::size_t> per(um.materials.size(), 0);
-    for (auto mi : um.mat) ++per[mi];
-    const auto ref = um.materials[std::size_t(std::max_element(per.begin(), per.end()) - per.begin())];
-    std::fill(um.lam.begin(), um.lam.end(), ref.lambda());
-    std::fill(um.mu.begin(), um.mu.end(), ref.mu());
-    for (auto& mt : um.materials) mt = ref;
+    std::vector<std::size_t> per(model_.materials.size(), 0);
+    for (auto mi : model_.mat) ++per[mi];
+    ref = model_.materials[std::size_t(std::max_element(per.begin(), per.end()) - per.begin())];
+    bool mixed = false;
+    for (std::size_t k = 0; k < per.size(); ++k)
+      mixed |= per[k] > 0 && (model_.materials[k].lambda() != ref.lambda() || model_.materials[k].mu() != ref.mu());
+    if (mixed) {
+      one.materials.assign(model_.materials.size(), ref);
+      one.constants = material_constants(one.materials);
+      model_.materials.swap(one.materials);
+      model_.constants.swap(one.constants);
+      one.swapped = true;
+    }
   }
   auto uf = make_formulation(scene_);
-  uf->setup(um);
-  const Material ref = um.materials[0];
+  uf->setup(model_);
   auto nodal_forces = [&](const double sig[9], std::vector<double>& ox, std::vector<double>& oy, std::vector<double>& oz) {
     // eps = ((1 + nu) sigma - nu tr(sigma) I) / E, applied with a small scale delta.
     const double delta = 1e-6, E = ref.youngs_modulus_pa, nu = ref.poisson_ratio;
     const double tr = sig[0] + sig[4] + sig[8];
     double e[9];
     for (int k = 0; k < 9; ++k) e[k] = delta * ((1 + nu) * sig[k] - (k % 4 == 0 ? nu * tr : 0.0)) / E;
-    State st;
-    st.x.resize(n);
-    st.y.resize(n);
-    st.z.resize(n);
+    State& st = state_;  // at rest: identity orientations
     for (std::size_t i = 0; i < n; ++i) {
-      const double X = um.X[i], Y = um.Y[i], Z = um.Z[i];
+      const double X = model_.X[i], Y = model_.Y[i], Z = model_.Z[i];
       st.x[i] = X + e[0] * X + e[1] * Y + e[2] * Z;
       st.y[i] = Y + e[3] * X + e[4] * Y + e[5] * Z;
       st.z[i] = Z + e[6] * X + e[7] * Y + e[8] * Z;
     }
-    if (uf->has_rotation()) {
-      st.qw.assign(n, 1);
-      st.qx.assign(n, 0);
-      st.qy.assign(n, 0);
-      st.qz.assign(n, 0);
-    }
-    Forces fo;
-    fo.resize(n, uf->has_rotation());
+    Forces& fo = f_;
     uf->forces(st, fo);
     ox.resize(n);
     oy.resize(n);
@@ -192,6 +204,10 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       oy[i] = -fo.fy[i] / delta;
       oz[i] = -fo.fz[i] / delta;
     }
+    st.x = model_.X;
+    st.y = model_.Y;
+    st.z = model_.Z;
+    fo.zero();
   };
   std::vector<double> ax, ay, az;
   {
@@ -242,11 +258,14 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
         if (ps.surface[i] && A > 1e-6 * amax && -az[i] / A >= cosmax && in_region(ld.region, ps, ext, i)) seed[i] = 1;
       }
+      const auto& pr = model_.pairs;
       for (std::size_t i = 0; i < n; ++i) {
-        if (!seed[i]) continue;
-        take[i] = 1;
-        for (auto q = model_.nb.start[i]; q < model_.nb.start[i + 1]; ++q)
-          if (in_region(ld.region, ps, ext, model_.nb.index[q])) take[model_.nb.index[q]] = 1;
+        if (seed[i]) take[i] = 1;
+        for (auto q = pr.start[i]; q < pr.start[i + 1]; ++q) {
+          const std::size_t j = pr.index[q];
+          if (seed[i] && in_region(ld.region, ps, ext, j)) take[j] = 1;
+          if (seed[j] && in_region(ld.region, ps, ext, i)) take[i] = 1;
+        }
       }
     } else {
       for (std::size_t i = 0; i < n; ++i) take[i] = in_region(ld.region, ps, ext, i);
@@ -302,7 +321,26 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
       tl.morph = morph;
       const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
-      const double face2 = 1.01 * model_.dl * model_.dl;
+      // Per particle: the sum of the unit directions to its lattice face neighbours of another label
+      // (each pair once, to both ends with opposite signs); only with start fields.
+      std::vector<double> face_dirs;
+      if (morph) {
+        const double face2 = 1.01 * model_.dl * model_.dl;
+        const auto& pr = model_.pairs;
+        face_dirs.assign(3 * n, 0.0);
+        for (std::size_t i = 0; i < n; ++i)
+          for (auto q = pr.start[i]; q < pr.start[i + 1]; ++q) {
+            const std::size_t j = pr.index[q];
+            if (ps.label[j] == ps.label[i]) continue;
+            const double r[3] = {model_.X[j] - model_.X[i], model_.Y[j] - model_.Y[i], model_.Z[j] - model_.Z[i]};
+            const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            if (r2 > face2) continue;
+            for (int a = 0; a < 3; ++a) {
+              face_dirs[3 * i + std::size_t(a)] += r[a] / std::sqrt(r2);
+              face_dirs[3 * j + std::size_t(a)] -= r[a] / std::sqrt(r2);
+            }
+          }
+      }
       for (std::size_t i = 0; i < n; ++i) {
         if (!take[i] || ps.surface[i] == kOpenSurface) continue;
         const std::size_t k = T.index_of(ps.label[i]);
@@ -317,15 +355,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         if (ps.surface[i]) {
           area = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
         } else if (morph) {
-          double lat[3] = {0, 0, 0};
-          for (auto q = model_.nb.start[i]; q < model_.nb.start[i + 1]; ++q) {
-            const auto j = model_.nb.index[q];
-            if (ps.label[j] == ps.label[i]) continue;
-            const double r[3] = {model_.X[j] - model_.X[i], model_.Y[j] - model_.Y[i], model_.Z[j] - model_.Z[i]};
-            const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-            if (r2 > face2) continue;
-            for (int a = 0; a < 3; ++a) lat[a] += r[a] / std::sqrt(r2);
-          }
+          const double* lat = &face_dirs[3 * i];
           const double len = std::sqrt(lat[0] * lat[0] + lat[1] * lat[1] + lat[2] * lat[2]);
           if (len < 1e-9) continue;
           area = model_.dl * model_.dl * len;
@@ -362,7 +392,10 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       if (!take[i]) continue;
       if (ps.surface[i] == kOpenSurface && ld.type != "body_force") continue;  // cut tissue carries no surface load
       if (ld.type == "body_force") {
-        add(i, model_.mass[i] * ld.vector[0], model_.mass[i] * ld.vector[1], model_.mass[i] * ld.vector[2]);
+        nl.per_mass = true;
+        for (int a = 0; a < 3; ++a) nl.accel[a] = ld.vector[std::size_t(a)];
+        nl.idx.push_back(std::uint32_t(i));
+        nl.total_n += model_.mass[i] * std::sqrt(ld.vector[0] * ld.vector[0] + ld.vector[1] * ld.vector[1] + ld.vector[2] * ld.vector[2]);
         continue;
       }
       const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
@@ -467,7 +500,7 @@ double Simulation::measure_omega_max(int iterations) {
       s.y[i] = m.Y[i] + cm * w[1];
       s.z[i] = m.Z[i] + cm * w[2];
       if (rot) {
-        const double ci = eps / std::sqrt(m.inertia[i]);
+        const double ci = eps / std::sqrt(m.inertia_of(i));
         const double a = ci * w[3], b = ci * w[4], c = ci * w[5];
         const double q = std::sqrt(1 + 0.25 * (a * a + b * b + c * c));
         s.qw[i] = 1 / q;
@@ -483,7 +516,7 @@ double Simulation::measure_omega_max(int iterations) {
       const double cm = 1 / (eps * std::sqrt(m.mass[i]));
       double k[6] = {-fo.fx[i] * cm, -fo.fy[i] * cm, -fo.fz[i] * cm, 0, 0, 0};
       if (rot) {
-        const double ci = 1 / (eps * std::sqrt(m.inertia[i]));
+        const double ci = 1 / (eps * std::sqrt(m.inertia_of(i)));
         k[3] = -fo.tx[i] * ci;
         k[4] = -fo.ty[i] * ci;
         k[5] = -fo.tz[i] * ci;
@@ -603,9 +636,11 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
     if (k == 0) continue;
     for (std::size_t q = 0; q < l.idx.size(); ++q) {
       const auto i = l.idx[q];
-      f.fx[i] += k * l.fx[q];
-      f.fy[i] += k * l.fy[q];
-      f.fz[i] += k * l.fz[q];
+      double fq[3];
+      l.force(model_.mass, q, fq);
+      f.fx[i] += k * fq[0];
+      f.fy[i] += k * fq[1];
+      f.fz[i] += k * fq[2];
     }
   }
 }
@@ -646,7 +681,9 @@ double Simulation::external_power(const State& s, double t) const {
     const double k = load_scale_ * l.profile.factor(t);
     for (std::size_t q = 0; q < l.idx.size(); ++q) {
       const auto i = l.idx[q];
-      p += k * (l.fx[q] * s.vx[i] + l.fy[q] * s.vy[i] + l.fz[q] * s.vz[i]);
+      double fq[3];
+      l.force(model_.mass, q, fq);
+      p += k * (fq[0] * s.vx[i] + fq[1] * s.vy[i] + fq[2] * s.vz[i]);
     }
   }
   return p;
@@ -668,7 +705,7 @@ void Simulation::kick(State& s, const Forces& f, double dt) const {
     if (!(fm & 2)) s.vy[i] += c * f.fy[i];
     if (!(fm & 4)) s.vz[i] += c * f.fz[i];
     if (rot && fm != 7) {
-      const double ci = dt / m.inertia[i];
+      const double ci = dt / m.inertia_of(i);
       s.wx[i] += ci * f.tx[i];
       s.wy[i] += ci * f.ty[i];
       s.wz[i] += ci * f.tz[i];
@@ -805,9 +842,9 @@ void Simulation::step_rk4() {
         d.dqy[i] = 0.5 * (-wx * s.qz[i] + wy * s.qw[i] + wz * s.qx[i]);
         d.dqz[i] = 0.5 * (wx * s.qy[i] - wy * s.qx[i] + wz * s.qw[i]);
         const bool fixed = m.fixed_mask[i] == 7;
-        d.dwx[i] = fixed ? 0 : f2_.tx[i] / m.inertia[i];
-        d.dwy[i] = fixed ? 0 : f2_.ty[i] / m.inertia[i];
-        d.dwz[i] = fixed ? 0 : f2_.tz[i] / m.inertia[i];
+        d.dwx[i] = fixed ? 0 : f2_.tx[i] / m.inertia_of(i);
+        d.dwy[i] = fixed ? 0 : f2_.ty[i] / m.inertia_of(i);
+        d.dwz[i] = fixed ? 0 : f2_.tz[i] / m.inertia_of(i);
       }
     }
     return last_visc_power_;
@@ -939,9 +976,9 @@ void Simulation::step_relax() {
     s.vy[i] = (fm & 2) ? 0 : a * s.vy[i] + b * f_.fy[i] / m.mass[i];
     s.vz[i] = (fm & 4) ? 0 : a * s.vz[i] + b * f_.fz[i] / m.mass[i];
     if (rot && fm != 7) {
-      s.wx[i] = a * s.wx[i] + b * f_.tx[i] / m.inertia[i];
-      s.wy[i] = a * s.wy[i] + b * f_.ty[i] / m.inertia[i];
-      s.wz[i] = a * s.wz[i] + b * f_.tz[i] / m.inertia[i];
+      s.wx[i] = a * s.wx[i] + b * f_.tx[i] / m.inertia_of(i);
+      s.wy[i] = a * s.wy[i] + b * f_.ty[i] / m.inertia_of(i);
+      s.wz[i] = a * s.wz[i] + b * f_.tz[i] / m.inertia_of(i);
     }
     s.x[i] += dt * s.vx[i];
     s.y[i] += dt * s.vy[i];
@@ -985,8 +1022,8 @@ void Simulation::check_state(bool pairs) {
   }
   if (!pairs) return;
   for (std::size_t i = 0; i < m.n; ++i)
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
+    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
+      const std::size_t j = m.pairs.index[q];
       const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
       const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
       const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
@@ -1005,7 +1042,7 @@ Energies Simulation::energies() {
   const Model& m = model_;
   e.kinetic = sum_over_particles(m.n, [&](std::size_t i) {
     double k = m.mass[i] * (s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i]);
-    if (s.has_rotation()) k += m.inertia[i] * (s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i]);
+    if (s.has_rotation()) k += m.inertia_of(i) * (s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i]);
     return 0.5 * k;
   });
   e.strain = form_->strain_energy(s);

@@ -16,13 +16,27 @@
 
 namespace lungmps::solver {
 
-// A load as dead nodal forces (reference directions) scaled by its time profile.
+// A load as dead nodal forces (reference directions) scaled by its time profile. A body force
+// keeps only its acceleration (f_i = m_i a): no per-particle forces for a load on every particle.
 struct NodalLoad {
   std::string type;
   Profile profile;
   std::vector<std::uint32_t> idx;
-  std::vector<double> fx, fy, fz;  // full-scale forces (N)
+  std::vector<double> fx, fy, fz;  // full-scale forces (N); empty for a body force
+  bool per_mass = false;           // body force: f_i = m_i accel
+  double accel[3] = {0, 0, 0};     // m/s^2 at full scale
   double total_n = 0;              // sum of |f| at full scale
+  // Full-scale force on the q-th particle (i = idx[q]).
+  void force(const std::vector<double>& mass, std::size_t q, double f[3]) const {
+    if (per_mass) {
+      const double m = mass[idx[q]];
+      for (int a = 0; a < 3; ++a) f[a] = m * accel[a];
+    } else {
+      f[0] = fx[q];
+      f[1] = fy[q];
+      f[2] = fz[q];
+    }
+  }
 };
 
 // target_surface: surface particles pulled along the gradient of their label's signed distance

@@ -52,6 +52,7 @@ inline M3 pk1(StressModel sm, const M3& F, double lam, double mu, double* psi) {
 }  // namespace
 
 void TlCorrected::setup(const Model& m) {
+  nb_ = full_rows(m.pairs);  // the correction matrices and forces sum whole rows
   m_ = &m;
   h_ = m.support / 2;
   L_.assign(9 * m.n, 0);
@@ -62,8 +63,8 @@ void TlCorrected::setup(const Model& m) {
   for (std::size_t i = 0; i < m.n; ++i) E_[i] = m.materials[m.mat[i]].youngs_modulus_pa;
   for_each_particle(m.n, [&](std::size_t a) {
     M3 M = M3::Zero();
-    for (auto q = m.nb.start[a]; q < m.nb.start[a + 1]; ++q) {
-      const std::size_t b = m.nb.index[q];
+    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
+      const std::size_t b = nb_.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const double r = Xab.norm();
       const Eigen::Vector3d g = wendland_c2_dr(r, h_) / r * Xab;
@@ -85,8 +86,8 @@ void TlCorrected::deformation(const State& s) {
   const Model& m = *m_;
   for_each_particle(m.n, [&](std::size_t a) {
     M3 A = M3::Zero();
-    for (auto q = m.nb.start[a]; q < m.nb.start[a + 1]; ++q) {
-      const std::size_t b = m.nb.index[q];
+    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
+      const std::size_t b = nb_.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
       const double r = Xab.norm();
@@ -96,7 +97,7 @@ void TlCorrected::deformation(const State& s) {
     const M3 F = A * L.transpose();
     store(F_, a, F);
     double psi = 0;
-    const M3 P = pk1(model_, F, m.lam[a], m.mu[a], &psi);
+    const M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
     psi_[a] = psi;
     store(PL_, a, P * L);
   });
@@ -110,8 +111,8 @@ void TlCorrected::force_pass(const State& s, Forces& f) {
     M3 Fa;
     if constexpr (Hourglass) Fa = load(F_, a);
     Eigen::Vector3d acc = Eigen::Vector3d::Zero();
-    for (auto q = m.nb.start[a]; q < m.nb.start[a + 1]; ++q) {
-      const std::size_t b = m.nb.index[q];
+    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
+      const std::size_t b = nb_.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const double r = Xab.norm();
       const Eigen::Vector3d g = wendland_c2_dr(r, h_) / r * Xab;

@@ -41,6 +41,7 @@ class TlCorrected : public Formulation {
   template <bool Hourglass>
   void force_pass(const State& s, Forces& f);
   const Model* m_ = nullptr;
+  NeighbourList nb_;  // full rows of m_->pairs
   StressModel model_;
   double alpha_;
   double h_ = 0;

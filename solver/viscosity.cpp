@@ -20,16 +20,19 @@ constexpr double kD = 3.0;
 // velocity plus the change extrapolated from the last two steps, converges in a few iterations
 // (3.2 per step on the seed scene to the default relative residual of 1e-3, the scene's
 // integrator.viscosity_tolerance: the displacement field then differs from a 1e-6 solve's by at most
-// 0.6 um of 24 mm, where halving dt moves it by 134 um). The three velocity components share one matrix (the
-// coefficients dt c_ij stored along the reference neighbour list, no index array of its own) and
-// one pass over it per iteration: the three CGs run side by side. A prescribed component is held
-// at zero in every CG vector, which drops its row and column (the masked operator is still SPD).
-// Dot products are summed per thread in a fixed order, so results are bit-identical run to run.
+// 0.6 um of 24 mm, where halving dt moves it by 134 um). The CG solves for the velocity change dv
+// (v = v* + dv), in the warm-start buffer itself. The three components share one matrix: the
+// coefficients dt c_ij stored once per pair along Model::pairs (no index array of their own), and
+// one pass over it per iteration, each pair once, gathering into row i and scattering into row j;
+// the three CGs run side by side. A prescribed component is held at zero in every CG vector, which
+// drops its row and column (the masked operator is still SPD). Dot products are summed per slab in a
+// fixed order, so results are bit-identical run to run.
 struct Viscosity::Solver {
-  std::vector<float> offdiag;    // dt c_ij, along m.nb (single precision: 4 bytes per neighbour, not 8)
-  std::vector<double> diag;      // m_i + dt sum_j c_ij
-  std::vector<double> inv_diag;  // 1 / diag (the Jacobi preconditioner)
-  std::vector<double> v, r, p, ap;  // CG vectors, kept from step to step (no allocation per step)
+  std::vector<float> offdiag;  // dt c_ij, along m.pairs (single precision: 4 bytes per pair, not 8)
+  std::vector<double> diag;    // m_i + dt sum_j c_ij (its inverse is the Jacobi preconditioner)
+  // CG vectors (x, y, z per particle), kept from step to step (no allocation per step). `cy` holds
+  // the off-diagonal product sum_j dt c_ij y_j of the last product and is zero between products.
+  std::vector<double> r, p, cy;
 };
 
 namespace {
@@ -57,51 +60,60 @@ std::array<double, N> sums(std::size_t n, Kernel&& k) {
 double Viscosity::coefficient(std::size_t i, std::size_t j) const {
   const double dx = m_.X[j] - m_.X[i], dy = m_.Y[j] - m_.Y[i], dz = m_.Z[j] - m_.Z[i];
   const double w = mps_weight(std::sqrt(dx * dx + dy * dy + dz * dz), m_.support);
-  return (2 * kD * 2 / (moment_[i] + moment_[j])) * 0.5 * (m_.eta[i] + m_.eta[j]) * 0.5 * (m_.volume[i] + m_.volume[j]) * w;
+  return (2 * kD * 2 / (moment_[i] + moment_[j])) * 0.5 * (m_.eta_of(i) + m_.eta_of(j)) * 0.5 * (m_.volume[i] + m_.volume[j]) * w;
 }
 
 Viscosity::Viscosity(const Model& m) : m_(m) {
   // S_i = sum_j w0 |r0|^2: lambda0 n0 in the interior, smaller near a surface, where the pair
   // mean 2 / (S_i + S_j) keeps the Laplacian consistent (a half or quarter neighbourhood keeps
   // isotropic second moments) and the matrix symmetric.
-  moment_.resize(m.n);
-  for (std::size_t i = 0; i < m.n; ++i) {
-    double s2 = 0;
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
+  pairs_.build(m.pairs, omp_get_max_threads());
+  moment_.assign(m.n, 0.0);
+  for (std::size_t i = 0; i < m.n; ++i)
+    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
+      const std::size_t j = m.pairs.index[q];
       const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
-      const double r2 = dx * dx + dy * dy + dz * dz;
-      s2 += mps_weight(std::sqrt(r2), m.support) * r2;
+      const double r2 = dx * dx + dy * dy + dz * dz, t = mps_weight(std::sqrt(r2), m.support) * r2;
+      moment_[i] += t;
+      moment_[j] += t;
     }
-    moment_[i] = s2 > 0 ? s2 : m.lambda0 * m.n0;
-  }
+  for (auto& s2 : moment_)
+    if (!(s2 > 0)) s2 = m.lambda0 * m.n0;
   // Gershgorin bound of M^-1 C: 2 sum_j c_ij / m_i.
+  std::vector<double> row(m.n, 0.0);
+  for (std::size_t i = 0; i < m.n; ++i)
+    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
+      const double c = coefficient(i, m.pairs.index[q]);
+      row[i] += c;
+      row[m.pairs.index[q]] += c;
+    }
   double r = 0;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    double s = 0;
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) s += coefficient(i, m.nb.index[q]);
-    r = std::max(r, 2 * s / m.mass[i]);
-  }
+  for (std::size_t i = 0; i < m.n; ++i) r = std::max(r, 2 * row[i] / m.mass[i]);
   max_rate_ = r;
 }
 
 double Viscosity::add_forces(const State& s, Forces& f) const {
   const Model& m = m_;
-  double p = sum_over_particles(m.n, [&](std::size_t i) {
+  // Once per pair: f_i += c (v_j - v_i), f_j -= c (v_j - v_i); the pair's power c (v_j - v_i) . v_i
+  // - c (v_j - v_i) . v_j = -c |v_j - v_i|^2.
+  return pairs_.sum_rows<1>([&](std::size_t i, std::uint64_t q0, std::uint64_t q1, std::array<double, 1>& power) {
     double ax = 0, ay = 0, az = 0;
-    for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-      const std::size_t j = m.nb.index[q];
+    for (auto q = q0; q < q1; ++q) {
+      const std::size_t j = m.pairs.index[q];
       const double c = coefficient(i, j);
-      ax += c * (s.vx[j] - s.vx[i]);
-      ay += c * (s.vy[j] - s.vy[i]);
-      az += c * (s.vz[j] - s.vz[i]);
+      const double dx = c * (s.vx[j] - s.vx[i]), dy = c * (s.vy[j] - s.vy[i]), dz = c * (s.vz[j] - s.vz[i]);
+      ax += dx;
+      ay += dy;
+      az += dz;
+      f.fx[j] -= dx;
+      f.fy[j] -= dy;
+      f.fz[j] -= dz;
+      power[0] -= dx * (s.vx[j] - s.vx[i]) + dy * (s.vy[j] - s.vy[i]) + dz * (s.vz[j] - s.vz[i]);
     }
     f.fx[i] += ax;
     f.fy[i] += ay;
     f.fz[i] += az;
-    return ax * s.vx[i] + ay * s.vy[i] + az * s.vz[i];
-  });
-  return p;
+  })[0];
 }
 
 void Viscosity::implicit_update(State& s, double dt, double tolerance) {
@@ -109,75 +121,90 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
   const std::size_t n = m.n;
   if (!solver_ || dt != solver_dt_) {
     solver_ = std::make_shared<Solver>();
-    solver_->offdiag.resize(m.nb.index.size());
-    solver_->diag.resize(n);
+    auto& od = solver_->offdiag;
+    auto& dg = solver_->diag;
+    od.resize(m.pairs.entries());
     for_each_particle(n, [&](std::size_t i) {
-      double d = m.mass[i];
-      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-        const float c = float(dt * coefficient(i, m.nb.index[q]));
-        solver_->offdiag[q] = c;
-        d += double(c);
-      }
-      solver_->diag[i] = d;
+      for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) od[q] = float(dt * coefficient(i, m.pairs.index[q]));
     });
-    solver_->inv_diag.resize(n);
-    for (std::size_t i = 0; i < n; ++i) solver_->inv_diag[i] = 1.0 / solver_->diag[i];
+    dg.assign(m.mass.begin(), m.mass.end());
+    for (std::size_t i = 0; i < n; ++i)
+      for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
+        dg[i] += double(od[q]);
+        dg[m.pairs.index[q]] += double(od[q]);
+      }
+    for (auto* x : {&solver_->r, &solver_->p, &solver_->cy}) x->assign(3 * n, 0.0);
     solver_dt_ = dt;
   }
   const auto& od = solver_->offdiag;
   const auto& dg = solver_->diag;
-  const auto& inv_dg = solver_->inv_diag;
   auto free_c = [&](std::size_t i, int c) { return !(m.fixed_mask[i] & (1u << c)); };
-  // Component-interleaved vectors (x, y, z per particle): one pass reads a neighbour's three.
-  auto& v = solver_->v;
   auto& r = solver_->r;
   auto& p = solver_->p;
-  auto& ap = solver_->ap;
-  for (auto* x : {&v, &r, &p, &ap}) x->resize(3 * n);
+  auto& cy = solver_->cy;
   const std::vector<double>* comp[3] = {&s.vx, &s.vy, &s.vz};
-  // Warm start: v* plus the change extrapolated from the last two steps' (the loading changes
-  // smoothly from step to step): 7.8 -> 5.7 iterations per step on the seed scene, against the
-  // last change alone.
+  // The unknown x = dv, started from the change extrapolated from the last two steps' (the loading
+  // changes smoothly from step to step: 7.8 -> 5.7 iterations per step on the seed scene, against
+  // the last change alone), in the buffer of the older one: after the solve it is the last change.
   const bool warm = prev_dv_.size() == 3 * n, warm2 = warm && prev2_dv_.size() == 3 * n;
+  auto& x = prev2_dv_;
+  x.resize(3 * n);
   for_each_particle(n, [&](std::size_t i) {
     for (int c = 0; c < 3; ++c) {
       const std::size_t k = 3 * i + std::size_t(c);
-      const double g = warm2 ? 2 * prev_dv_[k] - prev2_dv_[k] : warm ? prev_dv_[k] : 0.0;
-      v[k] = free_c(i, c) ? (*comp[c])[i] + g : 0.0;
+      const double g = warm2 ? 2 * prev_dv_[k] - x[k] : warm ? prev_dv_[k] : 0.0;
+      x[k] = free_c(i, c) ? g : 0.0;
     }
   });
-  // y = A x on the free components (x is zero on the prescribed ones), and the three dot products
-  // x . y in the same pass. A gather (each row summed in registers) beats the once-per-pair scatter
-  // here (PairLoop): measured 2.8-3.4 s against 4.1 s for 106 steps of sample_ct at 5 mm; the
-  // scatter's writes to the neighbour rows cost more than the halved reads save.
-  auto apply_dot = [&](const std::vector<double>& x, std::vector<double>& y) {
-    return sums<3>(n, [&](std::size_t i, std::array<double, 3>& acc) {
+  // cy = C y (the off-diagonal part, each pair once: gathered into row i, scattered into row j),
+  // and the three dot products y . A y = sum_i diag_i y_i^2 - 2 sum_pairs dt c_ij y_i y_j, for a y
+  // that is zero on the prescribed components. (A y)_k = diag y_k - cy_k on the free components;
+  // whoever reads cy sets it back to zero.
+  auto apply_dot = [&](const std::vector<double>& y) {
+    return pairs_.sum_rows<3>([&](std::size_t i, std::uint64_t q0, std::uint64_t q1, std::array<double, 3>& acc) {
+      const std::size_t ki = 3 * i;
+      const double yx = y[ki], yy = y[ki + 1], yz = y[ki + 2];
       double sx = 0, sy = 0, sz = 0;
-      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-        const std::size_t j = 3 * std::size_t(m.nb.index[q]);
+      for (auto q = q0; q < q1; ++q) {
+        const std::size_t kj = 3 * std::size_t(m.pairs.index[q]);
         const double c = double(od[q]);
-        sx += c * x[j];
-        sy += c * x[j + 1];
-        sz += c * x[j + 2];
+        sx += c * y[kj];
+        sy += c * y[kj + 1];
+        sz += c * y[kj + 2];
+        cy[kj] += c * yx;
+        cy[kj + 1] += c * yy;
+        cy[kj + 2] += c * yz;
       }
-      const double s3[3] = {sx, sy, sz};
-      for (int c = 0; c < 3; ++c) {
-        const std::size_t k = 3 * i + std::size_t(c);
-        y[k] = free_c(i, c) ? dg[i] * x[k] - s3[c] : 0.0;
-        acc[std::size_t(c)] += x[k] * y[k];
-      }
+      cy[ki] += sx;
+      cy[ki + 1] += sy;
+      cy[ki + 2] += sz;
+      acc[0] += dg[i] * yx * yx - 2 * yx * sx;
+      acc[1] += dg[i] * yy * yy - 2 * yy * sy;
+      acc[2] += dg[i] * yz * yz - 2 * yz * sz;
     });
   };
-  // Right-hand side b = M v* on the free components.
-  auto rhs = [&](std::size_t i, int c) { return free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0; };
-  // r = b - A v, p = D^-1 r; sums: r.z (3), r.r (3), b.b (3).
-  apply_dot(v, ap);
+  // (A y)_k from cy, which it clears.
+  auto take_product = [&](std::size_t i, int c, const std::vector<double>& y) {
+    const std::size_t k = 3 * i + std::size_t(c);
+    const double a = free_c(i, c) ? dg[i] * y[k] - cy[k] : 0.0;
+    cy[k] = 0;
+    return a;
+  };
+  // r = M v* - A (v* + x0), p = D^-1 r; sums: r.z (3), r.r (3), b.b (3).
+  for_each_particle(n, [&](std::size_t i) {
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t k = 3 * i + std::size_t(c);
+      p[k] = free_c(i, c) ? (*comp[c])[i] + x[k] : 0.0;
+    }
+  });
+  apply_dot(p);
   const auto start = sums<9>(n, [&](std::size_t i, std::array<double, 9>& acc) {
+    const double inv_d = 1.0 / dg[i];
     for (int c = 0; c < 3; ++c) {
       const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);
-      const double b = rhs(i, c);
-      r[k] = b - ap[k];
-      p[k] = r[k] * inv_dg[i];
+      const double b = free_c(i, c) ? m.mass[i] * (*comp[c])[i] : 0.0;
+      r[k] = b - take_product(i, c, p);
+      p[k] = r[k] * inv_d;
       acc[cc] += r[k] * p[k];
       acc[3 + cc] += r[k] * r[k];
       acc[6 + cc] += b * b;
@@ -191,29 +218,31 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
   }
   const double tol2 = tolerance * tolerance;
   std::array<bool, 3> done;
-  auto converged = [&](const std::array<double, 3>& x) {
+  auto converged = [&](const std::array<double, 3>& v) {
     bool all = true;
     for (int c = 0; c < 3; ++c) {
-      done[std::size_t(c)] = x[std::size_t(c)] <= tol2 * std::max(bb[std::size_t(c)], 1e-300);
+      done[std::size_t(c)] = v[std::size_t(c)] <= tol2 * std::max(bb[std::size_t(c)], 1e-300);
       all = all && done[std::size_t(c)];
     }
     return all;
   };
   int it = 0;
   const int max_it = 1000;
-  // Three passes per iteration: A p with p . A p; v, r and the sums r . z, r . r; p = z + beta p
+  // Three passes per iteration: C p with p . A p; x, r and the sums r . z, r . r; p = z + beta p
   // (z = D^-1 r recomputed rather than stored).
   for (; it < max_it && !converged(rr); ++it) {
-    const auto pap = apply_dot(p, ap);
+    const auto pap = apply_dot(p);
     std::array<double, 3> alpha;
     for (int c = 0; c < 3; ++c)
       alpha[std::size_t(c)] = done[std::size_t(c)] || pap[std::size_t(c)] <= 0 ? 0.0 : rz[std::size_t(c)] / pap[std::size_t(c)];
     const auto upd = sums<6>(n, [&](std::size_t i, std::array<double, 6>& acc) {
+      const double inv_d = 1.0 / dg[i];
       for (int c = 0; c < 3; ++c) {
         const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);
-        v[k] += alpha[cc] * p[k];
-        r[k] -= alpha[cc] * ap[k];
-        acc[cc] += r[k] * r[k] * inv_dg[i];
+        const double ap = take_product(i, c, p);
+        x[k] += alpha[cc] * p[k];
+        r[k] -= alpha[cc] * ap;
+        acc[cc] += r[k] * r[k] * inv_d;
         acc[3 + cc] += r[k] * r[k];
       }
     });
@@ -224,9 +253,10 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
       rr[c] = upd[3 + c];
     }
     for_each_particle(n, [&](std::size_t i) {
+      const double inv_d = 1.0 / dg[i];
       for (int c = 0; c < 3; ++c) {
         const std::size_t k = 3 * i + std::size_t(c);
-        p[k] = r[k] * inv_dg[i] + beta[std::size_t(c)] * p[k];
+        p[k] = r[k] * inv_d + beta[std::size_t(c)] * p[k];
       }
     });
   }
@@ -237,15 +267,14 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
   total_iterations_ += it;
   ++updates_;
   std::vector<double>* out[3] = {&s.vx, &s.vy, &s.vz};
-  prev2_dv_.swap(prev_dv_);  // the last change becomes the one before
-  prev_dv_.resize(3 * n);
+  prev_dv_.swap(x);  // the solution is the last change; the last one becomes the one before
   last_dissipation_ = sum_over_particles(n, [&](std::size_t i) {
     double d = 0;
     for (int c = 0; c < 3; ++c) {
-      const double old = (*out[c])[i], nv = v[3 * i + std::size_t(c)];
-      prev_dv_[3 * i + std::size_t(c)] = free_c(i, c) ? nv - old : 0.0;
+      // A prescribed component ends at rest (dv is zero there).
+      const double dv = prev_dv_[3 * i + std::size_t(c)], nv = free_c(i, c) ? (*out[c])[i] + dv : 0.0;
       // Dissipated energy of this step: (M v_old - M v_new) . v_new
-      if (free_c(i, c)) d += m.mass[i] * (old - nv) * nv;
+      d -= m.mass[i] * dv * nv;
       (*out[c])[i] = nv;
     }
     return d;

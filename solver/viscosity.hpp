@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "solver/model.hpp"
+#include "solver/pair_loop.hpp"
 #include "solver/state.hpp"
 
 namespace lungmps::solver {
@@ -41,6 +42,7 @@ class Viscosity {
  private:
   double coefficient(std::size_t i, std::size_t j) const;
   const Model& m_;
+  PairLoop pairs_;  // each pair once (the explicit force and the implicit matrix product)
   std::vector<double> moment_;  // S_i
   double max_rate_ = 0;
   double last_dissipation_ = 0;

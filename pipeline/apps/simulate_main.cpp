@@ -346,10 +346,19 @@ int main(int argc, char** argv) {
       calibration = {{"measure", "mean SI extent gain of the lungs (mm)"}, {"target_si_gain_mm", target_gain},
                      {"iterations", iters}, {"load_scale", load_scale}, {"final_si_gain_mm", g1}};
     }
-    Simulation sim(ps, scene, targets.labels.empty() ? nullptr : &targets);
+    // What the model finds wrong with the particles themselves (two at one place) names their file.
+    auto make_simulation = [&] {
+      try {
+        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets);
+      } catch (const InputError& e) {
+        throw InputError(pp + ": " + e.what());
+      }
+    };
+    const auto sim_ptr = make_simulation();
+    Simulation& sim = *sim_ptr;
     sim.set_load_scale(load_scale);
     const auto& dt = sim.dt_info();
-    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().nb.pairs()) +
+    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) +
                  " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
                  ", measured " + std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " +
                  dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
@@ -504,7 +513,7 @@ int main(int argc, char** argv) {
                    {"formulation", sim.formulation().name()},
                    {"integrator", scene.integrator},
                    {"particles", m.n},
-                   {"pairs", m.nb.pairs()},
+                   {"pairs", m.pairs.pairs()},
                    {"steps", s.step},
                    {"simulated_time_s", s.t},
                    {"dt", {{"dt_s", dt.dt_s}, {"limited_by", dt.limited_by}, {"elastic_limit_s", dt.elastic_limit_s},

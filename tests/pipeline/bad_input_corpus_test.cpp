@@ -189,6 +189,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     auto badv = good;
     badv.volume_mm3[3] = -1;
     write_particles_vtu(I("negative_volume.vtu"), badv);
+    auto dup = good;  // particle 1 moved onto particle 0
+    dup.x[1] = dup.x[0];
+    dup.y[1] = dup.y[0];
+    dup.z[1] = dup.z[0];
+    write_particles_vtu(I("coincident.vtu"), dup);
     write_points_vtu(I("missing_arrays.vtu"), good.x, good.y, good.z, {VtuArray{"id", 1, {}, {}, {}, std::vector<std::int64_t>(good.size(), 0)}});
     const std::string v = slurp(I("p.vtu"));
     spit(I("truncated.vtu"), v.substr(0, v.size() / 2));
@@ -320,6 +325,7 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       {"simulate", "missing particle file", "--particles " + I("nothere.vtu") + " --scene " + ok_scene, "nothere.vtu", {2}},
       {"simulate", "NaN particle position", "--particles " + I("nan_position.vtu") + " --scene " + ok_scene, "nan_position.vtu", {2}},
       {"simulate", "negative particle volume", "--particles " + I("negative_volume.vtu") + " --scene " + ok_scene, "negative_volume.vtu", {2}},
+      {"simulate", "two particles at one place", "--particles " + I("coincident.vtu") + " --scene " + ok_scene, "coincident.vtu", {2}},
       {"simulate", "particle arrays missing", "--particles " + I("missing_arrays.vtu") + " --scene " + ok_scene, "label", {2}},
       {"simulate", "truncated .vtu", "--particles " + I("truncated.vtu") + " --scene " + ok_scene, "truncated.vtu", {2}},
       {"simulate", "garbage .vtu", "--particles " + I("garbage.vtu") + " --scene " + ok_scene, "garbage.vtu", {2}},

@@ -79,6 +79,37 @@ TEST(Neighbours, SymmetricSortedNoDuplicatesAndEdgesFound) {
   EXPECT_EQ(nl.count(0), corner);
 }
 
+TEST(Neighbours, UpperRowsAreTheFullRowsAboveTheDiagonalAndTransposeBack) {
+  // An irregular set (a jittered lattice with holes), so that rows differ in length.
+  auto p = lattice(8, 1.0);
+  std::vector<double> x, y, z;
+  std::uint64_t seed = 12345;
+  for (std::size_t i = 0; i < p.x.size(); ++i) {
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    if ((seed >> 60) == 0) continue;  // about 1 in 16 dropped
+    const double jit = double((seed >> 20) % 1000) / 1000.0 - 0.5;
+    x.push_back(p.x[i] + 0.2 * jit);
+    y.push_back(p.y[i] - 0.1 * jit);
+    z.push_back(p.z[i] + 0.15 * jit);
+  }
+  const auto full = build_neighbours(x.data(), y.data(), z.data(), x.size(), 2.1);
+  const auto up = build_neighbours(x.data(), y.data(), z.data(), x.size(), 2.1, Rows::upper);
+  ASSERT_EQ(up.rows, Rows::upper);
+  ASSERT_EQ(2 * up.entries(), full.entries());
+  EXPECT_EQ(up.pairs(), full.pairs());
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    std::vector<std::uint32_t> above;
+    for (auto q = full.start[i]; q < full.start[i + 1]; ++q)
+      if (full.index[q] > i) above.push_back(full.index[q]);
+    const std::vector<std::uint32_t> got(up.index.begin() + long(up.start[i]), up.index.begin() + long(up.start[i + 1]));
+    ASSERT_EQ(got, above) << "row " << i;
+  }
+  const auto back = full_rows(up);
+  EXPECT_EQ(back.start, full.start);
+  EXPECT_EQ(back.index, full.index);
+  EXPECT_THROW(full_rows(full), UsageError);
+}
+
 TEST(Neighbours, PointsOnCellBordersAreFound) {
   // Radius equal to the spacing: neighbours lie exactly on the cell borders.
   std::vector<double> x = {0, 1, 2, 0, 0}, y = {0, 0, 0, 1, 0}, z = {0, 0, 0, 0, 1};

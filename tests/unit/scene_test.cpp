@@ -109,27 +109,45 @@ TEST(Scene, ATermTheSceneDoesNotNameIsNotBuilt) {
 }
 
 // The pair loop visits every reference pair i < j exactly once, a row at a time, at any thread
-// count (the upper slots of each row, never a lower one).
+// count, and sums per row in a fixed order; it refuses a list with full rows.
 TEST(PairLoop, VisitsEveryPairOnceRowByRow) {
   const auto ps = test::sphere(6, 5.0);
   std::vector<double> x(ps.x), y(ps.y), z(ps.z);
-  const auto nb = build_neighbours(x.data(), y.data(), z.data(), ps.size(), 2.1 * 5.0);
+  const auto full = build_neighbours(x.data(), y.data(), z.data(), ps.size(), 2.1 * 5.0);
+  const auto nb = build_neighbours(x.data(), y.data(), z.data(), ps.size(), 2.1 * 5.0, Rows::upper);
+  EXPECT_THROW(solver::PairLoop(full, 2), UsageError);
   for (int threads : {1, 2, 3}) {
     solver::PairLoop loop(nb, threads);
-    std::vector<int> seen(nb.pairs(), 0);  // each slot is written by the slab that holds its row
+    std::vector<int> seen(nb.entries(), 0);  // each slot is written by the slab that holds its row
+    std::vector<int> rows(ps.size(), 0);
     loop.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
-      for (auto q = q0; q < q1; ++q) seen[q] += nb.index[q] > i ? 1 : 100;  // a lower slot would count 100
+      ++rows[i];
+      EXPECT_EQ(q0, nb.start[i]);
+      EXPECT_EQ(q1, nb.start[i + 1]);
+      for (auto q = q0; q < q1; ++q) ++seen[q];
     });
-    std::size_t upper = 0, visited = 0;
+    for (int r : rows) EXPECT_EQ(r, 1);
+    for (int c : seen) EXPECT_EQ(c, 1);
+    // Every pair of the full rows, i < j, is one slot of row i.
+    std::size_t upper = 0;
     for (std::size_t i = 0; i < ps.size(); ++i)
-      for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) {
-        const bool up = nb.index[q] > i;
-        upper += up;
-        visited += std::size_t(seen[q]);
-        EXPECT_EQ(seen[q], up ? 1 : 0);
-      }
-    EXPECT_EQ(visited, upper);
-    EXPECT_EQ(2 * upper, nb.pairs());
+      for (auto q = full.start[i]; q < full.start[i + 1]; ++q)
+        if (full.index[q] > i) {
+          ++upper;
+          EXPECT_TRUE(std::binary_search(nb.index.begin() + long(nb.start[i]), nb.index.begin() + long(nb.start[i + 1]), full.index[q]));
+        }
+    EXPECT_EQ(upper, nb.entries());
+    EXPECT_EQ(2 * nb.pairs(), full.entries());
+    // Sums over rows: the pair count and a sum of i * j, the same at every call.
+    auto sum = [&] {
+      return loop.sum_rows<2>([&](std::size_t i, std::uint64_t q0, std::uint64_t q1, std::array<double, 2>& acc) {
+        acc[0] += double(q1 - q0);
+        for (auto q = q0; q < q1; ++q) acc[1] += 1e-3 * double(i) * double(nb.index[q]);
+      });
+    };
+    const auto s1 = sum(), s2 = sum();
+    EXPECT_EQ(s1[0], double(nb.pairs()));
+    EXPECT_EQ(s1[1], s2[1]);
     EXPECT_GE(loop.slabs(), 1u);
     EXPECT_LE(loop.slabs(), std::size_t(2 * threads));
   }
@@ -217,4 +235,67 @@ TEST(Scene, ViscosityToleranceDefaultRangeAndOwner) {
   EXPECT_NE(usage_error(j).find("viscosity_tolerance"), std::string::npos) << usage_error(j);
   j["integrator"] = {{"type", "symplectic_euler"}, {"viscosity_tolerance", 1e-4}};
   EXPECT_NE(usage_error(j).find("viscosity_tolerance"), std::string::npos) << usage_error(j);
+}
+
+// The implicit viscosity update solves (M - dt C) v = M v* (backward Euler), with the matrix stored
+// once per pair and applied by gather and scatter: checked against the explicit viscous force,
+// which evaluates the same operator pair by pair in double precision, on a two-material sphere with
+// random velocities and some components prescribed.
+TEST(Viscosity, ImplicitUpdateSolvesTheBackwardEulerSystem) {
+  auto ps = test::sphere(4, 5.0);
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    if (ps.x[i] > 3) ps.label[i] = 4;
+  std::vector<Material> mats(2);
+  mats[0].viscosity_m2_s = 0.013;
+  mats[1].viscosity_m2_s = 0.13;  // a ten times more viscous second material
+  mats[1].density_kg_m3 = 1100;
+  std::vector<int> of_label(256, -1);
+  of_label[1] = 0;
+  of_label[4] = 1;
+  Model m = build_model(ps, 2.1, mats, of_label);
+  for (std::size_t i = 0; i < m.n; i += 7) m.fixed_mask[i] = std::uint8_t(1u << (i % 3));  // one component held
+  Viscosity visc(m);
+  State s;
+  s.vx.resize(m.n);
+  s.vy.resize(m.n);
+  s.vz.resize(m.n);
+  std::uint64_t seed = 7;
+  auto rnd = [&] {
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(seed >> 11) / double(1ULL << 53) - 0.5;
+  };
+  for (std::size_t i = 0; i < m.n; ++i) {
+    s.vx[i] = 1e-2 * rnd();
+    s.vy[i] = 1e-2 * rnd();
+    s.vz[i] = 1e-2 * rnd();
+  }
+  const State star = s;
+  const double dt = 20.0 / visc.max_rate();  // 20 times the explicit limit's scale: a stiff solve
+  visc.implicit_update(s, dt, 1e-12);
+  EXPECT_GT(visc.last_iterations(), 3);
+  Forces f;
+  f.resize(m.n, false);
+  const double power = visc.add_forces(s, f);
+  EXPECT_LT(power, 0);  // the viscous force dissipates
+  double worst = 0, scale = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double v[3] = {s.vx[i], s.vy[i], s.vz[i]}, v0[3] = {star.vx[i], star.vy[i], star.vz[i]};
+    const double fv[3] = {f.fx[i], f.fy[i], f.fz[i]};
+    for (int c = 0; c < 3; ++c) {
+      if (m.fixed_mask[i] & (1u << c)) {
+        EXPECT_EQ(v[c], 0.0) << "a prescribed component ends at rest";
+        continue;
+      }
+      // M v - dt C v = M v*, where C v is the explicit viscous force (its prescribed neighbours at rest).
+      worst = std::max(worst, std::fabs(m.mass[i] * v[c] - dt * fv[c] - m.mass[i] * v0[c]));
+      scale = std::max(scale, std::fabs(m.mass[i] * v0[c]));
+    }
+  }
+  std::printf("implicit viscosity: %d CG iterations, backward-Euler residual %.2e of |M v*|\n", visc.last_iterations(), worst / scale);
+  // The matrix holds dt c_ij in single precision: a relative error of about 1e-7 per coefficient.
+  EXPECT_LT(worst / scale, 1e-6) << worst << " of " << scale;
+  // A solve that changed nothing would leave a residual of order dt |C v*| ~ M v*.
+  double moved = 0;
+  for (std::size_t i = 0; i < m.n; ++i) moved = std::max(moved, std::fabs(s.vx[i] - star.vx[i]));
+  EXPECT_GT(moved, 1e-3);
 }

@@ -355,6 +355,7 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
   const auto res = sim.target_residual();
   const auto& m = sim.model();
   const auto& st = sim.state();
+  const auto full = full_rows(m.pairs);
   double c[3] = {0, 0, 0}, c_out = 0, shell = 0;
   std::size_t n_shell = 0;
   for (std::size_t i = 0; i < m.n; ++i) {
@@ -364,8 +365,8 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
       // A boundary particle (a face neighbour outside the ball): its distance to the moved sphere
       // against its start distance to the start sphere.
       bool boundary = false;
-      for (auto q = m.nb.start[i]; q < m.nb.start[i + 1]; ++q) {
-        const auto k = m.nb.index[q];
+      for (auto q = full.start[i]; q < full.start[i + 1]; ++q) {
+        const auto k = full.index[q];
         const double r = std::hypot(m.X[k] - m.X[i], m.Y[k] - m.Y[i], m.Z[k] - m.Z[i]);
         boundary = boundary || (ps.label[k] != 4 && r < 1.01 * m.dl);
       }
