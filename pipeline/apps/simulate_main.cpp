@@ -296,6 +296,14 @@ int main(int argc, char** argv) {
     // nu = 0.46 solid hardly changes volume, so matching the volume would drive the load to extremes).
     double load_scale = 1;
     nlohmann::json calibration = nullptr;
+    // What the model finds wrong with the particles themselves (two at one place) names their file.
+    auto make_simulation = [&] {
+      try {
+        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets);
+      } catch (const InputError& e) {
+        throw InputError(pp + ": " + e.what());
+      }
+    };
     if (ctx.has("calibrate-to")) {
       ctx.add_input("calibrate_to", ctx.arg("calibrate-to"));
       const auto end = seg::read_labels(ctx.arg("calibrate-to"));
@@ -317,7 +325,8 @@ int main(int argc, char** argv) {
         target_gain += (end_si - (particle_si(ps.z, l) + ps.spacing_mm)) / double(lungs.size());
       }
       auto gain_at = [&](double scale) {
-        Simulation trial(ps, scene, targets.labels.empty() ? nullptr : &targets);
+        const auto trial_ptr = make_simulation();
+        Simulation& trial = *trial_ptr;
         trial.set_load_scale(scale);
         while (trial.state().t < scene.end_time_s - 1e-9 * scene.end_time_s && !trial.relax_converged()) trial.step();
         std::vector<double> z(ps.size());
@@ -346,14 +355,6 @@ int main(int argc, char** argv) {
       calibration = {{"measure", "mean SI extent gain of the lungs (mm)"}, {"target_si_gain_mm", target_gain},
                      {"iterations", iters}, {"load_scale", load_scale}, {"final_si_gain_mm", g1}};
     }
-    // What the model finds wrong with the particles themselves (two at one place) names their file.
-    auto make_simulation = [&] {
-      try {
-        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets);
-      } catch (const InputError& e) {
-        throw InputError(pp + ": " + e.what());
-      }
-    };
     const auto sim_ptr = make_simulation();
     Simulation& sim = *sim_ptr;
     sim.set_load_scale(load_scale);
