@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <csignal>
+#include <fstream>
 #include <iostream>
 #include <sstream>
 
@@ -16,6 +17,24 @@
 #include "pipeline/sha256.hpp"
 
 namespace lungmps {
+
+namespace {
+// The process's peak resident set (VmHWM, kB; Linux), or -1 where it cannot be read.
+long peak_resident_kb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmHWM:", 0) == 0) {
+      try {
+        return std::stol(line.substr(6));
+      } catch (const std::exception&) {
+        return -1;
+      }
+    }
+  return -1;
+}
+}  // namespace
+
 
 namespace fs = std::filesystem;
 
@@ -193,6 +212,7 @@ int run_stage(const StageDef& def, int argc, char** argv) {
     def.run(ctx);
 
     const double wall = log.elapsed_s();
+    const long peak_kb = peak_resident_kb();
     nlohmann::json summary = {{"stage", def.name},
                               {"version", LUNGMPS_VERSION},
                               {"command", cmdline},
@@ -203,8 +223,11 @@ int run_stage(const StageDef& def, int argc, char** argv) {
                               {"parameters", def.name + ".params.json"},
                               {"outputs", ctx.outputs},
                               {"results", ctx.results}};
+    if (peak_kb > 0) summary["peak_resident_mb"] = double(peak_kb) / 1024.0;
     write_json_atomic(ctx.output(def.name + ".json"), summary);
-    log.info("done in " + std::to_string(wall) + " s; summary " + ctx.output(def.name + ".json").string());
+    log.info("done in " + std::to_string(wall) + " s" +
+             (peak_kb > 0 ? ", peak memory " + std::to_string(peak_kb / 1024) + " MB" : std::string()) + "; summary " +
+             ctx.output(def.name + ".json").string());
   } catch (const Error& e) {
     log.error(e.what());
     code = int(e.code());

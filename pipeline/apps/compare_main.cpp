@@ -313,9 +313,9 @@ int main(int argc, char** argv) {
                                 line_plot_svg("Marker SI displacement: simulated and measured", "time (s)", "SI displacement (mm)", series)))
         plots.push_back(f);
     }
-    // The wall time of each stage of the run, from their summaries beside the simulation.
+    // The wall time and peak memory of each stage of the run, from their summaries beside the simulation.
     if (!simdir.empty()) {
-      nlohmann::json w = nlohmann::json::object();
+      nlohmann::json w = nlohmann::json::object(), mem = nlohmann::json::object();
       for (const auto& e : fs::directory_iterator(fs::path(simdir).parent_path())) {
         if (!e.is_directory()) continue;
         for (const char* st : {"segment", "voxelize", "simulate", "phantom"}) {
@@ -323,12 +323,15 @@ int main(int argc, char** argv) {
           if (!fs::exists(f)) continue;
           std::ifstream in(f);
           try {
-            w[e.path().filename().string()] = nlohmann::json::parse(in).value("wall_time_s", 0.0);
+            const auto sj = nlohmann::json::parse(in);
+            w[e.path().filename().string()] = sj.value("wall_time_s", 0.0);
+            if (sj.contains("peak_resident_mb")) mem[e.path().filename().string()] = sj["peak_resident_mb"];
           } catch (const std::exception&) {
           }
         }
       }
       rep["stage_wall_time_s"] = w;
+      rep["stage_peak_resident_mb"] = mem;
     }
     for (const auto& p : plots) ctx.add_output(p);
     write_json_atomic(ctx.output("report.json"), rep);

@@ -42,6 +42,12 @@ TEST(SimulateStage, SampleCtSeed001IsStableAndMovesTheBaseMost) {
   std::printf("tumor volume change %.3f %%, solver wall %.1f s, %.2f M particle-steps/s\n", 100 * dv,
               j["results"]["solver_wall_time_s"].get<double>(), j["results"]["particle_steps_per_s"].get<double>() / 1e6);
   EXPECT_LT(std::fabs(dv), 0.02);
+  // The stage's peak memory: the whole process (particles, solver, outputs), above the solver's own
+  // share (about 500 bytes for each of the 32 k particles) and far below a leak's.
+  const double peak_mb = j.at("peak_resident_mb").get<double>();
+  std::printf("peak resident %.1f MB\n", peak_mb);
+  EXPECT_GT(peak_mb, 32e3 * 500 / 1048576.0);
+  EXPECT_LT(peak_mb, 1000.0);
   // ParaView files: the series lists every frame, with physical times.
   EXPECT_TRUE(fs::exists(out / "sim/series.pvd"));
   EXPECT_TRUE(fs::exists(out / "sim/final.vtu"));
@@ -156,6 +162,11 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   EXPECT_LT(sj["results"]["target_surface"]["distance_to_go_mm"]["mean"].get<double>(), 0.3);
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
+  // The report gathers each stage's wall time and peak memory from the summaries beside it.
+  for (const char* st : {"vox", "sim"}) {
+    EXPECT_GT(r["stage_wall_time_s"].value(st, 0.0), 0.0) << st;
+    EXPECT_GT(r["stage_peak_resident_mb"].value(st, 0.0), 1.0) << st;
+  }
   fs::remove_all(out);
 }
 
