@@ -253,3 +253,28 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   fs::remove_all(out);
 }
 
+
+// The seed-style drive calibrated to the end state: the secant on the load scale until the lungs'
+// mean SI extent gain matches the end labels' (within 0.25 mm), on sample_ct at 10 mm.
+TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {
+  const auto out = test::scratch("sim-calibrate");
+  const auto s = test::source_dir() / "sample_ct";
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (s / "exhale_labels.nii.gz").string() + " --spacing-mm 10 --out " +
+                      (out / "vox").string() + " 2>/dev/null"),
+            0);
+  const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+                          (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --calibrate-to " +
+                          (s / "inhale_labels.nii.gz").string() + " --out " + (out / "sim").string() + " 2>" + (out / "err.txt").string();
+  ASSERT_EQ(test::run(cmd), 0) << cmd;
+  const auto j = read_json(out / "sim/simulate.json");
+  const auto& c = j["results"]["calibration"];
+  const double target = c["target_si_gain_mm"], got = c["final_si_gain_mm"], scale = c["load_scale"];
+  std::printf("calibration: target SI gain %.2f mm, reached %.2f mm at load scale %.3f after %zu runs\n", target, got, scale,
+              c["iterations"].size());
+  EXPECT_GT(target, 5.0);  // sample_ct's lungs lengthen by about 20 mm
+  EXPECT_LT(std::fabs(got - target), 0.25);
+  EXPECT_GT(scale, 0.01);
+  EXPECT_LT(scale, 100.0);
+  EXPECT_GE(c["iterations"].size(), 2u);
+  fs::remove_all(out);
+}
