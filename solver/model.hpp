@@ -30,8 +30,8 @@ struct Model {
   double eta_of(std::size_t i) const { return constants[mat[i]].eta; }
   double inertia_of(std::size_t i) const { return mass[i] * dl * dl / 6; }  // I = m dl^2 / 6 (kg m^2)
   // The reference pairs within `support`, each once: upper rows (j > i) of the neighbour list, 4
-  // bytes per pair; every pair loop updates both ends (PairLoop), and a kernel that needs whole
-  // rows builds them (full_rows: tl_corrected). Per-pair constants (r0 = X_j - X_i, |r0|, weights,
+  // bytes per pair; every pair loop updates both ends (PairLoop; a row sum such as a moment
+  // matrix adds each pair's term to both particles). Per-pair constants (r0 = X_j - X_i, |r0|, weights,
   // kernel gradients) are recomputed from the reference positions in the loops rather than
   // stored: the recomputation is cheaper than the memory traffic it saves (spec 8.3).
   NeighbourList pairs;

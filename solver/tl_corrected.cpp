@@ -1,5 +1,7 @@
 #include "solver/tl_corrected.hpp"
 
+#include <omp.h>
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -52,8 +54,8 @@ inline M3 pk1(StressModel sm, const M3& F, double lam, double mu, double* psi) {
 }  // namespace
 
 void TlCorrected::setup(const Model& m) {
-  nb_ = full_rows(m.pairs);  // the correction matrices and forces sum whole rows
   m_ = &m;
+  pairs_.build(m.pairs, omp_get_max_threads());
   h_ = m.support / 2;
   L_.assign(9 * m.n, 0);
   F_.assign(9 * m.n, 0);
@@ -61,15 +63,19 @@ void TlCorrected::setup(const Model& m) {
   psi_.assign(m.n, 0);
   E_.resize(m.n);
   for (std::size_t i = 0; i < m.n; ++i) E_[i] = m.materials[m.mat[i]].youngs_modulus_pa;
-  for_each_particle(m.n, [&](std::size_t a) {
-    M3 M = M3::Zero();
-    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
-      const std::size_t b = nb_.index[q];
+  // M_a = -sum_b V_b gradW_ab (x) X_ab, each pair once: (b, a) has gradW and X of opposite sign,
+  // the same product, and V_a for V_b (accumulated in L_, then inverted in place).
+  for (std::size_t a = 0; a < m.n; ++a)
+    for (auto q = m.pairs.start[a]; q < m.pairs.start[a + 1]; ++q) {
+      const std::size_t b = m.pairs.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const double r = Xab.norm();
-      const Eigen::Vector3d g = wendland_c2_dr(r, h_) / r * Xab;
-      M -= m.volume[b] * g * Xab.transpose();
+      const M3 gX = (wendland_c2_dr(r, h_) / r * Xab) * Xab.transpose();
+      store(L_, a, load(L_, a) - m.volume[b] * gX);
+      store(L_, b, load(L_, b) - m.volume[a] * gX);
     }
+  for_each_particle(m.n, [&](std::size_t a) {
+    const M3 M = load(L_, a);
     // A particle with too few neighbours for an invertible moment matrix keeps L = I.
     Eigen::FullPivLU<M3> lu(M);
     store(L_, a, lu.isInvertible() && std::fabs(M.determinant()) > 1e-12 * std::pow(M.norm(), 3) ? M3(lu.inverse()) : M3::Identity());
@@ -84,17 +90,25 @@ double TlCorrected::omega_max(const Model& m) const {
 
 void TlCorrected::deformation(const State& s) {
   const Model& m = *m_;
-  for_each_particle(m.n, [&](std::size_t a) {
-    M3 A = M3::Zero();
-    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
-      const std::size_t b = nb_.index[q];
+  // A_a = -sum_b V_b x_ab (x) gradW_ab, each pair once ((b, a): x and gradW both change sign),
+  // accumulated in F_; then F_a = A_a L_a^T.
+  std::fill(F_.begin(), F_.end(), 0.0);
+  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+    M3 Aa = M3::Zero();
+    for (auto q = q0; q < q1; ++q) {
+      const std::size_t b = m.pairs.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
       const double r = Xab.norm();
-      A -= m.volume[b] * xab * (wendland_c2_dr(r, h_) / r * Xab).transpose();
+      const M3 xg = xab * (wendland_c2_dr(r, h_) / r * Xab).transpose();
+      Aa -= m.volume[b] * xg;
+      store(F_, b, load(F_, b) - m.volume[a] * xg);
     }
+    store(F_, a, load(F_, a) + Aa);
+  });
+  for_each_particle(m.n, [&](std::size_t a) {
     const M3 L = load(L_, a);
-    const M3 F = A * L.transpose();
+    const M3 F = load(F_, a) * L.transpose();
     store(F_, a, F);
     double psi = 0;
     const M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
@@ -106,29 +120,38 @@ void TlCorrected::deformation(const State& s) {
 template <bool Hourglass>
 void TlCorrected::force_pass(const State& s, Forces& f) {
   const Model& m = *m_;
-  for_each_particle(m.n, [&](std::size_t a) {
+  // Each pair once: the pair force V_a V_b [(P_a L_a + P_b L_b) gradW_ab + hourglass] acts on a
+  // and, with the opposite sign, on b ((b, a) has gradW, X, x and x/|x| of opposite sign, the same
+  // delta).
+  f.zero();
+  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
     const M3 PLa = load(PL_, a);
     M3 Fa;
     if constexpr (Hourglass) Fa = load(F_, a);
     Eigen::Vector3d acc = Eigen::Vector3d::Zero();
-    for (auto q = nb_.start[a]; q < nb_.start[a + 1]; ++q) {
-      const std::size_t b = nb_.index[q];
+    for (auto q = q0; q < q1; ++q) {
+      const std::size_t b = m.pairs.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const double r = Xab.norm();
       const Eigen::Vector3d g = wendland_c2_dr(r, h_) / r * Xab;
-      acc += m.volume[b] * ((PLa + load(PL_, b)) * g);
+      Eigen::Vector3d fab = (PLa + load(PL_, b)) * g;
       if constexpr (Hourglass) {
         const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
         const double xl = xab.norm();
         const Eigen::Vector3d xh = xab / xl;
         const double delta = ((Fa + load(F_, b)) * Xab - 2 * xab).dot(xh);
         const double E = 0.5 * (E_[a] + E_[b]);
-        acc += 0.5 * alpha_ * m.volume[b] * wendland_c2(r, h_) / (r * r) * E * delta * xh;
+        fab += 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * E * delta * xh;
       }
+      fab *= m.volume[a] * m.volume[b];
+      acc += fab;
+      f.fx[b] -= fab[0];
+      f.fy[b] -= fab[1];
+      f.fz[b] -= fab[2];
     }
-    f.fx[a] = m.volume[a] * acc[0];
-    f.fy[a] = m.volume[a] * acc[1];
-    f.fz[a] = m.volume[a] * acc[2];
+    f.fx[a] += acc[0];
+    f.fy[a] += acc[1];
+    f.fz[a] += acc[2];
   });
 }
 

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "solver/formulation.hpp"
+#include "solver/pair_loop.hpp"
 
 namespace lungmps::solver {
 
@@ -41,7 +42,7 @@ class TlCorrected : public Formulation {
   template <bool Hourglass>
   void force_pass(const State& s, Forces& f);
   const Model* m_ = nullptr;
-  NeighbourList nb_;  // full rows of m_->pairs
+  PairLoop pairs_;  // each pair once, both ends updated
   StressModel model_;
   double alpha_;
   double h_ = 0;
