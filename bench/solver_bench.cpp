@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "particles/proc_status.hpp"
 #include "particles/vtu_io.hpp"
 #include "stability_suite.hpp"
 #include "solver/simulation.hpp"
@@ -42,15 +43,6 @@ json scene_for(const std::string& form, const std::string& integ, double kappa, 
 // (set in main), so a case does not reuse what an earlier one left in the heap. The figures are the
 // solver's whole footprint: model, state, neighbour list, the formulation's per-particle arrays,
 // the implicit matrix and the CG vectors; the peak includes the neighbour search of the setup.
-long proc_status_kb(const char* key) {
-  std::ifstream f("/proc/self/status");
-  std::string line;
-  const std::string k = std::string(key) + ":";
-  while (std::getline(f, line))
-    if (line.compare(0, k.size(), k) == 0) return std::stol(line.substr(k.size()));
-  return -1;
-}
-
 struct MemoryProbe {
   long base_kb = 0;
   MemoryProbe() {

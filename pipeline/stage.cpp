@@ -6,35 +6,17 @@
 
 #include <cmath>
 #include <csignal>
-#include <fstream>
 #include <iostream>
 #include <sstream>
 
 #include "lungmps_version.hpp"
 #include "particles/error.hpp"
+#include "particles/proc_status.hpp"
 #include "particles/stop.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/sha256.hpp"
 
 namespace lungmps {
-
-namespace {
-// The process's peak resident set (VmHWM, kB; Linux), or -1 where it cannot be read.
-long peak_resident_kb() {
-  std::ifstream f("/proc/self/status");
-  std::string line;
-  while (std::getline(f, line))
-    if (line.rfind("VmHWM:", 0) == 0) {
-      try {
-        return std::stol(line.substr(6));
-      } catch (const std::exception&) {
-        return -1;
-      }
-    }
-  return -1;
-}
-}  // namespace
-
 
 namespace fs = std::filesystem;
 
@@ -212,7 +194,7 @@ int run_stage(const StageDef& def, int argc, char** argv) {
     def.run(ctx);
 
     const double wall = log.elapsed_s();
-    const long peak_kb = peak_resident_kb();
+    const long peak_kb = proc_status_kb("VmHWM");  // the process's peak resident set
     nlohmann::json summary = {{"stage", def.name},
                               {"version", LUNGMPS_VERSION},
                               {"command", cmdline},
