@@ -28,6 +28,14 @@ struct NeighbourList {
 NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius,
                                Rows rows = Rows::full);
 
+// f(i, j, q) once per entry q of the list (j = index[q] in row i), rows in order, sequentially: for
+// an upper list, once per pair i < j (the setup's sums that add each pair's term to both ends).
+template <typename F>
+void for_each_pair(const NeighbourList& nb, F&& f) {
+  for (std::size_t i = 0; i < nb.size(); ++i)
+    for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) f(i, std::size_t(nb.index[q]), q);
+}
+
 // The full rows of an upper list (each row: the lower neighbours, then the upper ones, sorted).
 NeighbourList full_rows(const NeighbourList& upper);
 

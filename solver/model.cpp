@@ -48,21 +48,19 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
   auto id_of = [&](std::size_t i) { return ps.id.size() == m.n ? ps.id[i] : std::int64_t(i); };
   {
     std::vector<double> ni(m.n, 0.0), s2(m.n, 0.0);
-    for (std::size_t i = 0; i < m.n; ++i)
-      for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
-        const std::size_t j = m.pairs.index[q];
-        const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
-        const double r2 = dx * dx + dy * dy + dz * dz, w = mps_weight(std::sqrt(r2), m.support);
-        // Two particles at one place have no reference direction (1/|r0| in every pair kernel).
-        if (r2 < 1e-6 * m.dl * m.dl)
-          throw InputError("particles " + std::to_string(id_of(i)) + " and " + std::to_string(id_of(j)) + " lie " +
-                           std::to_string(units::si_to_mm(std::sqrt(r2))) + " mm apart (spacing " + std::to_string(ps.spacing_mm) +
-                           " mm): duplicated or overlapping particles");
-        ni[i] += w;
-        ni[j] += w;
-        s2[i] += r2 * w;
-        s2[j] += r2 * w;
-      }
+    for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+      const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
+      const double r2 = dx * dx + dy * dy + dz * dz, w = mps_weight(std::sqrt(r2), m.support);
+      // Two particles at one place have no reference direction (1/|r0| in every pair kernel).
+      if (r2 < 1e-6 * m.dl * m.dl)
+        throw InputError("particles " + std::to_string(id_of(i)) + " and " + std::to_string(id_of(j)) + " lie " +
+                         std::to_string(units::si_to_mm(std::sqrt(r2))) + " mm apart (spacing " + std::to_string(ps.spacing_mm) +
+                         " mm): duplicated or overlapping particles");
+      ni[i] += w;
+      ni[j] += w;
+      s2[i] += r2 * w;
+      s2[j] += r2 * w;
+    });
     for (std::size_t i = 0; i < m.n; ++i)
       if (ni[i] > best_n * (1 + 1e-12)) { best_n = ni[i]; best_s2 = s2[i]; }
   }

@@ -228,6 +228,11 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     NodalLoad nl;
     nl.type = ld.type;
     nl.profile = ld.profile;
+    // A body force keeps its acceleration (f_i = m_i a), not a force per particle.
+    nl.per_mass = ld.type == "body_force";
+    if (nl.per_mass)
+      for (int a = 0; a < 3; ++a) nl.accel[a] = ld.vector[std::size_t(a)];
+    const double accel_norm = std::sqrt(nl.accel[0] * nl.accel[0] + nl.accel[1] * nl.accel[1] + nl.accel[2] * nl.accel[2]);
     auto add = [&](std::size_t i, double fx, double fy, double fz) {
       nl.idx.push_back(std::uint32_t(i));
       nl.fx.push_back(fx);
@@ -258,15 +263,11 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
         if (ps.surface[i] && A > 1e-6 * amax && -az[i] / A >= cosmax && in_region(ld.region, ps, ext, i)) seed[i] = 1;
       }
-      const auto& pr = model_.pairs;
-      for (std::size_t i = 0; i < n; ++i) {
-        if (seed[i]) take[i] = 1;
-        for (auto q = pr.start[i]; q < pr.start[i + 1]; ++q) {
-          const std::size_t j = pr.index[q];
-          if (seed[i] && in_region(ld.region, ps, ext, j)) take[j] = 1;
-          if (seed[j] && in_region(ld.region, ps, ext, i)) take[i] = 1;
-        }
-      }
+      take = seed;
+      for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+        if (seed[i] && in_region(ld.region, ps, ext, j)) take[j] = 1;
+        if (seed[j] && in_region(ld.region, ps, ext, i)) take[i] = 1;
+      });
     } else {
       for (std::size_t i = 0; i < n; ++i) take[i] = in_region(ld.region, ps, ext, i);
     }
@@ -326,20 +327,18 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       std::vector<double> face_dirs;
       if (morph) {
         const double face2 = 1.01 * model_.dl * model_.dl;
-        const auto& pr = model_.pairs;
         face_dirs.assign(3 * n, 0.0);
-        for (std::size_t i = 0; i < n; ++i)
-          for (auto q = pr.start[i]; q < pr.start[i + 1]; ++q) {
-            const std::size_t j = pr.index[q];
-            if (ps.label[j] == ps.label[i]) continue;
-            const double r[3] = {model_.X[j] - model_.X[i], model_.Y[j] - model_.Y[i], model_.Z[j] - model_.Z[i]};
-            const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-            if (r2 > face2) continue;
-            for (int a = 0; a < 3; ++a) {
-              face_dirs[3 * i + std::size_t(a)] += r[a] / std::sqrt(r2);
-              face_dirs[3 * j + std::size_t(a)] -= r[a] / std::sqrt(r2);
-            }
+        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+          if (ps.label[j] == ps.label[i]) return;
+          const double r[3] = {model_.X[j] - model_.X[i], model_.Y[j] - model_.Y[i], model_.Z[j] - model_.Z[i]};
+          const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+          if (r2 > face2) return;
+          const double len = std::sqrt(r2);
+          for (int a = 0; a < 3; ++a) {
+            face_dirs[3 * i + std::size_t(a)] += r[a] / len;
+            face_dirs[3 * j + std::size_t(a)] -= r[a] / len;
           }
+        });
       }
       for (std::size_t i = 0; i < n; ++i) {
         if (!take[i] || ps.surface[i] == kOpenSurface) continue;
@@ -391,11 +390,9 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
     for (std::size_t i = 0; i < n; ++i) {
       if (!take[i]) continue;
       if (ps.surface[i] == kOpenSurface && ld.type != "body_force") continue;  // cut tissue carries no surface load
-      if (ld.type == "body_force") {
-        nl.per_mass = true;
-        for (int a = 0; a < 3; ++a) nl.accel[a] = ld.vector[std::size_t(a)];
+      if (nl.per_mass) {
         nl.idx.push_back(std::uint32_t(i));
-        nl.total_n += model_.mass[i] * std::sqrt(ld.vector[0] * ld.vector[0] + ld.vector[1] * ld.vector[1] + ld.vector[2] * ld.vector[2]);
+        nl.total_n += model_.mass[i] * accel_norm;
         continue;
       }
       const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
@@ -1021,19 +1018,17 @@ void Simulation::check_state(bool pairs) {
                            " s too large for the material, or a load too large)");
   }
   if (!pairs) return;
-  for (std::size_t i = 0; i < m.n; ++i)
-    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
-      const std::size_t j = m.pairs.index[q];
-      const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
-      const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
-      const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
-      if (ratio > scene_.max_stretch || ratio < scene_.min_stretch)
-        throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
-                             std::to_string(i) + " and " + std::to_string(j) + " is " +
-                             (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +
-                             " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) +
-                             "): the load is too large for the material, or the run is unstable");
-    }
+  for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+    const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
+    const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
+    const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
+    if (ratio > scene_.max_stretch || ratio < scene_.min_stretch)
+      throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
+                           std::to_string(i) + " and " + std::to_string(j) + " is " +
+                           (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +
+                           " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) +
+                           "): the load is too large for the material, or the run is unstable");
+  });
 }
 
 Energies Simulation::energies() {

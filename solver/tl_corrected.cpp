@@ -65,15 +65,13 @@ void TlCorrected::setup(const Model& m) {
   for (std::size_t i = 0; i < m.n; ++i) E_[i] = m.materials[m.mat[i]].youngs_modulus_pa;
   // M_a = -sum_b V_b gradW_ab (x) X_ab, each pair once: (b, a) has gradW and X of opposite sign,
   // the same product, and V_a for V_b (accumulated in L_, then inverted in place).
-  for (std::size_t a = 0; a < m.n; ++a)
-    for (auto q = m.pairs.start[a]; q < m.pairs.start[a + 1]; ++q) {
-      const std::size_t b = m.pairs.index[q];
-      const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
-      const double r = Xab.norm();
-      const M3 gX = (wendland_c2_dr(r, h_) / r * Xab) * Xab.transpose();
-      store(L_, a, load(L_, a) - m.volume[b] * gX);
-      store(L_, b, load(L_, b) - m.volume[a] * gX);
-    }
+  for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t) {
+    const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
+    const double r = Xab.norm();
+    const M3 gX = (wendland_c2_dr(r, h_) / r * Xab) * Xab.transpose();
+    store(L_, a, load(L_, a) - m.volume[b] * gX);
+    store(L_, b, load(L_, b) - m.volume[a] * gX);
+  });
   for_each_particle(m.n, [&](std::size_t a) {
     const M3 M = load(L_, a);
     // A particle with too few neighbours for an invertible moment matrix keeps L = I.

@@ -69,24 +69,21 @@ Viscosity::Viscosity(const Model& m) : m_(m) {
   // isotropic second moments) and the matrix symmetric.
   pairs_.build(m.pairs, omp_get_max_threads());
   moment_.assign(m.n, 0.0);
-  for (std::size_t i = 0; i < m.n; ++i)
-    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
-      const std::size_t j = m.pairs.index[q];
-      const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
-      const double r2 = dx * dx + dy * dy + dz * dz, t = mps_weight(std::sqrt(r2), m.support) * r2;
-      moment_[i] += t;
-      moment_[j] += t;
-    }
+  for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+    const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
+    const double r2 = dx * dx + dy * dy + dz * dz, t = mps_weight(std::sqrt(r2), m.support) * r2;
+    moment_[i] += t;
+    moment_[j] += t;
+  });
   for (auto& s2 : moment_)
     if (!(s2 > 0)) s2 = m.lambda0 * m.n0;
   // Gershgorin bound of M^-1 C: 2 sum_j c_ij / m_i.
   std::vector<double> row(m.n, 0.0);
-  for (std::size_t i = 0; i < m.n; ++i)
-    for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
-      const double c = coefficient(i, m.pairs.index[q]);
-      row[i] += c;
-      row[m.pairs.index[q]] += c;
-    }
+  for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+    const double c = coefficient(i, j);
+    row[i] += c;
+    row[j] += c;
+  });
   double r = 0;
   for (std::size_t i = 0; i < m.n; ++i) r = std::max(r, 2 * row[i] / m.mass[i]);
   max_rate_ = r;
@@ -128,11 +125,10 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
       for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) od[q] = float(dt * coefficient(i, m.pairs.index[q]));
     });
     dg.assign(m.mass.begin(), m.mass.end());
-    for (std::size_t i = 0; i < n; ++i)
-      for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
-        dg[i] += double(od[q]);
-        dg[m.pairs.index[q]] += double(od[q]);
-      }
+    for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t q) {
+      dg[i] += double(od[q]);
+      dg[j] += double(od[q]);
+    });
     for (auto* x : {&solver_->r, &solver_->p, &solver_->cy}) x->assign(3 * n, 0.0);
     solver_dt_ = dt;
   }
