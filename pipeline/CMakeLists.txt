@@ -6,6 +6,7 @@ add_library(lungmps_pipeline STATIC
   stage.cpp
   csv.cpp
   png.cpp
+  landmark_analysis.cpp
 )
 target_include_directories(lungmps_pipeline PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 find_package(ZLIB REQUIRED)

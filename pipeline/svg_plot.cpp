@@ -84,8 +84,11 @@ std::string line_plot_svg(const std::string& title, const std::string& xl, const
   int row = 0;
   for (const auto& s : series) {
     if (s.points) {
+      // A cloud of many points: small translucent dots, so that where they crowd still shows.
+      const bool cloud = s.x.size() > 200;
       for (std::size_t i = 0; i < s.x.size(); ++i)
-        o << "<circle cx=\"" << f.X(s.x[i]) << "\" cy=\"" << f.Y(s.y[i]) << "\" r=\"3\" fill=\"" << s.colour << "\"/>";
+        o << "<circle cx=\"" << f.X(s.x[i]) << "\" cy=\"" << f.Y(s.y[i]) << "\" r=\"" << (cloud ? "1.6" : "3") << "\" fill=\"" << s.colour
+          << (cloud ? "\" fill-opacity=\"0.45" : "") << "\"/>";
     } else {
       o << "<polyline fill=\"none\" stroke=\"" << s.colour << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "")
         << " points=\"";

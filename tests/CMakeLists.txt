@@ -28,7 +28,7 @@ function(lungmps_test name)
 endfunction()
 
 lungmps_test(unit_core_tests LABEL unit
-  SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp
+  SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp
   LIBS lungmps_pipeline)
 lungmps_test(unit_segmentation_tests LABEL unit
   SOURCES unit/morphology_test.cpp

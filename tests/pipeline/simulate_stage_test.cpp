@@ -114,6 +114,14 @@ TEST(SimulateStage, BadScenesFailWithTheKeyAndNoOutput) {
 // Start labels -> voxelize (with `vox_args`) -> simulate surface-driven to `target` -> compare with
 // `truth` and `landmarks` (compare's `landmark_args`), in out/vox, out/sim, out/cmp; stderr to
 // out/err.txt. False (with the step named in the failure) where a stage fails.
+// The headline figures of compare's landmark analysis, for the test log.
+static void print_analysis(const char* what, const nlohmann::json& an) {
+  const auto& ns = an["near_surface"];
+  std::printf("%s analysis: affine residual %.2f mm; at the surface true %.2f normal / %.2f tangential, error %.2f / %.2f mm\n", what,
+              an["affine"]["true_motion_residual_mm"].get<double>(), ns["true_normal_mm"].get<double>(),
+              ns["true_tangential_mm"].get<double>(), ns["error_normal_mm"].get<double>(), ns["error_tangential_mm"].get<double>());
+}
+
 static ::testing::AssertionResult surface_driven_chain(const fs::path& out, const fs::path& start, const std::string& vox_args,
                                                 const fs::path& target, const fs::path& truth, const fs::path& landmarks,
                                                 const std::string& landmark_args) {
@@ -162,6 +170,17 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   EXPECT_LT(sj["results"]["target_surface"]["distance_to_go_mm"]["mean"].get<double>(), 0.3);
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
+  EXPECT_TRUE(fs::exists(out / "cmp/landmark_displacement.svg"));
+  // What the error is made of: the phantom's motion is nearly affine (its best affine fit leaves
+  // 0.85 mm); at the start surface it is mostly sliding (4.4 mm normal, 12.8 mm tangential), and a
+  // normal-only pull recovers the sliding by elasticity (tangential error 2.0 mm).
+  const auto& an = r["landmarks"]["analysis"];
+  print_analysis("sample_ct", an);
+  EXPECT_LT(an["affine"]["true_motion_residual_mm"].get<double>(), 1.5);
+  EXPECT_GT(an["near_surface"]["n"].get<int>(), 100);
+  EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 2 * an["near_surface"]["true_normal_mm"].get<double>());
+  EXPECT_LT(an["near_surface"]["error_tangential_mm"].get<double>(), 0.25 * an["near_surface"]["true_tangential_mm"].get<double>());
+  EXPECT_LT(an["near_surface"]["error_normal_mm"].get<double>(), 0.6);
   // The report gathers each stage's wall time and peak memory from the summaries beside it.
   for (const char* st : {"vox", "sim"}) {
     EXPECT_GT(r["stage_wall_time_s"].value(st, 0.0), 0.0) << st;
@@ -250,6 +269,15 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
   EXPECT_NEAR(base, 11.70, 0.05);
   EXPECT_LT(tre, 8.5);
+  // Why: no affine map comes within 8 mm of these points (the best fit of the true motion itself
+  // leaves 9.28 mm at 5 mm spacing); at the start surface the true motion is mostly sliding (5.6 mm
+  // normal, 11.5 mm tangential), which a label map does not carry, and the error is mostly
+  // tangential (README, "What the landmark error is made of").
+  const auto& an = r["landmarks"]["analysis"];
+  print_analysis("learn2reg", an);
+  EXPECT_GT(an["affine"]["true_motion_residual_mm"].get<double>(), 8.0);
+  EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 1.5 * an["near_surface"]["true_normal_mm"].get<double>());
+  EXPECT_GT(an["near_surface"]["error_tangential_mm"].get<double>(), 2 * an["near_surface"]["error_normal_mm"].get<double>());
   fs::remove_all(out);
 }
 
