@@ -69,6 +69,40 @@ Vec3d apply_affine(const Affine& a, const Vec3d& p) {
   return q;
 }
 
+double polynomial_fit_residual(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, int degree, const std::string& what) {
+  const std::size_t n = from.size();
+  if (n != to.size()) throw InputError(what + ": " + std::to_string(n) + " start points against " + std::to_string(to.size()) + " end points");
+  std::vector<std::array<int, 3>> monos;
+  for (int a = 0; a <= degree; ++a)
+    for (int b = 0; a + b <= degree; ++b)
+      for (int c = 0; a + b + c <= degree; ++c) monos.push_back({a, b, c});
+  const std::size_t m = monos.size();
+  if (n < 3 * m)
+    throw InputError(what + ": a degree-" + std::to_string(degree) + " fit needs at least " + std::to_string(3 * m) + " points, got " +
+                     std::to_string(n));
+  // Centred and scaled to unit spread, so that the monomials stay of order one.
+  Vec3d c{0, 0, 0}, sd{0, 0, 0};
+  for (const auto& p : from)
+    for (std::size_t a = 0; a < 3; ++a) c[a] += p[a] / double(n);
+  for (const auto& p : from)
+    for (std::size_t a = 0; a < 3; ++a) sd[a] += (p[a] - c[a]) * (p[a] - c[a]) / double(n);
+  for (auto& v : sd) v = v > 0 ? std::sqrt(v) : 1.0;
+  const auto rows = static_cast<Eigen::Index>(n), cols = static_cast<Eigen::Index>(m);
+  Eigen::MatrixXd X(rows, cols), U(rows, 3);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = (from[i][0] - c[0]) / sd[0], y = (from[i][1] - c[1]) / sd[1], z = (from[i][2] - c[2]) / sd[2];
+    for (std::size_t k = 0; k < m; ++k)
+      X(Eigen::Index(i), Eigen::Index(k)) = std::pow(x, monos[k][0]) * std::pow(y, monos[k][1]) * std::pow(z, monos[k][2]);
+    for (std::size_t a = 0; a < 3; ++a) U(Eigen::Index(i), Eigen::Index(a)) = to[i][a] - from[i][a];
+  }
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X);
+  if (qr.rank() < cols) throw InputError(what + ": the points do not determine a degree-" + std::to_string(degree) + " fit");
+  const Eigen::MatrixXd R = X * qr.solve(U) - U;
+  double s = 0;
+  for (Eigen::Index i = 0; i < R.rows(); ++i) s += R.row(i).norm();
+  return s / double(n);
+}
+
 nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double surface_band_mm, double depth_bin_mm) {
   nlohmann::json out = nlohmann::json::object();
   const std::size_t n = s.size();
@@ -128,6 +162,15 @@ nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double su
     } catch (const InputError&) {
       out["affine"] = nullptr;  // coplanar points: no affine map is determined
     }
+    nlohmann::json poly = nlohmann::json::object();
+    for (int deg = 1; deg <= 3; ++deg) {
+      try {
+        poly[std::to_string(deg)] = polynomial_fit_residual(p0, p1, deg, "landmarks");
+      } catch (const InputError&) {
+        break;  // too few points, or points that do not determine the fit
+      }
+    }
+    out["true_motion_polynomial_residual_mm"] = poly;
   }
 
   // Near the start surface: normal and tangential parts of the true motion and of the error.

@@ -28,10 +28,17 @@ using Affine = std::array<std::array<double, 4>, 3>;
 Affine fit_affine(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, const std::string& what);
 Vec3d apply_affine(const Affine& a, const Vec3d& p);
 
+// The mean distance (mm) left when each component of to - from is fitted, in least squares, by a
+// polynomial of total degree `degree` (1: affine, 4 terms; 2: 10; 3: 20) in the centred, scaled
+// start coordinates: how rich a field the motion needs. Throws InputError (naming `what`) with fewer
+// than three points per term.
+double polynomial_fit_residual(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, int degree, const std::string& what);
+
 // The decomposition above as JSON (mm): per axis true and predicted mean, SD, the regression slope
 // of the predicted on the true displacement and their correlation; the mean error vector and the
 // error once it is removed; the residual of the best affine fit of the true motion and of the
-// prediction corrected by its best affine map; the normal / tangential split of the points within
+// prediction corrected by its best affine map; the residual of the best polynomial fits of the true
+// motion of degree 1 to 3 (where there are enough points); the normal / tangential split of the points within
 // `surface_band_mm` of the start surface; the error in depth bins of `depth_bin_mm`.
 nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double surface_band_mm, double depth_bin_mm);
 

@@ -177,6 +177,7 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   const auto& an = r["landmarks"]["analysis"];
   print_analysis("sample_ct", an);
   EXPECT_LT(an["affine"]["true_motion_residual_mm"].get<double>(), 1.5);
+  EXPECT_LT(an["true_motion_polynomial_residual_mm"]["3"].get<double>(), 0.3);  // the phantom's field is cubic at most (0.03 mm)
   EXPECT_GT(an["near_surface"]["n"].get<int>(), 100);
   EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 2 * an["near_surface"]["true_normal_mm"].get<double>());
   EXPECT_LT(an["near_surface"]["error_tangential_mm"].get<double>(), 0.25 * an["near_surface"]["true_tangential_mm"].get<double>());
@@ -276,6 +277,9 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   const auto& an = r["landmarks"]["analysis"];
   print_analysis("learn2reg", an);
   EXPECT_GT(an["affine"]["true_motion_residual_mm"].get<double>(), 8.0);
+  // Even a cubic field in the start position (60 parameters) fitted to the true points themselves
+  // leaves more than the 4 mm (4.79 mm).
+  EXPECT_GT(an["true_motion_polynomial_residual_mm"]["3"].get<double>(), 4.0);
   EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 1.5 * an["near_surface"]["true_normal_mm"].get<double>());
   EXPECT_GT(an["near_surface"]["error_tangential_mm"].get<double>(), 2 * an["near_surface"]["error_normal_mm"].get<double>());
   fs::remove_all(out);

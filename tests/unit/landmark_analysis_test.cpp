@@ -135,3 +135,40 @@ TEST(LandmarkAnalysis, AnExactPredictionHasNoErrorAndNoSurfaceWithoutStartLabels
   EXPECT_FALSE(j.contains("by_depth"));
   EXPECT_TRUE(analyse_landmarks({}, 3.0, 5.0).empty());
 }
+
+TEST(LandmarkAnalysis, PolynomialFitsLeaveNothingOfAFieldOfTheirDegree) {
+  // A quadratic field: the degree-2 and degree-3 fits reproduce it, the affine fit does not.
+  const auto p = cloud(200, 4);
+  std::vector<Vec3d> q;
+  for (const auto& x : p) {
+    const double a = x[0] / 80, b = (x[1] - 30) / 80, c = (x[2] - 1800) / 80;
+    q.push_back({x[0] + 2 + 3 * a * a, x[1] - 4 * a * c + b, x[2] + 5 * c * c - 2 * b});
+  }
+  const double r1 = polynomial_fit_residual(p, q, 1, "points.csv"), r2 = polynomial_fit_residual(p, q, 2, "points.csv"),
+               r3 = polynomial_fit_residual(p, q, 3, "points.csv");
+  EXPECT_GT(r1, 0.5);
+  EXPECT_LT(r2, 1e-9);
+  EXPECT_LT(r3, 1e-9);
+  // Degree 1 is the affine fit.
+  const Affine f = fit_affine(p, q, "points.csv");
+  double ra = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const Vec3d g = apply_affine(f, p[i]);
+    ra += std::sqrt(std::pow(g[0] - q[i][0], 2) + std::pow(g[1] - q[i][1], 2) + std::pow(g[2] - q[i][2], 2)) / double(p.size());
+  }
+  EXPECT_NEAR(r1, ra, 1e-9);
+  // Too few points for 20 terms.
+  EXPECT_THROW(polynomial_fit_residual({p.begin(), p.begin() + 40}, {q.begin(), q.begin() + 40}, 3, "points.csv"), InputError);
+  std::vector<LandmarkSample> v;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    LandmarkSample s;
+    s.start = p[i];
+    s.end = q[i];
+    s.predicted = p[i];
+    v.push_back(s);
+  }
+  const auto j = analyse_landmarks(v, 3.0, 5.0)["true_motion_polynomial_residual_mm"];
+  EXPECT_NEAR(double(j["1"]), r1, 1e-12);
+  EXPECT_NEAR(double(j["2"]), r2, 1e-12);
+  EXPECT_EQ(j.size(), 3u);
+}
