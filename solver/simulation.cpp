@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <map>
@@ -1022,12 +1023,23 @@ void Simulation::check_state(bool pairs) {
     const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
     const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
     const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
-    if (ratio > scene_.max_stretch || ratio < scene_.min_stretch)
+    if (ratio > scene_.max_stretch || ratio < scene_.min_stretch) {
+      // Where it is (reference positions, mm, patient frame: find them in the particle file).
+      auto at = [&](std::size_t k) {
+        char b[96];
+        std::snprintf(b, sizeof b, "(%.1f, %.1f, %.1f) mm", units::si_to_mm(m.X[k]), units::si_to_mm(m.Y[k]), units::si_to_mm(m.Z[k]));
+        return std::string(b);
+      };
+      const std::string why = targets_.empty()
+                                  ? "the load is too large for the material, or the run is unstable"
+                                  : "the load is too large for the material, or the run is unstable; with target_surface, tissue "
+                                    "thinner than the distance its surface moves can fold (try a coarser spacing or a "
+                                    "smaller max_pull_mm)";
       throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
-                           std::to_string(i) + " and " + std::to_string(j) + " is " +
+                           std::to_string(i) + " at " + at(i) + " and " + std::to_string(j) + " at " + at(j) + " is " +
                            (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +
-                           " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) +
-                           "): the load is too large for the material, or the run is unstable");
+                           " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) + "): " + why);
+    }
   });
 }
 
