@@ -32,6 +32,75 @@ std::string mm(double v) {
   return b;
 }
 
+// A landmark with its depth below the start surface and the surface's outward normal there (the
+// gradient of the start tissue's signed distance, by central differences over half a voxel), when
+// that distance is known.
+LandmarkSample landmark_sample(const Vec3d& start, const Vec3d& end, const Vec3d& predicted, const Volume<float>* sdf) {
+  LandmarkSample ls;
+  ls.start = start;
+  ls.end = end;
+  ls.predicted = predicted;
+  if (!sdf) return ls;
+  const auto& sp = sdf->grid.spacing;
+  const double h = 0.5 * std::min({sp[0], sp[1], sp[2]});
+  ls.depth_mm = std::max(0.0, -sample_trilinear(*sdf, start));
+  for (std::size_t a = 0; a < 3; ++a) {
+    Vec3d hi = start, lo = start;
+    hi[a] += h;
+    lo[a] -= h;
+    ls.normal[a] = sample_trilinear(*sdf, hi) - sample_trilinear(*sdf, lo);
+  }
+  const double len = std::sqrt(ls.normal[0] * ls.normal[0] + ls.normal[1] * ls.normal[1] + ls.normal[2] * ls.normal[2]);
+  if (len > 0)
+    for (double& c : ls.normal) c /= len;
+  ls.has_surface = true;
+  return ls;
+}
+
+// Predicted against true displacement of the landmarks, one colour per axis, and the identity.
+std::string displacement_plot_svg(const std::vector<LandmarkSample>& samples) {
+  std::vector<Series> ax;
+  const char* names[3] = {"x (LR)", "y (AP)", "z (SI)"};
+  const char* colours[3] = {"#1f77b4", "#2ca02c", "#d62728"};
+  double lo = 0, hi = 0;
+  for (std::size_t a = 0; a < 3; ++a) {
+    Series sr;
+    sr.label = names[a];
+    sr.colour = colours[a];
+    sr.points = true;
+    for (const auto& q : samples) {
+      sr.x.push_back(q.end[a] - q.start[a]);
+      sr.y.push_back(q.predicted[a] - q.start[a]);
+      lo = std::min({lo, sr.x.back(), sr.y.back()});
+      hi = std::max({hi, sr.x.back(), sr.y.back()});
+    }
+    ax.push_back(sr);
+  }
+  Series id;
+  id.label = "predicted = true";
+  id.colour = "#555555";
+  id.dashed = true;
+  id.x = {lo, hi};
+  id.y = {lo, hi};
+  ax.push_back(id);
+  return line_plot_svg("Landmark displacement per axis: predicted against true", "true displacement (mm)", "predicted displacement (mm)", ax);
+}
+
+// The analysis's headline figures, for the log.
+std::string analysis_line(const nlohmann::json& an, double band_mm) {
+  const auto& ev = an["mean_error_vector_mm"];
+  std::string line = "landmarks: mean error vector (" + mm(ev[0]) + ", " + mm(ev[1]) + ", " + mm(ev[2]) + ") mm";
+  if (an.contains("affine") && !an["affine"].is_null())
+    line += "; the best affine fit of the true motion leaves " + mm(an["affine"]["true_motion_residual_mm"]) + " mm";
+  if (an.contains("near_surface")) {
+    const auto& ns = an["near_surface"];
+    line += "; within " + mm(band_mm) + " mm of the start surface (" + std::to_string(std::size_t(ns["n"])) + " points) the true motion is " +
+            mm(ns["true_normal_mm"]) + " mm normal and " + mm(ns["true_tangential_mm"]) + " mm tangential, the error " +
+            mm(ns["error_normal_mm"]) + " and " + mm(ns["error_tangential_mm"]) + " mm";
+  }
+  return line;
+}
+
 nlohmann::json stats(std::vector<double> v) {
   if (v.empty()) return nullptr;
   double s = 0, s2 = 0;
@@ -265,25 +334,7 @@ int main(int argc, char** argv) {
         const double b = std::sqrt(std::pow(p.a[0] - p.b[0], 2) + std::pow(p.a[1] - p.b[1], 2) + std::pow(p.a[2] - p.b[2], 2));
         err.push_back(e);
         base.push_back(b);
-        LandmarkSample ls;
-        ls.start = p.a;
-        ls.end = p.b;
-        ls.predicted = q;
-        if (has_start) {
-          const double h = 0.5 * std::min({start.grid.spacing[0], start.grid.spacing[1], start.grid.spacing[2]});
-          ls.depth_mm = std::max(0.0, -sample_trilinear(tissue_sdf, p.a));
-          for (std::size_t a = 0; a < 3; ++a) {
-            Vec3d hi = p.a, lo = p.a;
-            hi[a] += h;
-            lo[a] -= h;
-            ls.normal[a] = sample_trilinear(tissue_sdf, hi) - sample_trilinear(tissue_sdf, lo);
-          }
-          const double len = std::sqrt(ls.normal[0] * ls.normal[0] + ls.normal[1] * ls.normal[1] + ls.normal[2] * ls.normal[2]);
-          if (len > 0)
-            for (double& c : ls.normal) c /= len;
-          ls.has_surface = true;
-        }
-        samples.push_back(ls);
+        samples.push_back(landmark_sample(p.a, p.b, q, has_start ? &tissue_sdf : nullptr));
         char row[512];
         std::snprintf(row, sizeof row, "%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2],
                       p.b[0], p.b[1], p.b[2], q[0], q[1], q[2], e, b);
@@ -295,48 +346,8 @@ int main(int argc, char** argv) {
       rep["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}, {"outside_particles", outside}};
       const double band = has_start ? 2 * std::max({start.grid.spacing[0], start.grid.spacing[1], start.grid.spacing[2]}) : 0;
       rep["landmarks"]["analysis"] = analyse_landmarks(samples, band, 5.0);
-      {
-        const auto& an = rep["landmarks"]["analysis"];
-        std::vector<Series> ax;
-        const char* names[3] = {"x (LR)", "y (AP)", "z (SI)"};
-        const char* colours[3] = {"#1f77b4", "#2ca02c", "#d62728"};
-        double lo = 0, hi = 0;
-        for (std::size_t a = 0; a < 3; ++a) {
-          Series sr;
-          sr.label = names[a];
-          sr.colour = colours[a];
-          sr.points = true;
-          for (const auto& q : samples) {
-            sr.x.push_back(q.end[a] - q.start[a]);
-            sr.y.push_back(q.predicted[a] - q.start[a]);
-            lo = std::min({lo, sr.x.back(), sr.y.back()});
-            hi = std::max({hi, sr.x.back(), sr.y.back()});
-          }
-          ax.push_back(sr);
-        }
-        Series id;
-        id.label = "predicted = true";
-        id.colour = "#555555";
-        id.dashed = true;
-        id.x = {lo, hi};
-        id.y = {lo, hi};
-        ax.push_back(id);
-        for (auto& f : write_plot(ctx.out.string(), "landmark_displacement",
-                                  line_plot_svg("Landmark displacement per axis: predicted against true", "true displacement (mm)",
-                                                "predicted displacement (mm)", ax)))
-          plots.push_back(f);
-        const auto& ev = an["mean_error_vector_mm"];
-        std::string line = "landmarks: mean error vector (" + mm(ev[0]) + ", " + mm(ev[1]) + ", " + mm(ev[2]) + ") mm";
-        if (an.contains("affine") && !an["affine"].is_null())
-          line += "; the best affine fit of the true motion leaves " + mm(an["affine"]["true_motion_residual_mm"]) + " mm";
-        if (an.contains("near_surface")) {
-          const auto& ns = an["near_surface"];
-          line += "; within " + mm(band) + " mm of the start surface (" + std::to_string(std::size_t(ns["n"])) + " points) the true motion is " +
-                  mm(ns["true_normal_mm"]) + " mm normal and " + mm(ns["true_tangential_mm"]) + " mm tangential, the error " +
-                  mm(ns["error_normal_mm"]) + " and " + mm(ns["error_tangential_mm"]) + " mm";
-        }
-        ctx.log.info(line);
-      }
+      for (auto& f : write_plot(ctx.out.string(), "landmark_displacement", displacement_plot_svg(samples))) plots.push_back(f);
+      ctx.log.info(analysis_line(rep["landmarks"]["analysis"], band));
       const double m = rep["landmarks"]["error_mm"]["mean"], b = rep["landmarks"]["no_motion_mm"]["mean"];
       for (auto& f : write_plot(ctx.out.string(), "landmark_errors",
                                 histogram_svg("Landmark error (" + std::to_string(err.size()) + " points)", "error (mm)", err, 30,
