@@ -108,6 +108,7 @@ nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double su
   const std::size_t n = s.size();
   if (n == 0) return out;
   const double dn = double(n);
+  out["n"] = n;
 
   // Per axis: how the predicted displacement follows the true one.
   nlohmann::json axes = nlohmann::json::object();

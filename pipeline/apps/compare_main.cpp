@@ -57,6 +57,17 @@ LandmarkSample landmark_sample(const Vec3d& start, const Vec3d& end, const Vec3d
   return ls;
 }
 
+// The label at a point (nearest voxel; 0 outside the grid).
+std::uint8_t label_at(const LabelVolume& v, const Vec3d& p) {
+  const Vec3d c = v.grid.to_index(p);
+  long idx[3];
+  for (int a = 0; a < 3; ++a) {
+    idx[a] = std::lround(c[std::size_t(a)]);
+    if (idx[a] < 0 || idx[a] >= long(v.grid.size[std::size_t(a)])) return 0;
+  }
+  return v.at(std::size_t(idx[0]), std::size_t(idx[1]), std::size_t(idx[2]));
+}
+
 // Predicted against true displacement of the landmarks, one colour per axis, and the identity.
 std::string displacement_plot_svg(const std::vector<LandmarkSample>& samples) {
   std::vector<Series> ax;
@@ -346,6 +357,18 @@ int main(int argc, char** argv) {
       rep["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}, {"outside_particles", outside}};
       const double band = has_start ? 2 * std::max({start.grid.spacing[0], start.grid.spacing[1], start.grid.spacing[2]}) : 0;
       rep["landmarks"]["analysis"] = analyse_landmarks(samples, band, 5.0);
+      if (has_start) {
+        // Per label of the start labels at each point, when the points lie in more than one.
+        std::map<std::uint8_t, std::vector<LandmarkSample>> by;
+        for (const auto& q : samples) by[label_at(start, q.start)].push_back(q);
+        by.erase(0);
+        if (by.size() > 1) {
+          nlohmann::json per = nlohmann::json::object();
+          for (const auto& [l, v] : by)
+            if (v.size() >= 12) per[seg::label_name(l)] = analyse_landmarks(v, band, 5.0);
+          rep["landmarks"]["analysis_by_label"] = per;
+        }
+      }
       for (auto& f : write_plot(ctx.out.string(), "landmark_displacement", displacement_plot_svg(samples))) plots.push_back(f);
       ctx.log.info(analysis_line(rep["landmarks"]["analysis"], band));
       const double m = rep["landmarks"]["error_mm"]["mean"], b = rep["landmarks"]["no_motion_mm"]["mean"];

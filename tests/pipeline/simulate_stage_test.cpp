@@ -182,6 +182,13 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 2 * an["near_surface"]["true_normal_mm"].get<double>());
   EXPECT_LT(an["near_surface"]["error_tangential_mm"].get<double>(), 0.25 * an["near_surface"]["true_tangential_mm"].get<double>());
   EXPECT_LT(an["near_surface"]["error_normal_mm"].get<double>(), 0.6);
+  // And per lung (the start labels carry two): nearly every point lies in one of them.
+  const auto& bl = r["landmarks"]["analysis_by_label"];
+  ASSERT_TRUE(bl.contains("right_lung") && bl.contains("left_lung")) << bl.dump();
+  const int nl = bl["right_lung"]["n"].get<int>() + bl["left_lung"]["n"].get<int>() + (bl.contains("tumor") ? bl["tumor"]["n"].get<int>() : 0);
+  EXPECT_LE(nl, an["n"].get<int>());
+  EXPECT_GE(nl, int(0.95 * an["n"].get<int>()));
+  for (const char* l : {"right_lung", "left_lung"}) EXPECT_LT(bl[l]["affine"]["true_motion_residual_mm"].get<double>(), 1.5) << l;
   // The report gathers each stage's wall time and peak memory from the summaries beside it.
   for (const char* st : {"vox", "sim"}) {
     EXPECT_GT(r["stage_wall_time_s"].value(st, 0.0), 0.0) << st;
@@ -282,6 +289,7 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   EXPECT_GT(an["true_motion_polynomial_residual_mm"]["3"].get<double>(), 4.0);
   EXPECT_GT(an["near_surface"]["true_tangential_mm"].get<double>(), 1.5 * an["near_surface"]["true_normal_mm"].get<double>());
   EXPECT_GT(an["near_surface"]["error_tangential_mm"].get<double>(), 2 * an["near_surface"]["error_normal_mm"].get<double>());
+  EXPECT_FALSE(r["landmarks"].contains("analysis_by_label"));  // one label (a binary mask): no split
   fs::remove_all(out);
 }
 

@@ -128,6 +128,7 @@ TEST(LandmarkAnalysis, AnExactPredictionHasNoErrorAndNoSurfaceWithoutStartLabels
     v.push_back(q);
   }
   const auto j = analyse_landmarks(v, 3.0, 5.0);
+  EXPECT_EQ(std::size_t(j["n"]), p.size());
   EXPECT_NEAR(double(j["error_without_mean_offset_mm"]), 0.0, 1e-12);
   EXPECT_NEAR(double(j["affine"]["true_motion_residual_mm"]), 0.0, 1e-9);  // the motion is affine
   EXPECT_NEAR(double(j["affine"]["prediction_after_best_affine_correction_mm"]), 0.0, 1e-9);
