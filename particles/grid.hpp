@@ -44,6 +44,14 @@ struct ImageGrid {
             (direction[1] * d0 + direction[4] * d1 + direction[7] * d2) / spacing[1],
             (direction[2] * d0 + direction[5] * d1 + direction[8] * d2) / spacing[2]};
   }
+  // The voxel nearest to the physical point p (mm): its linear index in *lin; false outside the grid.
+  bool nearest_voxel(const Vec3d& p, std::size_t* lin) const {
+    const auto idx = to_index(p);
+    const long i = std::lround(idx[0]), j = std::lround(idx[1]), k = std::lround(idx[2]);
+    if (!inside(i, j, k)) return false;
+    *lin = linear(std::size_t(i), std::size_t(j), std::size_t(k));
+    return true;
+  }
   // Which image axis (0,1,2) runs closest to the patient axis `patient_axis` (0 L, 1 P, 2 S),
   // and with which sign (+1: index grows towards +patient axis).
   int image_axis_for(int patient_axis, int* sign = nullptr) const {

@@ -30,12 +30,6 @@ struct Lattice {
   std::size_t linear(std::size_t a, std::size_t b, std::size_t c) const { return a + n[0] * (b + n[1] * c); }
 };
 
-bool kept(std::uint8_t l, const std::vector<std::uint8_t>& keep) {
-  if (l == 0) return false;
-  if (keep.empty()) return l != 3;
-  return std::find(keep.begin(), keep.end(), l) != keep.end();
-}
-
 // The label at a continuous index. A node that lies on a face, edge or corner between voxels (a
 // lattice of twice the voxel pitch from the image corner puts every node there) takes the most
 // frequent label of the 2, 4 or 8 voxels around it; a tie between tissue and background goes to
@@ -77,6 +71,12 @@ std::uint8_t label_at_centre(const LabelVolume& labels, const Vec3d& idx, bool e
 }
 
 }  // namespace
+
+bool kept_label(std::uint8_t l, const std::vector<std::uint8_t>& keep) {
+  if (l == 0) return false;
+  if (keep.empty()) return l != 3;
+  return std::find(keep.begin(), keep.end(), l) != keep.end();
+}
 
 std::array<std::size_t, 3> lattice_size(const ImageGrid& g, double S) {
   std::array<std::size_t, 3> n;
@@ -128,7 +128,7 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
         for (std::size_t a = 0; a < L.n[0]; ++a) {
           const auto idx = g.to_index(L.centre(a, b, std::size_t(c)));
           const auto l = label_at_centre(labels, idx, (a + b + std::size_t(c)) % 2 == 0);
-          if (kept(l, opt.keep)) node_label[L.linear(a, b, std::size_t(c))] = l;
+          if (kept_label(l, opt.keep)) node_label[L.linear(a, b, std::size_t(c))] = l;
         }
   } else {
     // Majority: histogram of voxel labels per lattice cell.
@@ -156,7 +156,7 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
       if (it != other.end())
         for (const auto& [l, cnt] : it->second)
           if (cnt > best) { best = cnt; bl = l; }
-      if (kept(bl, opt.keep)) node_label[node] = bl;
+      if (kept_label(bl, opt.keep)) node_label[node] = bl;
     }
   }
 

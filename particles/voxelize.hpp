@@ -39,6 +39,10 @@ struct VoxelizeOptions {
   int thin_axes = 0;
 };
 
+// Whether label l is tissue to keep: one of `keep`, or, with `keep` empty, any non-zero label but
+// the airways (3).
+bool kept_label(std::uint8_t l, const std::vector<std::uint8_t>& keep);
+
 // sdf_mm: signed distance (mm, negative inside) of the kept mask on the label grid, or null.
 ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, const Volume<float>* sdf_mm);
 

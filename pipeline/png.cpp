@@ -82,10 +82,8 @@ RgbImage ct_label_montage(const CtVolume* ct, const LabelVolume* labels, const V
   const int gap = 4, W = nx + gap + nx + gap + ny, H = std::max(ny, nz);
   RgbImage img(W, H, 0);
   auto sample = [&](const Vec3d& p, std::int16_t* hu, std::uint8_t* lab) {
-    const auto idx = g.to_index(p);
-    const long i = std::lround(idx[0]), j = std::lround(idx[1]), k = std::lround(idx[2]);
-    if (!g.inside(i, j, k)) return false;
-    const std::size_t lin = g.linear(std::size_t(i), std::size_t(j), std::size_t(k));
+    std::size_t lin;
+    if (!g.nearest_voxel(p, &lin)) return false;
     *hu = ct ? ct->data[lin] : std::int16_t(-1000);
     *lab = labels ? labels->data[lin] : 0;
     return true;

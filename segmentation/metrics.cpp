@@ -95,9 +95,8 @@ LabelVolume resample_nearest(const LabelVolume& src, const ImageGrid& target) {
   for (std::size_t k = 0; k < target.size[2]; ++k)
     for (std::size_t j = 0; j < target.size[1]; ++j)
       for (std::size_t i = 0; i < target.size[0]; ++i) {
-        const auto idx = g.to_index(target.to_physical(double(i), double(j), double(k)));
-        const long a = std::lround(idx[0]), b = std::lround(idx[1]), c = std::lround(idx[2]);
-        if (g.inside(a, b, c)) out.at(i, j, k) = src.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))];
+        std::size_t lin;
+        if (g.nearest_voxel(target.to_physical(double(i), double(j), double(k)), &lin)) out.at(i, j, k) = src.data[lin];
       }
   return out;
 }

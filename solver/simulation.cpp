@@ -1030,11 +1030,10 @@ void Simulation::check_state(bool pairs) {
         std::snprintf(b, sizeof b, "(%.1f, %.1f, %.1f) mm", units::si_to_mm(m.X[k]), units::si_to_mm(m.Y[k]), units::si_to_mm(m.Z[k]));
         return std::string(b);
       };
-      const std::string why = targets_.empty()
-                                  ? "the load is too large for the material, or the run is unstable"
-                                  : "the load is too large for the material, or the run is unstable; with target_surface, tissue "
-                                    "thinner than the distance its surface moves can fold (try a coarser spacing or a "
-                                    "smaller max_pull_mm)";
+      std::string why = "the load is too large for the material, or the run is unstable";
+      if (!targets_.empty())
+        why += "; with target_surface, tissue thinner than the distance its surface moves can fold (try a coarser spacing or a "
+               "smaller max_pull_mm)";
       throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
                            std::to_string(i) + " at " + at(i) + " and " + std::to_string(j) + " at " + at(j) + " is " +
                            (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +

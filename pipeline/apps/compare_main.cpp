@@ -59,13 +59,8 @@ LandmarkSample landmark_sample(const Vec3d& start, const Vec3d& end, const Vec3d
 
 // The label at a point (nearest voxel; 0 outside the grid).
 std::uint8_t label_at(const LabelVolume& v, const Vec3d& p) {
-  const Vec3d c = v.grid.to_index(p);
-  long idx[3];
-  for (int a = 0; a < 3; ++a) {
-    idx[a] = std::lround(c[std::size_t(a)]);
-    if (idx[a] < 0 || idx[a] >= long(v.grid.size[std::size_t(a)])) return 0;
-  }
-  return v.at(std::size_t(idx[0]), std::size_t(idx[1]), std::size_t(idx[2]));
+  std::size_t lin;
+  return v.grid.nearest_voxel(p, &lin) ? v.data[lin] : 0;
 }
 
 // Predicted against true displacement of the landmarks, one colour per axis, and the identity.
@@ -328,11 +323,12 @@ int main(int argc, char** argv) {
       std::vector<double> err, base;
       std::vector<LandmarkSample> samples;
       // Depth below the start surface and its normal, from the signed distance of the start labels'
-      // tissue (every label but the airways): where each point lies against what the drive is given.
+      // tissue (voxelize's default kept labels: all but the airways): where each point lies against
+      // what the drive is given.
       Volume<float> tissue_sdf;
       if (has_start) {
         LabelVolume tissue(start.grid);
-        for (std::size_t v = 0; v < start.data.size(); ++v) tissue.data[v] = start.data[v] != 0 && start.data[v] != 3;
+        for (std::size_t v = 0; v < start.data.size(); ++v) tissue.data[v] = kept_label(start.data[v], {});
         tissue_sdf = seg::surface_signed_distance_mm(tissue);
       }
       std::size_t outside = 0;

@@ -94,8 +94,7 @@ int main(int argc, char** argv) {
     LabelVolume kept(g);
     std::size_t kept_vox = 0;
     for (std::size_t i = 0; i < labels.data.size(); ++i) {
-      const auto l = labels.data[i];
-      const bool k = l && (opt.keep.empty() ? l != 3 : std::find(opt.keep.begin(), opt.keep.end(), l) != opt.keep.end());
+      const bool k = kept_label(labels.data[i], opt.keep);
       kept.data[i] = k;
       kept_vox += k;
     }
