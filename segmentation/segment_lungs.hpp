@@ -12,9 +12,12 @@
 namespace lungmps::seg {
 
 struct SegmentParams {
-  double air_threshold_hu = -400;     // air / lung parenchyma below this
-  double outside_air_hu = -950;       // an air region touching the side of the image with a mean
-                                      // below this is outside the body
+  // The two thresholds come from the volume's own histogram (estimate_intensities) unless the
+  // parameter file sets them (auto_* false once read from a file).
+  double air_threshold_hu = -400;     // air / lung parenchyma below this (auto: Otsu, lung vs tissue)
+  double outside_air_hu = -950;       // an air region whose median is below this is air outside the
+                                      // body or gas, not lung (auto: midway between the air and lung peaks)
+  bool auto_air_threshold = true, auto_outside_air = true;
   double min_lung_ml = 50;            // smaller air regions are not lung
   double airway_start_hu = -990;      // adaptive airway growing: first threshold
   double airway_stop_hu = -850;       // ... last threshold tried
@@ -36,7 +39,21 @@ struct SegmentParams {
   double tumor_max_ml = 400;          // a grown tumor larger than this has leaked
 };
 
+// What the histogram says: the threshold between the dark (air, lung) and the bright (tissue)
+// voxels (Otsu), the air peak (outside air, trachea; the clip value of a clipped volume) and the
+// lung parenchyma peak, and the cut between the two used to tell air from lung.
+struct Intensities {
+  double otsu_hu = 0;
+  double air_peak_hu = 0, lung_peak_hu = 0;
+  bool air_peak_found = false;        // false: the dark voxels show one peak, denser than air (lung only)
+  double outside_cut_hu = 0;
+};
+Intensities estimate_intensities(const CtVolume& ct);
+
 struct SegmentResult {
+  Intensities intensities;
+  double air_threshold_hu = 0, outside_air_hu = 0;  // the values used
+  double airway_offset_hu = 0;        // the airway thresholds were shifted by this (air peak - (-1000))
   LabelVolume labels;
   bool tumor_found = false;
   std::string tumor_method;           // "seed", "mask", "enclosed", "none"

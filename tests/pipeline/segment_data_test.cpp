@@ -8,6 +8,7 @@
 
 #include "particles/error.hpp"
 #include "segmentation/image_io.hpp"
+#include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
 #include "test_env.hpp"
@@ -70,6 +71,45 @@ TEST(SegmentRealData, ElastixRightLungAgainstReferenceMask) {
   std::printf("elastix right lung: Dice %.4f, mean surface distance %.3f mm, p95 %.2f mm\n", dsc, sd.mean_mm, sd.p95_mm);
   EXPECT_GE(dsc, 0.95);
   EXPECT_LE(sd.mean_mm, 1.5);
+}
+
+// DIR-Lab case 1: a cropped 4D-CT clipped to [-944, -124] HU (air reads -944, little air outside
+// the body, the lungs cut at the top and bottom). The thresholds come from the histogram; both
+// lungs are found in both phases, the right one on the patient's right, and their union agrees with
+// a threshold mask made here: below -500 HU, the largest region, holes filled, minus the trachea's
+// and outside air's clipped value (-944).
+TEST(SegmentRealData, DirLabCase1BothPhasesFromTheHistogram) {
+  LUNGMPS_REQUIRE_SHARED("dirlab-4dct-case1/case1_exhale_ct.nii.gz");
+  for (const char* phase : {"exhale", "inhale"}) {
+    const auto ct = read_ct((test::shared_data() / ("dirlab-4dct-case1/case1_" + std::string(phase) + "_ct.nii.gz")).string());
+    const auto res = segment_thorax(ct, SegmentParams{}, std::nullopt, nullptr, [](const std::string&) {});
+    const auto rep = label_report(res.labels);
+    ASSERT_TRUE(rep.contains("right_lung") && rep.contains("left_lung")) << phase;
+    const double vr = rep["right_lung"]["volume_ml"].get<double>(), vl = rep["left_lung"]["volume_ml"].get<double>();
+    EXPECT_GE(vr, 700.0) << phase;
+    EXPECT_GE(vl, 700.0) << phase;
+    EXPECT_LT(rep["right_lung"]["centroid_mm"][0].get<double>(), rep["left_lung"]["centroid_mm"][0].get<double>()) << phase;
+    EXPECT_LT(res.intensities.air_peak_hu, -920) << phase;
+    EXPECT_GT(res.intensities.lung_peak_hu, -880) << phase;
+    // The reference union.
+    LabelVolume dark(ct.grid);
+    for (std::size_t i = 0; i < dark.data.size(); ++i) dark.data[i] = ct.data[i] < -500;
+    const auto cc = connected_components(dark);
+    LabelVolume big(ct.grid);
+    for (std::size_t i = 0; i < big.data.size(); ++i) big.data[i] = cc.labels.data[i] == 1;
+    big = fill_holes(big);
+    LabelVolume ref(ct.grid), ours(ct.grid);
+    for (std::size_t i = 0; i < ref.data.size(); ++i) {
+      ref.data[i] = big.data[i] && ct.data[i] > -940;
+      ours.data[i] = (res.labels.data[i] == 1 || res.labels.data[i] == 2) && ct.data[i] > -940;
+    }
+    const double d = dice(ours, 1, ref, 1);
+    std::printf("DIR-Lab case 1 %s: right %.0f ml, left %.0f ml, airways %.1f ml; air peak %.0f HU, lung peak %.0f HU, "
+                "Otsu %.0f HU; union Dice against the threshold mask %.4f\n",
+                phase, vr, vl, rep.contains("airways") ? rep["airways"]["volume_ml"].get<double>() : 0.0,
+                res.intensities.air_peak_hu, res.intensities.lung_peak_hu, res.intensities.otsu_hu, d);
+    EXPECT_GE(d, 0.95) << phase;
+  }
 }
 
 TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
