@@ -49,7 +49,7 @@ add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, st
 # The four stage binaries of the workflow as one goal, so that make builds them in parallel
 # (make demo / make run on a fresh clone build these only).
 add_custom_target(stages)
-add_dependencies(stages lungmps-segment lungmps-voxelize lungmps-simulate lungmps-compare)
+add_dependencies(stages lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
 
 if(LUNGMPS_BUILD_TESTS OR LUNGMPS_FUZZ)
   add_subdirectory(tests/fuzz)  # the fuzz entries (unit_fuzz_tests, make fuzz)

@@ -104,5 +104,7 @@ inline void central_difference(const Volume<float>& v, long i, long j, long k, d
 
 using LabelVolume = Volume<std::uint8_t>;
 using CtVolume = Volume<std::int16_t>;
+// Three components per voxel (a displacement field: mm, patient frame).
+using VectorVolume = Volume<std::array<float, 3>>;
 
 }  // namespace lungmps

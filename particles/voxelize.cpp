@@ -377,4 +377,12 @@ LabelVolume particle_mask(const ParticleSet& ps, const ImageGrid& grid, const st
   return m;
 }
 
+std::array<double, 3> sample_vector(const VectorVolume& v, const Vec3d& p_mm) {
+  const auto c = trilinear_cell(v.grid, p_mm);
+  std::array<double, 3> out{0, 0, 0};
+  for (int k = 0; k < 8; ++k)
+    for (int a = 0; a < 3; ++a) out[std::size_t(a)] += c.weight[k] * v.data[c.voxel[k]][std::size_t(a)];
+  return out;
+}
+
 }  // namespace lungmps

@@ -67,5 +67,7 @@ TrilinearCell trilinear_cell(const ImageGrid& g, const Vec3d& p_mm);
 
 // Trilinear interpolation of a float volume at a physical point (clamped to the grid).
 double sample_trilinear(const Volume<float>& v, const Vec3d& p_mm);
+// ... of a vector volume.
+std::array<double, 3> sample_vector(const VectorVolume& v, const Vec3d& p_mm);
 
 }  // namespace lungmps

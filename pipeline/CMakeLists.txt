@@ -25,6 +25,7 @@ target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIB
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
+lungmps_stage(register register_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)
 lungmps_stage(simulate simulate_main.cpp lungmps_solver lungmps_particles_io lungmps_segmentation)
 lungmps_stage(compare compare_main.cpp lungmps_surfaces lungmps_segmentation lungmps_particles_io)

@@ -1,9 +1,10 @@
-# Segmentation and image I/O. ITK headers are included by two translation units only
-# (image_io.cpp, itk_ops.cpp), which form lungmps_itk; the rest is plain C++ on lungmps volumes.
+# Segmentation and image I/O. ITK headers are included by three translation units only
+# (image_io.cpp, itk_ops.cpp, register.cpp), which form lungmps_itk; the rest is plain C++ on lungmps volumes.
 find_package(ZLIB REQUIRED)
 find_package(ITK 5.2 REQUIRED COMPONENTS
   ITKCommon ITKIOImageBase ITKIOGDCM ITKIONIFTI ITKIOMeta ITKIONRRD
-  ITKConnectedComponents ITKDistanceMap ITKLabelMap ITKSmoothing ITKImageGrid)
+  ITKConnectedComponents ITKDistanceMap ITKLabelMap ITKSmoothing ITKImageGrid
+  ITKPDEDeformableRegistration ITKImageIntensity ITKDisplacementField)
 
 # The image-file checks ITK's readers let through (no ITK).
 add_library(lungmps_image_files STATIC image_files.cpp)
@@ -24,7 +25,7 @@ if(LUNGMPS_FUZZ)
   target_link_libraries(lungmps_itk INTERFACE lungmps_image_files lungmps_particles ${ITK_LIBRARIES})
 else()
   include(${ITK_USE_FILE})
-  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp)
+  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp register.cpp)
   target_include_directories(lungmps_itk PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(lungmps_itk PUBLIC lungmps_image_files lungmps_particles PRIVATE ${ITK_LIBRARIES} lungmps_warnings)
 endif()

@@ -8,6 +8,7 @@
 #include <itkImageIOFactory.h>
 #include <itkImageSeriesReader.h>
 #include <itkMetaDataObject.h>
+#include <itkVector.h>
 
 #include <chrono>
 #include <random>
@@ -247,6 +248,73 @@ LabelVolume read_labels(const std::string& path) {
 void write_labels(const std::string& path, const LabelVolume& v) { write_volume(path, v); }
 void write_ct(const std::string& path, const CtVolume& v) { write_volume(path, v); }
 void write_float(const std::string& path, const Volume<float>& v) { write_volume(path, v); }
+
+using VectorImage = itk::Image<itk::Vector<float, 3>, 3>;
+
+void write_vector(const std::string& path, const VectorVolume& v) {
+  auto img = VectorImage::New();
+  VectorImage::RegionType region;
+  VectorImage::SpacingType sp;
+  VectorImage::PointType org;
+  VectorImage::DirectionType dir;
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, v.grid.size[a]);
+    sp[a] = v.grid.spacing[a];
+    org[a] = v.grid.origin[a];
+    for (int b = 0; b < 3; ++b) dir(a, b) = v.grid.direction[a * 3 + b];
+  }
+  img->SetRegions(region);
+  img->SetSpacing(sp);
+  img->SetOrigin(org);
+  img->SetDirection(dir);
+  img->Allocate();
+  auto* p = img->GetBufferPointer();
+  for (std::size_t i = 0; i < v.data.size(); ++i)
+    for (int a = 0; a < 3; ++a) p[i][a] = v.data[i][std::size_t(a)];
+  auto writer = itk::ImageFileWriter<VectorImage>::New();
+  writer->SetFileName(path);
+  writer->SetInput(img);
+  writer->SetUseCompression(true);
+  try {
+    writer->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot write the displacement field (" + std::string(e.GetDescription()) + ")");
+  }
+}
+
+VectorVolume read_vector(const std::string& path) {
+  check_readable_volume(path);
+  auto reader = itk::ImageFileReader<VectorImage>::New();
+  reader->SetFileName(path);
+  StderrCapture quiet;
+  try {
+    reader->UpdateOutputInformation();
+    if (reader->GetImageIO()->GetNumberOfComponents() != 3)
+      throw InputError(path + ": a displacement field needs 3 components per voxel, the file has " +
+                       std::to_string(reader->GetImageIO()->GetNumberOfComponents()));
+    reader->Update();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path + ": cannot read the displacement field (" + std::string(e.GetDescription()) + ")");
+  }
+  auto img = reader->GetOutput();
+  VectorVolume v;
+  const auto region = img->GetLargestPossibleRegion();
+  for (int a = 0; a < 3; ++a) {
+    v.grid.size[a] = region.GetSize()[a];
+    v.grid.spacing[a] = img->GetSpacing()[a];
+    v.grid.origin[a] = img->GetOrigin()[a];
+    for (int b = 0; b < 3; ++b) v.grid.direction[a * 3 + b] = img->GetDirection()(a, b);
+  }
+  const std::size_t n = v.grid.voxel_count();
+  v.data.resize(n);
+  const auto* p = img->GetBufferPointer();
+  for (std::size_t i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      v.data[i][std::size_t(a)] = p[i][a];
+      if (!std::isfinite(p[i][a])) throw InputError(path + ": the displacement field has a non-finite value at voxel " + std::to_string(i));
+    }
+  return v;
+}
 
 void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid, const std::string& modality) {
   fs::create_directories(dir);

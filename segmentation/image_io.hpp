@@ -27,6 +27,10 @@ LabelVolume read_labels(const std::string& path);
 void write_labels(const std::string& path, const LabelVolume& v);
 void write_ct(const std::string& path, const CtVolume& v);
 void write_float(const std::string& path, const Volume<float>& v);
+// Vector images (.mha, .nii.gz, .nrrd): three float components per voxel (a displacement field in
+// mm, patient frame); reading refuses another component count and non-finite values.
+void write_vector(const std::string& path, const VectorVolume& v);
+VectorVolume read_vector(const std::string& path);
 
 // Writes a CT as a DICOM series, one file per slice (slice_0000.dcm ...), with the positions,
 // orientation, spacing, series UID and modality tags a reader needs. For tests and for handing the
