@@ -7,8 +7,10 @@
 #   make demo                      (the same on sample_ct/, compared with the phantom's truth)
 #
 # CT / END_CT: start and end-inspiration CT (DICOM folder, NIfTI, MetaImage, NRRD), or LABELS /
-# END_LABELS: label maps instead. DRIVE: surface (default when an end state is given: each lung
-# pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
+# END_LABELS: label maps instead. DRIVE: registration (the default when both CTs are given: the
+# lung surfaces follow lungmps-register's deformable registration of the two CTs, which carries
+# the sliding the vessels show; REGISTER_PARAMS= its parameter file), surface (the default with
+# label maps only: each lung pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway.
@@ -35,8 +37,14 @@ START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
 END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
 COMPARE_LABELS  ?= $(END_LABELS_FILE)
 DRIVE ?=
-EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(END_LABELS_FILE),surface,calibrated))
-ifeq ($(EFFECTIVE_DRIVE),surface)
+EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $(END_LABELS_FILE),surface,calibrated)))
+REGISTER_PARAMS ?=
+ifeq ($(EFFECTIVE_DRIVE),registration)
+SCENE ?= pipeline/scenes/registration_driven.json
+TARGET :=
+DISPLACEMENT := $(OUT)/register/displacement.mha
+DROP_THIN ?= 1
+else ifeq ($(EFFECTIVE_DRIVE),surface)
 SCENE ?= pipeline/scenes/surface_driven.json
 TARGET := $(END_LABELS_FILE)
 DROP_THIN ?= 1
@@ -52,6 +60,7 @@ seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
 vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
 cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels)
+reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
 
 # A stage's options and input paths from the command line (SPACING=, OPEN=, SCENE=, ...) are
@@ -72,15 +81,17 @@ $(OUT)/.args/segment_end: FORCE
 	$(call stamp,$(END_CT) $(seg_opts))
 $(OUT)/.args/voxelize: FORCE
 	$(call stamp,$(START_LABELS) $(vox_args))
+$(OUT)/.args/register: FORCE
+	$(call stamp,$(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks))
 $(OUT)/.args/simulate: FORCE
-	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE))
+	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT))
 $(OUT)/.args/compare: FORCE
 	$(call stamp,$(COMPARE_LABELS) $(LANDMARKS) $(cmp_args))
 
 demo:
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(BIN) OUT=$(OUT) THREADS=$(THREADS) \
 	  CT=sample_ct/exhale_ct.nii.gz END_CT=sample_ct/inhale_ct.nii.gz \
-	  COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=$(DRIVE)
+	  COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=$(or $(DRIVE),surface)
 
 run: check-inputs $(OUT)/compare/compare.json
 	@echo ""
@@ -89,11 +100,13 @@ run: check-inputs $(OUT)/compare/compare.json
 	@echo "  plots: $(OUT)/compare/*.png (and .svg)"
 	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp"
 	@echo "  labels: $(START_LABELS)$(if $(END_LABELS_FILE), and $(END_LABELS_FILE)); particles $(OUT)/voxelize/particles.vtu"
+	@$(if $(DISPLACEMENT),echo "  registration: $(DISPLACEMENT) (vector image, mm, LPS; x + u(x) is where start point x goes)")
 
 check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
 	@case "$(START_SURFACE)" in labels|cells) ;; *) echo "make run: START_SURFACE=$(START_SURFACE): give labels or cells" >&2; exit 1;; esac
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
+	@test "$(EFFECTIVE_DRIVE)" != registration -o -n "$(CT)" -a -n "$(END_CT)" || { echo "make run: DRIVE=registration needs CT=... and END_CT=..." >&2; exit 1; }
 
 $(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment
 	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_args)
@@ -103,12 +116,18 @@ $(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARA
 	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
+$(OUT)/register/register.json: $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS) $(OUT)/.args/register
+	$(BIN)/lungmps-register --start-ct $(CT) --end-ct $(END_CT) --start-labels $(OUT)/segment/labels.nii.gz \
+	  --end-labels $(OUT)/segment_end/labels.nii.gz $(if $(REGISTER_PARAMS),--params $(REGISTER_PARAMS)) $(reg_landmarks) --out $(@D) $(common)
+$(OUT)/register/displacement.mha: $(OUT)/register/register.json ;
+
 $(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
-$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(BIN)/lungmps-simulate $(OUT)/.args/simulate
+$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate $(OUT)/.args/simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
-	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) --out $(@D) $(common)
+	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) \
+	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) --out $(@D) $(common)
 
 $(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \

@@ -37,7 +37,7 @@ std::string one_line(const std::string& text) {
   return s;
 }
 
-void check_readable_volume(const std::string& path) {
+void check_readable_volume(const std::string& path, unsigned components = 1) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
   check_image_header(path);
   StderrCapture quiet;  // ITK, MetaIO and the NIfTI library print their own warnings
@@ -55,8 +55,9 @@ void check_readable_volume(const std::string& path) {
     if (io->GetDimensions(a) > 1)
       throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
                        " volumes along axis " + std::to_string(a) + "; one 3-D volume is needed (e.g. one phase of a 4-D CT)");
-  if (io->GetNumberOfComponents() != 1)
-    throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; a scalar image is needed");
+  if (io->GetNumberOfComponents() != components)
+    throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; " +
+                     (components == 1 ? std::string("a scalar image is needed") : std::to_string(components) + " are needed"));
   for (unsigned a = 0; a < 3; ++a)
     if (io->GetDimensions(a) < 2)
       throw InputError(path + ": axis " + std::to_string(a) + " has " + std::to_string(io->GetDimensions(a)) +
@@ -283,15 +284,11 @@ void write_vector(const std::string& path, const VectorVolume& v) {
 }
 
 VectorVolume read_vector(const std::string& path) {
-  check_readable_volume(path);
+  check_readable_volume(path, 3);
   auto reader = itk::ImageFileReader<VectorImage>::New();
   reader->SetFileName(path);
   StderrCapture quiet;
   try {
-    reader->UpdateOutputInformation();
-    if (reader->GetImageIO()->GetNumberOfComponents() != 3)
-      throw InputError(path + ": a displacement field needs 3 components per voxel, the file has " +
-                       std::to_string(reader->GetImageIO()->GetNumberOfComponents()));
     reader->Update();
   } catch (const itk::ExceptionObject& e) {
     throw InputError(path + ": cannot read the displacement field (" + std::string(e.GetDescription()) + ")");

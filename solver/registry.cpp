@@ -20,7 +20,7 @@ const std::vector<std::string>& load_names() {
   return v;
 }
 const std::vector<std::string>& constraint_names() {
-  static const std::vector<std::string> v = {"fixed", "rib_cage"};
+  static const std::vector<std::string> v = {"fixed", "rib_cage", "prescribed_displacement"};
   return v;
 }
 const std::vector<std::string>& stress_model_names() {

@@ -201,6 +201,10 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       cs.components = c.text("components", "xyz", "prescribed (zero) displacement components: any of x, y, z");
       if (cs.components.empty() || cs.components.find_first_not_of("xyz") != std::string::npos)
         c.fail("components", "= \"" + cs.components + "\" must be letters from x, y, z");
+    } else if (cs.type == "prescribed_displacement") {
+      cs.surface_only = c.boolean("surface_only", true,
+                                  "true: the surface particles only (the interior follows by elasticity); false: every particle");
+      cs.profile = read_profile(c, sc.end_time_s, base_dir);
     } else {
       cs.lr_mm = c.number("lr_mm", 2, Range::non_negative(), "largest LR surface displacement (mm)");
       cs.ap_mm = c.number("ap_mm", 4, Range::non_negative(), "largest AP surface displacement (mm)");

@@ -11,7 +11,8 @@
 //   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
 //                          "density_kg_m3": 960, "viscosity_m2_s": 0.013}, ...},
 //   "loads": [{"type": "bottom_pressure", "pressure_pa": 100, "profile": "smoothstep", "ramp_s": 1.3}, ...],
-//   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]}],
+//   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]},
+//                   {"type": "prescribed_displacement", "surface_only": true, "profile": "smoothstep", "ramp_s": 0.9}],
 //   "output": {"frame_interval_s": 0.05, "marker_interval_s": 0.01, "checkpoint_every_steps": 0},
 //   "stability": {"max_stretch": 3, "min_stretch": 0.2}
 // }
@@ -60,8 +61,9 @@ struct ConstraintSpec {
   std::string type;
   Region region;
   std::string components = "xyz";         // fixed
-  bool surface_only = true;               // rib_cage
+  bool surface_only = true;               // rib_cage, prescribed_displacement
   double lr_mm = 2, ap_mm = 4;            // rib_cage caps
+  Profile profile;                        // prescribed_displacement: the fraction of the field applied at t
 };
 
 // target_surface: per label, the signed distance (mm, negative inside) to the end-state surface of

@@ -69,7 +69,9 @@ inline void rotate_quaternion(double& qw, double& qx, double& qy, double& qz, do
 
 }  // namespace
 
-Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets) : scene_(scene) {
+Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets,
+                       const VectorVolume* displacement_mm)
+    : scene_(scene) {
   // Materials by label: every label the particles carry needs one.
   std::vector<int> mat_of_label(256, -1);
   for (std::size_t m = 0; m < scene_.materials.size(); ++m)
@@ -86,7 +88,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   form_ = make_formulation(scene_);
   model_ = build_model(ps, form_->support_dl(), scene_.materials, mat_of_label);
   form_->setup(model_);
-  build_constraints(ps);
+  build_constraints(ps, displacement_mm);
   {
     bool any = false;
     for (std::size_t i = 0; i < model_.n; ++i) any |= model_.eta_of(i) > 0;
@@ -114,13 +116,45 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   choose_dt();
 }
 
-void Simulation::build_constraints(const ParticleSet& ps) {
+std::size_t Simulation::prescribed_particles() const {
+  std::size_t k = 0;
+  for (const auto& p : prescribed_) k += p.idx.size();
+  return k;
+}
+
+void Simulation::build_constraints(const ParticleSet& ps, const VectorVolume* displacement_mm) {
   const std::size_t n = model_.n;
   const LabelExtent ext(ps);
   for (std::size_t c = 0; c < scene_.constraints.size(); ++c) {
     const auto& cs = scene_.constraints[c];
     std::size_t hit = 0;
-    if (cs.type == "fixed") {
+    if (cs.type == "prescribed_displacement") {
+      if (!displacement_mm || displacement_mm->data.empty())
+        throw UsageError("constraints[" + std::to_string(c) +
+                         "] (prescribed_displacement) needs a displacement field: give --target-displacement");
+      Prescribed pr;
+      pr.profile = cs.profile;
+      const auto& g = displacement_mm->grid;
+      std::size_t outside = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        if ((cs.surface_only && !ps.surface[i]) || !in_region(cs.region, ps, ext, i)) continue;
+        const Vec3d X{units::si_to_mm(model_.X[i]), units::si_to_mm(model_.Y[i]), units::si_to_mm(model_.Z[i])};
+        const auto idx = g.to_index(X);
+        for (int a = 0; a < 3; ++a)
+          if (idx[std::size_t(a)] < -0.5 || idx[std::size_t(a)] > double(g.size[std::size_t(a)]) - 0.5) { ++outside; break; }
+        const auto u = sample_vector(*displacement_mm, X);
+        pr.idx.push_back(std::uint32_t(i));
+        pr.ux.push_back(units::mm_to_si(u[0]));
+        pr.uy.push_back(units::mm_to_si(u[1]));
+        pr.uz.push_back(units::mm_to_si(u[2]));
+        model_.fixed_mask[i] = 7;
+      }
+      if (outside * 20 > pr.idx.size())
+        throw UsageError("constraints[" + std::to_string(c) + "] (prescribed_displacement): " + std::to_string(outside) + " of " +
+                         std::to_string(pr.idx.size()) + " particles lie outside the displacement field's grid (another frame?)");
+      hit = pr.idx.size();
+      if (hit) prescribed_.push_back(std::move(pr));
+    } else if (cs.type == "fixed") {
       std::uint8_t mask = 0;
       for (char ch : cs.components) mask |= std::uint8_t(1u << (ch - 'x'));
       for (std::size_t i = 0; i < n; ++i)
@@ -740,6 +774,26 @@ void Simulation::drift_rotations(State& s, double dt) const {
 }
 
 void Simulation::apply_constraints(State& s) {
+  // Prescribed displacements: x = X + s(t) u, v = s'(t) u at the time of the new state; the work
+  // of the last forces on them over the correction is booked like the rib cage's.
+  for (const auto& pr : prescribed_) {
+    const double t = t_next_, h = 1e-6 * std::max(1.0, scene_.end_time_s);
+    const double f = pr.profile.factor(t);
+    const double df = (pr.profile.factor(t + h) - pr.profile.factor(std::max(0.0, t - h))) / (t + h - std::max(0.0, t - h));
+    double work = 0;
+    for (std::size_t q = 0; q < pr.idx.size(); ++q) {
+      const auto i = pr.idx[q];
+      const double nx = model_.X[i] + f * pr.ux[q], ny = model_.Y[i] + f * pr.uy[q], nz = model_.Z[i] + f * pr.uz[q];
+      if (f_.fx.size() == model_.n) work += f_.fx[i] * (nx - s.x[i]) + f_.fy[i] * (ny - s.y[i]) + f_.fz[i] * (nz - s.z[i]);
+      s.x[i] = nx;
+      s.y[i] = ny;
+      s.z[i] = nz;
+      s.vx[i] = df * pr.ux[q];
+      s.vy[i] = df * pr.uy[q];
+      s.vz[i] = df * pr.uz[q];
+    }
+    constraint_work_ -= work;
+  }
   // Rib cage (spec 9): after the drift, clamp the LR and AP displacement and zero the velocity
   // component that points further out. No penalty forces, so dt is unaffected. The projection is
   // not an energy-neutral operation: the work of the last forces over the position correction is
@@ -990,6 +1044,7 @@ void Simulation::step() {
   const std::string& in = scene_.integrator;
   // The power at the start of this step is the one at the end of the last (same state and time).
   const double p_before = power_valid_ && last_power_t_ == state_.t ? last_power_ : external_power(state_, state_.t);
+  t_next_ = in == "relax" ? scene_.end_time_s : state_.t + dt_.dt_s;
   if (in == "symplectic_euler") step_symplectic(false);
   else if (in == "velocity_verlet") step_symplectic(true);
   else if (in == "semi_implicit") step_semi_implicit();

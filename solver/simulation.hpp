@@ -74,6 +74,17 @@ struct TargetLoad {
   std::size_t interface = 0;                // pulled particles inside the body, on their label's boundary
 };
 
+// prescribed_displacement: the selected particles follow x_i(t) = X_i + s(t) u(X_i), v_i = s'(t) u(X_i),
+// u a displacement field given by the caller (e.g. a deformable registration of the start and end
+// CTs; mm on an image grid, sampled trilinearly at the reference positions), s the profile. They
+// are held for the integrators (no force moves them) and set after each drift; the work their
+// motion does on the rest is booked as constraint work.
+struct Prescribed {
+  Profile profile;
+  std::vector<std::uint32_t> idx;
+  std::vector<double> ux, uy, uz;  // m, full scale
+};
+
 struct RibCage {
   std::vector<std::uint32_t> idx;
   double cap_x = 0, cap_y = 0;     // m
@@ -102,7 +113,10 @@ struct StepReport {
 
 class Simulation {
  public:
-  Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets = nullptr);
+  // displacement_mm: the field of prescribed_displacement constraints (mm, patient frame).
+  Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets = nullptr,
+             const VectorVolume* displacement_mm = nullptr);
+  std::size_t prescribed_particles() const;
 
   const Model& model() const { return model_; }
   const State& state() const { return state_; }
@@ -144,7 +158,7 @@ class Simulation {
 
  private:
   void build_loads(const ParticleSet& ps, const TargetSurfaces* targets);
-  void build_constraints(const ParticleSet& ps);
+  void build_constraints(const ParticleSet& ps, const VectorVolume* displacement_mm);
   void choose_dt();
   double measure_omega_max(int iterations);  // constructor only: the state is at rest in the reference configuration
   void apply_constraints(State& s);
@@ -167,6 +181,8 @@ class Simulation {
   std::vector<TargetLoad> targets_;
   std::deque<GradientField> packed_;        // the target fields, packed (stable addresses)
   std::vector<RibCage> cages_;
+  std::vector<Prescribed> prescribed_;
+  double t_next_ = 0;  // the time of the state a step is making (prescribed positions)
   State state_;
   Forces f_, f2_;
   bool f_valid_ = false;  // velocity Verlet: forces of the current state

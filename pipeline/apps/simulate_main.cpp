@@ -194,6 +194,7 @@ int main(int argc, char** argv) {
                  {"resume", "", "continue from DIR/checkpoint.bin", false},
                  {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false},
                  {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
+                 {"target-displacement", "FILE", "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement constraints", false},
                  {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
                  {"pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (default, the widest this CPU runs), avx512, avx2, base", false}};
   def.run = [&](StageContext& ctx) {
@@ -291,6 +292,11 @@ int main(int argc, char** argv) {
         ctx.log.info("target surface: particles within 10 mm of the airways are not pulled");
       }
     }
+    VectorVolume displacement;
+    if (ctx.has("target-displacement")) {
+      ctx.add_input("target_displacement", ctx.arg("target-displacement"));
+      displacement = seg::read_vector(ctx.arg("target-displacement"));
+    }
     // Calibration (seed style): one factor on every load, found with the secant method on the SI
     // extent of the lungs, which is what a diaphragm load controls and what the seeds compare (a
     // nu = 0.46 solid hardly changes volume, so matching the volume would drive the load to extremes).
@@ -299,7 +305,8 @@ int main(int argc, char** argv) {
     // What the model finds wrong with the particles themselves (two at one place) names their file.
     auto make_simulation = [&] {
       try {
-        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets);
+        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets,
+                                            displacement.data.empty() ? nullptr : &displacement);
       } catch (const InputError& e) {
         throw InputError(pp + ": " + e.what());
       }
@@ -532,6 +539,7 @@ int main(int argc, char** argv) {
                                  {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
                    {"relax_residual", relax ? nlohmann::json(sim.residual()) : nlohmann::json(nullptr)},
                    {"target_surface", target_summary(sim)},
+                   {"prescribed_particles", sim.prescribed_particles()},
                    {"viscosity_cg", sim.viscosity() && sim.viscosity()->updates()
                                         ? nlohmann::json({{"updates", sim.viscosity()->updates()},
                                                           {"mean_iterations", double(sim.viscosity()->total_iterations()) / double(sim.viscosity()->updates())}})

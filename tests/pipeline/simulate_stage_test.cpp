@@ -294,6 +294,39 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
 }
 
 
+// DIR-Lab case 1 from its two CTs, as a user runs it (`make run CT= END_CT= LANDMARKS=` with no other
+// option): both phases segmented from their histograms, the CTs registered inside the lungs, the
+// lung surfaces driven by the registration's displacement, the interior by elasticity, scored
+// against the expert landmarks. The target: mean error <= 1.2 mm (no motion 4.16 mm over
+// these 150 points; measured 1.16 mm, the registration field alone 1.11 mm).
+TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
+  LUNGMPS_REQUIRE_SHARED("dirlab-4dct-case1/case1_exhale_ct.nii.gz");
+  const auto d = test::shared_data() / "dirlab-4dct-case1";
+  const auto out = test::scratch("dirlab");
+  const std::string cmd = "cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" +
+                          test::bin_dir().string() + " THREADS=2 CT=" + (d / "case1_exhale_ct.nii.gz").string() +
+                          " END_CT=" + (d / "case1_inhale_ct.nii.gz").string() + " LANDMARKS=" +
+                          (d / "case1_landmarks_mm.csv").string() + " OUT=" + out.string() + " >" + (out / "make.txt").string() +
+                          " 2>&1";
+  ASSERT_EQ(test::run(cmd), 0) << test::slurp(out / "make.txt");
+  const auto r = read_json(out / "compare/report.json");
+  const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
+  const auto reg = read_json(out / "register/register.json");
+  const auto sim = read_json(out / "simulate/simulate.json");
+  std::printf("DIR-Lab case 1 registration-driven: TRE %.3f mm (no motion %.3f) over %d points; the field alone %.3f mm; "
+              "%d prescribed particles\n",
+              tre, base, r["landmarks"]["error_mm"]["n"].get<int>(), reg["results"]["landmarks"]["error_mm_mean"].get<double>(),
+              sim["results"]["prescribed_particles"].get<int>());
+  EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 150);
+  EXPECT_NEAR(base, 4.16, 0.01);
+  EXPECT_LE(tre, 1.2);
+  EXPECT_GT(sim["results"]["prescribed_particles"].get<int>(), 1000);
+  // The registration lowers the CT difference inside the lungs.
+  EXPECT_LT(reg["results"]["mean_abs_difference_hu"]["after"].get<double>(),
+            0.6 * reg["results"]["mean_abs_difference_hu"]["before"].get<double>());
+  fs::remove_all(out);
+}
+
 // The seed-style drive calibrated to the end state: the secant on the load scale until the lungs'
 // mean SI extent gain matches the end labels' (within 0.25 mm), on sample_ct at 10 mm.
 TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {
