@@ -398,6 +398,65 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
 // clamped at one end, started with the first-mode velocity profile; its first period against
 // Euler-Bernoulli, T = 0.2770 s (spec 7b). The period is twice the time of the first zero crossing
 // of the tip displacement.
+// prescribed_displacement: an affine field u = A X on the surface of a sphere; the elastic solution
+// under affine Dirichlet data is the same affine map everywhere (a uniform strain is in equilibrium),
+// so the interior, free, ends at A X too; the surface particles sit exactly on their targets. Without
+// a field the constraint is refused, naming the option that gives one.
+TEST(SolverValidation, PrescribedAffineSurfaceDisplacementGivesTheAffineInterior) {
+  const auto ps = test::sphere(7, 5.0);
+  const double A[3][3] = {{0.02, 0.005, 0}, {0, -0.01, 0.004}, {0.003, 0, 0.015}};
+  ImageGrid g;
+  g.size = {41, 41, 41};
+  g.spacing = {2.5, 2.5, 2.5};
+  g.origin = {-50, -50, -50};
+  VectorVolume u(g);
+  for (std::size_t k = 0; k < 41; ++k)
+    for (std::size_t j = 0; j < 41; ++j)
+      for (std::size_t i = 0; i < 41; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        for (int a = 0; a < 3; ++a) u.at(i, j, k)[std::size_t(a)] = float(A[a][0] * p[0] + A[a][1] * p[1] + A[a][2] * p[2]);
+      }
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "relax"}, {"tolerance", 1e-7}}},
+            {"time", {{"end_s", 1}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+            {"constraints", json::array({{{"type", "prescribed_displacement"}, {"profile", "constant"}}})}};
+  EXPECT_THROW(
+      {
+        try {
+          Simulation bad(ps, test::scene(j));
+        } catch (const UsageError& e) {
+          EXPECT_NE(std::string(e.what()).find("--target-displacement"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      UsageError);
+  Simulation sim(ps, test::scene(j), nullptr, &u);
+  run_to_end(sim, 100000);
+  ASSERT_TRUE(sim.relax_converged());
+  const auto& m = sim.model();
+  const auto& st = sim.state();
+  double surf_err = 0, int_err = 0, int_motion = 0;
+  std::size_t ns = 0, ni = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double X[3] = {m.X[i] * 1e3, m.Y[i] * 1e3, m.Z[i] * 1e3}, x[3] = {st.x[i] * 1e3, st.y[i] * 1e3, st.z[i] * 1e3};
+    double e2 = 0, u2 = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double ua = A[a][0] * X[0] + A[a][1] * X[1] + A[a][2] * X[2];
+      e2 += std::pow(x[a] - X[a] - ua, 2);
+      u2 += ua * ua;
+    }
+    if (ps.surface[i]) { surf_err = std::max(surf_err, std::sqrt(e2)); ++ns; }
+    else { int_err += std::sqrt(e2); int_motion += std::sqrt(u2); ++ni; }
+  }
+  std::printf("prescribed affine surface: %zu surface particles (max error %.2e mm), %zu interior: mean error %.4f mm of %.4f mm motion\n",
+              ns, surf_err, ni, int_err / double(ni), int_motion / double(ni));
+  EXPECT_EQ(sim.prescribed_particles(), ns);
+  EXPECT_LT(surf_err, 1e-5);
+  // mps_song: 4.9 % (its surface layer is softer than the bulk: issue 19); a regression shows above 7 %.
+  EXPECT_LT(int_err / double(ni), 0.07 * int_motion / double(ni));
+}
+
 TEST(SolverValidation, CantileverFirstPeriod) {
   const auto r = verify::cantilever("mps_song", 10);
   ASSERT_TRUE(std::isfinite(r.error)) << "no zero crossing";
