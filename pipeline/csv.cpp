@@ -109,6 +109,43 @@ std::vector<PointPair> read_point_pairs_csv(const std::string& path) {
   return out;
 }
 
+std::vector<PointPair> read_dirlab_pairs(const std::string& start_path, const std::string& end_path) {
+  auto read = [](const std::string& path) {
+    std::ifstream f(path);
+    if (!f) throw InputError(path + ": cannot open the landmark file");
+    std::vector<Vec3d> pts;
+    std::string line;
+    int ln = 0;
+    while (std::getline(f, line)) {
+      ++ln;
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      std::istringstream in(line);
+      Vec3d p;
+      std::string rest;
+      if (!(in >> p[0] >> p[1] >> p[2]) || (in >> rest))
+        throw InputError(path + ":" + std::to_string(ln) + ": expected three numbers \"x y z\" (1-based voxel indices)");
+      for (int a = 0; a < 3; ++a) {
+        if (!std::isfinite(p[std::size_t(a)]) || p[std::size_t(a)] < 1)
+          throw InputError(path + ":" + std::to_string(ln) + ": index " + std::to_string(p[std::size_t(a)]) + " is below 1 (the files are 1-based)");
+        p[std::size_t(a)] -= 1;
+      }
+      pts.push_back(p);
+    }
+    if (pts.empty()) throw InputError(path + ": no landmark");
+    return pts;
+  };
+  const auto a = read(start_path), b = read(end_path);
+  if (a.size() != b.size())
+    throw InputError(end_path + ": " + std::to_string(b.size()) + " landmarks where " + start_path + " has " + std::to_string(a.size()));
+  std::vector<PointPair> out;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    char name[16];
+    std::snprintf(name, sizeof name, "p%03zu", k + 1);
+    out.push_back({name, a[k], b[k]});
+  }
+  return out;
+}
+
 std::string point_pairs_csv(const std::vector<PointPair>& pairs) {
   std::string s = "name,x0_mm,y0_mm,z0_mm,x1_mm,y1_mm,z1_mm\n";
   char buf[256];

@@ -29,6 +29,12 @@ std::vector<PointPair> read_point_pairs_csv(const std::string& path);
 using MarkerSeries = std::map<std::string, std::vector<std::array<double, 4>>>;
 MarkerSeries read_marker_series_csv(const std::string& path, std::size_t value_column, bool allow_empty = false);
 
+// DIR-Lab landmark files as they come: one file per phase, "x y z" per line (whitespace separated),
+// 1-based voxel indices; row k of one file is row k of the other. Returns 0-based indices (a: start,
+// b: end), named p001, p002, ...; the caller maps them through each image's index-to-physical
+// transform. Different row counts, a bad number or an index below 1 fail, naming the file and line.
+std::vector<PointPair> read_dirlab_pairs(const std::string& start_path, const std::string& end_path);
+
 std::string point_pairs_csv(const std::vector<PointPair>& pairs);
 
 // Splits one CSV line on commas (no quoting), trimming spaces.

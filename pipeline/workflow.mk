@@ -3,6 +3,7 @@
 # <stage>.json, written last and removed when the stage starts, so a failed stage runs again.
 #
 #   make run CT=scan/ END_CT=insp.nii.gz OUT=out/patient1 [LANDMARKS=points.csv] [TUMOR_SEED=x,y,z]
+#   make run CT=exhale.nii.gz END_CT=inhale.nii.gz LANDMARKS_DIRLAB=case_T50_xyz.txt,case_T00_xyz.txt OUT=...
 #   make run LABELS=exp_labels.nii.gz END_LABELS=insp_labels.nii.gz LANDMARKS=case.csv LANDMARKS_VOXELS=1 OUT=...
 #   make demo                      (the same on sample_ct/, compared with the phantom's truth)
 #
@@ -29,6 +30,7 @@ SEGMENT_PARAMS ?=
 TUMOR_SEED ?=
 LANDMARKS ?=
 LANDMARKS_VOXELS ?=
+LANDMARKS_DIRLAB ?=
 OPEN ?=
 OPEN_DEPTH_MM ?=
 START_SURFACE ?= labels
@@ -56,10 +58,11 @@ DROP_THIN ?= 0
 endif
 
 common   = --threads $(THREADS)
+comma := ,
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
 vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
-cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels)
+cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
 
@@ -129,7 +132,7 @@ $(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) 
 	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) \
 	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) --out $(@D) $(common)
 
-$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(BIN)/lungmps-compare $(OUT)/.args/compare
+$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB)) $(BIN)/lungmps-compare $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \
 	  $(if $(COMPARE_LABELS),--end-labels $(COMPARE_LABELS)) $(if $(LANDMARKS),--landmarks $(LANDMARKS)) \
 	  $(cmp_args) --out $(@D) $(common)

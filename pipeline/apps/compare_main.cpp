@@ -200,6 +200,7 @@ int main(int argc, char** argv) {
                  {"end-labels", "FILE", "end-inspiration label map", false},
                  {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
                  {"landmarks-voxels", "", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels", false},
+                 {"landmarks-dirlab", "START,END", "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels", false},
                  {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false}};
   def.run = [&](StageContext& ctx) {
     const std::string ip = ctx.arg("initial");
@@ -310,9 +311,26 @@ int main(int argc, char** argv) {
     }
 
     // Landmarks.
-    if (ctx.has("landmarks")) {
-      ctx.add_input("landmarks", ctx.arg("landmarks"));
-      auto pairs = read_point_pairs_csv(ctx.arg("landmarks"));
+    if (ctx.has("landmarks") && ctx.has("landmarks-dirlab")) throw UsageError("--landmarks and --landmarks-dirlab exclude each other");
+    if (ctx.has("landmarks") || ctx.has("landmarks-dirlab")) {
+      std::vector<PointPair> pairs;
+      if (ctx.has("landmarks-dirlab")) {
+        const std::string& v = ctx.arg("landmarks-dirlab");
+        const auto comma = v.find(',');
+        if (comma == std::string::npos || v.find(',', comma + 1) != std::string::npos)
+          throw UsageError("--landmarks-dirlab " + v + ": give two files, START,END");
+        if (!has_start || !has_end) throw UsageError("--landmarks-dirlab needs --start-labels and --end-labels (their index-to-physical transforms)");
+        ctx.add_input("landmarks_start", v.substr(0, comma));
+        ctx.add_input("landmarks_end", v.substr(comma + 1));
+        pairs = read_dirlab_pairs(v.substr(0, comma), v.substr(comma + 1));
+        for (auto& p : pairs) {
+          p.a = start.grid.to_physical(p.a[0], p.a[1], p.a[2]);
+          p.b = end.grid.to_physical(p.b[0], p.b[1], p.b[2]);
+        }
+      } else {
+        ctx.add_input("landmarks", ctx.arg("landmarks"));
+        pairs = read_point_pairs_csv(ctx.arg("landmarks"));
+      }
       if (ctx.has("landmarks-voxels")) {
         if (!has_start || !has_end) throw UsageError("--landmarks-voxels needs --start-labels and --end-labels (their index-to-physical transforms)");
         for (auto& p : pairs) {
@@ -347,7 +365,7 @@ int main(int argc, char** argv) {
                       p.b[0], p.b[1], p.b[2], q[0], q[1], q[2], e, b);
         rows += row;
       }
-      if (err.empty()) throw InputError(ctx.arg("landmarks") + ": no landmark lies inside the particle set");
+      if (err.empty()) throw InputError(ctx.arg_or("landmarks", ctx.arg_or("landmarks-dirlab", "")) + ": no landmark lies inside the particle set");
       write_text_atomic(ctx.output("landmark_errors.csv"), rows);
       ctx.add_output("landmark_errors.csv");
       rep["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}, {"outside_particles", outside}};

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "particles/error.hpp"
+#include "pipeline/csv.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
@@ -110,6 +111,46 @@ TEST(SegmentRealData, DirLabCase1BothPhasesFromTheHistogram) {
                 res.intensities.air_peak_hu, res.intensities.lung_peak_hu, res.intensities.otsu_hu, d);
     EXPECT_GE(d, 0.95) << phase;
   }
+}
+
+// DIR-Lab's own landmark files (x y z, 1-based voxel indices, one file per phase), mapped through
+// each CT's index-to-physical transform, are the millimetre CSV's points; bad files are refused
+// naming the file and line.
+TEST(SegmentRealData, DirLabLandmarkFilesAsTheyCome) {
+  LUNGMPS_REQUIRE_SHARED("dirlab-4dct-case1/case1_T50_exhale_xyz_1based.txt");
+  const auto d = test::shared_data() / "dirlab-4dct-case1";
+  const auto g0 = read_ct((d / "case1_exhale_ct.nii.gz").string()).grid, g1 = read_ct((d / "case1_inhale_ct.nii.gz").string()).grid;
+  auto pairs = read_dirlab_pairs((d / "case1_T50_exhale_xyz_1based.txt").string(), (d / "case1_T00_inhale_xyz_1based.txt").string());
+  const auto mm = read_point_pairs_csv((d / "case1_landmarks_mm.csv").string());
+  ASSERT_EQ(pairs.size(), mm.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const auto a = g0.to_physical(pairs[k].a[0], pairs[k].a[1], pairs[k].a[2]), b = g1.to_physical(pairs[k].b[0], pairs[k].b[1], pairs[k].b[2]);
+    for (int c = 0; c < 3; ++c)
+      worst = std::max({worst, std::fabs(a[std::size_t(c)] - mm[k].a[std::size_t(c)]), std::fabs(b[std::size_t(c)] - mm[k].b[std::size_t(c)])});
+  }
+  std::printf("DIR-Lab landmark files: %zu pairs, largest difference from the mm CSV %.4f mm\n", pairs.size(), worst);
+  EXPECT_LT(worst, 0.01);
+  const auto out = test::scratch("dirlabtxt");
+  std::ofstream(out / "a.txt") << "1 2 3\n4 5 6\n";
+  std::ofstream(out / "b.txt") << "1 2 3\n";
+  std::ofstream(out / "c.txt") << "1 2 3\n0 5 6\n";
+  std::ofstream(out / "e.txt") << "1 2\n4 5 6\n";
+  auto fails_with = [&](const std::string& a, const std::string& b, const std::string& what) {
+    try {
+      read_dirlab_pairs((out / a).string(), (out / b).string());
+      ADD_FAILURE() << a << " " << b << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  fails_with("a.txt", "b.txt", "1 landmarks where");
+  fails_with("a.txt", "c.txt", "c.txt:2: index 0.000000 is below 1");
+  fails_with("e.txt", "a.txt", "e.txt:1: expected three numbers");
+  const auto ok = read_dirlab_pairs((out / "a.txt").string(), (out / "a.txt").string());
+  EXPECT_EQ(ok[1].name, "p002");
+  EXPECT_DOUBLE_EQ(ok[1].a[2], 5.0);
+  fs::remove_all(out);
 }
 
 TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
