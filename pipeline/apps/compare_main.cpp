@@ -349,10 +349,12 @@ int main(int argc, char** argv) {
         for (std::size_t v = 0; v < start.data.size(); ++v) tissue.data[v] = kept_label(start.data[v], {});
         tissue_sdf = seg::surface_signed_distance_mm(tissue);
       }
-      std::size_t outside = 0;
+      std::size_t outside = 0, outside_tissue = 0;
       std::string rows = "name,x0_mm,y0_mm,z0_mm,x1_mm,y1_mm,z1_mm,predicted_x_mm,predicted_y_mm,predicted_z_mm,error_mm,no_motion_mm\n";
       for (const auto& p : pairs) {
         Vec3d d;
+        // A point outside the start labels' tissue is still scored (by the particles' field).
+        if (has_start && sample_trilinear(tissue_sdf, p.a) > 0) ++outside_tissue;
         if (!field.at(p.a, &d)) { ++outside; continue; }
         const Vec3d q{p.a[0] + d[0], p.a[1] + d[1], p.a[2] + d[2]};
         const double e = std::sqrt(std::pow(q[0] - p.b[0], 2) + std::pow(q[1] - p.b[1], 2) + std::pow(q[2] - p.b[2], 2));
@@ -369,6 +371,7 @@ int main(int argc, char** argv) {
       write_text_atomic(ctx.output("landmark_errors.csv"), rows);
       ctx.add_output("landmark_errors.csv");
       rep["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}, {"outside_particles", outside}};
+      if (has_start) rep["landmarks"]["outside_start_tissue"] = outside_tissue;
       const double band = has_start ? 2 * std::max({start.grid.spacing[0], start.grid.spacing[1], start.grid.spacing[2]}) : 0;
       rep["landmarks"]["analysis"] = analyse_landmarks(samples, band, 5.0);
       if (has_start) {
@@ -391,7 +394,8 @@ int main(int argc, char** argv) {
                                               {{"mean", m}, {"no-motion mean", b}})))
         plots.push_back(f);
       ctx.log.info("landmarks: mean error " + std::to_string(m) + " mm (no motion " + std::to_string(b) + " mm), " +
-                   std::to_string(outside) + " outside the particles");
+                   std::to_string(outside) + " outside the particles" +
+                   (has_start ? ", " + std::to_string(outside_tissue) + " outside the start labels' tissue" : std::string()));
     }
 
     // Markers against measured trajectories.
@@ -443,9 +447,10 @@ int main(int argc, char** argv) {
     // The wall time and peak memory of each stage of the run, from their summaries beside the simulation.
     if (!simdir.empty()) {
       nlohmann::json w = nlohmann::json::object(), mem = nlohmann::json::object();
-      for (const auto& e : fs::directory_iterator(fs::path(simdir).parent_path())) {
+      // (absolute: a bare folder name has no parent path of its own)
+      for (const auto& e : fs::directory_iterator(fs::absolute(simdir).lexically_normal().parent_path())) {
         if (!e.is_directory()) continue;
-        for (const char* st : {"segment", "voxelize", "simulate", "phantom"}) {
+        for (const char* st : {"segment", "register", "voxelize", "simulate", "phantom"}) {
           const auto f = e.path() / (std::string(st) + ".json");
           if (!fs::exists(f)) continue;
           std::ifstream in(f);
@@ -453,7 +458,8 @@ int main(int argc, char** argv) {
             const auto sj = nlohmann::json::parse(in);
             w[e.path().filename().string()] = sj.value("wall_time_s", 0.0);
             if (sj.contains("peak_resident_mb")) mem[e.path().filename().string()] = sj["peak_resident_mb"];
-          } catch (const std::exception&) {
+          } catch (const std::exception& ex) {
+            ctx.log.warn(f.string() + ": not a readable stage summary, its time is left out (" + ex.what() + ")");
           }
         }
       }

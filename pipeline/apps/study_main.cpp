@@ -112,12 +112,13 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
 
 // Case "runs": finished workflow runs (make run / make study-sample), each a folder with
 // voxelize/, simulate/ and compare/; error = the mean landmark error of compare/report.json
-// against the wall time of voxelize + simulate, one curve per integrator.
+// against the wall time of voxelize + simulate (+ register when the run has one), one curve per
+// integrator.
 void run_runs_case(StageContext& ctx) {
   if (!ctx.has("runs")) throw UsageError("--case runs needs --runs DIR1,DIR2,.. (folders of make run)");
   std::map<std::string, Series> curves;
   std::string csv =
-      "# error: mean landmark error (mm) of compare/report.json; wall: voxelize + simulate (s)\n"
+      "# error: mean landmark error (mm) of compare/report.json; wall: voxelize + simulate (+ register) (s)\n"
       "run,integrator,spacing_mm,particles,steps,wall_s,landmark_error_mm,no_motion_mm,p95_mm,dice_right,dice_left,tumor_centroid_error_mm\n";
   json table = json::array();
   for (const auto& dir : split_names(ctx.arg("runs"))) {
@@ -137,7 +138,10 @@ void run_runs_case(StageContext& ctx) {
       }
       return p->is_number() ? p->get<double>() : std::nan("");
     };
-    const double wall = num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"});
+    // The registration (the registration drive's) is part of what the run costs.
+    const double reg_s = num(rep, {"stage_wall_time_s", "register"});
+    const double wall = num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"}) +
+                        (std::isnan(reg_s) ? 0.0 : reg_s);
     const double err = num(rep, {"landmarks", "error_mm", "mean"});
     const std::string integ = sim["results"].value("integrator", std::string("?"));
     const double spacing = num(vox, {"results", "spacing_mm"});

@@ -321,6 +321,10 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   EXPECT_NEAR(base, 4.16, 0.01);
   EXPECT_LE(tre, 1.2);
   EXPECT_GT(sim["results"]["prescribed_particles"].get<int>(), 1000);
+  // Every expert point lies in the segmented start lungs, and the report says so.
+  EXPECT_EQ(r["landmarks"]["outside_start_tissue"].get<int>(), 0);
+  // The run's own stages, the registration included, are timed in the report.
+  EXPECT_GT(r["stage_wall_time_s"].value("register", 0.0), 1.0);
   // The registration lowers the CT difference inside the lungs.
   EXPECT_LT(reg["results"]["mean_abs_difference_hu"]["after"].get<double>(),
             0.6 * reg["results"]["mean_abs_difference_hu"]["before"].get<double>());
