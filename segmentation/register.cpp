@@ -6,6 +6,7 @@
 #include <itkMultiResolutionPDEDeformableRegistration.h>
 #include <itkVector.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -95,20 +96,30 @@ RegisterParams read_register_params(ConfigReader& r) {
   p.mask_margin_mm = r.number("mask_margin_mm", p.mask_margin_mm, Range::closed(0, 50), "lung masks grown by this before masking");
   p.outside_hu = r.number("outside_hu", p.outside_hu, Range::closed(-1100, 3000), "value set outside the grown masks");
   p.histogram_match = r.boolean("histogram_match", p.histogram_match, "match the end CT's histogram to the start CT's");
+  p.sdf_clamp_mm = r.number("sdf_clamp_mm", p.sdf_clamp_mm, Range::positive(), "masks only: signed distances clamped to +-this (mm)");
   return p;
 }
 
-RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
-                           const LabelVolume& end_mask, const RegisterParams& p, const RegisterInfoFn& info) {
-  if (!start_mask.data.empty() && !start_mask.grid.same_geometry(start.grid))
-    throw UsageError("register: the start mask is not on the start CT's grid");
-  if (!end_mask.data.empty() && !end_mask.grid.same_geometry(end.grid))
-    throw UsageError("register: the end mask is not on the end CT's grid");
+namespace {
+
+// The demons on two float volumes (fixed on the start grid): the field on the start grid.
+RegisterResult demons(const Volume<float>& fixed_v, const Volume<float>& moving_v, const RegisterParams& p, bool histogram_match,
+                      const RegisterInfoFn& info) {
   RegisterResult res;
-  const auto fixed_v = masked(start, start_mask, p.mask_margin_mm, p.outside_hu);
-  const auto moving_v = masked(end, end_mask, p.mask_margin_mm, p.outside_hu);
-  FloatImage::Pointer fixed = to_itk(fixed_v), moving = to_itk(moving_v);
-  if (p.histogram_match) {
+  const auto& start_grid = fixed_v.grid;
+  // The moving volume on the start grid (trilinear; clamped at its border) when its grid differs.
+  Volume<float> moving_on_start;
+  const Volume<float>* mv = &moving_v;
+  if (!moving_v.grid.same_geometry(start_grid)) {
+    moving_on_start = Volume<float>(start_grid);
+    for (std::size_t k = 0; k < start_grid.size[2]; ++k)
+      for (std::size_t j = 0; j < start_grid.size[1]; ++j)
+        for (std::size_t i = 0; i < start_grid.size[0]; ++i)
+          moving_on_start.at(i, j, k) = float(sample_trilinear(moving_v, start_grid.to_physical(double(i), double(j), double(k))));
+    mv = &moving_on_start;
+  }
+  FloatImage::Pointer fixed = to_itk(fixed_v), moving = to_itk(*mv);
+  if (histogram_match) {
     auto hm = itk::HistogramMatchingImageFilter<FloatImage, FloatImage>::New();
     hm->SetInput(moving);
     hm->SetReferenceImage(fixed);
@@ -151,9 +162,9 @@ RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const Lab
   res.level_seconds.push_back(std::chrono::duration<double>(Clock::now() - sw->t0).count());
   res.level_rms_change.push_back(obs->last_rms);
   FieldImage::Pointer field = mr->GetOutput();
-  res.u_mm = VectorVolume(start.grid);
+  res.u_mm = VectorVolume(start_grid);
   const auto* fp = field->GetBufferPointer();
-  const std::size_t n = start.grid.voxel_count();
+  const std::size_t n = start_grid.voxel_count();
   if (field->GetLargestPossibleRegion().GetNumberOfPixels() != n)
     throw NumericalError("register: the field's grid is not the start CT's");
   bool finite = true;
@@ -163,6 +174,19 @@ RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const Lab
       finite &= std::isfinite(fp[i][a]);
     }
   if (!finite) throw NumericalError("register: the displacement field has non-finite values");
+  return res;
+}
+
+}  // namespace
+
+RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
+                           const LabelVolume& end_mask, const RegisterParams& p, const RegisterInfoFn& info) {
+  if (!start_mask.data.empty() && !start_mask.grid.same_geometry(start.grid))
+    throw UsageError("register: the start mask is not on the start CT's grid");
+  if (!end_mask.data.empty() && !end_mask.grid.same_geometry(end.grid))
+    throw UsageError("register: the end mask is not on the end CT's grid");
+  RegisterResult res = demons(masked(start, start_mask, p.mask_margin_mm, p.outside_hu),
+                              masked(end, end_mask, p.mask_margin_mm, p.outside_hu), p, p.histogram_match, info);
   // |start - end| inside the start mask, before and after warping the end CT by the field.
   {
     double before = 0, after = 0, cnt = 0;
@@ -185,6 +209,39 @@ RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const Lab
       res.mean_abs_intensity_before = before / cnt;
       res.mean_abs_intensity_after = after / cnt;
     }
+  }
+  return res;
+}
+
+RegisterResult register_masks(const LabelVolume& start_mask, const LabelVolume& end_mask, const RegisterParams& p,
+                              const RegisterInfoFn& info) {
+  // The signed distance to each mask's surface (mm, negative inside), clamped to +-sdf_clamp_mm:
+  // the demons then move each level set of the start onto the end's, a topology-preserving
+  // correspondence of the two surfaces (and of the layers beneath them).
+  auto sdf = [&](const LabelVolume& m) {
+    auto d = signed_distance_mm(m);
+    for (auto& v : d.data) v = float(std::clamp(double(v), -p.sdf_clamp_mm, p.sdf_clamp_mm));
+    return d;
+  };
+  const auto fixed = sdf(start_mask);
+  Volume<float> moving = sdf(end_mask);
+  RegisterResult res = demons(fixed, moving, p, false, info);
+  double before = 0, after = 0, cnt = 0;
+  const auto& g = start_mask.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const std::size_t l = g.linear(i, j, k);
+        if (std::fabs(fixed.data[l]) > 5) continue;  // the band within 5 mm of the start surface
+        const Vec3d x = g.to_physical(double(i), double(j), double(k));
+        const auto& u = res.u_mm.data[l];
+        before += std::fabs(fixed.data[l] - sample_trilinear(moving, x));
+        after += std::fabs(fixed.data[l] - sample_trilinear(moving, {x[0] + u[0], x[1] + u[1], x[2] + u[2]}));
+        cnt += 1;
+      }
+  if (cnt > 0) {
+    res.mean_abs_intensity_before = before / cnt;
+    res.mean_abs_intensity_after = after / cnt;
   }
   return res;
 }

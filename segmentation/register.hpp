@@ -27,6 +27,7 @@ struct RegisterParams {
   double mask_margin_mm = 4;               // each lung mask grown by this before masking the CT
   double outside_hu = -124;                // value outside the masks (soft tissue of a clipped CT)
   bool histogram_match = true;
+  double sdf_clamp_mm = 20;                // masks only: the signed distances registered are clamped to +-this
 };
 RegisterParams read_register_params(ConfigReader& r);
 
@@ -42,5 +43,13 @@ using RegisterInfoFn = std::function<void(const std::string&)>;
 // start_mask / end_mask: the lungs (non-zero) of each CT, on that CT's grid; empty volumes: no masking.
 RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
                            const LabelVolume& end_mask, const RegisterParams& p, const RegisterInfoFn& info);
+
+// Masks only (no CTs): the demons on the two masks' signed distance maps (clamped to
+// +-sdf_clamp_mm), so that each surface and the layers beneath it map onto the end's without
+// folding; the field carries the surface's motion but not the sliding along it, which a mask does
+// not show. mean_abs_intensity_* is then the |distance difference| (mm) in the 5 mm band around the
+// start surface. The end mask may lie on another grid.
+RegisterResult register_masks(const LabelVolume& start_mask, const LabelVolume& end_mask, const RegisterParams& p,
+                              const RegisterInfoFn& info);
 
 }  // namespace lungmps::seg

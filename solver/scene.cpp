@@ -204,6 +204,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
     } else if (cs.type == "prescribed_displacement") {
       cs.surface_only = c.boolean("surface_only", true,
                                   "true: the surface particles only (the interior follows by elasticity); false: every particle");
+      cs.include_open = c.boolean("include_open", false,
+                                  "also the open surface (tissue cut by the image or --open: surface = 2), where a CT "
+                                  "registration still sees the motion but a mask's cut face is not a boundary");
       cs.profile = read_profile(c, sc.end_time_s, base_dir);
     } else {
       cs.lr_mm = c.number("lr_mm", 2, Range::non_negative(), "largest LR surface displacement (mm)");

@@ -64,6 +64,7 @@ struct ConstraintSpec {
   bool surface_only = true;               // rib_cage, prescribed_displacement
   double lr_mm = 2, ap_mm = 4;            // rib_cage caps
   Profile profile;                        // prescribed_displacement: the fraction of the field applied at t
+  bool include_open = false;              // prescribed_displacement: also the open surface (surface == 2)
 };
 
 // target_surface: per label, the signed distance (mm, negative inside) to the end-state surface of

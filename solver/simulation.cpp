@@ -137,7 +137,8 @@ void Simulation::build_constraints(const ParticleSet& ps, const VectorVolume* di
       const auto& g = displacement_mm->grid;
       std::size_t outside = 0;
       for (std::size_t i = 0; i < n; ++i) {
-        if ((cs.surface_only && !ps.surface[i]) || !in_region(cs.region, ps, ext, i)) continue;
+        if ((cs.surface_only && !ps.surface[i]) || (ps.surface[i] == 2 && !cs.include_open) || !in_region(cs.region, ps, ext, i))
+          continue;
         const Vec3d X{units::si_to_mm(model_.X[i]), units::si_to_mm(model_.Y[i]), units::si_to_mm(model_.Z[i])};
         const auto idx = g.to_index(X);
         for (int a = 0; a < 3; ++a)

@@ -25,24 +25,30 @@ int main(int argc, char** argv) {
       "fixed-image convention of ITK and plastimatch: start(x) ~ end(x + u(x))); DIR/register.json: timings,\n"
       "the mean |start - end| inside the start lungs before and after, and with --landmarks the field's own\n"
       "landmark error.";
-  def.options = {{"start-ct", "PATH", "start (end-exhale) CT: DICOM folder or volume", true},
-                 {"end-ct", "PATH", "end (end-inhale) CT", true},
+  def.options = {{"start-ct", "PATH", "start (end-exhale) CT: DICOM folder or volume (without the CTs: the label maps are registered)", false},
+                 {"end-ct", "PATH", "end (end-inhale) CT", false},
                  {"start-labels", "FILE", "lung labels of the start CT (lungmps-segment); without: no masking", false},
                  {"end-labels", "FILE", "lung labels of the end CT", false},
                  {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm): report the field's error at these points", false}};
   def.read_params = [&](ConfigReader& r) { p = seg::read_register_params(r); };
   def.run = [&](StageContext& ctx) {
-    ctx.add_input("start_ct", ctx.arg("start-ct"));
-    ctx.add_input("end_ct", ctx.arg("end-ct"));
-    const auto start = seg::read_ct(ctx.arg("start-ct"));
-    const auto end = seg::read_ct(ctx.arg("end-ct"));
-    LabelVolume sm, em;
+    if (ctx.has("start-ct") != ctx.has("end-ct")) throw UsageError("--start-ct and --end-ct go together");
     if (ctx.has("start-labels") != ctx.has("end-labels"))
       throw UsageError("--start-labels and --end-labels go together (each CT masked by its own lungs)");
+    const bool cts = ctx.has("start-ct");
+    if (!cts && !ctx.has("start-labels")) throw UsageError("give --start-ct and --end-ct, or --start-labels and --end-labels, or all four");
+    CtVolume start, end;
+    if (cts) {
+      ctx.add_input("start_ct", ctx.arg("start-ct"));
+      ctx.add_input("end_ct", ctx.arg("end-ct"));
+      start = seg::read_ct(ctx.arg("start-ct"));
+      end = seg::read_ct(ctx.arg("end-ct"));
+    }
+    LabelVolume sm, em;
     auto lungs_of = [&](const std::string& opt, const CtVolume& ct) {
       ctx.add_input(opt, ctx.arg(opt));
       auto lab = seg::read_labels(ctx.arg(opt));
-      if (!lab.grid.same_geometry(ct.grid)) throw InputError(ctx.arg(opt) + ": not on the grid of its CT");
+      if (cts && !lab.grid.same_geometry(ct.grid)) throw InputError(ctx.arg(opt) + ": not on the grid of its CT");
       std::size_t cnt = 0;
       for (auto& v : lab.data) cnt += (v = (v == 1 || v == 2 || v == 4)) != 0;
       if (!cnt) throw InputError(ctx.arg(opt) + ": no lung voxel (labels 1, 2 or 4)");
@@ -52,10 +58,11 @@ int main(int argc, char** argv) {
       sm = lungs_of("start-labels", start);
       em = lungs_of("end-labels", end);
     }
-    const auto& g = start.grid;
-    ctx.log.info("register: start " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
-                 std::to_string(g.size[2]) + ", " + std::to_string(p.levels) + " levels");
-    auto res = seg::register_ct(start, end, sm, em, p, [&](const std::string& m) { ctx.log.info(m); });
+    const auto& g = cts ? start.grid : sm.grid;
+    ctx.log.info("register: " + std::string(cts ? "CTs" : "label maps (signed distances)") + ", start grid " + std::to_string(g.size[0]) +
+                 " x " + std::to_string(g.size[1]) + " x " + std::to_string(g.size[2]) + ", " + std::to_string(p.levels) + " levels");
+    auto info = [&](const std::string& m) { ctx.log.info(m); };
+    auto res = cts ? seg::register_ct(start, end, sm, em, p, info) : seg::register_masks(sm, em, p, info);
     write_atomic(ctx.output("displacement.mha"), [&](const std::string& t) { seg::write_vector(t, res.u_mm); });
     ctx.add_output("displacement.mha");
     double umax = 0, umean = 0, cnt = 0;
@@ -70,9 +77,12 @@ int main(int argc, char** argv) {
     ctx.results = {{"levels_s", res.level_seconds},
                    {"levels_rms_change", res.level_rms_change},
                    {"displacement_in_lungs_mm", {{"mean", cnt ? umean / cnt : 0.0}, {"max", umax}}},
-                   {"mean_abs_difference_hu", {{"before", res.mean_abs_intensity_before}, {"after", res.mean_abs_intensity_after}}}};
-    ctx.log.info("register: mean |start - end| in the start lungs " + std::to_string(res.mean_abs_intensity_before) + " -> " +
-                 std::to_string(res.mean_abs_intensity_after) + " HU; displacement mean " + std::to_string(cnt ? umean / cnt : 0.0) +
+                   {"inputs_registered", cts ? "ct" : "label_maps"},
+                   {cts ? "mean_abs_difference_hu" : "mean_abs_distance_difference_mm",
+                    {{"before", res.mean_abs_intensity_before}, {"after", res.mean_abs_intensity_after}}}};
+    ctx.log.info("register: mean |start - end| " + std::string(cts ? "in the start lungs " : "of the distances near the start surface ") +
+                 std::to_string(res.mean_abs_intensity_before) + " -> " + std::to_string(res.mean_abs_intensity_after) +
+                 (cts ? " HU" : " mm") + "; displacement mean " + std::to_string(cnt ? umean / cnt : 0.0) +
                  " mm, max " + std::to_string(umax) + " mm");
     if (ctx.has("landmarks")) {
       ctx.add_input("landmarks", ctx.arg("landmarks"));

@@ -10,6 +10,8 @@
 #include "pipeline/csv.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
+#include "segmentation/register.hpp"
+#include "particles/voxelize.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
 #include "test_env.hpp"
@@ -151,6 +153,50 @@ TEST(SegmentRealData, DirLabLandmarkFilesAsTheyCome) {
   EXPECT_EQ(ok[1].name, "p002");
   EXPECT_DOUBLE_EQ(ok[1].a[2], 5.0);
   fs::remove_all(out);
+}
+
+// lungmps-register's masks-only path: a ball of 30 mm and one of 34 mm (on a grid of its own,
+// shifted by half a voxel): the demons on their signed distances move the start surface by 4 mm
+// outwards, radially, within a voxel's fraction.
+TEST(Register, MasksOnlyMovesASphereOntoALargerOne) {
+  ImageGrid g;
+  g.size = {48, 48, 48};
+  g.spacing = {2, 2, 2};
+  g.origin = {-47, -47, -47};
+  ImageGrid g2 = g;
+  for (auto& o : g2.origin) o += 1.0;
+  auto ball = [](const ImageGrid& gr, double r) {
+    LabelVolume m(gr);
+    for (std::size_t k = 0; k < gr.size[2]; ++k)
+      for (std::size_t j = 0; j < gr.size[1]; ++j)
+        for (std::size_t i = 0; i < gr.size[0]; ++i) {
+          const auto p = gr.to_physical(double(i), double(j), double(k));
+          m.at(i, j, k) = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) <= r;
+        }
+    return m;
+  };
+  RegisterParams p;
+  const auto res = register_masks(ball(g, 30), ball(g2, 34), p, [](const std::string&) {});
+  double radial = 0, tangential = 0;
+  int n = 0;
+  for (int t = 0; t < 200; ++t) {
+    // Points on the 30 mm sphere (a spiral).
+    const double z = -1 + (t + 0.5) / 100.0, ph = t * 2.399963;
+    const double rr = std::sqrt(1 - z * z);
+    const Vec3d d{rr * std::cos(ph), rr * std::sin(ph), z};
+    const Vec3d x{30 * d[0], 30 * d[1], 30 * d[2]};
+    const auto u = sample_vector(res.u_mm, x);
+    const double ur = u[0] * d[0] + u[1] * d[1] + u[2] * d[2];
+    radial += ur;
+    tangential += std::sqrt(std::max(0.0, u[0] * u[0] + u[1] * u[1] + u[2] * u[2] - ur * ur));
+    ++n;
+  }
+  std::printf("masks-only registration of a 30 mm ball onto a 34 mm ball: radial %.3f mm, tangential %.3f mm (mean over the surface); "
+              "distance difference near the surface %.3f -> %.3f mm\n",
+              radial / n, tangential / n, res.mean_abs_intensity_before, res.mean_abs_intensity_after);
+  EXPECT_NEAR(radial / n, 4.0, 0.5);
+  EXPECT_LT(tangential / n, 0.5);
+  EXPECT_LT(res.mean_abs_intensity_after, 0.25 * res.mean_abs_intensity_before);
 }
 
 TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
