@@ -36,6 +36,24 @@ void for_each_pair(const NeighbourList& nb, F&& f) {
     for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) f(i, std::size_t(nb.index[q]), q);
 }
 
+// Removes the entries q (j = index[q] in row i) for which drop(i, j) is true, keeping the rows'
+// order; returns how many were removed (e.g. the pairs between two lungs, which are separate bodies).
+template <typename Drop>
+std::size_t drop_pairs(NeighbourList& nb, Drop&& drop) {
+  std::uint64_t w = 0, removed = 0;
+  for (std::size_t i = 0; i < nb.size(); ++i) {
+    const auto q0 = nb.start[i], q1 = nb.start[i + 1];
+    nb.start[i] = w;
+    for (auto q = q0; q < q1; ++q) {
+      if (drop(i, std::size_t(nb.index[q]))) { ++removed; continue; }
+      nb.index[w++] = nb.index[q];
+    }
+  }
+  if (nb.size()) nb.start[nb.size()] = w;
+  nb.index.resize(w);
+  return std::size_t(removed);
+}
+
 // The full rows of an upper list (each row: the lower neighbours, then the upper ones, sorted).
 NeighbourList full_rows(const NeighbourList& upper);
 

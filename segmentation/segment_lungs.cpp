@@ -170,6 +170,11 @@ Intensities estimate_intensities(const CtVolume& ct) {
       if (between > best) { best = between; cut = b; }
     }
     out.otsu_hu = lo + (cut + 1) * w;
+    // The soft-tissue peak: the fullest bin between Otsu's cut and 200 HU.
+    int tb = -1;
+    for (int b = cut + 1; b < nb && centre(b) <= 200; ++b)
+      if (tb < 0 || h[std::size_t(b)] > h[std::size_t(tb)]) tb = b;
+    out.tissue_peak_hu = tb >= 0 ? centre(tb) : out.otsu_hu + 400;
   }
   // Peaks of the dark part, smoothed over +-30 HU: the lowest significant one is air when a
   // second, denser one (lung) lies at least 60 HU above it.
@@ -198,7 +203,7 @@ Intensities estimate_intensities(const CtVolume& ct) {
   for (int b : peaks)
     if (centre(b) >= centre(air) + 60 && (lung < 0 || sm[std::size_t(b)] > sm[std::size_t(lung)])) lung = b;
   if (lung >= 0) {
-    out.air_peak_found = true;
+    out.air_peak_found = out.lung_peak_found = true;
     out.air_peak_hu = centre(air);
     out.lung_peak_hu = centre(lung);
     out.outside_cut_hu = 0.5 * (out.air_peak_hu + out.lung_peak_hu);
@@ -211,6 +216,7 @@ Intensities estimate_intensities(const CtVolume& ct) {
     out.outside_cut_hu = centre(air) + 50;
   } else {
     // One peak, denser than air: lung only (a crop inside the body).
+    out.lung_peak_found = true;
     out.lung_peak_hu = centre(air);
     out.air_peak_hu = std::min(-1000.0, out.lung_peak_hu - 100);
     out.outside_cut_hu = std::min(-950.0, out.lung_peak_hu - 100);
@@ -225,15 +231,25 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
   r.intensities = estimate_intensities(ct);
   {
     const auto& I = r.intensities;
-    if (p.auto_air_threshold) p.air_threshold_hu = std::clamp(I.otsu_hu, -700.0, -200.0);
+    // The usual -400 HU where the histogram's valley holds it (at least 150 HU above the lung peak,
+    // or the air peak when the lung has none, and below the tissue peak: every CT so far, and the value the label maps of sample_ct and the
+    // shipped figures were made with); else half-way between the two peaks; Otsu's cut when the
+    // lung shows no peak of its own (it lies in the air peak's tail).
+    if (p.auto_air_threshold) {
+      double t = -400;
+      const double dark = I.lung_peak_found ? I.lung_peak_hu : I.air_peak_hu;
+      if (!(t >= dark + 150 && t <= I.tissue_peak_hu - 150))
+        t = I.lung_peak_found ? 0.5 * (I.lung_peak_hu + I.tissue_peak_hu) : I.otsu_hu;
+      p.air_threshold_hu = std::clamp(t, -700.0, -200.0);
+    }
     if (p.auto_outside_air) p.outside_air_hu = I.outside_cut_hu;
     if (p.air_threshold_hu <= I.lung_peak_hu)
       throw NumericalError("no lungs found: the lung peak of the histogram (" + std::to_string(int(I.lung_peak_hu)) +
                            " HU) is not below the air threshold (" + std::to_string(int(p.air_threshold_hu)) +
                            " HU): is this a thorax CT in HU?");
     // The airway growing's thresholds follow the air peak (a clipped volume's air reads above -1000).
-    if (I.air_peak_found && p.auto_outside_air) {
-      r.airway_offset_hu = std::max(0.0, I.air_peak_hu - (-1000.0));
+    if (I.air_peak_found && p.auto_outside_air && I.air_peak_hu > -1000.0 + 20) {
+      r.airway_offset_hu = I.air_peak_hu - (-1000.0);
       p.airway_start_hu += r.airway_offset_hu;
       p.airway_stop_hu = std::min(p.airway_stop_hu + r.airway_offset_hu, I.outside_cut_hu + 0.5 * (I.lung_peak_hu - I.outside_cut_hu));
       p.airway_stop_hu = std::max(p.airway_stop_hu, p.airway_start_hu);
@@ -241,7 +257,7 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
     r.air_threshold_hu = p.air_threshold_hu;
     r.outside_air_hu = p.outside_air_hu;
     info("histogram: air peak " + std::to_string(int(I.air_peak_hu)) + " HU" + (I.air_peak_found ? "" : " (none seen)") +
-         ", lung peak " + std::to_string(int(I.lung_peak_hu)) + " HU, Otsu " + std::to_string(int(I.otsu_hu)) +
+         ", lung peak " + std::to_string(int(I.lung_peak_hu)) + " HU, tissue peak " + std::to_string(int(I.tissue_peak_hu)) + " HU, Otsu " + std::to_string(int(I.otsu_hu)) +
          " HU; air below " + std::to_string(int(p.air_threshold_hu)) + " HU, regions with a median below " +
          std::to_string(int(p.outside_air_hu)) + " HU are not lung");
   }

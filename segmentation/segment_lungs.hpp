@@ -14,7 +14,9 @@ namespace lungmps::seg {
 struct SegmentParams {
   // The two thresholds come from the volume's own histogram (estimate_intensities) unless the
   // parameter file sets them (auto_* false once read from a file).
-  double air_threshold_hu = -400;     // air / lung parenchyma below this (auto: Otsu, lung vs tissue)
+  double air_threshold_hu = -400;     // air / lung parenchyma below this (auto: -400 where the histogram's
+                                      // valley holds it, else half-way between the lung and tissue peaks,
+                                      // or Otsu's cut when the lung shows no peak)
   double outside_air_hu = -950;       // an air region whose median is below this is air outside the
                                       // body or gas, not lung (auto: midway between the air and lung peaks)
   bool auto_air_threshold = true, auto_outside_air = true;
@@ -44,7 +46,9 @@ struct SegmentParams {
 // lung parenchyma peak, and the cut between the two used to tell air from lung.
 struct Intensities {
   double otsu_hu = 0;
+  double tissue_peak_hu = 0;          // the fullest bin above Otsu's cut (up to 200 HU)
   double air_peak_hu = 0, lung_peak_hu = 0;
+  bool lung_peak_found = false;       // false: the lung lies in the air peak's tail (lung_peak_hu a guess)
   bool air_peak_found = false;        // false: the dark voxels show one peak, denser than air (lung only)
   double outside_cut_hu = 0;
 };

@@ -42,6 +42,11 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
     m.mass[i] = mt.density_kg_m3 * m.volume[i];
   }
   m.pairs = build_neighbours(m.X.data(), m.Y.data(), m.Z.data(), m.n, m.support, Rows::upper);
+  // The two lungs are separate bodies (each in its own pleural sac): no pair joins a right-lung
+  // particle (label 1) to a left-lung one (label 2), however close they lie at a junction.
+  m.pairs_between_lungs_dropped = drop_pairs(m.pairs, [&](std::size_t i, std::size_t j) {
+    return (ps.label[i] == 1 && ps.label[j] == 2) || (ps.label[i] == 2 && ps.label[j] == 1);
+  });
   // n0 and lambda0 from the fullest (interior) particle of the actual set (spec 2): the weight sums
   // of each particle, accumulated over its pairs at both ends.
   double best_n = 0, best_s2 = 0;

@@ -35,6 +35,7 @@ struct Model {
   // kernel gradients) are recomputed from the reference positions in the loops rather than
   // stored: the recomputation is cheaper than the memory traffic it saves (spec 8.3).
   NeighbourList pairs;
+  std::size_t pairs_between_lungs_dropped = 0;  // label 1 - label 2 pairs left out (separate bodies)
   double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
   // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
   std::vector<std::uint8_t> fixed_mask;

@@ -367,7 +367,7 @@ int main(int argc, char** argv) {
     sim.set_load_scale(load_scale);
     const auto& dt = sim.dt_info();
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) +
-                 " pairs; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
+                 " pairs" + (sim.model().pairs_between_lungs_dropped ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)" : std::string()) + "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
                  ", measured " + std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " +
                  dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
                  (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
@@ -540,6 +540,7 @@ int main(int argc, char** argv) {
                    {"relax_residual", relax ? nlohmann::json(sim.residual()) : nlohmann::json(nullptr)},
                    {"target_surface", target_summary(sim)},
                    {"prescribed_particles", sim.prescribed_particles()},
+                   {"pairs_between_lungs_dropped", sim.model().pairs_between_lungs_dropped},
                    {"viscosity_cg", sim.viscosity() && sim.viscosity()->updates()
                                         ? nlohmann::json({{"updates", sim.viscosity()->updates()},
                                                           {"mean_iterations", double(sim.viscosity()->total_iterations()) / double(sim.viscosity()->updates())}})

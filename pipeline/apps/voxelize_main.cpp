@@ -87,6 +87,16 @@ int main(int argc, char** argv) {
         opt.keep.push_back(std::uint8_t(k));
       }
     }
+    // The frame is checked, not trusted: label 1 (right lung) lies on the patient's right (smaller
+    // x in LPS) of label 2 in every map lungmps writes; the other way round means swapped labels or
+    // a flipped x axis, and left/right results (and a rib cage or scene region by side) would be wrong.
+    if (count[1] && count[2]) {
+      const auto r = seg::label_stats(labels, 1), l = seg::label_stats(labels, 2);
+      if (r.centroid_mm[0] > l.centroid_mm[0])
+        ctx.log.warn(lp + ": label 1 (right lung, centroid x " + std::to_string(r.centroid_mm[0]) +
+                     " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
+                     " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
+    }
     const double vmin = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
     if (opt.spacing_mm < vmin - 1e-9 && !ctx.has("allow-upsample"))
       throw UsageError("--spacing-mm " + std::to_string(opt.spacing_mm) + " is finer than the voxels of " + lp + " (" +

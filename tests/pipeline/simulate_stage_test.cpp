@@ -298,7 +298,7 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
 // option): both phases segmented from their histograms, the CTs registered inside the lungs, the
 // lung surfaces driven by the registration's displacement, the interior by elasticity, scored
 // against the expert landmarks. The target: mean error <= 1.2 mm (no motion 4.16 mm over
-// these 150 points; measured 1.16 mm, the registration field alone 1.11 mm).
+// these 150 points; measured 1.158 mm, the registration field alone 1.109 mm, the surface drive 1.428 mm).
 TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   LUNGMPS_REQUIRE_SHARED("dirlab-4dct-case1/case1_exhale_ct.nii.gz");
   const auto d = test::shared_data() / "dirlab-4dct-case1";

@@ -70,3 +70,37 @@ TEST(VoxelizeStage, BadInputIsRefusedWithoutOutput) {
   EXPECT_FALSE(fs::exists(out / "voxelize.json"));
   fs::remove_all(out);
 }
+
+// The frame is checked: a label map whose label 1 (right lung) lies on the patient's left of label
+// 2 (+x in LPS) is voxelized with a warning that names the file and both centroids; the usual
+// order gives none. The maps are MetaImages written here (header + raw bytes).
+TEST(VoxelizeStage, WarnsWhenLabelOneLiesOnThePatientsLeft) {
+  const auto out = test::scratch("vox-side");
+  auto write_mha = [&](const fs::path& p, bool swapped) {
+    const int nx = 20, ny = 8, nz = 8;
+    std::string data(std::size_t(nx * ny * nz), '\0');
+    for (int k = 1; k < nz - 1; ++k)
+      for (int j = 1; j < ny - 1; ++j)
+        for (int i = 1; i < nx - 1; ++i) {
+          if (i == nx / 2 || i == nx / 2 - 1) continue;  // a gap between the two "lungs"
+          const bool low_x = i < nx / 2;  // smaller x: the patient's right
+          data[std::size_t(i + nx * (j + ny * k))] = char(low_x != swapped ? 1 : 2);
+        }
+    std::ofstream f(p, std::ios::binary);
+    f << "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nOffset = -50 -20 -20\n"
+         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = " << nx << " " << ny << " " << nz
+      << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n" << data;
+  };
+  for (bool swapped : {false, true}) {
+    const auto p = out / (swapped ? "swapped.mha" : "usual.mha");
+    write_mha(p, swapped);
+    const auto o = out / (swapped ? "s" : "u");
+    ASSERT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + p.string() + " --spacing-mm 5 --out " +
+                        o.string() + " 2>" + (out / "err.txt").string()),
+              0) << test::slurp(out / "err.txt");
+    const auto err = test::slurp(out / "err.txt");
+    EXPECT_EQ(err.find("lies on the patient's left") != std::string::npos, swapped) << err;
+    if (swapped) EXPECT_NE(err.find(p.string()), std::string::npos) << err;
+  }
+  fs::remove_all(out);
+}

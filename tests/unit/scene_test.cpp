@@ -35,6 +35,45 @@ TEST(Scene, ShippedScenesParse) {
   }
 }
 
+TEST(Scene, RegistrationDrivenSceneParses) {
+  const auto sc = read_scene_file(std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/pipeline/scenes/registration_driven.json");
+  ASSERT_EQ(sc.constraints.size(), 1u);
+  EXPECT_EQ(sc.constraints[0].type, "prescribed_displacement");
+  EXPECT_TRUE(sc.constraints[0].surface_only);
+  EXPECT_TRUE(sc.constraints[0].include_open);
+  EXPECT_NEAR(sc.constraints[0].profile.factor(0.45), 0.5, 1e-12);  // smoothstep over 0.9 s
+  EXPECT_TRUE(sc.loads.empty());
+}
+
+// The two lungs are separate bodies: a block whose halves are labels 1 and 2 has pairs within each
+// half only, while a block of one label with a tumor (label 4) keeps its pairs across the labels.
+TEST(Model, NoPairsBetweenTheTwoLungs) {
+  auto ps = test::block(8, 4, 4, 5.0);
+  std::vector<Material> mats(2);
+  std::vector<int> of_label(256, -1);
+  of_label[1] = 0;
+  of_label[2] = 0;
+  of_label[4] = 1;
+  const Model one = build_model(ps, 2.1, mats, of_label);
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.label[i] = ps.x[i] > 20 ? 2 : 1;
+  const Model two = build_model(ps, 2.1, mats, of_label);
+  std::size_t across = 0;
+  for_each_pair(two.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) { across += ps.label[i] != ps.label[j]; });
+  EXPECT_EQ(across, 0u);
+  EXPECT_GT(two.pairs_between_lungs_dropped, 0u);
+  EXPECT_EQ(two.pairs.pairs() + two.pairs_between_lungs_dropped, one.pairs.pairs());
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.label[i] = ps.x[i] > 20 ? 4 : 1;
+  const Model tumor = build_model(ps, 2.1, mats, of_label);
+  EXPECT_EQ(tumor.pairs.pairs(), one.pairs.pairs());
+  EXPECT_EQ(tumor.pairs_between_lungs_dropped, 0u);
+  // The rows stay a valid upper list: every entry above the diagonal, rows sorted.
+  for (std::size_t i = 0; i < two.n; ++i)
+    for (auto q = two.pairs.start[i]; q < two.pairs.start[i + 1]; ++q) {
+      EXPECT_GT(two.pairs.index[q], i);
+      if (q > two.pairs.start[i]) EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]);
+    }
+}
+
 TEST(Scene, UnknownNamesListTheKnownOnes) {
   auto j = base();
   j["integrator"] = {{"type", "leapfrog"}};
