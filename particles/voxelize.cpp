@@ -223,8 +223,9 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
             for (int d = 0; d < 3; ++d) lat[d] += double(o[d]);
           }
         }
-        // Tissue that reaches the edge of the image goes on beyond it: an open boundary.
-        ps.surface[i] = at_border ? kOpenSurface : std::uint8_t(surf);
+        // Tissue that reaches the edge of the image goes on beyond it: an open boundary (unless
+        // the caller says the image border is the tissue's own surface).
+        ps.surface[i] = at_border && opt.border_open ? kOpenSurface : std::uint8_t(surf);
         // The directions to the missing neighbours, in the patient frame (open sides, fallback normal).
         double* missing = &open_dir[3 * i];
         for (int d = 0; d < 3; ++d)

@@ -32,6 +32,10 @@ struct VoxelizeOptions {
   // open_depth_mm (default one spacing) of the particles' extreme along it, is marked kOpenSurface.
   std::vector<Vec3d> open;
   double open_depth_mm = 0;
+  // Tissue that reaches the edge of the image: open (true, the default: the scan cut it, it goes
+  // on beyond) or an ordinary surface (false: the lung really ends there, e.g. a mask padded to its
+  // box).
+  bool border_open = true;
   // Whiskers: lattice nodes that are one site thick along at least `thin_axes` of the three lattice
   // axes (2: lines and isolated points; 1: sheets as well) are dropped, repeatedly, until none is
   // left; 0 keeps every node. They are staircase fragments of the label map a lattice can resolve

@@ -14,7 +14,8 @@
 # label maps only: each lung pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
-# spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open anyway.
+# spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open too,
+# unless BORDER=closed (lungmps-voxelize --image-border closed: the edge is the tissue's own surface).
 # DROP_THIN: lungmps-voxelize --drop-thin (1, the default for the surface drive: tissue one lattice
 # site thick is dropped, as the surface pull folds such sheets until a pair is crushed; 0, the
 # default for the calibrated drive: every node kept).
@@ -33,6 +34,7 @@ LANDMARKS_VOXELS ?=
 LANDMARKS_DIRLAB ?=
 OPEN ?=
 OPEN_DEPTH_MM ?=
+BORDER ?=
 START_SURFACE ?= labels
 
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
@@ -61,7 +63,7 @@ common   = --threads $(THREADS)
 comma := ,
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
-vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
+vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
 cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))

@@ -365,6 +365,27 @@ int main(int argc, char** argv) {
     const auto sim_ptr = make_simulation();
     Simulation& sim = *sim_ptr;
     sim.set_load_scale(load_scale);
+    // A surface load whose nodal forces do not balance (net force above 5 % of their magnitudes'
+    // sum: a one-sided region, open sides) drives a rigid motion unless something holds the body.
+    nlohmann::json unbalanced = nlohmann::json::array();
+    const bool held = std::any_of(sim.model().fixed_mask.begin(), sim.model().fixed_mask.end(), [](std::uint8_t m) { return m != 0; });
+    for (std::size_t k = 0; k < sim.loads().size() && !held; ++k) {
+      const auto& ld = sim.loads()[k];
+      if (ld.per_mass || !(ld.total_n > 0)) continue;
+      double f[3] = {0, 0, 0};
+      for (std::size_t q = 0; q < ld.fx.size(); ++q) {
+        f[0] += ld.fx[q];
+        f[1] += ld.fy[q];
+        f[2] += ld.fz[q];
+      }
+      const double ratio = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) / ld.total_n;
+      if (ratio > 0.05) {
+        ctx.log.warn(sp + ": loads[" + std::to_string(k) + "] (" + ld.type + ") is unbalanced: its net force is " +
+                     std::to_string(100 * ratio) + " % of its magnitude (open sides or a one-sided region) and no " +
+                     "constraint holds the body: it moves as a whole");
+        unbalanced.push_back({{"load", k}, {"type", ld.type}, {"net_fraction", ratio}});
+      }
+    }
     const auto& dt = sim.dt_info();
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) +
                  " pairs" + (sim.model().pairs_between_lungs_dropped ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)" : std::string()) + "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
@@ -541,6 +562,7 @@ int main(int argc, char** argv) {
                    {"target_surface", target_summary(sim)},
                    {"prescribed_particles", sim.prescribed_particles()},
                    {"pairs_between_lungs_dropped", sim.model().pairs_between_lungs_dropped},
+                   {"unbalanced_loads", unbalanced},
                    {"viscosity_cg", sim.viscosity() && sim.viscosity()->updates()
                                         ? nlohmann::json({{"updates", sim.viscosity()->updates()},
                                                           {"mean_iterations", double(sim.viscosity()->total_iterations()) / double(sim.viscosity()->updates())}})

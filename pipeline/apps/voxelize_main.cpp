@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
                  {"label-rule", "RULE", "centre (default) or majority", false},
                  {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
                  {"open", "SIDES", "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles there are marked open (surface = 2) and get no surface load or pull", false},
+                 {"image-border", "open|closed", "tissue reaching the edge of the image: open (default; the scan cut it: surface = 2, no surface load or pull) or closed (an ordinary surface)", false},
                  {"open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", false},
                  {"drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all; default 0)", false},
                  {"allow-upsample", "", "allow a spacing finer than the voxels", false},
@@ -60,6 +61,11 @@ int main(int argc, char** argv) {
         else throw UsageError("--open: '" + side + "' is not a side (known: superior, inferior, left, right, anterior, posterior)");
         p0 = p1 + 1;
       }
+    }
+    if (ctx.has("image-border")) {
+      const std::string b = ctx.arg("image-border");
+      if (b != "open" && b != "closed") throw UsageError("--image-border " + b + ": give open or closed");
+      opt.border_open = b == "open";
     }
     if (ctx.has("open-depth-mm")) {
       if (!ctx.has("open")) throw UsageError("--open-depth-mm needs --open");
@@ -166,6 +172,7 @@ int main(int argc, char** argv) {
                    {"surface_particles", surf},
                    {"open_surface_particles", open},
                    {"open_sides", ctx.has("open") ? nlohmann::json(ctx.arg("open")) : nlohmann::json(nullptr)},
+                   {"image_border", opt.border_open ? "open" : "closed"},
                    {"spacing_mm", opt.spacing_mm},
                    {"label_rule", rule},
                    {"particle_volume_ml", double(ps.size()) * pv},

@@ -331,6 +331,31 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   fs::remove_all(out);
 }
 
+// A surface load whose nodal forces do not balance, with nothing holding the body, is named in a
+// warning (the lung would move as a whole); a balanced one (uniform outward traction on closed
+// lungs) and the same unbalanced one with a constraint are not.
+TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
+  const auto out = test::scratch("unbalanced");
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
+                      " --spacing-mm 10 --out " + (out / "v").string() + " 2>/dev/null"),
+            0);
+  auto warns = [&](const std::string& loads, const std::string& constraints) {
+    const auto scene = out / "scene.json";
+    std::ofstream(scene) << R"({"schema_version": 1, "time": {"end_s": 0.2}, "materials": {"lung": {"labels": [1, 2, 4], )"
+                         << R"("youngs_modulus_pa": 780, "poisson_ratio": 0.3, "density_kg_m3": 960}}, "loads": [)" << loads
+                         << "], \"constraints\": [" << constraints << "]}";
+    const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
+                            scene.string() + " --max-steps 2 --force --out " + (out / "s").string() + " 2>" + (out / "err.txt").string();
+    EXPECT_EQ(test::run(cmd), 0) << test::slurp(out / "err.txt");
+    return test::slurp(out / "err.txt").find("is unbalanced") != std::string::npos;
+  };
+  EXPECT_TRUE(warns(R"({"type": "bottom_pressure", "pressure_pa": 20, "labels": [1, 2]})", ""));
+  EXPECT_FALSE(warns(R"({"type": "surface_radial", "traction_pa": 20, "labels": [1, 2]})", ""));
+  EXPECT_FALSE(warns(R"({"type": "bottom_pressure", "pressure_pa": 20, "labels": [1, 2]})",
+                     R"({"type": "fixed", "labels": [1, 2], "top_mm": 10})"));
+  fs::remove_all(out);
+}
+
 // The seed-style drive calibrated to the end state: the secant on the load scale until the lungs'
 // mean SI extent gain matches the end labels' (within 0.25 mm), on sample_ct at 10 mm.
 TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {

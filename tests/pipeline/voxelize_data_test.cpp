@@ -104,3 +104,37 @@ TEST(VoxelizeStage, WarnsWhenLabelOneLiesOnThePatientsLeft) {
   }
   fs::remove_all(out);
 }
+
+// Tissue that reaches the edge of the image is open by default (surface = 2: the scan cut it) and an
+// ordinary surface with --image-border closed; a box of tissue filling the image along x shows both.
+TEST(VoxelizeStage, ImageBorderOpenOrClosed) {
+  const auto out = test::scratch("vox-border");
+  const int nx = 10, ny = 8, nz = 8;
+  std::string data(std::size_t(nx * ny * nz), '\0');
+  for (int k = 1; k < nz - 1; ++k)
+    for (int j = 1; j < ny - 1; ++j)
+      for (int i = 0; i < nx; ++i) data[std::size_t(i + nx * (j + ny * k))] = 1;  // touches x = 0 and x = nx - 1
+  {
+    std::ofstream f(out / "box.mha", std::ios::binary);
+    f << "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nOffset = 0 0 0\n"
+         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = " << nx << " " << ny << " " << nz
+      << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n" << data;
+  }
+  auto open_count = [&](const std::string& extra) {
+    const auto o = out / ("o" + std::to_string(extra.size()));
+    EXPECT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + (out / "box.mha").string() +
+                        " --spacing-mm 5 --out " + o.string() + extra + " 2>/dev/null"),
+              0);
+    const auto ps = read_particles_vtu((o / "particles.vtu").string());
+    std::size_t n = 0, surf = 0;
+    for (auto s : ps.surface) { n += s == 2; surf += s != 0; }
+    EXPECT_GT(surf, 0u);
+    return n;
+  };
+  EXPECT_EQ(open_count(""), 2u * 6 * 6);  // the two end faces, 6 x 6 particles each
+  EXPECT_EQ(open_count(" --image-border closed"), 0u);
+  EXPECT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + (out / "box.mha").string() +
+                      " --spacing-mm 5 --image-border ajar --out " + (out / "bad").string() + " 2>/dev/null"),
+            1);
+  fs::remove_all(out);
+}
