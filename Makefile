@@ -60,7 +60,7 @@ test-sanitize: configure
 	cmake --build build-sanitize -j$(JOBS) --target $(SAN_TESTS)
 	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:fast_unwind_on_malloc=0 UBSAN_OPTIONS=print_stacktrace=1 \
 	  LSAN_OPTIONS=suppressions=$(abspath tests/fuzz/lsan.supp):print_suppressions=0 \
-	  ctest --output-on-failure -j$(JOBS) -R '^(Config|Sha256|AtomicFile|Csv|Grid|Units|LandmarkAnalysis|Neighbours|Voxelize|VtuIo|DisplacementField|Scene|Model|PairLoop|PairKernels|Viscosity|FuzzEntries)\.|SolverValidation\.(RigidRotation|LameSphere|EnergyConserved|HandDt|TargetSurface|PrescribedAffine|StiffAndExtreme)'
+	  ctest --output-on-failure -j$(JOBS) -R '^(Config|Sha256|AtomicFile|Csv|Grid|Units|LandmarkAnalysis|Neighbours|Voxelize|VtuIo|DisplacementField|Scene|Model|Simulation|PairLoop|PairKernels|Viscosity|FuzzEntries)\.|SolverValidation\.(RigidRotation|LameSphere|EnergyConserved|HandDt|TargetSurface|PrescribedAffine|StiffAndExtreme)'
 
 # libFuzzer targets for every reader of a user's file (clang, ASan+UBSan, build-fuzz/);
 # FUZZ_SECONDS per target (default 60), e.g. make fuzz FUZZ_SECONDS=600.

@@ -26,9 +26,6 @@ class Formulation {
   virtual void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) = 0;
   // Highest discrete frequency of the elastic operator (rad/s) on a lattice of spacing dl (spec 5).
   virtual double omega_max(const Model& m) const = 0;
-  // Non-conservative energy taken out per step by stabilisation (hourglass penalty), for the
-  // energy balance; 0 for variational forms.
-  virtual double last_penalty_power() const { return 0; }
 };
 
 }  // namespace lungmps::solver

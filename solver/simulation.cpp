@@ -746,17 +746,6 @@ void Simulation::kick(State& s, const Forces& f, double dt) const {
   });
 }
 
-void Simulation::zero_fixed_velocities(State& s) const {
-  const Model& m = model_;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    const std::uint8_t fm = m.fixed_mask[i];
-    if (!fm) continue;
-    if (fm & 1) s.vx[i] = 0;
-    if (fm & 2) s.vy[i] = 0;
-    if (fm & 4) s.vz[i] = 0;
-  }
-}
-
 void Simulation::drift(State& s, double dt) {
   for_each_particle(model_.n, [&](std::size_t i) {
     s.x[i] += dt * s.vx[i];
@@ -785,7 +774,8 @@ void Simulation::apply_constraints(State& s) {
     for (std::size_t q = 0; q < pr.idx.size(); ++q) {
       const auto i = pr.idx[q];
       const double nx = model_.X[i] + f * pr.ux[q], ny = model_.Y[i] + f * pr.uy[q], nz = model_.Z[i] + f * pr.uz[q];
-      if (f_.fx.size() == model_.n) work += f_.fx[i] * (nx - s.x[i]) + f_.fy[i] * (ny - s.y[i]) + f_.fz[i] * (nz - s.z[i]);
+      const Forces& F = *last_forces_;
+      if (F.fx.size() == model_.n) work += F.fx[i] * (nx - s.x[i]) + F.fy[i] * (ny - s.y[i]) + F.fz[i] * (nz - s.z[i]);
       s.x[i] = nx;
       s.y[i] = ny;
       s.z[i] = nz;
@@ -807,13 +797,13 @@ void Simulation::apply_constraints(State& s) {
       const double m = model_.mass[i];
       if (ux > rc.cap_x || ux < -rc.cap_x) {
         const double nx = model_.X[i] + (ux > 0 ? rc.cap_x : -rc.cap_x);
-        work += f_.fx[i] * (nx - s.x[i]);
+        work += last_forces_->fx[i] * (nx - s.x[i]);
         s.x[i] = nx;
         if (s.vx[i] * ux > 0) { lost += 0.5 * m * s.vx[i] * s.vx[i]; s.vx[i] = 0; }
       }
       if (uy > rc.cap_y || uy < -rc.cap_y) {
         const double ny = model_.Y[i] + (uy > 0 ? rc.cap_y : -rc.cap_y);
-        work += f_.fy[i] * (ny - s.y[i]);
+        work += last_forces_->fy[i] * (ny - s.y[i]);
         s.y[i] = ny;
         if (s.vy[i] * uy > 0) { lost += 0.5 * m * s.vy[i] * s.vy[i]; s.vy[i] = 0; }
       }
@@ -963,7 +953,10 @@ void Simulation::step_rk4() {
       s.qz[i] *= inv;
     }
   }
+  // RK4 fills f2_ (its stages' forces), not f_: the constraints book their work with the last stage's.
+  last_forces_ = &f2_;
   apply_constraints(s);
+  last_forces_ = &f_;
   if (visc_) dissipated_ -= dt / 6 * (p1 + 2 * p2 + 2 * p3 + p4);
 }
 

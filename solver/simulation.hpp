@@ -98,17 +98,11 @@ struct TimeStepInfo {
   double viscous_limit_s = 0;      // explicit viscosity limit (inf when implicit or off)
   double dt_s = 0;                 // used
   std::string limited_by;          // "elastic" | "viscous" | "user"
-  double courant_seed_s = 0;       // the seeds' 0.2 dl / U_max, reported only (not a limit)
 };
 
 struct Energies {
   double kinetic = 0, strain = 0, external_work = 0, dissipated = 0;
   double constraint_work = 0;  // work of the rib-cage projection (position corrections)
-};
-
-struct StepReport {
-  long step;
-  double t;
 };
 
 class Simulation {
@@ -134,8 +128,8 @@ class Simulation {
   // The stability watch over positions, velocities and pair stretch (also run by step()).
   void check_state(bool pairs);
   Energies energies();
-  double load_factor_scale() const { return load_scale_; }
-  void set_load_scale(double s) { load_scale_ = s; power_valid_ = false; }  // calibration: scales every load
+  // Calibration: scales every load (the forces of the current state are stale after it).
+  void set_load_scale(double s) { load_scale_ = s; power_valid_ = false; f_valid_ = false; }
   // relax: the residual force relative to the load (converged when below the tolerance).
   double residual() const { return residual_; }
   bool relax_converged() const { return relax_done_; }
@@ -162,7 +156,6 @@ class Simulation {
   void choose_dt();
   double measure_omega_max(int iterations);  // constructor only: the state is at rest in the reference configuration
   void apply_constraints(State& s);
-  void zero_fixed_velocities(State& s) const;
   void add_external(const State& s, double t, Forces& f) const;
   void drift_rotations(State& s, double dt) const;
   // x += dt v, rotations, then the constraints.
@@ -185,6 +178,7 @@ class Simulation {
   double t_next_ = 0;  // the time of the state a step is making (prescribed positions)
   State state_;
   Forces f_, f2_;
+  const Forces* last_forces_ = &f_;  // the forces the constraints' work is booked with (rk4: its last stage's)
   bool f_valid_ = false;  // velocity Verlet: forces of the current state
   TimeStepInfo dt_;
   double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;

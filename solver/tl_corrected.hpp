@@ -35,7 +35,6 @@ class TlCorrected : public Formulation {
   double strain_energy(const State& s) override;
   void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) override;
   double omega_max(const Model& m) const override;  // 0.897 c_p / dl (spec 5.1)
-  double last_penalty_power() const override { return 0; }
 
  private:
   void deformation(const State& s);

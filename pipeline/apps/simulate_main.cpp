@@ -335,7 +335,16 @@ int main(int argc, char** argv) {
         const auto trial_ptr = make_simulation();
         Simulation& trial = *trial_ptr;
         trial.set_load_scale(scale);
-        while (trial.state().t < scene.end_time_s - 1e-9 * scene.end_time_s && !trial.relax_converged()) trial.step();
+        // relax does not advance time: it stops when converged, or at its step limit (an error: the
+        // trial's answer would be an unconverged state).
+        const bool relax = scene.integrator == "relax";
+        while (trial.state().t < scene.end_time_s - 1e-9 * scene.end_time_s && !trial.relax_converged()) {
+          if (relax && trial.state().step >= scene.relax_max_steps)
+            throw NumericalError("--calibrate-to: the relax trial run at load scale " + std::to_string(scale) + " did not converge in " +
+                                 std::to_string(scene.relax_max_steps) + " steps (integrator.max_steps; residual " +
+                                 std::to_string(trial.residual()) + ", tolerance " + std::to_string(scene.relax_tolerance) + ")");
+          trial.step();
+        }
         std::vector<double> z(ps.size());
         for (std::size_t i = 0; i < ps.size(); ++i) z[i] = units::si_to_mm(trial.state().z[i]);
         double g = 0;

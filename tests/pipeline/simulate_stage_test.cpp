@@ -356,6 +356,29 @@ TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
   fs::remove_all(out);
 }
 
+// --calibrate-to with the relax integrator: relax does not advance time, so a trial run that does
+// not converge stops at integrator.max_steps with one line naming it (it looped forever before).
+TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
+  const auto out = test::scratch("relaxcal");
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
+                      " --spacing-mm 10 --out " + (out / "v").string() + " 2>/dev/null"),
+            0);
+  std::ifstream in(test::source_dir() / "pipeline/scenes/seed001_inspiration.json");
+  std::string scene((std::istreambuf_iterator<char>(in)), {});
+  const auto a = scene.find("\"integrator\""), b = scene.find('}', a);
+  ASSERT_NE(a, std::string::npos);
+  scene.replace(a, b - a + 1, R"("integrator": {"type": "relax", "tolerance": 1e-12, "max_steps": 30})");
+  std::ofstream(out / "relax.json") << scene;
+  const int rc = test::run(bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
+                           (out / "relax.json").string() + " --calibrate-to " +
+                           (test::source_dir() / "sample_ct/inhale_labels.nii.gz").string() + " --out " + (out / "s").string() +
+                           " 2>" + (out / "err.txt").string());
+  EXPECT_EQ(rc, 3);
+  EXPECT_NE(test::slurp(out / "err.txt").find("did not converge in 30 steps"), std::string::npos) << test::slurp(out / "err.txt");
+  EXPECT_FALSE(fs::exists(out / "s/simulate.json"));
+  fs::remove_all(out);
+}
+
 // The seed-style drive calibrated to the end state: the secant on the load scale until the lungs'
 // mean SI extent gain matches the end labels' (within 0.25 mm), on sample_ct at 10 mm.
 TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {

@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
+
 #include "particles/error.hpp"
 #include "particles/neighbours.hpp"
 #include "solver/mps_song.hpp"
@@ -72,6 +75,54 @@ TEST(Model, NoPairsBetweenTheTwoLungs) {
       EXPECT_GT(two.pairs.index[q], i);
       if (q > two.pairs.start[i]) EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]);
     }
+}
+
+// set_load_scale invalidates the forces velocity Verlet keeps from the last step: a free block
+// under a uniform body force (no internal force in a rigid translation) gains g dt in the first
+// step and 2 g dt in the next after the load is doubled (it gained 1.5 g dt with the stale force).
+TEST(Simulation, LoadScaleRefreshesTheVerletForces) {
+  const auto ps = test::block(3, 3, 3, 5.0);
+  nlohmann::json j = {{"schema_version", 1},
+                      {"integrator", {{"type", "velocity_verlet"}, {"dt_s", 1e-3}}},
+                      {"time", {{"end_s", 1}}},
+                      {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+                      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -2.0}}, {"profile", "constant"}}})}};
+  Simulation sim(ps, test::scene(j));
+  sim.step();
+  const double v1 = sim.state().vz[13];
+  EXPECT_NEAR(v1, -2.0e-3, 1e-12);
+  sim.set_load_scale(2);
+  sim.step();
+  EXPECT_NEAR(sim.state().vz[13] - v1, -4.0e-3, 1e-9);
+}
+
+// RK4 with a rib cage books the work of the cage's position corrections (it read the forces of
+// another integrator's buffer and booked 0): a block pushed outwards by a traction larger than the
+// caps allow books the cage's work, and with it the energy balance closes (kinetic + strain +
+// dissipated = external + constraint work, within 10 % of the external work).
+TEST(Simulation, Rk4BooksTheRibCageWork) {
+  const auto ps = test::block(4, 4, 4, 5.0);
+  auto work = [&](const char* integ) {
+    nlohmann::json j = {{"schema_version", 1},
+                        {"integrator", {{"type", integ}, {"dt_s", 2e-4}}},
+                        {"time", {{"end_s", 0.2}}},
+                        {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+                        {"loads", nlohmann::json::array({{{"type", "surface_radial"}, {"traction_pa", 300}, {"profile", "constant"}}})},
+                        {"constraints", nlohmann::json::array({{{"type", "rib_cage"}, {"lr_mm", 0.05}, {"ap_mm", 0.05}}})}};
+    Simulation sim(ps, test::scene(j));
+    for (int k = 0; k < 400; ++k) sim.step();
+    const auto e = sim.energies();
+    const double gap = e.kinetic + e.strain + e.dissipated - e.external_work - e.constraint_work;
+    std::printf("rib cage, %s: external %.3e J, constraint %.3e J, kinetic + strain + dissipated %.3e J, balance gap %.2e J\n", integ,
+                e.external_work, e.constraint_work, e.kinetic + e.strain + e.dissipated, gap);
+    return std::array<double, 3>{e.constraint_work, gap, e.external_work};
+  };
+  // Measured: rk4 books 4.8e-5 J and closes to 2 % of the external work (without the booking the
+  // gap is 17 %); symplectic Euler's per-drift projection books 1.1e-4 J and leaves 18 % (noted).
+  const auto w = work("rk4");
+  EXPECT_GT(w[0], 0.0);
+  EXPECT_LT(std::fabs(w[1]), 0.1 * w[2]);
+  EXPECT_NE(work("symplectic_euler")[0], 0.0);
 }
 
 TEST(Scene, UnknownNamesListTheKnownOnes) {
