@@ -81,10 +81,10 @@ void check_readable_volume(const std::string& path, unsigned components = 1) {
   check_image_file(path, payload);
 }
 
-template <typename T>
-Volume<T> read_volume(const std::string& path) {
-  check_readable_volume(path);
-  auto reader = itk::ImageFileReader<Image3<T>>::New();
+// Reads an image file whose header check_readable_volume has passed; a short read is an error.
+template <typename Image>
+typename Image::Pointer read_image(const std::string& path) {
+  auto reader = itk::ImageFileReader<Image>::New();
   reader->SetFileName(path);
   StderrCapture quiet;
   try {
@@ -96,20 +96,31 @@ Volume<T> read_volume(const std::string& path) {
   // MetaIO reports a short read on stderr only.
   if (said.find("not read completely") != std::string::npos || said.find("Cannot open data file") != std::string::npos)
     throw InputError(path + ": cannot read the image data (" + StderrCapture::first_line(said) + ")");
-  return from_itk<T>(reader->GetOutput());
+  return reader->GetOutput();
 }
 
 template <typename T>
-void write_volume(const std::string& path, const Volume<T>& v) {
-  auto writer = itk::ImageFileWriter<Image3<T>>::New();
+Volume<T> read_volume(const std::string& path) {
+  check_readable_volume(path);
+  return from_itk<T>(read_image<Image3<T>>(path));
+}
+
+template <typename ImgPtr>
+void write_image(const std::string& path, const ImgPtr& img) {
+  auto writer = itk::ImageFileWriter<typename ImgPtr::ObjectType>::New();
   writer->SetFileName(path);
-  writer->SetInput(to_itk(v));
+  writer->SetInput(img);
   writer->SetUseCompression(true);
   try {
     writer->Update();
   } catch (const itk::ExceptionObject& e) {
     throw InputError(path + ": cannot write the image (" + std::string(e.GetDescription()) + ")");
   }
+}
+
+template <typename T>
+void write_volume(const std::string& path, const Volume<T>& v) {
+  write_image(path, to_itk(v));
 }
 
 std::string tag(const itk::MetaDataDictionary& d, const std::string& key) {
@@ -253,59 +264,19 @@ void write_float(const std::string& path, const Volume<float>& v) { write_volume
 using VectorImage = itk::Image<itk::Vector<float, 3>, 3>;
 
 void write_vector(const std::string& path, const VectorVolume& v) {
-  auto img = VectorImage::New();
-  VectorImage::RegionType region;
-  VectorImage::SpacingType sp;
-  VectorImage::PointType org;
-  VectorImage::DirectionType dir;
-  for (int a = 0; a < 3; ++a) {
-    region.SetSize(a, v.grid.size[a]);
-    sp[a] = v.grid.spacing[a];
-    org[a] = v.grid.origin[a];
-    for (int b = 0; b < 3; ++b) dir(a, b) = v.grid.direction[a * 3 + b];
-  }
-  img->SetRegions(region);
-  img->SetSpacing(sp);
-  img->SetOrigin(org);
-  img->SetDirection(dir);
-  img->Allocate();
+  auto img = allocate_like<VectorImage>(v.grid);
   auto* p = img->GetBufferPointer();
   for (std::size_t i = 0; i < v.data.size(); ++i)
     for (int a = 0; a < 3; ++a) p[i][a] = v.data[i][std::size_t(a)];
-  auto writer = itk::ImageFileWriter<VectorImage>::New();
-  writer->SetFileName(path);
-  writer->SetInput(img);
-  writer->SetUseCompression(true);
-  try {
-    writer->Update();
-  } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot write the displacement field (" + std::string(e.GetDescription()) + ")");
-  }
+  write_image(path, img);
 }
 
 VectorVolume read_vector(const std::string& path) {
   check_readable_volume(path, 3);
-  auto reader = itk::ImageFileReader<VectorImage>::New();
-  reader->SetFileName(path);
-  StderrCapture quiet;
-  try {
-    reader->Update();
-  } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot read the displacement field (" + std::string(e.GetDescription()) + ")");
-  }
-  auto img = reader->GetOutput();
-  VectorVolume v;
-  const auto region = img->GetLargestPossibleRegion();
-  for (int a = 0; a < 3; ++a) {
-    v.grid.size[a] = region.GetSize()[a];
-    v.grid.spacing[a] = img->GetSpacing()[a];
-    v.grid.origin[a] = img->GetOrigin()[a];
-    for (int b = 0; b < 3; ++b) v.grid.direction[a * 3 + b] = img->GetDirection()(a, b);
-  }
-  const std::size_t n = v.grid.voxel_count();
-  v.data.resize(n);
+  const auto img = read_image<VectorImage>(path);
+  VectorVolume v(grid_of(img));
   const auto* p = img->GetBufferPointer();
-  for (std::size_t i = 0; i < n; ++i)
+  for (std::size_t i = 0; i < v.data.size(); ++i)
     for (int a = 0; a < 3; ++a) {
       v.data[i][std::size_t(a)] = p[i][a];
       if (!std::isfinite(p[i][a])) throw InputError(path + ": the displacement field has a non-finite value at voxel " + std::to_string(i));

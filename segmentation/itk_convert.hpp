@@ -12,16 +12,46 @@ namespace lungmps::seg {
 template <typename T>
 using Image3 = itk::Image<T, 3>;
 
+// The physical frame (size, spacing, origin, direction) of an ITK image.
+template <typename ImgPtr>
+inline ImageGrid grid_of(const ImgPtr& img) {
+  ImageGrid g;
+  const auto region = img->GetLargestPossibleRegion();
+  for (int a = 0; a < 3; ++a) {
+    g.size[a] = region.GetSize()[a];
+    g.spacing[a] = img->GetSpacing()[a];
+    g.origin[a] = img->GetOrigin()[a];
+    for (int b = 0; b < 3; ++b) g.direction[a * 3 + b] = img->GetDirection()(a, b);
+  }
+  return g;
+}
+
+// A new ITK image with the frame of g, allocated.
+template <typename Image>
+inline typename Image::Pointer allocate_like(const ImageGrid& g) {
+  auto img = Image::New();
+  typename Image::RegionType region;
+  typename Image::SpacingType sp;
+  typename Image::PointType org;
+  typename Image::DirectionType dir;
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, g.size[a]);
+    sp[a] = g.spacing[a];
+    org[a] = g.origin[a];
+    for (int b = 0; b < 3; ++b) dir(a, b) = g.direction[a * 3 + b];
+  }
+  img->SetRegions(region);
+  img->SetSpacing(sp);
+  img->SetOrigin(org);
+  img->SetDirection(dir);
+  img->Allocate();
+  return img;
+}
+
 template <typename T, typename ImgPtr>
 inline Volume<T> from_itk(const ImgPtr& img) {
   Volume<T> v;
-  const auto region = img->GetLargestPossibleRegion();
-  for (int a = 0; a < 3; ++a) {
-    v.grid.size[a] = region.GetSize()[a];
-    v.grid.spacing[a] = img->GetSpacing()[a];
-    v.grid.origin[a] = img->GetOrigin()[a];
-    for (int b = 0; b < 3; ++b) v.grid.direction[a * 3 + b] = img->GetDirection()(a, b);
-  }
+  v.grid = grid_of(img);
   const auto* p = img->GetBufferPointer();
   v.data.assign(p, p + v.grid.voxel_count());
   return v;
@@ -29,22 +59,7 @@ inline Volume<T> from_itk(const ImgPtr& img) {
 
 template <typename T>
 inline typename Image3<T>::Pointer to_itk(const Volume<T>& v) {
-  auto img = Image3<T>::New();
-  typename Image3<T>::RegionType region;
-  typename Image3<T>::SpacingType sp;
-  typename Image3<T>::PointType org;
-  typename Image3<T>::DirectionType dir;
-  for (int a = 0; a < 3; ++a) {
-    region.SetSize(a, v.grid.size[a]);
-    sp[a] = v.grid.spacing[a];
-    org[a] = v.grid.origin[a];
-    for (int b = 0; b < 3; ++b) dir(a, b) = v.grid.direction[a * 3 + b];
-  }
-  img->SetRegions(region);
-  img->SetSpacing(sp);
-  img->SetOrigin(org);
-  img->SetDirection(dir);
-  img->Allocate();
+  auto img = allocate_like<Image3<T>>(v.grid);
   std::copy(v.data.begin(), v.data.end(), img->GetBufferPointer());
   return img;
 }
