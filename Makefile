@@ -15,6 +15,7 @@ help:
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
+	@echo "make study-dirlab   the same for DIR-Lab case 1 from its two CTs at 10/7/5/3.5 mm (../shared/data)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
 
 deps:
