@@ -53,7 +53,7 @@ lungmps_test(unit_scene_tests LABEL unit
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp
-  LIBS lungmps_particles_io)
+  LIBS lungmps_particles_io lungmps_segmentation)
 lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/bad_input_corpus_test.cpp
   LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)

@@ -119,9 +119,14 @@ nlohmann::json stats(std::vector<double> v) {
 }
 
 // Moves the voxels of the start label map by the particle field into the end grid (nearest voxel),
-// then closes the small gaps that forward mapping leaves.
-LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u) {
+// then closes the small gaps that forward mapping leaves. With `forward`, also the field itself on
+// the start grid (mm; zero where undefined) and `defined` (1 where a tissue voxel has particles
+// within the field's support).
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
+                        VectorVolume* forward = nullptr, LabelVolume* defined = nullptr) {
   LabelVolume out(target);
+  if (forward) *forward = VectorVolume(start.grid, {0.f, 0.f, 0.f});
+  if (defined) *defined = LabelVolume(start.grid);
   const auto& g = start.grid;
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
@@ -131,6 +136,8 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
         const auto p = g.to_physical(double(i), double(j), double(k));
         Vec3d d;
         if (!u.at(p, &d)) continue;
+        if (forward) forward->at(i, j, k) = {float(d[0]), float(d[1]), float(d[2])};
+        if (defined) defined->at(i, j, k) = 1;
         const auto idx = target.to_index({p[0] + d[0], p[1] + d[1], p[2] + d[2]});
         const long a = std::lround(idx[0]), b = std::lround(idx[1]), c = std::lround(idx[2]);
         if (target.inside(a, b, c)) out.at(std::size_t(a), std::size_t(b), std::size_t(c)) = l;
@@ -223,7 +230,22 @@ int main(int argc, char** argv) {
     const bool has_start = ctx.has("start-labels"), has_end = ctx.has("end-labels");
     if (has_start) { ctx.add_input("start_labels", ctx.arg("start-labels")); start = seg::read_labels(ctx.arg("start-labels")); }
     if (has_end) { ctx.add_input("end_labels", ctx.arg("end-labels")); end = seg::read_labels(ctx.arg("end-labels")); }
-    if (has_start) sim = warp_labels(start, has_end ? end.grid : start.grid, field);
+    if (has_start) {
+      // What a user takes to other tools: the deformed start labels on the end grid (NIfTI, and a
+      // MetaImage copy that ParaView opens in place), and the forward field on the start grid: the
+      // tissue at start voxel x goes to x + u(x) (mm, LPS), defined where displacement_forward_mask is 1.
+      VectorVolume forward;
+      LabelVolume defined;
+      sim = warp_labels(start, has_end ? end.grid : start.grid, field, &forward, &defined);
+      for (const char* f : {"deformed_start_labels.nii.gz", "deformed_start_labels.mha"}) {
+        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sim); });
+        ctx.add_output(f);
+      }
+      write_atomic(ctx.output("displacement_forward_mm.mha"), [&](const std::string& t) { seg::write_vector(t, forward); });
+      write_atomic(ctx.output("displacement_forward_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, defined); });
+      ctx.add_output("displacement_forward_mm.mha");
+      ctx.add_output("displacement_forward_mask.nii.gz");
+    }
 
     // Volumes, overlap, expansion, per label.
     if (has_start) {

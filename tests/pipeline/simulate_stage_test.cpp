@@ -4,9 +4,13 @@
 
 #include <cmath>
 #include <fstream>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
+#include "particles/voxelize.hpp"
 #include "particles/vtu_io.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
 #include "solver_fixtures.hpp"
 #include "test_env.hpp"
 
@@ -168,6 +172,41 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // The pull holds the surface on its target.
   const auto sj = read_json(out / "sim/simulate.json");
   EXPECT_LT(sj["results"]["target_surface"]["distance_to_go_mm"]["mean"].get<double>(), 0.3);
+  // The outputs a user takes to other tools: the deformed start labels on the end grid, as the
+  // report judged them, and the forward field on the start grid, which carries each landmark to
+  // the position compare predicted for it (trilinear on 2.5-3 mm voxels: within 0.3 mm).
+  {
+    const auto def = seg::read_labels((out / "cmp/deformed_start_labels.nii.gz").string());
+    const auto truth = seg::read_labels((s / "inhale_labels.nii.gz").string());
+    EXPECT_NEAR(seg::dice(def, 1, truth, 1), r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 1e-9);
+    EXPECT_EQ(test::slurp(out / "cmp/deformed_start_labels.mha").substr(0, 10), "ObjectType");
+    const auto fwd = seg::read_vector((out / "cmp/displacement_forward_mm.mha").string());
+    const auto mask = seg::read_labels((out / "cmp/displacement_forward_mask.nii.gz").string());
+    std::ifstream csv(out / "cmp/landmark_errors.csv");
+    std::string line;
+    std::getline(csv, line);
+    double worst = 0;
+    int checked = 0;
+    while (std::getline(csv, line) && checked < 200) {
+      std::vector<double> v;
+      std::stringstream ss(line.substr(line.find(',') + 1));
+      for (std::string f; std::getline(ss, f, ',');) v.push_back(std::stod(f));
+      const Vec3d a{v[0], v[1], v[2]};
+      std::size_t lin;
+      if (!fwd.grid.nearest_voxel(a, &lin) || !mask.data[lin]) continue;
+      // Only points whose eight surrounding voxels all have the field (not at the tissue's edge).
+      const auto cell = trilinear_cell(fwd.grid, a);
+      bool inner = true;
+      for (auto q : cell.voxel) inner = inner && mask.data[q];
+      if (!inner) continue;
+      const auto u = sample_vector(fwd, a);
+      for (int c = 0; c < 3; ++c) worst = std::max(worst, std::fabs(a[std::size_t(c)] + u[std::size_t(c)] - v[6 + std::size_t(c)]));
+      ++checked;
+    }
+    std::printf("forward field against compare's predictions: %d landmarks, largest difference %.3f mm\n", checked, worst);
+    EXPECT_GT(checked, 100);
+    EXPECT_LT(worst, 0.3);
+  }
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_displacement.svg"));
