@@ -84,20 +84,19 @@ STUDY_SPACINGS ?= 10 7 5 3.5
 DIRLAB ?= ../shared/data/dirlab-4dct-case1
 dirlab_run = $(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS) \
   CT=$(DIRLAB)/case1_exhale_ct.nii.gz END_CT=$(DIRLAB)/case1_inhale_ct.nii.gz LANDMARKS=$(DIRLAB)/case1_landmarks_mm.csv
+# (shell, with d set: the run folder gets s5's segmentation and registration and their stamps)
+dirlab_reuse = mkdir -p $$d/.args; for st in segment segment_end register; do \
+  test -d $$d/$$st || cp -a out/study/dirlab1/s5/$$st $$d/; \
+  test -f $$d/.args/$$st || cp -a out/study/dirlab1/s5/.args/$$st $$d/.args/; done
 study-dirlab: build
 	@test -f $(DIRLAB)/case1_exhale_ct.nii.gz || { echo "make study-dirlab: $(DIRLAB) is absent (set DIRLAB=)" >&2; exit 1; }
 	@mkdir -p out/study/dirlab1
 	@$(dirlab_run) SPACING=5 OUT=out/study/dirlab1/s5 > /dev/null
-	@for s in $(STUDY_SPACINGS); do \
-	  d=out/study/dirlab1/s$$s; mkdir -p $$d/.args; \
-	  for st in segment segment_end register; do test -d $$d/$$st || cp -a out/study/dirlab1/s5/$$st $$d/; \
-	    test -f $$d/.args/$$st || cp -a out/study/dirlab1/s5/.args/$$st $$d/.args/; done; \
+	@for s in $(STUDY_SPACINGS); do d=out/study/dirlab1/s$$s; $(dirlab_reuse); \
 	  $(dirlab_run) SPACING=$$s OUT=$$d > /dev/null || exit 1; done
 	@sed 's/"semi_implicit", "safety": 0.8/"symplectic_euler", "safety": 0.8/' pipeline/scenes/registration_driven.json \
 	  > out/study/dirlab1/registration_driven_symplectic.json
-	@d=out/study/dirlab1/s5_symplectic; mkdir -p $$d/.args; \
-	  for st in segment segment_end register; do test -d $$d/$$st || cp -a out/study/dirlab1/s5/$$st $$d/; \
-	    test -f $$d/.args/$$st || cp -a out/study/dirlab1/s5/.args/$$st $$d/.args/; done; \
+	@d=out/study/dirlab1/s5_symplectic; $(dirlab_reuse); \
 	  $(dirlab_run) SPACING=5 SCENE=out/study/dirlab1/registration_driven_symplectic.json OUT=$$d > /dev/null
 	$(BIN)/lungmps-study --case runs --runs $$(echo $(STUDY_SPACINGS) | sed 's|\([^ ]*\)|out/study/dirlab1/s\1|g; s| |,|g'),out/study/dirlab1/s5_symplectic \
 	  --out out/study/dirlab1/summary --force

@@ -177,6 +177,29 @@ RegisterResult demons(const Volume<float>& fixed_v, const Volume<float>& moving_
   return res;
 }
 
+// Mean |fixed - moving| over the start-grid voxels `keep` accepts (given the linear index and the
+// fixed value), before and after moving by the field: res.mean_abs_intensity_{before,after}.
+template <typename Keep>
+void mean_abs_change(const Volume<float>& fixed, const Volume<float>& moving, RegisterResult& res, Keep keep) {
+  double before = 0, after = 0, cnt = 0;
+  const auto& g = fixed.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const std::size_t l = g.linear(i, j, k);
+        if (!keep(l, fixed.data[l])) continue;
+        const Vec3d x = g.to_physical(double(i), double(j), double(k));
+        const auto& u = res.u_mm.data[l];
+        before += std::fabs(fixed.data[l] - sample_trilinear(moving, x));
+        after += std::fabs(fixed.data[l] - sample_trilinear(moving, {x[0] + u[0], x[1] + u[1], x[2] + u[2]}));
+        cnt += 1;
+      }
+  if (cnt > 0) {
+    res.mean_abs_intensity_before = before / cnt;
+    res.mean_abs_intensity_after = after / cnt;
+  }
+}
+
 }  // namespace
 
 RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
@@ -188,28 +211,13 @@ RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const Lab
   RegisterResult res = demons(masked(start, start_mask, p.mask_margin_mm, p.outside_hu),
                               masked(end, end_mask, p.mask_margin_mm, p.outside_hu), p, p.histogram_match, info);
   // |start - end| inside the start mask, before and after warping the end CT by the field.
-  {
-    double before = 0, after = 0, cnt = 0;
-    const auto& g = start.grid;
-    Volume<float> endf(end.grid);
-    for (std::size_t i = 0; i < endf.data.size(); ++i) endf.data[i] = float(end.data[i]);
-    for (std::size_t k = 0; k < g.size[2]; ++k)
-      for (std::size_t j = 0; j < g.size[1]; ++j)
-        for (std::size_t i = 0; i < g.size[0]; ++i) {
-          const std::size_t l = g.linear(i, j, k);
-          if (!start_mask.data.empty() && !start_mask.data[l]) continue;
-          const Vec3d x = g.to_physical(double(i), double(j), double(k));
-          const auto& u = res.u_mm.data[l];
-          const double s = start.data[l];
-          before += std::fabs(s - sample_trilinear(endf, x));
-          after += std::fabs(s - sample_trilinear(endf, {x[0] + u[0], x[1] + u[1], x[2] + u[2]}));
-          cnt += 1;
-        }
-    if (cnt > 0) {
-      res.mean_abs_intensity_before = before / cnt;
-      res.mean_abs_intensity_after = after / cnt;
-    }
-  }
+  auto as_float = [](const CtVolume& ct) {
+    Volume<float> f(ct.grid);
+    for (std::size_t i = 0; i < f.data.size(); ++i) f.data[i] = float(ct.data[i]);
+    return f;
+  };
+  mean_abs_change(as_float(start), as_float(end), res,
+                  [&](std::size_t l, float) { return start_mask.data.empty() || start_mask.data[l] != 0; });
   return res;
 }
 
@@ -226,23 +234,8 @@ RegisterResult register_masks(const LabelVolume& start_mask, const LabelVolume& 
   const auto fixed = sdf(start_mask);
   Volume<float> moving = sdf(end_mask);
   RegisterResult res = demons(fixed, moving, p, false, info);
-  double before = 0, after = 0, cnt = 0;
-  const auto& g = start_mask.grid;
-  for (std::size_t k = 0; k < g.size[2]; ++k)
-    for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i) {
-        const std::size_t l = g.linear(i, j, k);
-        if (std::fabs(fixed.data[l]) > 5) continue;  // the band within 5 mm of the start surface
-        const Vec3d x = g.to_physical(double(i), double(j), double(k));
-        const auto& u = res.u_mm.data[l];
-        before += std::fabs(fixed.data[l] - sample_trilinear(moving, x));
-        after += std::fabs(fixed.data[l] - sample_trilinear(moving, {x[0] + u[0], x[1] + u[1], x[2] + u[2]}));
-        cnt += 1;
-      }
-  if (cnt > 0) {
-    res.mean_abs_intensity_before = before / cnt;
-    res.mean_abs_intensity_after = after / cnt;
-  }
+  // |distance difference| in the band within 5 mm of the start surface.
+  mean_abs_change(fixed, moving, res, [](std::size_t, float f) { return std::fabs(f) <= 5; });
   return res;
 }
 

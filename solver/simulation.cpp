@@ -140,9 +140,8 @@ void Simulation::build_constraints(const ParticleSet& ps, const VectorVolume* di
         if ((cs.surface_only && !ps.surface[i]) || (ps.surface[i] == 2 && !cs.include_open) || !in_region(cs.region, ps, ext, i))
           continue;
         const Vec3d X{units::si_to_mm(model_.X[i]), units::si_to_mm(model_.Y[i]), units::si_to_mm(model_.Z[i])};
-        const auto idx = g.to_index(X);
-        for (int a = 0; a < 3; ++a)
-          if (idx[std::size_t(a)] < -0.5 || idx[std::size_t(a)] > double(g.size[std::size_t(a)]) - 0.5) { ++outside; break; }
+        std::size_t lin;
+        if (!g.nearest_voxel(X, &lin)) ++outside;
         const auto u = sample_vector(*displacement_mm, X);
         pr.idx.push_back(std::uint32_t(i));
         pr.ux.push_back(units::mm_to_si(u[0]));

@@ -341,20 +341,19 @@ int main(int argc, char** argv) {
         const auto comma = v.find(',');
         if (comma == std::string::npos || v.find(',', comma + 1) != std::string::npos)
           throw UsageError("--landmarks-dirlab " + v + ": give two files, START,END");
-        if (!has_start || !has_end) throw UsageError("--landmarks-dirlab needs --start-labels and --end-labels (their index-to-physical transforms)");
         ctx.add_input("landmarks_start", v.substr(0, comma));
         ctx.add_input("landmarks_end", v.substr(comma + 1));
         pairs = read_dirlab_pairs(v.substr(0, comma), v.substr(comma + 1));
-        for (auto& p : pairs) {
-          p.a = start.grid.to_physical(p.a[0], p.a[1], p.a[2]);
-          p.b = end.grid.to_physical(p.b[0], p.b[1], p.b[2]);
-        }
       } else {
         ctx.add_input("landmarks", ctx.arg("landmarks"));
         pairs = read_point_pairs_csv(ctx.arg("landmarks"));
       }
-      if (ctx.has("landmarks-voxels")) {
-        if (!has_start || !has_end) throw UsageError("--landmarks-voxels needs --start-labels and --end-labels (their index-to-physical transforms)");
+      // Voxel indices (--landmarks-voxels, or DIR-Lab's files, 0-based once read) through each
+      // label map's own index-to-physical transform.
+      if (ctx.has("landmarks-voxels") || ctx.has("landmarks-dirlab")) {
+        if (!has_start || !has_end)
+          throw UsageError(std::string(ctx.has("landmarks-dirlab") ? "--landmarks-dirlab" : "--landmarks-voxels") +
+                           " needs --start-labels and --end-labels (their index-to-physical transforms)");
         for (auto& p : pairs) {
           p.a = start.grid.to_physical(p.a[0], p.a[1], p.a[2]);
           p.b = end.grid.to_physical(p.b[0], p.b[1], p.b[2]);

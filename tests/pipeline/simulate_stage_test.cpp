@@ -20,6 +20,11 @@ using nlohmann::json;
 
 namespace {
 std::string bin(const char* s) { return (test::bin_dir() / s).string(); }
+// sample_ct's true exhale labels as particles at `spacing_mm` into dir (0 on success).
+int voxelize_sample_ct(const fs::path& dir, double spacing_mm) {
+  return test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
+                   " --spacing-mm " + std::to_string(spacing_mm) + " --out " + dir.string() + " 2>/dev/null");
+}
 json read_json(const fs::path& p) {
   std::ifstream f(p);
   return json::parse(f);
@@ -375,9 +380,7 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
 // lungs) and the same unbalanced one with a constraint are not.
 TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
   const auto out = test::scratch("unbalanced");
-  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
-                      " --spacing-mm 10 --out " + (out / "v").string() + " 2>/dev/null"),
-            0);
+  ASSERT_EQ(voxelize_sample_ct(out / "v", 10), 0);
   auto warns = [&](const std::string& loads, const std::string& constraints) {
     const auto scene = out / "scene.json";
     std::ofstream(scene) << R"({"schema_version": 1, "time": {"end_s": 0.2}, "materials": {"lung": {"labels": [1, 2, 4], )"
@@ -399,9 +402,7 @@ TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
 // not converge stops at integrator.max_steps with one line naming it (it looped forever before).
 TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
   const auto out = test::scratch("relaxcal");
-  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
-                      " --spacing-mm 10 --out " + (out / "v").string() + " 2>/dev/null"),
-            0);
+  ASSERT_EQ(voxelize_sample_ct(out / "v", 10), 0);
   std::ifstream in(test::source_dir() / "pipeline/scenes/seed001_inspiration.json");
   std::string scene((std::istreambuf_iterator<char>(in)), {});
   const auto a = scene.find("\"integrator\""), b = scene.find('}', a);
@@ -423,9 +424,7 @@ TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
 TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {
   const auto out = test::scratch("sim-calibrate");
   const auto s = test::source_dir() / "sample_ct";
-  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (s / "exhale_labels.nii.gz").string() + " --spacing-mm 10 --out " +
-                      (out / "vox").string() + " 2>/dev/null"),
-            0);
+  ASSERT_EQ(voxelize_sample_ct(out / "vox", 10), 0);
   const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
                           (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --calibrate-to " +
                           (s / "inhale_labels.nii.gz").string() + " --out " + (out / "sim").string() + " 2>" + (out / "err.txt").string();
