@@ -111,7 +111,7 @@ SegmentParams read_segment_params(ConfigReader& r) {
   SegmentParams p;
   if (r.has("air_threshold_hu")) {
     p.air_threshold_hu = r.number("air_threshold_hu", p.air_threshold_hu, Range::closed(-1000, 0),
-                                  "lung/air below this (absent: Otsu on the volume's histogram)");
+                                  "lung/air below this (absent: -400 where the histogram's valley holds it, else half-way between the lung and tissue peaks)");
     p.auto_air_threshold = false;
   }
   if (r.has("outside_air_hu")) {
