@@ -60,6 +60,9 @@ void ParticleSet::validate(const std::string& source) const {
     if (!std::isfinite(nx[i]) || !std::isfinite(ny[i]) || !std::isfinite(nz[i]) || !std::isfinite(depth_mm[i]))
       throw InputError(source + ": particle " + std::to_string(i) + " has a non-finite normal or depth");
   }
+  if (!hu.empty() && hu.size() != n) throw InputError(source + ": point array 'hu' has " + std::to_string(hu.size()) + " values for " + std::to_string(n) + " particles");
+  for (std::size_t i = 0; i < hu.size(); ++i)
+    if (!std::isfinite(hu[i])) throw InputError(source + ": particle " + std::to_string(i) + " has a non-finite 'hu'");
   for (const auto& m : markers) {
     if (m.particles.size() != m.weights.size() || m.particles.empty())
       throw InputError(source + ": marker " + m.name + " has no particles or mismatched weights");

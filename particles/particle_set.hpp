@@ -33,8 +33,14 @@ struct ParticleSet {
                                           // of view and goes on beyond it (no surface load or pull)
   std::vector<float> nx, ny, nz;          // outward unit normal (surface particles; 0 inside)
   std::vector<float> depth_mm;            // distance below the surface
+  std::vector<float> hu;                  // optional (empty or one per particle): the start CT's HU
+                                          // over the particle's cell (lungmps-voxelize --ct)
   double spacing_mm = 0;                  // lattice spacing
   Mat3d lattice_axes{1, 0, 0, 0, 1, 0, 0, 0, 1};  // columns: lattice axes in the patient frame
+  // Where the anatomy is superior: +1 along +z (LPS, as the frame says), -1 along -z (a label map
+  // whose z axis was found flipped by lungmps-voxelize's frame check). A scene's "top" and "bottom",
+  // and the summaries' apex and base, follow it.
+  double superior_z = 1;
   std::vector<Marker> markers;
 
   std::size_t size() const { return x.size(); }

@@ -148,6 +148,11 @@ void write_particles_vtu(const std::string& path, const ParticleSet& ps) {
   }
   arrays[5].name = "depth_mm";
   arrays[5].f32 = ps.depth_mm;
+  if (!ps.hu.empty()) {
+    arrays.emplace_back();
+    arrays.back().name = "hu";
+    arrays.back().f32 = ps.hu;
+  }
   auto grid = make_grid(ps.x, ps.y, ps.z);
   if (n == 0) throw InputError(path + ": refusing to write an empty particle set");
   for (const auto& a : arrays) add_array(grid->GetPointData(), a);
@@ -161,6 +166,10 @@ void write_particles_vtu(const std::string& path, const ParticleSet& ps) {
     ax->SetName("lattice_axes");
     for (double v : ps.lattice_axes) ax->InsertNextValue(v);
     fd->AddArray(ax);
+    vtkNew<vtkDoubleArray> sup;
+    sup->SetName("superior_z");
+    sup->InsertNextValue(ps.superior_z);
+    fd->AddArray(sup);
     vtkNew<vtkDoubleArray> sv;
     sv->SetName("lungmps_schema_version");
     sv->InsertNextValue(1);
@@ -229,12 +238,22 @@ ParticleSet read_particles_vtu(const std::string& path) {
     ps.nz[k] = float(v[2]);
     ps.depth_mm[k] = float(depth->GetTuple1(i));
   }
+  if (auto* hu = g->GetPointData()->GetArray("hu")) {
+    if (hu->GetNumberOfComponents() != 1 || hu->GetNumberOfTuples() != n)
+      throw InputError(path + ": point array 'hu' must have one component per point");
+    ps.hu.resize(std::size_t(n));
+    for (vtkIdType i = 0; i < n; ++i) ps.hu[std::size_t(i)] = float(hu->GetTuple1(i));
+  }
   auto* fd = g->GetFieldData();
   if (auto* s = fd->GetArray("spacing_mm"); s && s->GetNumberOfTuples() >= 1 && s->GetNumberOfComponents() == 1)
     ps.spacing_mm = s->GetTuple1(0);
   if (!(ps.spacing_mm > 0) || !std::isfinite(ps.spacing_mm)) throw InputError(path + ": field 'spacing_mm' is missing or not positive");
   if (auto* ax = fd->GetArray("lattice_axes"); ax && ax->GetNumberOfTuples() == 9 && ax->GetNumberOfComponents() == 1)
     for (int a = 0; a < 9; ++a) ps.lattice_axes[std::size_t(a)] = ax->GetTuple1(a);
+  if (auto* sup = fd->GetArray("superior_z"); sup && sup->GetNumberOfTuples() >= 1 && sup->GetNumberOfComponents() == 1) {
+    ps.superior_z = sup->GetTuple1(0);
+    if (ps.superior_z != 1 && ps.superior_z != -1) throw InputError(path + ": field 'superior_z' must be 1 or -1");
+  }
   auto* names = vtkStringArray::SafeDownCast(fd->GetAbstractArray("marker_name"));
   if (names) {
     // Every size and index checked before use: the field arrays come from the user's file.

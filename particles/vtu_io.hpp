@@ -11,7 +11,7 @@
 namespace lungmps {
 
 // Particle set in its reference configuration: points = reference positions (mm); point arrays
-// id, label, volume_mm3, surface, normal, depth_mm; field data spacing_mm, lattice_axes and the
+// id, label, volume_mm3, surface, normal, depth_mm (and hu where the set has it); field data spacing_mm, lattice_axes, superior_z and the
 // markers (marker_name, marker_position_mm, marker_offsets, marker_particle, marker_weight).
 void write_particles_vtu(const std::string& path, const ParticleSet& ps);
 // Reads and validates such a file; a missing array or NaN is an InputError naming file and array.

@@ -22,6 +22,8 @@
 # START_SURFACE: where the surface drive's targets start: labels (the default: the start label
 # map's surfaces, so that each surface particle keeps its offset from the true surface) or cells
 # (the particles' own lattice cells).
+# With CT=, voxelize gets --ct CT: each particle carries its HU (point array hu), for a scene
+# material's ct_stiffness_exponent and for colouring in ParaView.
 # COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
 BIN     ?= build/bin
 OUT     ?= out/run
@@ -63,7 +65,7 @@ common   = --threads $(THREADS)
 comma := ,
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
-vox_args = --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
+vox_args = $(if $(CT),--ct $(CT)) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
 cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
@@ -126,7 +128,7 @@ $(OUT)/register/register.json: $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segme
 	  --end-labels $(OUT)/segment_end/labels.nii.gz $(if $(REGISTER_PARAMS),--params $(REGISTER_PARAMS)) $(reg_landmarks) --out $(@D) $(common)
 $(OUT)/register/displacement.mha: $(OUT)/register/register.json ;
 
-$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(BIN)/lungmps-voxelize $(OUT)/.args/voxelize
+$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
 $(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate $(OUT)/.args/simulate

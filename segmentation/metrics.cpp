@@ -34,6 +34,61 @@ LabelStats label_stats(const LabelVolume& v, std::uint8_t label) {
   return s;
 }
 
+SuperiorCue superior_cue(const LabelVolume& v, std::uint8_t label) {
+  const auto& g = v.grid;
+  // The image axis whose direction has the largest patient-z component.
+  int za = 0;
+  for (int a = 1; a < 3; ++a)
+    if (std::fabs(g.direction[6 + std::size_t(a)]) > std::fabs(g.direction[6 + std::size_t(za)])) za = a;
+  const int ua = (za + 1) % 3, va = (za + 2) % 3;
+  const std::size_t nu = g.size[std::size_t(ua)], nv = g.size[std::size_t(va)];
+  std::vector<double> top(nu * nv, -1e300), bot(nu * nv, 1e300), px(nu * nv, 0), py(nu * nv, 0);
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        if (v.data[g.linear(i, j, k)] != label) continue;
+        const std::size_t idx[3] = {i, j, k};
+        const std::size_t c = idx[ua] + nu * idx[va];
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        if (top[c] < -1e299) {
+          px[c] = p[0];
+          py[c] = p[1];
+        }
+        top[c] = std::max(top[c], p[2]);
+        bot[c] = std::min(bot[c], p[2]);
+      }
+  SuperiorCue cue;
+  double cx = 0, cy = 0;
+  for (std::size_t c = 0; c < top.size(); ++c)
+    if (top[c] > -1e299) {
+      ++cue.columns;
+      cx += px[c];
+      cy += py[c];
+    }
+  if (cue.columns < 3) return cue;
+  cx /= double(cue.columns);
+  cy /= double(cue.columns);
+  // Pearson correlation of the columns' distance from the centroid with h (top or bottom z).
+  auto corr = [&](const std::vector<double>& h) {
+    double sr = 0, sh = 0, srr = 0, shh = 0, srh = 0;
+    for (std::size_t c = 0; c < h.size(); ++c) {
+      if (top[c] < -1e299) continue;
+      const double r = std::hypot(px[c] - cx, py[c] - cy);
+      sr += r;
+      sh += h[c];
+      srr += r * r;
+      shh += h[c] * h[c];
+      srh += r * h[c];
+    }
+    const double n = double(cue.columns);
+    const double vr = srr - sr * sr / n, vh = shh - sh * sh / n;
+    return vr > 0 && vh > 0 ? (srh - sr * sh / n) / std::sqrt(vr * vh) : 0.0;
+  };
+  cue.top_r = corr(top);
+  cue.bottom_r = corr(bot);
+  return cue;
+}
+
 double dice(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb) {
   std::size_t na = 0, nb = 0, both = 0;
   for (std::size_t i = 0; i < a.data.size(); ++i) {

@@ -15,6 +15,26 @@ struct LabelStats {
 };
 LabelStats label_stats(const LabelVolume& v, std::uint8_t label);
 
+// Which way the anatomy says is superior, from the shape of one lung (frame check, not trusted
+// axes): over the columns of the label along the image axis nearest the patient's z, the Pearson
+// correlations of a column's distance from the footprint's centroid with the z (mm) of its highest
+// voxel (top) and of its lowest (bottom). The apex is a dome and the base sits on the diaphragm's
+// dome, so both surfaces rise towards the footprint's centre: both correlations are negative when +z
+// is superior, both positive when the z axis is flipped. A face cut by the field of view is flat and
+// says little (near 0), so each surface is judged on its own. columns: how many were seen.
+struct SuperiorCue {
+  std::size_t columns = 0;
+  double top_r = 0, bottom_r = 0;
+  // +1: +z superior, -1: -z superior (both surfaces agree, |r| >= 0.2), 0: no verdict.
+  int verdict() const {
+    if (columns < 50) return 0;
+    if (top_r <= -0.2 && bottom_r <= -0.2) return 1;
+    if (top_r >= 0.2 && bottom_r >= 0.2) return -1;
+    return 0;
+  }
+};
+SuperiorCue superior_cue(const LabelVolume& v, std::uint8_t label);
+
 // Dice of (a == la) and (b == lb); both volumes on the same grid.
 double dice(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb);
 

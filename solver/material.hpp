@@ -15,6 +15,14 @@ struct Material {
   double poisson_ratio = 0.46;
   double density_kg_m3 = 960;
   double viscosity_m2_s = 0;  // kinematic
+  // Tissue from the CT (0: off): each particle's E and rho follow its HU through the tissue fraction
+  // f = clamp((HU + 1000) / 1000, 0.02, 1.2) (air -1000 HU: 0, water 0 HU: 1), E_i = E (f_i / f_ref)^p,
+  // f_ref the median f of the material's particles (so that its median particle keeps the given E),
+  // and rho_i = 1000 f_i kg/m^3, the CT's own density scale (density_kg_m3 is then not used); in bands
+  // of 5 % in f; p = ct_stiffness_exponent (2: the open-cell foam law of
+  // Gibson & Ashby, Cellular Solids, 1997, E ~ rho^2, which models of lung parenchyma use for its
+  // alveolar walls; tissue fraction from HU as in e.g. Simon, Crit Rev Biomed Eng 2000).
+  double ct_stiffness_exponent = 0;
 
   double lambda() const {
     return youngs_modulus_pa * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio));

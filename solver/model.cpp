@@ -15,7 +15,7 @@ std::vector<Model::Constants> material_constants(const std::vector<Material>& ma
 }
 
 Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Material>& materials,
-                  const std::vector<int>& material_of_label) {
+                  const std::vector<int>& material_of_label, const std::vector<int>* material_of_particle) {
   Model m;
   m.n = ps.size();
   if (m.n == 0) throw InputError("the particle set is empty");
@@ -34,7 +34,7 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
     m.X[i] = units::mm_to_si(ps.x[i]);
     m.Y[i] = units::mm_to_si(ps.y[i]);
     m.Z[i] = units::mm_to_si(ps.z[i]);
-    const int mi = material_of_label[ps.label[i]];
+    const int mi = material_of_particle ? (*material_of_particle)[i] : material_of_label[ps.label[i]];
     if (mi < 0) throw UsageError("no material for label " + std::to_string(ps.label[i]));
     m.mat[i] = std::uint16_t(mi);
     const auto& mt = materials[std::size_t(mi)];

@@ -46,8 +46,9 @@ std::vector<Model::Constants> material_constants(const std::vector<Material>& ma
 
 // Builds the model from a particle set (mm on disk -> SI here, through units::mm_to_si).
 // `support_dl` is the neighbour radius in lattice spacings; `material_of_label[l]` indexes materials.
+// `material_of_particle` (optional, one per particle) overrides it per particle (tissue from the CT).
 Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Material>& materials,
-                  const std::vector<int>& material_of_label);
+                  const std::vector<int>& material_of_label, const std::vector<int>* material_of_particle = nullptr);
 
 // MPS weight w(r) = re / r - 1 (r <= re), evaluated at reference distances (spec 1.3 item 7).
 inline double mps_weight(double r, double re) { return r > 0 && r <= re ? re / r - 1 : 0; }

@@ -151,6 +151,11 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       mt.poisson_ratio = m.required_number("poisson_ratio", Range::open(-1, 0.5), "Poisson's ratio (0.5 or more: incompressible, not allowed)");
       mt.density_kg_m3 = m.required_number("density_kg_m3", Range::positive(), "density (kg/m^3)");
       mt.viscosity_m2_s = m.number("viscosity_m2_s", 0, Range::non_negative(), "kinematic Kelvin-Voigt viscosity kappa (m^2/s); eta = rho kappa");
+      mt.ct_stiffness_exponent =
+          m.number("ct_stiffness_exponent", 0, Range::closed(0, 4),
+                   "tissue from the CT (0: off; needs particles voxelized with --ct): E_i = E (f_i / f_ref)^p and rho_i = 1000 f_i "
+                   "kg/m^3 (density_kg_m3 unused), f = (HU + 1000) / 1000 the tissue fraction (clamped to [0.02, 1.2]), f_ref "
+                   "the median over the material's particles; 2 is the foam law E ~ rho^2 (Gibson & Ashby)");
       m.finish();
       sc.materials.push_back(mt);
       sc.material_labels.push_back(labels);
@@ -184,6 +189,18 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       ld.max_pull_mm = l.number("max_pull_mm", 0, Range::non_negative(),
                                 "the traction saturates at stiffness x this distance (mm; 0: no limit), so that a particle whose "
                                 "target disagrees with its neighbours' (a thin wedge of tissue, a fold) is not crushed");
+      ld.support_exponent = l.number("support_exponent", 0, Range::closed(0, 4),
+                                     "the pull on a particle never exceeds a flat face particle's saturated pull (stiffness x "
+                                     "max_pull_mm x dl^2) times (n_i / n_face)^p, n_i its reference number density and n_face the "
+                                     "median of the pulled surface: a corner or ridge particle, whose area is large and whose support "
+                                     "small, is not pulled off the body (0: no cap)");
+      ld.morph = l.text("morph", "blend",
+                        "how the target moves from the start to the end surface: blend (the level sets of (1 - s) d_start + "
+                        "s d_end) or displacement (the start surface carried by s u of --target-displacement, a registration "
+                        "of the two label maps, handing over to the end surface as s^4: an edge that moves further than it is "
+                        "thick moves instead of thinning)");
+      if (ld.morph != "blend" && ld.morph != "displacement")
+        l.fail("morph", "= \"" + ld.morph + "\" is not one of: blend, displacement");
     } else if (ld.type == "body_force") {
       const auto g = l.numbers("acceleration_m_s2", {}, 3, Range::any(), "body acceleration (m/s^2, patient frame)");
       if (g.size() != 3) l.fail("acceleration_m_s2", "is required (3 numbers)");

@@ -18,23 +18,26 @@ namespace lungmps::solver {
 
 namespace {
 
-// Superior/inferior extent (mm) of each label, for regions relative to the top or bottom.
+// Superior/inferior extent (mm) of each label, for regions relative to the top or bottom: in the
+// superior coordinate h = superior_z * z, so that "top" is the anatomy's apex side.
 struct LabelExtent {
-  std::array<double, 256> zmin, zmax;
-  explicit LabelExtent(const ParticleSet& ps) {
+  std::array<double, 256> zmin, zmax;  // of h
+  double sup = 1;
+  explicit LabelExtent(const ParticleSet& ps) : sup(ps.superior_z) {
     zmin.fill(1e300);
     zmax.fill(-1e300);
     for (std::size_t i = 0; i < ps.size(); ++i) {
-      zmin[ps.label[i]] = std::min(zmin[ps.label[i]], ps.z[i]);
-      zmax[ps.label[i]] = std::max(zmax[ps.label[i]], ps.z[i]);
+      zmin[ps.label[i]] = std::min(zmin[ps.label[i]], sup * ps.z[i]);
+      zmax[ps.label[i]] = std::max(zmax[ps.label[i]], sup * ps.z[i]);
     }
   }
 };
 
 bool in_region(const Region& g, const ParticleSet& ps, const LabelExtent& ext, std::size_t i) {
   if (!g.labels.empty() && std::find(g.labels.begin(), g.labels.end(), long(ps.label[i])) == g.labels.end()) return false;
-  if (g.top_mm > 0 && ps.z[i] < ext.zmax[ps.label[i]] - g.top_mm) return false;
-  if (g.bottom_mm > 0 && ps.z[i] > ext.zmin[ps.label[i]] + g.bottom_mm) return false;
+  const double h = ext.sup * ps.z[i];
+  if (g.top_mm > 0 && h < ext.zmax[ps.label[i]] - g.top_mm) return false;
+  if (g.bottom_mm > 0 && h > ext.zmin[ps.label[i]] + g.bottom_mm) return false;
   if (g.has_box) {
     const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
     for (int a = 0; a < 3; ++a)
@@ -85,8 +88,53 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
       throw UsageError("the particles carry label " + std::to_string(l) + " (" + std::to_string(count[std::size_t(l)]) +
                        " particles) but no scene material lists it (materials: " + known + ")");
     }
+  // Tissue from the CT: a material with ct_stiffness_exponent p > 0 becomes bands of 5 % in the
+  // tissue fraction ratio r = f_i / f_ref (E r^p, rho 1000 f kg/m^3; see Material), each particle in
+  // its band.
+  std::vector<Material> mats = scene_.materials;
+  std::vector<int> mat_of_particle;
+  if (std::any_of(mats.begin(), mats.end(), [](const Material& m) { return m.ct_stiffness_exponent > 0; })) {
+    for (const auto& m : mats)
+      if (m.ct_stiffness_exponent > 0 && ps.hu.empty())
+        throw UsageError("materials." + m.name + ".ct_stiffness_exponent needs each particle's HU: voxelize with --ct (the start CT)");
+    auto fraction = [&](std::size_t i) { return std::clamp((double(ps.hu[i]) + 1000.0) / 1000.0, 0.02, 1.2); };
+    std::vector<double> f_ref(mats.size(), 1.0);
+    for (std::size_t m = 0; m < scene_.materials.size(); ++m) {
+      if (!(mats[m].ct_stiffness_exponent > 0)) continue;
+      std::vector<double> f;
+      for (std::size_t i = 0; i < ps.size(); ++i)
+        if (mat_of_label[ps.label[i]] == int(m)) f.push_back(fraction(i));
+      if (f.empty()) continue;
+      std::nth_element(f.begin(), f.begin() + long(f.size() / 2), f.end());
+      f_ref[m] = f[f.size() / 2];
+    }
+    auto fraction_of_band = [](double f0, long k) { return f0 * std::pow(1.05, double(k)); };
+    std::map<std::pair<int, long>, int> band;
+    mat_of_particle.resize(ps.size());
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      const int m = mat_of_label[ps.label[i]];
+      const Material base = scene_.materials[std::size_t(m)];
+      if (!(base.ct_stiffness_exponent > 0)) {
+        mat_of_particle[i] = m;
+        continue;
+      }
+      const long k = std::lround(std::log(fraction(i) / f_ref[std::size_t(m)]) / std::log(1.05));
+      auto it = band.find({m, k});
+      if (it == band.end()) {
+        Material b = base;
+        const double r = std::pow(1.05, double(k));
+        b.name = base.name + "@" + std::to_string(k);
+        b.youngs_modulus_pa = base.youngs_modulus_pa * std::pow(r, base.ct_stiffness_exponent);
+        b.density_kg_m3 = 1000.0 * fraction_of_band(f_ref[std::size_t(m)], k);  // the CT's own density scale
+        if (mats.size() >= 65535) throw UsageError("too many materials from the CT");
+        mats.push_back(b);
+        it = band.emplace(std::make_pair(m, k), int(mats.size()) - 1).first;
+      }
+      mat_of_particle[i] = it->second;
+    }
+  }
   form_ = make_formulation(scene_);
-  model_ = build_model(ps, form_->support_dl(), scene_.materials, mat_of_label);
+  model_ = build_model(ps, form_->support_dl(), mats, mat_of_label, mat_of_particle.empty() ? nullptr : &mat_of_particle);
   form_->setup(model_);
   build_constraints(ps, displacement_mm);
   {
@@ -112,7 +160,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
     state_.wz.assign(n, 0);
   }
   f_.resize(n, form_->has_rotation());  // f2_ only for the integrators that use it (rk4, relax)
-  build_loads(ps, targets);
+  build_loads(ps, targets, displacement_mm);
   choose_dt();
 }
 
@@ -174,7 +222,7 @@ void Simulation::build_constraints(const ParticleSet& ps, const VectorVolume* di
     if (model_.fixed_mask[i] != 7) free_.push_back(std::uint32_t(i));
 }
 
-void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* targets) {
+void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* targets, const VectorVolume* displacement_mm) {
   if (scene_.loads.empty()) return;
   const std::size_t n = model_.n;
   const LabelExtent ext(ps);
@@ -291,12 +339,13 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       nodal_forces(sig, tx, ty, tz);
     }
     if (ld.type == "bottom_pressure") {
-      // The lower surface: surface particles whose area vector points down within the angle, and
+      // The lower surface: surface particles whose area vector points down (towards the anatomy's
+      // inferior, -superior_z z) within the angle, and
       // the near-surface particles around them (within the support).
       std::vector<std::uint8_t> seed(n, 0);
       for (std::size_t i = 0; i < n; ++i) {
         const double A = std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
-        if (ps.surface[i] && A > 1e-6 * amax && -az[i] / A >= cosmax && in_region(ld.region, ps, ext, i)) seed[i] = 1;
+        if (ps.surface[i] && A > 1e-6 * amax && -ps.superior_z * az[i] / A >= cosmax && in_region(ld.region, ps, ext, i)) seed[i] = 1;
       }
       take = seed;
       for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
@@ -356,7 +405,31 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
       tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
       tl.morph = morph;
+      if (ld.morph == "displacement") {
+        if (!displacement_mm || displacement_mm->data.empty())
+          throw UsageError("loads[" + std::to_string(li) + "] (target_surface) morph \"displacement\" needs a displacement field: give --target-displacement");
+        if (!morph)
+          throw UsageError("loads[" + std::to_string(li) + "] (target_surface) morph \"displacement\" needs the start surfaces (TargetSurfaces::start_sdf_mm)");
+        if (path_.data.empty()) path_ = *displacement_mm;
+        tl.path = &path_;
+      }
       const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
+      // Per particle: its reference number density n_i = sum_j w0(|r0_ij|) (for the support cap).
+      std::vector<double> ndens;
+      if (ld.support_exponent > 0) {
+        if (!(ld.max_pull_mm > 0))
+          throw UsageError("loads[" + std::to_string(li) + "] (target_surface): support_exponent needs max_pull_mm > 0 (the face pull it scales)");
+        ndens.assign(n, 0.0);
+        const double re = model_.support;
+        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+          const double r = std::sqrt((model_.X[j] - model_.X[i]) * (model_.X[j] - model_.X[i]) +
+                                     (model_.Y[j] - model_.Y[i]) * (model_.Y[j] - model_.Y[i]) +
+                                     (model_.Z[j] - model_.Z[i]) * (model_.Z[j] - model_.Z[i]));
+          const double w = mps_weight(r, re);
+          ndens[i] += w;
+          ndens[j] += w;
+        });
+      }
       // Per particle: the sum of the unit directions to its lattice face neighbours of another label
       // (each pair once, to both ends with opposite signs); only with start fields.
       std::vector<double> face_dirs;
@@ -419,6 +492,19 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       }
       if (tl.idx.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
+      if (!ndens.empty()) {
+        // The support cap: n_face, the median number density of the pulled body-surface particles
+        // (a flat face's), and each particle's saturated pull scaled by (n_i / n_face)^p.
+        std::vector<double> nf;
+        for (auto i : tl.idx)
+          if (ps.surface[i]) nf.push_back(ndens[i]);
+        if (nf.empty())
+          for (auto i : tl.idx) nf.push_back(ndens[i]);
+        std::nth_element(nf.begin(), nf.begin() + long(nf.size() / 2), nf.end());
+        const double n_face = nf[nf.size() / 2];
+        const double face = tl.k_pa_per_m * tl.max_pull_m * model_.dl * model_.dl;
+        for (auto i : tl.idx) tl.max_force_n.push_back(face * std::pow(std::min(1.0, ndens[i] / n_face), ld.support_exponent));
+      }
       targets_.push_back(std::move(tl));
       continue;
     }
@@ -632,9 +718,19 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
   if (tl.morph) {
     const double s = tl.profile.factor(t);
     double g0[3];
-    const double d0 = tl.sdf0[q]->at(p, g0);
-    d = (1 - s) * d0 + s * d;
-    for (int a = 0; a < 3; ++a) g[a] = (1 - s) * g0[a] + s * g[a];
+    double w = s;
+    Vec3d y = p;
+    if (tl.path) {
+      // y = psi_s(p): the start point that s u carries to p.
+      for (int it = 0; it < 4; ++it) {
+        const auto u = sample_vector(*tl.path, y);
+        for (int a = 0; a < 3; ++a) y[std::size_t(a)] = p[std::size_t(a)] - s * u[std::size_t(a)];
+      }
+      w = s * s * s * s;
+    }
+    const double d0 = tl.sdf0[q]->at(y, g0);
+    d = (1 - w) * d0 + w * d;
+    for (int a = 0; a < 3; ++a) g[a] = (1 - w) * g0[a] + w * g[a];
     want = units::si_to_mm(tl.phi0[q]);
   }
   const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
@@ -644,7 +740,8 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
   if (residual_mm) *residual_mm = std::fabs(d - want);
   double gap = units::mm_to_si(d - want);
   if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
-  const double c = -k * gap * tl.area[q];
+  double c = -k * gap * tl.area[q];
+  if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
   for (int a = 0; a < 3; ++a) f[a] = c * g[a];
   return true;
 }
@@ -1080,8 +1177,8 @@ void Simulation::check_state(bool pairs) {
       };
       std::string why = "the load is too large for the material, or the run is unstable";
       if (!targets_.empty())
-        why += "; with target_surface, tissue thinner than the distance its surface moves can fold (try a coarser spacing or a "
-               "smaller max_pull_mm)";
+        why += "; with target_surface, tissue thinner than the distance its surface moves can fold (try a coarser spacing, a "
+               "smaller max_pull_mm, or support_exponent 2 in the load: pipeline/scenes/surface_driven_capped.json)";
       throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
                            std::to_string(i) + " at " + at(i) + " and " + std::to_string(j) + " at " + at(j) + " is " +
                            (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +

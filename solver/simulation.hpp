@@ -69,9 +69,20 @@ struct TargetLoad {
   std::vector<const GradientField*> sdf0;   // per particle: its label's start field (morph only)
   std::vector<double> phi0;                 // d_start(X_i) (m, morph only)
   bool morph = false;
+  // morph "displacement": the start surface is carried by s u (mm, start grid: x + u(x) is where
+  // start point x goes), d = (1 - s^4) d_start(psi_s(x)) + s^4 d_end(x), psi_s the inverse of
+  // X -> X + s u(X) (fixed-point iterations); the gradient is taken as (1 - s^4) grad d_start(psi_s)
+  // + s^4 grad d_end (the field's own gradient left out). Null: the blend.
+  const VectorVolume* path = nullptr;
   double max_pull_m = 0;                    // saturation distance (0: none)
   std::vector<double> nx, ny, nz;           // reference outward normal of the particle
   std::size_t interface = 0;                // pulled particles inside the body, on their label's boundary
+  // support_exponent p > 0: |f_i| <= k max_pull dl^2 min(1, n_i / n_face)^p (N), n_i the particle's
+  // reference number density, n_face the median over the pulled surface particles: no particle is
+  // pulled harder than a flat face particle, and one with less support (a corner, a ridge the
+  // staircase leaves, whose area vector is large and whose support small) less, so that it is not
+  // pulled off the body.
+  std::vector<double> max_force_n;
 };
 
 // prescribed_displacement: the selected particles follow x_i(t) = X_i + s(t) u(X_i), v_i = s'(t) u(X_i),
@@ -107,7 +118,8 @@ struct Energies {
 
 class Simulation {
  public:
-  // displacement_mm: the field of prescribed_displacement constraints (mm, patient frame).
+  // displacement_mm: the field of prescribed_displacement constraints and of target_surface loads
+  // with morph "displacement" (mm, patient frame).
   Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets = nullptr,
              const VectorVolume* displacement_mm = nullptr);
   std::size_t prescribed_particles() const;
@@ -151,7 +163,7 @@ class Simulation {
   void load(const std::vector<char>& buf);
 
  private:
-  void build_loads(const ParticleSet& ps, const TargetSurfaces* targets);
+  void build_loads(const ParticleSet& ps, const TargetSurfaces* targets, const VectorVolume* displacement_mm);
   void build_constraints(const ParticleSet& ps, const VectorVolume* displacement_mm);
   void choose_dt();
   double measure_omega_max(int iterations);  // constructor only: the state is at rest in the reference configuration
@@ -173,6 +185,7 @@ class Simulation {
   std::vector<NodalLoad> loads_;
   std::vector<TargetLoad> targets_;
   std::deque<GradientField> packed_;        // the target fields, packed (stable addresses)
+  VectorVolume path_;                       // target_surface morph "displacement": the field (a copy)
   std::vector<RibCage> cages_;
   std::vector<Prescribed> prescribed_;
   double t_next_ = 0;  // the time of the state a step is making (prescribed positions)

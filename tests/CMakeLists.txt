@@ -44,7 +44,7 @@ lungmps_test(unit_particles_tests LABEL unit
   LIBS lungmps_particles_io)
 lungmps_test(pipeline_voxelize_tests LABEL pipeline
   SOURCES pipeline/voxelize_data_test.cpp
-  LIBS lungmps_particles_io)
+  LIBS lungmps_particles_io lungmps_segmentation)
 lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
   SOURCES validation/solver_validation_test.cpp
   LIBS lungmps_verification)

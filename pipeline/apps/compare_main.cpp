@@ -419,6 +419,43 @@ int main(int argc, char** argv) {
                    (has_start ? ", " + std::to_string(outside_tissue) + " outside the start labels' tissue" : std::string()));
     }
 
+    // The tumor's trajectory (simulate's tumor_trajectory.csv, without markers): its centroid shift
+    // per axis over time, the seeds' Figs. 6 and 8 with the tumor as the marker, and the end CT's
+    // tumor centroid shift at the end time where the end labels have a tumor.
+    if (!simdir.empty() && fs::exists(fs::path(simdir) / "tumor_trajectory.csv")) {
+      const std::string tp = (fs::path(simdir) / "tumor_trajectory.csv").string();
+      std::ifstream f(tp);
+      std::string line;
+      std::getline(f, line);
+      const char* axes[] = {"LR (x)", "AP (y)", "SI (z)"};
+      const char* cols[] = {"#1f77b4", "#2ca02c", "#d62728"};
+      std::vector<Series> series;
+      for (int a = 0; a < 3; ++a) series.push_back({std::string("tumor ") + axes[a], {}, {}, cols[a], false, false, {}});
+      double tmax = 0;
+      while (std::getline(f, line)) {
+        if (line.find(",tumor,") == std::string::npos) continue;
+        std::vector<std::string> v;
+        std::stringstream ss(line);
+        for (std::string c; std::getline(ss, c, ',');) v.push_back(c);
+        if (v.size() < 12) throw InputError(tp + ": a row has " + std::to_string(v.size()) + " fields, 12 expected");
+        const double t = std::stod(v[0]);
+        tmax = std::max(tmax, t);
+        for (int a = 0; a < 3; ++a) {
+          series[std::size_t(a)].x.push_back(t);
+          series[std::size_t(a)].y.push_back(std::stod(v[6 + std::size_t(a)]));
+        }
+      }
+      if (!series[0].x.empty()) {
+        if (rep.contains("tumor") && rep["tumor"].contains("centroid_shift_end_mm"))
+          for (int a = 0; a < 3; ++a)
+            series.push_back({std::string("end CT ") + axes[a], {tmax}, {rep["tumor"]["centroid_shift_end_mm"][std::size_t(a)].get<double>()},
+                              cols[a], true, true, {}});
+        for (auto& pf : write_plot(ctx.out.string(), "tumor_trajectory",
+                                   line_plot_svg("Tumor centroid displacement over time (tumor_trajectory.csv)", "time (s)",
+                                                 "centroid displacement (mm)", series)))
+          plots.push_back(pf);
+      }
+    }
     // Markers against measured trajectories.
     if (ctx.has("trajectories")) {
       if (simdir.empty()) throw UsageError("--trajectories needs --sim DIR (its markers.csv)");

@@ -1,9 +1,10 @@
 // lungmps-simulate: particles.vtu + scene.json -> series.pvd + frames/*.vtu, final.vtu,
-// markers.csv, energy.csv, simulate.json.
+// markers.csv, tumor_trajectory.csv, energy.csv, simulate.json.
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <cstring>
 #include <sstream>
 
@@ -33,11 +34,11 @@ struct Driver {
   long next_frame = 0;
   long next_marker = 0;
   std::vector<double> frame_times;
-  std::vector<std::string> marker_rows, energy_rows;
+  std::vector<std::string> marker_rows, energy_rows, label_rows;
   std::string particles_sha, scene_sha;
   nlohmann::json to_json() const {
     return {{"next_frame", next_frame}, {"next_marker", next_marker}, {"frame_times", frame_times},
-            {"marker_rows", marker_rows}, {"energy_rows", energy_rows},
+            {"marker_rows", marker_rows}, {"energy_rows", energy_rows}, {"label_rows", label_rows},
             {"particles_sha", particles_sha}, {"scene_sha", scene_sha}};
   }
   void from_json(const nlohmann::json& j) {
@@ -46,6 +47,7 @@ struct Driver {
     frame_times = j.at("frame_times").get<std::vector<double>>();
     marker_rows = j.at("marker_rows").get<std::vector<std::string>>();
     energy_rows = j.at("energy_rows").get<std::vector<std::string>>();
+    label_rows = j.at("label_rows").get<std::vector<std::string>>();
     particles_sha = j.at("particles_sha");
     scene_sha = j.at("scene_sha");
   }
@@ -116,64 +118,114 @@ nlohmann::json target_summary(const Simulation& sim) {
           {"distance_to_go_mm", {{"mean", r.mean_mm}, {"p95", r.p95_mm}, {"max", r.max_mm}}}};
 }
 
-// Per-label motion summary: mean/max displacement, SI motion at the apex and base (top and bottom
-// tenth of the label's SI extent), best-fit affine volume change and centroid shift.
-nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
-  const auto& m = sim.model();
-  const auto& s = sim.state();
+// Per scene material: its particles and the range of E and rho they carry (more than one value where
+// the material takes its tissue from the CT: bands named material@k).
+nlohmann::json material_summary(const solver::Model& m) {
+  std::map<std::string, std::vector<std::size_t>> of;  // base name -> particles
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const auto& name = m.materials[m.mat[i]].name;
+    of[name.substr(0, name.find('@'))].push_back(i);
+  }
   nlohmann::json out = nlohmann::json::object();
-  for (int l = 1; l < 256; ++l) {
-    std::vector<std::size_t> idx;
-    for (std::size_t i = 0; i < m.n; ++i)
-      if (ps.label[i] == l) idx.push_back(i);
-    if (idx.empty()) continue;
-    double zmin = 1e300, zmax = -1e300, umean = 0, umax = 0;
-    double c0[3] = {0, 0, 0}, c1[3] = {0, 0, 0};
-    const double w = 1.0 / double(idx.size());
+  for (auto& [name, idx] : of) {
+    std::vector<double> E, rho;
     for (auto i : idx) {
-      zmin = std::min(zmin, m.Z[i]);
-      zmax = std::max(zmax, m.Z[i]);
-      const double u = std::sqrt((s.x[i] - m.X[i]) * (s.x[i] - m.X[i]) + (s.y[i] - m.Y[i]) * (s.y[i] - m.Y[i]) +
-                                 (s.z[i] - m.Z[i]) * (s.z[i] - m.Z[i]));
-      umean += u * w;
-      umax = std::max(umax, u);
-      const double X[3] = {m.X[i], m.Y[i], m.Z[i]}, x[3] = {s.x[i], s.y[i], s.z[i]};
-      for (int a = 0; a < 3; ++a) {
-        c0[a] += X[a] * w;
-        c1[a] += x[a] * w;
-      }
+      E.push_back(m.materials[m.mat[i]].youngs_modulus_pa);
+      rho.push_back(m.materials[m.mat[i]].density_kg_m3);
     }
-    double apex = 0, base = 0;
-    int na = 0, nb = 0;
-    // Affine fit x - c1 = F (X - c0) by least squares: F = A B^-1 with A = sum x X^T, B = sum X X^T,
-    // so det F = det A / det B.
-    double A[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, B[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (auto i : idx) {
-      const double uz = s.z[i] - m.Z[i];
-      if (m.Z[i] >= zmax - 0.1 * (zmax - zmin)) { apex += std::fabs(uz); ++na; }
-      if (m.Z[i] <= zmin + 0.1 * (zmax - zmin)) { base += std::fabs(uz); ++nb; }
-      const double X[3] = {m.X[i] - c0[0], m.Y[i] - c0[1], m.Z[i] - c0[2]}, x[3] = {s.x[i] - c1[0], s.y[i] - c1[1], s.z[i] - c1[2]};
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-          A[3 * r + c] += x[r] * X[c];
-          B[3 * r + c] += X[r] * X[c];
-        }
-    }
-    auto det3 = [](const double* M) {
-      return M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) + M[2] * (M[3] * M[7] - M[4] * M[6]);
-    };
-    const double dB = det3(B);
-    const double J = idx.size() >= 4 && dB != 0 ? det3(A) / dB : 1.0;
-    const std::string name = l == 1 ? "right_lung" : l == 2 ? "left_lung" : l == 3 ? "airways" : l == 4 ? "tumor" : "label_" + std::to_string(l);
-    const double dc[3] = {(c1[0] - c0[0]) * 1e3, (c1[1] - c0[1]) * 1e3, (c1[2] - c0[2]) * 1e3};
+    std::sort(E.begin(), E.end());
+    std::sort(rho.begin(), rho.end());
+    auto q = [](const std::vector<double>& v, double p) { return v[std::min(v.size() - 1, std::size_t(p * double(v.size())))]; };
     out[name] = {{"particles", idx.size()},
-                 {"mean_displacement_mm", units::si_to_mm(umean)},
-                 {"max_displacement_mm", units::si_to_mm(umax)},
-                 {"apex_si_displacement_mm", na ? units::si_to_mm(apex / na) : 0.0},
-                 {"base_si_displacement_mm", nb ? units::si_to_mm(base / nb) : 0.0},
-                 {"affine_volume_change", J - 1},
-                 {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
-                 {"centroid_shift_norm_mm", std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2])}};
+                 {"youngs_modulus_pa", {{"min", E.front()}, {"p05", q(E, 0.05)}, {"median", q(E, 0.5)}, {"p95", q(E, 0.95)}, {"max", E.back()}}},
+                 {"density_kg_m3", {{"min", rho.front()}, {"median", q(rho, 0.5)}, {"max", rho.back()}}}};
+  }
+  return out;
+}
+
+// One label's motion from its reference positions: mean and max displacement, SI motion at the
+// apex and base (top and bottom tenth of its SI extent, top on the anatomy's superior side:
+// ParticleSet::superior_z), centroids, and the best-fit affine map's determinant.
+struct LabelMotion {
+  double umean = 0, umax = 0, apex = 0, base = 0, J = 1;  // m, m, m, m, -
+  double c0[3] = {0, 0, 0}, c1[3] = {0, 0, 0};            // m
+};
+LabelMotion label_motion(const solver::Model& m, const solver::State& s, const std::vector<std::size_t>& idx, double sup) {
+  LabelMotion r;
+  double zmin = 1e300, zmax = -1e300;
+  const double w = 1.0 / double(idx.size());
+  for (auto i : idx) {
+    zmin = std::min(zmin, sup * m.Z[i]);
+    zmax = std::max(zmax, sup * m.Z[i]);
+    const double u = std::sqrt((s.x[i] - m.X[i]) * (s.x[i] - m.X[i]) + (s.y[i] - m.Y[i]) * (s.y[i] - m.Y[i]) +
+                               (s.z[i] - m.Z[i]) * (s.z[i] - m.Z[i]));
+    r.umean += u * w;
+    r.umax = std::max(r.umax, u);
+    const double X[3] = {m.X[i], m.Y[i], m.Z[i]}, x[3] = {s.x[i], s.y[i], s.z[i]};
+    for (int a = 0; a < 3; ++a) {
+      r.c0[a] += X[a] * w;
+      r.c1[a] += x[a] * w;
+    }
+  }
+  int na = 0, nb = 0;
+  // Affine fit x - c1 = F (X - c0) by least squares: F = A B^-1 with A = sum x X^T, B = sum X X^T,
+  // so det F = det A / det B.
+  double A[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, B[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+  for (auto i : idx) {
+    const double uz = s.z[i] - m.Z[i];
+    if (sup * m.Z[i] >= zmax - 0.1 * (zmax - zmin)) { r.apex += std::fabs(uz); ++na; }
+    if (sup * m.Z[i] <= zmin + 0.1 * (zmax - zmin)) { r.base += std::fabs(uz); ++nb; }
+    const double X[3] = {m.X[i] - r.c0[0], m.Y[i] - r.c0[1], m.Z[i] - r.c0[2]}, x[3] = {s.x[i] - r.c1[0], s.y[i] - r.c1[1], s.z[i] - r.c1[2]};
+    for (int a = 0; a < 3; ++a)
+      for (int c = 0; c < 3; ++c) {
+        A[3 * a + c] += x[a] * X[c];
+        B[3 * a + c] += X[a] * X[c];
+      }
+  }
+  if (na) r.apex /= na;
+  if (nb) r.base /= nb;
+  auto det3 = [](const double* M) {
+    return M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) + M[2] * (M[3] * M[7] - M[4] * M[6]);
+  };
+  const double dB = det3(B);
+  r.J = idx.size() >= 4 && dB != 0 ? det3(A) / dB : 1.0;
+  return r;
+}
+
+std::string label_key(int l) {
+  return l == 1 ? "right_lung" : l == 2 ? "left_lung" : l == 3 ? "airways" : l == 4 ? "tumor" : "label_" + std::to_string(l);
+}
+
+// The particles of each label present (index lists, label order).
+std::vector<std::pair<int, std::vector<std::size_t>>> particles_by_label(const ParticleSet& ps) {
+  std::vector<std::pair<int, std::vector<std::size_t>>> out;
+  std::vector<int> slot(256, -1);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    auto& k = slot[ps.label[i]];
+    if (k < 0) {
+      k = int(out.size());
+      out.push_back({int(ps.label[i]), {}});
+    }
+    out[std::size_t(k)].second.push_back(i);
+  }
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  return out;
+}
+
+// Per-label motion summary (label_motion), with the affine volume change and centroid shift.
+nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [l, idx] : particles_by_label(ps)) {
+    const auto r = label_motion(sim.model(), sim.state(), idx, ps.superior_z);
+    const double dc[3] = {(r.c1[0] - r.c0[0]) * 1e3, (r.c1[1] - r.c0[1]) * 1e3, (r.c1[2] - r.c0[2]) * 1e3};
+    out[label_key(l)] = {{"particles", idx.size()},
+                         {"mean_displacement_mm", units::si_to_mm(r.umean)},
+                         {"max_displacement_mm", units::si_to_mm(r.umax)},
+                         {"apex_si_displacement_mm", units::si_to_mm(r.apex)},
+                         {"base_si_displacement_mm", units::si_to_mm(r.base)},
+                         {"affine_volume_change", r.J - 1},
+                         {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
+                         {"centroid_shift_norm_mm", std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2])}};
   }
   return out;
 }
@@ -186,7 +238,7 @@ int main(int argc, char** argv) {
   def.description =
       "Runs the viscoelastic MPS solid solver on a particle set through the scene (validated JSON, see\n"
       "pipeline/scenes/). Writes series.pvd (physical times) + frames/frame_NNNNNN.vtu (displacement_mm,\n"
-      "velocity_m_s, pressure_pa, von_mises_pa, label), final.vtu, markers.csv, energy.csv and simulate.json.\n"
+      "velocity_m_s, pressure_pa, von_mises_pa, label), final.vtu, markers.csv, tumor_trajectory.csv (every label: centroid, volume, max displacement over time), energy.csv and simulate.json.\n"
       "A checkpoint is kept; --resume continues a killed run to the same final state.";
   def.options = {{"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
                  {"scene", "FILE", "scene JSON (schema_version 1)", true},
@@ -464,7 +516,24 @@ int main(int argc, char** argv) {
                              " s): kinetic + strain energy " + std::to_string(e.kinetic + e.strain) +
                              " J exceeds the work done " + std::to_string(e.external_work) + " J: the run is unstable (dt too large)");
     };
+    // Every label's trajectory (tumor_trajectory.csv): centroid, its displacement, the volume of
+    // the best-fit affine map (reference particle volume x det F) and the largest displacement.
+    const auto by_label = particles_by_label(ps);
+    std::vector<double> ref_ml;
+    for (const auto& [l, idx] : by_label) {
+      double v = 0;
+      for (auto i : idx) v += ps.volume_mm3[i] / 1000.0;
+      ref_ml.push_back(v);
+    }
     auto sample_markers = [&]() {
+      for (std::size_t k = 0; k < by_label.size(); ++k) {
+        const auto r = label_motion(sim.model(), sim.state(), by_label[k].second, ps.superior_z);
+        char row[512];
+        std::snprintf(row, sizeof row, "%.6f,%d,%s,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.6f,%.5f", sim.state().t, by_label[k].first,
+                      label_key(by_label[k].first).c_str(), r.c1[0] * 1e3, r.c1[1] * 1e3, r.c1[2] * 1e3, (r.c1[0] - r.c0[0]) * 1e3,
+                      (r.c1[1] - r.c0[1]) * 1e3, (r.c1[2] - r.c0[2]) * 1e3, ref_ml[k] * r.J, r.J - 1, r.umax * 1e3);
+        drv.label_rows.push_back(row);
+      }
       for (const auto& mk : ps.markers) {
         const auto p = marker_position_mm(sim, mk);
         char row[512];
@@ -528,10 +597,14 @@ int main(int argc, char** argv) {
     std::string mk = "time_s,marker,x_mm,y_mm,z_mm,dx_mm,dy_mm,dz_mm\n";
     for (const auto& r : drv.marker_rows) mk += r + "\n";
     write_text_atomic(ctx.output("markers.csv"), mk);
+    std::string tr = "time_s,label,name,x_mm,y_mm,z_mm,dx_mm,dy_mm,dz_mm,volume_ml,volume_change,max_displacement_mm\n";
+    for (const auto& r : drv.label_rows) tr += r + "\n";
+    write_text_atomic(ctx.output("tumor_trajectory.csv"), tr);
     std::string en = "time_s,step,kinetic_j,strain_j,external_work_j,constraint_work_j,dissipated_j,balance_j\n";
     for (const auto& r : drv.energy_rows) en += r + "\n";
     write_text_atomic(ctx.output("energy.csv"), en);
-    for (const char* o : {"series.pvd", "final.vtu", "markers.csv", "energy.csv", "scene.effective.json"}) ctx.add_output(o);
+    for (const char* o : {"series.pvd", "final.vtu", "markers.csv", "tumor_trajectory.csv", "energy.csv", "scene.effective.json"})
+      ctx.add_output(o);
 
     double umax = 0, vmax = 0;
     const auto& m = sim.model();
@@ -552,6 +625,7 @@ int main(int argc, char** argv) {
                    {"integrator", scene.integrator},
                    {"particles", m.n},
                    {"pairs", m.pairs.pairs()},
+                   {"materials", material_summary(m)},
                    {"steps", s.step},
                    {"simulated_time_s", s.t},
                    {"dt", {{"dt_s", dt.dt_s}, {"limited_by", dt.limited_by}, {"elastic_limit_s", dt.elastic_limit_s},

@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
                  {"image-border", "open|closed", "tissue reaching the edge of the image: open (default; the scan cut it: surface = 2, no surface load or pull) or closed (an ordinary surface)", false},
                  {"open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", false},
                  {"drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all; default 0)", false},
+                 {"ct", "PATH", "the start CT the labels came from (DICOM folder or volume): each particle gets its cell's HU (point array hu; the CT smoothed over half a spacing), for a scene material's ct_stiffness_exponent", false},
+                 {"superior", "auto|+z|-z", "which way the patient's superior lies: auto (default: +z, as LPS says, unless the lungs' apex and base domes both say -z: then -z with a warning), +z or -z; a scene's top and bottom, and --open superior/inferior, follow it", false},
                  {"allow-upsample", "", "allow a spacing finer than the voxels", false},
                  {"max-particles", "N", "allow more than 20 million particles, up to N", false}};
   def.run = [&](StageContext& ctx) {
@@ -103,6 +105,43 @@ int main(int argc, char** argv) {
                      " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
                      " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
     }
+    // The superior axis is checked the same way, from the lungs' shapes (seg::superior_cue): the
+    // apex and the base both bow towards the superior side.
+    double superior_z = 1;
+    {
+      const std::string want = ctx.arg_or("superior", "auto");
+      if (want != "auto" && want != "+z" && want != "-z")
+        throw UsageError("--superior '" + want + "' is not known (known: auto, +z, -z)");
+      nlohmann::json cues = nlohmann::json::array();
+      int plus = 0, minus = 0;
+      std::string seen;
+      for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
+        if (!count[l]) continue;
+        const auto c = seg::superior_cue(labels, l);
+        cues.push_back({{"label", l}, {"columns", c.columns}, {"top_r", c.top_r}, {"bottom_r", c.bottom_r}, {"verdict", c.verdict()}});
+        plus += c.verdict() > 0;
+        minus += c.verdict() < 0;
+        seen += (seen.empty() ? "" : "; ") + std::string("label ") + std::to_string(l) + ": top r " + std::to_string(c.top_r) +
+                ", bottom r " + std::to_string(c.bottom_r);
+      }
+      const bool flipped = minus > 0 && plus == 0;
+      if (want == "auto") {
+        if (flipped) {
+          superior_z = -1;
+          ctx.log.warn(lp + ": the lungs' apex and base both bow towards -z (" + seen +
+                       "; the correlation of a column's top and bottom z with its distance from the centre, negative when "
+                       "+z is superior): the z axis looks flipped; taking -z as superior for the scene's top and bottom "
+                       "(--superior +z to keep the frame's)");
+        }
+      } else {
+        superior_z = want == "+z" ? 1 : -1;
+        if ((superior_z > 0 && flipped) || (superior_z < 0 && plus > 0 && minus == 0))
+          ctx.log.warn(lp + ": --superior " + want + " disagrees with the lungs' shapes (" + seen + ")");
+      }
+      ctx.results["frame_check"] = {{"superior_z", superior_z}, {"superior", want}, {"cues", cues}};
+      if (superior_z < 0)
+        for (auto& d : opt.open) d[2] = -d[2];  // --open superior / inferior follow the anatomy
+    }
     const double vmin = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
     if (opt.spacing_mm < vmin - 1e-9 && !ctx.has("allow-upsample"))
       throw UsageError("--spacing-mm " + std::to_string(opt.spacing_mm) + " is finer than the voxels of " + lp + " (" +
@@ -127,6 +166,33 @@ int main(int argc, char** argv) {
     // Normals from the smoothed signed distance of the kept mask.
     auto sdf = seg::gaussian_smooth(seg::surface_signed_distance_mm(kept), std::max(vmin, 0.5 * opt.spacing_mm));
     auto ps = voxelize(labels, opt, &sdf);
+    ps.superior_z = superior_z;
+    if (ctx.has("ct")) {
+      // Each particle's HU: the CT smoothed over half a spacing (about its cell's mean), sampled
+      // at the particle; the CT must cover the particles (it is the scan the labels came from).
+      const std::string cp = ctx.arg("ct");
+      ctx.add_input("ct", cp);
+      const auto ct = seg::read_ct(cp);
+      Volume<float> f(ct.grid);
+      for (std::size_t i = 0; i < ct.data.size(); ++i) f.data[i] = float(ct.data[i]);
+      const auto sm = seg::gaussian_smooth(f, 0.5 * opt.spacing_mm);
+      ps.hu.resize(ps.size());
+      std::size_t outside = 0;
+      double lo = 1e300, hi = -1e300, mean = 0;
+      for (std::size_t i = 0; i < ps.size(); ++i) {
+        const auto idx = ct.grid.to_index(ps.position(i));
+        if (!ct.grid.inside(long(std::lround(idx[0])), long(std::lround(idx[1])), long(std::lround(idx[2])))) ++outside;
+        ps.hu[i] = float(sample_trilinear(sm, ps.position(i)));
+        lo = std::min(lo, double(ps.hu[i]));
+        hi = std::max(hi, double(ps.hu[i]));
+        mean += ps.hu[i] / double(ps.size());
+      }
+      if (outside)
+        throw InputError(cp + ": " + std::to_string(outside) + " of the " + std::to_string(ps.size()) +
+                         " particles lie outside this CT (give the CT the labels were segmented from)");
+      ctx.log.info("HU per particle from " + cp + ": mean " + std::to_string(mean) + ", range " + std::to_string(lo) + " to " + std::to_string(hi));
+      ctx.results["hu"] = {{"ct", cp}, {"mean", mean}, {"min", lo}, {"max", hi}};
+    }
     if (ps.size() == 0)
       throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) + " mm (the kept labels are smaller than a lattice cell)");
     if (ctx.has("markers")) {
@@ -168,7 +234,11 @@ int main(int argc, char** argv) {
     }
     nlohmann::json markers = nlohmann::json::array();
     for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
-    ctx.results = {{"particles", ps.size()},
+    const auto frame_check = ctx.results["frame_check"];
+    const auto hu = ctx.results.contains("hu") ? ctx.results["hu"] : nlohmann::json(nullptr);
+    ctx.results = {{"frame_check", frame_check},
+                   {"hu", hu},
+                   {"particles", ps.size()},
                    {"surface_particles", surf},
                    {"open_surface_particles", open},
                    {"open_sides", ctx.has("open") ? nlohmann::json(ctx.arg("open")) : nlohmann::json(nullptr)},

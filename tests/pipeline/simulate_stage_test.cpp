@@ -212,6 +212,37 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
     EXPECT_GT(checked, 100);
     EXPECT_LT(worst, 0.3);
   }
+  // tumor_trajectory.csv, without markers: the tumor's centroid over time starts at rest and ends
+  // where simulate.json's motion summary puts it, and its final shift lies within 1.5 mm of the
+  // shift of the end CT's tumor centroid (the truth), as compare judged it from the labels.
+  {
+    std::ifstream tr(out / "sim/tumor_trajectory.csv");
+    std::string line;
+    std::getline(tr, line);
+    EXPECT_EQ(line, "time_s,label,name,x_mm,y_mm,z_mm,dx_mm,dy_mm,dz_mm,volume_ml,volume_change,max_displacement_mm");
+    std::vector<std::vector<double>> rows;
+    while (std::getline(tr, line)) {
+      if (line.find(",tumor,") == std::string::npos) continue;
+      std::vector<double> v;
+      std::stringstream ss(line);
+      for (std::string f; std::getline(ss, f, ',');) v.push_back(f == "tumor" ? 0.0 : std::stod(f));
+      rows.push_back(v);
+    }
+    ASSERT_GT(rows.size(), 100u);  // every 0.01 s over 1.3 s
+    EXPECT_EQ(rows.front()[0], 0.0);
+    EXPECT_EQ(rows.front()[6] * rows.front()[6] + rows.front()[7] * rows.front()[7] + rows.front()[8] * rows.front()[8], 0.0);
+    const auto& last = rows.back();
+    EXPECT_NEAR(last[0], 1.3, 1e-6);
+    const auto shift = sj["results"]["labels"]["tumor"]["centroid_shift_mm"];
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(last[6 + std::size_t(a)], shift[std::size_t(a)].get<double>(), 1e-4);
+    const Vec3d end = r["tumor"]["centroid_shift_end_mm"];  // the end CT's tumor centroid minus the start's
+    const double err = std::sqrt(std::pow(last[6] - end[0], 2) + std::pow(last[7] - end[1], 2) + std::pow(last[8] - end[2], 2));
+    std::printf("tumor trajectory: %zu samples, final centroid shift %.2f mm from the end CT's (compare: %.2f mm)\n", rows.size(), err,
+                r["tumor"]["centroid_error_norm_mm"].get<double>());
+    EXPECT_LT(err, 1.5);
+    EXPECT_NEAR(err, r["tumor"]["centroid_error_norm_mm"].get<double>(), 1.0);
+    EXPECT_LT(std::fabs(last[10]), 0.05);  // the tumor keeps its volume (affine estimate)
+  }
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_displacement.svg"));

@@ -5,6 +5,8 @@
 #include <nlohmann/json.hpp>
 
 #include "particles/vtu_io.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;
@@ -136,5 +138,54 @@ TEST(VoxelizeStage, ImageBorderOpenOrClosed) {
   EXPECT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + (out / "box.mha").string() +
                       " --spacing-mm 5 --image-border ajar --out " + (out / "bad").string() + " 2>/dev/null"),
             1);
+  fs::remove_all(out);
+}
+
+// The superior axis is checked from the lungs' shapes: sample_ct's label map as it is (+z superior:
+// the apex and the diaphragm's dome both rise towards each lung's centre) and with its slices
+// reversed under the same frame (the anatomy upside down). The flipped map gets a warning naming
+// the file, superior_z = -1 in the particles, and --open superior marks the low-z side open.
+TEST(VoxelizeStage, SuperiorAxisFollowsTheAnatomy) {
+  const auto out = test::scratch("vox-superior");
+  const auto labels = seg::read_labels((test::source_dir() / "sample_ct/exhale_labels.nii.gz").string());
+  auto flipped = labels;
+  const auto& g = labels.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i)
+        flipped.data[g.linear(i, j, k)] = labels.data[g.linear(i, j, g.size[2] - 1 - k)];
+  for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
+    const auto c = seg::superior_cue(labels, l), f = seg::superior_cue(flipped, l);
+    std::printf("label %d: top r %.3f bottom r %.3f; flipped %.3f %.3f\n", l, c.top_r, c.bottom_r, f.top_r, f.bottom_r);
+    EXPECT_EQ(c.verdict(), 1);
+    EXPECT_EQ(f.verdict(), -1);
+    EXPECT_NEAR(c.top_r, -f.bottom_r, 1e-9);  // the flip makes the top the bottom
+  }
+  const auto fp = out / "flipped.nii.gz";
+  seg::write_labels(fp.string(), flipped);
+  for (bool flip : {false, true}) {
+    const std::string in = flip ? fp.string() : (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string();
+    const auto o = out / (flip ? "f" : "u");
+    ASSERT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + in +
+                        " --spacing-mm 10 --open superior --open-depth-mm 20 --out " + o.string() + " 2>" + (out / "err.txt").string()),
+              0) << test::slurp(out / "err.txt");
+    const auto err = test::slurp(out / "err.txt");
+    EXPECT_EQ(err.find("the z axis looks flipped") != std::string::npos, flip) << err;
+    const auto ps = read_particles_vtu((o / "particles.vtu").string());
+    EXPECT_EQ(ps.superior_z, flip ? -1.0 : 1.0);
+    double zo = 0, za = 0;
+    std::size_t no = 0;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      za += ps.z[i];
+      if (ps.surface[i] == kOpenSurface) {
+        zo += ps.z[i];
+        ++no;
+      }
+    }
+    ASSERT_GT(no, 0u);
+    zo /= double(no);
+    za /= double(ps.size());
+    EXPECT_EQ(zo > za, !flip) << "open surface mean z " << zo << ", all " << za;
+  }
   fs::remove_all(out);
 }

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -38,6 +39,38 @@ TEST(Scene, ShippedScenesParse) {
   }
 }
 
+// The surface-driven scenes: the default pulls without a support cap and blends the fields; the
+// capped one differs only in support_exponent 2. The new keys are range-checked and named.
+TEST(Scene, SurfaceDrivenScenesParse) {
+  const std::string dir = std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/pipeline/scenes/";
+  const auto plain = read_scene_file(dir + "surface_driven.json"), capped = read_scene_file(dir + "surface_driven_capped.json");
+  ASSERT_EQ(plain.loads.size(), 1u);
+  ASSERT_EQ(capped.loads.size(), 1u);
+  EXPECT_EQ(plain.loads[0].support_exponent, 0.0);
+  EXPECT_EQ(capped.loads[0].support_exponent, 2.0);
+  EXPECT_EQ(plain.loads[0].morph, "blend");
+  EXPECT_EQ(capped.loads[0].max_pull_mm, plain.loads[0].max_pull_mm);
+  auto load = [](const nlohmann::json& extra) {
+    nlohmann::json l = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}};
+    l.update(extra);
+    return nlohmann::json{{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}, {"loads", {l}}};
+  };
+  auto error_of = [](const nlohmann::json& j) {
+    try {
+      test::scene(j);
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of(load({{"morph", "sideways"}})).find("morph"), std::string::npos);
+  EXPECT_NE(error_of(load({{"support_exponent", 5}})).find("support_exponent"), std::string::npos);
+  EXPECT_EQ(error_of(load({{"morph", "displacement"}, {"support_exponent", 2}})), "");
+  auto mat = nlohmann::json{{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}};
+  mat["materials"]["lung"]["ct_stiffness_exponent"] = -1;
+  EXPECT_NE(error_of(mat).find("ct_stiffness_exponent"), std::string::npos);
+}
+
 TEST(Scene, RegistrationDrivenSceneParses) {
   const auto sc = read_scene_file(std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/pipeline/scenes/registration_driven.json");
   ASSERT_EQ(sc.constraints.size(), 1u);
@@ -73,8 +106,78 @@ TEST(Model, NoPairsBetweenTheTwoLungs) {
   for (std::size_t i = 0; i < two.n; ++i)
     for (auto q = two.pairs.start[i]; q < two.pairs.start[i + 1]; ++q) {
       EXPECT_GT(two.pairs.index[q], i);
-      if (q > two.pairs.start[i]) EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]);
+      if (q > two.pairs.start[i]) {
+        EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]);
+      }
     }
+}
+
+// A region's "top" is the anatomy's superior side (ParticleSet::superior_z): a constraint on the
+// top 6 mm of a 5 x 5 x 5 block holds its highest layer under the usual frame and its lowest when
+// voxelize found the z axis flipped (superior_z = -1).
+TEST(Simulation, RegionTopFollowsTheSuperiorAxis) {
+  for (double sup : {1.0, -1.0}) {
+    auto ps = test::block(5, 5, 5, 5.0);
+    ps.superior_z = sup;
+    nlohmann::json j = {{"schema_version", 1},
+                        {"time", {{"end_s", 0.1}}},
+                        {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+                        {"constraints", nlohmann::json::array({{{"type", "fixed"}, {"top_mm", 4.0}}})}};
+    Simulation sim(ps, test::scene(j));
+    const auto& m = sim.model();
+    double zlo = 1e300, zhi = -1e300;
+    for (std::size_t i = 0; i < m.n; ++i) {
+      zlo = std::min(zlo, m.Z[i]);
+      zhi = std::max(zhi, m.Z[i]);
+    }
+    std::size_t held = 0;
+    for (std::size_t i = 0; i < m.n; ++i) {
+      if (!m.fixed_mask[i]) continue;
+      ++held;
+      EXPECT_NEAR(m.Z[i], sup > 0 ? zhi : zlo, 1e-9) << "superior_z " << sup;
+    }
+    EXPECT_EQ(held, 25u);
+  }
+}
+
+// Tissue from the CT: with ct_stiffness_exponent p, a particle's E is E (f / f_ref)^p and its
+// density 1000 f kg/m^3 (f = (HU + 1000) / 1000, f_ref the median), within the 5 % bands; without
+// the particles' HU the scene is refused naming the key and the voxelize option.
+TEST(Simulation, MaterialFromTheCtFollowsTheTissueFraction) {
+  auto ps = test::block(4, 4, 4, 5.0);
+  nlohmann::json j = {{"schema_version", 1},
+                      {"time", {{"end_s", 0.1}}},
+                      {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3},
+                                               {"density_kg_m3", 960}, {"ct_stiffness_exponent", 2}}}}}};
+  try {
+    Simulation bad(ps, test::scene(j));
+    ADD_FAILURE() << "no HU, no error";
+  } catch (const UsageError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("materials.lung.ct_stiffness_exponent"), std::string::npos) << w;
+    EXPECT_NE(w.find("--ct"), std::string::npos) << w;
+  }
+  ps.hu.resize(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.hu[i] = float(-900 + 10 * double(i));  // f from 0.1 to 0.73
+  std::vector<double> f(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) f[i] = (ps.hu[i] + 1000.0) / 1000.0;
+  auto sorted = f;
+  std::sort(sorted.begin(), sorted.end());
+  const double f_ref = sorted[sorted.size() / 2];
+  Simulation sim(ps, test::scene(j));
+  const auto& m = sim.model();
+  double worst_e = 0, worst_rho = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const auto& mt = m.materials[m.mat[i]];
+    worst_e = std::max(worst_e, std::fabs(mt.youngs_modulus_pa / (780 * std::pow(f[i] / f_ref, 2)) - 1));
+    worst_rho = std::max(worst_rho, std::fabs(mt.density_kg_m3 / (1000 * f[i]) - 1));
+    EXPECT_NEAR(m.mass[i], mt.density_kg_m3 * m.volume[i], 1e-12);
+  }
+  std::printf("E from the CT: worst relative error %.3f, density %.3f over %zu particles in %zu bands\n", worst_e, worst_rho, m.n,
+              m.materials.size() - 1);
+  EXPECT_LT(worst_e, 0.051);    // one band is 5 % in f: E within 1.025^2 - 1
+  EXPECT_LT(worst_rho, 0.026);
+  EXPECT_GT(m.materials.size(), 20u);
 }
 
 // set_load_scale invalidates the forces velocity Verlet keeps from the last step: a free block

@@ -457,6 +457,139 @@ TEST(SolverValidation, PrescribedAffineSurfaceDisplacementGivesTheAffineInterior
   EXPECT_LT(int_err / double(ni), 0.07 * int_motion / double(ni));
 }
 
+// A box's signed distance (mm): centre c, half extents h.
+double box_sdf(double x, double y, double z, const double c[3], const double h[3]) {
+  const double q[3] = {std::fabs(x - c[0]) - h[0], std::fabs(y - c[1]) - h[1], std::fabs(z - c[2]) - h[2]};
+  const double out = std::sqrt(std::pow(std::max(q[0], 0.0), 2) + std::pow(std::max(q[1], 0.0), 2) + std::pow(std::max(q[2], 0.0), 2));
+  return out + std::min(std::max({q[0], q[1], q[2]}), 0.0);
+}
+
+// target_surface morph "displacement": a slab 20 mm thick moves 30 mm along its normal, further
+// than it is thick. The blend of the two distance fields has no inside half-way (at s = 0.5 it reads
+// +5 mm between the two slabs), while the start surface carried by s u is the slab moved 15 mm: the
+// slab is half-way at mid-ramp, and at the end 30 mm on, its thickness kept.
+TEST(SolverValidation, TargetSurfaceCarriedByADisplacementMovesASlabFurtherThanItIsThick) {
+  auto ps = test::block(4, 8, 8, 5.0);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    ps.x[i] -= 30;
+    ps.y[i] -= 20;
+    ps.z[i] -= 20;
+  }
+  const double c0[3] = {-20, 0, 0}, c1[3] = {10, 0, 0}, h[3] = {10, 20, 20};
+  solver::TargetSurfaces t;
+  t.labels = {1};
+  t.sdf_mm = {field_mm([&](double x, double y, double z) { return box_sdf(x, y, z, c1, h); })};
+  t.start_sdf_mm = {field_mm([&](double x, double y, double z) { return box_sdf(x, y, z, c0, h); })};
+  VectorVolume u(t.sdf_mm[0].grid);
+  for (auto& v : u.data) v = {30.f, 0.f, 0.f};
+  auto run = [&](const std::string& morph, double mid[2], double end[2]) {
+    json j = {{"schema_version", 1},
+              {"integrator", {{"type", "semi_implicit"}}},
+              {"time", {{"end_s", 1.4}}},
+              {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+              {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
+                                      {"profile", "smoothstep"}, {"ramp_s", 0.9}, {"morph", morph}}})}};
+    Simulation sim(ps, test::scene(j), &t, &u);
+    auto measure = [&](double out[2]) {  // mean x displacement (mm), thickness along x (mm)
+      const auto& m = sim.model();
+      double ux = 0, lo = 1e300, hi = -1e300;
+      for (std::size_t i = 0; i < m.n; ++i) {
+        ux += (sim.state().x[i] - m.X[i]) * 1e3 / double(m.n);
+        lo = std::min(lo, sim.state().x[i] * 1e3);
+        hi = std::max(hi, sim.state().x[i] * 1e3);
+      }
+      out[0] = ux;
+      out[1] = hi - lo;
+    };
+    while (sim.state().t < 0.45 - 1e-9) sim.step();
+    measure(mid);
+    run_to_end(sim);
+    measure(end);
+  };
+  double mid[2], end[2];
+  run("displacement", mid, end);
+  std::printf("slab moved 30 mm: carried by the displacement, %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f; start 15)\n",
+              mid[0], mid[1], end[0], end[1]);
+  EXPECT_NEAR(mid[0], 15.0, 2.0);
+  EXPECT_NEAR(end[0], 30.0, 1.0);
+  EXPECT_NEAR(end[1], 15.0, 1.0);
+  // The blend does not carry it half-way (its target has no inside there).
+  double bmid[2], bend[2];
+  try {
+    run("blend", bmid, bend);
+    std::printf("the blend: %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f)\n", bmid[0], bmid[1], bend[0], bend[1]);
+    EXPECT_GT(std::fabs(bmid[1] - 15.0) + std::fabs(bmid[0] - 15.0), 2.0);
+  } catch (const InputError& e) {
+    std::printf("the blend stops: %s\n", e.what());
+  }
+}
+
+// target_surface support_exponent p: no particle is pulled harder than a flat face particle at
+// saturation (k max_pull dl^2), and one with less support by (n_i / n_face)^p (n_i its reference
+// number density, n_face the median over the surface). A block whose target lies 10 mm outside it
+// (every pull saturated) starts from rest: after one symplectic Euler step each surface particle's
+// momentum over dt is its pull, which is the uncapped pull or the cap, whichever is less; the
+// corners are capped, a face's centre particle is not.
+TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries) {
+  const auto ps = test::block(5, 5, 5, 5.0);
+  const double c[3] = {12.5, 12.5, 12.5}, h[3] = {22.5, 22.5, 22.5};
+  solver::TargetSurfaces t;
+  t.labels = {1};
+  t.sdf_mm = {field_mm([&](double x, double y, double z) { return box_sdf(x, y, z, c, h); })};
+  const double dt = 1e-4, p = 2;
+  auto pulls = [&](double exponent) {
+    json j = {{"schema_version", 1},
+              {"integrator", {{"type", "symplectic_euler"}, {"dt_s", dt}}},
+              {"time", {{"end_s", 1}}},
+              {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+              {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
+                                      {"support_exponent", exponent}, {"profile", "constant"}}})}};
+    Simulation sim(ps, test::scene(j), &t);
+    sim.step();
+    const auto& m = sim.model();
+    std::vector<double> f(m.n, 0.0);
+    for (std::size_t i = 0; i < m.n; ++i)
+      f[i] = m.mass[i] / dt * std::sqrt(std::pow(sim.state().vx[i], 2) + std::pow(sim.state().vy[i], 2) + std::pow(sim.state().vz[i], 2));
+    return std::make_pair(f, m);
+  };
+  const auto [f, m] = pulls(p);
+  const auto [f0, m0] = pulls(0);
+  const double face = 1e6 * 3e-4 * m.dl * m.dl;  // k max_pull dl^2 (N)
+  std::vector<double> ndens(m.n, 0.0), nsurf;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    for (std::size_t k = 0; k < m.n; ++k)
+      if (k != i)
+        ndens[i] += solver::mps_weight(std::sqrt(std::pow(m.X[k] - m.X[i], 2) + std::pow(m.Y[k] - m.Y[i], 2) + std::pow(m.Z[k] - m.Z[i], 2)), m.support);
+    if (ps.surface[i]) nsurf.push_back(ndens[i]);
+  }
+  std::nth_element(nsurf.begin(), nsurf.begin() + long(nsurf.size() / 2), nsurf.end());
+  const double n_face = nsurf[nsurf.size() / 2];
+  double corner = 0, corner0 = 0, centre = 0, centre0 = 0;
+  std::size_t capped = 0, surface = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (!ps.surface[i]) continue;
+    ++surface;
+    const double cap = face * std::pow(std::min(1.0, ndens[i] / n_face), p);
+    EXPECT_NEAR(f[i], std::min(f0[i], cap), 1e-9 * face) << "particle " << i;
+    capped += cap < f0[i];
+    const int on_faces = int(m.X[i] < 3e-3 || m.X[i] > 22e-3) + int(m.Y[i] < 3e-3 || m.Y[i] > 22e-3) + int(m.Z[i] < 3e-3 || m.Z[i] > 22e-3);
+    const bool mid = std::fabs(m.Y[i] - 12.5e-3) < 1e-6 && std::fabs(m.Z[i] - 12.5e-3) < 1e-6 && m.X[i] < 3e-3;
+    if (on_faces == 3) {
+      corner = f[i];
+      corner0 = f0[i];
+    }
+    if (mid) {
+      centre = f[i];
+      centre0 = f0[i];
+    }
+  }
+  std::printf("support cap: %zu of %zu surface particles capped; a corner %.3e N (%.3e uncapped), a face centre %.3e N (%.3e); face pull %.3e N\n",
+              capped, surface, corner, corner0, centre, centre0, face);
+  EXPECT_LT(corner, 0.5 * corner0);
+  EXPECT_NEAR(centre, centre0, 1e-9 * face);
+  EXPECT_GT(centre, 0.0);
+}
+
 TEST(SolverValidation, CantileverFirstPeriod) {
   const auto r = verify::cantilever("mps_song", 10);
   ASSERT_TRUE(std::isfinite(r.error)) << "no zero crossing";
