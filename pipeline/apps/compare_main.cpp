@@ -156,6 +156,85 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
   return res;
 }
 
+// The pull-back field on the end grid (ITK's and plastimatch's convention for warping: output(y) =
+// input(y + u(y))): for each voxel y of the deformed labels and within four voxels of them, the
+// start point X with X + u(X) = y, found by fixed-point iteration X <- y - u(X) from the start voxel
+// the forward map put nearest (or a neighbour's); u(y) = X - y where the iteration lands within a
+// quarter voxel of y (outside the tissue too, where the particles' field reaches: a warp then
+// lands on background there). `defined` is 1 where it does.
+void pullback_field(const LabelVolume& start, const LabelVolume& deformed, const DisplacementField& u, VectorVolume* back,
+                    LabelVolume* defined) {
+  const auto& g = start.grid;
+  const auto& t = deformed.grid;
+  *back = VectorVolume(t, {0.f, 0.f, 0.f});
+  *defined = LabelVolume(t);
+  std::vector<Vec3d> seed(t.voxel_count(), Vec3d{0, 0, 0});
+  std::vector<std::uint8_t> has(t.voxel_count(), 0);
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const auto l = start.at(i, j, k);
+        if (!l || l == 3) continue;
+        const auto X = g.to_physical(double(i), double(j), double(k));
+        Vec3d d;
+        if (!u.at(X, &d)) continue;
+        std::size_t q;
+        if (t.nearest_voxel({X[0] + d[0], X[1] + d[1], X[2] + d[2]}, &q)) {
+          seed[q] = X;
+          has[q] = 1;
+        }
+      }
+  // Voxels without a seed (forward mapping leaves holes where tissue expands, and the band around
+  // the tissue has none) take a neighbour's, four times over.
+  for (int pass = 0; pass < 4; ++pass) {
+    auto h2 = has;
+    for (std::size_t k = 0; k < t.size[2]; ++k)
+      for (std::size_t j = 0; j < t.size[1]; ++j)
+        for (std::size_t i = 0; i < t.size[0]; ++i) {
+          const auto q = t.linear(i, j, k);
+          if (has[q]) continue;
+          for (int c = 0; c < 27 && !h2[q]; ++c) {
+            const long a = long(i) + c % 3 - 1, b = long(j) + (c / 3) % 3 - 1, e = long(k) + c / 9 - 1;
+            if (!t.inside(a, b, e)) continue;
+            const auto r = t.linear(std::size_t(a), std::size_t(b), std::size_t(e));
+            if (has[r]) {
+              seed[q] = seed[r];
+              h2[q] = 1;
+            }
+          }
+        }
+    has.swap(h2);
+  }
+  const double tol = 0.25 * std::min({t.spacing[0], t.spacing[1], t.spacing[2]});
+#pragma omp parallel for schedule(dynamic, 4)
+  for (long k = 0; k < long(t.size[2]); ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, std::size_t(k));
+        if (!has[q]) continue;
+        const auto y = t.to_physical(double(i), double(j), double(k));
+        Vec3d X = seed[q], d{0, 0, 0};
+        bool ok = true;
+        for (int it = 0; it < 20 && ok; ++it) {
+          ok = u.at(X, &d);
+          if (!ok) break;
+          double step2 = 0;
+          for (int a = 0; a < 3; ++a) {
+            const double nx = y[std::size_t(a)] - d[std::size_t(a)];
+            step2 += (nx - X[std::size_t(a)]) * (nx - X[std::size_t(a)]);
+            X[std::size_t(a)] = nx;
+          }
+          if (step2 < 1e-4 * tol * tol) break;  // converged: the residual check below decides
+        }
+        if (!ok || !u.at(X, &d)) continue;
+        double r2 = 0;
+        for (int a = 0; a < 3; ++a) r2 += std::pow(X[std::size_t(a)] + d[std::size_t(a)] - y[std::size_t(a)], 2);
+        if (r2 > tol * tol) continue;
+        back->data[q] = {float(X[0] - y[0]), float(X[1] - y[1]), float(X[2] - y[2])};
+        defined->data[q] = 1;
+      }
+}
+
 struct Extent {
   double si = 0, lr_upper = 0, lr_lower = 0, ap_upper = 0, ap_lower = 0;
 };
@@ -245,6 +324,14 @@ int main(int argc, char** argv) {
       write_atomic(ctx.output("displacement_forward_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, defined); });
       ctx.add_output("displacement_forward_mm.mha");
       ctx.add_output("displacement_forward_mask.nii.gz");
+      // And the pull-back field on the end grid, for plastimatch warp --xf and ITK's resampling.
+      VectorVolume back;
+      LabelVolume back_defined;
+      pullback_field(start, sim, field, &back, &back_defined);
+      write_atomic(ctx.output("displacement_pullback_mm.mha"), [&](const std::string& t) { seg::write_vector(t, back); });
+      write_atomic(ctx.output("displacement_pullback_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, back_defined); });
+      ctx.add_output("displacement_pullback_mm.mha");
+      ctx.add_output("displacement_pullback_mask.nii.gz");
     }
 
     // Volumes, overlap, expansion, per label.

@@ -212,6 +212,28 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
     EXPECT_GT(checked, 100);
     EXPECT_LT(worst, 0.3);
   }
+  // The pull-back field on the end grid, checked with a second tool as a user would:
+  // plastimatch warp (scripts/install-deps.sh installs it) of the start labels with it gives
+  // lungmps's own deformed labels (Dice >= 0.98 per lung) and lands on the end labels (>= 0.95).
+  if (std::system("command -v plastimatch > /dev/null 2>&1") == 0) {
+    const auto warped = out / "cmp/plastimatch_warped.nii.gz";
+    ASSERT_EQ(run("plastimatch warp --input " + (out / "se/labels.nii.gz").string() + " --xf " +
+                  (out / "cmp/displacement_pullback_mm.mha").string() + " --output-img " + warped.string() +
+                  " --interpolation nn > /dev/null"),
+              0);
+    const auto pw = seg::read_labels(warped.string());
+    const auto own = seg::read_labels((out / "cmp/deformed_start_labels.nii.gz").string());
+    const auto truth = seg::read_labels((s / "inhale_labels.nii.gz").string());
+    for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
+      const double d_own = seg::dice(pw, l, own, l), d_end = seg::dice(pw, l, truth, l);
+      std::printf("plastimatch warp with the pull-back field, label %d: Dice %.4f against lungmps's deformed labels, %.4f against the end labels\n",
+                  l, d_own, d_end);
+      EXPECT_GE(d_own, 0.98);
+      EXPECT_GE(d_end, 0.95);
+    }
+  } else {
+    std::printf("plastimatch is not installed (scripts/install-deps.sh installs it): the pull-back field is not checked with it\n");
+  }
   // tumor_trajectory.csv, without markers: the tumor's centroid over time starts at rest and ends
   // where simulate.json's motion summary puts it, and its final shift lies within 1.5 mm of the
   // shift of the end CT's tumor centroid (the truth), as compare judged it from the labels.
