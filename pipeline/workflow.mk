@@ -105,7 +105,8 @@ run: check-inputs $(OUT)/compare/compare.json
 	@echo "lungmps results in $(OUT) (drive: $(EFFECTIVE_DRIVE), scene $(SCENE)):"
 	@echo "  report: $(OUT)/compare/report.json$(if $(LANDMARKS),; landmark errors $(OUT)/compare/landmark_errors.csv)"
 	@echo "  plots: $(OUT)/compare/*.png (and .svg)"
-	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp"
+	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series, positions already moved: no Warp By Vector), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp, $(OUT)/compare/deformed_start_labels.mha$(if $(CT), $(OUT)/segment/labels.mha)"
+	@echo "  tumor trajectory: $(OUT)/simulate/tumor_trajectory.csv; fields: $(OUT)/compare/displacement_forward_mm.mha (start grid), $(OUT)/compare/displacement_pullback_mm.mha (end grid, for plastimatch warp --xf)"
 	@echo "  labels: $(START_LABELS)$(if $(END_LABELS_FILE), and $(END_LABELS_FILE)); particles $(OUT)/voxelize/particles.vtu"
 	@$(if $(DISPLACEMENT),echo "  registration: $(DISPLACEMENT) (vector image, mm, LPS; x + u(x) is where start point x goes)")
 

@@ -239,13 +239,19 @@ struct Extent {
   double si = 0, lr_upper = 0, lr_lower = 0, ap_upper = 0, ap_lower = 0;
 };
 // SI length of a label, and its LR and AP widths in the upper and lower thirds of its SI range.
-Extent extent(const LabelVolume& v, std::uint8_t l) {
+// `sup`: the particles' superior_z (+1: +z superior; -1: voxelize found the z axis flipped), so that
+// "upper" is the anatomy's.
+Extent extent(const LabelVolume& v, std::uint8_t l, double sup) {
   const auto& g = v.grid;
   std::vector<Vec3d> pts;
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i)
-        if (v.at(i, j, k) == l) pts.push_back(g.to_physical(double(i), double(j), double(k)));
+        if (v.at(i, j, k) == l) {
+          auto p = g.to_physical(double(i), double(j), double(k));
+          p[2] *= sup;
+          pts.push_back(p);
+        }
   Extent e;
   if (pts.empty()) return e;
   double zlo = 1e300, zhi = -1e300;
@@ -342,14 +348,14 @@ int main(int argc, char** argv) {
         if (!s0.voxels) continue;
         const auto s1 = seg::label_stats(sim, std::uint8_t(l));
         nlohmann::json j = {{"volume_start_ml", s0.volume_ml}, {"volume_simulated_ml", s1.volume_ml},
-                            {"extent_start", extent_json(extent(start, std::uint8_t(l)))},
-                            {"extent_simulated", extent_json(extent(sim, std::uint8_t(l)))},
+                            {"extent_start", extent_json(extent(start, std::uint8_t(l), ps.superior_z))},
+                            {"extent_simulated", extent_json(extent(sim, std::uint8_t(l), ps.superior_z))},
                             {"centroid_start_mm", s0.centroid_mm}, {"centroid_simulated_mm", s1.centroid_mm}};
         if (has_end) {
           const auto s2 = seg::label_stats(end, std::uint8_t(l));
           j["volume_end_ml"] = s2.volume_ml;
           j["centroid_end_mm"] = s2.centroid_mm;
-          j["extent_end"] = extent_json(extent(end, std::uint8_t(l)));
+          j["extent_end"] = extent_json(extent(end, std::uint8_t(l), ps.superior_z));
           if (s2.voxels) {
             j["dice_simulated_vs_end"] = seg::dice(sim, std::uint8_t(l), end, std::uint8_t(l));
             j["dice_start_vs_end"] = seg::dice(seg::resample_nearest(start, end.grid), std::uint8_t(l), end, std::uint8_t(l));

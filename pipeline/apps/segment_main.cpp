@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   def.name = "segment";
   def.description =
       "Segments a thorax CT into DIR/labels.nii.gz (uint8: 0 background, 1 right lung, 2 left lung, 3 airways,\n"
-      "4 tumor) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"
+      "4 tumor; DIR/labels.mha the same for ParaView) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"
       "The CT's physical frame (origin, spacing, direction; LPS mm) is kept.";
   def.options = {{"ct", "PATH", "DICOM series folder, or a .nii/.nii.gz/.mha/.mhd/.nrrd volume", true},
                  {"series", "UID", "pick one series of a DICOM folder that holds several", false},
@@ -51,8 +51,12 @@ int main(int argc, char** argv) {
     auto res = seg::segment_thorax(ct, p, seed, ctx.has("tumor-mask") ? &tumor_mask : nullptr,
                                    [&](const std::string& m) { ctx.log.info(m); });
     for (const auto& n : res.notes) ctx.log.warn(n);
-    write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, res.labels); });
-    ctx.add_output("labels.nii.gz");
+    // NIfTI for 3D Slicer, ITK-SNAP and the other stages; a MetaImage copy for ParaView, which has
+    // no NIfTI reader of its own (its plugin misplaces the volume) and opens .mha in the same frame.
+    for (const char* f : {"labels.nii.gz", "labels.mha"}) {
+      write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, res.labels); });
+      ctx.add_output(f);
+    }
     // Quick look: axial, coronal and sagittal slices through the lungs (or the tumor) with outlines.
     {
       Vec3d centre = g.to_physical(0.5 * double(g.size[0] - 1), 0.5 * double(g.size[1] - 1), 0.5 * double(g.size[2] - 1));

@@ -253,6 +253,14 @@ TEST(SegmentCli, TumorMaskIsResampledIntoTheCtFrame) {
   const double d = dice(lab, 4, truth, 4);
   std::printf("tumor from a mask on another grid: Dice %.4f\n", d);
   EXPECT_GE(d, 0.98);
+  // The MetaImage copy for ParaView holds the same labels in the same frame.
+  const auto mha = read_labels((out / "o/labels.mha").string());
+  EXPECT_EQ(mha.data, lab.data);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_NEAR(mha.grid.origin[std::size_t(a)], lab.grid.origin[std::size_t(a)], 1e-4);
+    EXPECT_NEAR(mha.grid.spacing[std::size_t(a)], lab.grid.spacing[std::size_t(a)], 1e-6);
+  }
+  for (int a = 0; a < 9; ++a) EXPECT_NEAR(mha.grid.direction[std::size_t(a)], lab.grid.direction[std::size_t(a)], 1e-6);
   fs::remove_all(out);
 }
 
