@@ -1,5 +1,5 @@
 # Segmentation and image I/O. ITK headers are included by three translation units only
-# (image_io.cpp, itk_ops.cpp, register.cpp), which form lungmps_itk; the rest is plain C++ on lungmps volumes.
+# (image_io.cpp, itk_ops.cpp, register.cpp), which form lungmps_itk with rtstruct.cpp (GDCM only); the rest is plain C++ on lungmps volumes.
 find_package(ZLIB REQUIRED)
 find_package(ITK 5.2 REQUIRED COMPONENTS
   ITKCommon ITKIOImageBase ITKIOGDCM ITKIONIFTI ITKIOMeta ITKIONRRD
@@ -10,6 +10,9 @@ find_package(ITK 5.2 REQUIRED COMPONENTS
 add_library(lungmps_image_files STATIC image_files.cpp)
 target_include_directories(lungmps_image_files PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_image_files PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
+
+# RTSTRUCT reading (rtstruct.cpp) uses GDCM, the DICOM library ITK itself reads through, directly.
+find_package(GDCM REQUIRED)
 
 if(LUNGMPS_FUZZ)
   # Debian's ITK headers accept g++ only (itk_compiler_detection.h), so the clang fuzz build links
@@ -22,12 +25,14 @@ if(LUNGMPS_FUZZ)
   endif()
   add_library(lungmps_itk STATIC IMPORTED GLOBAL)
   set_target_properties(lungmps_itk PROPERTIES IMPORTED_LOCATION ${LUNGMPS_ITK_LIB})
-  target_link_libraries(lungmps_itk INTERFACE lungmps_image_files lungmps_particles ${ITK_LIBRARIES})
+  target_link_libraries(lungmps_itk INTERFACE lungmps_image_files lungmps_particles ${ITK_LIBRARIES} gdcmMSFF gdcmDSED)
 else()
   include(${ITK_USE_FILE})
-  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp register.cpp)
+  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp register.cpp rtstruct.cpp)
   target_include_directories(lungmps_itk PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(lungmps_itk PUBLIC lungmps_image_files lungmps_particles PRIVATE ${ITK_LIBRARIES} lungmps_warnings)
+  target_include_directories(lungmps_itk SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
+  target_link_libraries(lungmps_itk PRIVATE gdcmMSFF gdcmDSED)
 endif()
 
 add_library(lungmps_segmentation STATIC

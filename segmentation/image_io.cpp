@@ -206,6 +206,7 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
     info->kind = "dicom";
     info->series_uid = uid;
     info->modality = modality;
+    info->frame_of_reference_uid = tag(io->GetMetaDataDictionary(), "0020|0052");
     info->slices = files.size();
   }
   return vol;
@@ -294,7 +295,7 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const std::st
     std::string Generate() { return "2.25." + std::to_string(r() >> 1) + std::to_string(r() % 1000000000ULL); }
   } gen{rng};
   const std::string series = series_uid.empty() ? gen.Generate() : series_uid;
-  const std::string study = gen.Generate();
+  const std::string study = gen.Generate(), frame = gen.Generate();
   using Slice = itk::Image<std::int16_t, 2>;
   for (std::size_t k = 0; k < g.size[2]; ++k) {
     auto img = Slice::New();
@@ -324,6 +325,7 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const std::st
     itk::EncapsulateMetaData<std::string>(d, "0018|0050", std::to_string(g.spacing[2]));
     itk::EncapsulateMetaData<std::string>(d, "0020|000e", series);
     itk::EncapsulateMetaData<std::string>(d, "0020|000d", study);
+    itk::EncapsulateMetaData<std::string>(d, "0020|0052", frame);  // Frame of Reference UID, one per series
     itk::EncapsulateMetaData<std::string>(d, "0008|0018", gen.Generate());
     itk::EncapsulateMetaData<std::string>(d, "0008|0060", modality);
     itk::EncapsulateMetaData<std::string>(d, "0020|0013", std::to_string(k + 1));

@@ -12,6 +12,7 @@ struct CtReadInfo {
   std::string kind;          // "dicom" or "volume"
   std::string series_uid;    // DICOM only
   std::string modality;      // DICOM only
+  std::string frame_of_reference_uid;  // DICOM only (0020,0052)
   std::size_t slices = 0;
   std::vector<std::string> notes;
 };

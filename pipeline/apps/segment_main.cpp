@@ -7,6 +7,7 @@
 #include "pipeline/png.hpp"
 #include "pipeline/stage.hpp"
 #include "segmentation/image_io.hpp"
+#include "segmentation/rtstruct.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
 
@@ -24,6 +25,8 @@ int main(int argc, char** argv) {
                  {"series", "UID", "pick one series of a DICOM folder that holds several", false},
                  {"tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", false},
                  {"tumor-mask", "FILE", "a tumor mask, resampled into the CT frame", false},
+                 {"tumor-rtstruct", "FILE", "the tumor from a DICOM RTSTRUCT drawn on this CT (its contours rasterised into the CT's grid; the Frame of Reference must be the CT's)", false},
+                 {"roi", "NAME", "the RTSTRUCT's ROI to take as the tumor (default: the only ROI, or the only one named *GTV*)", false},
                  {"overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", false}};
   def.read_params = [&](ConfigReader& r) { p = seg::read_segment_params(r); };
   def.run = [&](StageContext& ctx) {
@@ -43,12 +46,37 @@ int main(int argc, char** argv) {
       seed = Vec3d{v[0], v[1], v[2]};
     }
     LabelVolume tumor_mask;
+    if (int(bool(seed)) + int(ctx.has("tumor-mask")) + int(ctx.has("tumor-rtstruct")) > 1)
+      throw UsageError("--tumor-seed, --tumor-mask and --tumor-rtstruct exclude each other");
+    if (ctx.has("roi") && !ctx.has("tumor-rtstruct")) throw UsageError("--roi names an ROI of --tumor-rtstruct");
     if (ctx.has("tumor-mask")) {
-      if (seed) throw UsageError("--tumor-seed and --tumor-mask exclude each other");
       ctx.add_input("tumor_mask", ctx.arg("tumor-mask"));
       tumor_mask = seg::resample_nearest(seg::read_labels(ctx.arg("tumor-mask")), g);
     }
-    auto res = seg::segment_thorax(ct, p, seed, ctx.has("tumor-mask") ? &tumor_mask : nullptr,
+    if (ctx.has("tumor-rtstruct")) {
+      // The GTV as a planning system drew it: its contours on this CT's slices, in its frame.
+      const std::string rp = ctx.arg("tumor-rtstruct");
+      ctx.add_input("tumor_rtstruct", rp);
+      const auto rs = seg::read_rtstruct(rp);
+      const auto& roi = seg::select_roi(rs, ctx.arg_or("roi", ""), rp);
+      if (info.kind == "dicom" && !info.frame_of_reference_uid.empty() && roi.frame_of_reference_uid != info.frame_of_reference_uid)
+        throw InputError(rp + ": ROI '" + roi.name + "' lies in Frame of Reference " + roi.frame_of_reference_uid + ", the CT " +
+                         ct_path + " in " + info.frame_of_reference_uid + " (an RTSTRUCT of another scan)");
+      if (info.kind != "dicom" || info.frame_of_reference_uid.empty())
+        ctx.log.warn(rp + ": the CT " + (info.kind != "dicom" ? std::string("is not a DICOM series") : std::string("has no Frame of Reference UID")) +
+                     ", so the RTSTRUCT's Frame of Reference cannot be checked against it");
+      try {
+        tumor_mask = seg::rasterize_roi(roi, g);
+      } catch (const InputError& e) {
+        throw InputError(rp + ": " + e.what());
+      }
+      std::size_t nv = 0;
+      for (auto v : tumor_mask.data) nv += v;
+      if (!nv) throw InputError(rp + ": ROI '" + roi.name + "' covers no voxel centre of the CT " + ct_path);
+      ctx.log.info("tumor from " + rp + ", ROI '" + roi.name + "': " + std::to_string(roi.contours.size()) + " contours, " +
+                   std::to_string(double(nv) * g.voxel_volume_mm3() / 1000.0) + " ml");
+    }
+    auto res = seg::segment_thorax(ct, p, seed, ctx.has("tumor-mask") || ctx.has("tumor-rtstruct") ? &tumor_mask : nullptr,
                                    [&](const std::string& m) { ctx.log.info(m); });
     for (const auto& n : res.notes) ctx.log.warn(n);
     // NIfTI for 3D Slicer, ITK-SNAP and the other stages; a MetaImage copy for ParaView, which has

@@ -11,6 +11,7 @@
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/register.hpp"
+#include "segmentation/rtstruct.hpp"
 #include "particles/voxelize.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
@@ -331,5 +332,55 @@ TEST(SegmentCli, DicomSeriesOrderGapsDuplicatesSeriesAndModality) {
   const auto mr = out / "mr";
   write_dicom_series(mr.string(), ct, "", "MR");
   fails_with(mr, "modality MR");
+  fs::remove_all(out);
+}
+
+// DICOM RT in: the seed-grown tumor of the TCIA series written as an RTSTRUCT by a real writer
+// (plastimatch convert, referencing the series) and read back with --tumor-rtstruct lands on the
+// same voxels (Dice >= 0.99); an ROI that does not exist is refused listing the ROIs, and the same
+// RTSTRUCT on a CT of another Frame of Reference is refused naming both.
+TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
+  LUNGMPS_REQUIRE_SHARED("tcia-lung-dx-a0001/dicom");
+  if (std::system("command -v plastimatch > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "plastimatch is not installed (scripts/install-deps.sh installs it)";
+  const auto out = test::scratch("rtstruct");
+  const auto dicom = test::shared_data() / "tcia-lung-dx-a0001/dicom";
+  ASSERT_EQ(test::run(segment_bin() + " --ct " + dicom.string() + " --tumor-seed 45,200,-201 --out " + (out / "seed").string() + " 2>/dev/null"), 0);
+  const auto seeded = read_labels((out / "seed/labels.nii.gz").string());
+  fs::create_directories(out / "prefix");
+  write_labels((out / "prefix/GTV.nii.gz").string(), select_label(seeded, 4));
+  ASSERT_EQ(test::run("plastimatch convert --input-prefix " + (out / "prefix").string() + " --referenced-ct " + dicom.string() +
+                      " --output-dicom " + (out / "rt").string() + " > /dev/null 2>&1"),
+            0);
+  std::string rt;
+  for (const auto& e : fs::directory_iterator(out / "rt"))
+    if (e.path().filename().string().rfind("rtss", 0) == 0) rt = e.path().string();
+  ASSERT_FALSE(rt.empty()) << "plastimatch wrote no rtss_*.dcm";
+  const auto rs = read_rtstruct(rt);
+  ASSERT_EQ(rs.rois.size(), 1u);
+  EXPECT_EQ(rs.rois[0].name, "GTV");
+  ASSERT_EQ(test::run(segment_bin() + " --ct " + dicom.string() + " --tumor-rtstruct " + rt + " --out " + (out / "rts").string() +
+                      " 2>/dev/null"),
+            0);
+  const auto back = read_labels((out / "rts/labels.nii.gz").string());
+  const double d = dice(back, 4, seeded, 4);
+  std::printf("TCIA tumor through plastimatch's RTSTRUCT (%zu contours): Dice %.4f against the seed-grown tumor\n",
+              rs.rois[0].contours.size(), d);
+  EXPECT_GE(d, 0.99);
+  // An ROI that is not there.
+  const auto err = out / "err.txt";
+  EXPECT_EQ(test::run(segment_bin() + " --ct " + dicom.string() + " --tumor-rtstruct " + rt + " --roi PTV --out " + (out / "bad").string() +
+                      " 2>" + err.string()),
+            2);
+  EXPECT_NE(test::slurp(err).find("no ROI named 'PTV' (ROIs: 'GTV')"), std::string::npos) << test::slurp(err);
+  EXPECT_FALSE(fs::exists(out / "bad/labels.nii.gz"));
+  // Another scan's frame: sample_ct as a DICOM series of its own.
+  write_dicom_series((out / "other").string(), read_ct((test::source_dir() / "sample_ct/exhale_ct.nii.gz").string()),
+                     "1.2.826.0.1.3680043.2.1125.9");
+  EXPECT_EQ(test::run(segment_bin() + " --ct " + (out / "other").string() + " --tumor-rtstruct " + rt + " --out " + (out / "bad2").string() +
+                      " 2>" + err.string()),
+            2);
+  EXPECT_NE(test::slurp(err).find("Frame of Reference"), std::string::npos) << test::slurp(err);
+  EXPECT_FALSE(fs::exists(out / "bad2/labels.nii.gz"));
   fs::remove_all(out);
 }

@@ -102,7 +102,9 @@ TEST(VoxelizeStage, WarnsWhenLabelOneLiesOnThePatientsLeft) {
               0) << test::slurp(out / "err.txt");
     const auto err = test::slurp(out / "err.txt");
     EXPECT_EQ(err.find("lies on the patient's left") != std::string::npos, swapped) << err;
-    if (swapped) EXPECT_NE(err.find(p.string()), std::string::npos) << err;
+    if (swapped) {
+      EXPECT_NE(err.find(p.string()), std::string::npos) << err;
+    }
   }
   fs::remove_all(out);
 }
