@@ -170,6 +170,11 @@ const char* label_name(std::uint8_t l) {
   }
 }
 
+std::string label_key(std::uint8_t l) {
+  const std::string n = label_name(l);
+  return n == "other" ? "label_" + std::to_string(l) : n;
+}
+
 nlohmann::json label_report(const LabelVolume& v) {
   nlohmann::json j = nlohmann::json::object();
   std::vector<std::size_t> count(256, 0);

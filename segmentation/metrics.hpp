@@ -1,6 +1,7 @@
 #pragma once
 // Label statistics and overlap metrics in physical units (ml, mm).
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "particles/grid.hpp"
@@ -57,4 +58,6 @@ namespace lungmps::seg {
 // Per-label summary {"right_lung": {"label":1,"volume_ml":..,"centroid_mm":[..],"bbox_mm":[[..],[..]]}, ...}
 nlohmann::json label_report(const LabelVolume& v);
 const char* label_name(std::uint8_t l);
+// The same, with "label_<l>" for the others (a key per label in the stage summaries).
+std::string label_key(std::uint8_t l);
 }  // namespace lungmps::seg

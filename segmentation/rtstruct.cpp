@@ -118,7 +118,7 @@ LabelVolume rasterize_roi(const RtRoi& roi, const ImageGrid& g) {
   // Per slice, the even-odd parity of each voxel centre over all the ROI's contours on that slice.
   const std::size_t plane = g.size[0] * g.size[1];
   std::vector<std::uint8_t> parity(plane);
-  std::vector<std::vector<const std::vector<Vec3d>*>> by_slice(g.size[2]);
+  std::vector<std::vector<std::size_t>> by_slice(g.size[2]);  // contour indices per slice
   std::vector<std::vector<std::array<double, 2>>> index_poly(roi.contours.size());
   for (std::size_t c = 0; c < roi.contours.size(); ++c) {
     double kmin = 1e300, kmax = -1e300;
@@ -133,13 +133,13 @@ LabelVolume rasterize_roi(const RtRoi& roi, const ImageGrid& g) {
                        " of the CT: it does not lie in one of its slices (another frame, or a non-axial contour)");
     const long k = std::lround(kmin);
     if (k < 0 || k >= long(g.size[2])) continue;  // outside the CT's slices
-    by_slice[std::size_t(k)].push_back(&roi.contours[c]);
+    by_slice[std::size_t(k)].push_back(c);
   }
   for (std::size_t k = 0; k < g.size[2]; ++k) {
     if (by_slice[k].empty()) continue;
     std::fill(parity.begin(), parity.end(), 0);
-    for (const auto* contour : by_slice[k]) {
-      const auto& ip = index_poly[std::size_t(contour - roi.contours.data())];
+    for (const auto c : by_slice[k]) {
+      const auto& ip = index_poly[c];
       double ilo = 1e300, ihi = -1e300, jlo = 1e300, jhi = -1e300;
       for (const auto& q : ip) {
         ilo = std::min(ilo, q[0]);

@@ -68,6 +68,7 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
     });
     for (std::size_t i = 0; i < m.n; ++i)
       if (ni[i] > best_n * (1 + 1e-12)) { best_n = ni[i]; best_s2 = s2[i]; }
+    m.number_density = std::move(ni);
   }
   m.n0 = best_n;
   m.lambda0 = best_n > 0 ? best_s2 / best_n : 0;

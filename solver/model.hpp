@@ -37,6 +37,7 @@ struct Model {
   NeighbourList pairs;
   std::size_t pairs_between_lungs_dropped = 0;  // label 1 - label 2 pairs left out (separate bodies)
   double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
+  std::vector<double> number_density;   // n_i = sum_j w0(|r0_ij|) per particle (n0 is the largest)
   // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
   std::vector<std::uint8_t> fixed_mask;
 };

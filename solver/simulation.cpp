@@ -108,12 +108,11 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
       std::nth_element(f.begin(), f.begin() + long(f.size() / 2), f.end());
       f_ref[m] = f[f.size() / 2];
     }
-    auto fraction_of_band = [](double f0, long k) { return f0 * std::pow(1.05, double(k)); };
     std::map<std::pair<int, long>, int> band;
     mat_of_particle.resize(ps.size());
     for (std::size_t i = 0; i < ps.size(); ++i) {
       const int m = mat_of_label[ps.label[i]];
-      const Material base = scene_.materials[std::size_t(m)];
+      const Material& base = scene_.materials[std::size_t(m)];
       if (!(base.ct_stiffness_exponent > 0)) {
         mat_of_particle[i] = m;
         continue;
@@ -125,7 +124,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
         const double r = std::pow(1.05, double(k));
         b.name = base.name + "@" + std::to_string(k);
         b.youngs_modulus_pa = base.youngs_modulus_pa * std::pow(r, base.ct_stiffness_exponent);
-        b.density_kg_m3 = 1000.0 * fraction_of_band(f_ref[std::size_t(m)], k);  // the CT's own density scale
+        b.density_kg_m3 = 1000.0 * f_ref[std::size_t(m)] * r;  // the band's f, on the CT's own density scale
         if (mats.size() >= 65535) throw UsageError("too many materials from the CT");
         mats.push_back(b);
         it = band.emplace(std::make_pair(m, k), int(mats.size()) - 1).first;
@@ -414,22 +413,8 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         tl.path = &path_;
       }
       const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
-      // Per particle: its reference number density n_i = sum_j w0(|r0_ij|) (for the support cap).
-      std::vector<double> ndens;
-      if (ld.support_exponent > 0) {
-        if (!(ld.max_pull_mm > 0))
-          throw UsageError("loads[" + std::to_string(li) + "] (target_surface): support_exponent needs max_pull_mm > 0 (the face pull it scales)");
-        ndens.assign(n, 0.0);
-        const double re = model_.support;
-        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
-          const double r = std::sqrt((model_.X[j] - model_.X[i]) * (model_.X[j] - model_.X[i]) +
-                                     (model_.Y[j] - model_.Y[i]) * (model_.Y[j] - model_.Y[i]) +
-                                     (model_.Z[j] - model_.Z[i]) * (model_.Z[j] - model_.Z[i]));
-          const double w = mps_weight(r, re);
-          ndens[i] += w;
-          ndens[j] += w;
-        });
-      }
+      if (ld.support_exponent > 0 && !(ld.max_pull_mm > 0))
+        throw UsageError("loads[" + std::to_string(li) + "] (target_surface): support_exponent needs max_pull_mm > 0 (the face pull it scales)");
       // Per particle: the sum of the unit directions to its lattice face neighbours of another label
       // (each pair once, to both ends with opposite signs); only with start fields.
       std::vector<double> face_dirs;
@@ -492,9 +477,10 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
       }
       if (tl.idx.empty())
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface): no surface particle has a label present in the target labels");
-      if (!ndens.empty()) {
+      if (ld.support_exponent > 0) {
         // The support cap: n_face, the median number density of the pulled body-surface particles
         // (a flat face's), and each particle's saturated pull scaled by (n_i / n_face)^p.
+        const auto& ndens = model_.number_density;
         std::vector<double> nf;
         for (auto i : tl.idx)
           if (ps.surface[i]) nf.push_back(ndens[i]);

@@ -138,9 +138,8 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
         if (!u.at(p, &d)) continue;
         if (forward) forward->at(i, j, k) = {float(d[0]), float(d[1]), float(d[2])};
         if (defined) defined->at(i, j, k) = 1;
-        const auto idx = target.to_index({p[0] + d[0], p[1] + d[1], p[2] + d[2]});
-        const long a = std::lround(idx[0]), b = std::lround(idx[1]), c = std::lround(idx[2]);
-        if (target.inside(a, b, c)) out.at(std::size_t(a), std::size_t(b), std::size_t(c)) = l;
+        std::size_t q;
+        if (target.nearest_voxel({p[0] + d[0], p[1] + d[1], p[2] + d[2]}, &q)) out.data[q] = l;
       }
   // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
   LabelVolume res(target);
@@ -159,12 +158,12 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
 // The pull-back field on the end grid (ITK's and plastimatch's convention for warping: output(y) =
 // input(y + u(y))): for each voxel y of the deformed labels and within four voxels of them, the
 // start point X with X + u(X) = y, found by fixed-point iteration X <- y - u(X) from the start voxel
-// the forward map put nearest (or a neighbour's); u(y) = X - y where the iteration lands within a
-// quarter voxel of y (outside the tissue too, where the particles' field reaches: a warp then
-// lands on background there). `defined` is 1 where it does.
-void pullback_field(const LabelVolume& start, const LabelVolume& deformed, const DisplacementField& u, VectorVolume* back,
-                    LabelVolume* defined) {
-  const auto& g = start.grid;
+// the forward field (warp_labels') put nearest (or a neighbour's); u(y) = X - y where the iteration
+// lands within a quarter voxel of y (outside the tissue too, where the particles' field reaches: a
+// warp then lands on background there). `defined` is 1 where it does.
+void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defined, const LabelVolume& deformed,
+                    const DisplacementField& u, VectorVolume* back, LabelVolume* defined) {
+  const auto& g = forward.grid;
   const auto& t = deformed.grid;
   *back = VectorVolume(t, {0.f, 0.f, 0.f});
   *defined = LabelVolume(t);
@@ -173,11 +172,9 @@ void pullback_field(const LabelVolume& start, const LabelVolume& deformed, const
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i) {
-        const auto l = start.at(i, j, k);
-        if (!l || l == 3) continue;
+        if (!forward_defined.at(i, j, k)) continue;
         const auto X = g.to_physical(double(i), double(j), double(k));
-        Vec3d d;
-        if (!u.at(X, &d)) continue;
+        const auto& d = forward.at(i, j, k);
         std::size_t q;
         if (t.nearest_voxel({X[0] + d[0], X[1] + d[1], X[2] + d[2]}, &q)) {
           seed[q] = X;
@@ -333,7 +330,7 @@ int main(int argc, char** argv) {
       // And the pull-back field on the end grid, for plastimatch warp --xf and ITK's resampling.
       VectorVolume back;
       LabelVolume back_defined;
-      pullback_field(start, sim, field, &back, &back_defined);
+      pullback_field(forward, defined, sim, field, &back, &back_defined);
       write_atomic(ctx.output("displacement_pullback_mm.mha"), [&](const std::string& t) { seg::write_vector(t, back); });
       write_atomic(ctx.output("displacement_pullback_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, back_defined); });
       ctx.add_output("displacement_pullback_mm.mha");
@@ -527,9 +524,7 @@ int main(int argc, char** argv) {
       double tmax = 0;
       while (std::getline(f, line)) {
         if (line.find(",tumor,") == std::string::npos) continue;
-        std::vector<std::string> v;
-        std::stringstream ss(line);
-        for (std::string c; std::getline(ss, c, ',');) v.push_back(c);
+        const auto v = split_csv_line(line);
         if (v.size() < 12) throw InputError(tp + ": a row has " + std::to_string(v.size()) + " fields, 12 expected");
         const double t = std::stod(v[0]);
         tmax = std::max(tmax, t);

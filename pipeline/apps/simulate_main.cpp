@@ -192,10 +192,6 @@ LabelMotion label_motion(const solver::Model& m, const solver::State& s, const s
   return r;
 }
 
-std::string label_key(int l) {
-  return l == 1 ? "right_lung" : l == 2 ? "left_lung" : l == 3 ? "airways" : l == 4 ? "tumor" : "label_" + std::to_string(l);
-}
-
 // The particles of each label present (index lists, label order).
 std::vector<std::pair<int, std::vector<std::size_t>>> particles_by_label(const ParticleSet& ps) {
   std::vector<std::pair<int, std::vector<std::size_t>>> out;
@@ -218,7 +214,7 @@ nlohmann::json motion_summary(const Simulation& sim, const ParticleSet& ps) {
   for (const auto& [l, idx] : particles_by_label(ps)) {
     const auto r = label_motion(sim.model(), sim.state(), idx, ps.superior_z);
     const double dc[3] = {(r.c1[0] - r.c0[0]) * 1e3, (r.c1[1] - r.c0[1]) * 1e3, (r.c1[2] - r.c0[2]) * 1e3};
-    out[label_key(l)] = {{"particles", idx.size()},
+    out[seg::label_key(std::uint8_t(l))] = {{"particles", idx.size()},
                          {"mean_displacement_mm", units::si_to_mm(r.umean)},
                          {"max_displacement_mm", units::si_to_mm(r.umax)},
                          {"apex_si_displacement_mm", units::si_to_mm(r.apex)},
@@ -530,7 +526,7 @@ int main(int argc, char** argv) {
         const auto r = label_motion(sim.model(), sim.state(), by_label[k].second, ps.superior_z);
         char row[512];
         std::snprintf(row, sizeof row, "%.6f,%d,%s,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.6f,%.5f", sim.state().t, by_label[k].first,
-                      label_key(by_label[k].first).c_str(), r.c1[0] * 1e3, r.c1[1] * 1e3, r.c1[2] * 1e3, (r.c1[0] - r.c0[0]) * 1e3,
+                      seg::label_key(std::uint8_t(by_label[k].first)).c_str(), r.c1[0] * 1e3, r.c1[1] * 1e3, r.c1[2] * 1e3, (r.c1[0] - r.c0[0]) * 1e3,
                       (r.c1[1] - r.c0[1]) * 1e3, (r.c1[2] - r.c0[2]) * 1e3, ref_ml[k] * r.J, r.J - 1, r.umax * 1e3);
         drv.label_rows.push_back(row);
       }

@@ -108,6 +108,7 @@ int main(int argc, char** argv) {
     // The superior axis is checked the same way, from the lungs' shapes (seg::superior_cue): the
     // apex and the base both bow towards the superior side.
     double superior_z = 1;
+    nlohmann::json frame_check, hu_summary = nullptr;
     {
       const std::string want = ctx.arg_or("superior", "auto");
       if (want != "auto" && want != "+z" && want != "-z")
@@ -138,7 +139,7 @@ int main(int argc, char** argv) {
         if ((superior_z > 0 && flipped) || (superior_z < 0 && plus > 0 && minus == 0))
           ctx.log.warn(lp + ": --superior " + want + " disagrees with the lungs' shapes (" + seen + ")");
       }
-      ctx.results["frame_check"] = {{"superior_z", superior_z}, {"superior", want}, {"cues", cues}};
+      frame_check = {{"superior_z", superior_z}, {"superior", want}, {"cues", cues}};
       if (superior_z < 0)
         for (auto& d : opt.open) d[2] = -d[2];  // --open superior / inferior follow the anatomy
     }
@@ -180,8 +181,8 @@ int main(int argc, char** argv) {
       std::size_t outside = 0;
       double lo = 1e300, hi = -1e300, mean = 0;
       for (std::size_t i = 0; i < ps.size(); ++i) {
-        const auto idx = ct.grid.to_index(ps.position(i));
-        if (!ct.grid.inside(long(std::lround(idx[0])), long(std::lround(idx[1])), long(std::lround(idx[2])))) ++outside;
+        std::size_t lin;
+        if (!ct.grid.nearest_voxel(ps.position(i), &lin)) ++outside;
         ps.hu[i] = float(sample_trilinear(sm, ps.position(i)));
         lo = std::min(lo, double(ps.hu[i]));
         hi = std::max(hi, double(ps.hu[i]));
@@ -191,7 +192,7 @@ int main(int argc, char** argv) {
         throw InputError(cp + ": " + std::to_string(outside) + " of the " + std::to_string(ps.size()) +
                          " particles lie outside this CT (give the CT the labels were segmented from)");
       ctx.log.info("HU per particle from " + cp + ": mean " + std::to_string(mean) + ", range " + std::to_string(lo) + " to " + std::to_string(hi));
-      ctx.results["hu"] = {{"ct", cp}, {"mean", mean}, {"min", lo}, {"max", hi}};
+      hu_summary = {{"ct", cp}, {"mean", mean}, {"min", lo}, {"max", hi}};
     }
     if (ps.size() == 0)
       throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) + " mm (the kept labels are smaller than a lattice cell)");
@@ -218,8 +219,7 @@ int main(int argc, char** argv) {
     for (int l = 1; l < 256; ++l) {
       if (!pc[std::size_t(l)]) continue;
       const double mask_ml = double(count[std::size_t(l)]) * g.voxel_volume_mm3() / 1000.0;
-      std::string name = seg::label_name(std::uint8_t(l));
-      if (name == "other") name = "label_" + std::to_string(l);
+      const std::string name = seg::label_key(std::uint8_t(l));
       per[name] = {{"label", l},
                    {"particles", pc[std::size_t(l)]},
                    {"surface_particles", sc[std::size_t(l)]},
@@ -234,10 +234,8 @@ int main(int argc, char** argv) {
     }
     nlohmann::json markers = nlohmann::json::array();
     for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
-    const auto frame_check = ctx.results["frame_check"];
-    const auto hu = ctx.results.contains("hu") ? ctx.results["hu"] : nlohmann::json(nullptr);
     ctx.results = {{"frame_check", frame_check},
-                   {"hu", hu},
+                   {"hu", hu_summary},
                    {"particles", ps.size()},
                    {"surface_particles", surf},
                    {"open_surface_particles", open},
