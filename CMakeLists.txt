@@ -51,6 +51,28 @@ add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, st
 add_custom_target(stages)
 add_dependencies(stages lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
 
+# cmake --install (make install PREFIX=...): the stage binaries, the shipped scenes, and the
+# particles and solver libraries with their headers and a package config (find_package(lungmps):
+# lungmps::particles, lungmps::solver).
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+set_target_properties(lungmps_particles PROPERTIES EXPORT_NAME particles)
+set_target_properties(lungmps_solver PROPERTIES EXPORT_NAME solver)
+set_target_properties(lungmps_warnings PROPERTIES EXPORT_NAME warnings)
+install(TARGETS lungmps-phantom lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare lungmps-study
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS lungmps_particles lungmps_solver lungmps_warnings EXPORT lungmpsTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY particles solver DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lungmps FILES_MATCHING PATTERN "*.hpp")
+set(LUNGMPS_SCENES_INSTALL_DIR ${CMAKE_INSTALL_DATADIR}/lungmps/scenes)
+install(DIRECTORY pipeline/scenes/ DESTINATION ${LUNGMPS_SCENES_INSTALL_DIR} FILES_MATCHING PATTERN "*.json")
+install(EXPORT lungmpsTargets NAMESPACE lungmps:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/lungmps)
+configure_package_config_file(cmake/lungmpsConfig.cmake.in ${PROJECT_BINARY_DIR}/lungmpsConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/lungmps PATH_VARS LUNGMPS_SCENES_INSTALL_DIR)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/lungmpsConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/lungmpsConfig.cmake ${PROJECT_BINARY_DIR}/lungmpsConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/lungmps)
+
 if(LUNGMPS_BUILD_TESTS OR LUNGMPS_FUZZ)
   add_subdirectory(tests/fuzz)  # the fuzz entries (unit_fuzz_tests, make fuzz)
 endif()

@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build stages demo test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
+.PHONY: all deps configure build stages demo install test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
 
 all: build
 
@@ -17,6 +17,7 @@ help:
 	@echo "make study   error against run time of the verification cases (out/study/)"
 	@echo "make study-dirlab   the same for DIR-Lab case 1 from its two CTs at 10/7/5/3.5 mm (../shared/data)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
+	@echo "make install PREFIX=...   the stages, scenes, and the particles and solver libraries (find_package(lungmps))"
 
 deps:
 	@scripts/install-deps.sh
@@ -116,6 +117,12 @@ stability: build
 sample_ct: build
 	$(BIN)/lungmps-phantom --out $(BUILD)/sample_ct_new
 	cp $(BUILD)/sample_ct_new/*.nii.gz $(BUILD)/sample_ct_new/landmarks.csv $(BUILD)/sample_ct_new/phantom.json sample_ct/
+
+# make install PREFIX=/opt/lungmps: the stage binaries, scenes, and the particles and solver
+# libraries with a CMake package config (find_package(lungmps)).
+PREFIX ?= /usr/local
+install: build
+	cmake --install $(BUILD) --prefix $(PREFIX)
 
 clean:
 	rm -rf $(BUILD) build-sanitize build-fuzz out

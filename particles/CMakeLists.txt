@@ -8,7 +8,7 @@ add_library(lungmps_particles STATIC
   interpolate.cpp
   vtk_xml_check.cpp
 )
-target_include_directories(lungmps_particles PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(lungmps_particles PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:include/lungmps>)
 target_link_libraries(lungmps_particles PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen OpenMP::OpenMP_CXX
                       PRIVATE lungmps_warnings)
 

@@ -67,6 +67,16 @@ bool DisplacementField::at(const Vec3d& p, Vec3d* u) const {
       }
   if (count == 0) return false;
   if (count >= 4) {
+    // A is symmetric positive semi-definite: Cholesky where it is well conditioned (nearly always:
+    // the particles around a point span 3-D), the rank-revealing LU where it is not.
+    const Eigen::LLT<Eigen::Matrix4d> llt(A);
+    const auto& L = llt.matrixLLT();
+    const double dmin = std::min({L(0, 0), L(1, 1), L(2, 2), L(3, 3)}), dmax = std::max({L(0, 0), L(1, 1), L(2, 2), L(3, 3)});
+    if (llt.info() == Eigen::Success && dmin > 1e-6 * dmax) {
+      const Eigen::Matrix<double, 4, 3> coef = llt.solve(B);
+      *u = {coef(0, 0), coef(0, 1), coef(0, 2)};
+      return true;
+    }
     Eigen::FullPivLU<Eigen::Matrix4d> lu(A);
     if (lu.rank() == 4) {
       const Eigen::Matrix<double, 4, 3> coef = lu.solve(B);
@@ -75,6 +85,48 @@ bool DisplacementField::at(const Vec3d& p, Vec3d* u) const {
     }
   }
   *u = {uw[0] / wsum, uw[1] / wsum, uw[2] / wsum};  // too few neighbours for a linear fit
+  return true;
+}
+
+bool DisplacementField::extrapolate(const Vec3d& p, double max_mm, Vec3d* u, double* nearest_mm) const {
+  long c[3];
+  for (int a = 0; a < 3; ++a) c[a] = long(std::floor((p[std::size_t(a)] - lo_[std::size_t(a)]) / cell_));
+  // Every particle of the cells within `reach` cells of p's (p may lie outside the cell grid).
+  auto visit = [&](long reach, auto&& f) {
+    for (long dz = -reach; dz <= reach; ++dz)
+      for (long dy = -reach; dy <= reach; ++dy)
+        for (long dx = -reach; dx <= reach; ++dx) {
+          const long a = c[0] + dx, b = c[1] + dy, d = c[2] + dz;
+          if (a < 0 || b < 0 || d < 0 || a >= dims_[0] || b >= dims_[1] || d >= dims_[2]) continue;
+          const std::size_t k = std::size_t(a + dims_[0] * (b + dims_[1] * d));
+          for (auto q = start_[k]; q < start_[k + 1]; ++q) f(std::size_t(order_[q]));
+        }
+  };
+  auto dist2 = [&](std::size_t i) {
+    const double ex = ps_.x[i] - p[0], ey = ps_.y[i] - p[1], ez = ps_.z[i] - p[2];
+    return ex * ex + ey * ey + ez * ez;
+  };
+  // The nearest particle: grow the search until a particle is found, then once more (a particle
+  // in the next shell of cells may be nearer than the first one found).
+  const long max_reach = long(std::ceil(max_mm / cell_)) + 1;
+  double best2 = 1e300;
+  for (long reach = 1; reach <= max_reach && best2 == 1e300; ++reach) visit(reach, [&](std::size_t i) { best2 = std::min(best2, dist2(i)); });
+  if (best2 == 1e300) return false;
+  const double dmin = std::sqrt(best2);
+  if (dmin > max_mm) return false;
+  const double R = dmin + r_;
+  double wsum = 0;
+  Vec3d acc{0, 0, 0};
+  visit(long(std::ceil(R / cell_)) + 1, [&](std::size_t i) {
+    const double d2 = dist2(i) / (R * R);
+    if (d2 >= 1) return;
+    const double w = (1 - d2) * (1 - d2);
+    for (int a = 0; a < 3; ++a) acc[std::size_t(a)] += w * u_[3 * i + std::size_t(a)];
+    wsum += w;
+  });
+  if (!(wsum > 0)) return false;
+  *u = {acc[0] / wsum, acc[1] / wsum, acc[2] / wsum};
+  if (nearest_mm) *nearest_mm = dmin;
   return true;
 }
 

@@ -16,6 +16,10 @@ class DisplacementField {
   DisplacementField(const ParticleSet& ref, std::vector<double> u_mm);
   // false when no particle lies within the support (the point is outside the particle set).
   bool at(const Vec3d& p_mm, Vec3d* u_mm) const;
+  // Where at() finds no particle: the weighted mean of the particles within d + r of p, d the
+  // distance to the nearest particle, weight (1 - (e / (d + r))^2)^2 (a smooth extension of the
+  // field's outermost values). False when no particle lies within max_mm; *nearest_mm gets d.
+  bool extrapolate(const Vec3d& p_mm, double max_mm, Vec3d* u_mm, double* nearest_mm) const;
   double radius_mm() const { return r_; }
 
  private:

@@ -20,7 +20,7 @@ endfunction()
 
 # Surfaces (.vtp) for ParaView: VTK at this output edge only.
 find_package(VTK 9.1 REQUIRED COMPONENTS CommonCore CommonDataModel FiltersCore FiltersGeneral IOXML)
-add_library(lungmps_surfaces STATIC surfaces.cpp svg_plot.cpp)
+add_library(lungmps_surfaces STATIC surfaces.cpp svg_plot.cpp mesh_metrics.cpp)
 target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIBRARIES} lungmps_warnings)
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)

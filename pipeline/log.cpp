@@ -54,14 +54,24 @@ void Logger::progress(double fraction, const std::string& what) {
   if (level_ < LogLevel::info) return;
   std::lock_guard<std::mutex> g(mu_);
   const auto now = std::chrono::steady_clock::now();
+  const double el = elapsed_s();
+  // The ETA is the rate since this task's first progress call (not since the stage started: the
+  // set-up before the loop would count as its first fraction, 40-130 times too long at step 1). A
+  // fraction below the last one is a new task.
+  if (!progress_clock_ || fraction < progress_f_last_) {
+    progress_clock_ = true;
+    progress_t0_ = el;
+    progress_f0_ = fraction;
+  }
+  progress_f_last_ = fraction;
   const double since = std::chrono::duration<double>(now - last_progress_).count();
   const bool done = fraction >= 1.0;
   if (!done && since < (tty_ ? 0.25 : 5.0)) return;
   last_progress_ = now;
-  const double el = elapsed_s();
   char buf[256];
-  if (fraction > 1e-6 && !done) {
-    const double eta = el * (1 - fraction) / fraction;
+  const double df = fraction - progress_f0_, dt = el - progress_t0_;
+  if (df > 1e-6 && dt > 0.05 && !done) {
+    const double eta = dt * (1 - fraction) / df;
     std::snprintf(buf, sizeof buf, "%5.1f%% %s, elapsed %.1f s, ETA %.1f s", 100 * fraction, what.c_str(), el, eta);
   } else {
     std::snprintf(buf, sizeof buf, "%5.1f%% %s, elapsed %.1f s", 100 * fraction, what.c_str(), el);

@@ -8,7 +8,7 @@ add_library(lungmps_solver STATIC
   registry.cpp
   simulation.cpp
 )
-target_include_directories(lungmps_solver PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(lungmps_solver PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:include/lungmps>)
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)
 # -fno-math-errno: sqrt may then be a vector instruction (nothing here reads errno).
 target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3> -fno-math-errno)

@@ -194,6 +194,11 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
                                      "max_pull_mm x dl^2) times (n_i / n_face)^p, n_i its reference number density and n_face the "
                                      "median of the pulled surface: a corner or ridge particle, whose area is large and whose support "
                                      "small, is not pulled off the body (0: no cap)");
+      ld.relief_ratio = l.number("relief_ratio", 0, Range::half_open(0, 1),
+                                 "strain relief: the pull on a particle fades linearly to zero as its most compressed pair goes "
+                                 "from this ratio of its reference length to the stability limit min_stretch (and its most "
+                                 "stretched pair from 1 / this ratio to max_stretch), so that tissue the target would crush or "
+                                 "tear lags its target instead of stopping the run (0: off)");
       ld.morph = l.text("morph", "blend",
                         "how the target moves from the start to the end surface: blend (the level sets of (1 - s) d_start + "
                         "s d_end) or displacement (the start surface carried by s u of --target-displacement, a registration "

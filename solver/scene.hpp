@@ -51,6 +51,7 @@ struct LoadSpec {
   double stiffness_pa_per_mm = 0;         // target_surface: traction per mm of distance to the target
   double max_pull_mm = 0;                 // target_surface: traction saturates beyond this (0: never)
   double support_exponent = 0;            // target_surface: |pull| <= face pull x (n_i/n_face)^p (0: no cap)
+  double relief_ratio = 0;                // target_surface: pull fades as a pair nears the fold limits (0: off)
   std::string morph = "blend";            // target_surface: how the target moves, "blend" | "displacement"
   std::string distribution;               // surface_traction: "consistent" | "area" (default by formulation)
   bool radial = false;                    // surface_radial: along the radius from the label centroid

@@ -491,6 +491,39 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         const double face = tl.k_pa_per_m * tl.max_pull_m * model_.dl * model_.dl;
         for (auto i : tl.idx) tl.max_force_n.push_back(face * std::pow(std::min(1.0, ndens[i] / n_face), ld.support_exponent));
       }
+      if (ld.relief_ratio > 0) {
+        if (!(ld.relief_ratio > scene_.min_stretch && 1 / ld.relief_ratio < scene_.max_stretch))
+          throw UsageError("loads[" + std::to_string(li) + "] (target_surface): relief_ratio " + fmt(ld.relief_ratio) +
+                           " must lie between the stability limits: above min_stretch " + fmt(scene_.min_stretch) +
+                           " and with 1 / relief_ratio below max_stretch " + fmt(scene_.max_stretch));
+        tl.relief_on = ld.relief_ratio;
+        tl.relief_lo = scene_.min_stretch;
+        tl.relief_hi = scene_.max_stretch;
+        // The pulled particles' own neighbours, both directions (model_.pairs holds each pair once).
+        std::vector<std::int32_t> slot(n, -1);
+        for (std::size_t q = 0; q < tl.idx.size(); ++q) slot[tl.idx[q]] = std::int32_t(q);
+        std::vector<std::uint64_t> count(tl.idx.size() + 1, 0);
+        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+          if (slot[i] >= 0) ++count[std::size_t(slot[i]) + 1];
+          if (slot[j] >= 0) ++count[std::size_t(slot[j]) + 1];
+        });
+        for (std::size_t q = 0; q < tl.idx.size(); ++q) count[q + 1] += count[q];
+        tl.nb_start = count;
+        tl.nb_index.resize(count.back());
+        tl.nb_inv_r02.resize(count.back());
+        auto push_neighbour = [&](std::size_t a, std::size_t b) {
+          const auto q = std::size_t(slot[a]);
+          const double rx = model_.X[b] - model_.X[a], ry = model_.Y[b] - model_.Y[a], rz = model_.Z[b] - model_.Z[a];
+          tl.nb_index[count[q]] = std::uint32_t(b);
+          tl.nb_inv_r02[count[q]] = float(1 / (rx * rx + ry * ry + rz * rz));
+          ++count[q];
+        };
+        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+          if (slot[i] >= 0) push_neighbour(i, j);
+          if (slot[j] >= 0) push_neighbour(j, i);
+        });
+        tl.relief.assign(tl.idx.size(), 1.0);
+      }
       targets_.push_back(std::move(tl));
       continue;
     }
@@ -692,6 +725,29 @@ inline bool target_direction_ok(const TargetLoad& tl, std::size_t q, const doubl
   const double nn = tl.nx[q] * tl.nx[q] + tl.ny[q] * tl.ny[q] + tl.nz[q] * tl.nz[q];
   return nn < 1e-12 || g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] >= 0.5 * std::sqrt(nn);
 }
+// The strain relief of each pulled particle in state st, from its own pairs (see TargetLoad::relief_on):
+// 1 while every pair is within [r_on, 1 / r_on] of its reference length, falling linearly to 0 at
+// the stability limits.
+void update_relief(const TargetLoad& tl, const State& st) {
+  const double r_on = tl.relief_on, s_on = 1 / r_on;
+  for_each_particle(tl.idx.size(), [&](std::size_t q) {
+    const auto i = tl.idx[q];
+    double lo2 = 1e300, hi2 = 0;
+    for (auto e = tl.nb_start[q]; e < tl.nb_start[q + 1]; ++e) {
+      const auto j = tl.nb_index[e];
+      const double rx = st.x[j] - st.x[i], ry = st.y[j] - st.y[i], rz = st.z[j] - st.z[i];
+      const double r2 = (rx * rx + ry * ry + rz * rz) * double(tl.nb_inv_r02[e]);
+      lo2 = std::min(lo2, r2);
+      hi2 = std::max(hi2, r2);
+    }
+    double a = 1;
+    if (hi2 > 0) {
+      if (lo2 < r_on * r_on) a = std::min(a, (std::sqrt(lo2) - tl.relief_lo) / (r_on - tl.relief_lo));
+      if (hi2 > s_on * s_on) a = std::min(a, (tl.relief_hi - std::sqrt(hi2)) / (tl.relief_hi - s_on));
+    }
+    tl.relief[q] = std::clamp(a, 0.0, 1.0);
+  });
+}
 // The pull of target load entry q at time t and stiffness k (N): f = -k (d - d*) |A| grad d / |grad d|
 // (see TargetLoad). False where it does not act.
 inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, double t, double k, double* f,
@@ -728,6 +784,7 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
   if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
   double c = -k * gap * tl.area[q];
   if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
+  if (tl.relief_on > 0) c *= tl.relief[q];  // (update_relief ran on this state)
   for (int a = 0; a < 3; ++a) f[a] = c * g[a];
   return true;
 }
@@ -737,14 +794,16 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
   for (const auto& tl : targets_) {
     const double k = target_stiffness(tl, t, load_scale_);
     if (k == 0) continue;
-    for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+    if (tl.relief_on > 0) update_relief(tl, s);
+    // Each entry is a different particle: the entries run side by side.
+    for_each_particle(tl.idx.size(), [&](std::size_t q) {
       double fp[3];
-      if (!target_pull(tl, q, s, t, k, fp)) continue;
+      if (!target_pull(tl, q, s, t, k, fp)) return;
       const auto i = tl.idx[q];
       f.fx[i] += fp[0];
       f.fy[i] += fp[1];
       f.fz[i] += fp[2];
-    }
+    });
   }
   for (const auto& l : loads_) {
     const double k = load_scale_ * l.profile.factor(t);
@@ -766,6 +825,7 @@ Simulation::TargetResidual Simulation::target_residual() const {
   for (const auto& tl : targets_) {
     r.particles += tl.idx.size();
     r.interface += tl.interface;
+    if (tl.relief_on > 0) update_relief(tl, state_);
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double f[3], res = 0;
       if (target_pull(tl, q, state_, state_.t, 1.0, f, &res)) d.push_back(res);
@@ -785,12 +845,13 @@ double Simulation::external_power(const State& s, double t) const {
   double p = 0;
   for (const auto& tl : targets_) {
     const double k = target_stiffness(tl, t, load_scale_);
-    for (std::size_t q = 0; q < tl.idx.size(); ++q) {
+    if (tl.relief_on > 0) update_relief(tl, s);
+    p += sum_over_particles(tl.idx.size(), [&](std::size_t q) {
       double fp[3];
-      if (!target_pull(tl, q, s, t, k, fp)) continue;
+      if (!target_pull(tl, q, s, t, k, fp)) return 0.0;
       const auto i = tl.idx[q];
-      p += fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
-    }
+      return fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
+    });
   }
   for (const auto& l : loads_) {
     const double k = load_scale_ * l.profile.factor(t);
@@ -1136,7 +1197,9 @@ void Simulation::step() {
   work_ += 0.5 * dt_.dt_s * (p_before + last_power_);
   if (in != "relax") state_.t += dt_.dt_s;
   ++state_.step;
-  if (state_.step % 10 == 0) check_state(false);
+  // The watch every 10 steps, pairs included (one pass over the pairs, about 1 % of 10 steps), so
+  // that a fold is reported at the step it happens, not at the next frame.
+  if (state_.step % 10 == 0) check_state(true);
 }
 
 void Simulation::check_state(bool pairs) {
@@ -1150,10 +1213,14 @@ void Simulation::check_state(bool pairs) {
                            " s too large for the material, or a load too large)");
   }
   if (!pairs) return;
+  PairExtremes ex;
+  ex.t = s.t;
   for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
     const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
     const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
     const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
+    if (ratio < ex.min_ratio) { ex.min_ratio = ratio; ex.min_i = i; ex.min_j = j; }
+    if (ratio > ex.max_ratio) { ex.max_ratio = ratio; ex.max_i = i; ex.max_j = j; }
     if (ratio > scene_.max_stretch || ratio < scene_.min_stretch) {
       // Where it is (reference positions, mm, patient frame: find them in the particle file).
       auto at = [&](std::size_t k) {
@@ -1163,14 +1230,16 @@ void Simulation::check_state(bool pairs) {
       };
       std::string why = "the load is too large for the material, or the run is unstable";
       if (!targets_.empty())
-        why += "; with target_surface, tissue thinner than the distance its surface moves can fold (try a coarser spacing, a "
-               "smaller max_pull_mm, or support_exponent 2 in the load: pipeline/scenes/surface_driven_capped.json)";
+        why += "; with target_surface, tissue thinner than the distance its surface moves can fold (try a coarser spacing, "
+               "relief_ratio 0.8 in the load if it has none, a smaller max_pull_mm, or support_exponent 2: "
+               "pipeline/scenes/surface_driven_capped.json)";
       throw NumericalError("step " + std::to_string(s.step) + " (t " + fmt(s.t) + " s): the pair of particles " +
                            std::to_string(i) + " at " + at(i) + " and " + std::to_string(j) + " at " + at(j) + " is " +
                            (ratio > 1 ? "stretched" : "compressed") + " to " + fmt(ratio) +
                            " of its reference length (limit " + fmt(ratio > 1 ? scene_.max_stretch : scene_.min_stretch) + "): " + why);
     }
   });
+  extremes_ = ex;
 }
 
 Energies Simulation::energies() {

@@ -83,6 +83,20 @@ struct TargetLoad {
   // staircase leaves, whose area vector is large and whose support small) less, so that it is not
   // pulled off the body.
   std::vector<double> max_force_n;
+  // relief_ratio r_on > 0 (strain relief): the pull is scaled by a(q) = min(1, a_c, a_s), a_c =
+  // (r_min - r_lo) / (r_on - r_lo) with r_min the smallest current / reference length over the
+  // particle's pairs and r_lo the scene's min_stretch, a_s = (r_hi - r_max) / (r_hi - 1 / r_on) with
+  // r_max the largest and r_hi max_stretch (each clamped to [0, 1]): a particle whose neighbourhood
+  // the pull is crushing or tearing lets go before a pair reaches the limit that stops the run.
+  // Each pulled particle's neighbours (both directions) in compressed rows with 1 / |r0|^2, in
+  // the order of idx; `relief` their a at the last state evaluated (scratch of the const force
+  // evaluation). (A reach over the neighbours' pairs too was tried: Learn2Reg 3.5 mm 7.92 mm
+  // against 7.86, 2 mm stops at t = 0.32 s against 0.30; not kept.)
+  double relief_on = 0, relief_lo = 0, relief_hi = 0;
+  std::vector<std::uint64_t> nb_start;
+  std::vector<std::uint32_t> nb_index;
+  std::vector<float> nb_inv_r02;
+  mutable std::vector<double> relief;
 };
 
 // prescribed_displacement: the selected particles follow x_i(t) = X_i + s(t) u(X_i), v_i = s'(t) u(X_i),
@@ -139,6 +153,14 @@ class Simulation {
   void step();
   // The stability watch over positions, velocities and pair stretch (also run by step()).
   void check_state(bool pairs);
+  // The most compressed and most stretched neighbour pairs (current over reference length) at the
+  // last check_state(true), with their particles: what the stability limits are judged on, for a
+  // forecast before a pair reaches them.
+  struct PairExtremes {
+    double t = -1, min_ratio = 1, max_ratio = 1;
+    std::size_t min_i = 0, min_j = 0, max_i = 0, max_j = 0;
+  };
+  const PairExtremes& pair_extremes() const { return extremes_; }
   Energies energies();
   // Calibration: scales every load (the forces of the current state are stale after it).
   void set_load_scale(double s) { load_scale_ = s; power_valid_ = false; f_valid_ = false; }
@@ -203,6 +225,7 @@ class Simulation {
   bool relax_done_ = false;
   long total_steps_ = 0;
   std::vector<std::uint32_t> free_;  // particles with at least one free component
+  PairExtremes extremes_;
 };
 
 }  // namespace lungmps::solver

@@ -30,6 +30,9 @@ endfunction()
 lungmps_test(unit_core_tests LABEL unit
   SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp
   LIBS lungmps_pipeline)
+lungmps_test(unit_surfaces_tests LABEL unit
+  SOURCES unit/mesh_metrics_test.cpp
+  LIBS lungmps_surfaces)
 lungmps_test(unit_segmentation_tests LABEL unit
   SOURCES unit/morphology_test.cpp
   LIBS lungmps_segmentation)

@@ -35,6 +35,12 @@ inline std::string slurp(const std::filesystem::path& p) {
   return std::string((std::istreambuf_iterator<char>(f)), {});
 }
 
+// Writes a file (a fixture).
+inline void write_file(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream f(p, std::ios::binary);
+  f << text;
+}
+
 // Runs a shell command, returns its exit status (0..255).
 inline int run(const std::string& cmd) {
   const int rc = std::system(cmd.c_str());

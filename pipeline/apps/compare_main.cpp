@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 
 #include "particles/error.hpp"
@@ -13,6 +14,7 @@
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/csv.hpp"
 #include "pipeline/landmark_analysis.hpp"
+#include "pipeline/mesh_metrics.hpp"
 #include "pipeline/stage.hpp"
 #include "pipeline/surfaces.hpp"
 #include "pipeline/svg_plot.hpp"
@@ -20,6 +22,7 @@
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
+#include "segmentation/rtstruct.hpp"
 
 using namespace lungmps;
 namespace fs = std::filesystem;
@@ -125,22 +128,32 @@ nlohmann::json stats(std::vector<double> v) {
 LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
                         VectorVolume* forward = nullptr, LabelVolume* defined = nullptr) {
   LabelVolume out(target);
-  if (forward) *forward = VectorVolume(start.grid, {0.f, 0.f, 0.f});
-  if (defined) *defined = LabelVolume(start.grid);
   const auto& g = start.grid;
+  VectorVolume fw(g, {0.f, 0.f, 0.f});
+  LabelVolume def(g);
+  // The field at every tissue voxel (the costly part, slice by slice side by side), then the push.
+#pragma omp parallel for schedule(dynamic, 1)
+  for (long k = 0; k < long(g.size[2]); ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const auto l = start.at(i, j, std::size_t(k));
+        if (!l || l == 3) continue;
+        Vec3d d;
+        if (!u.at(g.to_physical(double(i), double(j), double(k)), &d)) continue;
+        fw.at(i, j, std::size_t(k)) = {float(d[0]), float(d[1]), float(d[2])};
+        def.at(i, j, std::size_t(k)) = 1;
+      }
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i) {
-        const auto l = start.at(i, j, k);
-        if (!l || l == 3) continue;
+        if (!def.at(i, j, k)) continue;
         const auto p = g.to_physical(double(i), double(j), double(k));
-        Vec3d d;
-        if (!u.at(p, &d)) continue;
-        if (forward) forward->at(i, j, k) = {float(d[0]), float(d[1]), float(d[2])};
-        if (defined) defined->at(i, j, k) = 1;
+        const auto& d = fw.at(i, j, k);
         std::size_t q;
-        if (target.nearest_voxel({p[0] + d[0], p[1] + d[1], p[2] + d[2]}, &q)) out.data[q] = l;
+        if (target.nearest_voxel({p[0] + d[0], p[1] + d[1], p[2] + d[2]}, &q)) out.data[q] = start.at(i, j, k);
       }
+  if (forward) *forward = std::move(fw);
+  if (defined) *defined = std::move(def);
   // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
   LabelVolume res(target);
   const double r = std::max({target.spacing[0], target.spacing[1], target.spacing[2]});
@@ -221,7 +234,7 @@ void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defi
             step2 += (nx - X[std::size_t(a)]) * (nx - X[std::size_t(a)]);
             X[std::size_t(a)] = nx;
           }
-          if (step2 < 1e-4 * tol * tol) break;  // converged: the residual check below decides
+          if (step2 < 1e-2 * tol * tol) break;  // converged (a step under a tenth of the tolerance): the residual check below decides
         }
         if (!ok || !u.at(X, &d)) continue;
         double r2 = 0;
@@ -230,6 +243,127 @@ void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defi
         back->data[q] = {float(X[0] - y[0]), float(X[1] - y[1]), float(X[2] - y[2])};
         defined->data[q] = 1;
       }
+}
+
+// The start labels warped by the pull-back field: out(y) = start(y + u(y)) (nearest voxel) where
+// `back_defined` is 1, `pushed` (the forward-mapped labels) elsewhere.
+LabelVolume pull_labels_back(const LabelVolume& start, const VectorVolume& back, const LabelVolume& back_defined,
+                             const LabelVolume& pushed) {
+  LabelVolume out = pushed;
+  const auto& t = back.grid;
+  for (std::size_t k = 0; k < t.size[2]; ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, k);
+        if (!back_defined.data[q]) continue;
+        const auto y = t.to_physical(double(i), double(j), double(k));
+        const auto& u = back.data[q];
+        std::size_t v;
+        const std::uint8_t l = start.grid.nearest_voxel({y[0] + u[0], y[1] + u[1], y[2] + u[2]}, &v) ? start.data[v] : 0;
+        out.data[q] = l == 3 ? 0 : l;  // the airways are not carried (as in warp_labels)
+      }
+  return out;
+}
+
+// A stage summary (DIR/<stage>.json) and, through the "inputs" it lists, the summaries of the
+// stages that wrote them (an input's folder holds a summary whose "outputs" name that file), each
+// once, keyed by its folder's name. A summary that cannot be read is left out with a warning.
+std::vector<std::pair<std::string, nlohmann::json>> upstream_stage_summaries(const fs::path& first, Logger& log) {
+  std::vector<std::pair<std::string, nlohmann::json>> out;
+  std::vector<fs::path> todo{first};
+  std::set<std::string> seen;
+  auto canonical = [](const fs::path& p) {
+    std::error_code ec;
+    const auto c = fs::weakly_canonical(fs::absolute(p), ec);
+    return ec ? fs::absolute(p).lexically_normal().string() : c.string();
+  };
+  while (!todo.empty()) {
+    const fs::path f = todo.back();
+    todo.pop_back();
+    if (!seen.insert(canonical(f)).second || !fs::exists(f)) continue;
+    nlohmann::json sj;
+    try {
+      std::ifstream in(f);
+      sj = nlohmann::json::parse(in);
+    } catch (const std::exception& ex) {
+      log.warn(f.string() + ": not a readable stage summary, its time is left out (" + ex.what() + ")");
+      continue;
+    }
+    // The phantom makes a run's input data (sample_ct/), it is not a stage of the run.
+    if (sj.value("stage", std::string()) == "phantom") continue;
+    out.emplace_back(fs::absolute(f).lexically_normal().parent_path().filename().string(), sj);
+    if (!sj.contains("inputs") || !sj["inputs"].is_array()) continue;
+    for (const auto& in : sj["inputs"]) {
+      if (!in.contains("path") || !in["path"].is_string()) continue;
+      const fs::path ip = in["path"].get<std::string>();
+      const std::string want = canonical(ip);
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(fs::absolute(ip).parent_path(), ec)) {
+        if (e.path().extension() != ".json" || e.path().filename().string().find('.') != e.path().filename().string().rfind('.')) continue;
+        // A summary of this folder's stage: it lists the input among its outputs.
+        try {
+          std::ifstream is(e.path());
+          const auto cand = nlohmann::json::parse(is);
+          if (!cand.contains("outputs") || !cand.contains("stage")) continue;
+          for (const auto& o : cand["outputs"]) {
+            // (outputs are named relative to the summary's folder)
+            const fs::path op = o.is_string() ? o.get<std::string>() : o.value("path", std::string());
+            if (!op.empty() && canonical(op.is_absolute() ? op : e.path().parent_path() / op) == want) {
+              todo.push_back(e.path());
+              break;
+            }
+          }
+        } catch (const std::exception&) {
+          continue;  // not a stage summary
+        }
+      }
+    }
+  }
+  return out;
+}
+
+// The start CT on the pull-back field's grid: out(y) = ct(y + u(y)) (trilinear) where `defined`
+// is 1, ct(y) elsewhere (the start CT shows through unmoved, as with plastimatch's warp).
+CtVolume pull_ct_back(const CtVolume& ct, const VectorVolume& back, const LabelVolume& defined) {
+  const auto& t = back.grid;
+  CtVolume out(t);
+#pragma omp parallel for schedule(static)
+  for (long k = 0; k < long(t.size[2]); ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, std::size_t(k));
+        auto y = t.to_physical(double(i), double(j), double(k));
+        if (defined.data[q])
+          for (int a = 0; a < 3; ++a) y[std::size_t(a)] += back.data[q][std::size_t(a)];
+        const auto c = trilinear_cell(ct.grid, y);
+        double v = 0;
+        for (int e = 0; e < 8; ++e) v += c.weight[e] * ct.data[c.voxel[e]];
+        out.data[q] = std::int16_t(std::lround(std::clamp(v, -32768.0, 32767.0)));
+      }
+  return out;
+}
+
+// Normalised cross-correlation and mean |difference| (HU) of two CTs on one grid inside the lungs
+// (labels 1 and 2) of `region`.
+struct CtSimilarity {
+  std::size_t n = 0;
+  double ncc = 0, mean_abs = 0;
+};
+CtSimilarity ct_similarity(const CtVolume& a, const CtVolume& b, const LabelVolume& region) {
+  CtSimilarity r;
+  double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0, sd = 0;
+  for (std::size_t q = 0; q < a.data.size(); ++q) {
+    const auto l = region.data[q];
+    if (l != 1 && l != 2) continue;
+    const double x = a.data[q], y = b.data[q];
+    sa += x; sb += y; saa += x * x; sbb += y * y; sab += x * y; sd += std::fabs(x - y);
+    ++r.n;
+  }
+  if (!r.n) return r;
+  const double n = double(r.n), va = saa / n - sa * sa / n / n, vb = sbb / n - sb * sb / n / n;
+  r.ncc = va > 0 && vb > 0 ? (sab / n - sa * sb / n / n) / std::sqrt(va * vb) : 0;
+  r.mean_abs = sd / n;
+  return r;
 }
 
 struct Extent {
@@ -290,7 +424,9 @@ int main(int argc, char** argv) {
                  {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
                  {"landmarks-voxels", "", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels", false},
                  {"landmarks-dirlab", "START,END", "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels", false},
-                 {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false}};
+                 {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false},
+                 {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
+                 {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
     const std::string ip = ctx.arg("initial");
     std::string fp = ctx.arg_or("final", "");
@@ -310,6 +446,9 @@ int main(int argc, char** argv) {
 
     LabelVolume start, end, sim;
     const bool has_start = ctx.has("start-labels"), has_end = ctx.has("end-labels");
+    if (ctx.has("start-ct") && !has_start) throw UsageError("--start-ct needs --start-labels (the pull-back field is built from them)");
+    if (ctx.has("end-ct") && !(ctx.has("start-ct") && has_end))
+      throw UsageError("--end-ct needs --start-ct and --end-labels (the deformed start CT, compared inside the end lungs)");
     if (has_start) { ctx.add_input("start_labels", ctx.arg("start-labels")); start = seg::read_labels(ctx.arg("start-labels")); }
     if (has_end) { ctx.add_input("end_labels", ctx.arg("end-labels")); end = seg::read_labels(ctx.arg("end-labels")); }
     if (has_start) {
@@ -318,19 +457,85 @@ int main(int argc, char** argv) {
       // tissue at start voxel x goes to x + u(x) (mm, LPS), defined where displacement_forward_mask is 1.
       VectorVolume forward;
       LabelVolume defined;
-      sim = warp_labels(start, has_end ? end.grid : start.grid, field, &forward, &defined);
-      for (const char* f : {"deformed_start_labels.nii.gz", "deformed_start_labels.mha"}) {
-        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sim); });
-        ctx.add_output(f);
-      }
+      ctx.log.progress(0.0, "compare: warping the start labels");
+      const LabelVolume pushed = warp_labels(start, has_end ? end.grid : start.grid, field, &forward, &defined);
       write_atomic(ctx.output("displacement_forward_mm.mha"), [&](const std::string& t) { seg::write_vector(t, forward); });
       write_atomic(ctx.output("displacement_forward_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, defined); });
       ctx.add_output("displacement_forward_mm.mha");
       ctx.add_output("displacement_forward_mask.nii.gz");
       // And the pull-back field on the end grid, for plastimatch warp --xf and ITK's resampling.
+      ctx.log.progress(0.2, "compare: the pull-back field");
       VectorVolume back;
       LabelVolume back_defined;
-      pullback_field(forward, defined, sim, field, &back, &back_defined);
+      pullback_field(forward, defined, pushed, field, &back, &back_defined);
+      // The deformed labels are pulled back (each end voxel takes the start label where its field
+      // lands: no holes, the volume the moved surface encloses), and pushed forward where the
+      // pull-back is not defined.
+      sim = pull_labels_back(start, back, back_defined, pushed);
+      if (ctx.has("start-ct")) {
+        ctx.log.progress(0.4, "compare: the deformed start CT");
+        ctx.add_input("start_ct", ctx.arg("start-ct"));
+        seg::CtReadInfo info;
+        const CtVolume ct0 = seg::read_ct(ctx.arg("start-ct"), "", &info);
+        if (info.kind == "dicom") {
+          // The start CT is a DICOM series: the lungs and tumor at the start and at the simulated
+          // end state as RT Structure Sets that reference it (its slices, Frame of Reference and
+          // study), for a planning system; contours on the series' own slices (the deformed labels
+          // taken onto the start grid), ROIs named as TG-263 does.
+          ctx.log.progress(0.3, "compare: RTSTRUCTs of the start and simulated state");
+          const auto ref = seg::read_series_ref(ctx.arg("start-ct"), info.series_uid);
+          const LabelVolume sim_on_start = seg::resample_nearest(sim, start.grid);
+          auto rois_of = [&](const LabelVolume& v) {
+            std::vector<seg::RtRoi> rois;
+            const std::pair<std::uint8_t, const char*> names[] = {{1, "Lung_R"}, {2, "Lung_L"}, {4, "GTV"}};
+            for (const auto& [l, name] : names) {
+              seg::RtRoi r;
+              r.number = int(l);
+              r.name = name;
+              r.contours = seg::label_contours(v, l);
+              if (!r.contours.empty()) rois.push_back(std::move(r));
+            }
+            return rois;
+          };
+          if (!(start.grid.size == ct0.grid.size))
+            throw InputError(ctx.arg("start-labels") + ": not on the grid of the start CT " + ctx.arg("start-ct") + " (the RTSTRUCT's slices)");
+          const std::pair<const char*, const LabelVolume*> sets[] = {{"rtstruct_start.dcm", &start}, {"rtstruct_simulated.dcm", &sim_on_start}};
+          for (const auto& [file, v] : sets) {
+            const bool is_start = std::string(file) == "rtstruct_start.dcm";
+            const auto rois = rois_of(*v);
+            write_atomic(ctx.output(file), [&](const std::string& t) {
+              seg::write_rtstruct(t, rois, ref, is_start ? "lungmps start" : "lungmps sim",
+                                  is_start ? "lungmps: lungs and tumor at the start (segmented)"
+                                           : "lungmps: lungs and tumor at the simulated end state");
+            });
+            ctx.add_output(file);
+          }
+          ctx.log.info("RTSTRUCTs referencing series " + ref.series_uid + " (" + std::to_string(ref.slices.size()) +
+                       " slices): rtstruct_start.dcm, rtstruct_simulated.dcm");
+        }
+        const CtVolume warped = pull_ct_back(ct0, back, back_defined);
+        write_atomic(ctx.output("deformed_start_ct.nii.gz"), [&](const std::string& t) { seg::write_ct(t, warped); });
+        ctx.add_output("deformed_start_ct.nii.gz");
+        if (ctx.has("end-ct")) {
+          ctx.add_input("end_ct", ctx.arg("end-ct"));
+          const CtVolume ct1 = seg::read_ct(ctx.arg("end-ct"));
+          if (!(ct1.grid.size == warped.grid.size))
+            throw InputError(ctx.arg("end-ct") + ": its grid (" + std::to_string(ct1.grid.size[0]) + " x " + std::to_string(ct1.grid.size[1]) +
+                             " x " + std::to_string(ct1.grid.size[2]) + ") is not the end labels' grid");
+          // Before: the start CT where it lies on the end grid (no motion); after: deformed.
+          const CtVolume unmoved = pull_ct_back(ct0, VectorVolume(ct1.grid, {0.f, 0.f, 0.f}), LabelVolume(ct1.grid));
+          const auto before = ct_similarity(unmoved, ct1, end), after = ct_similarity(warped, ct1, end);
+          rep["ct_similarity"] = {{"region", "the end labels' lungs (1, 2)"}, {"voxels", after.n},
+                                  {"ncc_before", before.ncc}, {"ncc_after", after.ncc},
+                                  {"mean_abs_hu_difference_before", before.mean_abs}, {"mean_abs_hu_difference_after", after.mean_abs}};
+          ctx.log.info("the start CT against the end CT inside the end lungs: NCC " + mm(before.ncc) + " -> " + mm(after.ncc) +
+                       " deformed, mean |HU difference| " + mm(before.mean_abs) + " -> " + mm(after.mean_abs));
+        }
+      }
+      for (const char* f : {"deformed_start_labels.nii.gz", "deformed_start_labels.mha"}) {
+        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sim); });
+        ctx.add_output(f);
+      }
       write_atomic(ctx.output("displacement_pullback_mm.mha"), [&](const std::string& t) { seg::write_vector(t, back); });
       write_atomic(ctx.output("displacement_pullback_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, back_defined); });
       ctx.add_output("displacement_pullback_mm.mha");
@@ -340,6 +545,7 @@ int main(int argc, char** argv) {
     // Volumes, overlap, expansion, per label.
     if (has_start) {
       nlohmann::json per = nlohmann::json::object();
+      const LabelVolume start_on_end = has_end ? seg::resample_nearest(start, end.grid) : LabelVolume();
       for (int l : {1, 2, 4}) {
         const auto s0 = seg::label_stats(start, std::uint8_t(l));
         if (!s0.voxels) continue;
@@ -353,11 +559,21 @@ int main(int argc, char** argv) {
           j["volume_end_ml"] = s2.volume_ml;
           j["centroid_end_mm"] = s2.centroid_mm;
           j["extent_end"] = extent_json(extent(end, std::uint8_t(l), ps.superior_z));
+          // The rigid part of the motion: the simulated centroid against the end labels'. A drive
+          // whose pulls do not balance slides the whole body (Learn2Reg at 6 mm once slid 15 mm).
+          if (s2.voxels && s1.voxels) {
+            const double ec = std::sqrt(std::pow(s1.centroid_mm[0] - s2.centroid_mm[0], 2) + std::pow(s1.centroid_mm[1] - s2.centroid_mm[1], 2) +
+                                        std::pow(s1.centroid_mm[2] - s2.centroid_mm[2], 2));
+            const double shift = std::sqrt(std::pow(s2.centroid_mm[0] - s0.centroid_mm[0], 2) + std::pow(s2.centroid_mm[1] - s0.centroid_mm[1], 2) +
+                                           std::pow(s2.centroid_mm[2] - s0.centroid_mm[2], 2));
+            j["centroid_error_mm"] = ec;
+            if (l != 4 && ec > 2.0 + 0.2 * shift)
+              ctx.log.warn(std::string(seg::label_name(std::uint8_t(l))) + ": the simulated centroid lies " + mm(ec) + " mm from the end labels' (which moved " +
+                           mm(shift) + " mm): the body as a whole did not follow its targets (an unbalanced drive, tissue left behind or cut)");
+          }
           if (s2.voxels) {
             j["dice_simulated_vs_end"] = seg::dice(sim, std::uint8_t(l), end, std::uint8_t(l));
-            j["dice_start_vs_end"] = seg::dice(seg::resample_nearest(start, end.grid), std::uint8_t(l), end, std::uint8_t(l));
-            const auto sd = seg::surface_distance(sim, std::uint8_t(l), end, std::uint8_t(l));
-            j["surface_distance_mm"] = {{"mean", sd.mean_mm}, {"p95", sd.p95_mm}, {"max", sd.max_mm}};
+            j["dice_start_vs_end"] = seg::dice(start_on_end, std::uint8_t(l), end, std::uint8_t(l));
           }
         }
         per[seg::label_name(std::uint8_t(l))] = j;
@@ -379,41 +595,69 @@ int main(int argc, char** argv) {
         rep["tumor"] = tj;
       }
       // Surfaces: start, the same mesh moved, and the end CT; SI/AP/LR displacement and the signed
-      // distance to the end surface on each point.
+      // distance to the end surface on each point. The surface distance is measured between the
+      // meshes (moved start against end, both ways), not between label maps.
+      ctx.log.progress(0.5, "compare: surfaces");
       std::vector<double> px, pz, pu;
       for (int l : {1, 2, 4}) {
         auto s = label_surface(start, std::uint8_t(l));
         if (s.x.empty()) continue;
         const std::string name = seg::label_name(std::uint8_t(l));
         Surface moved = s;
-        std::vector<double> lr(s.x.size()), ap(s.x.size()), si(s.x.size()), dist(s.x.size(), 0);
-        Volume<float> esdf;
-        if (has_end) esdf = seg::surface_signed_distance_mm(seg::select_label(end, std::uint8_t(l)));
-        for (std::size_t q = 0; q < s.x.size(); ++q) {
+        const std::size_t nv = s.x.size();
+        std::vector<double> lr(nv), ap(nv), si(nv), dist(nv, 0), supported(nv, 1);
+        // A vertex with no particle within the field's support (the mesh is smoothed over the
+        // label map's staircase; tissue voxelize left out) takes the field extended from the
+        // nearest particles, and is counted.
+        std::size_t unsupported = 0, lost = 0;
+        double farthest = 0;
+        for (std::size_t q = 0; q < nv; ++q) {
           Vec3d d{0, 0, 0};
-          field.at({s.x[q], s.y[q], s.z[q]}, &d);
+          if (!field.at({s.x[q], s.y[q], s.z[q]}, &d)) {
+            double near = 0;
+            supported[q] = 0;
+            ++unsupported;
+            if (field.extrapolate({s.x[q], s.y[q], s.z[q]}, 50.0, &d, &near)) farthest = std::max(farthest, near);
+            else { d = {0, 0, 0}; ++lost; }
+          }
           moved.x[q] += d[0];
           moved.y[q] += d[1];
           moved.z[q] += d[2];
           lr[q] = d[0];
           ap[q] = d[1];
           si[q] = d[2];
-          if (has_end) dist[q] = sample_trilinear(esdf, {moved.x[q], moved.y[q], moved.z[q]});
           if (l != 4) { px.push_back(s.x[q]); pz.push_back(s.z[q]); pu.push_back(d[2]); }
         }
-        moved.arrays = {{"lr_displacement_mm", lr}, {"ap_displacement_mm", ap}, {"si_displacement_mm", si}};
-        if (has_end) moved.arrays.push_back({"distance_to_end_surface_mm", dist});
+        if (unsupported)
+          ctx.log.warn(name + ": " + std::to_string(unsupported) + " of " + std::to_string(nv) +
+                       " surface vertices have no particle within " + mm(field.radius_mm()) +
+                       " mm; their motion is extended from particles up to " + mm(farthest) + " mm away" +
+                       (lost ? " (" + std::to_string(lost) + " farther than 50 mm keep zero)" : std::string()) +
+                       " (point array supported = 0 in surface_simulated_" + name + ".vtp)");
+        nlohmann::json sj = {{"volume_start_mesh_ml", mesh_volume_ml(s)}, {"volume_simulated_mesh_ml", mesh_volume_ml(moved)},
+                             {"unsupported_vertices", {{"count", unsupported}, {"of", nv}, {"beyond_50_mm", lost},
+                                                       {"max_distance_to_particle_mm", farthest}}}};
+        moved.arrays = {{"lr_displacement_mm", lr}, {"ap_displacement_mm", ap}, {"si_displacement_mm", si}, {"supported", supported}};
+        Surface e;
+        if (has_end) e = label_surface(end, std::uint8_t(l));
+        if (!e.x.empty()) {
+          // Signed: negative where the moved vertex lies inside the end label.
+          dist = distance_to_mesh(moved, e);
+          for (std::size_t q = 0; q < nv; ++q)
+            if (label_at(end, {moved.x[q], moved.y[q], moved.z[q]}) == l) dist[q] = -dist[q];
+          moved.arrays.push_back({"distance_to_end_surface_mm", dist});
+          std::vector<double> both = distance_to_mesh(e, moved);
+          for (double v : dist) both.push_back(std::fabs(v));
+          sj["surface_distance_mm"] = stats(both);
+          sj["volume_end_mesh_ml"] = mesh_volume_ml(e);
+          write_atomic(ctx.output("surface_end_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, e); });
+          ctx.add_output("surface_end_" + name + ".vtp");
+        }
         write_atomic(ctx.output("surface_start_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, s); });
         write_atomic(ctx.output("surface_simulated_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, moved); });
         ctx.add_output("surface_start_" + name + ".vtp");
         ctx.add_output("surface_simulated_" + name + ".vtp");
-        if (has_end) {
-          const auto e = label_surface(end, std::uint8_t(l));
-          if (!e.x.empty()) {
-            write_atomic(ctx.output("surface_end_" + name + ".vtp"), [&](const std::string& t) { write_surface_vtp(t, e); });
-            ctx.add_output("surface_end_" + name + ".vtp");
-          }
-        }
+        if (rep["labels"].contains(name)) rep["labels"][name].update(sj);
       }
       if (!px.empty())
         for (auto& f : write_plot(ctx.out.string(), "si_displacement_surface",
@@ -590,24 +834,14 @@ int main(int argc, char** argv) {
                                 line_plot_svg("Marker SI displacement: simulated and measured", "time (s)", "SI displacement (mm)", series)))
         plots.push_back(f);
     }
-    // The wall time and peak memory of each stage of the run, from their summaries beside the simulation.
+    // The wall time and peak memory of each stage of this run: the simulation's summary, and the
+    // summaries of the stages that wrote its inputs, followed back through their inputs (never a
+    // sibling folder of another run).
     if (!simdir.empty()) {
       nlohmann::json w = nlohmann::json::object(), mem = nlohmann::json::object();
-      // (absolute: a bare folder name has no parent path of its own)
-      for (const auto& e : fs::directory_iterator(fs::absolute(simdir).lexically_normal().parent_path())) {
-        if (!e.is_directory()) continue;
-        for (const char* st : {"segment", "register", "voxelize", "simulate", "phantom"}) {
-          const auto f = e.path() / (std::string(st) + ".json");
-          if (!fs::exists(f)) continue;
-          std::ifstream in(f);
-          try {
-            const auto sj = nlohmann::json::parse(in);
-            w[e.path().filename().string()] = sj.value("wall_time_s", 0.0);
-            if (sj.contains("peak_resident_mb")) mem[e.path().filename().string()] = sj["peak_resident_mb"];
-          } catch (const std::exception& ex) {
-            ctx.log.warn(f.string() + ": not a readable stage summary, its time is left out (" + ex.what() + ")");
-          }
-        }
+      for (const auto& [name, sj] : upstream_stage_summaries(fs::path(simdir) / "simulate.json", ctx.log)) {
+        w[name] = sj.value("wall_time_s", 0.0);
+        if (sj.contains("peak_resident_mb")) mem[name] = sj["peak_resident_mb"];
       }
       rep["stage_wall_time_s"] = w;
       rep["stage_peak_resident_mb"] = mem;

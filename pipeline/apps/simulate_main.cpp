@@ -23,6 +23,7 @@
 #include "solver/mps_song.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
+#include "solver/stability.hpp"
 
 using namespace lungmps;
 using namespace lungmps::solver;
@@ -492,10 +493,56 @@ int main(int argc, char** argv) {
         if (!f) throw InputError(ckpt.string() + ": cannot write the checkpoint");
       });
     };
+    // The pair watch at every frame: the most compressed and stretched pairs, and a forecast of
+    // when each would reach its stability limit at the rate since the last frame (one warning each,
+    // with where and the remedy, long before the step that would stop the run).
+    solver::Simulation::PairExtremes prev_pairs;
+    double worst_min = 1, worst_max = 1;
+    bool warned_min = false, warned_max = false;
+    auto watch_pairs = [&]() {
+      const auto& ex = sim.pair_extremes();
+      worst_min = std::min(worst_min, ex.min_ratio);
+      worst_max = std::max(worst_max, ex.max_ratio);
+      auto at = [&](std::size_t i) {
+        char b[80];
+        std::snprintf(b, sizeof b, "(%.1f, %.1f, %.1f) mm", ps.x[i], ps.y[i], ps.z[i]);
+        return std::string(b);
+      };
+      ctx.log.debug("pairs at t " + std::to_string(ex.t) + " s: most compressed " + std::to_string(ex.min_ratio) + " at " + at(ex.min_i) +
+                    ", most stretched " + std::to_string(ex.max_ratio) + " at " + at(ex.max_i));
+      if (prev_pairs.t >= 0 && ex.t > prev_pairs.t) {
+        bool target = false, relieved = false;
+        for (const auto& l : scene.loads)
+          if (l.type == "target_surface") {
+            target = true;
+            relieved = relieved || l.relief_ratio > 0;
+          }
+        const std::string remedy = !target ? "a smaller load, a softer profile or a coarser spacing"
+                                   : relieved ? "a coarser spacing, support_exponent 2 in the target_surface load "
+                                                "(pipeline/scenes/surface_driven_capped.json) or a smaller max_pull_mm"
+                                              : "relief_ratio 0.8 in the target_surface load, a coarser spacing, or a smaller max_pull_mm";
+        for (int side = 0; side < 2; ++side) {
+          bool& warned = side ? warned_max : warned_min;
+          if (warned) continue;
+          const double r0 = side ? prev_pairs.max_ratio : prev_pairs.min_ratio, r1 = side ? ex.max_ratio : ex.min_ratio;
+          const double limit = side ? scene.max_stretch : scene.min_stretch;
+          const auto f = solver::forecast_fold(prev_pairs.t, r0, ex.t, r1, limit, scene.end_time_s);
+          if (!f.warn) continue;
+          warned = true;
+          ctx.log.warn("t " + std::to_string(ex.t) + " s: the pair at " + at(side ? ex.max_i : ex.min_i) + " and " +
+                       at(side ? ex.max_j : ex.min_j) + " is " + (side ? "stretched" : "compressed") + " to " + std::to_string(r1) +
+                       " of its reference length (" + std::to_string(r0) + " at t " + std::to_string(prev_pairs.t) +
+                       " s); at this rate it reaches the limit " + std::to_string(limit) + " at t " + std::to_string(f.t_hit_s) +
+                       " s, before the end (" + std::to_string(scene.end_time_s) + " s), and the run would stop there: " + remedy);
+        }
+      }
+      prev_pairs = ex;
+    };
     auto write_frame = [&]() {
       char name[64];
       std::snprintf(name, sizeof name, "frames/frame_%06ld.vtu", drv.next_frame);
       sim.check_state(true);
+      watch_pairs();
       write_atomic(ctx.output(name), [&](const std::string& t) { write_state_vtu(t, sim, ps); });
       drv.frame_times.push_back(sim.state().t);
       ++drv.next_frame;
@@ -634,6 +681,8 @@ int main(int argc, char** argv) {
                    {"particle_steps_per_s", pss},
                    {"pair_kernels", pair_kernel_isa()},
                    {"max_displacement_mm", units::si_to_mm(umax)},
+                   {"pair_ratio_range", {{"min", worst_min}, {"max", worst_max}, {"limits", {scene.min_stretch, scene.max_stretch}},
+                                         {"note", "current over reference length of the neighbour pairs, over the frames"}}},
                    {"energy_j", {{"kinetic", e.kinetic}, {"strain", e.strain}, {"external_work", e.external_work},
                                  {"constraint_work", e.constraint_work}, {"dissipated", e.dissipated},
                                  {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},

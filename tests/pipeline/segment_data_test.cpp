@@ -382,5 +382,89 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
             2);
   EXPECT_NE(test::slurp(err).find("Frame of Reference"), std::string::npos) << test::slurp(err);
   EXPECT_FALSE(fs::exists(out / "bad2/labels.nii.gz"));
+
+  // DICOM RT out: a short run (8 mm, the seeds' radial load) and compare with the DICOM series as
+  // --start-ct write the lungs and tumor at the start and the simulated end state as RTSTRUCTs that
+  // reference the series. plastimatch (a real reader) turns every ROI back into a mask on the
+  // series' grid that matches lungmps's own labels (Dice >= 0.99; >= 0.9 asked); lungmps's own
+  // reader and rasteriser give back exactly the same voxels.
+  const auto bin = [](const char* b) { return (test::bin_dir() / b).string(); };
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (out / "seed/labels.nii.gz").string() + " --spacing-mm 8 --out " +
+                      (out / "vox").string() + " 2>/dev/null"),
+            0);
+  ASSERT_EQ(test::run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+                      (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --out " + (out / "sim").string() +
+                      " 2>/dev/null"),
+            0);
+  ASSERT_EQ(test::run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                      " --start-labels " + (out / "seed/labels.nii.gz").string() + " --start-ct " + dicom.string() + " --out " +
+                      (out / "cmp").string() + " 2>/dev/null"),
+            0);
+  const auto deformed = read_labels((out / "cmp/deformed_start_labels.nii.gz").string());
+  for (const char* state : {"start", "simulated"}) {
+    const auto file = out / "cmp" / ("rtstruct_" + std::string(state) + ".dcm");
+    const auto& own = std::string(state) == "start" ? seeded : deformed;
+    const auto mine = read_rtstruct(file.string());
+    ASSERT_EQ(mine.rois.size(), 3u) << state;
+    EXPECT_EQ(mine.frame_of_reference_uid, read_series_ref(dicom.string()).frame_of_reference_uid);
+    const auto pm = out / ("pm_" + std::string(state));
+    ASSERT_EQ(test::run("plastimatch convert --input " + file.string() + " --referenced-ct " + dicom.string() + " --output-prefix " +
+                        pm.string() + " --prefix-format nii.gz > /dev/null 2>&1"),
+              0)
+        << state;
+    const std::pair<const char*, std::uint8_t> rois[] = {{"Lung_R", 1}, {"Lung_L", 2}, {"GTV", 4}};
+    for (const auto& [name, l] : rois) {
+      const auto m = read_labels((pm / (std::string(name) + ".nii.gz")).string());
+      ASSERT_EQ(m.grid.size, own.grid.size) << name;
+      const double d_pm = dice(m, 1, own, l);
+      const auto it = std::find_if(mine.rois.begin(), mine.rois.end(), [&](const RtRoi& r) { return r.name == name; });
+      ASSERT_NE(it, mine.rois.end()) << name;
+      const double d_own = dice(rasterize_roi(*it, own.grid), 1, own, l);
+      std::printf("RTSTRUCT %s %s: %zu contours; plastimatch's mask Dice %.4f, lungmps's reader %.4f against lungmps's labels\n", state, name,
+                  it->contours.size(), d_pm, d_own);
+      EXPECT_GE(d_pm, 0.99) << state << " " << name;
+      EXPECT_EQ(d_own, 1.0) << state << " " << name;
+    }
+  }
   fs::remove_all(out);
+}
+
+// The contours of a label map, slice by slice along the voxel edges, rasterised back by voxel
+// centres give the same voxels: a ring (a hole), two voxels touching at a corner only, a one-voxel
+// island.
+TEST(Rtstruct, LabelContoursRasteriseBackExactly) {
+  ImageGrid g;
+  g.size = {12, 10, 3};
+  g.spacing = {0.8, 0.7, 2.5};
+  g.origin = {-10, 5, 100};
+  LabelVolume v(g);
+  for (std::size_t j = 2; j < 8; ++j)
+    for (std::size_t i = 2; i < 9; ++i) v.at(i, j, 0) = (i > 3 && i < 7 && j > 3 && j < 6) ? 0 : 3;  // a ring
+  v.at(1, 1, 1) = 3;
+  v.at(2, 2, 1) = 3;   // diagonal neighbours
+  v.at(10, 8, 2) = 3;  // an island
+  RtRoi roi;
+  roi.name = "test";
+  roi.contours = label_contours(v, 3);
+  // The ring: outer loop and hole; the corner pair: one loop or two (either linking at the shared
+  // corner bounds the same centres); the island: one.
+  EXPECT_GE(roi.contours.size(), 4u);
+  EXPECT_LE(roi.contours.size(), 5u);
+  const auto back = rasterize_roi(roi, g);
+  std::size_t n = 0;
+  for (std::size_t q = 0; q < v.data.size(); ++q) {
+    EXPECT_EQ(back.data[q], v.data[q] == 3 ? 1 : 0) << "voxel " << q;
+    n += v.data[q] == 3;
+  }
+  EXPECT_EQ(n, 42u - 6u + 2u + 1u);
+  // Each contour lies in one slice, on voxel corners (half a spacing from the centres).
+  for (const auto& c : roi.contours) {
+    const auto k = g.to_index(c.front())[2];
+    for (const auto& p : c) {
+      const auto idx = g.to_index(p);
+      EXPECT_NEAR(idx[2], k, 1e-9);
+      EXPECT_NEAR(idx[0] - std::floor(idx[0]), 0.5, 1e-9);
+      EXPECT_NEAR(idx[1] - std::floor(idx[1]), 0.5, 1e-9);
+    }
+  }
 }

@@ -159,21 +159,29 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // --drop-thin 1 as in the workflow's surface drive (make demo): without it a sheet of single
   // particles under the diaphragm can fold until a pair is crushed.
   ASSERT_TRUE(surface_driven_chain(out, out / "se/labels.nii.gz", " --drop-thin 1", out / "si/labels.nii.gz", s / "inhale_labels.nii.gz",
-                                   s / "landmarks.csv", ""));
+                                   s / "landmarks.csv",
+                                   " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --end-ct " + (s / "inhale_ct.nii.gz").string()));
   const auto r = read_json(out / "cmp/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("sample_ct surface-driven: TRE %.2f mm (no motion %.2f), Dice right %.3f left %.3f, tumor centroid error %.2f mm\n", tre,
               base, r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(),
               r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), r["tumor"]["centroid_error_norm_mm"].get<double>());
   // The issue's targets: TRE < 2 mm, Dice >= 0.95, tumor centroid < 1.5 mm (measured 1.90 mm,
-  // 0.975 / 0.972, 0.88 mm with the tumor's boundary pulled to the end CT's tumor).
+  // 0.986 / 0.982 and 0.74 mm on the pulled-back labels, with the tumor's boundary pulled to the
+  // end CT's tumor).
   EXPECT_LT(tre, 2.0);
   EXPECT_LT(tre, 0.15 * base);
   EXPECT_GE(r["labels"]["right_lung"]["dice_simulated_vs_end"].get<double>(), 0.95);
   EXPECT_GE(r["labels"]["left_lung"]["dice_simulated_vs_end"].get<double>(), 0.95);
   EXPECT_LT(r["tumor"]["centroid_error_norm_mm"].get<double>(), 1.5);
-  // The tumor keeps its volume (the end CT's tumor is the start's, moved): within 5 %.
-  EXPECT_LT(std::fabs(r["tumor"]["volume_change_simulated"].get<double>()), 0.05);
+  // The tumor keeps its volume (the end CT's tumor is the start's, moved): its particles' affine
+  // volume within 5 % (tumor_trajectory.csv, below). The deformed label map, pulled back by the
+  // interpolated field, holds the volume the moved mesh encloses: +5.5 % on this 14 ml tumor, a
+  // few particles across, where the field's moving least squares blend in the expanding lung
+  // around it (the forward-pushed map of before read +1.3 % by losing voxels to collisions).
+  EXPECT_LT(std::fabs(r["tumor"]["volume_change_simulated"].get<double>()), 0.08);
+  EXPECT_NEAR(r["labels"]["tumor"]["volume_simulated_ml"].get<double>() / r["labels"]["tumor"]["volume_simulated_mesh_ml"].get<double>(),
+              r["labels"]["tumor"]["volume_start_ml"].get<double>() / r["labels"]["tumor"]["volume_start_mesh_ml"].get<double>(), 0.02);
   // The pull holds the surface on its target.
   const auto sj = read_json(out / "sim/simulate.json");
   EXPECT_LT(sj["results"]["target_surface"]["distance_to_go_mm"]["mean"].get<double>(), 0.3);
@@ -231,6 +239,23 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
       EXPECT_GE(d_own, 0.98);
       EXPECT_GE(d_end, 0.95);
     }
+    // The start CT warped by plastimatch (linear) is lungmps's deformed start CT, to the rounding of
+    // the two interpolations, inside the field's mask.
+    const auto warped_ct = out / "cmp/plastimatch_warped_ct.nii.gz";
+    ASSERT_EQ(run("plastimatch warp --input " + (s / "exhale_ct.nii.gz").string() + " --xf " +
+                  (out / "cmp/displacement_pullback_mm.mha").string() + " --output-img " + warped_ct.string() + " > /dev/null"),
+              0);
+    const auto pct = seg::read_ct(warped_ct.string()), oct = seg::read_ct((out / "cmp/deformed_start_ct.nii.gz").string());
+    const auto mask = seg::read_labels((out / "cmp/displacement_pullback_mask.nii.gz").string());
+    ASSERT_EQ(pct.data.size(), oct.data.size());
+    double diff = 0;
+    std::size_t n = 0;
+    for (std::size_t q = 0; q < mask.data.size(); ++q)
+      if (mask.data[q]) { diff += std::fabs(double(pct.data[q]) - double(oct.data[q])); ++n; }
+    std::printf("plastimatch's warp of the start CT against lungmps's deformed start CT: mean |difference| %.2f HU over %zu voxels\n",
+                diff / double(n), n);
+    EXPECT_GT(n, 100000u);
+    EXPECT_LT(diff / double(n), 2.0);
   } else {
     std::printf("plastimatch is not installed (scripts/install-deps.sh installs it): the pull-back field is not checked with it\n");
   }
@@ -286,11 +311,46 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   EXPECT_LE(nl, an["n"].get<int>());
   EXPECT_GE(nl, int(0.95 * an["n"].get<int>()));
   for (const char* l : {"right_lung", "left_lung"}) EXPECT_LT(bl[l]["affine"]["true_motion_residual_mm"].get<double>(), 1.5) << l;
-  // The report gathers each stage's wall time and peak memory from the summaries beside it.
-  for (const char* st : {"vox", "sim"}) {
+  // The deformed start CT (by the pull-back field) against the end CT inside the end lungs: closer
+  // than the start CT is (sample_ct: NCC 0.22 -> 0.76, mean |HU difference| 168 -> 40).
+  const auto& cs = r["ct_similarity"];
+  std::printf("start CT against end CT inside the end lungs: NCC %.3f -> %.3f, mean |HU difference| %.1f -> %.1f\n",
+              cs["ncc_before"].get<double>(), cs["ncc_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>(),
+              cs["mean_abs_hu_difference_after"].get<double>());
+  EXPECT_GT(cs["ncc_after"].get<double>(), cs["ncc_before"].get<double>() + 0.3);
+  EXPECT_LT(cs["mean_abs_hu_difference_after"].get<double>(), 0.5 * cs["mean_abs_hu_difference_before"].get<double>());
+  // The report gathers each stage's wall time and peak memory from this run's summaries: the
+  // simulation's and, through their inputs, voxelize's and both segmentations' (a summary of
+  // another run beside them is not counted; checked by compare run again with a decoy beside).
+  for (const char* st : {"se", "si", "vox", "sim"}) {
     EXPECT_GT(r["stage_wall_time_s"].value(st, 0.0), 0.0) << st;
     EXPECT_GT(r["stage_peak_resident_mb"].value(st, 0.0), 1.0) << st;
   }
+  EXPECT_EQ(r["stage_wall_time_s"].size(), 4u) << r["stage_wall_time_s"].dump();
+  // The surfaces: the moved start mesh against the end mesh (both ways), p95 under 3 mm (the label
+  // maps pushed forward had holes: p95 14.7 / 21.2 mm before); the deformed label map holds the
+  // volume the moved mesh encloses; vertices without a particle within the field's support counted.
+  for (const char* l : {"right_lung", "left_lung"}) {
+    const auto& lj = r["labels"][l];
+    std::printf("%s: surface distance mean %.2f p95 %.2f max %.2f mm; label map %.1f ml, moved mesh %.1f ml; %d of %d vertices unsupported\n", l,
+                lj["surface_distance_mm"]["mean"].get<double>(), lj["surface_distance_mm"]["p95"].get<double>(),
+                lj["surface_distance_mm"]["max"].get<double>(), lj["volume_simulated_ml"].get<double>(),
+                lj["volume_simulated_mesh_ml"].get<double>(), lj["unsupported_vertices"]["count"].get<int>(),
+                lj["unsupported_vertices"]["of"].get<int>());
+    EXPECT_LT(lj["surface_distance_mm"]["p95"].get<double>(), 3.0) << l;
+    EXPECT_LT(lj["surface_distance_mm"]["mean"].get<double>(), 1.0) << l;
+    EXPECT_NEAR(lj["volume_simulated_ml"].get<double>() / lj["volume_simulated_mesh_ml"].get<double>(),
+                lj["volume_start_ml"].get<double>() / lj["volume_start_mesh_ml"].get<double>(), 0.01) << l;
+    EXPECT_LT(lj["unsupported_vertices"]["count"].get<int>(), lj["unsupported_vertices"]["of"].get<int>() / 50) << l;
+    EXPECT_EQ(lj["unsupported_vertices"]["beyond_50_mm"].get<int>(), 0) << l;
+  }
+  fs::create_directories(out / "decoy");
+  test::write_file(out / "decoy/voxelize.json", R"({"stage": "voxelize", "wall_time_s": 99, "outputs": ["particles.vtu"], "inputs": []})");
+  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                " --out " + (out / "cmp2").string()), 0);
+  const auto r2 = read_json(out / "cmp2/report.json");
+  EXPECT_FALSE(r2["stage_wall_time_s"].contains("decoy")) << r2["stage_wall_time_s"].dump();
+  EXPECT_EQ(r2["stage_wall_time_s"].size(), 4u) << r2["stage_wall_time_s"].dump();
   fs::remove_all(out);
 }
 
@@ -425,6 +485,15 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   // The registration lowers the CT difference inside the lungs.
   EXPECT_LT(reg["results"]["mean_abs_difference_hu"]["after"].get<double>(),
             0.6 * reg["results"]["mean_abs_difference_hu"]["before"].get<double>());
+  // And the simulation's own: the exhale CT deformed by the particles' pull-back field (compare's
+  // deformed_start_ct.nii.gz) correlates better with the inhale CT inside the inhale lungs than the
+  // exhale CT does.
+  const auto& cs = r["ct_similarity"];
+  std::printf("DIR-Lab case 1: exhale CT against inhale CT inside the inhale lungs: NCC %.3f -> %.3f deformed, mean |HU difference| %.1f -> %.1f\n",
+              cs["ncc_before"].get<double>(), cs["ncc_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>(),
+              cs["mean_abs_hu_difference_after"].get<double>());
+  EXPECT_GT(cs["ncc_after"].get<double>(), cs["ncc_before"].get<double>() + 0.05);
+  EXPECT_LT(cs["mean_abs_hu_difference_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>());
   fs::remove_all(out);
 }
 
@@ -492,5 +561,39 @@ TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {
   EXPECT_GT(scale, 0.01);
   EXPECT_LT(scale, 100.0);
   EXPECT_GE(c["iterations"].size(), 2u);
+  fs::remove_all(out);
+}
+
+// cmake --install into a scratch prefix, then a program outside the tree built with
+// find_package(lungmps) and lungmps::solver: a free block under gravity falls as symplectic Euler
+// says (z_n = g dt^2 n (n + 1) / 2 after n steps of dt = t / n: the elastic forces of a rigid
+// translation vanish), and the installed scenes read back; the stage binaries are installed too.
+TEST(Install, PackageConfigBuildsAProgramOnTheSolver) {
+  const auto out = test::scratch("install");
+  const auto build = test::bin_dir().parent_path();
+  auto run = [&](const std::string& c) { return test::run(c + " >>" + (out / "log.txt").string() + " 2>&1"); };
+  ASSERT_EQ(run("cmake --install " + build.string() + " --prefix " + (out / "prefix").string()), 0) << test::slurp(out / "log.txt");
+  for (const char* b : {"lungmps-segment", "lungmps-voxelize", "lungmps-simulate", "lungmps-compare"})
+    EXPECT_TRUE(fs::exists(out / "prefix/bin" / b)) << b;
+  EXPECT_TRUE(fs::exists(out / "prefix/share/lungmps/scenes/surface_driven.json"));
+  ASSERT_EQ(run("cmake -S " + (test::source_dir() / "tests/pipeline/consumer").string() + " -B " + (out / "consumer").string() +
+                " -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=" + (out / "prefix").string()),
+            0)
+      << test::slurp(out / "log.txt");
+  ASSERT_EQ(run("cmake --build " + (out / "consumer").string()), 0) << test::slurp(out / "log.txt");
+  ASSERT_EQ(test::run((out / "consumer/consumer").string() + " > " + (out / "result.txt").string()), 0);
+  std::istringstream in(test::slurp(out / "result.txt"));
+  std::size_t n = 0;
+  long steps = 0;
+  double t = 0, umax = 0;
+  std::string integrator;
+  in >> n >> steps >> t >> umax >> integrator;
+  std::printf("installed solver: %zu particles, %ld steps to t %.4e s, fall %.6f mm; the shipped scene's integrator %s\n", n, steps, t,
+              umax, integrator.c_str());
+  EXPECT_EQ(n, 64u);
+  EXPECT_EQ(steps, 20);
+  const double dt = t / double(steps);
+  EXPECT_NEAR(umax, 1e3 * 9.81 * dt * dt * double(steps * (steps + 1)) / 2, 1e-6 * (1 + umax));
+  EXPECT_EQ(integrator, "semi_implicit");
   fs::remove_all(out);
 }

@@ -11,6 +11,7 @@
 #include "solver/registry.hpp"
 #include "solver/scene.hpp"
 #include "solver/simulation.hpp"
+#include "solver/stability.hpp"
 #include "solver_fixtures.hpp"
 
 using namespace lungmps;
@@ -39,8 +40,9 @@ TEST(Scene, ShippedScenesParse) {
   }
 }
 
-// The surface-driven scenes: the default pulls without a support cap and blends the fields; the
-// capped one differs only in support_exponent 2. The new keys are range-checked and named.
+// The surface-driven scenes: the default pulls without a support cap, with strain relief 0.8, and
+// blends the fields; the capped one has support_exponent 2 and no relief. The new keys are
+// range-checked and named.
 TEST(Scene, SurfaceDrivenScenesParse) {
   const std::string dir = std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/pipeline/scenes/";
   const auto plain = read_scene_file(dir + "surface_driven.json"), capped = read_scene_file(dir + "surface_driven_capped.json");
@@ -49,6 +51,8 @@ TEST(Scene, SurfaceDrivenScenesParse) {
   EXPECT_EQ(plain.loads[0].support_exponent, 0.0);
   EXPECT_EQ(capped.loads[0].support_exponent, 2.0);
   EXPECT_EQ(plain.loads[0].morph, "blend");
+  EXPECT_EQ(plain.loads[0].relief_ratio, 0.8);
+  EXPECT_EQ(capped.loads[0].relief_ratio, 0.0);
   EXPECT_EQ(capped.loads[0].max_pull_mm, plain.loads[0].max_pull_mm);
   auto load = [](const nlohmann::json& extra) {
     nlohmann::json l = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}};
@@ -66,6 +70,9 @@ TEST(Scene, SurfaceDrivenScenesParse) {
   EXPECT_NE(error_of(load({{"morph", "sideways"}})).find("morph"), std::string::npos);
   EXPECT_NE(error_of(load({{"support_exponent", 5}})).find("support_exponent"), std::string::npos);
   EXPECT_EQ(error_of(load({{"morph", "displacement"}, {"support_exponent", 2}})), "");
+  EXPECT_NE(error_of(load({{"relief_ratio", 1.0}})).find("relief_ratio"), std::string::npos);   // [0, 1)
+  EXPECT_NE(error_of(load({{"relief_ratio", -0.1}})).find("relief_ratio"), std::string::npos);
+  EXPECT_EQ(error_of(load({{"relief_ratio", 0.8}})), "");
   auto mat = nlohmann::json{{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}};
   mat["materials"]["lung"]["ct_stiffness_exponent"] = -1;
   EXPECT_NE(error_of(mat).find("ct_stiffness_exponent"), std::string::npos);
@@ -491,4 +498,33 @@ TEST(Viscosity, ImplicitUpdateSolvesTheBackwardEulerSystem) {
   double moved = 0;
   for (std::size_t i = 0; i < m.n; ++i) moved = std::max(moved, std::fabs(s.vx[i] - star.vx[i]));
   EXPECT_GT(moved, 1e-3);
+}
+
+// The fold forecast: linear in the log-strain distance to the limit, a warning once a quarter of the
+// way there and heading there before the end.
+TEST(FoldForecast, ExtrapolatesTheLogStrainToTheLimit) {
+  using lungmps::solver::forecast_fold;
+  // Compressed from 0.5 to 0.35 in 0.1 s towards 0.2: g = ln 2.5 -> ln 1.75, hit at t1 + ln 1.75 * 0.1 / ln(2.5 / 1.75).
+  auto f = forecast_fold(0.3, 0.5, 0.4, 0.35, 0.2, 1.3);
+  EXPECT_NEAR(f.t_hit_s, 0.4 + std::log(1.75) * 0.1 / std::log(2.5 / 1.75), 1e-12);
+  EXPECT_TRUE(f.warn);  // 0.35 < 0.2^(1/4) = 0.669, hit at 0.56 s, within three intervals and before 1.3 s
+  // From 0.5 to 0.4: hit at 0.71 s, beyond three intervals (0.7 s): forecast, not warned.
+  f = forecast_fold(0.3, 0.5, 0.4, 0.4, 0.2, 1.3);
+  EXPECT_NEAR(f.t_hit_s, 0.4 + std::log(2.0) * 0.1 / std::log(1.25), 1e-12);
+  EXPECT_FALSE(f.warn);
+  // Not yet a quarter of the way (0.7 > 0.669): no warning, the time still forecast.
+  f = forecast_fold(0.3, 0.8, 0.4, 0.7, 0.2, 1.3);
+  EXPECT_FALSE(f.warn);
+  EXPECT_LT(f.t_hit_s, 1e9);
+  // Recovering, or heading there after the end: no warning.
+  EXPECT_FALSE(forecast_fold(0.3, 0.3, 0.4, 0.35, 0.2, 1.3).warn);
+  EXPECT_TRUE(std::isinf(forecast_fold(0.3, 0.3, 0.4, 0.35, 0.2, 1.3).t_hit_s));
+  EXPECT_FALSE(forecast_fold(1.1, 0.3, 1.2, 0.28, 0.2, 1.3).warn);  // would hit at 1.69 s, after the end
+  EXPECT_TRUE(forecast_fold(1.0, 0.3, 1.1, 0.25, 0.2, 1.3).warn);   // hits at 1.22 s, before it
+  // Stretch towards 3: from 1.8 to 2.2 in 0.1 s (past 3^(1/4) = 1.32).
+  f = forecast_fold(0.3, 1.8, 0.4, 2.2, 3.0, 1.3);
+  EXPECT_NEAR(f.t_hit_s, 0.4 + std::log(3 / 2.2) * 0.1 / (std::log(3 / 1.8) - std::log(3 / 2.2)), 1e-12);
+  EXPECT_TRUE(f.warn);
+  // A compression ratio is not heading for the stretch limit.
+  EXPECT_FALSE(forecast_fold(0.3, 0.6, 0.4, 0.5, 3.0, 1.3).warn);
 }

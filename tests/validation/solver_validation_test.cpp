@@ -464,6 +464,14 @@ double box_sdf(double x, double y, double z, const double c[3], const double h[3
   return out + std::min(std::max({q[0], q[1], q[2]}), 0.0);
 }
 
+// The target surfaces of label 1: a box (centre c, half extents h, mm).
+solver::TargetSurfaces box_target(std::array<double, 3> c, std::array<double, 3> h) {
+  solver::TargetSurfaces t;
+  t.labels = {1};
+  t.sdf_mm = {field_mm([&](double x, double y, double z) { return box_sdf(x, y, z, c.data(), h.data()); })};
+  return t;
+}
+
 // target_surface morph "displacement": a slab 20 mm thick moves 30 mm along its normal, further
 // than it is thick. The blend of the two distance fields has no inside half-way (at s = 0.5 it reads
 // +5 mm between the two slabs), while the start surface carried by s u is the slab moved 15 mm: the
@@ -532,10 +540,7 @@ TEST(SolverValidation, TargetSurfaceCarriedByADisplacementMovesASlabFurtherThanI
 // corners are capped, a face's centre particle is not.
 TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries) {
   const auto ps = test::block(5, 5, 5, 5.0);
-  const double c[3] = {12.5, 12.5, 12.5}, h[3] = {22.5, 22.5, 22.5};
-  solver::TargetSurfaces t;
-  t.labels = {1};
-  t.sdf_mm = {field_mm([&](double x, double y, double z) { return box_sdf(x, y, z, c, h); })};
+  const auto t = box_target({12.5, 12.5, 12.5}, {22.5, 22.5, 22.5});
   const double dt = 1e-4, p = 2;
   auto pulls = [&](double exponent) {
     json j = {{"schema_version", 1},
@@ -588,6 +593,126 @@ TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries)
   EXPECT_LT(corner, 0.5 * corner0);
   EXPECT_NEAR(centre, centre0, 1e-9 * face);
   EXPECT_GT(centre, 0.0);
+}
+
+// target_surface relief_ratio r_on: the pull on a particle is scaled by its neighbourhood's strain,
+// a = min(1, (r_min - r_lo) / (r_on - r_lo), (r_hi - r_max) / (r_hi - 1 / r_on)) clamped to [0, 1],
+// r_min / r_max its most compressed / stretched pair (current over reference length), r_lo / r_hi
+// the stability limits. From a displaced state at rest, one symplectic Euler step gives each
+// particle's pull as m / dt times its velocity less that of the same step without the load; with
+// relief it is a times the plain pull, a computed here from the positions.
+TEST(SolverValidation, TargetSurfaceReliefScalesThePullByTheNeighbourhoodsStrain) {
+  const auto ps = test::block(5, 5, 5, 5.0);
+  const auto t = box_target({12.5, 12.5, 12.5}, {22.5, 22.5, 22.5});
+  const double dt = 1e-4, r_on = 0.8;
+  auto velocities = [&](int load) {  // 0: no load, 1: the pull, 2: the pull with relief
+    json j = {{"schema_version", 1},
+              {"integrator", {{"type", "symplectic_euler"}, {"dt_s", dt}}},
+              {"time", {{"end_s", 1}}},
+              {"materials", {{"lung", test::material(780, 0.3, 960)}}}};
+    json ld = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}, {"profile", "constant"}};
+    if (load == 2) ld["relief_ratio"] = r_on;
+    if (load) j["loads"] = json::array({ld});
+    else j["loads"] = json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1e-300}, {"profile", "constant"}}});
+    Simulation sim(ps, test::scene(j), &t);
+    // Particle 0 (a corner) pushed 60 % of the way to its x neighbour, particle 24 (another corner)
+    // pulled 5 mm away from the block along -y: one pair compressed to 0.4, others stretched to 2.
+    auto& st = sim.state();
+    st.x[0] += 3e-3;
+    st.y[24] += 5e-3;
+    sim.step();
+    std::vector<std::array<double, 3>> v(sim.model().n);
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {sim.state().vx[i], sim.state().vy[i], sim.state().vz[i]};
+    return std::make_pair(v, sim.model());
+  };
+  const auto [v0, m] = velocities(0);
+  const auto v1 = velocities(1).first, v2 = velocities(2).first;
+  std::vector<double> x(m.X), y(m.Y), z(m.Z);
+  x[0] += 3e-3;
+  y[24] += 5e-3;
+  double a_min = 1;
+  std::size_t relieved = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (!ps.surface[i]) continue;
+    double lo = 1e300, hi = 0;
+    for (std::size_t k = 0; k < m.n; ++k) {
+      const double r0 = std::sqrt(std::pow(m.X[k] - m.X[i], 2) + std::pow(m.Y[k] - m.Y[i], 2) + std::pow(m.Z[k] - m.Z[i], 2));
+      if (k == i || r0 > m.support) continue;
+      const double r = std::sqrt(std::pow(x[k] - x[i], 2) + std::pow(y[k] - y[i], 2) + std::pow(z[k] - z[i], 2)) / r0;
+      lo = std::min(lo, r);
+      hi = std::max(hi, r);
+    }
+    const double a = std::clamp(std::min({1.0, (lo - 0.2) / (r_on - 0.2), (3 - hi) / (3 - 1 / r_on)}), 0.0, 1.0);
+    a_min = std::min(a_min, a);
+    relieved += a < 1;
+    for (int d = 0; d < 3; ++d) {
+      const double pull = m.mass[i] / dt * (v1[i][std::size_t(d)] - v0[i][std::size_t(d)]);
+      const double relief = m.mass[i] / dt * (v2[i][std::size_t(d)] - v0[i][std::size_t(d)]);
+      EXPECT_NEAR(relief, a * pull, 1e-9 * (1 + std::fabs(pull))) << "particle " << i << " axis " << d;
+    }
+  }
+  std::printf("relief: %zu surface particles relieved, smallest factor %.3f\n", relieved, a_min);
+  EXPECT_GE(relieved, 4u);
+  EXPECT_LT(a_min, 0.5);
+}
+
+// A 20 mm block whose target is a box 4 mm thick (a target that would crush it to a fifth): the plain
+// pull folds a pair (the run stops, naming it); with relief_ratio 0.8 the pull lets go as the tissue
+// compresses and the run reaches its end, every pair within the stability limits.
+TEST(SolverValidation, TargetSurfaceReliefRunsWhereThePlainPullFolds) {
+  const auto ps = test::block(5, 5, 5, 5.0);
+  const auto t = box_target({10, 10, 10}, {2, 30, 30});
+  auto make = [&](double relief) {
+    json ld = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}, {"profile", "smoothstep"}, {"ramp_s", 0.9}};
+    if (relief > 0) ld["relief_ratio"] = relief;
+    json j = {{"schema_version", 1},
+              {"integrator", {{"type", "semi_implicit"}}},
+              {"time", {{"end_s", 1.3}}},
+              {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+              {"loads", json::array({ld})}};
+    return std::make_unique<Simulation>(ps, test::scene(j), &t);
+  };
+  // A relief that starts below the stability limit could never act: refused, naming the key.
+  try {
+    make(0.1);
+    ADD_FAILURE() << "relief_ratio 0.1 (below min_stretch 0.2) was accepted";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("relief_ratio"), std::string::npos) << e.what();
+  }
+  auto plain = make(0);
+  std::string stop;
+  try {
+    while (plain->state().t < plain->scene().end_time_s - 1e-12) {
+      plain->step();
+      plain->check_state(true);
+    }
+  } catch (const NumericalError& e) {
+    stop = e.what();
+  }
+  std::printf("plain pull: %s\n", stop.empty() ? "ran to the end" : stop.c_str());
+  EXPECT_NE(stop.find("compressed"), std::string::npos);
+  auto relieved = make(0.8);
+  while (relieved->state().t < relieved->scene().end_time_s - 1e-12) {
+    relieved->step();
+    relieved->check_state(true);
+  }
+  const auto& m = relieved->model();
+  const auto& s = relieved->state();
+  double lo = 1e300, thick_lo = 1e300, thick_hi = -1e300;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    thick_lo = std::min(thick_lo, s.x[i]);
+    thick_hi = std::max(thick_hi, s.x[i]);
+    for (std::size_t k = 0; k < m.n; ++k) {
+      const double r0 = std::sqrt(std::pow(m.X[k] - m.X[i], 2) + std::pow(m.Y[k] - m.Y[i], 2) + std::pow(m.Z[k] - m.Z[i], 2));
+      if (k == i || r0 > m.support) continue;
+      lo = std::min(lo, std::sqrt(std::pow(s.x[k] - s.x[i], 2) + std::pow(s.y[k] - s.y[i], 2) + std::pow(s.z[k] - s.z[i], 2)) / r0);
+    }
+  }
+  std::printf("with relief 0.8: ran to t = %.2f s, most compressed pair %.3f, thickness %.1f mm (start 20, target 4)\n", s.t, lo,
+              1e3 * (thick_hi - thick_lo));
+  EXPECT_GT(lo, 0.2);
+  EXPECT_LT(lo, 0.8);
+  EXPECT_LT(1e3 * (thick_hi - thick_lo), 17.0);  // it was squeezed, not left alone
 }
 
 TEST(SolverValidation, CantileverFirstPeriod) {
