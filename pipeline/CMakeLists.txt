@@ -23,10 +23,19 @@ find_package(VTK 9.1 REQUIRED COMPONENTS CommonCore CommonDataModel FiltersCore 
 add_library(lungmps_surfaces STATIC surfaces.cpp svg_plot.cpp mesh_metrics.cpp)
 target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIBRARIES} lungmps_warnings)
 
+# What compare computes (warping, the pull-back field and labels, the CT similarity, extents,
+# the run's stage summaries): library code with unit tests, the compare main thin over it.
+add_library(lungmps_compare STATIC compare_ops.cpp)
+target_link_libraries(lungmps_compare PUBLIC lungmps_pipeline lungmps_segmentation PRIVATE lungmps_warnings)
+
+# What simulate reports of a run (per-label motion, materials, the target loads).
+add_library(lungmps_sim_summary STATIC sim_summary.cpp)
+target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_warnings)
+
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
 lungmps_stage(register register_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)
-lungmps_stage(simulate simulate_main.cpp lungmps_solver lungmps_particles_io lungmps_segmentation)
-lungmps_stage(compare compare_main.cpp lungmps_surfaces lungmps_segmentation lungmps_particles_io)
+lungmps_stage(simulate simulate_main.cpp lungmps_sim_summary lungmps_solver lungmps_particles_io lungmps_segmentation)
+lungmps_stage(compare compare_main.cpp lungmps_compare lungmps_surfaces lungmps_segmentation lungmps_particles_io)
 lungmps_stage(study study_main.cpp lungmps_verification lungmps_surfaces)

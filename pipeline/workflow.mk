@@ -109,6 +109,7 @@ run: check-inputs $(OUT)/compare/compare.json
 	@echo "  tumor trajectory: $(OUT)/simulate/tumor_trajectory.csv; fields: $(OUT)/compare/displacement_forward_mm.mha (start grid), $(OUT)/compare/displacement_pullback_mm.mha (end grid, for plastimatch warp --xf)"
 	@echo "  labels: $(START_LABELS)$(if $(END_LABELS_FILE), and $(END_LABELS_FILE)); particles $(OUT)/voxelize/particles.vtu"
 	@$(if $(DISPLACEMENT),echo "  registration: $(DISPLACEMENT) (vector image, mm, LPS; x + u(x) is where start point x goes)")
+	@$(if $(CT),echo "  deformed start CT: $(OUT)/compare/deformed_start_ct.nii.gz (end grid)$(if $(wildcard $(OUT)/compare/rtstruct_start.dcm),; DICOM RT: $(OUT)/compare/rtstruct_start.dcm and rtstruct_simulated.dcm (they reference $(CT)))")
 
 check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }

@@ -33,6 +33,9 @@ lungmps_test(unit_core_tests LABEL unit
 lungmps_test(unit_surfaces_tests LABEL unit
   SOURCES unit/mesh_metrics_test.cpp
   LIBS lungmps_surfaces)
+lungmps_test(unit_compare_tests LABEL unit
+  SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp
+  LIBS lungmps_compare lungmps_sim_summary)
 lungmps_test(unit_segmentation_tests LABEL unit
   SOURCES unit/morphology_test.cpp
   LIBS lungmps_segmentation)

@@ -289,6 +289,36 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
     EXPECT_LT(err, 1.5);
     EXPECT_NEAR(err, r["tumor"]["centroid_error_norm_mm"].get<double>(), 1.0);
     EXPECT_LT(std::fabs(last[10]), 0.05);  // the tumor keeps its volume (affine estimate)
+    // --trajectories with the tumor as a measured marker ("GTV": at rest at 0, the end CT's shift at
+    // 1.3 s), without a marker in the simulation: judged against the tumor's centroid, RMSE over the
+    // two samples sqrt(err^2 / 2), the largest error err.
+    test::write_file(out / "measured.csv", "time_s,marker,dx_mm,dy_mm,dz_mm\n0,GTV,0,0,0\n1.3,GTV," + std::to_string(end[0]) + "," +
+                                               std::to_string(end[1]) + "," + std::to_string(end[2]) + "\n");
+    ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                  " --trajectories " + (out / "measured.csv").string() + " --out " + (out / "cmp3").string()),
+              0);
+    const auto r3 = read_json(out / "cmp3/report.json");
+    ASSERT_TRUE(r3["markers"].contains("GTV")) << r3["markers"].dump();
+    EXPECT_NEAR(r3["markers"]["GTV"]["rmse_mm"].get<double>(), err / std::sqrt(2.0), 1e-4);
+    EXPECT_NEAR(r3["markers"]["GTV"]["max_error_mm"].get<double>(), err, 1e-4);
+    EXPECT_TRUE(fs::exists(out / "cmp3/marker_trajectories.svg"));
+  }
+  // --frame-labels: the deformed start labels at every frame; the first is the start (the field is
+  // zero), the last the end state's deformed labels, voxel for voxel.
+  ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
+                " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
+                " --frame-labels --out " + (out / "cmp4").string()),
+            0);
+  {
+    std::vector<fs::path> fl;
+    for (const auto& e : fs::directory_iterator(out / "cmp4/frames")) fl.push_back(e.path());
+    std::sort(fl.begin(), fl.end());
+    ASSERT_EQ(fl.size(), 14u);  // t = 0, 0.1, ..., 1.3 s
+    const auto first = seg::read_labels(fl.front().string()), last = seg::read_labels(fl.back().string());
+    const auto start = seg::read_labels((out / "se/labels.nii.gz").string());
+    const auto final_labels = seg::read_labels((out / "cmp4/deformed_start_labels.nii.gz").string());
+    EXPECT_EQ(last.data, final_labels.data);
+    for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2), std::uint8_t(4)}) EXPECT_GT(seg::dice(first, l, start, l), 0.999) << int(l);
   }
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));

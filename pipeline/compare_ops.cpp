@@ -1,0 +1,294 @@
+#include "pipeline/compare_ops.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <set>
+
+#include "particles/voxelize.hpp"
+#include "segmentation/metrics.hpp"
+#include "segmentation/morphology.hpp"
+
+namespace lungmps {
+
+namespace fs = std::filesystem;
+
+// Moves the voxels of the start label map by the particle field into the end grid (nearest voxel),
+// then closes the small gaps that forward mapping leaves. With `forward`, also the field itself on
+// the start grid (mm; zero where undefined) and `defined` (1 where a tissue voxel has particles
+// within the field's support).
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
+                        VectorVolume* forward, LabelVolume* defined) {
+  LabelVolume out(target);
+  const auto& g = start.grid;
+  VectorVolume fw(g, {0.f, 0.f, 0.f});
+  LabelVolume def(g);
+  // The field at every tissue voxel (the costly part, slice by slice side by side), then the push.
+#pragma omp parallel for schedule(dynamic, 1)
+  for (long k = 0; k < long(g.size[2]); ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        const auto l = start.at(i, j, std::size_t(k));
+        if (!l || l == 3) continue;
+        Vec3d d;
+        if (!u.at(g.to_physical(double(i), double(j), double(k)), &d)) continue;
+        fw.at(i, j, std::size_t(k)) = {float(d[0]), float(d[1]), float(d[2])};
+        def.at(i, j, std::size_t(k)) = 1;
+      }
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        if (!def.at(i, j, k)) continue;
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        const auto& d = fw.at(i, j, k);
+        std::size_t q;
+        if (target.nearest_voxel({p[0] + d[0], p[1] + d[1], p[2] + d[2]}, &q)) out.data[q] = start.at(i, j, k);
+      }
+  if (forward) *forward = std::move(fw);
+  if (defined) *defined = std::move(def);
+  // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
+  LabelVolume res(target);
+  const double r = std::max({target.spacing[0], target.spacing[1], target.spacing[2]});
+  for (int l = 1; l < 256; ++l) {
+    bool any = false;
+    for (auto x : out.data) if (x == l) { any = true; break; }
+    if (!any) continue;
+    const auto m = seg::closing(seg::select_label(out, std::uint8_t(l)), r);
+    for (std::size_t q = 0; q < m.data.size(); ++q)
+      if (m.data[q] && (res.data[q] == 0 || out.data[q] == l)) res.data[q] = std::uint8_t(l);
+  }
+  return res;
+}
+
+// The pull-back field on the end grid (ITK's and plastimatch's convention for warping: output(y) =
+// input(y + u(y))): for each voxel y of the deformed labels and within four voxels of them, the
+// start point X with X + u(X) = y, found by fixed-point iteration X <- y - u(X) from the start voxel
+// the forward field (warp_labels') put nearest (or a neighbour's); u(y) = X - y where the iteration
+// lands within a quarter voxel of y (outside the tissue too, where the particles' field reaches: a
+// warp then lands on background there). `defined` is 1 where it does.
+void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defined, const LabelVolume& deformed,
+                    const DisplacementField& u, VectorVolume* back, LabelVolume* defined) {
+  const auto& g = forward.grid;
+  const auto& t = deformed.grid;
+  *back = VectorVolume(t, {0.f, 0.f, 0.f});
+  *defined = LabelVolume(t);
+  std::vector<Vec3d> seed(t.voxel_count(), Vec3d{0, 0, 0});
+  std::vector<std::uint8_t> has(t.voxel_count(), 0);
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        if (!forward_defined.at(i, j, k)) continue;
+        const auto X = g.to_physical(double(i), double(j), double(k));
+        const auto& d = forward.at(i, j, k);
+        std::size_t q;
+        if (t.nearest_voxel({X[0] + d[0], X[1] + d[1], X[2] + d[2]}, &q)) {
+          seed[q] = X;
+          has[q] = 1;
+        }
+      }
+  // Voxels without a seed (forward mapping leaves holes where tissue expands, and the band around
+  // the tissue has none) take a neighbour's, four times over.
+  for (int pass = 0; pass < 4; ++pass) {
+    auto h2 = has;
+    for (std::size_t k = 0; k < t.size[2]; ++k)
+      for (std::size_t j = 0; j < t.size[1]; ++j)
+        for (std::size_t i = 0; i < t.size[0]; ++i) {
+          const auto q = t.linear(i, j, k);
+          if (has[q]) continue;
+          for (int c = 0; c < 27 && !h2[q]; ++c) {
+            const long a = long(i) + c % 3 - 1, b = long(j) + (c / 3) % 3 - 1, e = long(k) + c / 9 - 1;
+            if (!t.inside(a, b, e)) continue;
+            const auto r = t.linear(std::size_t(a), std::size_t(b), std::size_t(e));
+            if (has[r]) {
+              seed[q] = seed[r];
+              h2[q] = 1;
+            }
+          }
+        }
+    has.swap(h2);
+  }
+  const double tol = 0.25 * std::min({t.spacing[0], t.spacing[1], t.spacing[2]});
+#pragma omp parallel for schedule(dynamic, 4)
+  for (long k = 0; k < long(t.size[2]); ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, std::size_t(k));
+        if (!has[q]) continue;
+        const auto y = t.to_physical(double(i), double(j), double(k));
+        Vec3d X = seed[q], d{0, 0, 0};
+        bool ok = true;
+        for (int it = 0; it < 20 && ok; ++it) {
+          ok = u.at(X, &d);
+          if (!ok) break;
+          double step2 = 0;
+          for (int a = 0; a < 3; ++a) {
+            const double nx = y[std::size_t(a)] - d[std::size_t(a)];
+            step2 += (nx - X[std::size_t(a)]) * (nx - X[std::size_t(a)]);
+            X[std::size_t(a)] = nx;
+          }
+          if (step2 < 1e-2 * tol * tol) break;  // converged (a step under a tenth of the tolerance): the residual check below decides
+        }
+        if (!ok || !u.at(X, &d)) continue;
+        double r2 = 0;
+        for (int a = 0; a < 3; ++a) r2 += std::pow(X[std::size_t(a)] + d[std::size_t(a)] - y[std::size_t(a)], 2);
+        if (r2 > tol * tol) continue;
+        back->data[q] = {float(X[0] - y[0]), float(X[1] - y[1]), float(X[2] - y[2])};
+        defined->data[q] = 1;
+      }
+}
+
+// The start labels warped by the pull-back field: out(y) = start(y + u(y)) (nearest voxel) where
+// `back_defined` is 1, `pushed` (the forward-mapped labels) elsewhere.
+LabelVolume pull_labels_back(const LabelVolume& start, const VectorVolume& back, const LabelVolume& back_defined,
+                             const LabelVolume& pushed) {
+  LabelVolume out = pushed;
+  const auto& t = back.grid;
+  for (std::size_t k = 0; k < t.size[2]; ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, k);
+        if (!back_defined.data[q]) continue;
+        const auto y = t.to_physical(double(i), double(j), double(k));
+        const auto& u = back.data[q];
+        std::size_t v;
+        const std::uint8_t l = start.grid.nearest_voxel({y[0] + u[0], y[1] + u[1], y[2] + u[2]}, &v) ? start.data[v] : 0;
+        out.data[q] = l == 3 ? 0 : l;  // the airways are not carried (as in warp_labels)
+      }
+  return out;
+}
+
+// A stage summary (DIR/<stage>.json) and, through the "inputs" it lists, the summaries of the
+// stages that wrote them (an input's folder holds a summary whose "outputs" name that file), each
+// once, keyed by its folder's name. A summary that cannot be read is left out with a warning.
+std::vector<std::pair<std::string, nlohmann::json>> upstream_stage_summaries(const std::filesystem::path& first, Logger& log) {
+  std::vector<std::pair<std::string, nlohmann::json>> out;
+  std::vector<fs::path> todo{first};
+  std::set<std::string> seen;
+  auto canonical = [](const fs::path& p) {
+    std::error_code ec;
+    const auto c = fs::weakly_canonical(fs::absolute(p), ec);
+    return ec ? fs::absolute(p).lexically_normal().string() : c.string();
+  };
+  while (!todo.empty()) {
+    const fs::path f = todo.back();
+    todo.pop_back();
+    if (!seen.insert(canonical(f)).second || !fs::exists(f)) continue;
+    nlohmann::json sj;
+    try {
+      std::ifstream in(f);
+      sj = nlohmann::json::parse(in);
+    } catch (const std::exception& ex) {
+      log.warn(f.string() + ": not a readable stage summary, its time is left out (" + ex.what() + ")");
+      continue;
+    }
+    // The phantom makes a run's input data (sample_ct/), it is not a stage of the run.
+    if (sj.value("stage", std::string()) == "phantom") continue;
+    out.emplace_back(fs::absolute(f).lexically_normal().parent_path().filename().string(), sj);
+    if (!sj.contains("inputs") || !sj["inputs"].is_array()) continue;
+    for (const auto& in : sj["inputs"]) {
+      if (!in.contains("path") || !in["path"].is_string()) continue;
+      const fs::path ip = in["path"].get<std::string>();
+      const std::string want = canonical(ip);
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(fs::absolute(ip).parent_path(), ec)) {
+        if (e.path().extension() != ".json" || e.path().filename().string().find('.') != e.path().filename().string().rfind('.')) continue;
+        // A summary of this folder's stage: it lists the input among its outputs.
+        try {
+          std::ifstream is(e.path());
+          const auto cand = nlohmann::json::parse(is);
+          if (!cand.contains("outputs") || !cand.contains("stage")) continue;
+          for (const auto& o : cand["outputs"]) {
+            // (outputs are named relative to the summary's folder)
+            const fs::path op = o.is_string() ? o.get<std::string>() : o.value("path", std::string());
+            if (!op.empty() && canonical(op.is_absolute() ? op : e.path().parent_path() / op) == want) {
+              todo.push_back(e.path());
+              break;
+            }
+          }
+        } catch (const std::exception&) {
+          continue;  // not a stage summary
+        }
+      }
+    }
+  }
+  return out;
+}
+
+// The start CT on the pull-back field's grid: out(y) = ct(y + u(y)) (trilinear) where `defined`
+// is 1, ct(y) elsewhere (the start CT shows through unmoved, as with plastimatch's warp).
+CtVolume pull_ct_back(const CtVolume& ct, const VectorVolume& back, const LabelVolume& defined) {
+  const auto& t = back.grid;
+  CtVolume out(t);
+#pragma omp parallel for schedule(static)
+  for (long k = 0; k < long(t.size[2]); ++k)
+    for (std::size_t j = 0; j < t.size[1]; ++j)
+      for (std::size_t i = 0; i < t.size[0]; ++i) {
+        const auto q = t.linear(i, j, std::size_t(k));
+        auto y = t.to_physical(double(i), double(j), double(k));
+        if (defined.data[q])
+          for (int a = 0; a < 3; ++a) y[std::size_t(a)] += back.data[q][std::size_t(a)];
+        const auto c = trilinear_cell(ct.grid, y);
+        double v = 0;
+        for (int e = 0; e < 8; ++e) v += c.weight[e] * ct.data[c.voxel[e]];
+        out.data[q] = std::int16_t(std::lround(std::clamp(v, -32768.0, 32767.0)));
+      }
+  return out;
+}
+
+// Normalised cross-correlation and mean |difference| (HU) of two CTs on one grid inside the lungs
+// (labels 1 and 2) of `region`.
+CtSimilarity ct_similarity(const CtVolume& a, const CtVolume& b, const LabelVolume& region) {
+  CtSimilarity r;
+  double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0, sd = 0;
+  for (std::size_t q = 0; q < a.data.size(); ++q) {
+    const auto l = region.data[q];
+    if (l != 1 && l != 2) continue;
+    const double x = a.data[q], y = b.data[q];
+    sa += x; sb += y; saa += x * x; sbb += y * y; sab += x * y; sd += std::fabs(x - y);
+    ++r.n;
+  }
+  if (!r.n) return r;
+  const double n = double(r.n), va = saa / n - sa * sa / n / n, vb = sbb / n - sb * sb / n / n;
+  r.ncc = va > 0 && vb > 0 ? (sab / n - sa * sb / n / n) / std::sqrt(va * vb) : 0;
+  r.mean_abs = sd / n;
+  return r;
+}
+
+// SI length of a label, and its LR and AP widths in the upper and lower thirds of its SI range.
+// `sup`: the particles' superior_z (+1: +z superior; -1: voxelize found the z axis flipped), so that
+// "upper" is the anatomy's.
+Extent extent(const LabelVolume& v, std::uint8_t l, double sup) {
+  const auto& g = v.grid;
+  std::vector<Vec3d> pts;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i)
+        if (v.at(i, j, k) == l) {
+          auto p = g.to_physical(double(i), double(j), double(k));
+          p[2] *= sup;
+          pts.push_back(p);
+        }
+  Extent e;
+  if (pts.empty()) return e;
+  double zlo = 1e300, zhi = -1e300;
+  for (const auto& p : pts) { zlo = std::min(zlo, p[2]); zhi = std::max(zhi, p[2]); }
+  e.si = zhi - zlo;
+  auto width = [&](double z0, double z1, int axis) {
+    double lo = 1e300, hi = -1e300;
+    for (const auto& p : pts)
+      if (p[2] >= z0 && p[2] <= z1) { lo = std::min(lo, p[std::size_t(axis)]); hi = std::max(hi, p[std::size_t(axis)]); }
+    return hi > lo ? hi - lo : 0.0;
+  };
+  const double third = e.si / 3;
+  e.lr_upper = width(zhi - third, zhi, 0);
+  e.ap_upper = width(zhi - third, zhi, 1);
+  e.lr_lower = width(zlo, zlo + third, 0);
+  e.ap_lower = width(zlo, zlo + third, 1);
+  return e;
+}
+
+nlohmann::json extent_json(const Extent& e) {
+  return {{"si_mm", e.si}, {"lr_upper_mm", e.lr_upper}, {"lr_lower_mm", e.lr_lower}, {"ap_upper_mm", e.ap_upper}, {"ap_lower_mm", e.ap_lower}};
+}
+
+}  // namespace lungmps

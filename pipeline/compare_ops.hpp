@@ -1,0 +1,65 @@
+#pragma once
+// What lungmps-compare computes, as library code: the start labels and CT carried by the particles'
+// displacement field onto the end grid (forward, and pulled back through the field's inverse), the
+// CT similarity inside the lungs, the lungs' extents, and the stage summaries of a run.
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "particles/grid.hpp"
+#include "particles/interpolate.hpp"
+#include "pipeline/log.hpp"
+
+namespace lungmps {
+
+// Moves the voxels of the start label map by the particle field into the `target` grid (nearest
+// voxel), then closes the small gaps that forward mapping leaves (airways, label 3, are not
+// carried). With `forward`, also the field itself on the start grid (mm; zero where undefined) and
+// `defined` (1 where a tissue voxel has particles within the field's support).
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
+                        VectorVolume* forward = nullptr, LabelVolume* defined = nullptr);
+
+// The pull-back field on the end grid (ITK's and plastimatch's convention for warping: output(y) =
+// input(y + u(y))): for each voxel y of `deformed`'s grid in and within four voxels of the forward
+// field's reach, the start point X with X + u(X) = y by fixed-point iteration X <- y - u(X) from
+// the start voxel the forward field put nearest (or a neighbour's); u(y) = X - y where the
+// iteration lands within a quarter voxel of y. `defined` is 1 where it does.
+void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defined, const LabelVolume& deformed,
+                    const DisplacementField& u, VectorVolume* back, LabelVolume* defined);
+
+// The start labels warped by the pull-back field: out(y) = start(y + u(y)) (nearest voxel) where
+// `back_defined` is 1, `pushed` (the forward-mapped labels) elsewhere; airways are not carried.
+LabelVolume pull_labels_back(const LabelVolume& start, const VectorVolume& back, const LabelVolume& back_defined,
+                             const LabelVolume& pushed);
+
+// The start CT on the pull-back field's grid: out(y) = ct(y + u(y)) (trilinear) where `defined`
+// is 1, ct(y) elsewhere (the start CT shows through unmoved, as with plastimatch's warp).
+CtVolume pull_ct_back(const CtVolume& ct, const VectorVolume& back, const LabelVolume& defined);
+
+// Normalised cross-correlation and mean |difference| (HU) of two CTs on one grid inside the lungs
+// (labels 1 and 2) of `region`.
+struct CtSimilarity {
+  std::size_t n = 0;
+  double ncc = 0, mean_abs = 0;
+};
+CtSimilarity ct_similarity(const CtVolume& a, const CtVolume& b, const LabelVolume& region);
+
+// A stage summary (DIR/<stage>.json) and, through the "inputs" it lists, the summaries of the
+// stages that wrote them (an input's folder holds a summary whose "outputs" name that file), each
+// once, keyed by its folder's name; the phantom (input data, not a stage of the run) is left out.
+// A summary that cannot be read is left out with a warning.
+std::vector<std::pair<std::string, nlohmann::json>> upstream_stage_summaries(const std::filesystem::path& first, Logger& log);
+
+// SI length of a label, and its LR and AP widths in the upper and lower thirds of its SI range.
+// `sup`: the particles' superior_z (+1: +z superior; -1: voxelize found the z axis flipped), so that
+// "upper" is the anatomy's.
+struct Extent {
+  double si = 0, lr_upper = 0, lr_lower = 0, ap_upper = 0, ap_lower = 0;
+};
+Extent extent(const LabelVolume& v, std::uint8_t l, double sup);
+nlohmann::json extent_json(const Extent& e);
+
+}  // namespace lungmps
