@@ -291,4 +291,12 @@ nlohmann::json extent_json(const Extent& e) {
   return {{"si_mm", e.si}, {"lr_upper_mm", e.lr_upper}, {"lr_lower_mm", e.lr_lower}, {"ap_upper_mm", e.ap_upper}, {"ap_lower_mm", e.ap_lower}};
 }
 
+Deformation deform_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u) {
+  Deformation d;
+  const LabelVolume pushed = warp_labels(start, target, u, &d.forward, &d.forward_defined);
+  pullback_field(d.forward, d.forward_defined, pushed, u, &d.back, &d.back_defined);
+  d.labels = pull_labels_back(start, d.back, d.back_defined, pushed);
+  return d;
+}
+
 }  // namespace lungmps

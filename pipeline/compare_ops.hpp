@@ -35,6 +35,15 @@ void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defi
 LabelVolume pull_labels_back(const LabelVolume& start, const VectorVolume& back, const LabelVolume& back_defined,
                              const LabelVolume& pushed);
 
+// The start labels carried by the particles' field onto `target`, with the fields that carried
+// them: warp_labels (forward field and mask on the start grid), pullback_field (on `target`), and
+// the labels pulled back (pull_labels_back: no holes, the volume the moved surface encloses).
+struct Deformation {
+  VectorVolume forward, back;
+  LabelVolume forward_defined, back_defined, labels;
+};
+Deformation deform_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u);
+
 // The start CT on the pull-back field's grid: out(y) = ct(y + u(y)) (trilinear) where `defined`
 // is 1, ct(y) elsewhere (the start CT shows through unmoved, as with plastimatch's warp).
 CtVolume pull_ct_back(const CtVolume& ct, const VectorVolume& back, const LabelVolume& defined);

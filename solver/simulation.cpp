@@ -499,29 +499,18 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         tl.relief_on = ld.relief_ratio;
         tl.relief_lo = scene_.min_stretch;
         tl.relief_hi = scene_.max_stretch;
-        // The pulled particles' own neighbours, both directions (model_.pairs holds each pair once).
-        std::vector<std::int32_t> slot(n, -1);
-        for (std::size_t q = 0; q < tl.idx.size(); ++q) slot[tl.idx[q]] = std::int32_t(q);
-        std::vector<std::uint64_t> count(tl.idx.size() + 1, 0);
-        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
-          if (slot[i] >= 0) ++count[std::size_t(slot[i]) + 1];
-          if (slot[j] >= 0) ++count[std::size_t(slot[j]) + 1];
-        });
-        for (std::size_t q = 0; q < tl.idx.size(); ++q) count[q + 1] += count[q];
-        tl.nb_start = count;
-        tl.nb_index.resize(count.back());
-        tl.nb_inv_r02.resize(count.back());
-        auto push_neighbour = [&](std::size_t a, std::size_t b) {
-          const auto q = std::size_t(slot[a]);
-          const double rx = model_.X[b] - model_.X[a], ry = model_.Y[b] - model_.Y[a], rz = model_.Z[b] - model_.Z[a];
-          tl.nb_index[count[q]] = std::uint32_t(b);
-          tl.nb_inv_r02[count[q]] = float(1 / (rx * rx + ry * ry + rz * rz));
-          ++count[q];
-        };
-        for_each_pair(model_.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
-          if (slot[i] >= 0) push_neighbour(i, j);
-          if (slot[j] >= 0) push_neighbour(j, i);
-        });
+        // Each pulled particle's row of the full neighbour list (model_.pairs holds each pair once).
+        const NeighbourList full = full_rows(model_.pairs);
+        tl.nb_start.assign(1, 0);
+        for (auto i : tl.idx) {
+          for (auto e = full.start[i]; e < full.start[i + 1]; ++e) {
+            const auto j = full.index[e];
+            const double rx = model_.X[j] - model_.X[i], ry = model_.Y[j] - model_.Y[i], rz = model_.Z[j] - model_.Z[i];
+            tl.nb_index.push_back(j);
+            tl.nb_inv_r02.push_back(float(1 / (rx * rx + ry * ry + rz * rz)));
+          }
+          tl.nb_start.push_back(tl.nb_index.size());
+        }
         tl.relief.assign(tl.idx.size(), 1.0);
       }
       targets_.push_back(std::move(tl));

@@ -154,11 +154,15 @@ int main(int argc, char** argv) {
     ctx.add_input("initial", ip);
     ctx.add_input("final", fp);
     const auto ps = read_particles_vtu(ip);
-    const auto fin = read_points_vtu(fp);
-    if (fin.x.size() != ps.size() || !fin.arrays.count("displacement_mm"))
-      throw InputError(fp + ": does not match " + ip + " (" + std::to_string(fin.x.size()) + " points for " +
-                       std::to_string(ps.size()) + " particles, or no displacement_mm)");
-    const DisplacementField field(ps, fin.arrays.at("displacement_mm"));
+    // A state of the run (final.vtu or a frame): its displacement field over the particles.
+    auto state_field = [&](const std::string& path) {
+      const auto st = read_points_vtu(path);
+      if (st.x.size() != ps.size() || !st.arrays.count("displacement_mm"))
+        throw InputError(path + ": does not match " + ip + " (" + std::to_string(st.x.size()) + " points for " +
+                         std::to_string(ps.size()) + " particles, or no displacement_mm)");
+      return DisplacementField(ps, st.arrays.at("displacement_mm"));
+    };
+    const DisplacementField field = state_field(fp);
     nlohmann::json rep = nlohmann::json::object();
     std::vector<std::string> plots;
 
@@ -173,23 +177,19 @@ int main(int argc, char** argv) {
       // What a user takes to other tools: the deformed start labels on the end grid (NIfTI, and a
       // MetaImage copy that ParaView opens in place), and the forward field on the start grid: the
       // tissue at start voxel x goes to x + u(x) (mm, LPS), defined where displacement_forward_mask is 1.
-      VectorVolume forward;
-      LabelVolume defined;
-      ctx.log.progress(0.0, "compare: warping the start labels");
-      const LabelVolume pushed = warp_labels(start, has_end ? end.grid : start.grid, field, &forward, &defined);
-      write_atomic(ctx.output("displacement_forward_mm.mha"), [&](const std::string& t) { seg::write_vector(t, forward); });
-      write_atomic(ctx.output("displacement_forward_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, defined); });
-      ctx.add_output("displacement_forward_mm.mha");
-      ctx.add_output("displacement_forward_mask.nii.gz");
-      // And the pull-back field on the end grid, for plastimatch warp --xf and ITK's resampling.
-      ctx.log.progress(0.2, "compare: the pull-back field");
-      VectorVolume back;
-      LabelVolume back_defined;
-      pullback_field(forward, defined, pushed, field, &back, &back_defined);
       // The deformed labels are pulled back (each end voxel takes the start label where its field
       // lands: no holes, the volume the moved surface encloses), and pushed forward where the
-      // pull-back is not defined.
-      sim = pull_labels_back(start, back, back_defined, pushed);
+      // pull-back is not defined; the pull-back field serves plastimatch warp --xf and ITK.
+      ctx.log.progress(0.0, "compare: warping the start labels and the pull-back field");
+      const auto deformation = deform_labels(start, has_end ? end.grid : start.grid, field);
+      const VectorVolume& back = deformation.back;
+      const LabelVolume& back_defined = deformation.back_defined;
+      sim = deformation.labels;
+      write_atomic(ctx.output("displacement_forward_mm.mha"), [&](const std::string& t) { seg::write_vector(t, deformation.forward); });
+      write_atomic(ctx.output("displacement_forward_mask.nii.gz"),
+                   [&](const std::string& t) { seg::write_labels(t, deformation.forward_defined); });
+      ctx.add_output("displacement_forward_mm.mha");
+      ctx.add_output("displacement_forward_mask.nii.gz");
       if (ctx.has("start-ct")) {
         ctx.log.progress(0.4, "compare: the deformed start CT");
         ctx.add_input("start_ct", ctx.arg("start-ct"));
@@ -265,16 +265,7 @@ int main(int argc, char** argv) {
         for (std::size_t f = 0; f < frames.size(); ++f) {
           ctx.log.progress(0.1 * double(f) / double(frames.size()), "compare: deformed labels of frame " + std::to_string(f + 1) + "/" +
                                                                         std::to_string(frames.size()));
-          const auto fr = read_points_vtu(frames[f].string());
-          if (fr.x.size() != ps.size() || !fr.arrays.count("displacement_mm"))
-            throw InputError(frames[f].string() + ": does not match " + ip + " (" + std::to_string(fr.x.size()) + " points for " +
-                             std::to_string(ps.size()) + " particles, or no displacement_mm)");
-          const DisplacementField uf(ps, fr.arrays.at("displacement_mm"));
-          VectorVolume fw, bk;
-          LabelVolume fdef, bdef;
-          const LabelVolume pushed_f = warp_labels(start, sim.grid, uf, &fw, &fdef);
-          pullback_field(fw, fdef, pushed_f, uf, &bk, &bdef);
-          const LabelVolume lf = pull_labels_back(start, bk, bdef, pushed_f);
+          const LabelVolume lf = deform_labels(start, sim.grid, state_field(frames[f].string())).labels;
           const std::string name = "frames/deformed_labels_" + frames[f].stem().string().substr(6) + ".nii.gz";
           write_atomic(ctx.output(name), [&](const std::string& t) { seg::write_labels(t, lf); });
           ctx.add_output(name);
