@@ -5,7 +5,7 @@ BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
 
-.PHONY: all deps configure build stages demo install test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
+.PHONY: all deps configure build stages demo cohort install test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
 
 all: build
 
@@ -17,6 +17,7 @@ help:
 	@echo "make study   error against run time of the verification cases (out/study/)"
 	@echo "make study-dirlab   the same for DIR-Lab case 1 from its two CTs at 10/7/5/3.5 mm (../shared/data)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
+	@echo "make cohort COHORT=table.csv [COHORT_OUT=out/cohort]   every patient of a cohort table on Snakemake (workflow/Snakefile)"
 	@echo "make install PREFIX=...   the stages, scenes, and the particles and solver libraries (find_package(lungmps))"
 
 deps:
@@ -47,6 +48,21 @@ demo: stages
 # make run CT=... [END_CT=...] OUT=... (or LABELS=/END_LABELS=), see pipeline/workflow.mk
 run: stages
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(abspath $(BIN)) THREADS=$(THREADS)
+
+# make cohort COHORT=table.csv: every patient of the table through the stages on Snakemake, on this
+# machine's cores (JOBS), one thread per job; results in COHORT_OUT/<patient>/ and COHORT_OUT/cohort/.
+# PROFILE=workflow/profiles/slurm: one cluster job per stage and patient instead (its threads and
+# memory per job); SNAKEMAKE_ARGS= passes more (e.g. --dry-run).
+COHORT_OUT ?= out/cohort
+PROFILE ?=
+SNAKEMAKE_ARGS ?=
+cohort: configure
+	@test -n "$(COHORT)" || { echo "make cohort: give COHORT=table.csv (see README, Cohorts)" >&2; exit 1; }
+	@test -f "$(COHORT)" || { echo "make cohort: $(COHORT): no such file" >&2; exit 1; }
+	cmake --build $(BUILD) -j$(JOBS) --target stages lungmps-study
+	@mkdir -p $(COHORT_OUT)
+	snakemake -s workflow/Snakefile -d $(COHORT_OUT) $(if $(PROFILE),--profile $(abspath $(PROFILE)),--cores $(JOBS)) --rerun-incomplete \
+	  --config cohort=$(abspath $(COHORT)) bin=$(abspath $(BIN)) $(SNAKEMAKE_ARGS)
 
 bench: build
 	$(BIN)/lungmps-bench $(BUILD)/bench.csv

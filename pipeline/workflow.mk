@@ -24,13 +24,19 @@
 # (the particles' own lattice cells).
 # With CT=, voxelize gets --ct CT: each particle carries its HU (point array hu), for a scene
 # material's ct_stiffness_exponent and for colouring in ParaView.
+# TUMOR_RTSTRUCT (and TUMOR_ROI): the tumor from a DICOM RTSTRUCT drawn on CT (lungmps-segment
+# --tumor-rtstruct / --roi) instead of TUMOR_SEED's region growing.
 # COMPARE_LABELS: the labels to judge against (default the end labels). Every result lands under OUT.
+# make graph (same variables): the run's stages, one line each: name, summary file, prerequisites
+# (workflow/Snakefile builds its rules from it, so that both engines run the same commands).
 BIN     ?= build/bin
 OUT     ?= out/run
 THREADS ?= 2
 SPACING ?= 5
 SEGMENT_PARAMS ?=
 TUMOR_SEED ?=
+TUMOR_RTSTRUCT ?=
+TUMOR_ROI ?=
 LANDMARKS ?=
 LANDMARKS_VOXELS ?=
 LANDMARKS_DIRLAB ?=
@@ -64,7 +70,7 @@ endif
 common   = --threads $(THREADS)
 comma := ,
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
-seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED))
+seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED)) $(if $(TUMOR_RTSTRUCT),--tumor-rtstruct $(TUMOR_RTSTRUCT)) $(if $(TUMOR_ROI),--roi $(TUMOR_ROI))
 vox_args = $(if $(CT),--ct $(CT)) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
 cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB)) $(if $(CT),--start-ct $(CT))$(if $(and $(CT),$(END_CT)), --end-ct $(END_CT))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
@@ -78,22 +84,20 @@ define stamp
 @mkdir -p $(@D); printf '%s\n' '$(1)' | cmp -s - $@ || printf '%s\n' '$(1)' > $@
 endef
 
-.PHONY: run demo check-inputs FORCE
+.PHONY: run demo check-inputs graph FORCE
 .DELETE_ON_ERROR:
 
+# Each stage's options (the stamp's content), named once: the stamps and `make graph` use them.
+args_segment     = $(CT) $(seg_args)
+args_segment_end = $(END_CT) $(seg_opts)
+args_voxelize    = $(START_LABELS) $(vox_args)
+args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
+args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT)
+args_compare     = $(COMPARE_LABELS) $(LANDMARKS) $(cmp_args)
+
 FORCE:
-$(OUT)/.args/segment: FORCE
-	$(call stamp,$(CT) $(seg_args))
-$(OUT)/.args/segment_end: FORCE
-	$(call stamp,$(END_CT) $(seg_opts))
-$(OUT)/.args/voxelize: FORCE
-	$(call stamp,$(START_LABELS) $(vox_args))
-$(OUT)/.args/register: FORCE
-	$(call stamp,$(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks))
-$(OUT)/.args/simulate: FORCE
-	$(call stamp,$(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT))
-$(OUT)/.args/compare: FORCE
-	$(call stamp,$(COMPARE_LABELS) $(LANDMARKS) $(cmp_args))
+$(OUT)/.args/%: FORCE
+	$(call stamp,$(args_$*))
 
 demo:
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(BIN) OUT=$(OUT) THREADS=$(THREADS) \
@@ -117,28 +121,50 @@ check-inputs:
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != registration -o -n "$(CT)" -a -n "$(END_CT)" || { echo "make run: DRIVE=registration needs CT=... and END_CT=..." >&2; exit 1; }
 
-$(OUT)/segment/segment.json: $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment
+# Each stage's prerequisites, named once: the rules below and `make graph` (the stages, their
+# summaries and prerequisites, which workflow/Snakefile reads) use the same lists.
+segment_deps     = $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(TUMOR_RTSTRUCT)
+segment_end_deps = $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
+voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
+simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
+compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB)) $(BIN)/lungmps-compare
+summary_segment = $(OUT)/segment/segment.json
+summary_segment_end = $(OUT)/segment_end/segment.json
+summary_register = $(OUT)/register/register.json
+summary_voxelize = $(OUT)/voxelize/voxelize.json
+summary_simulate = $(OUT)/simulate/simulate.json
+summary_compare = $(OUT)/compare/compare.json
+# The stages this run has, in order.
+run_stages = $(if $(CT),segment) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
+
+# make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
+# prerequisites (space-separated), its options (the stamp).
+graph: check-inputs
+	@$(foreach st,$(run_stages),printf '%s\t%s\t%s\t%s\n' '$(st)' '$(summary_$(st))' '$(strip $($(st)_deps))' '$(strip $(args_$(st)))';)
+
+$(OUT)/segment/segment.json: $(segment_deps) $(OUT)/.args/segment
 	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_args)
 $(OUT)/segment/labels.nii.gz: $(OUT)/segment/segment.json ;
 
-$(OUT)/segment_end/segment.json: $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment_end
+$(OUT)/segment_end/segment.json: $(segment_end_deps) $(OUT)/.args/segment_end
 	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
-$(OUT)/register/register.json: $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS) $(OUT)/.args/register
+$(OUT)/register/register.json: $(register_deps) $(OUT)/.args/register
 	$(BIN)/lungmps-register --start-ct $(CT) --end-ct $(END_CT) --start-labels $(OUT)/segment/labels.nii.gz \
 	  --end-labels $(OUT)/segment_end/labels.nii.gz $(if $(REGISTER_PARAMS),--params $(REGISTER_PARAMS)) $(reg_landmarks) --out $(@D) $(common)
 $(OUT)/register/displacement.mha: $(OUT)/register/register.json ;
 
-$(OUT)/voxelize/voxelize.json: $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize $(OUT)/.args/voxelize
+$(OUT)/voxelize/voxelize.json: $(voxelize_deps) $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
-$(OUT)/simulate/simulate.json: $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate $(OUT)/.args/simulate
+$(OUT)/simulate/simulate.json: $(simulate_deps) $(OUT)/.args/simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
 	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) \
 	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) --out $(@D) $(common)
 
-$(OUT)/compare/compare.json: $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB)) $(BIN)/lungmps-compare $(OUT)/.args/compare
+$(OUT)/compare/compare.json: $(compare_deps) $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \
 	  $(if $(COMPARE_LABELS),--end-labels $(COMPARE_LABELS)) $(if $(LANDMARKS),--landmarks $(LANDMARKS)) \
 	  $(cmp_args) --out $(@D) $(common)

@@ -6,7 +6,8 @@ PKGS=(cmake g++ make pkg-config zlib1g-dev
       libinsighttoolkit5-dev libgdcm-tools
       libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev librsvg2-bin
       libfftw3-dev
-      plastimatch)  # a second tool to check the exported displacement fields against (tests)
+      plastimatch   # a second tool to check the exported displacement fields against (tests)
+      snakemake)    # the cohort workflow (workflow/Snakefile, make cohort)
 # --fuzz: also clang with its libFuzzer/sanitizer runtime and OpenMP (make fuzz).
 if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev libomp-dev); fi
 missing=()

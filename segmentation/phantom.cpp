@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 namespace lungmps::seg {
 
@@ -76,7 +78,8 @@ double gauss(std::uint64_t key) {
 
 }  // namespace
 
-ThoraxPhantom::ThoraxPhantom(const PhantomSpec& spec) : spec_(spec) {
+ThoraxPhantom::ThoraxPhantom(const PhantomSpec& spec)
+    : spec_(spec), scale_(spec.anatomy_scale), tumor_c_(to_ref(spec.tumor_centre_mm)), tumor_r_(spec.tumor_radius_mm / spec.anatomy_scale) {
   const double lo[3] = {kXmin, kYmin, kZmin}, hi[3] = {kXmax, kYmax, kZmax};
   for (int a = 0; a < 3; ++a) {
     grid_.spacing[a] = spec.spacing_mm[a];
@@ -154,7 +157,58 @@ ThoraxPhantom::Tissue ThoraxPhantom::static_tissue(const Vec3d& p) const {
   return {40.f, kBackground};
 }
 
-Vec3d ThoraxPhantom::displacement(const Vec3d& X) const {
+Vec3d ThoraxPhantom::displacement(const Vec3d& X) const { return scaled(ref_displacement(to_ref(X))); }
+
+Vec3d ThoraxPhantom::inhale_to_exhale(const Vec3d& x) const { return scaled(ref_inhale_to_exhale(to_ref(x))); }
+
+bool ThoraxPhantom::ball_in_lung(const Vec3d& x, double r_mm) const {
+  const Vec3d c = to_ref(x);
+  const double r = r_mm / scale_;
+  int side = 0;
+  // The centre and 98 points on three shells (r/3, 2r/3, r): a Fibonacci sphere each.
+  for (int shell = 0; shell <= 3; ++shell) {
+    const int n = shell == 0 ? 1 : 32 + 2 * shell;
+    for (int k = 0; k < n; ++k) {
+      Vec3d p = c;
+      if (shell > 0) {
+        const double zz = 1 - 2 * (k + 0.5) / n, rr = std::sqrt(1 - zz * zz), ph = k * 2.399963229728653;
+        const double rs = r * shell / 3;
+        p = {c[0] + rs * rr * std::cos(ph), c[1] + rs * rr * std::sin(ph), c[2] + rs * zz};
+      }
+      Tissue t;
+      if (!lung_tissue(p, &t, false) || t.label == kAirway) return false;
+      const int sd = lung_side(p);
+      if (side && sd != side) return false;
+      side = sd;
+    }
+  }
+  return true;
+}
+
+PhantomSpec vary_patient(PhantomSpec base, std::uint64_t seed) {
+  std::uint64_t state = seed;
+  auto uniform = [&](double lo, double hi) {
+    state = mix(state);
+    return lo + (hi - lo) * double(state >> 11) / 9007199254740992.0;
+  };
+  base.seed = seed;
+  base.anatomy_scale = uniform(0.88, 1.05);
+  base.tumor_radius_mm = uniform(8, 15);
+  base.tumor_centre_mm = {0, 0, 0};
+  // Candidate places inside either lung's bounding box (patient frame), the first that fits wins.
+  const double s = base.anatomy_scale;
+  for (int attempt = 0; attempt < 5000; ++attempt) {
+    const double side = uniform(0, 1) < 0.5 ? -1 : 1;
+    const Vec3d c{side * uniform(kLungCx - kLungA, kLungCx + kLungA) * s, uniform(kLungCy - kLungB, kLungCy + kLungB) * s,
+                  uniform(kBaseZ, kApexZ) * s};
+    PhantomSpec trial = base;
+    trial.tumor_centre_mm = c;
+    if (ThoraxPhantom(trial).ball_in_lung(c, base.tumor_radius_mm + 6)) return trial;
+  }
+  throw std::runtime_error("vary_patient: no place for the tumor found (seed " + std::to_string(seed) + ")");
+}
+
+Vec3d ThoraxPhantom::ref_displacement(const Vec3d& X) const {
   const double w = smoothstep((kFieldTopZ - X[2]) / (kFieldTopZ - kFieldBottomZ));
   const double yp = kLungCy + kLungB, ya = kLungCy - kLungB;
   return {spec_.lr_expansion_mm * X[0] / (kLungCx + kLungA),
@@ -169,17 +223,17 @@ double ThoraxPhantom::jacobian(const Vec3d& X) const {
     Vec3d a = X, b = X;
     a[c] -= h;
     b[c] += h;
-    const auto ua = displacement(a), ub = displacement(b);
+    const auto ua = ref_displacement(a), ub = ref_displacement(b);
     for (int r = 0; r < 3; ++r) J[r][c] = (r == c ? 1.0 : 0.0) + (ub[r] - ua[r]) / (2 * h);
   }
   return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) - J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
          J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
 }
 
-Vec3d ThoraxPhantom::inhale_to_exhale(const Vec3d& x) const {
+Vec3d ThoraxPhantom::ref_inhale_to_exhale(const Vec3d& x) const {
   Vec3d X = x;
   for (int it = 0; it < 30; ++it) {
-    const auto u = displacement(X);
+    const auto u = ref_displacement(X);
     const Vec3d next{x[0] - u[0], x[1] - u[1], x[2] - u[2]};
     const double e = std::fabs(next[0] - X[0]) + std::fabs(next[1] - X[1]) + std::fabs(next[2] - X[2]);
     X = next;
@@ -195,9 +249,9 @@ ThoraxPhantom::Tissue ThoraxPhantom::tissue(const Vec3d& x, Phase phase) const {
     return static_tissue(x);
   }
   // The tumor is stiff: it moves rigidly with the displacement of its centre.
-  const auto uc = displacement(tumor_c_);
+  const auto uc = ref_displacement(tumor_c_);
   if (in_tumor({x[0] - uc[0], x[1] - uc[1], x[2] - uc[2]})) return {30.f, kTumor};
-  const Vec3d X = inhale_to_exhale(x);
+  const Vec3d X = ref_inhale_to_exhale(x);
   if (lung_tissue(X, &t, false)) {
     if (t.hu < -500 && t.label != kAirway) t.hu = float(-1000 + (t.hu + 1000) / jacobian(X));
     return t;
@@ -216,14 +270,14 @@ PhantomCase ThoraxPhantom::make(Phase phase) const {
     for (std::size_t j = 0; j < grid_.size[1]; ++j) {
       for (std::size_t i = 0; i < grid_.size[0]; ++i) {
         const Vec3d centre = grid_.to_physical(double(i), double(j), double(k));
-        c.labels.at(i, j, std::size_t(k)) = tissue(centre, phase).label;
+        c.labels.at(i, j, std::size_t(k)) = tissue(to_ref(centre), phase).label;
         double sum = 0;
         for (int a = 0; a < ss; ++a)
           for (int b = 0; b < ss; ++b)
             for (int d = 0; d < ss; ++d) {
               const double fi = double(i) + (a + 0.5) / ss - 0.5, fj = double(j) + (b + 0.5) / ss - 0.5,
                            fk = double(k) + (d + 0.5) / ss - 0.5;
-              sum += tissue(grid_.to_physical(fi, fj, fk), phase).hu;
+              sum += tissue(to_ref(grid_.to_physical(fi, fj, fk)), phase).hu;
             }
         const std::size_t lin = grid_.linear(i, j, std::size_t(k));
         const std::uint64_t key = spec_.seed * 0x100000001b3ULL + (phase == Phase::inhale ? 0x8000000000ULL : 0) + lin;
@@ -236,8 +290,9 @@ PhantomCase ThoraxPhantom::make(Phase phase) const {
 }
 
 std::vector<Landmark> ThoraxPhantom::landmarks() const {
+  // On a lattice of the patient frame (landmark_step_mm apart), taken where it falls in the lungs.
   std::vector<Landmark> out;
-  const double s = spec_.landmark_step_mm;
+  const double s = spec_.landmark_step_mm / scale_;  // the step in the reference frame
   int n = 0;
   for (double z = kBaseZ; z <= kApexZ; z += s)
     for (double y = -150; y <= 150; y += s)
@@ -245,13 +300,13 @@ std::vector<Landmark> ThoraxPhantom::landmarks() const {
         const Vec3d X{x + 0.5 * s, y + 0.5 * s, z + 0.5 * s};
         Tissue t;
         if (!lung_tissue(X, &t, true) || t.label == kAirway) continue;
-        const auto u = displacement(t.label == kTumor ? tumor_c_ : X);
+        const auto u = ref_displacement(t.label == kTumor ? tumor_c_ : X);
         char name[32];
         std::snprintf(name, sizeof name, "p%04d", ++n);
-        out.push_back({name, X, {X[0] + u[0], X[1] + u[1], X[2] + u[2]}});
+        out.push_back({name, scaled(X), scaled({X[0] + u[0], X[1] + u[1], X[2] + u[2]})});
       }
-  const auto u = displacement(tumor_c_);
-  out.push_back({"tumor_centre", tumor_c_, {tumor_c_[0] + u[0], tumor_c_[1] + u[1], tumor_c_[2] + u[2]}});
+  const auto u = ref_displacement(tumor_c_);
+  out.push_back({"tumor_centre", scaled(tumor_c_), scaled({tumor_c_[0] + u[0], tumor_c_[1] + u[1], tumor_c_[2] + u[2]})});
   return out;
 }
 

@@ -23,7 +23,18 @@ struct PhantomSpec {
   double lr_expansion_mm = 2;        // lateral lung surfaces move this much laterally
   int supersample = 2;               // CT samples per voxel and axis (partial volume)
   double landmark_step_mm = 15;      // spacing of the true corresponding points
+  // The patient: the whole anatomy and its motion scaled by anatomy_scale about the origin (a
+  // smaller or larger thorax on the same field of view), the tumor a sphere at tumor_centre_mm
+  // (exhale, mm LPS) of tumor_radius_mm, which must lie inside one lung.
+  double anatomy_scale = 1;
+  Vec3d tumor_centre_mm{85, 35, -50};
+  double tumor_radius_mm = 15;
 };
+
+// A different patient from a seed (deterministic): anatomy_scale in [0.88, 1.05], a tumor of radius
+// 8-15 mm at a place drawn inside either lung (6 mm of lung around it), and the noise seed; the
+// other fields are kept from base.
+PhantomSpec vary_patient(PhantomSpec base, std::uint64_t seed);
 
 enum class Phase { exhale, inhale };
 
@@ -50,8 +61,10 @@ class ThoraxPhantom {
   // The displacement field exhale -> inhale of lung tissue (mm), and its inverse map.
   Vec3d displacement(const Vec3d& X) const;
   Vec3d inhale_to_exhale(const Vec3d& x) const;
-  Vec3d tumor_centre_mm() const { return tumor_c_; }
-  double tumor_radius_mm() const { return tumor_r_; }
+  Vec3d tumor_centre_mm() const { return scaled(tumor_c_); }
+  double tumor_radius_mm() const { return scale_ * tumor_r_; }
+  // Whether the ball of radius r_mm about x (exhale, mm) lies in one lung's parenchyma (no airway).
+  bool ball_in_lung(const Vec3d& x, double r_mm) const;
 
  private:
   struct Tissue {
@@ -64,11 +77,18 @@ class ThoraxPhantom {
   int lung_side(const Vec3d& X) const;                 // 1 right, 2 left, 0 none
   Tissue tissue(const Vec3d& x, Phase phase) const;
   double jacobian(const Vec3d& X) const;
+  // The anatomy is defined at scale 1 (the reference frame): a patient point x is the reference
+  // point x / scale, and the reference field u_ref gives u(x) = scale u_ref(x / scale).
+  Vec3d ref_displacement(const Vec3d& X) const;
+  Vec3d ref_inhale_to_exhale(const Vec3d& x) const;
+  Vec3d to_ref(const Vec3d& x) const { return {x[0] / scale_, x[1] / scale_, x[2] / scale_}; }
+  Vec3d scaled(const Vec3d& X) const { return {X[0] * scale_, X[1] * scale_, X[2] * scale_}; }
 
   PhantomSpec spec_;
   ImageGrid grid_;
-  Vec3d tumor_c_{85, 35, -50};
-  double tumor_r_ = 15;
+  double scale_ = 1;
+  Vec3d tumor_c_;  // reference frame
+  double tumor_r_;
 };
 
 }  // namespace lungmps::seg

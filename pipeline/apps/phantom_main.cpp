@@ -1,5 +1,8 @@
 // lungmps-phantom: writes the digital thorax phantom (end-exhale and end-inhale CT, true label
 // maps, true corresponding points) that sample_ct/ holds.
+#include <cmath>
+
+#include "particles/config.hpp"
 #include "particles/error.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/csv.hpp"
@@ -28,9 +31,25 @@ int main(int argc, char** argv) {
     spec.lr_expansion_mm = r.number("lr_expansion_mm", spec.lr_expansion_mm, Range::closed(0, 20));
     spec.supersample = int(r.integer("supersample", spec.supersample, 1, 4, "CT samples per voxel and axis"));
     spec.landmark_step_mm = r.number("landmark_step_mm", spec.landmark_step_mm, Range::closed(3, 100));
+    spec.anatomy_scale = r.number("anatomy_scale", spec.anatomy_scale, Range::closed(0.8, 1.1),
+                                  "the anatomy and its motion scaled about the origin");
+    auto tc = r.numbers("tumor_centre_mm", {spec.tumor_centre_mm[0], spec.tumor_centre_mm[1], spec.tumor_centre_mm[2]}, 3,
+                        Range::closed(-200, 200), "tumor centre at exhale (LPS); must lie inside a lung");
+    spec.tumor_centre_mm = {tc[0], tc[1], tc[2]};
+    spec.tumor_radius_mm = r.number("tumor_radius_mm", spec.tumor_radius_mm, Range::closed(3, 30));
   };
+  def.options = {{"seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
+                                   "(overriding --params)", false}};
   def.run = [&](StageContext& ctx) {
+    if (ctx.has("seed")) {
+      const auto v = parse_number_list("seed", ctx.arg("seed"));
+      if (v.size() != 1 || v[0] < 0 || v[0] != std::floor(v[0]) || v[0] > 1099511627776.0)
+        throw UsageError("--seed: '" + ctx.arg("seed") + "' is not a non-negative integer");
+      spec = seg::vary_patient(spec, std::uint64_t(v[0]));
+    }
     seg::ThoraxPhantom ph(spec);
+    if (!ph.ball_in_lung(spec.tumor_centre_mm, spec.tumor_radius_mm))
+      throw UsageError("tumor_centre_mm / tumor_radius_mm: the tumor does not lie inside one lung's parenchyma");
     const auto& g = ph.grid();
     ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
                  std::to_string(g.size[2]) + " voxels");
@@ -54,7 +73,9 @@ int main(int argc, char** argv) {
                    {"labels", phases},
                    {"landmarks", pairs.size()},
                    {"tumor_centre_exhale_mm", {tc[0], tc[1], tc[2]}},
-                   {"tumor_radius_mm", ph.tumor_radius_mm()}};
+                   {"tumor_radius_mm", ph.tumor_radius_mm()},
+                   {"anatomy_scale", spec.anatomy_scale},
+                   {"noise_seed", spec.seed}};
   };
   return run_stage(def, argc, argv);
 }

@@ -50,6 +50,37 @@ std::vector<std::string> split_names(const std::string& text) {
 
 const char* kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"};
 
+// The number at a key path of a summary (NaN where it is absent or not a number).
+double num(const json& j, std::initializer_list<const char*> path) {
+  const json* p = &j;
+  for (const char* k : path) {
+    if (!p->is_object() || !p->contains(k)) return std::nan("");
+    p = &(*p)[k];
+  }
+  return p->is_number() ? p->get<double>() : std::nan("");
+}
+
+// The Euclidean length of a 3-vector at a key path (NaN where it is absent).
+double norm3(const json& j, std::initializer_list<const char*> path) {
+  const json* p = &j;
+  for (const char* k : path) {
+    if (!p->is_object() || !p->contains(k)) return std::nan("");
+    p = &(*p)[k];
+  }
+  if (!p->is_array() || p->size() != 3) return std::nan("");
+  double s = 0;
+  for (const auto& v : *p) s += v.get<double>() * v.get<double>();
+  return std::sqrt(s);
+}
+
+// "%.3f", or empty for NaN (a CSV cell a spreadsheet reads as missing).
+std::string cell(double v, const char* fmt = "%.3f") {
+  if (std::isnan(v)) return "";
+  char b[64];
+  std::snprintf(b, sizeof b, fmt, v);
+  return b;
+}
+
 // The verification cases with a formulation axis (bar, cantilever): one run per formulation and
 // resolution, each row of the CSV and each point of the plot from `row` (error, extra columns).
 void run_formulation_case(StageContext& ctx, const std::string& cs, const std::vector<int>& res) {
@@ -130,14 +161,6 @@ void run_runs_case(StageContext& ctx) {
     const json rep = read_json_file((d / "compare/report.json").string());
     ctx.add_input("run " + dir, (d / "compare/report.json").string());
     if (!rep.contains("landmarks")) throw InputError((d / "compare/report.json").string() + ": no landmark errors (run with LANDMARKS=)");
-    auto num = [](const json& j, std::initializer_list<const char*> path) {
-      const json* p = &j;
-      for (const char* k : path) {
-        if (!p->is_object() || !p->contains(k)) return std::nan("");
-        p = &(*p)[k];
-      }
-      return p->is_number() ? p->get<double>() : std::nan("");
-    };
     // The registration (the registration drive's) is part of what the run costs.
     const double reg_s = num(rep, {"stage_wall_time_s", "register"});
     const double wall = num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"}) +
@@ -173,6 +196,78 @@ void run_runs_case(StageContext& ctx) {
   ctx.results = {{"case", "runs"}, {"reference", "landmarks of each run's compare/report.json"}, {"runs", table}};
 }
 
+
+// Case "cohort": the finished runs of a cohort (workflow/Snakefile: one folder per patient, named
+// by the patient), one row per patient: particles, wall time and peak memory over the run's stages,
+// landmark error against no motion, Dice per lung, and the tumor's motion (its simulated centroid
+// shift beside the end CT's) and centroid error. Writes DIR/cohort.csv, DIR/cohort_landmarks.svg and
+// DIR/cohort_tumor.svg (and .png): the patients along x.
+void run_cohort_case(StageContext& ctx) {
+  if (!ctx.has("runs")) throw UsageError("--case cohort needs --runs DIR1,DIR2,.. (one finished run folder per patient)");
+  std::string csv =
+      "# one row per patient: lungmps-study --case cohort; wall: all stages of the run (s), peak: the largest stage's peak "
+      "resident memory (MB); landmark and tumor figures from compare/report.json (mm)\n"
+      "patient,spacing_mm,particles,wall_s,peak_mb,landmarks,landmark_error_mm,no_motion_mm,p95_mm,dice_right,dice_left,"
+      "tumor_motion_simulated_mm,tumor_motion_end_mm,tumor_centroid_error_mm,tumor_volume_change_simulated\n";
+  json table = json::array();
+  Series err{"simulated", {}, {}, kColours[0], false, true, {}}, still{"no motion", {}, {}, kColours[1], true, true, {}};
+  Series tsim{"tumor, simulated", {}, {}, kColours[0], false, true, {}}, tend{"tumor, end CT", {}, {}, kColours[2], true, true, {}};
+  int k = 0;
+  for (const auto& dir : split_names(ctx.arg("runs"))) {
+    const fs::path d(dir);
+    for (const char* f : {"voxelize/voxelize.json", "simulate/simulate.json", "compare/compare.json", "compare/report.json"})
+      if (!fs::exists(d / f)) throw InputError((d / f).string() + ": missing (is " + dir + " a finished run?)");
+    const std::string patient = fs::path(dir).filename().empty() ? fs::path(dir).parent_path().filename().string() : fs::path(dir).filename().string();
+    const json vox = read_json_file((d / "voxelize/voxelize.json").string());
+    const json sim = read_json_file((d / "simulate/simulate.json").string());
+    const json cmp = read_json_file((d / "compare/compare.json").string());
+    const json rep = read_json_file((d / "compare/report.json").string());
+    ctx.add_input("run " + patient, (d / "compare/report.json").string());
+    double wall = num(cmp, {"wall_time_s"}), peak = num(cmp, {"peak_resident_mb"});
+    for (const char* key : {"stage_wall_time_s", "stage_peak_resident_mb"})
+      if (rep.contains(key) && rep[key].is_object())
+        for (const auto& [st, v] : rep[key].items())
+          if (v.is_number()) {
+            if (std::strcmp(key, "stage_wall_time_s") == 0) wall += v.get<double>();
+            else peak = std::max(peak, v.get<double>());
+          }
+    const double e = num(rep, {"landmarks", "error_mm", "mean"}), nm = num(rep, {"landmarks", "no_motion_mm", "mean"});
+    const double ts = norm3(rep, {"tumor", "centroid_shift_simulated_mm"}), te = norm3(rep, {"tumor", "centroid_shift_end_mm"});
+    const double n_lm = num(rep, {"landmarks", "error_mm", "n"});
+    std::string row = patient + "," + cell(num(vox, {"results", "spacing_mm"}), "%g") + "," + cell(num(sim, {"results", "particles"}), "%.0f") +
+                      "," + cell(wall, "%.1f") + "," + cell(peak, "%.0f") + "," + cell(n_lm, "%.0f") + "," + cell(e) + "," + cell(nm) + "," +
+                      cell(num(rep, {"landmarks", "error_mm", "p95"})) + "," + cell(num(rep, {"labels", "right_lung", "dice_simulated_vs_end"}), "%.4f") +
+                      "," + cell(num(rep, {"labels", "left_lung", "dice_simulated_vs_end"}), "%.4f") + "," + cell(ts) + "," + cell(te) + "," +
+                      cell(num(rep, {"tumor", "centroid_error_norm_mm"})) + "," + cell(num(rep, {"tumor", "volume_change_simulated"}), "%.4f") + "\n";
+    csv += row;
+    ctx.log.info(row.substr(0, row.size() - 1));
+    ++k;
+    auto add = [&](Series& s, double v) {
+      if (std::isnan(v)) return;
+      s.x.push_back(k);
+      s.y.push_back(v);
+      s.point_labels.push_back(patient);
+    };
+    add(err, e);
+    add(still, nm);
+    add(tsim, ts);
+    add(tend, te);
+    table.push_back({{"patient", patient}, {"run", dir}, {"wall_s", wall}, {"peak_mb", peak},
+                     {"landmark_error_mm", std::isnan(e) ? json(nullptr) : json(e)},
+                     {"tumor_motion_simulated_mm", std::isnan(ts) ? json(nullptr) : json(ts)}});
+  }
+  write_text_atomic(ctx.output("cohort.csv"), csv);
+  ctx.add_output("cohort.csv");
+  if (!err.x.empty())
+    for (const auto& p : write_plot(ctx.out.string(), "cohort_landmarks",
+                                    line_plot_svg("Cohort: mean landmark error per patient", "patient", "mean landmark error (mm)", {err, still})))
+      ctx.add_output(p);
+  if (!tsim.x.empty())
+    for (const auto& p : write_plot(ctx.out.string(), "cohort_tumor",
+                                    line_plot_svg("Cohort: tumor centroid motion per patient", "patient", "centroid motion (mm)", {tsim, tend})))
+      ctx.add_output(p);
+  ctx.results = {{"case", "cohort"}, {"patients", table}};
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -187,18 +282,20 @@ int main(int argc, char** argv) {
       "  cantilever  the 3-D beam of spec 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
       "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
       "              of voxelize + simulate, one curve per integrator\n"
+      "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
+      "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever or runs", false},
-                 {"runs", "D1,D2,..", "case runs: finished make-run folders (voxelize/, simulate/, compare/ with landmarks)", false},
+  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever, runs or cohort", false},
+                 {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
                  {"resolutions", "N1,N2,..", "see above", false},
                  {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
                  {"formulations", "F1,F2,..", "bar, cantilever: default mps_song,tl_corrected", false}};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.arg_or("case", "creep_b");
-    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "runs")
-      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, runs)");
-    if (cs == "runs") {
-      run_runs_case(ctx);
+    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "runs" && cs != "cohort")
+      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, runs, cohort)");
+    if (cs == "runs" || cs == "cohort") {
+      (cs == "runs" ? run_runs_case : run_cohort_case)(ctx);
       return;
     }
     std::vector<int> res;
