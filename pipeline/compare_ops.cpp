@@ -5,6 +5,7 @@
 #include <fstream>
 #include <set>
 
+#include "particles/error.hpp"
 #include "particles/voxelize.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
@@ -297,6 +298,17 @@ Deformation deform_labels(const LabelVolume& start, const ImageGrid& target, con
   pullback_field(d.forward, d.forward_defined, pushed, u, &d.back, &d.back_defined);
   d.labels = pull_labels_back(start, d.back, d.back_defined, pushed);
   return d;
+}
+
+Vec3d track_at(const std::vector<std::array<double, 4>>& track, double t) {
+  if (track.empty()) throw InputError("track_at: the centroid track is empty");
+  if (t <= track.front()[0]) return {track.front()[1], track.front()[2], track.front()[3]};
+  if (t >= track.back()[0]) return {track.back()[1], track.back()[2], track.back()[3]};
+  const auto it = std::upper_bound(track.begin(), track.end(), t, [](double v, const std::array<double, 4>& r) { return v < r[0]; });
+  const auto& b = *it;
+  const auto& a = *(it - 1);
+  const double w = b[0] > a[0] ? (t - a[0]) / (b[0] - a[0]) : 0;
+  return {a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3])};
 }
 
 }  // namespace lungmps

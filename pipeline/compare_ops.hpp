@@ -2,6 +2,7 @@
 // What lungmps-compare computes, as library code: the start labels and CT carried by the particles'
 // displacement field onto the end grid (forward, and pulled back through the field's inverse), the
 // CT similarity inside the lungs, the lungs' extents, and the stage summaries of a run.
+#include <array>
 #include <filesystem>
 #include <string>
 #include <utility>
@@ -70,5 +71,9 @@ struct Extent {
 };
 Extent extent(const LabelVolume& v, std::uint8_t l, double sup);
 nlohmann::json extent_json(const Extent& e);
+
+// A centroid track (time s, displacement x y z mm; times increasing) at time t: linear between
+// the two samples around t, held at the ends; throws InputError on an empty track.
+Vec3d track_at(const std::vector<std::array<double, 4>>& track, double t);
 
 }  // namespace lungmps

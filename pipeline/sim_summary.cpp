@@ -121,4 +121,30 @@ nlohmann::json motion_summary(const solver::Simulation& sim, const ParticleSet& 
   return out;
 }
 
+std::vector<double> phase_times(const solver::Profile& profile, std::size_t legs, double end_s) {
+  std::vector<double> out;
+  const int n = 20000;
+  for (std::size_t k = 1; k <= legs; ++k) {
+    const double want = double(k) / double(legs) - 1e-12;
+    double t = std::nan("");
+    for (int i = 0; i <= n; ++i) {
+      double b = end_s * i / n;
+      if (profile.factor(b) < want) continue;
+      if (i == 0) {
+        t = 0;
+        break;
+      }
+      double a = end_s * (i - 1) / n;  // the crossing lies in (a, b]
+      while (b - a > 1e-9) {
+        const double c = 0.5 * (a + b);
+        (profile.factor(c) >= want ? b : a) = c;
+      }
+      t = b;
+      break;
+    }
+    out.push_back(t);
+  }
+  return out;
+}
+
 }  // namespace lungmps

@@ -35,4 +35,8 @@ nlohmann::json material_summary(const solver::Model& m);
 // What the target_surface loads hold at the end: null without them.
 nlohmann::json target_summary(const solver::Simulation& sim);
 
+// When a target through `legs` phases (TargetSurfaces::via_sdf_mm) reaches each: the first time the
+// profile reaches k / legs, k = 1..legs (to 1e-9 s), or NaN when it does not by end_s.
+std::vector<double> phase_times(const solver::Profile& profile, std::size_t legs, double end_s);
+
 }  // namespace lungmps

@@ -45,8 +45,38 @@ OPEN_DEPTH_MM ?=
 BORDER ?=
 START_SURFACE ?= labels
 
+# A breathing cycle (4D-CT): PHASE_CTS=p0,p1,..,pN-1 (each phase's CT, in order) or PHASE_LABELS=
+# (their label maps). Phase 0 is the start (segmented as CT=); the others are segmented under
+# $(OUT)/phases/KK/; one surface-driven simulation (SCENE default breathing_cycle.json) goes through
+# phases 1..N-1 and back to phase 0, and compare judges every phase (PHASE_LANDMARKS=l1,..,lN-1,l0:
+# landmark pairs phase 0 -> phase k, in the simulation's order: phases 1..N-1, then 0).
+comma := ,
+space := $(empty) $(empty)
+PHASE_CTS ?=
+PHASE_LABELS ?=
+PHASE_LANDMARKS ?=
+phase_inputs := $(subst $(comma), ,$(or $(PHASE_CTS),$(PHASE_LABELS)))
+ifneq ($(phase_inputs),)
+ifneq ($(CT)$(END_CT)$(LABELS)$(END_LABELS),)
+$(error give PHASE_CTS= or PHASE_LABELS= without CT=, END_CT=, LABELS= or END_LABELS=)
+endif
+ifeq ($(word 2,$(phase_inputs)),)
+$(error PHASE_CTS / PHASE_LABELS: give two phases or more, comma-separated)
+endif
+phase_ids := $(shell seq -f %02g 1 $$(( $(words $(phase_inputs)) - 1 )))
+ifneq ($(PHASE_CTS),)
+CT := $(firstword $(phase_inputs))
+phase_labels := $(foreach k,$(phase_ids),$(OUT)/phases/$(k)/labels.nii.gz)
+else
+LABELS := $(firstword $(phase_inputs))
+phase_labels := $(wordlist 2,$(words $(phase_inputs)),$(phase_inputs))
+endif
+DRIVE := surface
+SCENE ?= pipeline/scenes/breathing_cycle.json
+endif
+
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
-END_LABELS_FILE := $(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS))
+END_LABELS_FILE := $(if $(phase_inputs),$(START_LABELS),$(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS)))
 COMPARE_LABELS  ?= $(END_LABELS_FILE)
 DRIVE ?=
 EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $(END_LABELS_FILE),surface,calibrated)))
@@ -58,7 +88,7 @@ DISPLACEMENT := $(OUT)/register/displacement.mha
 DROP_THIN ?= 1
 else ifeq ($(EFFECTIVE_DRIVE),surface)
 SCENE ?= pipeline/scenes/surface_driven.json
-TARGET := $(END_LABELS_FILE)
+TARGET := $(if $(phase_inputs),$(subst $(space),$(comma),$(strip $(phase_labels) $(START_LABELS))),$(END_LABELS_FILE))
 DROP_THIN ?= 1
 else
 SCENE ?= pipeline/scenes/seed001_inspiration.json
@@ -68,11 +98,10 @@ DROP_THIN ?= 0
 endif
 
 common   = --threads $(THREADS)
-comma := ,
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED)) $(if $(TUMOR_RTSTRUCT),--tumor-rtstruct $(TUMOR_RTSTRUCT)) $(if $(TUMOR_ROI),--roi $(TUMOR_ROI))
 vox_args = $(if $(CT),--ct $(CT)) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
-cmp_args = $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB)) $(if $(CT),--start-ct $(CT))$(if $(and $(CT),$(END_CT)), --end-ct $(END_CT))
+cmp_args = $(if $(PHASE_LANDMARKS),--phase-landmarks $(PHASE_LANDMARKS)) $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB)) $(if $(CT),--start-ct $(CT))$(if $(and $(CT),$(END_CT)), --end-ct $(END_CT))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
 
@@ -127,8 +156,8 @@ segment_deps     = $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(TUMOR_RTSTRU
 segment_end_deps = $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
-simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(TARGET) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
-compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB)) $(BIN)/lungmps-compare
+simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
+compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
 summary_segment = $(OUT)/segment/segment.json
 summary_segment_end = $(OUT)/segment_end/segment.json
 summary_register = $(OUT)/register/register.json
@@ -150,6 +179,14 @@ $(OUT)/segment/labels.nii.gz: $(OUT)/segment/segment.json ;
 $(OUT)/segment_end/segment.json: $(segment_end_deps) $(OUT)/.args/segment_end
 	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
+
+# The phases after the first (PHASE_CTS): one segment stage each, phases/KK/.
+define phase_segment_rule
+$(OUT)/phases/$(1)/segment.json: $(2) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment_end
+	$(BIN)/lungmps-segment --ct $(2) --out $$(@D) $(common) $(seg_opts)
+$(OUT)/phases/$(1)/labels.nii.gz: $(OUT)/phases/$(1)/segment.json ;
+endef
+$(if $(PHASE_CTS),$(foreach k,$(phase_ids),$(eval $(call phase_segment_rule,$(k),$(word $(shell expr $(k:0%=%) + 1),$(phase_inputs))))))
 
 $(OUT)/register/register.json: $(register_deps) $(OUT)/.args/register
 	$(BIN)/lungmps-register --start-ct $(CT) --end-ct $(END_CT) --start-labels $(OUT)/segment/labels.nii.gz \

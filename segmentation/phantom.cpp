@@ -157,7 +157,14 @@ ThoraxPhantom::Tissue ThoraxPhantom::static_tissue(const Vec3d& p) const {
   return {40.f, kBackground};
 }
 
-Vec3d ThoraxPhantom::displacement(const Vec3d& X) const { return scaled(ref_displacement(to_ref(X))); }
+Breath breath_of(Phase p) { return p == Phase::exhale ? Breath{0, 0, 0} : Breath{1, 1, 1}; }
+
+Breath cycle_phase(int k, int n, double h) {
+  const double th = 2 * kPi * double(k) / double(n), a = 0.5 * (1 - std::cos(th));
+  return {a, a + 0.5 * h * std::sin(th), a};
+}
+
+Vec3d ThoraxPhantom::displacement(const Vec3d& X, const Breath& b) const { return scaled(ref_displacement(to_ref(X), b)); }
 
 Vec3d ThoraxPhantom::inhale_to_exhale(const Vec3d& x) const { return scaled(ref_inhale_to_exhale(to_ref(x))); }
 
@@ -208,32 +215,32 @@ PhantomSpec vary_patient(PhantomSpec base, std::uint64_t seed) {
   throw std::runtime_error("vary_patient: no place for the tumor found (seed " + std::to_string(seed) + ")");
 }
 
-Vec3d ThoraxPhantom::ref_displacement(const Vec3d& X) const {
+Vec3d ThoraxPhantom::ref_displacement(const Vec3d& X, const Breath& b) const {
   const double w = smoothstep((kFieldTopZ - X[2]) / (kFieldTopZ - kFieldBottomZ));
   const double yp = kLungCy + kLungB, ya = kLungCy - kLungB;
-  return {spec_.lr_expansion_mm * X[0] / (kLungCx + kLungA),
-          -spec_.ap_expansion_mm * (yp - X[1]) / (yp - ya),
-          -spec_.diaphragm_descent_mm * w};
+  return {b.lr * (spec_.lr_expansion_mm * X[0] / (kLungCx + kLungA)),
+          b.ap * (-spec_.ap_expansion_mm * (yp - X[1]) / (yp - ya)),
+          b.si * (-spec_.diaphragm_descent_mm * w)};
 }
 
-double ThoraxPhantom::jacobian(const Vec3d& X) const {
+double ThoraxPhantom::jacobian(const Vec3d& X, const Breath& br) const {
   const double h = 0.5;
   double J[3][3];
   for (int c = 0; c < 3; ++c) {
     Vec3d a = X, b = X;
     a[c] -= h;
     b[c] += h;
-    const auto ua = ref_displacement(a), ub = ref_displacement(b);
+    const auto ua = ref_displacement(a, br), ub = ref_displacement(b, br);
     for (int r = 0; r < 3; ++r) J[r][c] = (r == c ? 1.0 : 0.0) + (ub[r] - ua[r]) / (2 * h);
   }
   return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) - J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
          J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
 }
 
-Vec3d ThoraxPhantom::ref_inhale_to_exhale(const Vec3d& x) const {
+Vec3d ThoraxPhantom::ref_inhale_to_exhale(const Vec3d& x, const Breath& b) const {
   Vec3d X = x;
   for (int it = 0; it < 30; ++it) {
-    const auto u = ref_displacement(X);
+    const auto u = ref_displacement(X, b);
     const Vec3d next{x[0] - u[0], x[1] - u[1], x[2] - u[2]};
     const double e = std::fabs(next[0] - X[0]) + std::fabs(next[1] - X[1]) + std::fabs(next[2] - X[2]);
     X = next;
@@ -242,24 +249,24 @@ Vec3d ThoraxPhantom::ref_inhale_to_exhale(const Vec3d& x) const {
   return X;
 }
 
-ThoraxPhantom::Tissue ThoraxPhantom::tissue(const Vec3d& x, Phase phase) const {
+ThoraxPhantom::Tissue ThoraxPhantom::tissue(const Vec3d& x, const Breath& b) const {
   Tissue t;
-  if (phase == Phase::exhale) {
+  if (b.at_rest()) {
     if (lung_tissue(x, &t, true)) return t;
     return static_tissue(x);
   }
   // The tumor is stiff: it moves rigidly with the displacement of its centre.
-  const auto uc = ref_displacement(tumor_c_);
+  const auto uc = ref_displacement(tumor_c_, b);
   if (in_tumor({x[0] - uc[0], x[1] - uc[1], x[2] - uc[2]})) return {30.f, kTumor};
-  const Vec3d X = ref_inhale_to_exhale(x);
+  const Vec3d X = ref_inhale_to_exhale(x, b);
   if (lung_tissue(X, &t, false)) {
-    if (t.hu < -500 && t.label != kAirway) t.hu = float(-1000 + (t.hu + 1000) / jacobian(X));
+    if (t.hu < -500 && t.label != kAirway) t.hu = float(-1000 + (t.hu + 1000) / jacobian(X, b));
     return t;
   }
   return static_tissue(x);
 }
 
-PhantomCase ThoraxPhantom::make(Phase phase) const {
+PhantomCase ThoraxPhantom::make(const Breath& br, int noise_stream) const {
   PhantomCase c;
   c.ct = CtVolume(grid_);
   c.labels = LabelVolume(grid_);
@@ -270,17 +277,18 @@ PhantomCase ThoraxPhantom::make(Phase phase) const {
     for (std::size_t j = 0; j < grid_.size[1]; ++j) {
       for (std::size_t i = 0; i < grid_.size[0]; ++i) {
         const Vec3d centre = grid_.to_physical(double(i), double(j), double(k));
-        c.labels.at(i, j, std::size_t(k)) = tissue(to_ref(centre), phase).label;
+        c.labels.at(i, j, std::size_t(k)) = tissue(to_ref(centre), br).label;
         double sum = 0;
         for (int a = 0; a < ss; ++a)
           for (int b = 0; b < ss; ++b)
             for (int d = 0; d < ss; ++d) {
               const double fi = double(i) + (a + 0.5) / ss - 0.5, fj = double(j) + (b + 0.5) / ss - 0.5,
                            fk = double(k) + (d + 0.5) / ss - 0.5;
-              sum += tissue(to_ref(grid_.to_physical(fi, fj, fk)), phase).hu;
+              sum += tissue(to_ref(grid_.to_physical(fi, fj, fk)), br).hu;
             }
         const std::size_t lin = grid_.linear(i, j, std::size_t(k));
-        const std::uint64_t key = spec_.seed * 0x100000001b3ULL + (phase == Phase::inhale ? 0x8000000000ULL : 0) + lin;
+        const std::uint64_t stream = noise_stream == 0 ? 0 : 0x8000000000ULL * std::uint64_t(noise_stream);
+        const std::uint64_t key = spec_.seed * 0x100000001b3ULL + stream + lin;
         const double hu = sum / (ss * ss * ss) + spec_.noise_hu * gauss(key);
         c.ct.data[lin] = std::int16_t(std::lround(std::clamp(hu, -1024.0, 3071.0)));
       }
@@ -289,7 +297,7 @@ PhantomCase ThoraxPhantom::make(Phase phase) const {
   return c;
 }
 
-std::vector<Landmark> ThoraxPhantom::landmarks() const {
+std::vector<Landmark> ThoraxPhantom::landmarks(const Breath& b) const {
   // On a lattice of the patient frame (landmark_step_mm apart), taken where it falls in the lungs.
   std::vector<Landmark> out;
   const double s = spec_.landmark_step_mm / scale_;  // the step in the reference frame
@@ -300,12 +308,12 @@ std::vector<Landmark> ThoraxPhantom::landmarks() const {
         const Vec3d X{x + 0.5 * s, y + 0.5 * s, z + 0.5 * s};
         Tissue t;
         if (!lung_tissue(X, &t, true) || t.label == kAirway) continue;
-        const auto u = ref_displacement(t.label == kTumor ? tumor_c_ : X);
+        const auto u = ref_displacement(t.label == kTumor ? tumor_c_ : X, b);
         char name[32];
         std::snprintf(name, sizeof name, "p%04d", ++n);
         out.push_back({name, scaled(X), scaled({X[0] + u[0], X[1] + u[1], X[2] + u[2]})});
       }
-  const auto u = ref_displacement(tumor_c_);
+  const auto u = ref_displacement(tumor_c_, b);
   out.push_back({"tumor_centre", scaled(tumor_c_), scaled({tumor_c_[0] + u[0], tumor_c_[1] + u[1], tumor_c_[2] + u[2]})});
   return out;
 }

@@ -29,6 +29,9 @@ struct PhantomSpec {
   double anatomy_scale = 1;
   Vec3d tumor_centre_mm{85, 35, -50};
   double tumor_radius_mm = 15;
+  // Breathing cycle (--phases): the AP motion leads the SI motion on the way in and lags it on the
+  // way out by this fraction of its amplitude (a loop in the AP-SI plane: hysteresis).
+  double ap_hysteresis = 0.3;
 };
 
 // A different patient from a seed (deterministic): anatomy_scale in [0.88, 1.05], a tumor of radius
@@ -37,6 +40,16 @@ struct PhantomSpec {
 PhantomSpec vary_patient(PhantomSpec base, std::uint64_t seed);
 
 enum class Phase { exhale, inhale };
+
+// How far along the exhale -> inhale field each component of the motion is (0 exhale, 1 inhale).
+struct Breath {
+  double lr = 0, ap = 0, si = 0;
+  bool at_rest() const { return lr == 0 && ap == 0 && si == 0; }
+};
+Breath breath_of(Phase p);
+// Phase k of a cycle of n (k = 0 exhale, k = n/2 inhale): SI and LR follow (1 - cos 2 pi k/n) / 2,
+// AP the same plus ap_hysteresis / 2 sin(2 pi k/n).
+Breath cycle_phase(int k, int n, double ap_hysteresis);
 
 // Label values (the same as lungmps-segment writes).
 enum Label : std::uint8_t { kBackground = 0, kRightLung = 1, kLeftLung = 2, kAirway = 3, kTumor = 4 };
@@ -56,10 +69,14 @@ class ThoraxPhantom {
   explicit ThoraxPhantom(const PhantomSpec& spec = {});
   const ImageGrid& grid() const { return grid_; }
   const PhantomSpec& spec() const { return spec_; }
-  PhantomCase make(Phase phase) const;
-  std::vector<Landmark> landmarks() const;
+  PhantomCase make(Phase phase) const { return make(breath_of(phase), phase == Phase::inhale ? 1 : 0); }
+  // The state at breath b; noise_stream picks the CT noise (0 the exhale's, 1 the inhale's, k + 1 a
+  // cycle's phase k > 0).
+  PhantomCase make(const Breath& b, int noise_stream) const;
+  std::vector<Landmark> landmarks(const Breath& b = {1, 1, 1}) const;
   // The displacement field exhale -> inhale of lung tissue (mm), and its inverse map.
-  Vec3d displacement(const Vec3d& X) const;
+  Vec3d displacement(const Vec3d& X) const { return displacement(X, {1, 1, 1}); }
+  Vec3d displacement(const Vec3d& X, const Breath& b) const;
   Vec3d inhale_to_exhale(const Vec3d& x) const;
   Vec3d tumor_centre_mm() const { return scaled(tumor_c_); }
   double tumor_radius_mm() const { return scale_ * tumor_r_; }
@@ -75,12 +92,12 @@ class ThoraxPhantom {
   bool in_tumor(const Vec3d& X) const;
   Tissue static_tissue(const Vec3d& x) const;          // everything that does not move
   int lung_side(const Vec3d& X) const;                 // 1 right, 2 left, 0 none
-  Tissue tissue(const Vec3d& x, Phase phase) const;
-  double jacobian(const Vec3d& X) const;
+  Tissue tissue(const Vec3d& x, const Breath& b) const;
+  double jacobian(const Vec3d& X, const Breath& b) const;
   // The anatomy is defined at scale 1 (the reference frame): a patient point x is the reference
   // point x / scale, and the reference field u_ref gives u(x) = scale u_ref(x / scale).
-  Vec3d ref_displacement(const Vec3d& X) const;
-  Vec3d ref_inhale_to_exhale(const Vec3d& x) const;
+  Vec3d ref_displacement(const Vec3d& X, const Breath& b = {1, 1, 1}) const;
+  Vec3d ref_inhale_to_exhale(const Vec3d& x, const Breath& b = {1, 1, 1}) const;
   Vec3d to_ref(const Vec3d& x) const { return {x[0] / scale_, x[1] / scale_, x[2] / scale_}; }
   Vec3d scaled(const Vec3d& X) const { return {X[0] * scale_, X[1] * scale_, X[2] * scale_}; }
 

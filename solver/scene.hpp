@@ -80,10 +80,16 @@ struct ConstraintSpec {
 // particle stays close to its moving target and is never pulled across the body towards a far end
 // surface; not given, the end surface is the target from the start and the profile ramps the
 // stiffness instead.
+//
+// Optional via_sdf_mm (needs start_sdf_mm): targets passed on the way, each one field per label in
+// the labels' order: the target moves start -> via[0] -> ... -> via[m-1] -> end, each leg over an
+// equal share of the profile (leg k while the profile is in [k, k+1] / (m + 1)), so that one run
+// goes through the phases of a breathing cycle.
 struct TargetSurfaces {
   std::vector<std::uint8_t> labels;
   std::vector<Volume<float>> sdf_mm;
   std::vector<Volume<float>> start_sdf_mm;
+  std::vector<std::vector<Volume<float>>> via_sdf_mm;
   // Optional: distance (mm) to the airways; particles closer than `clearance_mm` at the start are
   // not pulled (the hila are tethered by the bronchi, not by the pleura).
   Volume<float> airway_distance_mm;

@@ -359,6 +359,10 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         throw UsageError("loads[" + std::to_string(li) + "] (target_surface) needs a target: give the end-state labels (--target-labels)");
       const auto& T = *targets;
       const bool morph = T.start_sdf_mm.size() == T.labels.size();
+      if (!T.via_sdf_mm.empty() && !morph)
+        throw UsageError("loads[" + std::to_string(li) + "] (target_surface): targets on the way (phases) need the start surfaces (--start-labels)");
+      for (const auto& v : T.via_sdf_mm)
+        if (v.size() != T.labels.size()) throw UsageError("TargetSurfaces: a via target has " + std::to_string(v.size()) + " fields for " + std::to_string(T.labels.size()) + " labels");
       if (packed_.empty()) {
         // The box the pulled particles can reach: their start positions and the end surfaces of
         // their labels, grown by 20 mm; the fields are packed on it only (end fields first, then
@@ -373,11 +377,15 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         };
         for (std::size_t i = 0; i < n; ++i)
           if (ps.surface[i] && T.index_of(ps.label[i]) < T.labels.size()) grow_box(ps.position(i));
-        for (const auto& f : T.sdf_mm)
+        auto grow_inside = [&](const Volume<float>& f) {  // the voxels inside a target surface
           for (std::size_t k = 0; k < f.grid.size[2]; ++k)
             for (std::size_t j = 0; j < f.grid.size[1]; ++j)
               for (std::size_t i = 0; i < f.grid.size[0]; ++i)
                 if (f.at(i, j, k) <= 0) grow_box(f.grid.to_physical(double(i), double(j), double(k)));
+        };
+        for (const auto& f : T.sdf_mm) grow_inside(f);
+        for (const auto& v : T.via_sdf_mm)
+          for (const auto& f : v) grow_inside(f);
         std::array<long, 3> blo{0, 0, 0}, bhi{long(g0.size[0]), long(g0.size[1]), long(g0.size[2])};
         if (lo_mm[0] <= hi_mm[0]) {
           double ilo[3] = {1e300, 1e300, 1e300}, ihi[3] = {-1e300, -1e300, -1e300};
@@ -398,8 +406,11 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
         for (const auto& f : T.sdf_mm) packed_.emplace_back(f, blo, bhi);
         if (morph)
           for (const auto& f : T.start_sdf_mm) packed_.emplace_back(f, blo, bhi);
+        for (const auto& v : T.via_sdf_mm)  // then the via targets, each in label order
+          for (const auto& f : v) packed_.emplace_back(f, blo, bhi);
       }
       TargetLoad tl;
+      tl.n_via = T.via_sdf_mm.size();
       tl.profile = ld.profile;
       tl.k_pa_per_m = ld.stiffness_pa_per_mm * 1e3;
       tl.max_pull_m = units::mm_to_si(ld.max_pull_mm);
@@ -409,6 +420,8 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
           throw UsageError("loads[" + std::to_string(li) + "] (target_surface) morph \"displacement\" needs a displacement field: give --target-displacement");
         if (!morph)
           throw UsageError("loads[" + std::to_string(li) + "] (target_surface) morph \"displacement\" needs the start surfaces (TargetSurfaces::start_sdf_mm)");
+        if (!T.via_sdf_mm.empty())
+          throw UsageError("loads[" + std::to_string(li) + "] (target_surface) morph \"displacement\" carries one start -> end leg: give one target, not phases");
         if (path_.data.empty()) path_ = *displacement_mm;
         tl.path = &path_;
       }
@@ -470,6 +483,7 @@ void Simulation::build_loads(const ParticleSet& ps, const TargetSurfaces* target
           tl.sdf0.push_back(f0);
           tl.phi0.push_back(units::mm_to_si(phi0_mm));
         }
+        for (std::size_t m = 0; m < tl.n_via; ++m) tl.via.push_back(&packed_[(2 + m) * T.labels.size() + k]);
         tl.nx.push_back(nrm[0]);
         tl.ny.push_back(nrm[1]);
         tl.nz.push_back(nrm[2]);
@@ -759,7 +773,16 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
       }
       w = s * s * s * s;
     }
-    const double d0 = tl.sdf0[q]->at(y, g0);
+    const GradientField* from = tl.sdf0[q];
+    if (tl.n_via) {
+      // Leg k of the m + 1 from the start through the via targets to the end: its two ends blended.
+      const double S = s * double(tl.n_via + 1);
+      const std::size_t leg = std::min(std::size_t(std::max(0.0, S)), tl.n_via);
+      w = std::clamp(S - double(leg), 0.0, 1.0);
+      if (leg > 0) from = tl.via[q * tl.n_via + leg - 1];
+      if (leg < tl.n_via) d = tl.via[q * tl.n_via + leg]->at(p, g);
+    }
+    const double d0 = from->at(y, g0);
     d = (1 - w) * d0 + w * d;
     for (int a = 0; a < 3; ++a) g[a] = (1 - w) * g0[a] + w * g[a];
     want = units::si_to_mm(tl.phi0[q]);

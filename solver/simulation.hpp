@@ -68,6 +68,8 @@ struct TargetLoad {
   std::vector<const GradientField*> sdf;    // per particle: its label's field
   std::vector<const GradientField*> sdf0;   // per particle: its label's start field (morph only)
   std::vector<double> phi0;                 // d_start(X_i) (m, morph only)
+  std::size_t n_via = 0;                    // targets passed on the way (TargetSurfaces::via_sdf_mm)
+  std::vector<const GradientField*> via;    // per particle and via target: via[q * n_via + m]
   bool morph = false;
   // morph "displacement": the start surface is carried by s u (mm, start grid: x + u(x) is where
   // start point x goes), d = (1 - s^4) d_start(psi_s(x)) + s^4 d_end(x), psi_s the inverse of

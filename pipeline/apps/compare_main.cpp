@@ -142,6 +142,8 @@ int main(int argc, char** argv) {
                  {"landmarks-voxels", "", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels", false},
                  {"landmarks-dirlab", "START,END", "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels", false},
                  {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false},
+                 {"phase-landmarks", "F1,F2,..", "a run through phases (simulate --target-labels P1,..,PN): landmark pairs start -> phase k "
+                                                 "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase", false},
                  {"frame-labels", "", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)", false},
                  {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
                  {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
@@ -524,6 +526,105 @@ int main(int argc, char** argv) {
                                    line_plot_svg("Tumor centroid displacement over time (tumor_trajectory.csv)", "time (s)",
                                                  "centroid displacement (mm)", series)))
           plots.push_back(pf);
+      }
+    }
+    // A run through phases (simulate.json target_phases): at the frame of each phase, the tumor's
+    // centroid (the start labels' plus the particles' centroid shift) against the phase's segmented
+    // tumor, and the landmarks of that phase (--phase-landmarks); phases.csv and tumor_cycle.svg.
+    if (!simdir.empty() && fs::exists(fs::path(simdir) / "simulate.json")) {
+      const auto sj = read_json_file((fs::path(simdir) / "simulate.json").string());
+      const auto& tp = sj["results"].contains("target_phases") ? sj["results"]["target_phases"] : nlohmann::json(nullptr);
+      std::vector<std::string> lm_files;
+      if (ctx.has("phase-landmarks")) {
+        std::stringstream ss(ctx.arg("phase-landmarks"));
+        for (std::string f; std::getline(ss, f, ',');) lm_files.push_back(f);
+        if (!tp.is_array()) throw UsageError("--phase-landmarks: " + simdir + " is not a run through phases (simulate.json has no target_phases)");
+        if (lm_files.size() != tp.size())
+          throw UsageError("--phase-landmarks: " + std::to_string(lm_files.size()) + " files for " + std::to_string(tp.size()) + " phases");
+      }
+      if (tp.is_array()) {
+        if (!has_start) throw UsageError(simdir + " ran through phases: give --start-labels (the phases' tumors are judged against its)");
+        const auto c0 = seg::label_stats(start, 4);
+        std::string csv = "phase,time_s,labels,tumor_shift_simulated_x_mm,tumor_shift_simulated_y_mm,tumor_shift_simulated_z_mm,"
+                          "tumor_shift_segmented_x_mm,tumor_shift_segmented_y_mm,tumor_shift_segmented_z_mm,tumor_error_mm,landmarks,landmark_error_mm,no_motion_mm\n";
+        nlohmann::json rows = nlohmann::json::array();
+        Series sim_si{"simulated SI (z)", {}, {}, "#d62728", false, false, {}}, sim_ap{"simulated AP (y)", {}, {}, "#2ca02c", false, false, {}};
+        Series seg_si{"phases' tumor SI (z)", {}, {}, "#d62728", true, true, {}}, seg_ap{"phases' tumor AP (y)", {}, {}, "#2ca02c", true, true, {}};
+        for (const auto& r : tumor_track) {
+          sim_si.x.push_back(r[0]), sim_si.y.push_back(r[3]);
+          sim_ap.x.push_back(r[0]), sim_ap.y.push_back(r[2]);
+        }
+        std::vector<double> tumor_err;
+        for (std::size_t k = 0; k < tp.size(); ++k) {
+          const auto& ph = tp[k];
+          if (ph["time_s"].is_null()) throw InputError(simdir + "/simulate.json: target phase " + std::to_string(k + 1) + " was not reached");
+          const double t = ph["time_s"].get<double>();
+          const std::string lf = ph["labels"].get<std::string>();
+          ctx.add_input("phase_labels_" + std::to_string(k + 1), lf);
+          const auto seg_k = seg::label_stats(seg::read_labels(lf), 4);
+          nlohmann::json row = {{"phase", k + 1}, {"time_s", t}, {"labels", lf}};
+          std::string cells;
+          char b[256];
+          if (c0.voxels && seg_k.voxels && !tumor_track.empty()) {
+            const Vec3d sim_shift = track_at(tumor_track, t);
+            Vec3d seg_shift;
+            double e2 = 0;
+            for (int a = 0; a < 3; ++a) {
+              seg_shift[std::size_t(a)] = seg_k.centroid_mm[std::size_t(a)] - c0.centroid_mm[std::size_t(a)];
+              e2 += std::pow(sim_shift[std::size_t(a)] - seg_shift[std::size_t(a)], 2);
+            }
+            tumor_err.push_back(std::sqrt(e2));
+            row["tumor_shift_simulated_mm"] = sim_shift;
+            row["tumor_shift_segmented_mm"] = seg_shift;
+            row["tumor_error_mm"] = std::sqrt(e2);
+            std::snprintf(b, sizeof b, "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f", sim_shift[0], sim_shift[1], sim_shift[2], seg_shift[0], seg_shift[1],
+                          seg_shift[2], std::sqrt(e2));
+            cells = b;
+            seg_si.x.push_back(t), seg_si.y.push_back(seg_shift[2]);
+            seg_ap.x.push_back(t), seg_ap.y.push_back(seg_shift[1]);
+          } else {
+            cells = ",,,,,,";
+          }
+          if (!lm_files.empty()) {
+            if (!ph.contains("frame")) throw InputError(simdir + "/simulate.json: target phase " + std::to_string(k + 1) + " has no frame");
+            ctx.add_input("phase_landmarks_" + std::to_string(k + 1), lm_files[k]);
+            const DisplacementField fk = state_field((fs::path(simdir) / ph["frame"].get<std::string>()).string());
+            std::vector<double> err, base;
+            for (const auto& p : read_point_pairs_csv(lm_files[k])) {
+              Vec3d d;
+              if (!fk.at(p.a, &d)) continue;
+              double e = 0, n = 0;
+              for (int a = 0; a < 3; ++a) {
+                e += std::pow(p.a[std::size_t(a)] + d[std::size_t(a)] - p.b[std::size_t(a)], 2);
+                n += std::pow(p.a[std::size_t(a)] - p.b[std::size_t(a)], 2);
+              }
+              err.push_back(std::sqrt(e));
+              base.push_back(std::sqrt(n));
+            }
+            if (err.empty()) throw InputError(lm_files[k] + ": no landmark lies inside the particle set");
+            row["landmarks"] = {{"error_mm", stats(err)}, {"no_motion_mm", stats(base)}};
+            std::snprintf(b, sizeof b, ",%zu,%.3f,%.3f", err.size(), row["landmarks"]["error_mm"]["mean"].get<double>(),
+                          row["landmarks"]["no_motion_mm"]["mean"].get<double>());
+            cells += b;
+          } else {
+            cells += ",,,";
+          }
+          std::snprintf(b, sizeof b, "%zu,%.4f,", k + 1, t);
+          csv += b + lf + "," + cells + "\n";
+          rows.push_back(row);
+        }
+        write_text_atomic(ctx.output("phases.csv"), csv);
+        ctx.add_output("phases.csv");
+        rep["phases"] = {{"phases", rows}};
+        if (!tumor_err.empty()) {
+          rep["phases"]["tumor_error_mm"] = stats(tumor_err);
+          ctx.log.info("phases: tumor centroid error over " + std::to_string(tumor_err.size()) + " phases: mean " + mm(stats(tumor_err)["mean"]) +
+                       " mm, max " + mm(stats(tumor_err)["max"]) + " mm");
+          for (auto& pf : write_plot(ctx.out.string(), "tumor_cycle",
+                                     line_plot_svg("Tumor centroid over the breathing cycle",
+                                                   "time (s)", "centroid displacement from the start (mm)", {sim_si, sim_ap, seg_si, seg_ap})))
+            plots.push_back(pf);
+        }
       }
     }
     // Markers against measured trajectories.

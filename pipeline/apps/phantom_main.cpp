@@ -1,6 +1,8 @@
 // lungmps-phantom: writes the digital thorax phantom (end-exhale and end-inhale CT, true label
 // maps, true corresponding points) that sample_ct/ holds.
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 
 #include "particles/config.hpp"
 #include "particles/error.hpp"
@@ -37,9 +39,13 @@ int main(int argc, char** argv) {
                         Range::closed(-200, 200), "tumor centre at exhale (LPS); must lie inside a lung");
     spec.tumor_centre_mm = {tc[0], tc[1], tc[2]};
     spec.tumor_radius_mm = r.number("tumor_radius_mm", spec.tumor_radius_mm, Range::closed(3, 30));
+    spec.ap_hysteresis = r.number("ap_hysteresis", spec.ap_hysteresis, Range::closed(0, 1),
+                                  "--phases: AP leads SI on the way in and lags on the way out by this fraction");
   };
   def.options = {{"seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
-                                   "(overriding --params)", false}};
+                                   "(overriding --params)", false},
+                 {"phases", "N", "a breathing cycle of N phases (2-20) instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
+                                 "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", false}};
   def.run = [&](StageContext& ctx) {
     if (ctx.has("seed")) {
       const auto v = parse_number_list("seed", ctx.arg("seed"));
@@ -54,15 +60,46 @@ int main(int argc, char** argv) {
     ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
                  std::to_string(g.size[2]) + " voxels");
     nlohmann::json phases = nlohmann::json::object();
-    for (auto phase : {seg::Phase::exhale, seg::Phase::inhale}) {
-      const std::string n = phase == seg::Phase::exhale ? "exhale" : "inhale";
-      const auto c = ph.make(phase);
-      write_atomic(ctx.output(n + "_ct.nii.gz"), [&](const std::string& t) { seg::write_ct(t, c.ct); });
-      write_atomic(ctx.output(n + "_labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, c.labels); });
-      ctx.add_output(n + "_ct.nii.gz");
-      ctx.add_output(n + "_labels.nii.gz");
-      phases[n] = seg::label_report(c.labels);
-      ctx.log.info(n + ": written");
+    if (ctx.has("phases")) {
+      const auto v = parse_number_list("phases", ctx.arg("phases"));
+      if (v.size() != 1 || v[0] != std::floor(v[0]) || v[0] < 2 || v[0] > 20) throw UsageError("--phases: give an integer from 2 to 20");
+      const int n = int(v[0]);
+      std::filesystem::create_directories(ctx.out / "phases");
+      std::string table = "# lungmps-phantom --phases: amplitude of each motion component (0 exhale, 1 inhale) and the true tumor centre (mm, LPS)\n"
+                          "phase,lr,ap,si,tumor_x_mm,tumor_y_mm,tumor_z_mm\n";
+      const auto tc = ph.tumor_centre_mm();
+      for (int k = 0; k < n; ++k) {
+        const auto b = seg::cycle_phase(k, n, spec.ap_hysteresis);
+        char name[32];
+        std::snprintf(name, sizeof name, "phases/phase_%02d", k);
+        const auto c = ph.make(b, k == 0 ? 0 : k + 1);
+        write_atomic(ctx.output(std::string(name) + "_ct.nii.gz"), [&](const std::string& t) { seg::write_ct(t, c.ct); });
+        write_atomic(ctx.output(std::string(name) + "_labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, c.labels); });
+        std::vector<PointPair> pairs;
+        for (const auto& l : ph.landmarks(b)) pairs.push_back({l.name, l.exhale, l.inhale});
+        write_text_atomic(ctx.output(std::string(name).replace(7, 6, "landmarks_") + ".csv"), point_pairs_csv(pairs));
+        for (const char* f : {"_ct.nii.gz", "_labels.nii.gz"}) ctx.add_output(std::string(name) + f);
+        ctx.add_output(std::string(name).replace(7, 6, "landmarks_") + ".csv");
+        const auto u = ph.displacement(tc, b);
+        char row[256];
+        std::snprintf(row, sizeof row, "%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", k, b.lr, b.ap, b.si, tc[0] + u[0], tc[1] + u[1], tc[2] + u[2]);
+        table += row;
+        phases[name + 7] = seg::label_report(c.labels);
+        ctx.log.progress(double(k + 1) / n, "phase " + std::to_string(k) + " of " + std::to_string(n) + " written");
+      }
+      write_text_atomic(ctx.output("phases/phases.csv"), table);
+      ctx.add_output("phases/phases.csv");
+    } else {
+      for (auto phase : {seg::Phase::exhale, seg::Phase::inhale}) {
+        const std::string n = phase == seg::Phase::exhale ? "exhale" : "inhale";
+        const auto c = ph.make(phase);
+        write_atomic(ctx.output(n + "_ct.nii.gz"), [&](const std::string& t) { seg::write_ct(t, c.ct); });
+        write_atomic(ctx.output(n + "_labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, c.labels); });
+        ctx.add_output(n + "_ct.nii.gz");
+        ctx.add_output(n + "_labels.nii.gz");
+        phases[n] = seg::label_report(c.labels);
+        ctx.log.info(n + ": written");
+      }
     }
     std::vector<PointPair> pairs;
     for (const auto& l : ph.landmarks()) pairs.push_back({l.name, l.exhale, l.inhale});

@@ -126,7 +126,8 @@ int main(int argc, char** argv) {
                  {"scene", "FILE", "scene JSON (schema_version 1)", true},
                  {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
                  {"resume", "", "continue from DIR/checkpoint.bin", false},
-                 {"target-labels", "FILE", "end-state label map for target_surface loads (each label pulled to its own surface)", false},
+                 {"target-labels", "FILE[,..]", "end-state label map for target_surface loads (each label pulled to its own surface); several, "
+                                                "comma-separated: the phases the target passes through in order, the last the end (a breathing cycle)", false},
                  {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
                  {"target-displacement", "FILE", "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement constraints", false},
                  {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
@@ -144,9 +145,22 @@ int main(int argc, char** argv) {
     TargetSurfaces targets;
     if (ctx.has("start-labels") && !ctx.has("target-labels"))
       throw UsageError("--start-labels needs --target-labels (it only sets where the target surfaces start)");
+    std::vector<std::string> target_files;
     if (ctx.has("target-labels")) {
-      ctx.add_input("target_labels", ctx.arg("target-labels"));
-      const auto end = seg::read_labels(ctx.arg("target-labels"));
+      std::stringstream tl(ctx.arg("target-labels"));
+      for (std::string f; std::getline(tl, f, ',');)
+        if (!f.empty()) target_files.push_back(f);
+      if (target_files.empty()) throw UsageError("--target-labels: no file given");
+      if (target_files.size() > 1 && !ctx.has("start-labels"))
+        throw UsageError("--target-labels with " + std::to_string(target_files.size()) + " phases needs --start-labels (where the cycle starts)");
+    }
+    if (ctx.has("target-labels")) {
+      for (std::size_t m = 0; m < target_files.size(); ++m)
+        ctx.add_input(target_files.size() == 1 ? std::string("target_labels") : "target_labels_" + std::to_string(m + 1), target_files[m]);
+      const auto end = seg::read_labels(target_files.back());
+      std::vector<LabelVolume> via;  // the phases before the last, on the end grid
+      for (std::size_t m = 0; m + 1 < target_files.size(); ++m) via.push_back(seg::resample_nearest(seg::read_labels(target_files[m]), end.grid));
+      targets.via_sdf_mm.resize(via.size());
       LabelVolume start_labels;
       if (ctx.has("start-labels")) {
         ctx.add_input("start_labels", ctx.arg("start-labels"));
@@ -171,6 +185,12 @@ int main(int argc, char** argv) {
         if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)] || !pulled[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
         targets.sdf_mm.push_back(seg::surface_signed_distance_mm(pleural(seg::select_label(end, std::uint8_t(l)))));
+        for (std::size_t m = 0; m < via.size(); ++m) {
+          const auto mask = pleural(seg::select_label(via[m], std::uint8_t(l)));
+          if (std::find(mask.data.begin(), mask.data.end(), std::uint8_t(1)) == mask.data.end())
+            throw InputError(target_files[m] + ": has no voxel of label " + std::to_string(l) + ", which the particles carry and the last phase has");
+          targets.via_sdf_mm[m].push_back(seg::surface_signed_distance_mm(mask));
+        }
         // The start surface of the same label: from the start label map when given (on the end
         // grid), so that the particles keep their offsets from the true start surface and move by
         // the surface's motion; otherwise from the particles themselves (their lattice cells on the
@@ -219,7 +239,9 @@ int main(int argc, char** argv) {
                      std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
       }
       if (targets.labels.empty())
-        throw InputError(ctx.arg("target-labels") + ": shares no label with the particles that a target_surface load pulls");
+        throw InputError(target_files.back() + ": shares no label with the particles that a target_surface load pulls");
+      if (!via.empty())
+        ctx.log.info("target surface: " + std::to_string(target_files.size()) + " phases in order, each leg an equal share of the profile");
       if (cnt[3]) {
         targets.airway_distance_mm = seg::signed_distance_mm(seg::select_label(end, 3));
         targets.clearance_mm = 10;
@@ -548,6 +570,31 @@ int main(int argc, char** argv) {
       const auto p = marker_position_mm(sim, mkr);
       markers[mkr.name] = {{"final_mm", p}, {"displacement_mm", {p[0] - mkr.position_mm[0], p[1] - mkr.position_mm[1], p[2] - mkr.position_mm[2]}}};
     }
+    // A target through phases: when it reaches each and the frame written then (frames are written
+    // every frame_interval_s: a phase between two is named with a warning).
+    nlohmann::json phases = nullptr;
+    if (target_files.size() > 1) {
+      phases = nlohmann::json::array();
+      const solver::LoadSpec* tl = nullptr;
+      for (const auto& ld : scene.loads)
+        if (ld.type == "target_surface" && !tl) tl = &ld;
+      const auto times = phase_times(tl->profile, target_files.size(), scene.end_time_s);
+      for (std::size_t ph = 0; ph < times.size(); ++ph) {
+        const double t = times[ph];
+        nlohmann::json row = {{"phase", ph + 1}, {"labels", target_files[ph]}, {"time_s", std::isnan(t) ? nlohmann::json(nullptr) : nlohmann::json(t)}};
+        if (!std::isnan(t)) {
+          const long f = std::lround(t / scene.frame_interval_s);
+          char name[64];
+          std::snprintf(name, sizeof name, "frames/frame_%06ld.vtu", f);
+          if (std::fabs(double(f) * scene.frame_interval_s - t) < 1e-6 && fs::exists(ctx.out / name)) row["frame"] = name;
+          else ctx.log.warn("target phase " + std::to_string(ph + 1) + " (" + target_files[ph] + ") is reached at t = " + std::to_string(t) +
+                            " s, between frames: set output.frame_interval_s to divide the phase interval");
+        } else {
+          ctx.log.warn("target phase " + std::to_string(ph + 1) + " (" + target_files[ph] + ") is not reached by time.end_s");
+        }
+        phases.push_back(row);
+      }
+    }
     ctx.results = {{"status", "complete"},
                    {"formulation", sim.formulation().name()},
                    {"integrator", scene.integrator},
@@ -584,6 +631,7 @@ int main(int argc, char** argv) {
                    {"labels", motion_summary(sim, ps)},
                    {"markers", markers},
                    {"frames", drv.frame_times.size()},
+                   {"target_phases", phases},
                    {"calibration", calibration}};
     ctx.log.info(std::to_string(s.step) + " steps, " + std::to_string(pss / 1e6) + " M particle-steps/s, max displacement " +
                  std::to_string(units::si_to_mm(umax)) + " mm");

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 
+#include "particles/error.hpp"
 #include "pipeline/compare_ops.hpp"
 #include "test_env.hpp"
 
@@ -109,4 +110,20 @@ TEST(CompareOps, StageSummariesFollowTheRunsOwnInputs) {
   EXPECT_EQ(w, (std::map<std::string, double>{{"seg", 1}, {"sim", 3}, {"vox", 2}}));
   EXPECT_EQ(got.size(), 3u);
   fs::remove_all(d);
+}
+
+// A centroid track is read linearly between its samples and held at its ends; an empty one is an
+// input error.
+TEST(CompareOps, TrackAtInterpolatesAndHolds) {
+  const std::vector<std::array<double, 4>> tr = {{0.0, 0, 0, 0}, {1.0, 1, -2, 4}, {3.0, 3, -2, 0}};
+  const auto a = track_at(tr, 0.25);
+  EXPECT_NEAR(a[0], 0.25, 1e-12);
+  EXPECT_NEAR(a[1], -0.5, 1e-12);
+  EXPECT_NEAR(a[2], 1.0, 1e-12);
+  const auto b = track_at(tr, 2.0);
+  EXPECT_NEAR(b[0], 2.0, 1e-12);
+  EXPECT_NEAR(b[2], 2.0, 1e-12);
+  EXPECT_NEAR(track_at(tr, -1)[2], 0.0, 1e-12);
+  EXPECT_NEAR(track_at(tr, 9)[0], 3.0, 1e-12);
+  EXPECT_THROW(track_at({}, 1.0), InputError);
 }

@@ -76,3 +76,23 @@ TEST(SimSummary, ParticlesByLabelInLabelOrder) {
   EXPECT_EQ(by[2].first, 4);
   EXPECT_EQ(by[2].second.size(), 4u);
 }
+
+// A target through 10 phases on a linear 4 s profile reaches phase k at 0.4 k s; on the cosine
+// ramp ("smoothstep") at T / pi acos(1 - 2 k / M); a phase beyond end_s is NaN.
+TEST(SimSummary, PhaseTimesWhereTheProfileReachesEachLeg) {
+  solver::Profile lin;
+  lin.kind = "linear";
+  lin.ramp_s = 4;
+  const auto t = phase_times(lin, 10, 4.4);
+  ASSERT_EQ(t.size(), 10u);
+  for (std::size_t k = 0; k < 10; ++k) EXPECT_NEAR(t[k], 0.4 * double(k + 1), 1e-8) << k;
+  solver::Profile cosr;
+  cosr.kind = "smoothstep";
+  cosr.ramp_s = 2;
+  const auto c = phase_times(cosr, 4, 3);
+  // (to 1e-5 s: the cosine is flat at its end, where 1 - 1e-12 is reached 1.3 us early)
+  for (std::size_t k = 0; k < 4; ++k) EXPECT_NEAR(c[k], 2 / M_PI * std::acos(1 - 2 * double(k + 1) / 4), 1e-5) << k;
+  const auto short_run = phase_times(lin, 10, 2.0);
+  EXPECT_NEAR(short_run[4], 2.0, 1e-8);
+  EXPECT_TRUE(std::isnan(short_run[5]));
+}

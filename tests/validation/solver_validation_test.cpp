@@ -321,6 +321,55 @@ TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMot
   EXPECT_EQ(res.acting, res.particles);
 }
 
+// target_surface through phases (a breathing cycle, TargetSurfaces::via_sdf_mm): a sphere's target
+// goes from its own surface out by 2 mm (phase 1), out by 3 mm (phase 2), and back to the start
+// (phase 3), each leg a third of a linear 1.5 s profile. At each phase's time the surface
+// particles sit at that phase's radius (within the penalty's shortfall and the lag of a moving
+// target), and at the end back where they began; without --start-labels a sequence is refused.
+TEST(SolverValidation, TargetSurfaceThroughPhasesVisitsEachInOrder) {
+  const double R0 = 8 * 5.0 + 2.5;  // mm
+  const auto ps = test::sphere(8, 5.0);
+  auto ball = [&](double dr) { return field_mm([=](double x, double y, double z) { return std::hypot(x, y, z) - R0 - dr; }); };
+  solver::TargetSurfaces t;
+  t.labels = {1};
+  t.start_sdf_mm = {ball(0)};
+  t.via_sdf_mm = {{ball(2.0)}, {ball(3.0)}};
+  t.sdf_mm = {ball(0)};
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "semi_implicit"}}},
+            {"time", {{"end_s", 1.8}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
+                                    {"profile", "linear"}, {"ramp_s", 1.5}}})}};
+  Simulation sim(ps, test::scene(j), &t);
+  auto surface_out = [&] {
+    const auto& m = sim.model();
+    double surf = 0;
+    int ns = 0;
+    for (std::size_t i = 0; i < m.n; ++i) {
+      if (!ps.surface[i]) continue;
+      const double r0 = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
+      const auto& st = sim.state();
+      surf += (std::sqrt(st.x[i] * st.x[i] + st.y[i] * st.y[i] + st.z[i] * st.z[i]) - r0) * 1e3;
+      ++ns;
+    }
+    return surf / ns;
+  };
+  const double want[3] = {2.0, 3.0, 0.0};
+  double got[3];
+  for (int k = 0; k < 3; ++k) {
+    while (sim.state().t < 0.5 * (k + 1) - 1e-9) sim.step();
+    got[k] = surface_out();
+  }
+  std::printf("target through phases: surface out %.3f, %.3f, %.3f mm at the phases (targets 2, 3, 0 mm)\n", got[0], got[1], got[2]);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(got[k], want[k], 0.3) << "phase " << k + 1;
+  run_to_end(sim);
+  EXPECT_NEAR(surface_out(), 0.0, 0.15);
+  solver::TargetSurfaces bad = t;
+  bad.start_sdf_mm.clear();
+  EXPECT_THROW(Simulation(ps, test::scene(j), &bad), UsageError);
+}
+
 // target_surface on a label embedded in another (a tumor in a lung): the inner ball's boundary
 // particles (face neighbours of the outer label, inside the body) are pulled from their start
 // surface to the same ball moved 3 mm along z, while the outer surface is held on its own start

@@ -1,0 +1,92 @@
+// A breathing cycle end to end (issue 20): lungmps-phantom --phases 10 (a known field per phase, one
+// tumor, AP hysteresis), every phase segmented from its CT, one simulation through phases 1..9 and
+// back to phase 0 (make run PHASE_CTS=...), compare at every phase: the tumor's centroid against
+// the phantom's truth and the phase's segmented tumor, the landmarks of each phase.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "test_env.hpp"
+
+namespace fs = std::filesystem;
+using namespace lungmps;
+
+namespace {
+// The data rows of a CSV with a header (lines starting with '#' skipped), as numbers where they are.
+std::vector<std::vector<std::string>> csv_rows(const fs::path& p) {
+  std::ifstream f(p);
+  std::vector<std::vector<std::string>> rows;
+  std::string line;
+  bool header = true;
+  while (std::getline(f, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (header) {
+      header = false;
+      continue;
+    }
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+}  // namespace
+
+TEST(BreathingCycle, TenPhasePhantomFromItsCtsTumorWithinOneAndAHalfMmOfTheTruthAtEveryPhase) {
+  const auto dir = test::scratch("cycle");
+  const std::string bin = test::bin_dir().string();
+  ASSERT_EQ(test::run(bin + "/lungmps-phantom --phases 10 --out " + (dir / "ph").string() + " 2>/dev/null"), 0);
+  const fs::path P = dir / "ph/phases";
+  std::string cts, lms;
+  char b[64];
+  for (int k = 0; k < 10; ++k) {
+    std::snprintf(b, sizeof b, "phase_%02d_ct.nii.gz", k);
+    cts += (k ? "," : "") + (P / b).string();
+    std::snprintf(b, sizeof b, "landmarks_%02d.csv", (k + 1) % 10);  // the simulation's order: 1..9, then 0
+    lms += (k ? "," : "") + (P / b).string();
+  }
+  const std::string cmd = "cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" + bin +
+                          " THREADS=2 SPACING=7 PHASE_CTS=" + cts + " PHASE_LANDMARKS=" + lms + " OUT=" + (dir / "run").string();
+  ASSERT_EQ(test::run(cmd + " > " + (dir / "make.txt").string() + " 2>&1"), 0) << test::slurp(dir / "make.txt");
+
+  const auto truth = csv_rows(P / "phases.csv");  // phase, lr, ap, si, true tumor centre x y z
+  const auto got = csv_rows(dir / "run/compare/phases.csv");
+  ASSERT_EQ(truth.size(), 10u);
+  ASSERT_EQ(got.size(), 10u) << test::slurp(dir / "run/compare/phases.csv");
+  double worst = 0, max_si = 0;
+  int max_si_phase = -1;
+  for (std::size_t r = 0; r < got.size(); ++r) {
+    const auto& g = got[r];
+    const int phase = int(r + 1) % 10;  // rows 1..9 are phases 1..9, row 10 phase 0
+    ASSERT_GE(g.size(), 13u);
+    EXPECT_NEAR(std::stod(g[1]), 0.4 * double(r + 1), 1e-6) << "phase time";
+    // The simulated centroid shift from the true start centre against the true centre of the phase.
+    double e2 = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double c0 = std::stod(truth[0][std::size_t(4 + a)]), ck = std::stod(truth[std::size_t(phase)][std::size_t(4 + a)]);
+      e2 += std::pow(c0 + std::stod(g[std::size_t(3 + a)]) - ck, 2);
+    }
+    const double e_truth = std::sqrt(e2), e_seg = std::stod(g[9]), lm = std::stod(g[11]), still = std::stod(g[12]);
+    std::printf("phase %d (t %.1f s): tumor %.3f mm from the truth, %.3f from the segmented tumor; landmarks %.3f mm (no motion %.3f)\n", phase,
+                std::stod(g[1]), e_truth, e_seg, lm, still);
+    EXPECT_LT(e_truth, 1.5) << "phase " << phase;
+    EXPECT_LT(e_seg, 1.5) << "phase " << phase;
+    EXPECT_LT(lm, 0.25 * still + 0.3) << "phase " << phase;
+    worst = std::max(worst, e_truth);
+    if (-std::stod(g[5]) > max_si) max_si = -std::stod(g[5]), max_si_phase = phase;
+  }
+  // The tumor goes down and comes back: deepest at inhale (phase 5), back at the start at the end.
+  EXPECT_EQ(max_si_phase, 5);
+  EXPECT_GT(max_si, 15.0);
+  EXPECT_LT(std::fabs(std::stod(got.back()[5])), 0.3);
+  EXPECT_TRUE(fs::exists(dir / "run/compare/tumor_cycle.svg"));
+  std::printf("breathing cycle: worst tumor centroid error against the truth %.3f mm over 10 phases\n", worst);
+  // The same command again runs nothing.
+  ASSERT_EQ(test::run(cmd + " > " + (dir / "make2.txt").string() + " 2>&1"), 0);
+  EXPECT_EQ(test::slurp(dir / "make2.txt").find("bin/lungmps-"), std::string::npos) << test::slurp(dir / "make2.txt");
+  fs::remove_all(dir);
+}
