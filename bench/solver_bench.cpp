@@ -5,11 +5,13 @@
 #include <omp.h>
 #include <malloc.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "particles/proc_status.hpp"
@@ -118,6 +120,7 @@ int main(int argc, char** argv) {
         const MemoryProbe probe;
         auto t0 = Clock::now();
         Simulation sim(ps, test::scene(scene_for(form, integ, kappa, 0.1)));
+        sim.thread_tuner().set_enabled(false);  // the row's thread count, not the tuner's
         const double setup = secs(t0, Clock::now());
         for (int t : {1, maxt}) {
           if (t > 1 && maxt == 1) break;
@@ -144,6 +147,7 @@ int main(int argc, char** argv) {
       if (!wanted(label)) return;
       const MemoryProbe probe;
       Simulation sim(ps, test::scene(scene));
+      sim.thread_tuner().set_enabled(false);
       sim.step();
       auto a = Clock::now();
       for (int k = 0; k < 10; ++k) sim.step();
@@ -158,6 +162,47 @@ int main(int argc, char** argv) {
       time_scene(std::string("tl_corrected hourglass ") + (alpha > 0 ? "alpha 0.1" : "off (no branch)"),
                  scene_for("tl_corrected", "symplectic_euler", 0, alpha));
   }
+  // A loaded machine: the same steps with a busy-loop competitor on one core (another process's
+  // work, here a thread spinning beside the team), at a small and a mid size: 1 thread, all
+  // threads, and the thread tuner (solver/threads.hpp: the team size chosen by measurement).
+  // OpenMP teams wait for their slowest member at every barrier: a member that shares its core
+  // with the competitor holds the team up for a scheduler slice.
+  for (int side : {11, 46}) {
+    const std::string name = "mps_song symplectic_euler, loaded machine";
+    if (!wanted(name) || maxt == 1) break;
+    const auto ps = test::block(side, side, side, 5.0);
+    for (bool loaded : {false, true}) {
+      std::atomic<bool> stop{false};
+      std::thread competitor;
+      if (loaded)
+        competitor = std::thread([&] {
+          volatile double x = 1;
+          while (!stop.load(std::memory_order_relaxed)) x = x * 1.0000001 + 1e-9;
+        });
+      for (int t : {1, maxt, 0}) {  // 0: the tuner, from all threads
+        omp_set_num_threads(t ? t : maxt);  // before the set-up: the pair loop's slabs are cut for it
+        Simulation sim(ps, test::scene(scene_for("mps_song", "symplectic_euler", 0, 0)));
+        sim.thread_tuner().set_enabled(t == 0);
+        sim.step();
+        int steps = 0;
+        auto a = Clock::now();
+        while (secs(a, Clock::now()) < (t ? 1.5 : 4.0)) {  // s per row (the tuner's longer: its first probes weigh less)
+          sim.step();
+          ++steps;
+        }
+        const double sps = steps / secs(a, Clock::now());
+        const auto& tu = sim.thread_tuner();
+        report({name + (loaded ? ", one core busy" : ", idle") + (t ? "" : ", tuner"), sim.model().n, t ? t : maxt, sps,
+                sps * double(sim.model().n), sps * double(sim.model().pairs.pairs()), 0, 0});
+        if (!t)
+          std::printf("    (tuner: %ld steps on 1 thread, %ld on %d, %ld switches)\n", tu.steps_on_one(), tu.steps_on_full(), maxt,
+                      tu.switches());
+      }
+      stop = true;
+      if (competitor.joinable()) competitor.join();
+    }
+  }
+  omp_set_num_threads(maxt);
   // The seed-size scene end to end: sample_ct at 5 mm with the seed 001 scene.
   if (wanted("seed001 sample_ct 5 mm end to end")) {
     const std::string dir = LUNGMPS_SOURCE_DIR_DEFAULT;

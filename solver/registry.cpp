@@ -34,7 +34,7 @@ std::unique_ptr<Formulation> make_formulation(const SceneConfig& sc) {
     StressModel sm = sc.stress_model == "linear" ? StressModel::linear
                      : sc.stress_model == "neo_hookean" ? StressModel::neo_hookean
                                                         : StressModel::svk;
-    return std::make_unique<TlCorrected>(sm, sc.hourglass_alpha);
+    return std::make_unique<TlCorrected>(sm, sc.hourglass_alpha, sc.gradient == "quadratic", sc.gradient == "quadratic_cell");
   }
   throw UsageError("formulation '" + sc.formulation + "' is not known (known: mps_song, tl_corrected)");
 }

@@ -110,6 +110,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
     if (sc.formulation == "tl_corrected") {
       sc.stress_model = f.choice("stress_model", "svk", stress_model_names(), "PK1 stress model");
       sc.hourglass_alpha = f.number("hourglass_alpha", 0.1, Range::closed(0, 10), "Ganzenmueller penalty (0: off)");
+      sc.gradient = f.choice("gradient", "linear", {"linear", "quadratic", "quadratic_cell"},
+                             "kernel-gradient correction: linear (first-order), quadratic (exact for quadratic fields: no soft surface layer), "
+                             "quadratic_cell (also each cell's strain gradient in the energy: beams in bending at few particles across)");
     }
     f.finish();
   }

@@ -5,7 +5,7 @@
 // {
 //   "schema_version": 1,
 //   "description": "...",
-//   "formulation": {"type": "mps_song"} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1},
+//   "formulation": {"type": "mps_song"} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1, "gradient": "linear"},
 //   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3},
 //   "time": {"end_s": 1.3},
 //   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
@@ -108,6 +108,7 @@ struct SceneConfig {
   std::string formulation = "mps_song";
   std::string stress_model = "svk";
   double hourglass_alpha = 0.1;
+  std::string gradient = "linear";  // tl_corrected: "linear" | "quadratic"
   std::string integrator = "semi_implicit";
   double safety = 0.5;
   double dt_s = 0;                        // 0: automatic

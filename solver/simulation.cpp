@@ -1,6 +1,9 @@
 #include "solver/simulation.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -74,7 +77,7 @@ inline void rotate_quaternion(double& qw, double& qx, double& qy, double& qz, do
 
 Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets,
                        const VectorVolume* displacement_mm)
-    : scene_(scene) {
+    : scene_(scene), tuner_(omp_get_max_threads()) {
   // Materials by label: every label the particles carry needs one.
   std::vector<int> mat_of_label(256, -1);
   for (std::size_t m = 0; m < scene_.materials.size(); ++m)
@@ -1190,6 +1193,23 @@ void Simulation::step_relax() {
 }
 
 void Simulation::step() {
+  // The full team is the caller's setting now (a stage's --threads, a bench row's).
+  if (omp_get_max_threads() != tuner_.max_threads()) tuner_.reset(omp_get_max_threads());
+  const int full = tuner_.max_threads(), team = tuner_.threads();
+  if (team != full) omp_set_num_threads(team);
+  const auto t0 = std::chrono::steady_clock::now();
+  struct Restore {  // the full team again, also when the watch throws
+    int full;
+    bool changed;
+    ~Restore() {
+      if (changed) omp_set_num_threads(full);
+    }
+  } restore{full, team != full};
+  step_body();
+  tuner_.record(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+}
+
+void Simulation::step_body() {
   const std::string& in = scene_.integrator;
   // The power at the start of this step is the one at the end of the last (same state and time).
   const double p_before = power_valid_ && last_power_t_ == state_.t ? last_power_ : external_power(state_, state_.t);

@@ -12,6 +12,7 @@
 #include "particles/particle_set.hpp"
 #include "solver/formulation.hpp"
 #include "solver/scene.hpp"
+#include "solver/threads.hpp"
 #include "solver/viscosity.hpp"
 
 namespace lungmps::solver {
@@ -151,8 +152,11 @@ class Simulation {
   const Viscosity* viscosity() const { return visc_.get(); }
   long total_steps() const { return total_steps_; }
 
-  // One integrator step; throws NumericalError from the stability watch.
+  // One integrator step; throws NumericalError from the stability watch. Its team size is the
+  // thread tuner's (threads.hpp; the full team when the tuner is off), restored after.
   void step();
+  ThreadTuner& thread_tuner() { return tuner_; }
+  const ThreadTuner& thread_tuner() const { return tuner_; }
   // The stability watch over positions, velocities and pair stretch (also run by step()).
   void check_state(bool pairs);
   // The most compressed and most stretched neighbour pairs (current over reference length) at the
@@ -201,6 +205,7 @@ class Simulation {
   void step_semi_implicit();
   void step_rk4();
   void step_relax();
+  void step_body();
 
   SceneConfig scene_;
   Model model_;
@@ -228,6 +233,7 @@ class Simulation {
   long total_steps_ = 0;
   std::vector<std::uint32_t> free_;  // particles with at least one free component
   PairExtremes extremes_;
+  ThreadTuner tuner_;
 };
 
 }  // namespace lungmps::solver

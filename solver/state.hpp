@@ -1,6 +1,7 @@
 #pragma once
 // The evolving state (SI) and the force accumulators, structure of arrays.
 #include <algorithm>
+#include <array>
 #include <vector>
 
 namespace lungmps::solver {
@@ -42,13 +43,33 @@ inline void for_each_particle(std::size_t n, Kernel&& k) {
   for (long i = 0; i < long(n); ++i) k(std::size_t(i));
 }
 
-// The same with a reduction of one double (energies, norms).
+// Sums over particles are taken over fixed blocks of kSumBlock particles, each in index order,
+// and the block sums added in block order: the same bits at any team size, so that the thread
+// count (which ThreadTuner may change between steps) never changes a result.
+constexpr std::size_t kSumBlock = 2048;
+
+// N sums at once: k(i, acc) adds particle i's terms to acc (std::array<double, N>).
+template <std::size_t N, typename Kernel>
+inline std::array<double, N> sums_over_particles(std::size_t n, Kernel&& k) {
+  const long nb = long((n + kSumBlock - 1) / kSumBlock);
+  std::vector<std::array<double, N>> part(std::size_t(nb), std::array<double, N>{});
+#pragma omp parallel for schedule(static)
+  for (long b = 0; b < nb; ++b) {
+    std::array<double, N> acc{};
+    const std::size_t end = std::min(n, std::size_t(b + 1) * kSumBlock);
+    for (std::size_t i = std::size_t(b) * kSumBlock; i < end; ++i) k(i, acc);
+    part[std::size_t(b)] = acc;
+  }
+  std::array<double, N> s{};
+  for (const auto& a : part)
+    for (std::size_t c = 0; c < N; ++c) s[c] += a[c];
+  return s;
+}
+
+// The same with one double (energies, norms).
 template <typename Kernel>
 inline double sum_over_particles(std::size_t n, Kernel&& k) {
-  double s = 0;
-#pragma omp parallel for schedule(static) reduction(+ : s)
-  for (long i = 0; i < long(n); ++i) s += k(std::size_t(i));
-  return s;
+  return sums_over_particles<1>(n, [&](std::size_t i, std::array<double, 1>& acc) { acc[0] += k(i); })[0];
 }
 
 }  // namespace lungmps::solver

@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace lungmps::solver {
@@ -21,6 +22,15 @@ inline M3 load(const std::vector<double>& v, std::size_t i) {
 inline void store(std::vector<double>& v, std::size_t i, const M3& a) {
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) v[9 * i + std::size_t(3 * r + c)] = a(r, c);
+}
+
+// Column k of a symmetric Hessian stored as (xx, yy, zz, xy, yz, zx).
+inline Eigen::Vector3d hcol(const double* h, int k) {
+  switch (k) {
+    case 0: return {h[0], h[3], h[5]};
+    case 1: return {h[3], h[1], h[4]};
+    default: return {h[5], h[4], h[2]};
+  }
 }
 
 // First Piola-Kirchhoff stress and energy density of F.
@@ -78,6 +88,80 @@ void TlCorrected::setup(const Model& m) {
     Eigen::FullPivLU<M3> lu(M);
     store(L_, a, lu.isInvertible() && std::fabs(M.determinant()) > 1e-12 * std::pow(M.norm(), 3) ? M3(lu.inverse()) : M3::Identity());
   });
+  if (quadratic_) {
+    if (cell_) {
+      dF_.assign(27 * m.n, 0);
+      Q_.assign(27 * m.n, 0);
+    }
+    quadratic_weights();
+  }
+}
+
+void TlCorrected::quadratic_weights() {
+  const Model& m = *m_;
+  using V9 = Eigen::Matrix<double, 9, 1>;
+  using M9 = Eigen::Matrix<double, 9, 9>;
+  auto basis = [&](double sx, double sy, double sz) {
+    V9 p;
+    p << sx, sy, sz, sx * sx, sy * sy, sz * sz, sx * sy, sy * sz, sz * sx;
+    return p;
+  };
+  // M_a over all neighbours (each pair once, to both ends: s_ba = -s_ab, the quadratic terms even).
+  std::vector<M9> M(m.n, M9::Zero());
+  for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t) {
+    const double sx = (m.X[b] - m.X[a]) / h_, sy = (m.Y[b] - m.Y[a]) / h_, sz = (m.Z[b] - m.Z[a]) / h_;
+    const double w = wendland_c2(h_ * std::sqrt(sx * sx + sy * sy + sz * sz), h_);
+    const V9 pab = basis(sx, sy, sz), pba = basis(-sx, -sy, -sz);
+    M[a] += m.volume[b] * w * pab * pab.transpose();
+    M[b] += m.volume[a] * w * pba * pba.transpose();
+  });
+  // A particle whose neighbourhood does not determine a quadratic (a sheet one or two sites thick:
+  // an eigenvalue of M_a below 1e-8 of the largest) keeps the first-order weights V_b L_a gradW_ab.
+  std::vector<M9> Minv(m.n);
+  std::vector<char> full(m.n, 0);
+  for_each_particle(m.n, [&](std::size_t a) {
+    Eigen::SelfAdjointEigenSolver<M9> es(M[a]);
+    const auto& ev = es.eigenvalues();
+    const double top = ev.maxCoeff();
+    full[a] = top > 0 && ev.minCoeff() > 1e-8 * top;
+    if (full[a]) Minv[a] = es.eigenvectors() * ev.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+  });
+  first_order_ = 0;
+  for (char c : full) first_order_ += !c;
+  const std::size_t np = m.pairs.index.size();
+  Gab_.assign(3 * np, 0);
+  Gba_.assign(3 * np, 0);
+  if (cell_) {
+    Hab_.assign(6 * np, 0);
+    Hba_.assign(6 * np, 0);
+  }
+  // The Hessian weights from the quadratic coefficients (p's last six: s_x^2 .. s_z s_x, s = r / h):
+  // H_xx = 2 c3 / h^2, H_yy = 2 c4 / h^2, H_zz = 2 c5 / h^2, H_xy = c6 / h^2, H_yz = c7 / h^2, H_zx = c8 / h^2.
+  auto hessian = [&](const V9& c, double* out) {
+    const double k = 1 / (h_ * h_);
+    out[0] = 2 * c[3] * k, out[1] = 2 * c[4] * k, out[2] = 2 * c[5] * k;
+    out[3] = c[6] * k, out[4] = c[7] * k, out[5] = c[8] * k;
+  };
+  for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t q) {
+    const double sx = (m.X[b] - m.X[a]) / h_, sy = (m.Y[b] - m.Y[a]) / h_, sz = (m.Z[b] - m.Z[a]) / h_;
+    const double w = wendland_c2(h_ * std::sqrt(sx * sx + sy * sy + sz * sz), h_);
+    // First order: G_ab = V_b L_a gradW_ab with gradW_ab = W'(r) (X_a - X_b)/r, G_ba = V_a L_b gradW_ba.
+    const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
+    const double r = Xab.norm();
+    const Eigen::Vector3d gW = wendland_c2_dr(r, h_) / r * Xab;
+    const V9 ca = full[a] ? V9(Minv[a] * (m.volume[b] * w * basis(sx, sy, sz))) : V9::Zero();
+    const V9 cb = full[b] ? V9(Minv[b] * (m.volume[a] * w * basis(-sx, -sy, -sz))) : V9::Zero();
+    const Eigen::Vector3d ga = full[a] ? Eigen::Vector3d(ca.head<3>() / h_) : Eigen::Vector3d(m.volume[b] * (load(L_, a) * gW));
+    const Eigen::Vector3d gb = full[b] ? Eigen::Vector3d(cb.head<3>() / h_) : Eigen::Vector3d(-m.volume[a] * (load(L_, b) * gW));
+    if (cell_) {  // a first-order particle has no Hessian (zeros): no cell term
+      if (full[a]) hessian(ca, &Hab_[6 * q]);
+      if (full[b]) hessian(cb, &Hba_[6 * q]);
+    }
+    for (int c = 0; c < 3; ++c) {
+      Gab_[3 * q + std::size_t(c)] = ga[c];
+      Gba_[3 * q + std::size_t(c)] = gb[c];
+    }
+  });
 }
 
 double TlCorrected::omega_max(const Model& m) const {
@@ -91,6 +175,51 @@ void TlCorrected::deformation(const State& s) {
   // A_a = -sum_b V_b x_ab (x) gradW_ab, each pair once ((b, a): x and gradW both change sign),
   // accumulated in F_; then F_a = A_a L_a^T.
   std::fill(F_.begin(), F_.end(), 0.0);
+  if (quadratic_) {
+    // F_a = sum_b (x_b - x_a) (x) G_ab, each pair once: b's term has -(x_b - x_a) and G_ba.
+    if (cell_) std::fill(dF_.begin(), dF_.end(), 0.0);
+    pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+      M3 Fa = M3::Zero();
+      std::array<M3, 3> dFa{M3::Zero(), M3::Zero(), M3::Zero()};
+      for (auto q = q0; q < q1; ++q) {
+        const std::size_t b = m.pairs.index[q];
+        const Eigen::Vector3d d(s.x[b] - s.x[a], s.y[b] - s.y[a], s.z[b] - s.z[a]);
+        Fa += d * Eigen::Vector3d(Gab_[3 * q], Gab_[3 * q + 1], Gab_[3 * q + 2]).transpose();
+        store(F_, b, load(F_, b) - d * Eigen::Vector3d(Gba_[3 * q], Gba_[3 * q + 1], Gba_[3 * q + 2]).transpose());
+        if (cell_) {
+          // dF_k = sum_b (x_b - x_a) (x) H_ab(:, k), the Hessian column k of each end.
+          for (int k = 0; k < 3; ++k) {
+            dFa[std::size_t(k)] += d * hcol(&Hab_[6 * q], k).transpose();
+            store(dF_, 3 * b + std::size_t(k), load(dF_, 3 * b + std::size_t(k)) - d * hcol(&Hba_[6 * q], k).transpose());
+          }
+        }
+      }
+      store(F_, a, load(F_, a) + Fa);
+      if (cell_)
+        for (std::size_t k = 0; k < 3; ++k) store(dF_, 3 * a + k, load(dF_, 3 * a + k) + dFa[k]);
+    });
+    for_each_particle(m.n, [&](std::size_t a) {
+      const M3 F = load(F_, a);
+      double psi = 0;
+      M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);  // P_a (no L with G)
+      if (cell_) {
+        // The cell's own strain gradient (see the header): psi += c sum_k dE_k : C : dE_k / 2,
+        // c = V^(2/3) / 12; P += c sum_k dF_k S_k, Q_k = c F S_k, S_k = C : dE_k.
+        const double c = std::cbrt(m.volume[a]) * std::cbrt(m.volume[a]) / 12, lam = m.lam_of(a), mu = m.mu_of(a);
+        for (std::size_t k = 0; k < 3; ++k) {
+          const M3 dFk = load(dF_, 3 * a + k);
+          const M3 dE = 0.5 * (F.transpose() * dFk + dFk.transpose() * F);
+          const M3 S = lam * dE.trace() * M3::Identity() + 2 * mu * dE;
+          psi += 0.5 * c * (dE.array() * S.array()).sum();
+          P += c * dFk * S;
+          store(Q_, 3 * a + k, c * F * S);
+        }
+      }
+      store(PL_, a, P);
+      psi_[a] = psi;
+    });
+    return;
+  }
   pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
     M3 Aa = M3::Zero();
     for (auto q = q0; q < q1; ++q) {
@@ -115,12 +244,13 @@ void TlCorrected::deformation(const State& s) {
   });
 }
 
-template <bool Hourglass>
+template <bool Hourglass, bool Quadratic>
 void TlCorrected::force_pass(const State& s, Forces& f) {
   const Model& m = *m_;
-  // Each pair once: the pair force V_a V_b [(P_a L_a + P_b L_b) gradW_ab + hourglass] acts on a
-  // and, with the opposite sign, on b ((b, a) has gradW, X, x and x/|x| of opposite sign, the same
-  // delta).
+  // Each pair once, to a and with the opposite sign to b ((b, a) has gradW, X, x and x/|x| of
+  // opposite sign, the same delta): first order V_a V_b (P_a L_a + P_b L_b) gradW_ab; quadratic
+  // V_a P_a G_ab - V_b P_b G_ba (+ the cells' V_a Q_k,a H_ab(:, k) - V_b Q_k,b H_ba(:, k)); then the
+  // hourglass term.
   f.zero();
   pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
     const M3 PLa = load(PL_, a);
@@ -131,17 +261,22 @@ void TlCorrected::force_pass(const State& s, Forces& f) {
       const std::size_t b = m.pairs.index[q];
       const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
       const double r = Xab.norm();
-      const Eigen::Vector3d g = wendland_c2_dr(r, h_) / r * Xab;
-      Eigen::Vector3d fab = (PLa + load(PL_, b)) * g;
+      Eigen::Vector3d fab;
+      if constexpr (Quadratic) {
+        fab = m.volume[a] * (PLa * Eigen::Vector3d(Gab_[3 * q], Gab_[3 * q + 1], Gab_[3 * q + 2])) -
+              m.volume[b] * (load(PL_, b) * Eigen::Vector3d(Gba_[3 * q], Gba_[3 * q + 1], Gba_[3 * q + 2]));
+        if (cell_)
+          for (std::size_t k = 0; k < 3; ++k)
+            fab += m.volume[a] * (load(Q_, 3 * a + k) * hcol(&Hab_[6 * q], int(k))) - m.volume[b] * (load(Q_, 3 * b + k) * hcol(&Hba_[6 * q], int(k)));
+      } else {
+        fab = m.volume[a] * m.volume[b] * ((PLa + load(PL_, b)) * (wendland_c2_dr(r, h_) / r * Xab));
+      }
       if constexpr (Hourglass) {
         const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
-        const double xl = xab.norm();
-        const Eigen::Vector3d xh = xab / xl;
+        const Eigen::Vector3d xh = xab / xab.norm();
         const double delta = ((Fa + load(F_, b)) * Xab - 2 * xab).dot(xh);
-        const double E = 0.5 * (E_[a] + E_[b]);
-        fab += 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * E * delta * xh;
+        fab += m.volume[a] * m.volume[b] * 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * 0.5 * (E_[a] + E_[b]) * delta * xh;
       }
-      fab *= m.volume[a] * m.volume[b];
       acc += fab;
       f.fx[b] -= fab[0];
       f.fy[b] -= fab[1];
@@ -155,8 +290,14 @@ void TlCorrected::force_pass(const State& s, Forces& f) {
 
 void TlCorrected::forces(const State& s, Forces& f) {
   deformation(s);
-  if (alpha_ > 0) force_pass<true>(s, f);
-  else force_pass<false>(s, f);
+  if (quadratic_) {
+    if (alpha_ > 0) force_pass<true, true>(s, f);
+    else force_pass<false, true>(s, f);
+  } else if (alpha_ > 0) {
+    force_pass<true, false>(s, f);
+  } else {
+    force_pass<false, false>(s, f);
+  }
 }
 
 double TlCorrected::strain_energy(const State& s) {
@@ -172,7 +313,7 @@ void TlCorrected::stress_fields(const State& s, std::vector<double>& pressure, s
   von_mises.resize(m.n);
   for_each_particle(m.n, [&](std::size_t a) {
     const M3 F = load(F_, a);
-    const M3 P = load(PL_, a) * load(L_, a).inverse();
+    const M3 P = quadratic_ ? load(PL_, a) : M3(load(PL_, a) * load(L_, a).inverse());
     const double J = F.determinant();
     const M3 sig = (J > 1e-12 ? 1 / J : 1.0) * P * F.transpose();  // Cauchy stress
     const double mean = sig.trace() / 3;

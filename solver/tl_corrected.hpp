@@ -11,6 +11,22 @@
 //   hourglass (Ganzenmueller 2015, spec 4.2), on when alpha > 0:
 //   delta_ab = ((F_a + F_b) X_ab - 2 x_ab) . x_ab/|x_ab|
 //   f_a     += 1/2 alpha sum_b V_a V_b W_ab / |X_ab|^2 E_ab delta_ab x_ab/|x_ab|
+// gradient "quadratic" (issue 19): the gradient weights exact for quadratic fields, so that a
+// surface particle (a one-sided neighbourhood) reads its own strain, not the strain of its
+// neighbourhood's centroid, which lies about a spacing deeper (the soft surface layer):
+//   s_ab = (X_b - X_a)/h, p(s) = [s_x s_y s_z s_x^2 s_y^2 s_z^2 s_x s_y s_y s_z s_z s_x],
+//   M_a  = sum_b V_b W_ab p(s_ab) p(s_ab)^T  (9 x 9, built once; inverted on its eigenvalues above
+//          1e-8 of the largest: a sheet's undetermined directions get no weight, never a blind inverse)
+//   G_ab = (1/h) [M_a^+ V_b W_ab p(s_ab)]_(0..2),   F_a = sum_b (x_b - x_a) (x) G_ab
+//   f_a += V_a P_a G_ab - V_b P_b G_ba per pair (= -dU/dx_a; both ends, opposite signs)
+// ("linear", the default: G_ab = V_b L_a gradW_ab, the same F and f as above.)
+// gradient "quadratic_cell": also each particle's cell (a cube of volume V_a) integrated with the
+// strain's own gradient, not at its centre only: nodal integration of a linearly varying strain
+// misses the cell's second moment, so the bending stiffness of a beam N particles thick comes out
+// (1 - 1/N^2) times too small (4 % at 5 across). With the Hessian weights of the same fit,
+//   dF_k = sum_b (x_b - x_a) (x) H_ab(:, k),   dE_k = sym(F^T dF_k),   S_k = lambda tr(dE_k) I + 2 mu dE_k
+//   psi_a += c sum_k dE_k : S_k / 2,   c = V_a^(2/3) / 12   (the cube's <(X - X_a)_k^2>)
+// objective (Green strain), zero for a uniform strain, positive otherwise.
 // Stress models: svk  S = lambda tr(E) I + 2 mu E, E = (F^T F - I)/2, P = F S (objective);
 //                neo_hookean  S = mu (I - C^-1) + lambda ln(J) C^-1, P = F S (objective);
 //                linear  P = lambda tr(e) I + 2 mu e, e = (F + F^T)/2 - I (small strain; NOT
@@ -27,7 +43,10 @@ enum class StressModel { linear, svk, neo_hookean };
 
 class TlCorrected : public Formulation {
  public:
-  TlCorrected(StressModel sm, double hourglass_alpha) : model_(sm), alpha_(hourglass_alpha) {}
+  // quadratic: the gradient weights exact for quadratic fields; cell: also each particle cell's own
+  // strain gradient in the energy (gradient "quadratic_cell").
+  TlCorrected(StressModel sm, double hourglass_alpha, bool quadratic = false, bool cell = false)
+      : model_(sm), alpha_(hourglass_alpha), quadratic_(quadratic || cell), cell_(cell) {}
   std::string name() const override { return "tl_corrected"; }
   double support_dl() const override { return 2.6; }
   void setup(const Model& m) override;
@@ -38,13 +57,19 @@ class TlCorrected : public Formulation {
 
  private:
   void deformation(const State& s);
-  template <bool Hourglass>
+  template <bool Hourglass, bool Quadratic>
   void force_pass(const State& s, Forces& f);
+  void quadratic_weights();
   const Model* m_ = nullptr;
   PairLoop pairs_;  // each pair once, both ends updated
   StressModel model_;
   double alpha_;
+  bool quadratic_ = false, cell_ = false;
+  std::vector<double> Hab_, Hba_;  // cell: 6 per upper pair, the Hessian weights (xx yy zz xy yz zx) of each end
+  std::vector<double> dF_, Q_;     // cell: 27 per particle, dF_k = dF/dX_k and its conjugate Q_k, k = x, y, z
   double h_ = 0;
+  std::vector<double> Gab_, Gba_;  // quadratic: 3 per upper pair, the gradient weights of each end
+  std::size_t first_order_ = 0;    // quadratic: particles left on the first-order weights
   std::vector<double> L_;   // 9 per particle
   std::vector<double> F_;   // 9 per particle
   std::vector<double> PL_;  // 9 per particle: P_a L_a

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <vector>
 
 #include "particles/particle_set.hpp"
@@ -27,6 +28,28 @@ void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t
   r.steps = sim.state().step;
   r.dt_s = sim.dt_info().dt_s;
   r.wall_s = seconds_since(t0);
+}
+
+// A free oscillation started from rest shape with a mode's velocity: steps until the signal u()
+// (0 at the start) first changes sign, up to 0.75 of r.reference_s; the period is twice that time
+// (interpolated between steps), its error against r.reference_s, and the energy drift over it.
+void half_period(Simulation& sim, const std::function<double()>& u, CantileverResult& r, std::chrono::steady_clock::time_point t0) {
+  const auto e0 = sim.energies();
+  double prev = u(), t_cross = 0;
+  while (sim.state().t < 0.75 * r.reference_s) {
+    sim.step();
+    const double v = u();
+    if (sim.state().step > 2 && prev * v < 0) {
+      t_cross = sim.state().t - sim.dt_info().dt_s * v / (v - prev);
+      break;
+    }
+    prev = v;
+  }
+  fill(r, sim, t0);
+  r.period_s = 2 * t_cross;
+  r.error = t_cross > 0 ? r.period_s / r.reference_s - 1 : std::nan("");
+  const auto e1 = sim.energies();
+  r.energy_drift = (e1.kinetic + e1.strain) / (e0.kinetic + e0.strain) - 1;
 }
 
 }  // namespace
@@ -74,6 +97,8 @@ json end_tractions(double sigma, double dl, int nx, bool consistent) {
 json formulation(const std::string& name, double hourglass_alpha) {
   if (name == "tl_corrected") return {{"type", name}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}};
   if (name == "tl_linear") return {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}};
+  if (name == "tl_quadratic") return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic"}};
+  if (name == "tl_cell") return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic_cell"}};
   return {{"type", name}};
 }
 
@@ -152,21 +177,44 @@ CantileverResult cantilever(const std::string& f, int across, const std::string&
   };
   CantileverResult r;
   r.reference_s = 2 * M_PI / (kL * kL * std::sqrt(E * H * H / 12 / (rho * L * L * L * L)));
-  double prev = tip_u(), t_cross = 0;
-  bool rising = true;
-  while (s.t < 0.75 * r.reference_s) {
-    sim.step();
-    const double u = tip_u();
-    if (rising && u < prev) rising = false;
-    if (!rising && prev > 0 && u <= 0) {
-      t_cross = s.t - sim.dt_info().dt_s * u / (u - prev);
-      break;
-    }
-    prev = u;
+  half_period(sim, tip_u, r, t0);
+  return r;
+}
+
+CantileverResult free_bar(const std::string& f, int across) {
+  const double L = 0.5, H = 0.05, E = 1e5, nu = 0.3, rho = 1000;
+  const double dl = H * 1e3 / across;
+  const int nl = int(std::lround(L * 1e3 / dl));
+  const auto ps = lattice_block(nl, across, across, dl);
+  json j = {{"schema_version", 1},
+            {"formulation", formulation(f)},
+            {"integrator", {{"type", "symplectic_euler"}, {"dt_s", 1e-4}}},
+            {"time", {{"end_s", 0.6}}},
+            {"materials", {{"bar", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}}};
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, "free bar", "."));
+  auto& s = sim.state();
+  const auto& m = sim.model();
+  // The first free-free mode: phi(x) = cosh bx + cos bx - sigma (sinh bx + sin bx), orthogonal to
+  // the rigid modes (no net momentum or angular momentum).
+  const double bL = 4.730040745, b = bL / L;
+  const double sigma = (std::cosh(bL) - std::cos(bL)) / (std::sinh(bL) - std::sin(bL));
+  const double V = 1e-3;  // m/s at the ends: a small amplitude (linear theory)
+  std::vector<std::size_t> mid;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double x = m.X[i];
+    s.vy[i] = V * 0.5 * (std::cosh(b * x) + std::cos(b * x) - sigma * (std::sinh(b * x) + std::sin(b * x)));
+    if (std::fabs(x - 0.5 * (nl - 1) * dl * 1e-3 - 0.5 * dl * 1e-3) < 0.6 * dl * 1e-3) mid.push_back(i);
   }
-  fill(r, sim, t0);
-  r.period_s = 2 * t_cross;
-  r.error = t_cross > 0 ? r.period_s / r.reference_s - 1 : std::nan("");
+  auto mid_u = [&]() {
+    double u = 0;
+    for (auto i : mid) u += s.y[i] - m.Y[i];
+    return u / double(mid.size());
+  };
+  CantileverResult r;
+  const double I = H * H * H * H / 12, A = H * H;
+  r.reference_s = 2 * M_PI / (b * b * std::sqrt(E * I / (rho * A)));
+  half_period(sim, mid_u, r, t0);
   return r;
 }
 

@@ -22,7 +22,8 @@ double kv_series(double t, double L, double M, double eta, double rho);
 nlohmann::json end_tractions(double sigma_pa, double dl_mm, int nx, bool consistent);
 
 // The "formulation" object of a scene by a short name: mps_song, tl_corrected (SVK, Ganzenmueller
-// penalty hourglass_alpha), tl_linear (linear stress, no penalty).
+// penalty hourglass_alpha), tl_linear (linear stress, no penalty), tl_quadratic (tl_corrected with the
+// quadratic gradient correction).
 nlohmann::json formulation(const std::string& name, double hourglass_alpha = 0.1);
 
 // Mean x displacement (m) of the particles whose reference x lies in (xlo_mm, xhi_mm).
@@ -50,7 +51,16 @@ BarResult uniaxial_bar(const std::string& formulation, int across);
 // T = 0.2770 s.
 struct CantileverResult : Run {
   double period_s = 0, reference_s = 0, error = 0;
+  double energy_drift = 0;  // (kinetic + strain at the end) / (at the start) - 1: no damping, no load
 };
 CantileverResult cantilever(const std::string& formulation, int across, const std::string& integrator = "symplectic_euler");
+
+// (peer) MphElastic's shipped example (the public Moving Particle Hamiltonian elastic code): a
+// free-free bar 0.5 x 0.05 x 0.05 m with `across` particles across (5: its 10 mm spacing, 1,250
+// particles), E 1e5 Pa, nu 0.3, rho 1000, started in its first free-free bending mode
+// (beta L = 4.7300), symplectic Euler at dt 1e-4 s; the period is twice the first zero crossing of
+// the middle section's mean lateral displacement, against Euler-Bernoulli T = 0.4863 s.
+// MphElastic reaches +0.54 % on it (issue 19, measured on this machine).
+CantileverResult free_bar(const std::string& formulation, int across);
 
 }  // namespace lungmps::solver::verify

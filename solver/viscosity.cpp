@@ -35,28 +35,6 @@ struct Viscosity::Solver {
   std::vector<double> r, p, cy;
 };
 
-namespace {
-
-// Per-thread partial sums of N dot products, added in thread order (deterministic).
-template <std::size_t N, typename Kernel>
-std::array<double, N> sums(std::size_t n, Kernel&& k) {
-  const int nt = omp_get_max_threads();
-  std::vector<std::array<double, N>> part(static_cast<std::size_t>(nt), std::array<double, N>{});
-#pragma omp parallel
-  {
-    std::array<double, N> p{};
-#pragma omp for schedule(static)
-    for (long i = 0; i < long(n); ++i) k(std::size_t(i), p);
-    part[std::size_t(omp_get_thread_num())] = p;
-  }
-  std::array<double, N> s{};
-  for (const auto& p : part)
-    for (std::size_t c = 0; c < N; ++c) s[c] += p[c];
-  return s;
-}
-
-}  // namespace
-
 double Viscosity::coefficient(std::size_t i, std::size_t j) const {
   const double dx = m_.X[j] - m_.X[i], dy = m_.Y[j] - m_.Y[i], dz = m_.Z[j] - m_.Z[i];
   const double w = mps_weight(std::sqrt(dx * dx + dy * dy + dz * dz), m_.support);
@@ -194,7 +172,7 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
     }
   });
   apply_dot(p);
-  const auto start = sums<9>(n, [&](std::size_t i, std::array<double, 9>& acc) {
+  const auto start = sums_over_particles<9>(n, [&](std::size_t i, std::array<double, 9>& acc) {
     const double inv_d = 1.0 / dg[i];
     for (int c = 0; c < 3; ++c) {
       const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);
@@ -231,7 +209,7 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
     std::array<double, 3> alpha;
     for (int c = 0; c < 3; ++c)
       alpha[std::size_t(c)] = done[std::size_t(c)] || pap[std::size_t(c)] <= 0 ? 0.0 : rz[std::size_t(c)] / pap[std::size_t(c)];
-    const auto upd = sums<6>(n, [&](std::size_t i, std::array<double, 6>& acc) {
+    const auto upd = sums_over_particles<6>(n, [&](std::size_t i, std::array<double, 6>& acc) {
       const double inv_d = 1.0 / dg[i];
       for (int c = 0; c < 3; ++c) {
         const std::size_t k = 3 * i + std::size_t(c), cc = std::size_t(c);

@@ -129,6 +129,8 @@ int main(int argc, char** argv) {
                  {"target-labels", "FILE[,..]", "end-state label map for target_surface loads (each label pulled to its own surface); several, "
                                                 "comma-separated: the phases the target passes through in order, the last the end (a breathing cycle)", false},
                  {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
+                 {"fixed-threads", "", "every step on all --threads (default: the team size is chosen by measurement, one thread "
+                                       "where a busy machine makes the full team slower; the results are the same bits either way)", false},
                  {"target-displacement", "FILE", "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement constraints", false},
                  {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
                  {"pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (default, the widest this CPU runs), avx512, avx2, base", false}};
@@ -261,8 +263,10 @@ int main(int argc, char** argv) {
     // What the model finds wrong with the particles themselves (two at one place) names their file.
     auto make_simulation = [&] {
       try {
-        return std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets,
-                                            displacement.data.empty() ? nullptr : &displacement);
+        auto sim = std::make_unique<Simulation>(ps, scene, targets.labels.empty() ? nullptr : &targets,
+                                                displacement.data.empty() ? nullptr : &displacement);
+        sim->thread_tuner().set_enabled(!ctx.has("fixed-threads"));
+        return sim;
       } catch (const InputError& e) {
         throw InputError(pp + ": " + e.what());
       }
@@ -612,6 +616,9 @@ int main(int argc, char** argv) {
                    {"solver_wall_time_s", wall},
                    {"particle_steps_per_s", pss},
                    {"pair_kernels", pair_kernel_isa()},
+                   {"threads", {{"full_team", sim.thread_tuner().max_threads()}, {"tuner", sim.thread_tuner().enabled()},
+                                {"steps_on_one_thread", sim.thread_tuner().steps_on_one()},
+                                {"steps_on_full_team", sim.thread_tuner().steps_on_full()}, {"switches", sim.thread_tuner().switches()}}},
                    {"max_displacement_mm", units::si_to_mm(umax)},
                    {"pair_ratio_range", {{"min", worst_min}, {"max", worst_max}, {"limits", {scene.min_stretch, scene.max_stretch}},
                                          {"note", "current over reference length of the neighbour pairs, over the frames"}}},

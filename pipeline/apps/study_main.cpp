@@ -86,13 +86,15 @@ std::string cell(double v, const char* fmt = "%.3f") {
 void run_formulation_case(StageContext& ctx, const std::string& cs, const std::vector<int>& res) {
   const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
   for (const auto& f : forms)
-    if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear")
-      throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear)");
+    if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
+      throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
   const bool bar = cs == "bar";
   std::string csv = bar ? "# reference: delta = sigma L / E and db = -nu eps b (solver-spec 7a); errors relative\n"
                           "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
-                        : "# reference: Euler-Bernoulli first period T = 0.2770 s (solver-spec 7b); error = T / T_EB - 1\n"
-                          "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error\n";
+                        : std::string(cs == "free_bar" ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
+                                                         "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
+                                                       : "# reference: Euler-Bernoulli first period T = 0.2770 s (solver-spec 7b); error = T / T_EB - 1\n") +
+                              "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
   std::vector<Series> series;
   json table = json::array();
   int colour = 0;
@@ -115,13 +117,13 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
         rec.update({{"particles", r.particles}, {"steps", r.steps}, {"wall_s", r.wall_s}, {"axial_error", r.axial_error},
                     {"lateral_error", r.lateral_error}});
       } else {
-        const auto r = verify::cantilever(f, n);
-        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f\n", f.c_str(), n, r.particles, r.steps, r.dt_s, r.wall_s,
-                      r.period_s, r.error);
+        const auto r = cs == "free_bar" ? verify::free_bar(f, n) : verify::cantilever(f, n);
+        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f,%.2e,%.3e\n", f.c_str(), n, r.particles, r.steps, r.dt_s, r.wall_s,
+                      r.period_s, r.error, r.energy_drift, double(r.particles) * double(r.steps) / r.wall_s);
         ax.x.push_back(r.wall_s);
         ax.y.push_back(std::fabs(r.error));
         rec.update({{"particles", r.particles}, {"steps", r.steps}, {"dt_s", r.dt_s}, {"wall_s", r.wall_s}, {"period_s", r.period_s},
-                    {"error", r.error}});
+                    {"error", r.error}, {"energy_drift", r.energy_drift}});
       }
       ax.point_labels.push_back(std::to_string(n));
       csv += row;
@@ -134,10 +136,11 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
   const std::string title = bar ? "Uniaxial bar (spec 7a): |error| vs wall time; points: particles across"
-                                : "Cantilever (spec 7b): |T/T_EB - 1| vs wall time; points: particles across";
+                            : cs == "free_bar" ? "Free-free bar (MphElastic's example): |T/T_EB - 1| vs wall time; points: particles across"
+                                               : "Cantilever (spec 7b): |T/T_EB - 1| vs wall time; points: particles across";
   for (const auto& p : write_plot(ctx.out.string(), "study", line_plot_svg(title, "wall time (s)", "|relative error|", series)))
     ctx.add_output(p);
-  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, solver-spec 7a" : "Euler-Bernoulli, solver-spec 7b"},
+  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, solver-spec 7a" : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s" : "Euler-Bernoulli, solver-spec 7b"},
                  {"runs", table}};
 }
 
@@ -280,26 +283,28 @@ int main(int argc, char** argv) {
       "  bar         the uniaxial bar of spec 7a, static; resolutions: particles across (default 5,9,13,17);\n"
       "              one curve per --formulations and quantity (end displacement, width change)\n"
       "  cantilever  the 3-D beam of spec 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
+      "  free_bar    MphElastic's example, a free-free bar in its first bending mode, against Euler-Bernoulli (the peer: +0.54 %\n"
+      "              at 5 across); resolutions: particles across (default 5,10)\n"
       "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
       "              of voxelize + simulate, one curve per integrator\n"
       "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
       "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever, runs or cohort", false},
+  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever, free_bar, runs or cohort", false},
                  {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
                  {"resolutions", "N1,N2,..", "see above", false},
                  {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
-                 {"formulations", "F1,F2,..", "bar, cantilever: default mps_song,tl_corrected", false}};
+                 {"formulations", "F1,F2,..", "bar, cantilever, free_bar: default mps_song,tl_corrected (also tl_linear, tl_quadratic)", false}};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.arg_or("case", "creep_b");
-    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "runs" && cs != "cohort")
-      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, runs, cohort)");
+    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "free_bar" && cs != "runs" && cs != "cohort")
+      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, free_bar, runs, cohort)");
     if (cs == "runs" || cs == "cohort") {
       (cs == "runs" ? run_runs_case : run_cohort_case)(ctx);
       return;
     }
     std::vector<int> res;
-    const char* def_res = cs == "creep_b" ? "10,14,20,28" : cs == "bar" ? "5,9,13,17" : "6,10,14,20";
+    const char* def_res = cs == "creep_b" ? "10,14,20,28" : cs == "bar" ? "5,9,13,17" : cs == "free_bar" ? "5,10" : "6,10,14,20";
     for (double v : parse_number_list("resolutions", ctx.arg_or("resolutions", def_res)))
       if (v >= 4 && v == std::floor(v)) res.push_back(int(v));
       else throw UsageError("--resolutions: " + std::to_string(v) + " is not an integer of at least 4");

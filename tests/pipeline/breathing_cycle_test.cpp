@@ -39,7 +39,11 @@ std::vector<std::vector<std::string>> csv_rows(const fs::path& p) {
 TEST(BreathingCycle, TenPhasePhantomFromItsCtsTumorWithinOneAndAHalfMmOfTheTruthAtEveryPhase) {
   const auto dir = test::scratch("cycle");
   const std::string bin = test::bin_dir().string();
-  ASSERT_EQ(test::run(bin + "/lungmps-phantom --phases 10 --out " + (dir / "ph").string() + " 2>/dev/null"), 0);
+  // One CT sample per voxel (no partial-volume supersampling): 10 phases in 2 s instead of 12.
+  test::write_file(dir / "phantom.json", "{\"supersample\": 1}");
+  ASSERT_EQ(test::run(bin + "/lungmps-phantom --phases 10 --params " + (dir / "phantom.json").string() + " --out " + (dir / "ph").string() +
+                      " 2>/dev/null"),
+            0);
   const fs::path P = dir / "ph/phases";
   std::string cts, lms;
   char b[64];

@@ -1,7 +1,9 @@
 // The cohort workflow end to end (workflow/Snakefile through `make cohort`): three phantom patients
-// of different sizes and tumor places (lungmps-phantom --seed) and DIR-Lab case 1 when the shared
-// data is there; a second run does nothing; touching one patient's input re-runs its stages only;
-// the SLURM profile's dry run lists the cluster jobs with their threads and memory.
+// of different sizes and tumor places (lungmps-phantom --seed); a second run does nothing; touching
+// one patient's input re-runs its stages only; the SLURM profile's dry run lists the cluster jobs
+// with their threads and memory. (DIR-Lab case 1 as a fourth patient adds about 100 s here, its
+// registration on one thread; it runs through the same make command lines in
+// SimulateStage.DirLabCase1FromTwoCtsRegistrationDriven, and in a cohort by hand: README, Cohorts.)
 #include <gtest/gtest.h>
 
 #include <sys/stat.h>
@@ -58,7 +60,7 @@ std::int64_t mtime_ns(const fs::path& p) {
 
 }  // namespace
 
-TEST(Cohort, ThreePhantomsAndDirLabOnSnakemakeRerunOnlyWhatChanged) {
+TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   ASSERT_EQ(test::run("command -v snakemake >/dev/null"), 0) << "snakemake is not installed (scripts/install-deps.sh installs it)";
   const auto dir = test::scratch("cohort");
   const auto src = test::source_dir().string(), bindir = test::bin_dir().string();
@@ -70,11 +72,6 @@ TEST(Cohort, ThreePhantomsAndDirLabOnSnakemakeRerunOnlyWhatChanged) {
     ASSERT_EQ(test::run(bindir + "/lungmps-phantom --seed " + std::to_string(seed) + " --out " + (dir / p).string() + " 2>/dev/null"), 0);
     table += p + "," + p + "/exhale_ct.nii.gz," + p + "/inhale_ct.nii.gz," + p + "/landmarks.csv," + p + "/inhale_labels.nii.gz,7,surface\n";
   }
-  const auto dl = test::shared_data() / "dirlab-4dct-case1";
-  const bool with_dirlab = fs::exists(dl / "case1_exhale_ct.nii.gz");
-  if (with_dirlab)  // the default drive with two CTs: the registration
-    table += "dirlab1," + (dl / "case1_exhale_ct.nii.gz").string() + "," + (dl / "case1_inhale_ct.nii.gz").string() + "," +
-             (dl / "case1_landmarks_mm.csv").string() + ",,7,\n";
   test::write_file(dir / "cohort.csv", table);
   const fs::path out = dir / "out";
   const std::string make = "make --no-print-directory -C " + src + " cohort BUILD=" + fs::path(bindir).parent_path().string() +
@@ -83,7 +80,7 @@ TEST(Cohort, ThreePhantomsAndDirLabOnSnakemakeRerunOnlyWhatChanged) {
   // 1. The whole cohort on two cores.
   ASSERT_EQ(test::run(make + " > " + (dir / "run1.txt").string() + " 2>&1"), 0) << test::slurp(dir / "run1.txt");
   const auto rows = read_cohort_csv(out / "cohort/cohort.csv");
-  ASSERT_EQ(rows.size(), with_dirlab ? 4u : 3u) << test::slurp(out / "cohort/cohort.csv");
+  ASSERT_EQ(rows.size(), 3u) << test::slurp(out / "cohort/cohort.csv");
   for (const char* p : {"ph1", "ph3", "ph7"}) {
     const auto& r = rows.at(p);
     std::printf("%s: landmark error %.3f mm (no motion %.3f), tumor moved %.2f mm (end CT %.2f), centroid error %.3f mm, %.1f s, %.0f MB\n", p,
@@ -98,13 +95,6 @@ TEST(Cohort, ThreePhantomsAndDirLabOnSnakemakeRerunOnlyWhatChanged) {
   }
   // The three patients differ: tumor motion 9-18 mm (a tumor near the apex moves least).
   EXPECT_GT(cell(rows.at("ph1"), "tumor_motion_end_mm") - cell(rows.at("ph7"), "tumor_motion_end_mm"), 5.0);
-  if (with_dirlab) {
-    const auto& r = rows.at("dirlab1");
-    std::printf("dirlab1: landmark error %.3f mm (no motion %.3f) at 7 mm, %.1f s, %.0f MB\n", cell(r, "landmark_error_mm"), cell(r, "no_motion_mm"),
-                cell(r, "wall_s"), cell(r, "peak_mb"));
-    EXPECT_LT(cell(r, "landmark_error_mm"), 1.3);
-    EXPECT_NEAR(cell(r, "no_motion_mm"), 4.16, 0.01);
-  }
   for (const char* plot : {"cohort_landmarks.svg", "cohort_tumor.svg"}) EXPECT_TRUE(fs::exists(out / "cohort" / plot)) << plot;
 
   // 2. Nothing changed: nothing runs.
@@ -141,7 +131,7 @@ TEST(Cohort, ThreePhantomsAndDirLabOnSnakemakeRerunOnlyWhatChanged) {
   EXPECT_GE(std::stoi(m[1]), 200);
   const std::regex stats("\\nsimulate\\s+(\\d+)\\s+4\\s+4\\n");
   ASSERT_TRUE(std::regex_search(dry, m, stats)) << dry;
-  EXPECT_EQ(std::stoi(m[1]), with_dirlab ? 4 : 3);
+  EXPECT_EQ(std::stoi(m[1]), 3);
   EXPECT_FALSE(fs::exists(out2 / "ph1/simulate")) << "a dry run wrote results";
   fs::remove_all(dir);
 }

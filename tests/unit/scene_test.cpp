@@ -1,8 +1,10 @@
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 
 #include "particles/error.hpp"
 #include "particles/neighbours.hpp"
@@ -527,4 +529,66 @@ TEST(FoldForecast, ExtrapolatesTheLogStrainToTheLimit) {
   EXPECT_TRUE(f.warn);
   // A compression ratio is not heading for the stretch limit.
   EXPECT_FALSE(forecast_fold(0.3, 0.6, 0.4, 0.5, 3.0, 1.3).warn);
+}
+
+// The thread tuner (solver/threads.hpp) on synthetic step times: on an "idle" machine (the full
+// team 1 ms a step, one thread 1.8 ms) it stays on the full team and probes one thread on under
+// 3 % of the steps; on a "loaded" one (the full team 2.5 ms, one thread 1.5 ms) it moves to one
+// thread within its first window and probe and stays there (under 5 % of the steps on the team);
+// when the load goes away it moves back. Off, every step runs on the full team.
+TEST(ThreadTuner, KeepsTheFasterTeamSizeAndProbesRarely) {
+  ThreadTuner tu(2);
+  auto run = [&](int steps, double full_s, double one_s) {
+    long one = 0;
+    for (int k = 0; k < steps; ++k) {
+      const int t = tu.threads();
+      one += t == 1;
+      tu.record(t == 1 ? one_s : full_s);
+    }
+    return double(one) / steps;
+  };
+  EXPECT_LT(run(20000, 1e-3, 1.8e-3), 0.03);
+  EXPECT_EQ(tu.switches(), 0);
+  EXPECT_GT(run(20000, 2.5e-3, 1.5e-3), 0.95);
+  EXPECT_EQ(tu.switches(), 1);
+  EXPECT_LT(run(20000, 1e-3, 1.8e-3), 0.1);
+  EXPECT_EQ(tu.switches(), 2);
+  EXPECT_EQ(tu.threads(), 2);
+  tu.set_enabled(false);
+  EXPECT_EQ(run(1000, 2.5e-3, 1.5e-3), 0.0);
+  ThreadTuner single(1);
+  EXPECT_EQ(single.threads(), 1);
+  EXPECT_FALSE(single.enabled());
+}
+
+// A run gives the same bits whatever team size the steps ran on (the tuner may change it between
+// steps): the pair loop's slabs are cut once at set-up and every sum (energies, the viscosity's CG)
+// is over fixed blocks. The set-up on two threads, then 30 semi-implicit steps with viscosity on
+// one thread and on two.
+TEST(Simulation, SameBitsOnAnyTeamSize) {
+  const int before = omp_get_max_threads();
+  omp_set_num_threads(2);
+  const auto ps = test::block(14, 12, 10, 5.0);
+  nlohmann::json j = {{"schema_version", 1},
+                      {"integrator", {{"type", "semi_implicit"}}},
+                      {"time", {{"end_s", 1}}},
+                      {"materials", {{"lung", test::material(780, 0.46, 960, 0.013)}}},
+                      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0.5, -1.0, -9.81}}, {"profile", "constant"}}})}};
+  std::vector<double> xs[2];
+  double energy[2];
+  for (int t : {1, 2}) {
+    omp_set_num_threads(2);
+    Simulation sim(ps, test::scene(j));
+    sim.thread_tuner().set_enabled(false);
+    omp_set_num_threads(t);
+    for (int k = 0; k < 30; ++k) sim.step();
+    xs[t - 1] = sim.state().x;
+    xs[t - 1].insert(xs[t - 1].end(), sim.state().vz.begin(), sim.state().vz.end());
+    energy[t - 1] = sim.energies().kinetic + sim.energies().strain;
+  }
+  omp_set_num_threads(before);
+  ASSERT_EQ(xs[0].size(), xs[1].size());
+  EXPECT_EQ(std::memcmp(xs[0].data(), xs[1].data(), xs[0].size() * sizeof(double)), 0);
+  EXPECT_EQ(energy[0], energy[1]);
+  EXPECT_NE(xs[0][0], ps.x[0] * 1e-3);  // it moved
 }

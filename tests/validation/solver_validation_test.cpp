@@ -3,12 +3,14 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <fstream>
 #include <cstdio>
 
 #include "particles/error.hpp"
 #include "solver/simulation.hpp"
 #include "solver/verification.hpp"
 #include "solver_fixtures.hpp"
+#include "test_env.hpp"
 
 using namespace lungmps;
 using namespace lungmps::solver;
@@ -45,11 +47,113 @@ Volume<float> field_mm(F f) {
 }  // namespace
 
 // (e) A rigid rotation gives no internal force; a non-objective strain would.
+// The quadratic gradient correction (tl_corrected "gradient": "quadratic") reads the deformation
+// gradient of a quadratic displacement exactly at every particle, the surface ones included (a
+// one-sided neighbourhood): the strain energy of u = (a X Y, b Z^2, c X^2 + a Y Z) on a block equals
+// sum_a V_a psi(F(X_a)) with the analytic F to 1e-9. The first-order correction is exact inside
+// only: at the surface it reads the strain of its neighbourhood's centroid, about a spacing deeper
+// (the soft surface layer of a bending beam), and misses the energy by more than 1 %.
+TEST(SolverValidation, QuadraticGradientIsExactForAQuadraticFieldUpToTheSurface) {
+  const auto ps = test::block(8, 7, 6, 5.0);
+  const double a = 0.8, b = -0.6, c = 0.5;  // 1/m: strains up to about 3 %
+  for (std::string f : {"tl_quadratic", "tl_corrected"}) {
+    json j = {{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}};
+    j["formulation"] = formulation(f, 0.0);
+    j["formulation"]["stress_model"] = "svk";
+    Simulation sim(ps, test::scene(j));
+    auto& s = sim.state();
+    const auto& m = sim.model();
+    double want = 0;
+    const double E = 780, nu = 0.3, lam = E * nu / ((1 + nu) * (1 - 2 * nu)), mu = E / (2 * (1 + nu));
+    for (std::size_t i = 0; i < m.n; ++i) {
+      const double X = m.X[i], Y = m.Y[i], Z = m.Z[i];
+      s.x[i] = X + a * X * Y;
+      s.y[i] = Y + b * Z * Z;
+      s.z[i] = Z + c * X * X + a * Y * Z;
+      Eigen::Matrix3d F;
+      F << 1 + a * Y, a * X, 0, 0, 1, 2 * b * Z, 2 * c * X, a * Z, 1 + a * Y;
+      const Eigen::Matrix3d Eg = 0.5 * (F.transpose() * F - Eigen::Matrix3d::Identity());
+      want += m.volume[i] * (0.5 * lam * Eg.trace() * Eg.trace() + mu * (Eg.array() * Eg.array()).sum());
+    }
+    const double got = sim.formulation().strain_energy(s);
+    std::printf("quadratic field, %s: strain energy %.6e J, analytic %.6e J, relative error %.2e\n", f.c_str(), got, want, got / want - 1);
+    if (f == "tl_quadratic") EXPECT_NEAR(got / want, 1.0, 1e-9);
+    else EXPECT_GT(std::fabs(got / want - 1), 0.01);
+  }
+}
+
+// "quadratic_cell" integrates each particle's cell with its strain's own gradient: for a small
+// displacement whose strain varies linearly (u = a (X Y, Z^2, X^2 + Y Z), strains about 1e-4), the
+// strain energy equals the exact integral of the linear-elastic energy over the block (each cell
+// by 2 x 2 x 2 Gauss points, exact for it) to 0.1 %; nodal integration at the particles alone (the
+// plain quadratic gradient) misses the cells' second moments: 0.5 % on this 8 x 7 x 6 block.
+TEST(SolverValidation, CellQuadratureIntegratesALinearlyVaryingStrain) {
+  const auto ps = test::block(8, 7, 6, 5.0);
+  const double a = 2e-3, E = 780, nu = 0.3, lam = E * nu / ((1 + nu) * (1 - 2 * nu)), mu = E / (2 * (1 + nu));
+  auto strain = [&](double X, double Y, double Z) {
+    Eigen::Matrix3d G;  // grad u
+    G << a * Y, a * X, 0, 0, 0, 2 * a * Z, 2 * a * X, a * Z, a * Y;
+    return Eigen::Matrix3d(0.5 * (G + G.transpose()));
+  };
+  double exact = 0;
+  const double dl = 5e-3, g = 0.5 / std::sqrt(3.0);
+  for (std::size_t i = 0; i < ps.size(); ++i)
+    for (int c = 0; c < 8; ++c) {
+      const double X = (ps.x[i] + (c & 1 ? g : -g) * 5.0) * 1e-3, Y = (ps.y[i] + (c & 2 ? g : -g) * 5.0) * 1e-3,
+                   Z = (ps.z[i] + (c & 4 ? g : -g) * 5.0) * 1e-3;
+      const auto e = strain(X, Y, Z);
+      exact += dl * dl * dl / 8 * (0.5 * lam * e.trace() * e.trace() + mu * (e.array() * e.array()).sum());
+    }
+  double err[2];
+  int k = 0;
+  for (std::string f : {"tl_cell", "tl_quadratic"}) {
+    json j = {{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(E, nu, 960)}}}};
+    j["formulation"] = formulation(f, 0.0);
+    Simulation sim(ps, test::scene(j));
+    auto& s = sim.state();
+    const auto& m = sim.model();
+    for (std::size_t i = 0; i < m.n; ++i) {
+      const double X = m.X[i], Y = m.Y[i], Z = m.Z[i];
+      s.x[i] = X + a * X * Y;
+      s.y[i] = Y + a * Z * Z;
+      s.z[i] = Z + a * (X * X + Y * Z);
+    }
+    const double got = sim.formulation().strain_energy(s);
+    err[k++] = got / exact - 1;
+    std::printf("linearly varying strain, %s: strain energy %.6e J, exact integral %.6e J, relative error %+.2e\n", f.c_str(), got, exact,
+                got / exact - 1);
+  }
+  EXPECT_LT(std::fabs(err[0]), 1e-3);
+  EXPECT_LT(err[1], -3e-3);
+  EXPECT_LT(std::fabs(err[0]), 0.1 * std::fabs(err[1]));
+}
+
+// MphElastic's free-free bar (solver/verification.hpp free_bar): the first bending period at 5
+// particles across against the 3-D elastic answer, CalculiX (quadratic hexahedra, 80 x 8 x 8
+// C3D20R, *FREQUENCY; tests/validation/reference/free_bar_calculix.txt, made by
+// docs/calculix/free_bar.py): T = 0.50331 s, 3.47 % above Euler-Bernoulli (0.48642 s: L/H = 10 is
+// not slender enough for it). tl_corrected with "quadratic_cell" lands within 1 %; mps_song's soft
+// surface layer makes it 14 % long.
+TEST(SolverValidation, FreeBarFirstPeriodAgainstCalculix) {
+  std::ifstream ref(test::source_dir() / "tests/validation/reference/free_bar_calculix.txt");
+  double T3d = 0;
+  for (std::string line; std::getline(ref, line);)
+    if (line.rfind("period_s ", 0) == 0) T3d = std::stod(line.substr(9));
+  ASSERT_GT(T3d, 0.4) << "tests/validation/reference/free_bar_calculix.txt: no period_s line";
+  const auto c = verify::free_bar("tl_cell", 5);
+  const auto m = verify::free_bar("mps_song", 5);
+  std::printf("free-free bar, 5 across: tl_cell T = %.5f s (%+.2f %% against CalculiX %.5f s, %+.2f %% against Euler-Bernoulli), "
+              "mps_song %.5f s (%+.2f %%); %ld steps\n",
+              c.period_s, 100 * (c.period_s / T3d - 1), T3d, 100 * c.error, m.period_s, 100 * (m.period_s / T3d - 1), c.steps);
+  EXPECT_NEAR(c.period_s / T3d, 1.0, 0.01);
+  EXPECT_GT(m.period_s / T3d, 1.1);
+}
+
 TEST(SolverValidation, RigidRotationGivesNoInternalForce) {
   const auto ps = test::block(6, 5, 4, 5.0);
   Eigen::Matrix3d Q = Eigen::AngleAxisd(30.0 * M_PI / 180, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   Eigen::Quaterniond qq(Q);
-  for (std::string f : {"mps_song", "tl_corrected", "tl_linear"}) {
+  for (std::string f : {"mps_song", "tl_corrected", "tl_linear", "tl_quadratic", "tl_cell"}) {
     json j = {{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.46, 960)}}}};
     j["formulation"] = formulation(f, 0.1);
     Simulation sim(ps, test::scene(j));
