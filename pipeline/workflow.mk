@@ -165,7 +165,7 @@ summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT),segment) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
+run_stages = $(if $(CT),segment) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
@@ -182,6 +182,9 @@ $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
 
 # The phases after the first (PHASE_CTS): one segment stage each, phases/KK/.
 define phase_segment_rule
+summary_phase_$(1) := $(OUT)/phases/$(1)/segment.json
+phase_$(1)_deps := $(2) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+args_phase_$(1) := $(2) $(seg_opts)
 $(OUT)/phases/$(1)/segment.json: $(2) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(OUT)/.args/segment_end
 	$(BIN)/lungmps-segment --ct $(2) --out $$(@D) $(common) $(seg_opts)
 $(OUT)/phases/$(1)/labels.nii.gz: $(OUT)/phases/$(1)/segment.json ;

@@ -156,3 +156,29 @@ TEST(Cohort, BadTablesAreRefusedNamingTheColumnOrPatient) {
   EXPECT_FALSE(fs::exists(dir / "out/p1")) << "a refused table left results";
   fs::remove_all(dir);
 }
+
+// A breathing-cycle patient in the table (phase_cts, a quoted cell of the phases in order): the
+// workflow has one segmentation job per phase after the first (segment_phase, OUT/<patient>/
+// phases/KK/) and the simulation waits for all of them; the dry run lists them.
+TEST(Cohort, ABreathingCyclePatientSegmentsEveryPhase) {
+  const auto dir = test::scratch("cohort-cycle");
+  std::string cts;
+  for (int k = 0; k < 4; ++k) {
+    const auto f = dir / ("p" + std::to_string(k) + ".nii.gz");
+    test::write_file(f, "");  // a dry run only checks that the inputs exist
+    cts += (k ? "," : "") + f.string();
+  }
+  test::write_file(dir / "cohort.csv", "patient,phase_cts,spacing\ncycle1,\"" + cts + "\",7\n");
+  const std::string cmd = "snakemake -s " + (test::source_dir() / "workflow/Snakefile").string() + " -d " + (dir / "out").string() +
+                          " --cores 2 --dry-run --config cohort=" + (dir / "cohort.csv").string() + " bin=" + test::bin_dir().string() +
+                          " > " + (dir / "dry.txt").string() + " 2>&1";
+  ASSERT_EQ(test::run("mkdir -p " + (dir / "out").string() + " && " + cmd), 0) << test::slurp(dir / "dry.txt");
+  const std::string dry = test::slurp(dir / "dry.txt");
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("\\nsegment_phase\\s+(\\d+)\\s"))) << dry;
+  EXPECT_EQ(std::stoi(m[1]), 3);
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("rule simulate:\\n\\s+input: ([^\\n]*)"))) << dry;
+  for (const char* k : {"01", "02", "03"})
+    EXPECT_NE(m[1].str().find("phases/" + std::string(k) + "/segment.json"), std::string::npos) << m[1];
+  fs::remove_all(dir);
+}
