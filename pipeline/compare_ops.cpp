@@ -14,6 +14,25 @@ namespace lungmps {
 
 namespace fs = std::filesystem;
 
+namespace {
+// Each start voxel where the forward field is defined, pushed to the nearest voxel q of the target
+// grid: f(q, i, j, k, X) with X the voxel's position (mm). warp_labels moves labels along it and
+// pullback_field seeds its inverse iteration with it: the same push.
+template <typename F>
+void for_each_pushed_voxel(const VectorVolume& fw, const LabelVolume& def, const ImageGrid& target, F&& f) {
+  const auto& g = fw.grid;
+  for (std::size_t k = 0; k < g.size[2]; ++k)
+    for (std::size_t j = 0; j < g.size[1]; ++j)
+      for (std::size_t i = 0; i < g.size[0]; ++i) {
+        if (!def.at(i, j, k)) continue;
+        const auto X = g.to_physical(double(i), double(j), double(k));
+        const auto& d = fw.at(i, j, k);
+        std::size_t q;
+        if (target.nearest_voxel({X[0] + d[0], X[1] + d[1], X[2] + d[2]}, &q)) f(q, i, j, k, X);
+      }
+}
+}  // namespace
+
 // Moves the voxels of the start label map by the particle field into the end grid (nearest voxel),
 // then closes the small gaps that forward mapping leaves. With `forward`, also the field itself on
 // the start grid (mm; zero where undefined) and `defined` (1 where a tissue voxel has particles
@@ -36,15 +55,9 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
         fw.at(i, j, std::size_t(k)) = {float(d[0]), float(d[1]), float(d[2])};
         def.at(i, j, std::size_t(k)) = 1;
       }
-  for (std::size_t k = 0; k < g.size[2]; ++k)
-    for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i) {
-        if (!def.at(i, j, k)) continue;
-        const auto p = g.to_physical(double(i), double(j), double(k));
-        const auto& d = fw.at(i, j, k);
-        std::size_t q;
-        if (target.nearest_voxel({p[0] + d[0], p[1] + d[1], p[2] + d[2]}, &q)) out.data[q] = start.at(i, j, k);
-      }
+  for_each_pushed_voxel(fw, def, target, [&](std::size_t q, std::size_t i, std::size_t j, std::size_t k, const Vec3d&) {
+    out.data[q] = start.at(i, j, k);
+  });
   if (forward) *forward = std::move(fw);
   if (defined) *defined = std::move(def);
   // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
@@ -69,24 +82,15 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
 // warp then lands on background there). `defined` is 1 where it does.
 void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defined, const LabelVolume& deformed,
                     const DisplacementField& u, VectorVolume* back, LabelVolume* defined) {
-  const auto& g = forward.grid;
   const auto& t = deformed.grid;
   *back = VectorVolume(t, {0.f, 0.f, 0.f});
   *defined = LabelVolume(t);
   std::vector<Vec3d> seed(t.voxel_count(), Vec3d{0, 0, 0});
   std::vector<std::uint8_t> has(t.voxel_count(), 0);
-  for (std::size_t k = 0; k < g.size[2]; ++k)
-    for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i) {
-        if (!forward_defined.at(i, j, k)) continue;
-        const auto X = g.to_physical(double(i), double(j), double(k));
-        const auto& d = forward.at(i, j, k);
-        std::size_t q;
-        if (t.nearest_voxel({X[0] + d[0], X[1] + d[1], X[2] + d[2]}, &q)) {
-          seed[q] = X;
-          has[q] = 1;
-        }
-      }
+  for_each_pushed_voxel(forward, forward_defined, t, [&](std::size_t q, std::size_t, std::size_t, std::size_t, const Vec3d& X) {
+    seed[q] = X;
+    has[q] = 1;
+  });
   // Voxels without a seed (forward mapping leaves holes where tissue expands, and the band around
   // the tissue has none) take a neighbour's, four times over.
   for (int pass = 0; pass < 4; ++pass) {

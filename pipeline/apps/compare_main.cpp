@@ -536,8 +536,7 @@ int main(int argc, char** argv) {
       const auto& tp = sj["results"].contains("target_phases") ? sj["results"]["target_phases"] : nlohmann::json(nullptr);
       std::vector<std::string> lm_files;
       if (ctx.has("phase-landmarks")) {
-        std::stringstream ss(ctx.arg("phase-landmarks"));
-        for (std::string f; std::getline(ss, f, ',');) lm_files.push_back(f);
+        lm_files = split_csv_line(ctx.arg("phase-landmarks"));
         if (!tp.is_array()) throw UsageError("--phase-landmarks: " + simdir + " is not a run through phases (simulate.json has no target_phases)");
         if (lm_files.size() != tp.size())
           throw UsageError("--phase-landmarks: " + std::to_string(lm_files.size()) + " files for " + std::to_string(tp.size()) + " phases");

@@ -14,6 +14,7 @@
 #include "particles/voxelize.hpp"
 #include "particles/vtu_io.hpp"
 #include "pipeline/atomic_file.hpp"
+#include "pipeline/csv.hpp"
 #include "pipeline/sim_summary.hpp"
 #include "pipeline/sha256.hpp"
 #include "pipeline/stage.hpp"
@@ -149,14 +150,11 @@ int main(int argc, char** argv) {
       throw UsageError("--start-labels needs --target-labels (it only sets where the target surfaces start)");
     std::vector<std::string> target_files;
     if (ctx.has("target-labels")) {
-      std::stringstream tl(ctx.arg("target-labels"));
-      for (std::string f; std::getline(tl, f, ',');)
+      for (const auto& f : split_csv_line(ctx.arg("target-labels")))
         if (!f.empty()) target_files.push_back(f);
       if (target_files.empty()) throw UsageError("--target-labels: no file given");
       if (target_files.size() > 1 && !ctx.has("start-labels"))
         throw UsageError("--target-labels with " + std::to_string(target_files.size()) + " phases needs --start-labels (where the cycle starts)");
-    }
-    if (ctx.has("target-labels")) {
       for (std::size_t m = 0; m < target_files.size(); ++m)
         ctx.add_input(target_files.size() == 1 ? std::string("target_labels") : "target_labels_" + std::to_string(m + 1), target_files[m]);
       const auto end = seg::read_labels(target_files.back());

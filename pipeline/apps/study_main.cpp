@@ -50,24 +50,26 @@ std::vector<std::string> split_names(const std::string& text) {
 
 const char* kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"};
 
-// The number at a key path of a summary (NaN where it is absent or not a number).
-double num(const json& j, std::initializer_list<const char*> path) {
+// The value at a key path of a summary, or nullptr where the path does not exist.
+const json* at_path(const json& j, std::initializer_list<const char*> path) {
   const json* p = &j;
   for (const char* k : path) {
-    if (!p->is_object() || !p->contains(k)) return std::nan("");
+    if (!p->is_object() || !p->contains(k)) return nullptr;
     p = &(*p)[k];
   }
-  return p->is_number() ? p->get<double>() : std::nan("");
+  return p;
+}
+
+// The number at a key path (NaN where it is absent or not a number).
+double num(const json& j, std::initializer_list<const char*> path) {
+  const json* p = at_path(j, path);
+  return p && p->is_number() ? p->get<double>() : std::nan("");
 }
 
 // The Euclidean length of a 3-vector at a key path (NaN where it is absent).
 double norm3(const json& j, std::initializer_list<const char*> path) {
-  const json* p = &j;
-  for (const char* k : path) {
-    if (!p->is_object() || !p->contains(k)) return std::nan("");
-    p = &(*p)[k];
-  }
-  if (!p->is_array() || p->size() != 3) return std::nan("");
+  const json* p = at_path(j, path);
+  if (!p || !p->is_array() || p->size() != 3) return std::nan("");
   double s = 0;
   for (const auto& v : *p) s += v.get<double>() * v.get<double>();
   return std::sqrt(s);
