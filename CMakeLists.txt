@@ -46,10 +46,10 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/solver/CMakeLists.txt)
 endif()
 add_subdirectory(segmentation) # ITK only here (and thin image I/O)
 add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, stage mains
-# The four stage binaries of the workflow as one goal, so that make builds them in parallel
+# The stage binaries of the workflow as one goal, so that make builds them in parallel
 # (make demo / make run on a fresh clone build these only).
 add_custom_target(stages)
-add_dependencies(stages lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
+add_dependencies(stages lungmps-phases lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
 
 # cmake --install (make install PREFIX=...): the stage binaries, the shipped scenes, and the
 # particles and solver libraries with their headers and a package config (find_package(lungmps):
@@ -59,12 +59,13 @@ include(CMakePackageConfigHelpers)
 set_target_properties(lungmps_particles PROPERTIES EXPORT_NAME particles)
 set_target_properties(lungmps_solver PROPERTIES EXPORT_NAME solver)
 set_target_properties(lungmps_warnings PROPERTIES EXPORT_NAME warnings)
-install(TARGETS lungmps-phantom lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare lungmps-study
+install(TARGETS lungmps-phantom lungmps-phases lungmps-segment lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare lungmps-study
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(TARGETS lungmps_particles lungmps_solver lungmps_warnings EXPORT lungmpsTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY particles solver DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lungmps FILES_MATCHING PATTERN "*.hpp")
 set(LUNGMPS_SCENES_INSTALL_DIR ${CMAKE_INSTALL_DATADIR}/lungmps/scenes)
+install(DIRECTORY ${PROJECT_BINARY_DIR}/man/man1 DESTINATION ${CMAKE_INSTALL_MANDIR} FILES_MATCHING PATTERN "lungmps-*.1")
 install(DIRECTORY pipeline/scenes/ DESTINATION ${LUNGMPS_SCENES_INSTALL_DIR} FILES_MATCHING PATTERN "*.json")
 install(EXPORT lungmpsTargets NAMESPACE lungmps:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/lungmps)
 configure_package_config_file(cmake/lungmpsConfig.cmake.in ${PROJECT_BINARY_DIR}/lungmpsConfig.cmake

@@ -13,9 +13,16 @@ find_package(ZLIB REQUIRED)
 target_link_libraries(lungmps_pipeline PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
 
 # One small main per stage.
+# Each stage's manual page comes from its own option table (lungmps-<stage> --man), written beside
+# the build and installed to share/man/man1.
+set(LUNGMPS_MAN_DIR ${PROJECT_BINARY_DIR}/man/man1 CACHE INTERNAL "")
+file(MAKE_DIRECTORY ${LUNGMPS_MAN_DIR})
 function(lungmps_stage name src)
   add_executable(lungmps-${name} apps/${src})
   target_link_libraries(lungmps-${name} PRIVATE lungmps_pipeline lungmps_warnings ${ARGN})
+  add_custom_command(TARGET lungmps-${name} POST_BUILD
+                     COMMAND $<TARGET_FILE:lungmps-${name}> --man > ${LUNGMPS_MAN_DIR}/lungmps-${name}.1
+                     COMMENT "manual page lungmps-${name}.1")
 endfunction()
 
 # Surfaces (.vtp) for ParaView: VTK at this output edge only.
@@ -33,6 +40,7 @@ add_library(lungmps_sim_summary STATIC sim_summary.cpp)
 target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_warnings)
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
+lungmps_stage(phases phases_main.cpp lungmps_itk)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
 lungmps_stage(register register_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)

@@ -315,4 +315,52 @@ Vec3d track_at(const std::vector<std::array<double, 4>>& track, double t) {
   return {a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3])};
 }
 
+namespace {
+// Where a polyline first crosses `level` along axis `along`: its `across` coordinate there.
+bool branch_at(const std::vector<Vec3d>& b, int along, int across, double level, double* out) {
+  const auto A = std::size_t(along), C = std::size_t(across);
+  for (std::size_t i = 1; i < b.size(); ++i) {
+    const double u = b[i - 1][A] - level, v = b[i][A] - level;
+    if ((u <= 0 && v >= 0) || (u >= 0 && v <= 0)) {
+      const double w = u == v ? 0.0 : u / (u - v);
+      *out = b[i - 1][C] + w * (b[i][C] - b[i - 1][C]);
+      return true;
+    }
+  }
+  return false;
+}
+}  // namespace
+
+HysteresisLoop hysteresis_loop(const std::vector<Vec3d>& path, int along, int across) {
+  HysteresisLoop h;
+  if (path.size() < 3) return h;
+  const auto A = std::size_t(along), C = std::size_t(across);
+  double twice = 0;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const auto& p = path[i];
+    const auto& q = path[(i + 1) % path.size()];
+    twice += p[A] * q[C] - q[A] * p[C];
+  }
+  h.area_mm2 = 0.5 * std::fabs(twice);
+  std::size_t m = 0;
+  for (std::size_t i = 1; i < path.size(); ++i)
+    if (std::fabs(path[i][A] - path[0][A]) > std::fabs(path[m][A] - path[0][A])) m = i;
+  h.amplitude_mm = std::fabs(path[m][A] - path[0][A]);
+  if (m == 0 || h.amplitude_mm == 0) return h;
+  const std::vector<Vec3d> out(path.begin(), path.begin() + long(m) + 1);
+  std::vector<Vec3d> back(path.begin() + long(m), path.end());
+  back.push_back(path[0]);
+  for (int k = 0; k <= 40; ++k) {
+    const double s = 0.1 + 0.8 * k / 40.0;
+    const double level = path[0][A] + s * (path[m][A] - path[0][A]);
+    double a = 0, b = 0;
+    if (!branch_at(out, along, across, level, &a) || !branch_at(back, along, across, level, &b)) continue;
+    if (std::fabs(a - b) > std::fabs(h.width_mm)) {
+      h.width_mm = a - b;
+      h.width_at_mm = level - path[0][A];
+    }
+  }
+  return h;
+}
+
 }  // namespace lungmps

@@ -76,4 +76,18 @@ nlohmann::json extent_json(const Extent& e);
 // the two samples around t, held at the ends; throws InputError on an empty track.
 Vec3d track_at(const std::vector<std::array<double, 4>>& track, double t);
 
+// The loop a closed breathing path (points in order, the last joined back to the first) traces in
+// the plane of two axes (`along`: the main motion, SI = 2; `across`: AP = 1 or LR = 0), the
+// hysteresis of Seppenwoolde et al. 2002 (Int J Radiat Oncol Biol Phys 53:822): the enclosed area
+// (shoelace, mm^2), and the widest separation along `across` of the way out (start -> the point
+// furthest along `along`) and the way back, at equal positions along `along` (over 10-90 % of the
+// amplitude), with the amplitude and where (displacement along `along` from the start) it is.
+struct HysteresisLoop {
+  double area_mm2 = 0;
+  double width_mm = 0;     // signed: way out minus way back, where |.| is largest
+  double width_at_mm = 0;  // along `along`, from the start
+  double amplitude_mm = 0;
+};
+HysteresisLoop hysteresis_loop(const std::vector<Vec3d>& path, int along, int across);
+
 }  // namespace lungmps

@@ -53,11 +53,16 @@ class StageContext {
 
 struct StageDef {
   std::string name;         // "segment" -> lungmps-segment
+  std::string summary;      // one line: the manual page's NAME
   std::string description;  // one paragraph for --help
   std::vector<StageOption> options;
   // Reads the stage parameters (typed, with defaults and ranges) from the --params file.
   std::function<void(ConfigReader&)> read_params;
   std::function<void(StageContext&)> run;
+  // Questions a stage answers on stdout without a run (no --out, nothing written): when one of
+  // these flags is given, `query` runs instead of `run` (e.g. lungmps-phases --count).
+  std::vector<std::string> query_flags;
+  std::function<void(StageContext&)> query;
 };
 
 int run_stage(const StageDef& def, int argc, char** argv);

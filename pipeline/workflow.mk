@@ -5,6 +5,7 @@
 #   make run CT=scan/ END_CT=insp.nii.gz OUT=out/patient1 [LANDMARKS=points.csv] [TUMOR_SEED=x,y,z]
 #   make run CT=exhale.nii.gz END_CT=inhale.nii.gz LANDMARKS_DIRLAB=case_T50_xyz.txt,case_T00_xyz.txt OUT=...
 #   make run LABELS=exp_labels.nii.gz END_LABELS=insp_labels.nii.gz LANDMARKS=case.csv LANDMARKS_VOXELS=1 OUT=...
+#   make run CT4D=4dct.nii.gz (or a DICOM folder of one series per phase) [CT4D_FIRST=5] OUT=...   (a breathing cycle)
 #   make demo                      (the same on sample_ct/, compared with the phantom's truth)
 #
 # CT / END_CT: start and end-inspiration CT (DICOM folder, NIfTI, MetaImage, NRRD), or LABELS /
@@ -52,6 +53,23 @@ START_SURFACE ?= labels
 # landmark pairs phase 0 -> phase k, in the simulation's order: phases 1..N-1, then 0).
 comma := ,
 space := $(empty) $(empty)
+# CT4D=: a 4-D CT instead (a 4-D .nii.gz/.mha/.nrrd, or a DICOM folder of one series per phase,
+# ordered by its phase tag; lungmps-phases --list shows the order), split into $(OUT)/phases_ct/ by
+# lungmps-phases, then the same as PHASE_CTS. CT4D_FIRST=K: the cycle starts at the file's phase K
+# (e.g. 5 for end-exhale T50 when the scanner's phase 0 is end-inhale T00).
+CT4D ?=
+CT4D_FIRST ?=
+phases_args = --ct4d $(CT4D) $(if $(CT4D_FIRST),--first $(CT4D_FIRST))
+ifneq ($(CT4D),)
+ifneq ($(PHASE_CTS)$(PHASE_LABELS),)
+$(error give CT4D= or PHASE_CTS= / PHASE_LABELS=, not both)
+endif
+ct4d_count := $(shell $(BIN)/lungmps-phases $(phases_args) --count 2>/dev/null)
+ifeq ($(ct4d_count),)
+$(error CT4D=$(CT4D): $(shell $(BIN)/lungmps-phases $(phases_args) --count 2>&1 >/dev/null))
+endif
+PHASE_CTS := $(subst $(space),$(comma),$(foreach k,$(shell seq -f %02g 0 $$(( $(ct4d_count) - 1 ))),$(OUT)/phases_ct/phase_$(k)_ct.nii.gz))
+endif
 PHASE_CTS ?=
 PHASE_LABELS ?=
 PHASE_LANDMARKS ?=
@@ -158,6 +176,9 @@ register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OU
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
 simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
 compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
+phases_deps      = $(CT4D) $(BIN)/lungmps-phases
+args_phases      = $(phases_args)
+summary_phases = $(OUT)/phases_ct/phases.json
 summary_segment = $(OUT)/segment/segment.json
 summary_segment_end = $(OUT)/segment_end/segment.json
 summary_register = $(OUT)/register/register.json
@@ -165,12 +186,16 @@ summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT),segment) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
+run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
 graph: check-inputs
 	@$(foreach st,$(run_stages),printf '%s\t%s\t%s\t%s\n' '$(st)' '$(summary_$(st))' '$(strip $($(st)_deps))' '$(strip $(args_$(st)))';)
+
+$(OUT)/phases_ct/phases.json: $(phases_deps) $(OUT)/.args/phases
+	$(BIN)/lungmps-phases $(phases_args) --out $(@D) $(common)
+$(OUT)/phases_ct/phase_%_ct.nii.gz: $(OUT)/phases_ct/phases.json ;
 
 $(OUT)/segment/segment.json: $(segment_deps) $(OUT)/.args/segment
 	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_args)

@@ -7,12 +7,15 @@ PKGS=(cmake g++ make pkg-config zlib1g-dev
       libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev librsvg2-bin
       libfftw3-dev
       plastimatch   # a second tool to check the exported displacement fields against (tests)
+      python3-pydicom   # a second DICOM reader for the RTSTRUCT lungmps writes (tests/pipeline/check_rtstruct.py)
       snakemake)    # the cohort workflow (workflow/Snakefile, make cohort)
 # --fuzz: also clang with its libFuzzer/sanitizer runtime and OpenMP (make fuzz).
 if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev libomp-dev); fi
+# One dpkg-query for all of them (make demo runs this every time: 0.05 s instead of 0.6).
+installed=" $(dpkg-query -W -f='${Package} ${Status}\n' "${PKGS[@]}" 2>/dev/null | awk '$NF == "installed" {printf "%s ", $1}')"
 missing=()
 for p in "${PKGS[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  case "$installed" in *" $p "*) ;; *) missing+=("$p") ;; esac
 done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#PKGS[@]} packages present" >&2

@@ -11,6 +11,8 @@
 #include <itkVector.h>
 
 #include <chrono>
+#include <map>
+#include <cctype>
 #include <random>
 
 #include <algorithm>
@@ -37,7 +39,8 @@ std::string one_line(const std::string& text) {
   return s;
 }
 
-void check_readable_volume(const std::string& path, unsigned components = 1) {
+// four_d: a 4-D volume whose fourth axis holds two or more phases is wanted (and nothing else).
+void check_readable_volume(const std::string& path, unsigned components = 1, bool four_d = false) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
   check_image_header(path);
   StderrCapture quiet;  // ITK, MetaIO and the NIfTI library print their own warnings
@@ -51,7 +54,16 @@ void check_readable_volume(const std::string& path, unsigned components = 1) {
   }
   if (io->GetNumberOfDimensions() < 3)
     throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image; a 3-D volume is needed");
-  for (unsigned a = 3; a < io->GetNumberOfDimensions(); ++a)
+  if (four_d) {
+    if (io->GetNumberOfDimensions() < 4 || io->GetDimensions(3) < 2)
+      throw InputError(path + ": a 3-D volume (one phase); a 4-D CT needs its phases along a fourth axis (or give the phases as "
+                       "one file each, in order: PHASE_CTS=)");
+    for (unsigned a = 4; a < io->GetNumberOfDimensions(); ++a)
+      if (io->GetDimensions(a) > 1)
+        throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
+                         " volumes along axis " + std::to_string(a) + "; a 4-D CT (phases along the fourth axis) is needed");
+  }
+  for (unsigned a = four_d ? 4 : 3; a < io->GetNumberOfDimensions(); ++a)
     if (io->GetDimensions(a) > 1)
       throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
                        " volumes along axis " + std::to_string(a) + "; one 3-D volume is needed (e.g. one phase of a 4-D CT)");
@@ -76,7 +88,8 @@ void check_readable_volume(const std::string& path, unsigned components = 1) {
     throw InputError(path + ": cannot read the image header (" + one_line(e.GetDescription()) + ")");
   }
   // A header may promise any size: refuse what no CT is before anything is allocated.
-  const double voxels = double(io->GetDimensions(0)) * double(io->GetDimensions(1)) * double(io->GetDimensions(2));
+  const double voxels = double(io->GetDimensions(0)) * double(io->GetDimensions(1)) * double(io->GetDimensions(2)) *
+                        (four_d ? double(io->GetDimensions(3)) : 1.0);
   if (voxels > 4e9) throw InputError(path + ": the header gives " + std::to_string(voxels) + " voxels; that is not a CT lungmps can hold");
   check_image_file(path, payload);
 }
@@ -130,6 +143,8 @@ std::string tag(const itk::MetaDataDictionary& d, const std::string& key) {
   return v;
 }
 
+CtVolume read_dicom_files(const std::string& dir, const std::string& uid, const std::vector<std::string>& files, CtReadInfo* info);
+
 CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadInfo* info) {
   auto names = itk::GDCMSeriesFileNames::New();
   names->SetUseSeriesDetails(true);
@@ -152,13 +167,17 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
     uid = uids[0];
   } else {
     // GDCM series identifiers carry extra details after the UID; accept the bare UID as a prefix.
-    auto it = std::find_if(uids.begin(), uids.end(), [&](const std::string& u) { return u.rfind(want_uid, 0) == 0; });
+    auto it = std::find(uids.begin(), uids.end(), want_uid);
+    if (it == uids.end()) it = std::find_if(uids.begin(), uids.end(), [&](const std::string& u) { return u.rfind(want_uid, 0) == 0; });
     if (it == uids.end()) throw InputError(dir + ": no DICOM series with UID " + want_uid);
     uid = *it;
   }
-  const auto files = names->GetFileNames(uid);
-  if (files.size() < 2) throw InputError(dir + ": series " + uid + " has " + std::to_string(files.size()) + " slice(s); a 3-D volume is needed");
+  return read_dicom_files(dir, uid, names->GetFileNames(uid), info);
+}
 
+CtVolume read_dicom_files(const std::string& dir, const std::string& uid, const std::vector<std::string>& files, CtReadInfo* info) {
+  if (files.size() < 2) throw InputError(dir + ": series " + uid + " has " + std::to_string(files.size()) + " slice(s); a 3-D volume is needed");
+  StderrCapture quiet;
   auto io = itk::GDCMImageIO::New();
   auto reader = itk::ImageSeriesReader<Image3<std::int16_t>>::New();
   reader->SetImageIO(io);
@@ -212,6 +231,25 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
   return vol;
 }
 
+// A CT in HU from float voxels (`what` names the file, or the file and phase, in errors).
+CtVolume hu_volume(const std::string& what, const ImageGrid& grid, const float* data) {
+  const std::size_t n = grid.voxel_count();
+  float lo = 1e30f, hi = -1e30f;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float x = data[i];
+    if (!std::isfinite(x)) throw InputError(what + ": contains NaN or infinite values");
+    lo = std::min(lo, x);
+    hi = std::max(hi, x);
+  }
+  if (hi - lo < 50 || (lo >= 0 && hi <= 255 && hi - lo <= 10))
+    throw InputError(what + ": values " + std::to_string(lo) + ".." + std::to_string(hi) + " look like a mask or label map, not a CT in HU");
+  CtVolume v;
+  v.grid = grid;
+  v.data.resize(n);
+  for (std::size_t i = 0; i < n; ++i) v.data[i] = std::int16_t(std::lround(std::clamp(data[i], -32768.f, 32767.f)));
+  return v;
+}
+
 }  // namespace
 
 CtVolume read_ct(const std::string& path, const std::string& series_uid, CtReadInfo* info) {
@@ -222,20 +260,8 @@ CtVolume read_ct(const std::string& path, const std::string& series_uid, CtReadI
   } else {
     if (!series_uid.empty()) throw UsageError("--series applies to DICOM folders only; " + path + " is a file");
     // Read as float first so that values outside int16 or non-integer images are noticed.
-    auto f = read_volume<float>(path);
-    float lo = 1e30f, hi = -1e30f;
-    for (float x : f.data) {
-      if (!std::isfinite(x)) throw InputError(path + ": contains NaN or infinite values");
-      lo = std::min(lo, x);
-      hi = std::max(hi, x);
-    }
-    if (hi - lo < 50 || (lo >= 0 && hi <= 255 && hi - lo <= 10))
-      throw InputError(path + ": values " + std::to_string(lo) + ".." + std::to_string(hi) +
-                       " look like a mask or label map, not a CT in HU");
-    v.grid = f.grid;
-    v.data.resize(f.data.size());
-    for (std::size_t i = 0; i < f.data.size(); ++i)
-      v.data[i] = std::int16_t(std::lround(std::clamp(f.data[i], -32768.f, 32767.f)));
+    const auto f = read_volume<float>(path);
+    v = hu_volume(path, f.grid, f.data.data());
     if (info) {
       info->kind = "volume";
       info->slices = v.grid.size[2];
@@ -286,6 +312,13 @@ VectorVolume read_vector(const std::string& path) {
 }
 
 void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid, const std::string& modality) {
+  DicomSeriesSpec spec;
+  spec.series_uid = series_uid;
+  spec.modality = modality;
+  write_dicom_series(dir, v, spec);
+}
+
+void write_dicom_series(const std::string& dir, const CtVolume& v, const DicomSeriesSpec& spec) {
   fs::create_directories(dir);
   const auto& g = v.grid;
   // UIDs under the 2.25 root (a UUID-like integer), unique per call and slice.
@@ -294,8 +327,9 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const std::st
     std::mt19937_64& r;
     std::string Generate() { return "2.25." + std::to_string(r() >> 1) + std::to_string(r() % 1000000000ULL); }
   } gen{rng};
-  const std::string series = series_uid.empty() ? gen.Generate() : series_uid;
-  const std::string study = gen.Generate(), frame = gen.Generate();
+  const std::string series = spec.series_uid.empty() ? gen.Generate() : spec.series_uid;
+  const std::string study = spec.study_uid.empty() ? gen.Generate() : spec.study_uid;
+  const std::string frame = spec.frame_uid.empty() ? gen.Generate() : spec.frame_uid;
   using Slice = itk::Image<std::int16_t, 2>;
   for (std::size_t k = 0; k < g.size[2]; ++k) {
     auto img = Slice::New();
@@ -327,23 +361,223 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const std::st
     itk::EncapsulateMetaData<std::string>(d, "0020|000d", study);
     itk::EncapsulateMetaData<std::string>(d, "0020|0052", frame);  // Frame of Reference UID, one per series
     itk::EncapsulateMetaData<std::string>(d, "0008|0018", gen.Generate());
-    itk::EncapsulateMetaData<std::string>(d, "0008|0060", modality);
+    itk::EncapsulateMetaData<std::string>(d, "0008|0060", spec.modality);
+    for (const auto& [key, value] : spec.tags) itk::EncapsulateMetaData<std::string>(d, key, value);
     itk::EncapsulateMetaData<std::string>(d, "0020|0013", std::to_string(k + 1));
     itk::EncapsulateMetaData<std::string>(d, "0028|0004", "MONOCHROME2");
     itk::EncapsulateMetaData<std::string>(d, "0028|1052", "0");
     itk::EncapsulateMetaData<std::string>(d, "0028|1053", "1");
     char name[64];
-    std::snprintf(name, sizeof name, "slice_%04zu.dcm", k);
+    std::snprintf(name, sizeof name, "%04zu.dcm", k);
     auto w = itk::ImageFileWriter<Slice>::New();
     w->SetInput(img);
     w->SetImageIO(io);
-    w->SetFileName((fs::path(dir) / name).string());
+    w->SetFileName((fs::path(dir) / (spec.file_prefix + name)).string());
     try {
       w->Update();
     } catch (const itk::ExceptionObject& e) {
       throw InputError(dir + ": cannot write the DICOM series (" + std::string(e.GetDescription()) + ")");
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4-D CT: a 4-D volume file, or one DICOM folder of one series per phase.
+
+namespace {
+
+using Image4f = itk::Image<float, 4>;
+
+// The phase tags, in the order they are tried: the first that every series has, with distinct
+// numeric values, orders the phases.
+struct PhaseTag {
+  const char* key;
+  const char* name;
+};
+constexpr PhaseTag kPhaseTags[] = {{"0020|9245", "(0020,9245) Nominal Percentage of Respiratory Phase"},
+                                   {"0020|9241", "(0020,9241) Nominal Percentage of Cardiac Phase"},
+                                   {"0020|0100", "(0020,0100) Temporal Position Identifier"},
+                                   {"0020|9128", "(0020,9128) Temporal Position Index"},
+                                   {"0008|103e", "the percentage in (0008,103E) Series Description"},
+                                   {"0018|1060", "(0018,1060) Trigger Time"}};
+
+bool parse_double(const std::string& text, double* v) {
+  try {
+    std::size_t used = 0;
+    const double d = std::stod(text, &used);
+    while (used < text.size() && text[used] == ' ') ++used;
+    if (used != text.size() || !std::isfinite(d)) return false;
+    *v = d;
+    return true;
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
+// The number before the last '%' of a series description ("CT 4D T=50%", "Gated, 50.0 %").
+bool percent_in(const std::string& desc, double* v) {
+  const auto pc = desc.rfind('%');
+  if (pc == std::string::npos) return false;
+  std::size_t e = pc;
+  while (e > 0 && desc[e - 1] == ' ') --e;
+  std::size_t b = e;
+  while (b > 0 && (std::isdigit(static_cast<unsigned char>(desc[b - 1])) || desc[b - 1] == '.')) --b;
+  return b < e && parse_double(desc.substr(b, e - b), v);
+}
+
+struct SeriesHead {
+  std::string uid, instance_uid, description, modality;  // uid: GDCM's series identifier (the UID and details)
+  std::vector<std::string> files;
+  std::string rows, cols;
+  std::map<std::string, std::string> tags;
+};
+
+PhaseScan scan_dicom_phases(const std::string& dir, std::vector<SeriesHead>* heads_out) {
+  auto names = itk::GDCMSeriesFileNames::New();
+  names->SetUseSeriesDetails(true);
+  names->SetDirectory(dir);
+  std::vector<std::string> uids;
+  StderrCapture quiet;
+  try {
+    uids = names->GetSeriesUIDs();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(dir + ": cannot scan the DICOM folder (" + one_line(e.GetDescription()) + ")");
+  }
+  std::vector<SeriesHead> heads;
+  for (const auto& uid : uids) {
+    SeriesHead h;
+    h.uid = uid;
+    h.files = names->GetFileNames(uid);
+    if (h.files.empty()) continue;
+    auto io = itk::GDCMImageIO::New();
+    io->SetFileName(h.files.front());
+    try {
+      io->ReadImageInformation();
+    } catch (const itk::ExceptionObject& e) {
+      throw InputError(h.files.front() + ": cannot read the DICOM header (" + one_line(e.GetDescription()) + ")");
+    }
+    const auto& d = io->GetMetaDataDictionary();
+    h.modality = tag(d, "0008|0060");
+    h.description = tag(d, "0008|103e");
+    h.instance_uid = tag(d, "0020|000e");
+    h.rows = tag(d, "0028|0010");
+    h.cols = tag(d, "0028|0011");
+    for (const auto& t : kPhaseTags) h.tags[t.key] = tag(d, t.key);
+    if (h.modality.empty() || h.modality == "CT") heads.push_back(std::move(h));
+  }
+  if (heads.empty()) throw InputError(dir + ": no CT series in the folder");
+  auto label = [](const SeriesHead& h) {
+    return "series " + (h.instance_uid.empty() ? h.uid : h.instance_uid) + (h.description.empty() ? "" : " ('" + h.description + "')");
+  };
+  if (heads.size() < 2)
+    throw InputError(dir + ": holds one CT series (" + label(heads[0]) + "); a 4-D CT folder holds one series per phase");
+  for (const auto& h : heads)
+    if (h.files.size() != heads[0].files.size() || h.rows != heads[0].rows || h.cols != heads[0].cols)
+      throw InputError(dir + ": " + label(h) + " has " + h.cols + " x " + h.rows + " x " + std::to_string(h.files.size()) +
+                       " voxels, " + label(heads[0]) + " " + heads[0].cols + " x " + heads[0].rows + " x " +
+                       std::to_string(heads[0].files.size()) + ": not the phases of one 4-D CT");
+  PhaseScan scan;
+  scan.kind = "dicom-series";
+  std::string missing;
+  for (const auto& t : kPhaseTags) {
+    std::vector<double> vals;
+    for (const auto& h : heads) {
+      double v = 0;
+      const std::string& text = h.tags.at(t.key);
+      const bool ok = std::string(t.key) == "0008|103e" ? percent_in(text, &v) : parse_double(text, &v);
+      if (!ok) {
+        if (missing.empty()) missing = label(h);
+        break;
+      }
+      vals.push_back(v);
+    }
+    if (vals.size() != heads.size()) continue;
+    std::vector<std::size_t> order(heads.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return vals[a] < vals[b]; });
+    bool distinct = true;
+    for (std::size_t i = 1; i < order.size(); ++i) distinct = distinct && vals[order[i]] != vals[order[i - 1]];
+    if (!distinct) continue;
+    scan.order_by = t.name;
+    for (auto i : order) scan.phases.push_back({label(heads[i]), heads[i].instance_uid.empty() ? heads[i].uid : heads[i].instance_uid, vals[i]});
+    if (heads_out) {
+      std::vector<SeriesHead> sorted;
+      for (auto i : order) sorted.push_back(heads[i]);
+      *heads_out = std::move(sorted);
+    }
+    return scan;
+  }
+  std::string tried;
+  for (const auto& t : kPhaseTags) tried += (tried.empty() ? "" : ", ") + std::string(t.name);
+  throw InputError(dir + ": " + std::to_string(heads.size()) + " CT series, but no phase tag orders them (" + missing +
+                   " lacks one, or two series share a value; tried " + tried + "): give the phases as one file each, in order (PHASE_CTS=)");
+}
+
+}  // namespace
+
+PhaseScan scan_phases(const std::string& path) {
+  if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
+  if (fs::is_directory(path)) return scan_dicom_phases(path, nullptr);
+  check_readable_volume(path, 1, /*four_d=*/true);
+  StderrCapture quiet;
+  auto io = itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::ImageIOFactory::FileModeEnum::ReadMode);
+  io->SetFileName(path);
+  io->ReadImageInformation();
+  PhaseScan scan;
+  scan.kind = "4d-volume";
+  scan.order_by = "the fourth axis";
+  const std::size_t n = io->GetDimensions(3);
+  for (std::size_t k = 0; k < n; ++k)
+    scan.phases.push_back({"volume " + std::to_string(k + 1) + " of " + std::to_string(n) + " along axis 4", "", double(k)});
+  return scan;
+}
+
+void read_phases(const std::string& path, const PhaseScan& scan, const std::function<void(std::size_t, const CtVolume&)>& each) {
+  if (scan.kind == "dicom-series") {
+    std::vector<SeriesHead> heads;
+    scan_dicom_phases(path, &heads);
+    if (heads.size() != scan.phases.size()) throw InputError(path + ": the folder changed while it was read");
+    for (std::size_t k = 0; k < heads.size(); ++k) each(k, read_dicom_files(path, heads[k].uid, heads[k].files, nullptr));
+    return;
+  }
+  check_readable_volume(path, 1, /*four_d=*/true);
+  const auto img = read_image<Image4f>(path);
+  const ImageGrid g = grid_of(img);
+  const std::size_t n = img->GetLargestPossibleRegion().GetSize()[3];
+  if (n != scan.phases.size()) throw InputError(path + ": the file changed while it was read");
+  for (std::size_t k = 0; k < n; ++k)
+    each(k, hu_volume(path + " (phase " + std::to_string(k) + ")", g, img->GetBufferPointer() + k * g.voxel_count()));
+}
+
+void write_ct_4d(const std::string& path, const std::vector<CtVolume>& phases, double phase_spacing) {
+  if (phases.size() < 2) throw UsageError(path + ": a 4-D CT needs two phases or more");
+  const ImageGrid& g = phases[0].grid;
+  using Image4s = itk::Image<std::int16_t, 4>;
+  auto img = Image4s::New();
+  Image4s::RegionType region;
+  Image4s::SpacingType sp;
+  Image4s::PointType org;
+  Image4s::DirectionType dir;
+  dir.SetIdentity();
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, g.size[a]);
+    sp[a] = g.spacing[a];
+    org[a] = g.origin[a];
+    for (int b = 0; b < 3; ++b) dir(a, b) = g.direction[a * 3 + b];
+  }
+  region.SetSize(3, phases.size());
+  sp[3] = phase_spacing;
+  org[3] = 0;
+  img->SetRegions(region);
+  img->SetSpacing(sp);
+  img->SetOrigin(org);
+  img->SetDirection(dir);
+  img->Allocate();
+  for (std::size_t k = 0; k < phases.size(); ++k) {
+    if (phases[k].grid.size != g.size) throw UsageError(path + ": phase " + std::to_string(k) + " has another grid than phase 0");
+    std::copy(phases[k].data.begin(), phases[k].data.end(), img->GetBufferPointer() + k * g.voxel_count());
+  }
+  write_image(path, img);
 }
 
 }  // namespace lungmps::seg

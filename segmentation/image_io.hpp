@@ -1,7 +1,9 @@
 #pragma once
 // Image input and output (the only place besides itk_ops.cpp that includes ITK headers).
 // Frames (origin, spacing, direction) are kept exactly as ITK reads them: millimetres, LPS.
+#include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "particles/grid.hpp"
@@ -38,5 +40,41 @@ VectorVolume read_vector(const std::string& path);
 // phantom to DICOM tools; `series_uid` empty: a new one.
 void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid = "",
                         const std::string& modality = "CT");
+
+// The same with more say: the study and frame-of-reference UIDs (several series of one 4D-CT share
+// them), the slice files' name prefix (several series in one folder) and extra tags ("gggg|eeee" ->
+// value, e.g. the series description and the temporal position of a phase).
+struct DicomSeriesSpec {
+  std::string series_uid, study_uid, frame_uid;  // empty: new ones
+  std::string modality = "CT";
+  std::string file_prefix = "slice_";
+  std::vector<std::pair<std::string, std::string>> tags;
+};
+void write_dicom_series(const std::string& dir, const CtVolume& v, const DicomSeriesSpec& spec);
+
+// A 4-D CT (a breathing cycle's phases): a 4-D NIfTI / MetaImage / NRRD volume (the fourth axis the
+// phases, in order), or one DICOM folder holding one series per phase, ordered by the first phase tag
+// every series has: (0020,9245) Nominal Percentage of Respiratory Phase, (0020,9241) Nominal
+// Percentage of Cardiac Phase, (0020,0100) Temporal Position Identifier, (0020,9128) Temporal
+// Position Index, a percentage in the Series Description (0008,103E) ("T=50%", "Gated 50.0 %"),
+// (0018,1060) Trigger Time. Headers only; refuses (naming the file or series) a 3-D volume, one
+// series, series no tag orders, two phases with the same value, or phases of different grids.
+struct PhaseEntry {
+  std::string source;      // "volume K of N along axis 4", or the series' UID and description
+  std::string series_uid;  // DICOM only
+  double order_value = 0;  // the ordering tag's value (the 4-D volume: K)
+};
+struct PhaseScan {
+  std::string kind;       // "4d-volume" or "dicom-series"
+  std::string order_by;   // the tag (or "the fourth axis") the phases are ordered by
+  std::vector<PhaseEntry> phases;  // in order
+};
+PhaseScan scan_phases(const std::string& path);
+// Reads every phase (in the scan's order), calling `each(k, volume)` one at a time so that a
+// 10-phase DICOM folder is never held in memory at once (a 4-D volume file is read whole).
+void read_phases(const std::string& path, const PhaseScan& scan, const std::function<void(std::size_t, const CtVolume&)>& each);
+// Writes the phases as one 4-D volume (.nii.gz, .mha, .nrrd): the fourth axis the phases,
+// `phase_spacing` apart (e.g. seconds of the cycle).
+void write_ct_4d(const std::string& path, const std::vector<CtVolume>& phases, double phase_spacing = 1.0);
 
 }  // namespace lungmps::seg

@@ -64,7 +64,8 @@ lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/bad_input_corpus_test.cpp
   LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)
 lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
-  SOURCES pipeline/cohort_test.cpp pipeline/breathing_cycle_test.cpp)
+  SOURCES pipeline/cohort_test.cpp pipeline/breathing_cycle_test.cpp
+  LIBS lungmps_compare)
 lungmps_test(unit_fuzz_tests LABEL unit
   SOURCES unit/fuzz_regression_test.cpp
   LIBS lungmps_fuzz_entries)

@@ -128,6 +128,7 @@ nlohmann::json stats(std::vector<double> v) {
 int main(int argc, char** argv) {
   StageDef def;
   def.name = "compare";
+  def.summary = "compare a simulation with the end-inspiration CT: labels, surfaces, landmarks, tumor, fields";
   def.description =
       "Compares a simulated end state with the end-inspiration CT: volumes, Dice, surface distance, SI/RL/AP\n"
       "expansion of each lung (upper and lower part), tumor volume and centroid shift, landmark error with\n"
@@ -145,6 +146,7 @@ int main(int argc, char** argv) {
                  {"phase-landmarks", "F1,F2,..", "a run through phases (simulate --target-labels P1,..,PN): landmark pairs start -> phase k "
                                                  "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase", false},
                  {"frame-labels", "", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)", false},
+                 {"frame-ct", "", "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)", false},
                  {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
                  {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
@@ -192,11 +194,13 @@ int main(int argc, char** argv) {
                    [&](const std::string& t) { seg::write_labels(t, deformation.forward_defined); });
       ctx.add_output("displacement_forward_mm.mha");
       ctx.add_output("displacement_forward_mask.nii.gz");
+      CtVolume ct0;  // the start CT, when given
+      if (ctx.has("frame-ct") && !ctx.has("start-ct")) throw UsageError("--frame-ct needs --start-ct (the CT to deform)");
       if (ctx.has("start-ct")) {
         ctx.log.progress(0.4, "compare: the deformed start CT");
         ctx.add_input("start_ct", ctx.arg("start-ct"));
         seg::CtReadInfo info;
-        const CtVolume ct0 = seg::read_ct(ctx.arg("start-ct"), "", &info);
+        ct0 = seg::read_ct(ctx.arg("start-ct"), "", &info);
         if (info.kind == "dicom") {
           // The start CT is a DICOM series: the lungs and tumor at the start and at the simulated
           // end state as RT Structure Sets that reference it (its slices, Frame of Reference and
@@ -256,23 +260,35 @@ int main(int argc, char** argv) {
         write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sim); });
         ctx.add_output(f);
       }
-      if (ctx.has("frame-labels")) {
+      if (ctx.has("frame-labels") || ctx.has("frame-ct")) {
         // The same for every frame the simulation wrote (frame_NNNNNN.vtu, in order).
-        if (simdir.empty()) throw UsageError("--frame-labels needs --sim DIR (its frames)");
+        if (simdir.empty()) throw UsageError(std::string(ctx.has("frame-labels") ? "--frame-labels" : "--frame-ct") + " needs --sim DIR (its frames)");
         std::vector<fs::path> frames;
         for (const auto& e : fs::directory_iterator(fs::path(simdir) / "frames"))
           if (e.path().extension() == ".vtu" && e.path().filename().string().rfind("frame_", 0) == 0) frames.push_back(e.path());
         std::sort(frames.begin(), frames.end());
         fs::create_directories(ctx.output("frames"));
         for (std::size_t f = 0; f < frames.size(); ++f) {
-          ctx.log.progress(0.1 * double(f) / double(frames.size()), "compare: deformed labels of frame " + std::to_string(f + 1) + "/" +
+          ctx.log.progress(0.1 * double(f) / double(frames.size()), "compare: deformed labels / CT of frame " + std::to_string(f + 1) + "/" +
                                                                         std::to_string(frames.size()));
-          const LabelVolume lf = deform_labels(start, sim.grid, state_field(frames[f].string())).labels;
-          const std::string name = "frames/deformed_labels_" + frames[f].stem().string().substr(6) + ".nii.gz";
-          write_atomic(ctx.output(name), [&](const std::string& t) { seg::write_labels(t, lf); });
-          ctx.add_output(name);
+          const Deformation df = deform_labels(start, sim.grid, state_field(frames[f].string()));
+          const std::string number = frames[f].stem().string().substr(6);
+          if (ctx.has("frame-labels")) {
+            const std::string name = "frames/deformed_labels_" + number + ".nii.gz";
+            write_atomic(ctx.output(name), [&](const std::string& t) { seg::write_labels(t, df.labels); });
+            ctx.add_output(name);
+          }
+          if (ctx.has("frame-ct")) {
+            // Each frame's CT by its own pull-back field, as deformed_start_ct.nii.gz is by the end state's.
+            const std::string name = "frames/deformed_ct_" + number + ".nii.gz";
+            const CtVolume cf = pull_ct_back(ct0, df.back, df.back_defined);
+            write_atomic(ctx.output(name), [&](const std::string& t) { seg::write_ct(t, cf); });
+            ctx.add_output(name);
+          }
         }
-        ctx.log.info("deformed labels of " + std::to_string(frames.size()) + " frames in " + ctx.output("frames").string());
+        ctx.log.info(std::string("deformed ") + (ctx.has("frame-labels") ? "labels" : "") +
+                     (ctx.has("frame-labels") && ctx.has("frame-ct") ? " and " : "") + (ctx.has("frame-ct") ? "CT" : "") + " of " +
+                     std::to_string(frames.size()) + " frames in " + ctx.output("frames").string());
       }
       write_atomic(ctx.output("displacement_pullback_mm.mha"), [&](const std::string& t) { seg::write_vector(t, back); });
       write_atomic(ctx.output("displacement_pullback_mask.nii.gz"), [&](const std::string& t) { seg::write_labels(t, back_defined); });
@@ -554,6 +570,7 @@ int main(int argc, char** argv) {
           sim_ap.x.push_back(r[0]), sim_ap.y.push_back(r[2]);
         }
         std::vector<double> tumor_err;
+        std::vector<Vec3d> seg_path{{0, 0, 0}};  // the phases' segmented tumor centroids, from the start's
         for (std::size_t k = 0; k < tp.size(); ++k) {
           const auto& ph = tp[k];
           if (ph["time_s"].is_null()) throw InputError(simdir + "/simulate.json: target phase " + std::to_string(k + 1) + " was not reached");
@@ -579,6 +596,7 @@ int main(int argc, char** argv) {
             std::snprintf(b, sizeof b, "%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f", sim_shift[0], sim_shift[1], sim_shift[2], seg_shift[0], seg_shift[1],
                           seg_shift[2], std::sqrt(e2));
             cells = b;
+            seg_path.push_back(seg_shift);
             seg_si.x.push_back(t), seg_si.y.push_back(seg_shift[2]);
             seg_ap.x.push_back(t), seg_ap.y.push_back(seg_shift[1]);
           } else {
@@ -623,6 +641,40 @@ int main(int argc, char** argv) {
                                      line_plot_svg("Tumor centroid over the breathing cycle",
                                                    "time (s)", "centroid displacement from the start (mm)", {sim_si, sim_ap, seg_si, seg_ap})))
             plots.push_back(pf);
+          // Hysteresis: the loop the tumor traces over the cycle (way in and way out apart), simulated
+          // (the track up to the last phase) and from the phases' segmented tumors.
+          const double t_end = tp.back()["time_s"].get<double>();
+          std::vector<Vec3d> sim_path;
+          for (const auto& r : tumor_track)
+            if (r[0] <= t_end + 1e-9) sim_path.push_back({r[1], r[2], r[3]});
+          auto loop_json = [](const std::vector<Vec3d>& path) {
+            nlohmann::json j;
+            for (const auto& [name, across] : {std::pair<const char*, int>{"ap_si", 1}, {"lr_si", 0}}) {
+              const auto h = hysteresis_loop(path, 2, across);
+              j[name] = {{"area_mm2", h.area_mm2}, {"width_mm", h.width_mm}, {"width_at_si_mm", h.width_at_mm}, {"si_amplitude_mm", h.amplitude_mm}};
+            }
+            return j;
+          };
+          if (seg_path.size() == tp.size() + 1) {
+            rep["phases"]["hysteresis"] = {{"simulated", loop_json(sim_path)}, {"phases", loop_json(seg_path)},
+                                           {"convention", "SI (z) against AP (y) and LR (x) of the tumor centroid from the start; width = "
+                                                          "way in minus way out at equal SI (over 10-90 % of the SI amplitude)"}};
+            const auto& hs = rep["phases"]["hysteresis"];
+            ctx.log.info("hysteresis (AP against SI): simulated loop " + mm(hs["simulated"]["ap_si"]["area_mm2"].get<double>()) + " mm^2, width " +
+                         mm(hs["simulated"]["ap_si"]["width_mm"].get<double>()) + " mm; the phases' tumors " + mm(hs["phases"]["ap_si"]["area_mm2"].get<double>()) +
+                         " mm^2, width " + mm(hs["phases"]["ap_si"]["width_mm"].get<double>()) + " mm");
+            Series sim_loop{"simulated", {}, {}, "#1f77b4", false, false, {}};
+            Series seg_loop{"phases (segmented)", {}, {}, "#d62728", true, true, {}};
+            for (const auto& p : sim_path) sim_loop.x.push_back(p[2]), sim_loop.y.push_back(p[1]);
+            for (std::size_t k = 0; k < seg_path.size(); ++k) {
+              seg_loop.x.push_back(seg_path[k][2]), seg_loop.y.push_back(seg_path[k][1]);
+              seg_loop.point_labels.push_back(std::to_string(k % tp.size()));
+            }
+            for (auto& pf : write_plot(ctx.out.string(), "tumor_loop",
+                                       line_plot_svg("Tumor hysteresis over the cycle (phase numbers at the segmented points)",
+                                                     "SI displacement, z (mm)", "AP displacement, y (mm)", {sim_loop, seg_loop})))
+              plots.push_back(pf);
+          }
         }
       }
     }

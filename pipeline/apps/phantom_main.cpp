@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   seg::PhantomSpec spec;
   StageDef def;
   def.name = "phantom";
+  def.summary = "make a digital thorax phantom with a known breathing motion";
   def.description =
       "Makes a digital thorax phantom in the patient (LPS) frame: end-exhale and end-inhale CT (HU), their true\n"
       "label maps (1 right lung, 2 left lung, 3 airways, 4 tumor) and landmarks.csv, true corresponding points\n"
@@ -45,7 +46,10 @@ int main(int argc, char** argv) {
   def.options = {{"seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
                                    "(overriding --params)", false},
                  {"phases", "N", "a breathing cycle of N phases (2-20) instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
-                                 "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", false}};
+                                 "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", false},
+                 {"four-d", "FORMATS", "with --phases, the phases as one 4-D CT too: nifti (DIR/phases/ct_4d.nii.gz), dicom (DIR/phases/dicom_4d/: one "
+                                       "series per phase, one study and frame of reference, the phase in (0020,0100) and the series description) "
+                                       "or nifti,dicom", false}};
   def.run = [&](StageContext& ctx) {
     if (ctx.has("seed")) {
       const auto v = parse_number_list("seed", ctx.arg("seed"));
@@ -60,6 +64,15 @@ int main(int argc, char** argv) {
     ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
                  std::to_string(g.size[2]) + " voxels");
     nlohmann::json phases = nlohmann::json::object();
+    bool four_d_nifti = false, four_d_dicom = false;
+    if (ctx.has("four-d")) {
+      if (!ctx.has("phases")) throw UsageError("--four-d writes the phases of --phases N");
+      for (const auto& f : split_csv_line(ctx.arg("four-d"))) {
+        if (f == "nifti") four_d_nifti = true;
+        else if (f == "dicom") four_d_dicom = true;
+        else throw UsageError("--four-d: '" + f + "' is not a format (nifti, dicom)");
+      }
+    }
     if (ctx.has("phases")) {
       const auto v = parse_number_list("phases", ctx.arg("phases"));
       if (v.size() != 1 || v[0] != std::floor(v[0]) || v[0] < 2 || v[0] > 20) throw UsageError("--phases: give an integer from 2 to 20");
@@ -68,6 +81,11 @@ int main(int argc, char** argv) {
       std::string table = "# lungmps-phantom --phases: amplitude of each motion component (0 exhale, 1 inhale) and the true tumor centre (mm, LPS)\n"
                           "phase,lr,ap,si,tumor_x_mm,tumor_y_mm,tumor_z_mm\n";
       const auto tc = ph.tumor_centre_mm();
+      std::vector<CtVolume> cts;
+      if (four_d_dicom) std::filesystem::remove_all(ctx.output("phases/dicom_4d"));  // no series of an earlier run left beside
+      seg::DicomSeriesSpec dicom;  // one study and one frame of reference for every phase
+      dicom.study_uid = "2.25.4242" + std::to_string(spec.seed) + "1";
+      dicom.frame_uid = "2.25.4242" + std::to_string(spec.seed) + "2";
       for (int k = 0; k < n; ++k) {
         const auto b = seg::cycle_phase(k, n, spec.ap_hysteresis);
         char name[32];
@@ -79,6 +97,16 @@ int main(int argc, char** argv) {
         for (const auto& l : ph.landmarks(b)) pairs.push_back({l.name, l.exhale, l.inhale});
         write_text_atomic(ctx.output(std::string(name).replace(7, 6, "landmarks_") + ".csv"), point_pairs_csv(pairs));
         for (const char* f : {"_ct.nii.gz", "_labels.nii.gz"}) ctx.add_output(std::string(name) + f);
+        if (four_d_nifti) cts.push_back(c.ct);
+        if (four_d_dicom) {
+          // Written in reverse so that neither file names nor the folder's order give the phases.
+          char pc[64];
+          std::snprintf(pc, sizeof pc, "Phantom 4D T=%d%%", int(std::lround(100.0 * k / n)));
+          dicom.series_uid = "2.25.4242" + std::to_string(spec.seed) + "3" + std::to_string(n - k);
+          dicom.file_prefix = "s" + std::to_string(n - k) + "_";
+          dicom.tags = {{"0008|103e", pc}, {"0020|0100", std::to_string(k + 1)}, {"0020|0011", std::to_string(n - k)}};
+          seg::write_dicom_series(ctx.output("phases/dicom_4d").string(), c.ct, dicom);
+        }
         ctx.add_output(std::string(name).replace(7, 6, "landmarks_") + ".csv");
         const auto u = ph.displacement(tc, b);
         char row[256];
@@ -87,6 +115,11 @@ int main(int argc, char** argv) {
         phases[name + 7] = seg::label_report(c.labels);
         ctx.log.progress(double(k + 1) / n, "phase " + std::to_string(k) + " of " + std::to_string(n) + " written");
       }
+      if (four_d_nifti) {
+        write_atomic(ctx.output("phases/ct_4d.nii.gz"), [&](const std::string& t) { seg::write_ct_4d(t, cts, 1.0 / n); });
+        ctx.add_output("phases/ct_4d.nii.gz");
+      }
+      if (four_d_dicom) ctx.add_output("phases/dicom_4d");
       write_text_atomic(ctx.output("phases/phases.csv"), table);
       ctx.add_output("phases/phases.csv");
     } else {

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   seg::RegisterParams p;
   StageDef def;
   def.name = "register";
+  def.summary = "deformable registration of the end CT to the start CT inside the lungs";
   def.description =
       "Deformable registration of the end CT to the start CT inside the lungs (multi-resolution diffeomorphic\n"
       "demons, symmetric forces; outside each lung mask, grown by mask_margin_mm, the CT is set to soft tissue so\n"

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   seg::SegmentParams p;
   StageDef def;
   def.name = "segment";
+  def.summary = "segment a thorax CT into lungs, airways and tumor";
   def.description =
       "Segments a thorax CT into DIR/labels.nii.gz (uint8: 0 background, 1 right lung, 2 left lung, 3 airways,\n"
       "4 tumor; DIR/labels.mha the same for ParaView) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"

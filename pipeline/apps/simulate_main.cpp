@@ -118,6 +118,7 @@ std::vector<char> read_bytes(const fs::path& p) {
 int main(int argc, char** argv) {
   StageDef def;
   def.name = "simulate";
+  def.summary = "run the viscoelastic MPS solid solver through a breathing scene";
   def.description =
       "Runs the viscoelastic MPS solid solver on a particle set through the scene (validated JSON, see\n"
       "pipeline/scenes/). Writes series.pvd (physical times) + frames/frame_NNNNNN.vtu (displacement_mm,\n"

@@ -278,6 +278,7 @@ void run_cohort_case(StageContext& ctx) {
 int main(int argc, char** argv) {
   StageDef def;
   def.name = "study";
+  def.summary = "error against run time of verification cases, real runs and cohorts";
   def.description =
       "Error against run time of a verification case (--case) at several resolutions:\n"
       "  creep_b     the Kelvin-Voigt bar of solver-spec 7d case B (lung values) against its series solution;\n"

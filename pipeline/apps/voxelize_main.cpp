@@ -18,6 +18,7 @@ using namespace lungmps;
 int main(int argc, char** argv) {
   StageDef def;
   def.name = "voxelize";
+  def.summary = "fill a label map with particles on a lattice";
   def.description =
       "Turns a label map into particles on a uniform lattice of spacing S in the image's physical frame\n"
       "(DIR/particles.vtu: vertex cells with id, label, volume_mm3, surface, normal, depth_mm; opens in ParaView).\n"

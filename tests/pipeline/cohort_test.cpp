@@ -168,7 +168,12 @@ TEST(Cohort, ABreathingCyclePatientSegmentsEveryPhase) {
     test::write_file(f, "");  // a dry run only checks that the inputs exist
     cts += (k ? "," : "") + f.string();
   }
-  test::write_file(dir / "cohort.csv", "patient,phase_cts,spacing\ncycle1,\"" + cts + "\",7\n");
+  // A second patient's cycle as one 4-D CT (3 phases; make graph counts them from its header).
+  test::write_file(dir / "phantom.json", "{\"supersample\": 1}");
+  ASSERT_EQ(test::run(test::bin_dir().string() + "/lungmps-phantom --phases 3 --four-d nifti --params " + (dir / "phantom.json").string() +
+                      " --out " + (dir / "ph").string() + " 2>/dev/null"),
+            0);
+  test::write_file(dir / "cohort.csv", "patient,phase_cts,ct4d,ct4d_first,spacing\ncycle1,\"" + cts + "\",,,7\ncycle2,,ph/phases/ct_4d.nii.gz,1,7\n");
   const std::string cmd = "snakemake -s " + (test::source_dir() / "workflow/Snakefile").string() + " -d " + (dir / "out").string() +
                           " --cores 2 --dry-run --config cohort=" + (dir / "cohort.csv").string() + " bin=" + test::bin_dir().string() +
                           " > " + (dir / "dry.txt").string() + " 2>&1";
@@ -176,9 +181,16 @@ TEST(Cohort, ABreathingCyclePatientSegmentsEveryPhase) {
   const std::string dry = test::slurp(dir / "dry.txt");
   std::smatch m;
   ASSERT_TRUE(std::regex_search(dry, m, std::regex("\\nsegment_phase\\s+(\\d+)\\s"))) << dry;
-  EXPECT_EQ(std::stoi(m[1]), 3);
-  ASSERT_TRUE(std::regex_search(dry, m, std::regex("rule simulate:\\n\\s+input: ([^\\n]*)"))) << dry;
+  EXPECT_EQ(std::stoi(m[1]), 3 + 2);
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("\\nphases\\s+(\\d+)\\s"))) << dry;
+  EXPECT_EQ(std::stoi(m[1]), 1) << "cycle2's 4-D CT split once";
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("rule simulate:\\n\\s+input: ([^\\n]*cycle1[^\\n]*)"))) << dry;
   for (const char* k : {"01", "02", "03"})
     EXPECT_NE(m[1].str().find("phases/" + std::string(k) + "/segment.json"), std::string::npos) << m[1];
+  // cycle2: each phase's segmentation waits for the split, which starts at the file's phase 1.
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("rule segment:\\n\\s+input: ([^\\n]*cycle2[^\\n]*)"))) << dry;
+  EXPECT_NE(m[1].str().find("cycle2/phases_ct/phases.json"), std::string::npos) << m[1];
+  ASSERT_TRUE(std::regex_search(dry, m, std::regex("rule phases:\\n\\s+input: ([^\\n]*)"))) << dry;
+  EXPECT_NE(m[1].str().find("ct_4d.nii.gz"), std::string::npos) << m[1];
   fs::remove_all(dir);
 }

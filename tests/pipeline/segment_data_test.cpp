@@ -27,6 +27,16 @@ nlohmann::json read_json(const fs::path& p) {
   return nlohmann::json::parse(f);
 }
 std::string segment_bin() { return (test::bin_dir() / "lungmps-segment").string(); }
+// A small CT (24 x 20 x 12 voxels, 1.5 x 1.5 x 3 mm) with a sawtooth of HU, shifted by `phase` voxels.
+CtVolume small_ct(std::size_t phase) {
+  ImageGrid g;
+  g.size = {24, 20, 12};
+  g.spacing = {1.5, 1.5, 3.0};
+  g.origin = {-10, -20, -300};
+  CtVolume ct(g);
+  for (std::size_t i = 0; i < ct.data.size(); ++i) ct.data[i] = std::int16_t(-1000 + 7 * ((i + phase) % 300));
+  return ct;
+}
 }  // namespace
 
 TEST(SegmentRealData, TciaDicomLungsAirwaysAndTumorFromSeed) {
@@ -270,12 +280,8 @@ TEST(SegmentCli, TumorMaskIsResampledIntoTheCtFrame) {
 // are refused with a line that names the problem.
 TEST(SegmentCli, DicomSeriesOrderGapsDuplicatesSeriesAndModality) {
   const auto out = test::scratch("dicom");
-  ImageGrid g;
-  g.size = {24, 20, 12};
-  g.spacing = {1.5, 1.5, 3.0};
-  g.origin = {-10, -20, -300};
-  CtVolume ct(g);
-  for (std::size_t i = 0; i < ct.data.size(); ++i) ct.data[i] = std::int16_t(-1000 + 7 * (i % 300));
+  const CtVolume ct = small_ct(0);
+  const ImageGrid& g = ct.grid;
   const auto d = out / "series";
   write_dicom_series(d.string(), ct, "1.2.826.0.1.3680043.2.1125.1");
   // Reverse the file names: the order must come from the positions.
@@ -407,6 +413,14 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
     const auto mine = read_rtstruct(file.string());
     ASSERT_EQ(mine.rois.size(), 3u) << state;
     EXPECT_EQ(mine.frame_of_reference_uid, read_series_ref(dicom.string()).frame_of_reference_uid);
+    // pydicom (a second DICOM reader, as a planning system's import): the structure set references
+    // the series slice by slice, and every contour lies in the plane of the slice it names.
+    const auto py = out / ("pydicom_" + std::string(state) + ".txt");
+    EXPECT_EQ(test::run("/usr/bin/python3 " + (test::source_dir() / "tests/pipeline/check_rtstruct.py").string() + " " + file.string() + " " +
+                        dicom.string() + " Lung_R,Lung_L,GTV > " + py.string() + " 2>&1"),
+              0)
+        << test::slurp(py);
+    std::printf("%s", test::slurp(py).c_str());
     const auto pm = out / ("pm_" + std::string(state));
     ASSERT_EQ(test::run("plastimatch convert --input " + file.string() + " --referenced-ct " + dicom.string() + " --output-prefix " +
                         pm.string() + " --prefix-format nii.gz > /dev/null 2>&1"),
@@ -467,4 +481,100 @@ TEST(Rtstruct, LabelContoursRasteriseBackExactly) {
       EXPECT_NEAR(idx[1] - std::floor(idx[1]), 0.5, 1e-9);
     }
   }
+}
+
+// A 4-D CT (issue 20): one DICOM folder of one series per phase, ordered by the phase tag (not by
+// UIDs, file names or the folder's order), and a 4-D NIfTI; lungmps-phases splits either into the
+// same 3-D phases voxel for voxel, starting where --first says; what no tag orders is refused.
+TEST(FourDct, PhasesFromADicomFolderByTheirTagAndFromA4dNiftiVoxelForVoxel) {
+  const auto out = test::scratch("fourd");
+  std::vector<CtVolume> phases;
+  for (std::size_t k = 0; k < 3; ++k) phases.push_back(small_ct(31 * k));
+  const ImageGrid& g = phases[0].grid;
+  auto write_folder = [&](const fs::path& dir, const std::vector<std::vector<std::pair<std::string, std::string>>>& tags) {
+    DicomSeriesSpec spec;
+    spec.study_uid = "1.2.826.0.1.3680043.2.1125.50";
+    spec.frame_uid = "1.2.826.0.1.3680043.2.1125.51";
+    for (std::size_t k = 0; k < tags.size(); ++k) {
+      spec.series_uid = "1.2.826.0.1.3680043.2.1125.6" + std::to_string(9 - k);  // UIDs sort in reverse
+      spec.file_prefix = "z" + std::to_string(9 - k) + "_";
+      spec.tags = tags[k];
+      write_dicom_series(dir.string(), phases[k % phases.size()], spec);
+    }
+  };
+  // Phases 0, 1, 2 by their Temporal Position Identifier; by a percentage in the description only.
+  write_folder(out / "by_tag", {{{"0020|0100", "1"}}, {{"0020|0100", "2"}}, {{"0020|0100", "3"}}});
+  write_folder(out / "by_description", {{{"0008|103e", "CT 4D T=0%"}}, {{"0008|103e", "CT 4D T=33.3 %"}}, {{"0008|103e", "CT 4D T=66.7%"}}});
+  for (const char* folder : {"by_tag", "by_description"}) {
+    const auto scan = scan_phases((out / folder).string());
+    EXPECT_EQ(scan.kind, "dicom-series");
+    ASSERT_EQ(scan.phases.size(), 3u) << folder;
+    std::size_t seen = 0;
+    read_phases((out / folder).string(), scan, [&](std::size_t k, const CtVolume& v) {
+      ASSERT_EQ(v.grid.size, g.size);
+      EXPECT_EQ(v.data, phases[k].data) << folder << " phase " << k;
+      ++seen;
+    });
+    EXPECT_EQ(seen, 3u);
+    std::printf("%s: ordered by %s\n", folder, scan.order_by.c_str());
+  }
+  EXPECT_NE(scan_phases((out / "by_tag").string()).order_by.find("Temporal Position Identifier"), std::string::npos);
+  EXPECT_NE(scan_phases((out / "by_description").string()).order_by.find("Series Description"), std::string::npos);
+
+  write_ct_4d((out / "ct_4d.nii.gz").string(), phases, 0.5);
+  const auto scan4 = scan_phases((out / "ct_4d.nii.gz").string());
+  EXPECT_EQ(scan4.kind, "4d-volume");
+  ASSERT_EQ(scan4.phases.size(), 3u);
+  read_phases((out / "ct_4d.nii.gz").string(), scan4, [&](std::size_t k, const CtVolume& v) {
+    EXPECT_EQ(v.data, phases[k].data) << "4-D NIfTI phase " << k;
+    EXPECT_NEAR(v.grid.origin[2], -300, 1e-4);
+  });
+
+  // The stage: --first 1 makes the file's phase 1 the cycle's phase 0, for both inputs.
+  const std::string bin = (test::bin_dir() / "lungmps-phases").string();
+  for (const auto& src : {out / "by_tag", out / "ct_4d.nii.gz"}) {
+    const auto dir = out / ("split_" + src.filename().string());
+    ASSERT_EQ(test::run(bin + " --ct4d " + src.string() + " --first 1 --out " + dir.string() + " 2>/dev/null"), 0) << src;
+    for (int k = 0; k < 3; ++k) {
+      char name[32];
+      std::snprintf(name, sizeof name, "phase_%02d_ct.nii.gz", k);
+      EXPECT_EQ(read_ct((dir / name).string()).data, phases[std::size_t(k + 1) % 3].data) << src << " " << name;
+    }
+    EXPECT_EQ(read_json(dir / "phases.json")["results"]["count"], 3);
+  }
+  ASSERT_EQ(test::run(bin + " --ct4d " + (out / "by_tag").string() + " --count > " + (out / "count.txt").string() + " 2>/dev/null"), 0);
+  EXPECT_EQ(test::slurp(out / "count.txt"), "3\n");
+
+  // Refused, naming what is wrong, nothing written.
+  write_ct((out / "one_phase.nii.gz").string(), phases[0]);
+  write_folder(out / "untagged", {{}, {}});
+  write_folder(out / "same_value", {{{"0020|0100", "1"}}, {{"0020|0100", "1"}}});
+  write_folder(out / "one_series", {{{"0020|0100", "1"}}});
+  {
+    ImageGrid h = g;
+    h.size = {24, 20, 10};
+    CtVolume small(h);
+    for (std::size_t i = 0; i < small.data.size(); ++i) small.data[i] = std::int16_t(-1000 + (i % 400));
+    write_folder(out / "other_grid", {{{"0020|0100", "1"}}});
+    DicomSeriesSpec spec;
+    spec.series_uid = "1.2.826.0.1.3680043.2.1125.77";
+    spec.file_prefix = "other_";
+    spec.tags = {{"0020|0100", "2"}};
+    write_dicom_series((out / "other_grid").string(), small, spec);
+  }
+  const std::pair<const char*, const char*> bad[] = {{"one_phase.nii.gz", "a 3-D volume (one phase)"},
+                                                     {"untagged", "no phase tag orders them"},
+                                                     {"same_value", "no phase tag orders them"},
+                                                     {"one_series", "holds one CT series"},
+                                                     {"other_grid", "not the phases of one 4-D CT"},
+                                                     {"missing", "no such file"}};
+  for (const auto& [name, what] : bad) {
+    const auto dir = out / (std::string("refused_") + name);
+    const int rc = test::run(bin + " --ct4d " + (out / name).string() + " --out " + dir.string() + " 2> " + (out / "err.txt").string());
+    EXPECT_EQ(rc, 2) << name;
+    EXPECT_NE(test::slurp(out / "err.txt").find(what), std::string::npos) << name << ": " << test::slurp(out / "err.txt");
+    EXPECT_FALSE(fs::exists(dir / "phase_00_ct.nii.gz")) << name;
+    EXPECT_FALSE(fs::exists(dir / "phases.json")) << name;
+  }
+  fs::remove_all(out);
 }

@@ -307,18 +307,38 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // zero), the last the end state's deformed labels, voxel for voxel.
   ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
                 " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
-                " --frame-labels --out " + (out / "cmp4").string()),
+                " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --frame-labels --frame-ct --out " + (out / "cmp4").string()),
             0);
   {
-    std::vector<fs::path> fl;
-    for (const auto& e : fs::directory_iterator(out / "cmp4/frames")) fl.push_back(e.path());
+    std::vector<fs::path> fl, fc;
+    for (const auto& e : fs::directory_iterator(out / "cmp4/frames"))
+      (e.path().filename().string().rfind("deformed_ct_", 0) == 0 ? fc : fl).push_back(e.path());
     std::sort(fl.begin(), fl.end());
+    std::sort(fc.begin(), fc.end());
     ASSERT_EQ(fl.size(), 14u);  // t = 0, 0.1, ..., 1.3 s
+    ASSERT_EQ(fc.size(), 14u);
     const auto first = seg::read_labels(fl.front().string()), last = seg::read_labels(fl.back().string());
     const auto start = seg::read_labels((out / "se/labels.nii.gz").string());
     const auto final_labels = seg::read_labels((out / "cmp4/deformed_start_labels.nii.gz").string());
     EXPECT_EQ(last.data, final_labels.data);
     for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2), std::uint8_t(4)}) EXPECT_GT(seg::dice(first, l, start, l), 0.999) << int(l);
+    // The CT per frame: the first is the start CT (no motion yet, to a tenth of a HU on average),
+    // the last the end state's deformed CT voxel for voxel, and the lungs move in between (the
+    // frames differ from the start more and more).
+    const auto ct0 = seg::read_ct((s / "exhale_ct.nii.gz").string());
+    const auto c_first = seg::read_ct(fc.front().string()), c_last = seg::read_ct(fc.back().string());
+    EXPECT_EQ(c_last.data, seg::read_ct((out / "cmp4/deformed_start_ct.nii.gz").string()).data);
+    ASSERT_EQ(c_first.data.size(), ct0.data.size());
+    auto mean_abs = [&](const CtVolume& a) {
+      double d = 0;
+      for (std::size_t q = 0; q < a.data.size(); ++q) d += std::fabs(double(a.data[q]) - double(ct0.data[q]));
+      return d / double(a.data.size());
+    };
+    const double d_first = mean_abs(c_first), d_mid = mean_abs(seg::read_ct(fc[7].string())), d_last = mean_abs(c_last);
+    std::printf("deformed CT per frame: mean |HU - start| %.3f (t 0), %.2f (t 0.7 s), %.2f (t 1.3 s)\n", d_first, d_mid, d_last);
+    EXPECT_LT(d_first, 0.1);
+    EXPECT_GT(d_mid, 10 * (d_first + 0.1));
+    EXPECT_GT(d_last, d_mid);
   }
   EXPECT_TRUE(fs::exists(out / "cmp/surface_simulated_right_lung.vtp"));
   EXPECT_TRUE(fs::exists(out / "cmp/landmark_errors.svg"));
@@ -603,9 +623,32 @@ TEST(Install, PackageConfigBuildsAProgramOnTheSolver) {
   const auto build = test::bin_dir().parent_path();
   auto run = [&](const std::string& c) { return test::run(c + " >>" + (out / "log.txt").string() + " 2>&1"); };
   ASSERT_EQ(run("cmake --install " + build.string() + " --prefix " + (out / "prefix").string()), 0) << test::slurp(out / "log.txt");
-  for (const char* b : {"lungmps-segment", "lungmps-voxelize", "lungmps-simulate", "lungmps-compare"})
+  for (const char* b : {"lungmps-phases", "lungmps-segment", "lungmps-voxelize", "lungmps-simulate", "lungmps-compare"})
     EXPECT_TRUE(fs::exists(out / "prefix/bin" / b)) << b;
   EXPECT_TRUE(fs::exists(out / "prefix/share/lungmps/scenes/surface_driven.json"));
+  // Each stage's manual page is installed, renders without a troff warning, and names every option
+  // its --help lists (both come from the one option table).
+  for (const char* b : {"lungmps-phantom", "lungmps-phases", "lungmps-segment", "lungmps-register", "lungmps-voxelize", "lungmps-simulate",
+                        "lungmps-compare", "lungmps-study"}) {
+    const auto page = out / "prefix/share/man/man1" / (std::string(b) + ".1");
+    ASSERT_TRUE(fs::exists(page)) << page;
+    const auto txt = out / (std::string(b) + ".txt"), err = out / (std::string(b) + ".err");
+    ASSERT_EQ(test::run("groff -man -Tascii -P-bou -ww " + page.string() + " > " + txt.string() + " 2> " + err.string()), 0) << b;
+    EXPECT_EQ(test::slurp(err), "") << b << ": troff warnings";
+    const std::string man = test::slurp(txt);
+    EXPECT_NE(man.find("NAME"), std::string::npos) << b;
+    EXPECT_NE(man.find("EXIT STATUS"), std::string::npos) << b;
+    ASSERT_EQ(test::run((out / "prefix/bin" / b).string() + " --help > " + (out / "help.txt").string()), 0) << b;
+    std::istringstream help(test::slurp(out / "help.txt"));
+    int options = 0;
+    for (std::string line; std::getline(help, line);) {
+      if (line.rfind("  --", 0) != 0) continue;
+      const std::string opt = line.substr(2, line.find(' ', 2) - 2);
+      EXPECT_NE(man.find(opt), std::string::npos) << b << ": " << opt << " is in --help, not in the manual page";
+      ++options;
+    }
+    EXPECT_GT(options, 7) << b;
+  }
   ASSERT_EQ(run("cmake -S " + (test::source_dir() / "tests/pipeline/consumer").string() + " -B " + (out / "consumer").string() +
                 " -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=" + (out / "prefix").string()),
             0)

@@ -127,3 +127,25 @@ TEST(CompareOps, TrackAtInterpolatesAndHolds) {
   EXPECT_NEAR(track_at(tr, 9)[0], 3.0, 1e-12);
   EXPECT_THROW(track_at({}, 1.0), InputError);
 }
+
+// The hysteresis of an elliptic breathing loop: SI (z) from 0 down to -2a and back, AP (y) out by
+// +b on the way down and -b on the way back: area pi a b, width 2 b at mid-amplitude (-a).
+TEST(CompareOps, HysteresisLoopOfAnEllipseAndOfAPathThatRetracesItself) {
+  const double a = 10, b = 1.5, pi = std::acos(-1.0);
+  std::vector<Vec3d> ellipse, line;
+  for (int i = 0; i < 720; ++i) {
+    const double th = 2 * pi * i / 720;
+    ellipse.push_back({0.2 * std::sin(th), b * std::sin(th), -a * (1 - std::cos(th))});
+    line.push_back({0, 0.1 * (1 - std::cos(th)), -a * (1 - std::cos(th))});  // the same way in and out
+  }
+  const auto h = hysteresis_loop(ellipse, 2, 1);
+  EXPECT_NEAR(h.area_mm2, pi * a * b, 1e-3 * pi * a * b);
+  EXPECT_NEAR(h.width_mm, 2 * b, 1e-3);
+  EXPECT_NEAR(h.width_at_mm, -a, 0.21 * a);  // the level grid's step is 2 % of the amplitude; the width is flat at its top
+  EXPECT_NEAR(h.amplitude_mm, 2 * a, 1e-9);
+  EXPECT_NEAR(hysteresis_loop(ellipse, 2, 0).width_mm, 0.4, 1e-3);  // LR: 0.2 mm out, -0.2 back
+  const auto l = hysteresis_loop(line, 2, 1);
+  EXPECT_NEAR(l.area_mm2, 0, 1e-9);
+  EXPECT_NEAR(l.width_mm, 0, 1e-9);
+  EXPECT_NEAR(hysteresis_loop({{0, 0, 0}, {0, 1, -1}}, 2, 1).area_mm2, 0, 0) << "two points enclose nothing";
+}
