@@ -68,7 +68,7 @@ ct4d_count := $(shell $(BIN)/lungmps-phases $(phases_args) --count 2>/dev/null)
 ifeq ($(ct4d_count),)
 $(error CT4D=$(CT4D): $(shell $(BIN)/lungmps-phases $(phases_args) --count 2>&1 >/dev/null))
 endif
-PHASE_CTS := $(subst $(space),$(comma),$(foreach k,$(shell seq -f %02g 0 $$(( $(ct4d_count) - 1 ))),$(OUT)/phases_ct/phase_$(k)_ct.nii.gz))
+PHASE_CTS := $(subst $(space),$(comma),$(foreach k,$(shell seq -f %02g 0 $$(( $(ct4d_count) - 1 ))),$(OUT)/phases_ct/phase_$(k)_ct.nii))
 endif
 PHASE_CTS ?=
 PHASE_LABELS ?=
@@ -195,7 +195,7 @@ graph: check-inputs
 
 $(OUT)/phases_ct/phases.json: $(phases_deps) $(OUT)/.args/phases
 	$(BIN)/lungmps-phases $(phases_args) --out $(@D) $(common)
-$(OUT)/phases_ct/phase_%_ct.nii.gz: $(OUT)/phases_ct/phases.json ;
+$(OUT)/phases_ct/phase_%_ct.nii: $(OUT)/phases_ct/phases.json ;
 
 $(OUT)/segment/segment.json: $(segment_deps) $(OUT)/.args/segment
 	$(BIN)/lungmps-segment --ct $(CT) --out $(@D) $(common) $(seg_args)

@@ -147,6 +147,7 @@ int main(int argc, char** argv) {
                                                  "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase", false},
                  {"frame-labels", "", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)", false},
                  {"frame-ct", "", "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)", false},
+                 {"frame-step", "N", "--frame-labels / --frame-ct: every N-th frame only, and the last (default 1: every frame; 2-4 s a frame on sample_ct)", false},
                  {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
                  {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
@@ -267,6 +268,14 @@ int main(int argc, char** argv) {
         for (const auto& e : fs::directory_iterator(fs::path(simdir) / "frames"))
           if (e.path().extension() == ".vtu" && e.path().filename().string().rfind("frame_", 0) == 0) frames.push_back(e.path());
         std::sort(frames.begin(), frames.end());
+        if (ctx.has("frame-step")) {
+          const double step = parse_number_list("frame-step", ctx.arg("frame-step"), 1)[0];
+          if (step < 1 || step != std::floor(step)) throw UsageError("--frame-step: give a whole number of frames (1 or more)");
+          std::vector<fs::path> every;
+          for (std::size_t f = 0; f < frames.size(); f += std::size_t(step)) every.push_back(frames[f]);
+          if (!frames.empty() && every.back() != frames.back()) every.push_back(frames.back());
+          frames.swap(every);
+        }
         fs::create_directories(ctx.output("frames"));
         for (std::size_t f = 0; f < frames.size(); ++f) {
           ctx.log.progress(0.1 * double(f) / double(frames.size()), "compare: deformed labels / CT of frame " + std::to_string(f + 1) + "/" +

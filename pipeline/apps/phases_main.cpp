@@ -29,7 +29,7 @@ seg::PhaseScan ordered_scan(const StageContext& ctx, std::size_t* first) {
 
 std::string phase_file(std::size_t k) {
   char name[48];
-  std::snprintf(name, sizeof name, "phase_%02zu_ct.nii.gz", k);
+  std::snprintf(name, sizeof name, "phase_%02zu_ct.nii", k);
   return name;
 }
 
@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   def.name = "phases";
   def.summary = "split a 4-D CT into one 3-D CT per phase, in breathing order";
   def.description =
-      "Splits a 4-D CT into its phases: DIR/phase_KK_ct.nii.gz (one 3-D CT per phase, HU, the scan's frame) and DIR/phases.csv\n"
+      "Splits a 4-D CT into its phases: DIR/phase_KK_ct.nii (one 3-D CT per phase, HU, the scan's frame; uncompressed: an intermediate read once per stage) and DIR/phases.csv\n"
       "(each phase's source and the value it was ordered by). A 4-D volume file keeps the order of its fourth axis; a DICOM\n"
       "folder of one series per phase is ordered by the first phase tag every series has ((0020,9245) respiratory or (0020,9241)\n"
       "cardiac phase percentage, (0020,0100) temporal position identifier, (0020,9128) temporal position index, a percentage in\n"

@@ -537,7 +537,7 @@ TEST(FourDct, PhasesFromADicomFolderByTheirTagAndFromA4dNiftiVoxelForVoxel) {
     ASSERT_EQ(test::run(bin + " --ct4d " + src.string() + " --first 1 --out " + dir.string() + " 2>/dev/null"), 0) << src;
     for (int k = 0; k < 3; ++k) {
       char name[32];
-      std::snprintf(name, sizeof name, "phase_%02d_ct.nii.gz", k);
+      std::snprintf(name, sizeof name, "phase_%02d_ct.nii", k);
       EXPECT_EQ(read_ct((dir / name).string()).data, phases[std::size_t(k + 1) % 3].data) << src << " " << name;
     }
     EXPECT_EQ(read_json(dir / "phases.json")["results"]["count"], 3);
@@ -573,7 +573,7 @@ TEST(FourDct, PhasesFromADicomFolderByTheirTagAndFromA4dNiftiVoxelForVoxel) {
     const int rc = test::run(bin + " --ct4d " + (out / name).string() + " --out " + dir.string() + " 2> " + (out / "err.txt").string());
     EXPECT_EQ(rc, 2) << name;
     EXPECT_NE(test::slurp(out / "err.txt").find(what), std::string::npos) << name << ": " << test::slurp(out / "err.txt");
-    EXPECT_FALSE(fs::exists(dir / "phase_00_ct.nii.gz")) << name;
+    EXPECT_FALSE(fs::exists(dir / "phase_00_ct.nii")) << name;
     EXPECT_FALSE(fs::exists(dir / "phases.json")) << name;
   }
   fs::remove_all(out);

@@ -307,7 +307,7 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // zero), the last the end state's deformed labels, voxel for voxel.
   ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
                 " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
-                " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --frame-labels --frame-ct --out " + (out / "cmp4").string()),
+                " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --frame-labels --frame-ct --frame-step 5 --out " + (out / "cmp4").string()),
             0);
   {
     std::vector<fs::path> fl, fc;
@@ -315,8 +315,10 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
       (e.path().filename().string().rfind("deformed_ct_", 0) == 0 ? fc : fl).push_back(e.path());
     std::sort(fl.begin(), fl.end());
     std::sort(fc.begin(), fc.end());
-    ASSERT_EQ(fl.size(), 14u);  // t = 0, 0.1, ..., 1.3 s
-    ASSERT_EQ(fc.size(), 14u);
+    ASSERT_EQ(fl.size(), 4u);  // of t = 0, 0.1, ..., 1.3 s every fifth (0, 0.5, 1.0 s) and the last (1.3 s)
+    ASSERT_EQ(fc.size(), 4u);
+    EXPECT_EQ(fc[1].filename().string(), "deformed_ct_000005.nii.gz");
+    EXPECT_EQ(fc[3].filename().string(), "deformed_ct_000013.nii.gz");
     const auto first = seg::read_labels(fl.front().string()), last = seg::read_labels(fl.back().string());
     const auto start = seg::read_labels((out / "se/labels.nii.gz").string());
     const auto final_labels = seg::read_labels((out / "cmp4/deformed_start_labels.nii.gz").string());
@@ -334,8 +336,8 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
       for (std::size_t q = 0; q < a.data.size(); ++q) d += std::fabs(double(a.data[q]) - double(ct0.data[q]));
       return d / double(a.data.size());
     };
-    const double d_first = mean_abs(c_first), d_mid = mean_abs(seg::read_ct(fc[7].string())), d_last = mean_abs(c_last);
-    std::printf("deformed CT per frame: mean |HU - start| %.3f (t 0), %.2f (t 0.7 s), %.2f (t 1.3 s)\n", d_first, d_mid, d_last);
+    const double d_first = mean_abs(c_first), d_mid = mean_abs(seg::read_ct(fc[1].string())), d_last = mean_abs(c_last);
+    std::printf("deformed CT per frame: mean |HU - start| %.3f (t 0), %.2f (t 0.5 s), %.2f (t 1.3 s)\n", d_first, d_mid, d_last);
     EXPECT_LT(d_first, 0.1);
     EXPECT_GT(d_mid, 10 * (d_first + 0.1));
     EXPECT_GT(d_last, d_mid);
