@@ -42,8 +42,10 @@ test-unit test-validation test-pipeline: build
 stages: configure
 	cmake --build $(BUILD) -j$(JOBS) --target stages
 
+# The stages that do not wait for each other (the two segmentations, voxelize beside the second)
+# run side by side: -j$(JOBS).
 demo: stages
-	@$(MAKE) --no-print-directory -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)
+	@$(MAKE) --no-print-directory -j$(JOBS) -f pipeline/workflow.mk demo BIN=$(abspath $(BIN)) OUT=$(OUT) THREADS=$(THREADS)
 
 # make run CT=... [END_CT=...] OUT=... (or LABELS=/END_LABELS=), see pipeline/workflow.mk
 run: stages

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <sstream>
+#include <unordered_set>
 
 #include "pipeline/atomic_file.hpp"
 
@@ -175,7 +176,19 @@ std::string scatter_colour_svg(const std::string& title, const std::string& xl, 
   std::vector<std::size_t> order(x.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return std::fabs(v[a]) < std::fabs(v[b]); });
-  for (auto i : order) o << "<circle cx=\"" << f.X(x[i]) << "\" cy=\"" << f.Y(y[i]) << "\" r=\"2.2\" fill=\"" << colour(v[i]) << "\"/>";
+  // Larger |v| is drawn over smaller. A point whose pixel already holds the centre of one drawn
+  // over it (dots are 4.4 pixels across) cannot show: left out (a lung surface's 40,000 vertices
+  // in a coronal view: 2.4 -> 1.8 MB, and faster to render).
+  std::vector<std::size_t> shown;
+  {
+    std::unordered_set<long> cells;
+    for (auto it = order.rbegin(); it != order.rend(); ++it) {
+      const long cx = long(std::floor(f.X(x[*it]))), cy = long(std::floor(f.Y(y[*it])));
+      if (cells.insert(cx * 100000L + cy).second) shown.push_back(*it);
+    }
+    std::reverse(shown.begin(), shown.end());
+  }
+  for (auto i : shown) o << "<circle cx=\"" << f.X(x[i]) << "\" cy=\"" << f.Y(y[i]) << "\" r=\"2.2\" fill=\"" << colour(v[i]) << "\"/>";
   for (int k = 0; k <= 10; ++k) {
     const double a = vmax * (1 - k / 5.0);
     o << "<rect x=\"" << W - R + 20 << "\" y=\"" << T + 20 + k * 25 << "\" width=\"20\" height=\"25\" fill=\"" << colour(a) << "\"/>";

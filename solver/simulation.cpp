@@ -754,9 +754,10 @@ void update_relief(const TargetLoad& tl, const State& st) {
     tl.relief[q] = std::clamp(a, 0.0, 1.0);
   });
 }
-// The pull of target load entry q at time t and stiffness k (N): f = -k (d - d*) |A| grad d / |grad d|
-// (see TargetLoad). False where it does not act.
-inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, double t, double k, double* f,
+// The pull of target load entry q at stiffness k (N): f = -k (d - d*) |A| grad d / |grad d| (see
+// TargetLoad), s the load's profile at the time (morph: how far the target has moved; the caller
+// evaluates it once for all entries). False where it does not act.
+inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, double s, double k, double* f,
                         double* residual_mm = nullptr) {
   const auto i = tl.idx[q];
   const Vec3d p{units::si_to_mm(st.x[i]), units::si_to_mm(st.y[i]), units::si_to_mm(st.z[i])};
@@ -764,7 +765,6 @@ inline bool target_pull(const TargetLoad& tl, std::size_t q, const State& st, do
   double d = tl.sdf[q]->at(p, g);
   double want = -units::si_to_mm(tl.depth[q]);
   if (tl.morph) {
-    const double s = tl.profile.factor(t);
     double g0[3];
     double w = s;
     Vec3d y = p;
@@ -810,10 +810,11 @@ void Simulation::add_external(const State& s, double t, Forces& f) const {
     const double k = target_stiffness(tl, t, load_scale_);
     if (k == 0) continue;
     if (tl.relief_on > 0) update_relief(tl, s);
+    const double at = tl.profile.factor(t);
     // Each entry is a different particle: the entries run side by side.
     for_each_particle(tl.idx.size(), [&](std::size_t q) {
       double fp[3];
-      if (!target_pull(tl, q, s, t, k, fp)) return;
+      if (!target_pull(tl, q, s, at, k, fp)) return;
       const auto i = tl.idx[q];
       f.fx[i] += fp[0];
       f.fy[i] += fp[1];
@@ -841,9 +842,10 @@ Simulation::TargetResidual Simulation::target_residual() const {
     r.particles += tl.idx.size();
     r.interface += tl.interface;
     if (tl.relief_on > 0) update_relief(tl, state_);
+    const double at = tl.profile.factor(state_.t);
     for (std::size_t q = 0; q < tl.idx.size(); ++q) {
       double f[3], res = 0;
-      if (target_pull(tl, q, state_, state_.t, 1.0, f, &res)) d.push_back(res);
+      if (target_pull(tl, q, state_, at, 1.0, f, &res)) d.push_back(res);
     }
   }
   r.acting = d.size();
@@ -861,9 +863,10 @@ double Simulation::external_power(const State& s, double t) const {
   for (const auto& tl : targets_) {
     const double k = target_stiffness(tl, t, load_scale_);
     if (tl.relief_on > 0) update_relief(tl, s);
+    const double at = tl.profile.factor(t);
     p += sum_over_particles(tl.idx.size(), [&](std::size_t q) {
       double fp[3];
-      if (!target_pull(tl, q, s, t, k, fp)) return 0.0;
+      if (!target_pull(tl, q, s, at, k, fp)) return 0.0;
       const auto i = tl.idx[q];
       return fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
     });

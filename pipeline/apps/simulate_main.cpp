@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <cstring>
 #include <sstream>
@@ -21,6 +22,7 @@
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
+#include "segmentation/morphology.hpp"
 #include "segmentation/morphology.hpp"
 #include "solver/mps_song.hpp"
 #include "solver/registry.hpp"
@@ -158,7 +160,7 @@ int main(int argc, char** argv) {
         throw UsageError("--target-labels with " + std::to_string(target_files.size()) + " phases needs --start-labels (where the cycle starts)");
       for (std::size_t m = 0; m < target_files.size(); ++m)
         ctx.add_input(target_files.size() == 1 ? std::string("target_labels") : "target_labels_" + std::to_string(m + 1), target_files[m]);
-      const auto end = seg::read_labels(target_files.back());
+      auto end = seg::read_labels(target_files.back());
       std::vector<LabelVolume> via;  // the phases before the last, on the end grid
       for (std::size_t m = 0; m + 1 < target_files.size(); ++m) via.push_back(seg::resample_nearest(seg::read_labels(target_files[m]), end.grid));
       targets.via_sdf_mm.resize(via.size());
@@ -177,6 +179,42 @@ int main(int argc, char** argv) {
         for (long l : ld.region.labels)
           if (l >= 0 && l < 256) pulled[std::size_t(l)] = true;
       }
+      // The fields are needed near the pulled tissue only: the maps are cropped to the box of the
+      // pulled labels' voxels (end, start, the phases) and the particles, grown by 40 mm (the
+      // pleural closing's 10 mm, the 20 mm about the surfaces the solver keeps of the fields, and
+      // a margin), and each label's fields are computed in its own such box, +far outside it
+      // (a label's particles read its own fields only). Inside a box every distance is the full
+      // grid's (all the label's voxels lie inside, with a ring of background about them), so the
+      // run is the same bits (sample_ct's final state, byte for byte) in a fraction of the set-up.
+      std::array<long, 3> margin;
+      for (int a = 0; a < 3; ++a) margin[std::size_t(a)] = long(std::ceil(40.0 / end.grid.spacing[std::size_t(a)]));
+      auto box_of = [&](const std::function<bool(std::uint8_t)>& take) {
+        LabelVolume keep(end.grid);
+        auto mark = [&](const LabelVolume& v) {
+          for (std::size_t q = 0; q < v.data.size(); ++q)
+            if (take(v.data[q])) keep.data[q] = 1;
+        };
+        mark(end);
+        if (!start_labels.data.empty()) mark(start_labels);
+        for (const auto& v : via) mark(v);
+        for (std::size_t i = 0; i < ps.size(); ++i) {
+          std::size_t q;
+          if (take(ps.label[i]) && end.grid.nearest_voxel(ps.position(i), &q)) keep.data[q] = 1;
+        }
+        return seg::bounding_box(keep, margin);
+      };
+      if (const auto box = box_of([&](std::uint8_t l) { return bool(pulled[l]); }); !box.empty()) {
+        end = seg::crop(end, box);
+        if (!start_labels.data.empty()) start_labels = seg::crop(start_labels, box);
+        for (auto& v : via) v = seg::crop(v, box);
+      }
+      constexpr float far_mm = 1e4f;
+      auto embed = [&](const Volume<float>& sub, const seg::Box& b) {
+        Volume<float> full(end.grid);
+        std::fill(full.data.begin(), full.data.end(), far_mm);
+        seg::paste(full, sub, b);
+        return full;
+      };
       std::vector<std::size_t> cnt(256, 0);
       for (auto l : end.data) ++cnt[l];
       // The pleural surface: a label with its airway canals and vessel gaps closed (10 mm) and
@@ -185,12 +223,14 @@ int main(int argc, char** argv) {
       for (int l = 1; l < 256; ++l) {
         if (!cnt[std::size_t(l)] || !in_particles[std::size_t(l)] || !pulled[std::size_t(l)]) continue;
         targets.labels.push_back(std::uint8_t(l));
-        targets.sdf_mm.push_back(seg::surface_signed_distance_mm(pleural(seg::select_label(end, std::uint8_t(l)))));
+        const auto b = box_of([l](std::uint8_t x) { return x == l; });
+        auto field = [&](const LabelVolume& mask) { return embed(seg::surface_signed_distance_mm(mask), b); };
+        targets.sdf_mm.push_back(field(pleural(seg::select_label(seg::crop(end, b), std::uint8_t(l)))));
         for (std::size_t m = 0; m < via.size(); ++m) {
-          const auto mask = pleural(seg::select_label(via[m], std::uint8_t(l)));
+          const auto mask = pleural(seg::select_label(seg::crop(via[m], b), std::uint8_t(l)));
           if (std::find(mask.data.begin(), mask.data.end(), std::uint8_t(1)) == mask.data.end())
             throw InputError(target_files[m] + ": has no voxel of label " + std::to_string(l) + ", which the particles carry and the last phase has");
-          targets.via_sdf_mm[m].push_back(seg::surface_signed_distance_mm(mask));
+          targets.via_sdf_mm[m].push_back(field(mask));
         }
         // The start surface of the same label: from the start label map when given (on the end
         // grid), so that the particles keep their offsets from the true start surface and move by
@@ -198,11 +238,11 @@ int main(int argc, char** argv) {
         // end grid, smoothed over half a spacing). The target moves from it to the end surface
         // along the load's profile.
         if (!start_labels.data.empty()) {
-          const auto start = pleural(seg::select_label(start_labels, std::uint8_t(l)));
+          const auto start = pleural(seg::select_label(seg::crop(start_labels, b), std::uint8_t(l)));
           if (std::find(start.data.begin(), start.data.end(), std::uint8_t(1)) == start.data.end())
             throw InputError(ctx.arg("start-labels") + ": has no voxel of label " + std::to_string(l) +
                              ", which the particles carry and a target_surface load pulls (give the label map the particles came from)");
-          targets.start_sdf_mm.push_back(seg::surface_signed_distance_mm(start));
+          targets.start_sdf_mm.push_back(field(start));
           // The particles must have come from this map: each of this label's particles lies inside
           // its start surface (its cell centre within the label; allow one spacing for the
           // lattice's staircase and dropped thin tissue).
@@ -217,8 +257,11 @@ int main(int argc, char** argv) {
                              " particles of label " + std::to_string(l) + " lie more than one spacing outside its label " +
                              std::to_string(l) + " (give the label map the particles came from)");
         } else {
-          const auto start = pleural(particle_mask(ps, end.grid, {std::uint8_t(l)}));
-          targets.start_sdf_mm.push_back(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm));
+          ImageGrid gb = end.grid;
+          for (int a = 0; a < 3; ++a) gb.size[std::size_t(a)] = std::size_t(b.hi[std::size_t(a)] - b.lo[std::size_t(a)]);
+          gb.origin = end.grid.to_physical(double(b.lo[0]), double(b.lo[1]), double(b.lo[2]));
+          const auto start = pleural(particle_mask(ps, gb, {std::uint8_t(l)}));
+          targets.start_sdf_mm.push_back(embed(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm), b));
         }
         {
           // How far the end surface lies outside the start surface, over this label's surface particles.
