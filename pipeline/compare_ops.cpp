@@ -6,6 +6,7 @@
 #include <set>
 
 #include "particles/error.hpp"
+#include "particles/labels.hpp"
 #include "particles/voxelize.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
@@ -49,7 +50,7 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i) {
         const auto l = start.at(i, j, std::size_t(k));
-        if (!l || l == 3) continue;
+        if (!l || l == label::airways) continue;
         Vec3d d;
         if (!u.at(g.to_physical(double(i), double(j), double(k)), &d)) continue;
         fw.at(i, j, std::size_t(k)) = {float(d[0]), float(d[1]), float(d[2])};
@@ -157,7 +158,7 @@ LabelVolume pull_labels_back(const LabelVolume& start, const VectorVolume& back,
         const auto& u = back.data[q];
         std::size_t v;
         const std::uint8_t l = start.grid.nearest_voxel({y[0] + u[0], y[1] + u[1], y[2] + u[2]}, &v) ? start.data[v] : 0;
-        out.data[q] = l == 3 ? 0 : l;  // the airways are not carried (as in warp_labels)
+        out.data[q] = l == label::airways ? label::background : l;  // the airways are not carried (as in warp_labels)
       }
   return out;
 }

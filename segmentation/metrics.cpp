@@ -1,5 +1,7 @@
 #include "segmentation/metrics.hpp"
 
+#include "particles/labels.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -160,20 +162,8 @@ LabelVolume resample_nearest(const LabelVolume& src, const ImageGrid& target) {
 
 namespace lungmps::seg {
 
-const char* label_name(std::uint8_t l) {
-  switch (l) {
-    case 1: return "right_lung";
-    case 2: return "left_lung";
-    case 3: return "airways";
-    case 4: return "tumor";
-    default: return "other";
-  }
-}
-
-std::string label_key(std::uint8_t l) {
-  const std::string n = label_name(l);
-  return n == "other" ? "label_" + std::to_string(l) : n;
-}
+const char* label_name(std::uint8_t l) { return lungmps::label_name(l); }
+std::string label_key(std::uint8_t l) { return lungmps::label_key(l); }
 
 nlohmann::json label_report(const LabelVolume& v) {
   nlohmann::json j = nlohmann::json::object();
@@ -182,8 +172,7 @@ nlohmann::json label_report(const LabelVolume& v) {
   for (int l = 1; l < 256; ++l) {
     if (!count[std::size_t(l)]) continue;
     const auto s = label_stats(v, std::uint8_t(l));
-    std::string name = label_name(std::uint8_t(l));
-    if (name == "other") name = "label_" + std::to_string(l);
+    const std::string name = label_key(std::uint8_t(l));
     j[name] = {{"label", l},
                {"voxels", s.voxels},
                {"volume_ml", s.volume_ml},

@@ -11,13 +11,23 @@
 
 namespace lungmps::solver {
 
+Profile::Kind Profile::kind_of(const std::string& name) {
+  if (name == "constant") return Kind::constant;
+  if (name == "linear") return Kind::linear;
+  if (name == "smoothstep") return Kind::smoothstep;
+  if (name == "csv") return Kind::csv;
+  throw UsageError("profile '" + name + "' is not known (known: constant, linear, smoothstep, csv)");
+}
+
 double Profile::factor(double t) const {
-  if (kind == "constant") return 1;
-  if (kind == "linear") return ramp_s > 0 ? std::clamp(t / ramp_s, 0.0, 1.0) : 1.0;
-  if (kind == "smoothstep") {
-    if (ramp_s <= 0 || t >= ramp_s) return 1;
-    if (t <= 0) return 0;
-    return 0.5 * (1 - std::cos(3.14159265358979323846 * t / ramp_s));
+  switch (kind) {
+    case Kind::constant: return 1;
+    case Kind::linear: return ramp_s > 0 ? std::clamp(t / ramp_s, 0.0, 1.0) : 1.0;
+    case Kind::smoothstep:
+      if (ramp_s <= 0 || t >= ramp_s) return 1;
+      if (t <= 0) return 0;
+      return 0.5 * (1 - std::cos(3.14159265358979323846 * t / ramp_s));
+    case Kind::csv: break;
   }
   // csv: piecewise linear, held constant outside the table.
   if (table.empty()) return 1;
@@ -65,10 +75,10 @@ Region read_region(ConfigReader& r) {
 
 Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir) {
   Profile p;
-  p.kind = r.choice("profile", "smoothstep", {"constant", "linear", "smoothstep", "csv"}, "time profile of the load factor");
+  p.kind = Profile::kind_of(r.choice("profile", "smoothstep", {"constant", "linear", "smoothstep", "csv"}, "time profile of the load factor"));
   p.ramp_s = r.number("ramp_s", end_s, Range::non_negative(), "ramp duration for linear and smoothstep");
   const std::string csv = r.text("profile_csv", "", "CSV of time_s,factor for profile csv");
-  if (p.kind == "csv") {
+  if (p.kind == Profile::Kind::csv) {
     if (csv.empty()) r.fail("profile_csv", "is required with profile \"csv\"");
     const std::string path = std::filesystem::path(csv).is_absolute() ? csv : (std::filesystem::path(base_dir) / csv).string();
     std::ifstream f(path);

@@ -28,11 +28,15 @@
 
 namespace lungmps::solver {
 
+// A load's time profile, parsed once (the scene's "profile" name to a kind): factor(t) is called
+// per force evaluation and compares no strings.
 struct Profile {
-  std::string kind = "smoothstep";  // constant | linear | smoothstep | csv
+  enum class Kind { constant, linear, smoothstep, csv };
+  Kind kind = Kind::smoothstep;
   double ramp_s = 1;
   std::vector<std::pair<double, double>> table;  // csv: (time s, factor)
   double factor(double t) const;
+  static Kind kind_of(const std::string& name);  // "constant" | "linear" | "smoothstep" | "csv"
 };
 
 struct Region {

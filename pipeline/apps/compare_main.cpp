@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "particles/error.hpp"
+#include "particles/labels.hpp"
 #include "particles/interpolate.hpp"
 #include "particles/voxelize.hpp"
 #include "particles/vtu_io.hpp"
@@ -212,7 +213,7 @@ int main(int argc, char** argv) {
           const LabelVolume sim_on_start = seg::resample_nearest(sim, start.grid);
           auto rois_of = [&](const LabelVolume& v) {
             std::vector<seg::RtRoi> rois;
-            const std::pair<std::uint8_t, const char*> names[] = {{1, "Lung_R"}, {2, "Lung_L"}, {4, "GTV"}};
+            const std::pair<std::uint8_t, const char*> names[] = {{label::right_lung, "Lung_R"}, {label::left_lung, "Lung_L"}, {label::tumor, "GTV"}};
             for (const auto& [l, name] : names) {
               seg::RtRoi r;
               r.number = int(l);
@@ -309,8 +310,8 @@ int main(int argc, char** argv) {
     if (has_start) {
       nlohmann::json per = nlohmann::json::object();
       const LabelVolume start_on_end = has_end ? seg::resample_nearest(start, end.grid) : LabelVolume();
-      for (int l : {1, 2, 4}) {
-        const auto s0 = seg::label_stats(start, std::uint8_t(l));
+      for (std::uint8_t l : {label::right_lung, label::left_lung, label::tumor}) {
+        const auto s0 = seg::label_stats(start, l);
         if (!s0.voxels) continue;
         const auto s1 = seg::label_stats(sim, std::uint8_t(l));
         nlohmann::json j = {{"volume_start_ml", s0.volume_ml}, {"volume_simulated_ml", s1.volume_ml},
@@ -362,8 +363,8 @@ int main(int argc, char** argv) {
       // meshes (moved start against end, both ways), not between label maps.
       ctx.log.progress(0.5, "compare: surfaces");
       std::vector<double> px, pz, pu;
-      for (int l : {1, 2, 4}) {
-        auto s = label_surface(start, std::uint8_t(l));
+      for (std::uint8_t l : {label::right_lung, label::left_lung, label::tumor}) {
+        auto s = label_surface(start, l);
         if (s.x.empty()) continue;
         const std::string name = seg::label_name(std::uint8_t(l));
         Surface moved = s;
@@ -568,7 +569,7 @@ int main(int argc, char** argv) {
       }
       if (tp.is_array()) {
         if (!has_start) throw UsageError(simdir + " ran through phases: give --start-labels (the phases' tumors are judged against its)");
-        const auto c0 = seg::label_stats(start, 4);
+        const auto c0 = seg::label_stats(start, label::tumor);
         std::string csv = "phase,time_s,labels,tumor_shift_simulated_x_mm,tumor_shift_simulated_y_mm,tumor_shift_simulated_z_mm,"
                           "tumor_shift_segmented_x_mm,tumor_shift_segmented_y_mm,tumor_shift_segmented_z_mm,tumor_error_mm,landmarks,landmark_error_mm,no_motion_mm\n";
         nlohmann::json rows = nlohmann::json::array();
@@ -586,7 +587,7 @@ int main(int argc, char** argv) {
           const double t = ph["time_s"].get<double>();
           const std::string lf = ph["labels"].get<std::string>();
           ctx.add_input("phase_labels_" + std::to_string(k + 1), lf);
-          const auto seg_k = seg::label_stats(seg::read_labels(lf), 4);
+          const auto seg_k = seg::label_stats(seg::read_labels(lf), label::tumor);
           nlohmann::json row = {{"phase", k + 1}, {"time_s", t}, {"labels", lf}};
           std::string cells;
           char b[256];

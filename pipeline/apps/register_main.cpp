@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "particles/error.hpp"
+#include "particles/labels.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/csv.hpp"
 #include "pipeline/stage.hpp"
@@ -51,7 +52,7 @@ int main(int argc, char** argv) {
       auto lab = seg::read_labels(ctx.arg(opt));
       if (cts && !lab.grid.same_geometry(ct.grid)) throw InputError(ctx.arg(opt) + ": not on the grid of its CT");
       std::size_t cnt = 0;
-      for (auto& v : lab.data) cnt += (v = (v == 1 || v == 2 || v == 4)) != 0;
+      for (auto& v : lab.data) cnt += (v = is_tissue(v)) != 0;
       if (!cnt) throw InputError(ctx.arg(opt) + ": no lung voxel (labels 1, 2 or 4)");
       return lab;
     };

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "particles/error.hpp"
+#include "particles/labels.hpp"
 #include "particles/stop.hpp"
 #include "particles/units.hpp"
 #include "particles/voxelize.hpp"
@@ -317,7 +318,7 @@ int main(int argc, char** argv) {
       ctx.add_input("calibrate_to", ctx.arg("calibrate-to"));
       const auto end = seg::read_labels(ctx.arg("calibrate-to"));
       std::vector<int> lungs;
-      for (int l : {1, 2})
+      for (int l : {label::right_lung, label::left_lung})
         if (std::count(ps.label.begin(), ps.label.end(), std::uint8_t(l))) lungs.push_back(l);
       if (lungs.empty()) throw InputError(pp + ": no lung particles (labels 1, 2) to calibrate");
       auto particle_si = [&](const std::vector<double>& z, int l) {

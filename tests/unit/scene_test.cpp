@@ -286,14 +286,14 @@ TEST(Scene, EveryParticleLabelNeedsAMaterial) {
 
 TEST(Scene, ProfilesRampAsDeclared) {
   Profile p;
-  p.kind = "smoothstep";
+  p.kind = Profile::Kind::smoothstep;
   p.ramp_s = 2;
   EXPECT_DOUBLE_EQ(p.factor(0), 0);
   EXPECT_NEAR(p.factor(1), 0.5, 1e-12);
   EXPECT_DOUBLE_EQ(p.factor(3), 1);
-  p.kind = "linear";
+  p.kind = Profile::Kind::linear;
   EXPECT_NEAR(p.factor(0.5), 0.25, 1e-12);
-  p.kind = "csv";
+  p.kind = Profile::Kind::csv;
   p.table = {{0, 0}, {1, 2}, {2, 0}};
   EXPECT_NEAR(p.factor(1.5), 1.0, 1e-12);
   EXPECT_NEAR(p.factor(5), 0.0, 1e-12);

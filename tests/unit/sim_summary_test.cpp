@@ -81,13 +81,13 @@ TEST(SimSummary, ParticlesByLabelInLabelOrder) {
 // ramp ("smoothstep") at T / pi acos(1 - 2 k / M); a phase beyond end_s is NaN.
 TEST(SimSummary, PhaseTimesWhereTheProfileReachesEachLeg) {
   solver::Profile lin;
-  lin.kind = "linear";
+  lin.kind = solver::Profile::Kind::linear;
   lin.ramp_s = 4;
   const auto t = phase_times(lin, 10, 4.4);
   ASSERT_EQ(t.size(), 10u);
   for (std::size_t k = 0; k < 10; ++k) EXPECT_NEAR(t[k], 0.4 * double(k + 1), 1e-8) << k;
   solver::Profile cosr;
-  cosr.kind = "smoothstep";
+  cosr.kind = solver::Profile::Kind::smoothstep;
   cosr.ramp_s = 2;
   const auto c = phase_times(cosr, 4, 3);
   // (to 1e-5 s: the cosine is flat at its end, where 1 - 1e-12 is reached 1.3 us early)
