@@ -432,7 +432,7 @@ struct SeriesHead {
   std::map<std::string, std::string> tags;
 };
 
-PhaseScan scan_dicom_phases(const std::string& dir, std::vector<SeriesHead>* heads_out) {
+PhaseScan scan_dicom_phases(const std::string& dir) {
   auto names = itk::GDCMSeriesFileNames::New();
   names->SetUseSeriesDetails(true);
   names->SetDirectory(dir);
@@ -499,12 +499,9 @@ PhaseScan scan_dicom_phases(const std::string& dir, std::vector<SeriesHead>* hea
     for (std::size_t i = 1; i < order.size(); ++i) distinct = distinct && vals[order[i]] != vals[order[i - 1]];
     if (!distinct) continue;
     scan.order_by = t.name;
-    for (auto i : order) scan.phases.push_back({label(heads[i]), heads[i].instance_uid.empty() ? heads[i].uid : heads[i].instance_uid, vals[i]});
-    if (heads_out) {
-      std::vector<SeriesHead> sorted;
-      for (auto i : order) sorted.push_back(heads[i]);
-      *heads_out = std::move(sorted);
-    }
+    for (auto i : order)
+      scan.phases.push_back({label(heads[i]), heads[i].instance_uid.empty() ? heads[i].uid : heads[i].instance_uid, vals[i], heads[i].uid,
+                             heads[i].files});
     return scan;
   }
   std::string tried;
@@ -517,7 +514,7 @@ PhaseScan scan_dicom_phases(const std::string& dir, std::vector<SeriesHead>* hea
 
 PhaseScan scan_phases(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder");
-  if (fs::is_directory(path)) return scan_dicom_phases(path, nullptr);
+  if (fs::is_directory(path)) return scan_dicom_phases(path);
   check_readable_volume(path, 1, /*four_d=*/true);
   StderrCapture quiet;
   auto io = itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::ImageIOFactory::FileModeEnum::ReadMode);
@@ -528,16 +525,14 @@ PhaseScan scan_phases(const std::string& path) {
   scan.order_by = "the fourth axis";
   const std::size_t n = io->GetDimensions(3);
   for (std::size_t k = 0; k < n; ++k)
-    scan.phases.push_back({"volume " + std::to_string(k + 1) + " of " + std::to_string(n) + " along axis 4", "", double(k)});
+    scan.phases.push_back({"volume " + std::to_string(k + 1) + " of " + std::to_string(n) + " along axis 4", "", double(k), "", {}});
   return scan;
 }
 
 void read_phases(const std::string& path, const PhaseScan& scan, const std::function<void(std::size_t, const CtVolume&)>& each) {
   if (scan.kind == "dicom-series") {
-    std::vector<SeriesHead> heads;
-    scan_dicom_phases(path, &heads);
-    if (heads.size() != scan.phases.size()) throw InputError(path + ": the folder changed while it was read");
-    for (std::size_t k = 0; k < heads.size(); ++k) each(k, read_dicom_files(path, heads[k].uid, heads[k].files, nullptr));
+    for (std::size_t k = 0; k < scan.phases.size(); ++k)
+      each(k, read_dicom_files(path, scan.phases[k].series_id, scan.phases[k].files, nullptr));
     return;
   }
   check_readable_volume(path, 1, /*four_d=*/true);

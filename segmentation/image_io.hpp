@@ -63,6 +63,8 @@ struct PhaseEntry {
   std::string source;      // "volume K of N along axis 4", or the series' UID and description
   std::string series_uid;  // DICOM only
   double order_value = 0;  // the ordering tag's value (the 4-D volume: K)
+  std::string series_id;   // DICOM only: the reader's series identifier (the UID and its details)
+  std::vector<std::string> files;  // DICOM only: the series' slice files (read_phases reads them, no second scan)
 };
 struct PhaseScan {
   std::string kind;       // "4d-volume" or "dicom-series"
