@@ -54,19 +54,14 @@ void check_readable_volume(const std::string& path, unsigned components = 1, boo
   }
   if (io->GetNumberOfDimensions() < 3)
     throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image; a 3-D volume is needed");
-  if (four_d) {
-    if (io->GetNumberOfDimensions() < 4 || io->GetDimensions(3) < 2)
-      throw InputError(path + ": a 3-D volume (one phase); a 4-D CT needs its phases along a fourth axis (or give the phases as "
-                       "one file each, in order: PHASE_CTS=)");
-    for (unsigned a = 4; a < io->GetNumberOfDimensions(); ++a)
-      if (io->GetDimensions(a) > 1)
-        throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
-                         " volumes along axis " + std::to_string(a) + "; a 4-D CT (phases along the fourth axis) is needed");
-  }
+  if (four_d && (io->GetNumberOfDimensions() < 4 || io->GetDimensions(3) < 2))
+    throw InputError(path + ": a 3-D volume (one phase); a 4-D CT needs its phases along a fourth axis (or give the phases as "
+                     "one file each, in order: PHASE_CTS=)");
   for (unsigned a = four_d ? 4 : 3; a < io->GetNumberOfDimensions(); ++a)
     if (io->GetDimensions(a) > 1)
       throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
-                       " volumes along axis " + std::to_string(a) + "; one 3-D volume is needed (e.g. one phase of a 4-D CT)");
+                       " volumes along axis " + std::to_string(a) +
+                       (four_d ? "; a 4-D CT (phases along the fourth axis) is needed" : "; one 3-D volume is needed (e.g. one phase of a 4-D CT)"));
   if (io->GetNumberOfComponents() != components)
     throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; " +
                      (components == 1 ? std::string("a scalar image is needed") : std::to_string(components) + " are needed"));

@@ -31,13 +31,18 @@ struct Box {
 };
 Box bounding_box(const LabelVolume& m, const std::array<long, 3>& margin);
 
+// The grid of box b of grid g (the same physical frame).
+inline ImageGrid box_grid(const ImageGrid& g, const Box& b) {
+  ImageGrid out = g;
+  for (int a = 0; a < 3; ++a) out.size[a] = std::size_t(b.hi[a] - b.lo[a]);
+  out.origin = g.to_physical(double(b.lo[0]), double(b.lo[1]), double(b.lo[2]));
+  return out;
+}
+
 // A sub-volume (its grid keeps the physical frame) and its inverse.
 template <typename T>
 Volume<T> crop(const Volume<T>& v, const Box& b) {
-  ImageGrid g = v.grid;
-  for (int a = 0; a < 3; ++a) g.size[a] = std::size_t(b.hi[a] - b.lo[a]);
-  g.origin = v.grid.to_physical(double(b.lo[0]), double(b.lo[1]), double(b.lo[2]));
-  Volume<T> out(g);
+  Volume<T> out(box_grid(v.grid, b));
   for (long k = b.lo[2]; k < b.hi[2]; ++k)
     for (long j = b.lo[1]; j < b.hi[1]; ++j)
       for (long i = b.lo[0]; i < b.hi[0]; ++i)

@@ -24,7 +24,6 @@
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
-#include "segmentation/morphology.hpp"
 #include "solver/mps_song.hpp"
 #include "solver/registry.hpp"
 #include "solver/simulation.hpp"
@@ -258,10 +257,7 @@ int main(int argc, char** argv) {
                              " particles of label " + std::to_string(l) + " lie more than one spacing outside its label " +
                              std::to_string(l) + " (give the label map the particles came from)");
         } else {
-          ImageGrid gb = end.grid;
-          for (int a = 0; a < 3; ++a) gb.size[std::size_t(a)] = std::size_t(b.hi[std::size_t(a)] - b.lo[std::size_t(a)]);
-          gb.origin = end.grid.to_physical(double(b.lo[0]), double(b.lo[1]), double(b.lo[2]));
-          const auto start = pleural(particle_mask(ps, gb, {std::uint8_t(l)}));
+          const auto start = pleural(particle_mask(ps, seg::box_grid(end.grid, b), {std::uint8_t(l)}));
           targets.start_sdf_mm.push_back(embed(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm), b));
         }
         {
