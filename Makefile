@@ -4,14 +4,17 @@ JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
 BIN     := $(BUILD)/bin
 OUT     ?= out/demo
 THREADS ?= $(JOBS)
+# Extra CMake settings for a fresh build folder (CI: -DLUNGMPS_DEVELOPER=ON, warnings as errors).
+CMAKE_ARGS ?=
 
-.PHONY: all deps configure build stages demo cohort install test test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
+.PHONY: all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
 
 all: build
 
 help:
 	@echo "make demo    set up, build, run the whole pipeline on sample_ct/ (results in $(OUT))"
 	@echo "make test    set up, build, run every test (ctest labels: unit, validation, pipeline)"
+	@echo "make test-fast   the unit tests only (the edit-compile-test loop)"
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
@@ -24,7 +27,7 @@ deps:
 	@scripts/install-deps.sh
 
 $(BUILD)/CMakeCache.txt:
-	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS)
 
 configure: deps $(BUILD)/CMakeCache.txt
 
@@ -36,6 +39,9 @@ test: build
 
 test-unit test-validation test-pipeline: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) -L $(subst test-,,$@)
+
+# The edit-compile-test loop: the unit tier (under a minute here).
+test-fast: test-unit
 
 # The workflow needs the four stage binaries only (not the tests): a fresh clone's demo builds those
 # (CMake target `stages`: lungmps-segment, -voxelize, -simulate, -compare).

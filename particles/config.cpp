@@ -8,16 +8,12 @@
 #include <sstream>
 
 #include "particles/error.hpp"
+#include "particles/format.hpp"
 
 namespace lungmps {
 
 namespace {
-std::string fmt_num(double x) {
-  std::ostringstream s;
-  s.precision(10);
-  s << x;
-  return s.str();
-}
+std::string fmt_num(double x) { return format_number(x, 10); }
 std::string join(const std::vector<std::string>& v, const std::string& sep) {
   std::string r;
   for (std::size_t i = 0; i < v.size(); ++i) r += (i ? sep : "") + v[i];

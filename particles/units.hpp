@@ -10,6 +10,8 @@ constexpr double kMetresPerMillimetre = 1e-3;
 
 constexpr double mm_to_si(double mm) { return mm * kMetresPerMillimetre; }
 constexpr double si_to_mm(double m) { return m / kMetresPerMillimetre; }
+// A quantity per millimetre (a stiffness in Pa/mm) per metre.
+constexpr double per_mm_to_si(double per_mm) { return per_mm / kMetresPerMillimetre; }
 constexpr double mm3_to_si(double mm3) { return mm3 * 1e-9; }
 constexpr double si_to_mm3(double m3) { return m3 * 1e9; }
 

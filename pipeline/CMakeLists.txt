@@ -35,8 +35,15 @@ target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIB
 add_library(lungmps_compare STATIC compare_ops.cpp)
 target_link_libraries(lungmps_compare PUBLIC lungmps_pipeline lungmps_segmentation PRIVATE lungmps_warnings)
 
-# What simulate reports of a run (per-label motion, materials, the target loads).
-add_library(lungmps_sim_summary STATIC sim_summary.cpp)
+# What compare reports (labels, surfaces, landmarks, tumor, phases, markers, the deformation's
+# exports), over compare_ops and the surfaces.
+add_library(lungmps_compare_report STATIC compare_report.cpp compare_motion.cpp compare_export.cpp)
+target_link_libraries(lungmps_compare_report PUBLIC lungmps_compare lungmps_surfaces PRIVATE lungmps_warnings)
+
+# What simulate reports of a run (per-label motion, materials, the target loads)
+# ... and what it computes before and around the solver: the target fields, the load calibration,
+# the run driver (frames, samples, the watches), each with unit tests.
+add_library(lungmps_sim_summary STATIC sim_summary.cpp target_fields.cpp calibration.cpp run_driver.cpp)
 target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_warnings)
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
@@ -45,5 +52,8 @@ lungmps_stage(segment segment_main.cpp lungmps_segmentation)
 lungmps_stage(register register_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)
 lungmps_stage(simulate simulate_main.cpp lungmps_sim_summary lungmps_solver lungmps_particles_io lungmps_segmentation)
-lungmps_stage(compare compare_main.cpp lungmps_compare lungmps_surfaces lungmps_segmentation lungmps_particles_io)
-lungmps_stage(study study_main.cpp lungmps_verification lungmps_surfaces)
+lungmps_stage(compare compare_main.cpp lungmps_compare_report lungmps_particles_io)
+# lungmps-study's cases.
+add_library(lungmps_study_cases STATIC study_cases.cpp)
+target_link_libraries(lungmps_study_cases PUBLIC lungmps_pipeline lungmps_verification lungmps_surfaces PRIVATE lungmps_warnings)
+lungmps_stage(study study_main.cpp lungmps_study_cases)

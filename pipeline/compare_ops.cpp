@@ -364,4 +364,29 @@ HysteresisLoop hysteresis_loop(const std::vector<Vec3d>& path, int along, int ac
   return h;
 }
 
+std::vector<seg::RtRoi> rtstruct_rois(const LabelVolume& v) {
+  std::vector<seg::RtRoi> rois;
+  const std::pair<std::uint8_t, const char*> names[] = {{label::right_lung, "Lung_R"}, {label::left_lung, "Lung_L"}, {label::tumor, "GTV"}};
+  for (const auto& [l, name] : names) {
+    seg::RtRoi r;
+    r.number = int(l);
+    r.name = name;
+    r.contours = seg::label_contours(v, l);
+    if (!r.contours.empty()) rois.push_back(std::move(r));
+  }
+  return rois;
+}
+
+std::vector<std::filesystem::path> simulation_frames(const std::filesystem::path& dir, std::size_t step) {
+  std::vector<std::filesystem::path> frames;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (e.path().extension() == ".vtu" && e.path().filename().string().rfind("frame_", 0) == 0) frames.push_back(e.path());
+  std::sort(frames.begin(), frames.end());
+  if (step <= 1) return frames;
+  std::vector<std::filesystem::path> every;
+  for (std::size_t f = 0; f < frames.size(); f += step) every.push_back(frames[f]);
+  if (!frames.empty() && every.back() != frames.back()) every.push_back(frames.back());
+  return every;
+}
+
 }  // namespace lungmps

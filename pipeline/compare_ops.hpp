@@ -13,6 +13,7 @@
 #include "particles/grid.hpp"
 #include "particles/interpolate.hpp"
 #include "pipeline/log.hpp"
+#include "segmentation/rtstruct.hpp"
 
 namespace lungmps {
 
@@ -89,5 +90,12 @@ struct HysteresisLoop {
   double amplitude_mm = 0;
 };
 HysteresisLoop hysteresis_loop(const std::vector<Vec3d>& path, int along, int across);
+
+// The ROIs of an RT Structure Set from a label map: the lungs and tumor present, named as TG-263
+// does (Lung_R, Lung_L, GTV), numbered by their labels, contoured on the map's slices.
+std::vector<seg::RtRoi> rtstruct_rois(const LabelVolume& v);
+
+// A simulation's frames (frame_NNNNNN.vtu in `dir`, in order), every `step`-th and the last.
+std::vector<std::filesystem::path> simulation_frames(const std::filesystem::path& dir, std::size_t step);
 
 }  // namespace lungmps

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 
 #include "particles/units.hpp"
+#include "solver/loads/target_surface.hpp"
 #include "segmentation/metrics.hpp"
 
 namespace lungmps {
@@ -145,6 +147,47 @@ std::vector<double> phase_times(const solver::Profile& profile, std::size_t legs
     out.push_back(t);
   }
   return out;
+}
+
+nlohmann::json target_phase_rows(const solver::SceneConfig& scene, const std::vector<std::string>& files,
+                                 const std::function<bool(const std::string&)>& frame_exists,
+                                 const std::function<void(const std::string&)>& warn) {
+  const solver::TargetSurfaceSpec* tl = scene.loads_of<solver::TargetSurfaceSpec>().front();
+  nlohmann::json phases = nlohmann::json::array();
+  const auto times = phase_times(tl->profile, files.size(), scene.end_time_s);
+  for (std::size_t ph = 0; ph < times.size(); ++ph) {
+    const double t = times[ph];
+    nlohmann::json row = {{"phase", ph + 1}, {"labels", files[ph]}, {"time_s", std::isnan(t) ? nlohmann::json(nullptr) : nlohmann::json(t)}};
+    if (!std::isnan(t)) {
+      const long f = std::lround(t / scene.frame_interval_s);
+      char name[64];
+      std::snprintf(name, sizeof name, "frames/frame_%06ld.vtu", f);
+      if (std::fabs(double(f) * scene.frame_interval_s - t) < 1e-6 && frame_exists(name)) row["frame"] = name;
+      else warn("target phase " + std::to_string(ph + 1) + " (" + files[ph] + ") is reached at t = " + std::to_string(t) +
+                        " s, between frames: set output.frame_interval_s to divide the phase interval");
+    } else {
+      warn("target phase " + std::to_string(ph + 1) + " (" + files[ph] + ") is not reached by time.end_s");
+    }
+    phases.push_back(row);
+  }
+  return phases;
+}
+
+nlohmann::json unbalanced_loads(const solver::Simulation& sim, const std::string& scene_file,
+                                const std::function<void(const std::string&)>& warn) {
+  nlohmann::json unbalanced = nlohmann::json::array();
+  const bool held = std::any_of(sim.model().fixed_mask.begin(), sim.model().fixed_mask.end(), [](std::uint8_t m) { return m != 0; });
+  for (std::size_t k = 0; k < sim.loads().size() && !held; ++k) {
+    const auto& ld = *sim.loads()[k];
+    const double ratio = ld.net_force_fraction();
+    if (ratio > 0.05) {
+      warn(scene_file + ": loads[" + std::to_string(k) + "] (" + ld.type() + ") is unbalanced: its net force is " +
+                   std::to_string(100 * ratio) + " % of its magnitude (open sides or a one-sided region) and no " +
+                   "constraint holds the body: it moves as a whole");
+      unbalanced.push_back({{"load", k}, {"type", ld.type()}, {"net_fraction", ratio}});
+    }
+  }
+  return unbalanced;
 }
 
 }  // namespace lungmps

@@ -2,6 +2,8 @@
 // What lungmps-simulate reports of a run (simulate.json, tumor_trajectory.csv), as library code:
 // per-label motion from the reference positions, the materials the particles carry, and what the
 // target_surface loads hold.
+#include <functional>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -38,5 +40,18 @@ nlohmann::json target_summary(const solver::Simulation& sim);
 // When a target through `legs` phases (TargetSurfaces::via_sdf_mm) reaches each: the first time the
 // profile reaches k / legs, k = 1..legs (to 1e-9 s), or NaN when it does not by end_s.
 std::vector<double> phase_times(const solver::Profile& profile, std::size_t legs, double end_s);
+
+// A target through phases (lungmps-simulate with several --target-labels `files`): when it reaches
+// each and the frame written then (frames come every output.frame_interval_s: a phase between two,
+// or one not reached, is named with a warning). `frame_exists(frames/frame_NNNNNN.vtu)`.
+nlohmann::json target_phase_rows(const solver::SceneConfig& scene, const std::vector<std::string>& files,
+                                 const std::function<bool(const std::string&)>& frame_exists,
+                                 const std::function<void(const std::string&)>& warn);
+
+// The dead surface loads whose nodal forces do not balance (net force above 5 % of their
+// magnitudes' sum: a one-sided region, open sides) while no constraint holds the body: they drive a
+// rigid motion. Each is warned about (naming `scene_file`) and listed.
+nlohmann::json unbalanced_loads(const solver::Simulation& sim, const std::string& scene_file,
+                                const std::function<void(const std::string&)>& warn);
 
 }  // namespace lungmps

@@ -1,5 +1,7 @@
 #include "segmentation/metrics.hpp"
 
+#include "particles/error.hpp"
+
 #include "particles/labels.hpp"
 
 #include <algorithm>
@@ -181,6 +183,58 @@ nlohmann::json label_report(const LabelVolume& v) {
                             {s.bbox_max_mm[0], s.bbox_max_mm[1], s.bbox_max_mm[2]}}}};
   }
   return j;
+}
+
+FrameCheck check_frame(const LabelVolume& labels, const std::string& want, const std::string& source,
+                       const std::function<void(const std::string&)>& warn) {
+  std::vector<std::size_t> count(256, 0);
+  for (auto v : labels.data) ++count[v];
+  // The frame is checked, not trusted: label 1 (right lung) lies on the patient's right (smaller
+  // x in LPS) of label 2 in every map lungmps writes; the other way round means swapped labels or
+  // a flipped x axis, and left/right results (and a rib cage or scene region by side) would be wrong.
+  if (count[1] && count[2]) {
+    const auto r = seg::label_stats(labels, 1), l = seg::label_stats(labels, 2);
+    if (r.centroid_mm[0] > l.centroid_mm[0])
+      warn(source + ": label 1 (right lung, centroid x " + std::to_string(r.centroid_mm[0]) +
+                   " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
+                   " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
+  }
+  // The superior axis is checked the same way, from the lungs' shapes (seg::superior_cue): the
+  // apex and the base both bow towards the superior side.
+  FrameCheck fc;
+  double& superior_z = fc.superior_z;
+  {
+    if (want != "auto" && want != "+z" && want != "-z")
+      throw UsageError("--superior '" + want + "' is not known (known: auto, +z, -z)");
+    nlohmann::json cues = nlohmann::json::array();
+    int plus = 0, minus = 0;
+    std::string seen;
+    for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
+      if (!count[l]) continue;
+      const auto c = seg::superior_cue(labels, l);
+      cues.push_back({{"label", l}, {"columns", c.columns}, {"top_r", c.top_r}, {"bottom_r", c.bottom_r}, {"verdict", c.verdict()}});
+      plus += c.verdict() > 0;
+      minus += c.verdict() < 0;
+      seen += (seen.empty() ? "" : "; ") + std::string("label ") + std::to_string(l) + ": top r " + std::to_string(c.top_r) +
+              ", bottom r " + std::to_string(c.bottom_r);
+    }
+    const bool flipped = minus > 0 && plus == 0;
+    if (want == "auto") {
+      if (flipped) {
+        superior_z = -1;
+        warn(source + ": the lungs' apex and base both bow towards -z (" + seen +
+                     "; the correlation of a column's top and bottom z with its distance from the centre, negative when "
+                     "+z is superior): the z axis looks flipped; taking -z as superior for the scene's top and bottom "
+                     "(--superior +z to keep the frame's)");
+      }
+    } else {
+      superior_z = want == "+z" ? 1 : -1;
+      if ((superior_z > 0 && flipped) || (superior_z < 0 && plus > 0 && minus == 0))
+        warn(source + ": --superior " + want + " disagrees with the lungs' shapes (" + seen + ")");
+    }
+    fc.record = {{"superior_z", superior_z}, {"superior", want}, {"cues", cues}};
+  }
+  return fc;
 }
 
 }  // namespace lungmps::seg

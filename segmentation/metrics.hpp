@@ -1,6 +1,8 @@
 #pragma once
 // Label statistics and overlap metrics in physical units (ml, mm).
 #include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -35,6 +37,18 @@ struct SuperiorCue {
   }
 };
 SuperiorCue superior_cue(const LabelVolume& v, std::uint8_t label);
+
+// The frame checked, not trusted (lungmps-voxelize): label 1 (right lung) must lie on the patient's
+// right (smaller x in LPS) of label 2, else a warning (swapped labels or a flipped x axis); the
+// superior axis from the lungs' shapes (superior_cue): `want` "auto" takes -z where both lungs say
+// so (with a warning), "+z" / "-z" keep the frame's or flip it (a warning where the shapes
+// disagree). `source` names the map in the warnings.
+struct FrameCheck {
+  double superior_z = 1;
+  nlohmann::json record;  // superior_z, superior, the cues per lung
+};
+FrameCheck check_frame(const LabelVolume& labels, const std::string& want, const std::string& source,
+                       const std::function<void(const std::string&)>& warn);
 
 // Dice of (a == la) and (b == lb); both volumes on the same grid.
 double dice(const LabelVolume& a, std::uint8_t la, const LabelVolume& b, std::uint8_t lb);

@@ -6,8 +6,29 @@ add_library(lungmps_solver STATIC
   viscosity.cpp
   scene.cpp
   registry.cpp
+  region.cpp
   simulation.cpp
+  timestep.cpp
+  stability.cpp
+  checkpoint.cpp
   threads.cpp
+  loads/nodal_load.cpp
+  loads/surface_radial.cpp
+  loads/bottom_pressure.cpp
+  loads/surface_traction.cpp
+  loads/body_force.cpp
+  loads/target_surface.cpp
+  loads/gradient_field.cpp
+  constraints/fixed.cpp
+  constraints/rib_cage.cpp
+  constraints/prescribed_displacement.cpp
+  integrators/symplectic.cpp
+  integrators/semi_implicit.cpp
+  integrators/rk4.cpp
+  integrators/relax.cpp
+  initial/velocity.cpp
+  initial/rigid_rotation.cpp
+  initial/bending_mode.cpp
 )
 target_include_directories(lungmps_solver PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:include/lungmps>)
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include "particles/error.hpp"
@@ -41,19 +42,45 @@ double Profile::factor(double t) const {
 
 namespace {
 
-std::string join(const std::vector<std::string>& v) {
-  std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
-  return s;
+// The registry entry a part's "type" names; else the error lists the known names.
+template <class Entry>
+const Entry& known_type(ConfigReader& r, const std::vector<Entry>& table, const std::string& what) {
+  const std::string names = join_names(names_of(table));
+  if (!r.has("type")) r.fail("type", "is required (" + what + ": one of " + names + ")");
+  const std::string t = r.text("type", "");
+  const Entry* e = find_entry(table, t);
+  if (!e) r.fail("type", "= \"" + t + "\" is not a known " + what + " (known: " + names + ")");
+  return *e;
 }
 
-std::string known_type(ConfigReader& r, const std::vector<std::string>& names, const std::string& what) {
-  if (!r.has("type")) r.fail("type", "is required (" + what + ": one of " + join(names) + ")");
-  const std::string t = r.text("type", "");
-  if (std::find(names.begin(), names.end(), t) == names.end())
-    r.fail("type", "= \"" + t + "\" is not a known " + what + " (known: " + join(names) + ")");
-  return t;
+}  // namespace
+
+Region read_region(ConfigReader& r);
+
+namespace {
+
+// Each element of the array `key`: its entry by "type" reads its own keys, then the region every
+// part has (and `common`'s keys: a load's profile); an unknown key is refused.
+template <class T>
+struct Same {  // keeps Spec out of the deduction from `common`
+  using type = T;
+};
+template <class Entry, class Spec>
+void read_parts(ConfigReader& r, const char* key, const std::vector<Entry>& table, const char* what, const SceneReadContext& ctx,
+                std::vector<std::shared_ptr<const Spec>>& out,
+                const std::function<void(ConfigReader&, typename Same<Spec>::type&)>& common = {}) {
+  for (auto& c : r.children(key)) {
+    const auto& e = known_type(c, table, what);
+    auto part = e.read(c, ctx);
+    part->type = e.name;
+    part->region = read_region(c);
+    if (common) common(c, *part);
+    c.finish();
+    out.push_back(std::move(part));
+  }
 }
+
+}  // namespace
 
 Region read_region(ConfigReader& r) {
   Region g;
@@ -105,8 +132,6 @@ Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir)
   return p;
 }
 
-}  // namespace
-
 SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, const std::string& base_dir) {
   SceneConfig sc;
   ConfigReader r(doc, source);
@@ -116,14 +141,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
 
   {
     auto f = r.child("formulation");
-    sc.formulation = f.has("type") ? known_type(f, formulation_names(), "formulation") : f.text("type", "mps_song");
-    if (sc.formulation == "tl_corrected") {
-      sc.stress_model = f.choice("stress_model", "svk", stress_model_names(), "PK1 stress model");
-      sc.hourglass_alpha = f.number("hourglass_alpha", 0.1, Range::closed(0, 10), "Ganzenmueller penalty (0: off)");
-      sc.gradient = f.choice("gradient", "linear", {"linear", "quadratic", "quadratic_cell"},
-                             "kernel-gradient correction: linear (first-order), quadratic (exact for quadratic fields: no soft surface layer), "
-                             "quadratic_cell (also each cell's strain gradient in the energy: beams in bending at few particles across)");
-    }
+    const auto& e = f.has("type") ? known_type(f, formulations(), "formulation") : *find_entry(formulations(), f.text("type", "mps_song"));
+    sc.formulation = e.name;
+    e.read(f, sc);
     f.finish();
   }
   {
@@ -133,16 +153,11 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
   }
   {
     auto g = r.child("integrator");
-    sc.integrator = g.has("type") ? known_type(g, integrator_names(), "integrator") : g.text("type", "semi_implicit");
+    const auto& e = g.has("type") ? known_type(g, integrators(), "integrator") : *find_entry(integrators(), g.text("type", "semi_implicit"));
+    sc.integrator = e.name;
     sc.safety = g.number("safety", 0.5, Range::open(0, 1), "fraction of the stability limit used for dt");
     sc.dt_s = g.number("dt_s", 0, Range::non_negative(), "time step (0: automatic from the stability limits)");
-    if (sc.integrator == "semi_implicit")
-      sc.viscosity_tolerance = g.number("viscosity_tolerance", 1e-3, Range::open(0, 0.1),
-                                        "relative residual of the implicit viscosity solve (CG) at convergence");
-    if (sc.integrator == "relax") {
-      sc.relax_tolerance = g.number("tolerance", 1e-6, Range::open(0, 1), "residual force / load force at convergence");
-      sc.relax_max_steps = g.integer("max_steps", 200000, 1, 100000000, "step limit");
-    }
+    e.read(g, sc);
     g.finish();
   }
   {
@@ -175,83 +190,11 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
     }
     ms.finish();
   }
-  for (auto& l : r.children("loads")) {
-    LoadSpec ld;
-    ld.type = known_type(l, load_names(), "load");
-    if (ld.type == "surface_radial") {
-      ld.magnitude = l.required_number("traction_pa", Range::any(), "outward traction on the surface (Pa)");
-      ld.radial = l.choice("direction", "normal", {"normal", "radial"},
-                           "normal: consistent pleural pressure; radial: along the radius from the label centroid (seeds)") == "radial";
-    } else if (ld.type == "bottom_pressure") {
-      ld.magnitude = l.required_number("pressure_pa", Range::any(), "outward pressure on the lower surface (Pa)");
-      ld.max_angle_deg = l.number("max_angle_deg", 60, Range::open(0, 90), "surfaces whose outward normal is within this angle of inferior");
-    } else if (ld.type == "surface_traction") {
-      ld.magnitude = l.required_number("traction_pa", Range::any(), "traction magnitude (Pa)");
-      const auto d = l.numbers("direction", {}, 3, Range::any(), "traction direction (patient frame)");
-      if (d.size() != 3) l.fail("direction", "is required (3 numbers)");
-      const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-      if (!(n > 0)) l.fail("direction", "must not be zero");
-      ld.vector = {d[0] / n, d[1] / n, d[2] / n};
-      ld.distribution = l.choice("distribution", sc.formulation == "mps_song" ? "area" : "consistent", {"consistent", "area"},
-                                 "consistent: the nodal forces of the uniform uniaxial stress (exact for tl_corrected); area: the "
-                                 "traction times each surface particle's face area (for mps_song, whose surface is not first-order "
-                                 "consistent)");
-    } else if (ld.type == "target_surface") {
-      ld.stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
-                                                 "traction (Pa) per mm between a surface particle and its label's target surface");
-      ld.max_pull_mm = l.number("max_pull_mm", 0, Range::non_negative(),
-                                "the traction saturates at stiffness x this distance (mm; 0: no limit), so that a particle whose "
-                                "target disagrees with its neighbours' (a thin wedge of tissue, a fold) is not crushed");
-      ld.support_exponent = l.number("support_exponent", 0, Range::closed(0, 4),
-                                     "the pull on a particle never exceeds a flat face particle's saturated pull (stiffness x "
-                                     "max_pull_mm x dl^2) times (n_i / n_face)^p, n_i its reference number density and n_face the "
-                                     "median of the pulled surface: a corner or ridge particle, whose area is large and whose support "
-                                     "small, is not pulled off the body (0: no cap)");
-      ld.relief_ratio = l.number("relief_ratio", 0, Range::half_open(0, 1),
-                                 "strain relief: the pull on a particle fades linearly to zero as its most compressed pair goes "
-                                 "from this ratio of its reference length to the stability limit min_stretch (and its most "
-                                 "stretched pair from 1 / this ratio to max_stretch), so that tissue the target would crush or "
-                                 "tear lags its target instead of stopping the run (0: off)");
-      ld.morph = l.text("morph", "blend",
-                        "how the target moves from the start to the end surface: blend (the level sets of (1 - s) d_start + "
-                        "s d_end) or displacement (the start surface carried by s u of --target-displacement, a registration "
-                        "of the two label maps, handing over to the end surface as s^4: an edge that moves further than it is "
-                        "thick moves instead of thinning)");
-      if (ld.morph != "blend" && ld.morph != "displacement")
-        l.fail("morph", "= \"" + ld.morph + "\" is not one of: blend, displacement");
-    } else if (ld.type == "body_force") {
-      const auto g = l.numbers("acceleration_m_s2", {}, 3, Range::any(), "body acceleration (m/s^2, patient frame)");
-      if (g.size() != 3) l.fail("acceleration_m_s2", "is required (3 numbers)");
-      ld.vector = {g[0], g[1], g[2]};
-    }
-    ld.region = read_region(l);
-    ld.profile = read_profile(l, sc.end_time_s, base_dir);
-    l.finish();
-    sc.loads.push_back(ld);
-  }
-  for (auto& c : r.children("constraints")) {
-    ConstraintSpec cs;
-    cs.type = known_type(c, constraint_names(), "constraint");
-    if (cs.type == "fixed") {
-      cs.components = c.text("components", "xyz", "prescribed (zero) displacement components: any of x, y, z");
-      if (cs.components.empty() || cs.components.find_first_not_of("xyz") != std::string::npos)
-        c.fail("components", "= \"" + cs.components + "\" must be letters from x, y, z");
-    } else if (cs.type == "prescribed_displacement") {
-      cs.surface_only = c.boolean("surface_only", true,
-                                  "true: the surface particles only (the interior follows by elasticity); false: every particle");
-      cs.include_open = c.boolean("include_open", false,
-                                  "also the open surface (tissue cut by the image or --open: surface = 2), where a CT "
-                                  "registration still sees the motion but a mask's cut face is not a boundary");
-      cs.profile = read_profile(c, sc.end_time_s, base_dir);
-    } else {
-      cs.lr_mm = c.number("lr_mm", 2, Range::non_negative(), "largest LR surface displacement (mm)");
-      cs.ap_mm = c.number("ap_mm", 4, Range::non_negative(), "largest AP surface displacement (mm)");
-      cs.surface_only = c.boolean("surface_only", true, "limit surface particles only");
-    }
-    cs.region = read_region(c);
-    c.finish();
-    sc.constraints.push_back(cs);
-  }
+  const SceneReadContext ctx{sc, base_dir};
+  read_parts(r, "loads", loads(), "load", ctx, sc.loads,
+             [&](ConfigReader& l, LoadSpec& ld) { ld.profile = read_profile(l, sc.end_time_s, base_dir); });
+  read_parts(r, "constraints", constraints(), "constraint", ctx, sc.constraints);
+  read_parts(r, "initial", initial_conditions(), "initial condition", ctx, sc.initial);
   {
     auto o = r.child("output");
     sc.frame_interval_s = o.number("frame_interval_s", std::min(0.05, sc.end_time_s), Range::positive(), "time between frames");

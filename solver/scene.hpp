@@ -1,6 +1,7 @@
 #pragma once
 // The scene: validated JSON (schema_version 1) read into typed structs. Everything is chosen by
-// name from one registry (registry.hpp); an unknown name fails and lists the known ones.
+// name from one registry (registry.hpp), whose entries read their own keys; an unknown name fails
+// and lists the known ones.
 //
 // {
 //   "schema_version": 1,
@@ -13,6 +14,7 @@
 //   "loads": [{"type": "bottom_pressure", "pressure_pa": 100, "profile": "smoothstep", "ramp_s": 1.3}, ...],
 //   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]},
 //                   {"type": "prescribed_displacement", "surface_only": true, "profile": "smoothstep", "ramp_s": 0.9}],
+//   "initial": [{"type": "velocity", "velocity_m_s": [0, 0, 1e-3], "labels": [1]}],
 //   "output": {"frame_interval_s": 0.05, "marker_interval_s": 0.01, "checkpoint_every_steps": 0},
 //   "stability": {"max_stretch": 3, "min_stretch": 0.2}
 // }
@@ -47,32 +49,50 @@ struct Region {
   double bottom_mm = 0;                   // > 0: only particles within this of their label's bottom
 };
 
+class Load;
+class Constraint;
+struct BuildContext;
+struct State;
+struct SceneConfig;
+
+// A load as the scene names it: its type, region and time profile; its own keys live in the spec
+// its registry entry reads (loads/*.hpp), and build() makes the load the simulation evaluates.
 struct LoadSpec {
   std::string type;
-  double magnitude = 0;                   // Pa (surface loads)
-  std::array<double, 3> vector{0, 0, 0};  // traction direction / body acceleration
-  double max_angle_deg = 60;              // bottom_pressure: surfaces facing down within this angle
-  double stiffness_pa_per_mm = 0;         // target_surface: traction per mm of distance to the target
-  double max_pull_mm = 0;                 // target_surface: traction saturates beyond this (0: never)
-  double support_exponent = 0;            // target_surface: |pull| <= face pull x (n_i/n_face)^p (0: no cap)
-  double relief_ratio = 0;                // target_surface: pull fades as a pair nears the fold limits (0: off)
-  std::string morph = "blend";            // target_surface: how the target moves, "blend" | "displacement"
-  std::string distribution;               // surface_traction: "consistent" | "area" (default by formulation)
-  bool radial = false;                    // surface_radial: along the radius from the label centroid
-                                          // (the seeds) instead of the consistent surface normal
   Region region;
   Profile profile;
+  virtual ~LoadSpec() = default;
+  virtual std::unique_ptr<Load> build(BuildContext& ctx) const = 0;
 };
 
+// A constraint as the scene names it (constraints/*.hpp), the same way.
 struct ConstraintSpec {
   std::string type;
   Region region;
-  std::string components = "xyz";         // fixed
-  bool surface_only = true;               // rib_cage, prescribed_displacement
-  double lr_mm = 2, ap_mm = 4;            // rib_cage caps
-  Profile profile;                        // prescribed_displacement: the fraction of the field applied at t
-  bool include_open = false;              // prescribed_displacement: also the open surface (surface == 2)
+  virtual ~ConstraintSpec() = default;
+  virtual std::unique_ptr<Constraint> build(BuildContext& ctx) const = 0;
 };
+
+// An initial condition (initial/*.cpp): set on the state at rest before the first step.
+struct InitialSpec {
+  std::string type;
+  Region region;
+  virtual ~InitialSpec() = default;
+  // The velocities of the region's particles (SI; components the constraints hold stay zero).
+  virtual void apply(const BuildContext& ctx, State& s) const = 0;
+};
+
+// What a part's reader sees besides its own keys: the scene read so far (formulation, integrator,
+// time) and the folder relative paths are resolved in.
+struct SceneReadContext {
+  const SceneConfig& scene;
+  std::string base_dir;
+};
+
+// The keys every region-selecting part shares: labels, box_min_mm/box_max_mm, top_mm, bottom_mm.
+Region read_region(ConfigReader& r);
+// profile, ramp_s, profile_csv (relative to base_dir).
+Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir);
 
 // target_surface: per label, the signed distance (mm, negative inside) to the end-state surface of
 // that label, on an image grid in the patient frame (computed by the caller, e.g. from the
@@ -122,13 +142,22 @@ struct SceneConfig {
   long relax_max_steps = 200000;
   std::vector<Material> materials;
   std::vector<std::vector<long>> material_labels;
-  std::vector<LoadSpec> loads;
-  std::vector<ConstraintSpec> constraints;
+  std::vector<std::shared_ptr<const LoadSpec>> loads;
+  std::vector<std::shared_ptr<const ConstraintSpec>> constraints;
+  std::vector<std::shared_ptr<const InitialSpec>> initial;
   double frame_interval_s = 0.05;
   double marker_interval_s = 0.01;
   long checkpoint_every_steps = 0;        // 0: at each frame
   double max_stretch = 3, min_stretch = 0.2;
   nlohmann::json effective;               // the effective scene, defaults filled in
+  // The loads of one kind (e.g. TargetSurfaceSpec), in scene order.
+  template <class Spec>
+  std::vector<const Spec*> loads_of() const {
+    std::vector<const Spec*> v;
+    for (const auto& l : loads)
+      if (const auto* p = dynamic_cast<const Spec*>(l.get())) v.push_back(p);
+    return v;
+  }
 };
 
 // Reads and validates; errors name the file and the key. `base_dir` resolves relative CSV paths.

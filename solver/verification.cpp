@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "particles/particle_set.hpp"
+#include "particles/units.hpp"
 #include "solver/scene.hpp"
 #include "solver/simulation.hpp"
 
@@ -59,7 +60,7 @@ double mean_ux(const Simulation& sim, double xlo_mm, double xhi_mm) {
   double u = 0;
   int c = 0;
   for (std::size_t i = 0; i < m.n; ++i)
-    if (m.X[i] * 1e3 > xlo_mm && m.X[i] * 1e3 < xhi_mm) {
+    if (units::si_to_mm(m.X[i]) > xlo_mm && units::si_to_mm(m.X[i]) < xhi_mm) {
       u += sim.state().x[i] - m.X[i];
       ++c;
     }
@@ -134,11 +135,11 @@ BarResult uniaxial_bar(const std::string& f, int across) {
   double ylo = 0, yhi = 0;
   int nl = 0, nh = 0;
   for (std::size_t i = 0; i < m.n; ++i) {
-    if (std::fabs(m.X[i] * 1e3 - xm) > 0.1) continue;  // the middle cross-section
-    if (m.Y[i] * 1e3 < dl) { ylo += s.y[i] - m.Y[i]; ++nl; }
-    if (m.Y[i] * 1e3 > (ny - 1) * dl) { yhi += s.y[i] - m.Y[i]; ++nh; }
+    if (std::fabs(units::si_to_mm(m.X[i]) - xm) > 0.1) continue;  // the middle cross-section
+    if (units::si_to_mm(m.Y[i]) < dl) { ylo += s.y[i] - m.Y[i]; ++nl; }
+    if (units::si_to_mm(m.Y[i]) > (ny - 1) * dl) { yhi += s.y[i] - m.Y[i]; ++nh; }
   }
-  const double eps = sigma / E, L = (nx - 1) * dl * 1e-3, b = (ny - 1) * dl * 1e-3;
+  const double eps = sigma / E, L = units::mm_to_si((nx - 1) * dl), b = units::mm_to_si((ny - 1) * dl);
   r.axial_error = delta / (eps * L) - 1;
   r.lateral_error = (yhi / nh - ylo / nl) / (-nu * eps * b) - 1;
   return r;
@@ -146,8 +147,8 @@ BarResult uniaxial_bar(const std::string& f, int across) {
 
 CantileverResult cantilever(const std::string& f, int across, const std::string& integrator) {
   const double L = 0.2, H = 0.02, E = 2e6, nu = 0.3975, rho = 1000;
-  const double dl = H * 1e3 / across;
-  const int nl = int(std::lround(L * 1e3 / dl)), nclamp = 3;
+  const double dl = units::si_to_mm(H) / across;
+  const int nl = int(std::lround(units::si_to_mm(L) / dl)), nclamp = 3;
   auto ps = lattice_block(nl + nclamp, across, across, dl);
   for (auto& x : ps.x) x -= nclamp * dl;  // clamped over x < 0
   json j = {{"schema_version", 1},
@@ -168,7 +169,7 @@ CantileverResult cantilever(const std::string& f, int across, const std::string&
   for (std::size_t i = 0; i < m.n; ++i) {
     const double x = m.X[i];
     if (x > 0) s.vy[i] = Vf * c0 * (M * (std::cos(k * x) - std::cosh(k * x)) - N * (std::sin(k * x) - std::sinh(k * x))) / Q;
-    if (x > L - dl * 1e-3) tip.push_back(i);
+    if (x > L - units::mm_to_si(dl)) tip.push_back(i);
   }
   auto tip_u = [&]() {
     double u = 0;
@@ -183,29 +184,25 @@ CantileverResult cantilever(const std::string& f, int across, const std::string&
 
 CantileverResult free_bar(const std::string& f, int across) {
   const double L = 0.5, H = 0.05, E = 1e5, nu = 0.3, rho = 1000;
-  const double dl = H * 1e3 / across;
-  const int nl = int(std::lround(L * 1e3 / dl));
+  const double dl = units::si_to_mm(H) / across;
+  const int nl = int(std::lround(units::si_to_mm(L) / dl));
   const auto ps = lattice_block(nl, across, across, dl);
+  // The first free-free mode (initial bending_mode), 1 mm/s at the ends: a small amplitude (linear theory).
   json j = {{"schema_version", 1},
             {"formulation", formulation(f)},
             {"integrator", {{"type", "symplectic_euler"}, {"dt_s", 1e-4}}},
             {"time", {{"end_s", 0.6}}},
-            {"materials", {{"bar", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}}};
+            {"materials", {{"bar", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}},
+            {"initial", json::array({{{"type", "bending_mode"}, {"axis", "x"}, {"direction", "y"}, {"length_mm", units::si_to_mm(L)},
+                                      {"end_velocity_m_s", 1e-3}}})}};
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, "free bar", "."));
   auto& s = sim.state();
   const auto& m = sim.model();
-  // The first free-free mode: phi(x) = cosh bx + cos bx - sigma (sinh bx + sin bx), orthogonal to
-  // the rigid modes (no net momentum or angular momentum).
   const double bL = 4.730040745, b = bL / L;
-  const double sigma = (std::cosh(bL) - std::cos(bL)) / (std::sinh(bL) - std::sin(bL));
-  const double V = 1e-3;  // m/s at the ends: a small amplitude (linear theory)
   std::vector<std::size_t> mid;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    const double x = m.X[i];
-    s.vy[i] = V * 0.5 * (std::cosh(b * x) + std::cos(b * x) - sigma * (std::sinh(b * x) + std::sin(b * x)));
-    if (std::fabs(x - 0.5 * (nl - 1) * dl * 1e-3 - 0.5 * dl * 1e-3) < 0.6 * dl * 1e-3) mid.push_back(i);
-  }
+  for (std::size_t i = 0; i < m.n; ++i)
+    if (std::fabs(m.X[i] - units::mm_to_si(0.5 * (nl - 1) * dl) - units::mm_to_si(0.5 * dl)) < units::mm_to_si(0.6 * dl)) mid.push_back(i);
   auto mid_u = [&]() {
     double u = 0;
     for (auto i : mid) u += s.y[i] - m.Y[i];

@@ -34,7 +34,7 @@ lungmps_test(unit_surfaces_tests LABEL unit
   SOURCES unit/mesh_metrics_test.cpp
   LIBS lungmps_surfaces)
 lungmps_test(unit_compare_tests LABEL unit
-  SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp
+  SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
   LIBS lungmps_compare lungmps_sim_summary)
 lungmps_test(unit_segmentation_tests LABEL unit
   SOURCES unit/morphology_test.cpp
@@ -55,7 +55,7 @@ lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
   SOURCES validation/solver_validation_test.cpp
   LIBS lungmps_verification)
 lungmps_test(unit_scene_tests LABEL unit
-  SOURCES unit/scene_test.cpp
+  SOURCES unit/scene_test.cpp unit/registry_test.cpp unit/kernels_test.cpp
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp

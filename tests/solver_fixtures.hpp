@@ -36,4 +36,21 @@ inline nlohmann::json material(double E, double nu, double rho, double kappa = 0
 
 inline solver::SceneConfig scene(const nlohmann::json& j) { return solver::read_scene(j, "test-scene", "."); }
 
+// f(x, y, z) (mm) sampled on a cubic grid of n^3 voxels of `spacing` mm from `origin` mm (each axis).
+template <typename F>
+Volume<float> sampled_field(std::size_t n, double spacing, double origin, F f) {
+  ImageGrid g;
+  g.size = {n, n, n};
+  g.spacing = {spacing, spacing, spacing};
+  g.origin = {origin, origin, origin};
+  Volume<float> v(g);
+  for (std::size_t k = 0; k < n; ++k)
+    for (std::size_t j = 0; j < n; ++j)
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto p = g.to_physical(double(i), double(j), double(k));
+        v.at(i, j, k) = float(f(p[0], p[1], p[2]));
+      }
+  return v;
+}
+
 }  // namespace lungmps::test

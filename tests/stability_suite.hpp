@@ -3,6 +3,7 @@
 // refused before it starts, or is stopped with a message naming the limit. Shared by the
 // validation test and by `lungmps-bench --stability FILE`, which writes the outcome table.
 #include <chrono>
+#include <memory>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -39,9 +40,11 @@ inline StabilityCase run_stability_case(const std::string& name, nlohmann::json 
     scene["materials"]["tumor"] = core;
   }
   const auto t0 = std::chrono::steady_clock::now();
+  std::unique_ptr<Simulation> sim_ptr;
   try {
-    Simulation sim(ps, read_scene(scene, name, "."));
-    const bool relax = sim.scene().integrator == "relax";
+    sim_ptr = std::make_unique<Simulation>(ps, read_scene(scene, name, "."));
+    Simulation& sim = *sim_ptr;
+    const bool relax = !sim.integrator().advances_time();
     while (relax ? !sim.relax_converged() && sim.state().step < sim.total_steps() : sim.state().t < sim.scene().end_time_s - 1e-12) {
       sim.step();
       if (sim.state().step % 50 == 0) sim.check_state(true);
@@ -53,7 +56,6 @@ inline StabilityCase run_stability_case(const std::string& name, nlohmann::json 
     double sum = 0;
     int n = 0;
     for (std::size_t i = 0; i < m.n; ++i) {
-      c.finite = c.finite && std::isfinite(s.x[i]) && std::isfinite(s.vx[i]);
       const double R = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
       if (R < 1e-9 || R > 0.6 * 5 * m.dl || stiff_core) continue;
       sum += ((s.x[i] - m.X[i]) * m.X[i] + (s.y[i] - m.Y[i]) * m.Y[i] + (s.z[i] - m.Z[i]) * m.Z[i]) / (R * R);
@@ -61,13 +63,18 @@ inline StabilityCase run_stability_case(const std::string& name, nlohmann::json 
     }
     if (n && relax) c.error = sum / n / (p * (1 - 2 * nu) / E) - 1;
     c.outcome = "stable";
-    c.steps = s.step;
   } catch (const UsageError& e) {
     c.outcome = "refused";
     c.message = e.what();
   } catch (const NumericalError& e) {
     c.outcome = "stopped";
     c.message = e.what();
+  }
+  // The state as the run left it, on every path that built a simulation (a stopped run's too).
+  if (sim_ptr) {
+    const auto& s = sim_ptr->state();
+    c.steps = s.step;
+    for (std::size_t i = 0; i < s.x.size(); ++i) c.finite = c.finite && std::isfinite(s.x[i]) && std::isfinite(s.vx[i]);
   }
   c.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return c;

@@ -96,54 +96,14 @@ int main(int argc, char** argv) {
         opt.keep.push_back(std::uint8_t(k));
       }
     }
-    // The frame is checked, not trusted: label 1 (right lung) lies on the patient's right (smaller
-    // x in LPS) of label 2 in every map lungmps writes; the other way round means swapped labels or
-    // a flipped x axis, and left/right results (and a rib cage or scene region by side) would be wrong.
-    if (count[1] && count[2]) {
-      const auto r = seg::label_stats(labels, 1), l = seg::label_stats(labels, 2);
-      if (r.centroid_mm[0] > l.centroid_mm[0])
-        ctx.log.warn(lp + ": label 1 (right lung, centroid x " + std::to_string(r.centroid_mm[0]) +
-                     " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
-                     " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
-    }
-    // The superior axis is checked the same way, from the lungs' shapes (seg::superior_cue): the
-    // apex and the base both bow towards the superior side.
-    double superior_z = 1;
-    nlohmann::json frame_check, hu_summary = nullptr;
-    {
-      const std::string want = ctx.arg_or("superior", "auto");
-      if (want != "auto" && want != "+z" && want != "-z")
-        throw UsageError("--superior '" + want + "' is not known (known: auto, +z, -z)");
-      nlohmann::json cues = nlohmann::json::array();
-      int plus = 0, minus = 0;
-      std::string seen;
-      for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
-        if (!count[l]) continue;
-        const auto c = seg::superior_cue(labels, l);
-        cues.push_back({{"label", l}, {"columns", c.columns}, {"top_r", c.top_r}, {"bottom_r", c.bottom_r}, {"verdict", c.verdict()}});
-        plus += c.verdict() > 0;
-        minus += c.verdict() < 0;
-        seen += (seen.empty() ? "" : "; ") + std::string("label ") + std::to_string(l) + ": top r " + std::to_string(c.top_r) +
-                ", bottom r " + std::to_string(c.bottom_r);
-      }
-      const bool flipped = minus > 0 && plus == 0;
-      if (want == "auto") {
-        if (flipped) {
-          superior_z = -1;
-          ctx.log.warn(lp + ": the lungs' apex and base both bow towards -z (" + seen +
-                       "; the correlation of a column's top and bottom z with its distance from the centre, negative when "
-                       "+z is superior): the z axis looks flipped; taking -z as superior for the scene's top and bottom "
-                       "(--superior +z to keep the frame's)");
-        }
-      } else {
-        superior_z = want == "+z" ? 1 : -1;
-        if ((superior_z > 0 && flipped) || (superior_z < 0 && plus > 0 && minus == 0))
-          ctx.log.warn(lp + ": --superior " + want + " disagrees with the lungs' shapes (" + seen + ")");
-      }
-      frame_check = {{"superior_z", superior_z}, {"superior", want}, {"cues", cues}};
-      if (superior_z < 0)
-        for (auto& d : opt.open) d[2] = -d[2];  // --open superior / inferior follow the anatomy
-    }
+    // The frame is checked, not trusted (seg::check_frame): left/right from the lungs' centroids,
+    // superior from their apex and base.
+    const auto fc = seg::check_frame(labels, ctx.arg_or("superior", "auto"), lp, [&](const std::string& m) { ctx.log.warn(m); });
+    const double superior_z = fc.superior_z;
+    const nlohmann::json frame_check = fc.record;
+    nlohmann::json hu_summary = nullptr;
+    if (superior_z < 0)
+      for (auto& d : opt.open) d[2] = -d[2];  // --open superior / inferior follow the anatomy
     const double vmin = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
     if (opt.spacing_mm < vmin - 1e-9 && !ctx.has("allow-upsample"))
       throw UsageError("--spacing-mm " + std::to_string(opt.spacing_mm) + " is finer than the voxels of " + lp + " (" +

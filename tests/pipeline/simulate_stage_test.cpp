@@ -423,28 +423,37 @@ TEST(SimulateStage, KillResumeLockAndDeterminism) {
   ASSERT_EQ(test::run(common + " --threads 2 --out " + (out / "a").string() + " 2>/dev/null"), 0);
   ASSERT_EQ(test::run(common + " --threads 2 --out " + (out / "a2").string() + " 2>/dev/null"), 0);
   ASSERT_EQ(test::run(common + " --threads 1 --out " + (out / "one").string() + " 2>/dev/null"), 0);
-  // Kill the run once it has written a checkpoint.
+  // A run stopped part-way (--max-steps: a checkpoint, no final state) with the lock a killed run
+  // leaves behind: --resume refuses the stale lock (exit 1), --resume --force continues it.
   const std::string b = (out / "b").string();
-  ASSERT_EQ(test::run("(" + common + " --threads 2 --out " + b + " 2>/dev/null & echo $! > " + b + ".pid; wait) >/dev/null 2>&1 &"), 0);
-  for (int k = 0; k < 600 && !fs::exists(out / "b/checkpoint.bin"); ++k) test::run("sleep 0.05");
-  test::run("kill -9 $(cat " + b + ".pid) 2>/dev/null; sleep 0.3");
+  ASSERT_EQ(test::run(common + " --threads 2 --max-steps 45 --out " + b + " 2>/dev/null"), 0);
   ASSERT_TRUE(fs::exists(out / "b/checkpoint.bin"));
-  const bool finished = fs::exists(out / "b/simulate.json");
+  EXPECT_FALSE(fs::exists(out / "b/final.vtu"));
+  std::ofstream(out / "b/.simulate.lock") << "999999\n";
+  EXPECT_EQ(test::run(common + " --threads 2 --out " + b + " --resume 2>/dev/null"), 1);
+  ASSERT_EQ(test::run(common + " --threads 2 --out " + b + " --resume --force 2>/dev/null"), 0);
+  // And a run killed (SIGKILL) once it has written a checkpoint resumes to the same bits too.
+  const std::string c = (out / "c").string();
+  ASSERT_EQ(test::run("(" + common + " --threads 2 --out " + c + " 2>/dev/null & echo $! > " + c + ".pid; wait) >/dev/null 2>&1 &"), 0);
+  for (int k = 0; k < 600 && !fs::exists(out / "c/checkpoint.bin"); ++k) test::run("sleep 0.05");
+  test::run("kill -9 $(cat " + c + ".pid) 2>/dev/null; sleep 0.3");
+  ASSERT_TRUE(fs::exists(out / "c/checkpoint.bin"));
+  const bool finished = fs::exists(out / "c/simulate.json");
   if (!finished) {
-    EXPECT_FALSE(fs::exists(out / "b/final.vtu"));
-    EXPECT_EQ(test::run(common + " --threads 2 --out " + b + " --resume 2>/dev/null"), 1);  // the stale lock
-    ASSERT_EQ(test::run(common + " --threads 2 --out " + b + " --resume --force 2>/dev/null"), 0);
+    ASSERT_EQ(test::run(common + " --threads 2 --out " + c + " --resume --force 2>/dev/null"), 0);
   }
   const auto A = read_points_vtu((out / "a/final.vtu").string()), A2 = read_points_vtu((out / "a2/final.vtu").string());
   const auto B = read_points_vtu((out / "b/final.vtu").string()), O = read_points_vtu((out / "one/final.vtu").string());
+  const auto C = read_points_vtu((out / "c/final.vtu").string());
   double worst = 0;
   for (std::size_t i = 0; i < A.x.size(); ++i) {
     EXPECT_EQ(A.x[i], A2.x[i]);
     EXPECT_EQ(A.x[i], B.x[i]);
     EXPECT_EQ(A.z[i], B.z[i]);
+    EXPECT_EQ(A.x[i], C.x[i]);
     worst = std::max(worst, std::fabs(A.arrays.at("displacement_mm")[3 * i] - O.arrays.at("displacement_mm")[3 * i]));
   }
-  std::printf("kill/resume: %s; 1 vs 2 threads: max displacement difference %.2e mm\n", finished ? "finished before the kill" : "resumed",
+  std::printf("stopped at 45 steps and resumed: same bits; kill/resume: %s; 1 vs 2 threads: max displacement difference %.2e mm\n", finished ? "finished before the kill" : "resumed",
               worst);
   EXPECT_LT(worst, 1e-6);
   fs::remove_all(out);

@@ -1,6 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
+#include "particles/error.hpp"
 #include "segmentation/itk_ops.hpp"
+#include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
 
 using namespace lungmps;
@@ -116,4 +121,31 @@ TEST(Morphology, SurfaceSignedDistanceOfABallMatchesItsRadius) {
   EXPECT_NEAR(d.at(25, 20, 20), -std::hypot(4.5, 0.5), 0.1);
   EXPECT_NEAR(d.at(35, 20, 20), 4.5, 1e-4);
   EXPECT_NEAR(d.at(31, 31, 20), std::sqrt(2.0) * 11 - 10.5, 0.5);
+}
+
+// The frame checked, not trusted: label 1 on the patient's left of label 2 (larger x in LPS) is
+// warned about, naming the map; --superior -z flips the superior axis and is recorded; an unknown
+// choice is refused. (The superior cue itself on domed lungs: SuperiorCue tests and the voxelize
+// stage tests on sample_ct, flipped and not.)
+TEST(FrameCheck, LeftRightWarnedAndTheSuperiorChoiceKept) {
+  ImageGrid g;
+  g.size = {20, 10, 10};
+  g.spacing = {2, 2, 2};
+  LabelVolume v(g);
+  for (std::size_t k = 2; k < 8; ++k)
+    for (std::size_t j = 2; j < 8; ++j)
+      for (std::size_t i = 1; i < 19; ++i) v.at(i, j, k) = i < 10 ? 2 : 1;  // label 1 at larger x: the patient's left
+  std::vector<std::string> said;
+  auto warn = [&](const std::string& m) { said.push_back(m); };
+  const auto a = seg::check_frame(v, "auto", "map.nii.gz", warn);
+  ASSERT_EQ(said.size(), 1u);
+  EXPECT_NE(said[0].find("map.nii.gz: label 1 (right lung"), std::string::npos) << said[0];
+  EXPECT_EQ(a.superior_z, 1.0);  // boxes give no verdict
+  said.clear();
+  for (auto& x : v.data) x = x == 1 ? 2 : x == 2 ? 1 : x;  // swapped back: no warning
+  const auto b = seg::check_frame(v, "-z", "map.nii.gz", warn);
+  EXPECT_TRUE(said.empty());
+  EXPECT_EQ(b.superior_z, -1.0);
+  EXPECT_EQ(b.record["superior"], "-z");
+  EXPECT_THROW(seg::check_frame(v, "up", "map.nii.gz", warn), UsageError);
 }

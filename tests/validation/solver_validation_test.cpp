@@ -30,18 +30,7 @@ void run_to_end(Simulation& sim, long max_steps = 10000000) {
 // A signed-distance field sampled on a 2 mm grid over [-60, 60] mm^3: f(x, y, z) in mm.
 template <typename F>
 Volume<float> field_mm(F f) {
-  ImageGrid g;
-  g.size = {61, 61, 61};
-  g.spacing = {2, 2, 2};
-  g.origin = {-60, -60, -60};
-  Volume<float> v(g);
-  for (std::size_t k = 0; k < 61; ++k)
-    for (std::size_t j = 0; j < 61; ++j)
-      for (std::size_t i = 0; i < 61; ++i) {
-        const auto p = g.to_physical(double(i), double(j), double(k));
-        v.at(i, j, k) = float(f(p[0], p[1], p[2]));
-      }
-  return v;
+  return test::sampled_field(61, 2.0, -60.0, f);
 }
 
 }  // namespace
@@ -878,13 +867,14 @@ TEST(SolverValidation, CantileverFirstPeriod) {
 
 #include "stability_suite.hpp"
 
-// Stiff and extreme cases: stable with the error reported, refused naming the limit, or stopped
-// naming the step and the quantity; never a NaN in the state.
+// Stiff and extreme cases, each with the outcome it must have: stable (a finite state, the Lame
+// error reported), refused naming the limit, or stopped by the watch naming the step and what it
+// saw (the pair compressed past its limit) before the state goes non-finite.
 TEST(SolverValidation, StiffAndExtremeCases) {
   const auto cases = test::stability_suite();
   std::printf("%s", test::stability_table(cases).c_str());
   for (const auto& c : cases) {
-    EXPECT_TRUE(c.finite) << c.name;
+    EXPECT_TRUE(c.finite) << c.name;  // stable or stopped: the watch stops a run before a NaN
     if (c.outcome == "refused") {
       EXPECT_NE(c.message.find("limit"), std::string::npos) << c.name << ": " << c.message;
     }
@@ -898,8 +888,15 @@ TEST(SolverValidation, StiffAndExtremeCases) {
     if (c.name.rfind("dt 2", 0) == 0) {
       EXPECT_EQ(c.outcome, "refused") << c.name;
     }
-    if (c.name.rfind("dt 0.5", 0) == 0 || c.name.rfind("stiff core", 0) == 0 || c.name.rfind("viscosity", 0) == 0) {
+    if (c.name.rfind("dt 0.5", 0) == 0 || c.name.rfind("dt 1.0", 0) == 0 || c.name.rfind("stiff core", 0) == 0 ||
+        c.name.rfind("viscosity", 0) == 0) {
       EXPECT_EQ(c.outcome, "stable") << c.name << ": " << c.message;
     }
+    if (c.name.rfind("50 % compression", 0) == 0) {
+      EXPECT_EQ(c.outcome, "stopped") << c.name;
+      EXPECT_NE(c.message.find("compressed"), std::string::npos) << c.message;
+      EXPECT_GT(c.steps, 0) << c.name;
+    }
+    EXPECT_TRUE(c.outcome == "stable" || c.outcome == "refused" || c.outcome == "stopped") << c.name;
   }
 }

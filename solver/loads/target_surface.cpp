@@ -1,0 +1,372 @@
+// The target_surface load (see loads/target_surface.hpp for its equation): its build from the
+// scene's keys and the caller's target fields, the pull and the strain relief.
+#include "solver/loads/target_surface.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "particles/error.hpp"
+#include "particles/format.hpp"
+#include "particles/units.hpp"
+#include "particles/voxelize.hpp"
+#include "solver/loads/loads.hpp"
+#include "solver/loads/nodal_load.hpp"
+
+namespace lungmps::solver {
+namespace {
+
+// The stiffness of a target load at time t: the profile moves the target (morph) or ramps the
+// stiffness (no start fields).
+inline double target_stiffness(const TargetSurfaceLoad& tl, double t, double load_scale) {
+  return load_scale * (tl.morph ? 1.0 : tl.profile.factor(t)) * tl.k_pa_per_m;
+}
+// The pull acts where the direction to the target agrees with the particle's own outward normal
+// (within 60 degrees); a particle without a normal is pulled regardless.
+inline bool target_direction_ok(const TargetSurfaceLoad& tl, std::size_t q, const double* g) {
+  const double nn = tl.nx[q] * tl.nx[q] + tl.ny[q] * tl.ny[q] + tl.nz[q] * tl.nz[q];
+  return nn < 1e-12 || g[0] * tl.nx[q] + g[1] * tl.ny[q] + g[2] * tl.nz[q] >= 0.5 * std::sqrt(nn);
+}
+// The strain relief of each pulled particle in state st, from its own pairs (see TargetLoad::relief_on):
+// 1 while every pair is within [r_on, 1 / r_on] of its reference length, falling linearly to 0 at
+// the stability limits.
+void update_relief(const TargetSurfaceLoad& tl, const State& st) {
+  const double r_on = tl.relief_on, s_on = 1 / r_on;
+  for_each_particle(tl.idx.size(), [&](std::size_t q) {
+    const auto i = tl.idx[q];
+    double lo2 = 1e300, hi2 = 0;
+    for (auto e = tl.nb_start[q]; e < tl.nb_start[q + 1]; ++e) {
+      const auto j = tl.nb_index[e];
+      const double rx = st.x[j] - st.x[i], ry = st.y[j] - st.y[i], rz = st.z[j] - st.z[i];
+      const double r2 = (rx * rx + ry * ry + rz * rz) * double(tl.nb_inv_r02[e]);
+      lo2 = std::min(lo2, r2);
+      hi2 = std::max(hi2, r2);
+    }
+    double a = 1;
+    if (hi2 > 0) {
+      if (lo2 < r_on * r_on) a = std::min(a, (std::sqrt(lo2) - tl.relief_lo) / (r_on - tl.relief_lo));
+      if (hi2 > s_on * s_on) a = std::min(a, (tl.relief_hi - std::sqrt(hi2)) / (tl.relief_hi - s_on));
+    }
+    tl.relief[q] = std::clamp(a, 0.0, 1.0);
+  });
+}
+// The pull of target load entry q at stiffness k (N): f = -k (d - d*) |A| grad d / |grad d| (see
+// TargetLoad), s the load's profile at the time (morph: how far the target has moved; the caller
+// evaluates it once for all entries). False where it does not act.
+inline bool target_pull(const TargetSurfaceLoad& tl, std::size_t q, const State& st, double s, double k, double* f,
+                        double* residual_mm = nullptr) {
+  const auto i = tl.idx[q];
+  const Vec3d p{units::si_to_mm(st.x[i]), units::si_to_mm(st.y[i]), units::si_to_mm(st.z[i])};
+  double g[3];
+  double d = tl.sdf[q]->at(p, g);
+  double want = -units::si_to_mm(tl.depth[q]);
+  if (tl.morph) {
+    double g0[3];
+    double w = s;
+    Vec3d y = p;
+    if (tl.path) {
+      // y = psi_s(p): the start point that s u carries to p.
+      for (int it = 0; it < 4; ++it) {
+        const auto u = sample_vector(*tl.path, y);
+        for (int a = 0; a < 3; ++a) y[std::size_t(a)] = p[std::size_t(a)] - s * u[std::size_t(a)];
+      }
+      w = s * s * s * s;
+    }
+    const GradientField* from = tl.sdf0[q];
+    if (tl.n_via) {
+      // Leg k of the m + 1 from the start through the via targets to the end: its two ends blended.
+      const double S = s * double(tl.n_via + 1);
+      const std::size_t leg = std::min(std::size_t(std::max(0.0, S)), tl.n_via);
+      w = std::clamp(S - double(leg), 0.0, 1.0);
+      if (leg > 0) from = tl.via[q * tl.n_via + leg - 1];
+      if (leg < tl.n_via) d = tl.via[q * tl.n_via + leg]->at(p, g);
+    }
+    const double d0 = from->at(y, g0);
+    d = (1 - w) * d0 + w * d;
+    for (int a = 0; a < 3; ++a) g[a] = (1 - w) * g0[a] + w * g[a];
+    want = units::si_to_mm(tl.phi0[q]);
+  }
+  const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  if (!(gl > 0)) return false;
+  for (double& a : g) a /= gl;
+  if (!target_direction_ok(tl, q, g)) return false;
+  if (residual_mm) *residual_mm = std::fabs(d - want);
+  double gap = units::mm_to_si(d - want);
+  if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
+  double c = -k * gap * tl.area[q];
+  if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
+  if (tl.relief_on > 0) c *= tl.relief[q];  // (update_relief ran on this state)
+  for (int a = 0; a < 3; ++a) f[a] = c * g[a];
+  return true;
+}
+
+std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
+  auto s = std::make_unique<TargetSurfaceSpec>();
+  s->stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
+                                             "traction (Pa) per mm between a surface particle and its label's target surface");
+  s->max_pull_mm = l.number("max_pull_mm", 0, Range::non_negative(),
+                            "the traction saturates at stiffness x this distance (mm; 0: no limit), so that a particle whose "
+                            "target disagrees with its neighbours' (a thin wedge of tissue, a fold) is not crushed");
+  s->support_exponent = l.number("support_exponent", 0, Range::closed(0, 4),
+                                 "the pull on a particle never exceeds a flat face particle's saturated pull (stiffness x "
+                                 "max_pull_mm x dl^2) times (n_i / n_face)^p, n_i its reference number density and n_face the "
+                                 "median of the pulled surface: a corner or ridge particle, whose area is large and whose support "
+                                 "small, is not pulled off the body (0: no cap)");
+  s->relief_ratio = l.number("relief_ratio", 0, Range::half_open(0, 1),
+                             "strain relief: the pull on a particle fades linearly to zero as its most compressed pair goes "
+                             "from this ratio of its reference length to the stability limit min_stretch (and its most "
+                             "stretched pair from 1 / this ratio to max_stretch), so that tissue the target would crush or "
+                             "tear lags its target instead of stopping the run (0: off)");
+  s->morph = l.text("morph", "blend",
+                    "how the target moves from the start to the end surface: blend (the level sets of (1 - s) d_start + "
+                    "s d_end) or displacement (the start surface carried by s u of --target-displacement, a registration "
+                    "of the two label maps, handing over to the end surface as s^4: an edge that moves further than it is "
+                    "thick moves instead of thinning)");
+  if (s->morph != "blend" && s->morph != "displacement") l.fail("morph", "= \"" + s->morph + "\" is not one of: blend, displacement");
+  return s;
+}
+
+}  // namespace
+
+LoadEntry target_surface_entry() {
+  return {"target_surface", "each surface particle pulled to its label's target surface (`--target-labels`) at `stiffness_pa_per_mm`, sliding free; `max_pull_mm`, `support_exponent`, `relief_ratio`, `morph` blend or displacement", read};
+}
+
+std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
+  const Model& m = ctx.model;
+  const std::size_t n = m.n;
+  const auto take = region_mask(ctx, region);
+  const auto& A = ctx.basis.area();
+  if (!ctx.targets || ctx.targets->labels.empty())
+    throw UsageError(ctx.where + " needs a target: give the end-state labels (--target-labels)");
+  const auto& T = *ctx.targets;
+  const bool has_start = T.start_sdf_mm.size() == T.labels.size();
+  if (!T.via_sdf_mm.empty() && !has_start)
+    throw UsageError(ctx.where + ": targets on the way (phases) need the start surfaces (--start-labels)");
+  for (const auto& v : T.via_sdf_mm)
+    if (v.size() != T.labels.size()) throw UsageError("TargetSurfaces: a via target has " + std::to_string(v.size()) + " fields for " + std::to_string(T.labels.size()) + " labels");
+  if (!ctx.packed) {
+    ctx.packed = std::make_shared<PackedTargets>();
+    // The box the pulled particles can reach: their start positions and the end surfaces of
+    // their labels, grown by 20 mm; the fields are packed on it only (end fields first, then
+    // the start fields, in label order).
+    const auto& g0 = T.sdf_mm.front().grid;
+    double lo_mm[3] = {1e300, 1e300, 1e300}, hi_mm[3] = {-1e300, -1e300, -1e300};
+    auto grow_box = [&](const Vec3d& p) {
+      for (int a = 0; a < 3; ++a) {
+        lo_mm[a] = std::min(lo_mm[a], p[std::size_t(a)]);
+        hi_mm[a] = std::max(hi_mm[a], p[std::size_t(a)]);
+      }
+    };
+    for (std::size_t i = 0; i < n; ++i)
+      if (ctx.ps.surface[i] && T.index_of(ctx.ps.label[i]) < T.labels.size()) grow_box(ctx.ps.position(i));
+    auto grow_inside = [&](const Volume<float>& f) {  // the voxels inside a target surface
+      for (std::size_t k = 0; k < f.grid.size[2]; ++k)
+        for (std::size_t j = 0; j < f.grid.size[1]; ++j)
+          for (std::size_t i = 0; i < f.grid.size[0]; ++i)
+            if (f.at(i, j, k) <= 0) grow_box(f.grid.to_physical(double(i), double(j), double(k)));
+    };
+    for (const auto& f : T.sdf_mm) grow_inside(f);
+    for (const auto& v : T.via_sdf_mm)
+      for (const auto& f : v) grow_inside(f);
+    std::array<long, 3> blo{0, 0, 0}, bhi{long(g0.size[0]), long(g0.size[1]), long(g0.size[2])};
+    if (lo_mm[0] <= hi_mm[0]) {
+      double ilo[3] = {1e300, 1e300, 1e300}, ihi[3] = {-1e300, -1e300, -1e300};
+      for (int c = 0; c < 8; ++c) {
+        const Vec3d p{(c & 1 ? hi_mm[0] + 20 : lo_mm[0] - 20), (c & 2 ? hi_mm[1] + 20 : lo_mm[1] - 20),
+                      (c & 4 ? hi_mm[2] + 20 : lo_mm[2] - 20)};
+        const auto idx = g0.to_index(p);
+        for (int a = 0; a < 3; ++a) {
+          ilo[a] = std::min(ilo[a], idx[a]);
+          ihi[a] = std::max(ihi[a], idx[a]);
+        }
+      }
+      for (int a = 0; a < 3; ++a) {
+        blo[std::size_t(a)] = std::clamp(long(std::floor(ilo[a])), 0L, long(g0.size[std::size_t(a)]) - 1);
+        bhi[std::size_t(a)] = std::clamp(long(std::ceil(ihi[a])) + 1, blo[std::size_t(a)] + 1, long(g0.size[std::size_t(a)]));
+      }
+    }
+    for (const auto& f : T.sdf_mm) ctx.packed->fields.emplace_back(f, blo, bhi);
+    if (has_start)
+      for (const auto& f : T.start_sdf_mm) ctx.packed->fields.emplace_back(f, blo, bhi);
+    for (const auto& v : T.via_sdf_mm)  // then the via targets, each in label order
+      for (const auto& f : v) ctx.packed->fields.emplace_back(f, blo, bhi);
+  }
+  PackedTargets& pk = *ctx.packed;
+  auto tl = std::make_unique<TargetSurfaceLoad>();
+  tl->packed = ctx.packed;
+  tl->n_via = T.via_sdf_mm.size();
+  tl->profile = profile;
+  tl->k_pa_per_m = units::per_mm_to_si(stiffness_pa_per_mm);
+  tl->max_pull_m = units::mm_to_si(max_pull_mm);
+  tl->morph = has_start;
+  if (morph == "displacement") {
+    if (!ctx.displacement_mm || ctx.displacement_mm->data.empty())
+      throw UsageError(ctx.where + " morph \"displacement\" needs a displacement field: give --target-displacement");
+    if (!has_start)
+      throw UsageError(ctx.where + " morph \"displacement\" needs the start surfaces (TargetSurfaces::start_sdf_mm)");
+    if (!T.via_sdf_mm.empty())
+      throw UsageError(ctx.where + " morph \"displacement\" carries one start -> end leg: give one target, not phases");
+    if (pk.path.data.empty()) pk.path = *ctx.displacement_mm;
+    tl->path = &pk.path;
+  }
+  const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
+  if (support_exponent > 0 && !(max_pull_mm > 0))
+    throw UsageError(ctx.where + ": support_exponent needs max_pull_mm > 0 (the face pull it scales)");
+  // Per particle: the sum of the unit directions to its lattice face neighbours of another label
+  // (each pair once, to both ends with opposite signs); only with start fields.
+  std::vector<double> face_dirs;
+  if (has_start) {
+    const double face2 = 1.01 * m.dl * m.dl;
+    face_dirs.assign(3 * n, 0.0);
+    for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+      if (ctx.ps.label[j] == ctx.ps.label[i]) return;
+      const double r[3] = {m.X[j] - m.X[i], m.Y[j] - m.Y[i], m.Z[j] - m.Z[i]};
+      const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+      if (r2 > face2) return;
+      const double len = std::sqrt(r2);
+      for (int a = 0; a < 3; ++a) {
+        face_dirs[3 * i + std::size_t(a)] += r[a] / len;
+        face_dirs[3 * j + std::size_t(a)] -= r[a] / len;
+      }
+    });
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!take[i] || ctx.ps.surface[i] == kOpenSurface) continue;
+    const std::size_t k = T.index_of(ctx.ps.label[i]);
+    if (k == T.labels.size()) continue;
+    // A particle on the body's surface has the consistent area vector of a unit pressure. One
+    // inside the body but on the boundary of its own label (a tumor in a lung: a face
+    // neighbour of another label) has the lattice's, dl^2 times the sum of the unit directions
+    // to those neighbours, with that direction as its normal; it is pulled only with start
+    // fields, and only where it lies on its label's own start surface (within one spacing), so
+    // that the lung around an embedded tumor (inside the lung's filled surface) is not.
+    double area = 0, nrm[3] = {ctx.ps.nx[i], ctx.ps.ny[i], ctx.ps.nz[i]};
+    if (ctx.ps.surface[i]) {
+      area = A.norm(i);
+    } else if (has_start) {
+      const double* lat = &face_dirs[3 * i];
+      const double len = std::sqrt(lat[0] * lat[0] + lat[1] * lat[1] + lat[2] * lat[2]);
+      if (len < 1e-9) continue;
+      area = m.dl * m.dl * len;
+      for (int a = 0; a < 3; ++a) nrm[a] = lat[a] / len;
+    }
+    if (!(area > 0)) continue;
+    const GradientField* f0 = has_start ? &pk.fields[T.labels.size() + k] : nullptr;
+    double phi0_mm = 0;
+    if (f0) {
+      double g[3];
+      phi0_mm = f0->at(ctx.ps.position(i), g);
+    }
+    if (!ctx.ps.surface[i] && phi0_mm < -ctx.ps.spacing_mm) continue;
+    if (clear && sample_trilinear(T.airway_distance_mm, ctx.ps.position(i)) < T.clearance_mm) continue;
+    tl->idx.push_back(std::uint32_t(i));
+    tl->area.push_back(area);
+    tl->depth.push_back(units::mm_to_si(double(ctx.ps.depth_mm[i])));
+    tl->sdf.push_back(&pk.fields[k]);
+    if (f0) {
+      tl->sdf0.push_back(f0);
+      tl->phi0.push_back(units::mm_to_si(phi0_mm));
+    }
+    for (std::size_t v = 0; v < tl->n_via; ++v) tl->via.push_back(&pk.fields[(2 + v) * T.labels.size() + k]);
+    tl->nx.push_back(nrm[0]);
+    tl->ny.push_back(nrm[1]);
+    tl->nz.push_back(nrm[2]);
+    if (!ctx.ps.surface[i]) ++tl->interface;
+  }
+  if (tl->idx.empty())
+    throw UsageError(ctx.where + ": no surface particle has a label present in the target labels");
+  if (support_exponent > 0) {
+    // The support cap: n_face, the median number density of the pulled body-surface particles
+    // (a flat face's), and each particle's saturated pull scaled by (n_i / n_face)^p.
+    const auto& ndens = m.number_density;
+    std::vector<double> nf;
+    for (auto i : tl->idx)
+      if (ctx.ps.surface[i]) nf.push_back(ndens[i]);
+    if (nf.empty())
+      for (auto i : tl->idx) nf.push_back(ndens[i]);
+    std::nth_element(nf.begin(), nf.begin() + long(nf.size() / 2), nf.end());
+    const double n_face = nf[nf.size() / 2];
+    const double face = tl->k_pa_per_m * tl->max_pull_m * m.dl * m.dl;
+    for (auto i : tl->idx) tl->max_force_n.push_back(face * std::pow(std::min(1.0, ndens[i] / n_face), support_exponent));
+  }
+  if (relief_ratio > 0) {
+    if (!(relief_ratio > ctx.scene.min_stretch && 1 / relief_ratio < ctx.scene.max_stretch))
+      throw UsageError(ctx.where + ": relief_ratio " + format_number(relief_ratio) +
+                       " must lie between the stability limits: above min_stretch " + format_number(ctx.scene.min_stretch) +
+                       " and with 1 / relief_ratio below max_stretch " + format_number(ctx.scene.max_stretch));
+    tl->relief_on = relief_ratio;
+    tl->relief_lo = ctx.scene.min_stretch;
+    tl->relief_hi = ctx.scene.max_stretch;
+    // Each pulled particle's row of the full neighbour list (m.pairs holds each pair once).
+    const NeighbourList full = full_rows(m.pairs);
+    tl->nb_start.assign(1, 0);
+    for (auto i : tl->idx) {
+      for (auto e = full.start[i]; e < full.start[i + 1]; ++e) {
+        const auto j = full.index[e];
+        const double rx = m.X[j] - m.X[i], ry = m.Y[j] - m.Y[i], rz = m.Z[j] - m.Z[i];
+        tl->nb_index.push_back(j);
+        tl->nb_inv_r02.push_back(float(1 / (rx * rx + ry * ry + rz * rz)));
+      }
+      tl->nb_start.push_back(tl->nb_index.size());
+    }
+    tl->relief.assign(tl->idx.size(), 1.0);
+  }
+  return tl;
+}
+
+void TargetSurfaceLoad::add_forces(const Model&, const State& s, double t, double scale, Forces& f) const {
+  const double k = target_stiffness(*this, t, scale);
+  if (k == 0) return;
+  if (relief_on > 0) update_relief(*this, s);
+  const double at = profile.factor(t);
+  // Each entry is a different particle: the entries run side by side.
+  for_each_particle(idx.size(), [&](std::size_t q) {
+    double fp[3];
+    if (!target_pull(*this, q, s, at, k, fp)) return;
+    const auto i = idx[q];
+    f.fx[i] += fp[0];
+    f.fy[i] += fp[1];
+    f.fz[i] += fp[2];
+  });
+}
+
+double TargetSurfaceLoad::power(const Model&, const State& s, double t, double scale) const {
+  const double k = target_stiffness(*this, t, scale);
+  if (relief_on > 0) update_relief(*this, s);
+  const double at = profile.factor(t);
+  return sum_over_particles(idx.size(), [&](std::size_t q) {
+    double fp[3];
+    if (!target_pull(*this, q, s, at, k, fp)) return 0.0;
+    const auto i = idx[q];
+    return fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
+  });
+}
+
+void TargetSurfaceLoad::distances_to_go(const State& s, std::vector<double>& out) const {
+  if (relief_on > 0) update_relief(*this, s);
+  const double at = profile.factor(s.t);
+  for (std::size_t q = 0; q < idx.size(); ++q) {
+    double f[3], res = 0;
+    if (target_pull(*this, q, s, at, 1.0, f, &res)) out.push_back(res);
+  }
+}
+
+TargetResidual target_residual(const std::vector<const TargetSurfaceLoad*>& loads, const State& s) {
+  TargetResidual r;
+  std::vector<double> d;
+  for (const auto* tl : loads) {
+    r.particles += tl->idx.size();
+    r.interface += tl->interface;
+    tl->distances_to_go(s, d);
+  }
+  r.acting = d.size();
+  if (d.empty()) return r;
+  std::sort(d.begin(), d.end());
+  for (double x : d) r.mean_mm += x;
+  r.mean_mm /= double(d.size());
+  r.p95_mm = d[std::min(d.size() - 1, std::size_t(0.95 * double(d.size())))];
+  r.max_mm = d.back();
+  return r;
+}
+
+}  // namespace lungmps::solver

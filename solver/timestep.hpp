@@ -1,0 +1,35 @@
+#pragma once
+// The time step of a simulation (spec 5): dt = safety x min(elastic limit, explicit viscous limit),
+// the elastic limit elastic_factor / omega_max with omega_max = max(lattice estimate, 1.1 x the
+// measured highest frequency of this particle set); a scene's dt_s above the limit is refused.
+#include <string>
+
+#include "solver/formulation.hpp"
+#include "solver/scene.hpp"
+#include "solver/viscosity.hpp"
+
+namespace lungmps::solver {
+
+class Integrator;
+
+struct TimeStepInfo {
+  double omega_max = 0;            // rad/s, elastic, used
+  double omega_lattice = 0;        // the formulation's perfect-lattice estimate
+  double omega_measured = 0;       // power iteration on this particle set
+  double elastic_limit_s = 0;      // undamped limit of the integrator
+  double viscous_limit_s = 0;      // explicit viscosity limit (inf when implicit or off)
+  double dt_s = 0;                 // used
+  std::string limited_by;          // "elastic" | "viscous" | "user"
+};
+
+// The highest discrete frequency of M^-1 K (rad/s) by power iteration (K by a directional
+// difference of the internal force, rotations included) from a fixed pseudo-random start, fixed
+// particles held. It runs on the caller's state and force buffers (no copies: the setup's peak
+// memory), which must be at rest in the reference configuration, and puts them back.
+double measure_omega_max(const Model& m, Formulation& form, State& rest_state, Forces& scratch, int iterations);
+
+// The step and the number of steps of the run (a non-advancing integrator: its step limit).
+TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Viscosity* visc, const Integrator& integ,
+                              const SceneConfig& scene, State& rest_state, Forces& scratch, long& total_steps);
+
+}  // namespace lungmps::solver
