@@ -59,9 +59,11 @@ void Simulation::load(const std::vector<char>& b) {
 }
 
 std::vector<char> frame_checkpoint(const std::vector<char>& sim, const std::string& trailer) {
-  std::vector<char> f(8);
+  std::vector<char> f;
+  f.reserve(8 + sim.size() + trailer.size());
   const std::uint64_t len = sim.size();
-  std::memcpy(f.data(), &len, 8);
+  const char* p = reinterpret_cast<const char*>(&len);
+  f.insert(f.end(), p, p + 8);
   f.insert(f.end(), sim.begin(), sim.end());
   f.insert(f.end(), trailer.begin(), trailer.end());
   return f;

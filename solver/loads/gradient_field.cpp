@@ -25,15 +25,5 @@ GradientField::GradientField(const Volume<float>& f, const std::array<long, 3>& 
       }
 }
 
-double GradientField::at(const Vec3d& p, double* grad) const {
-  const auto cell = trilinear_cell(grid, p);
-  double acc[4] = {0, 0, 0, 0};
-  for (int c = 0; c < 8; ++c) {
-    const float* o = &v[4 * cell.voxel[c]];
-    for (int q = 0; q < 4; ++q) acc[q] += cell.weight[c] * double(o[q]);
-  }
-  for (int r = 0; r < 3; ++r) grad[r] = acc[1 + r];
-  return acc[0];
-}
 
 }  // namespace lungmps::solver

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "particles/grid.hpp"
+#include "particles/voxelize.hpp"
 #include "solver/parts.hpp"
 
 namespace lungmps::solver {
@@ -27,7 +28,17 @@ struct GradientField {
   ImageGrid grid;
   std::vector<float> v;  // 4 per voxel
   GradientField(const Volume<float>& f, const std::array<long, 3>& lo, const std::array<long, 3>& hi);
-  double at(const Vec3d& p_mm, double* grad) const;
+  // Inline: the pull evaluates it several times per particle per force evaluation.
+  double at(const Vec3d& p_mm, double* grad) const {
+    const auto cell = trilinear_cell(grid, p_mm);
+    double acc[4] = {0, 0, 0, 0};
+    for (int c = 0; c < 8; ++c) {
+      const float* o = &v[4 * cell.voxel[c]];
+      for (int q = 0; q < 4; ++q) acc[q] += cell.weight[c] * double(o[q]);
+    }
+    for (int r = 0; r < 3; ++r) grad[r] = acc[1 + r];
+    return acc[0];
+  }
 };
 
 // The target fields of every target_surface load of a simulation, packed once: per label the end
