@@ -139,7 +139,7 @@ std::vector<PointPair> read_dirlab_pairs(const std::string& start_path, const st
     throw InputError(end_path + ": " + std::to_string(b.size()) + " landmarks where " + start_path + " has " + std::to_string(a.size()));
   std::vector<PointPair> out;
   for (std::size_t k = 0; k < a.size(); ++k) {
-    char name[16];
+    char name[24];  // "p" and up to 20 digits
     std::snprintf(name, sizeof name, "p%03zu", k + 1);
     out.push_back({name, a[k], b[k]});
   }

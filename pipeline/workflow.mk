@@ -93,8 +93,12 @@ DRIVE := surface
 SCENE ?= pipeline/scenes/breathing_cycle.json
 endif
 
-START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(LABELS))
-END_LABELS_FILE := $(if $(phase_inputs),$(START_LABELS),$(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(END_LABELS)))
+# SPLIT_LUNGS=1 with LABELS= / END_LABELS=: label maps whose two lungs are one label (Learn2Reg's
+# masks) go through lungmps-segment --labels first, which splits them into right (1) and left (2).
+SPLIT_LUNGS ?=
+split := $(if $(and $(SPLIT_LUNGS),$(if $(phase_inputs),,x)),x)
+START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(if $(and $(split),$(LABELS)),$(OUT)/split/labels.nii.gz,$(LABELS)))
+END_LABELS_FILE := $(if $(phase_inputs),$(START_LABELS),$(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(if $(and $(split),$(END_LABELS)),$(OUT)/split_end/labels.nii.gz,$(END_LABELS))))
 COMPARE_LABELS  ?= $(END_LABELS_FILE)
 DRIVE ?=
 EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $(END_LABELS_FILE),surface,calibrated)))
@@ -137,6 +141,8 @@ endef
 # Each stage's options (the stamp's content), named once: the stamps and `make graph` use them.
 args_segment     = $(CT) $(seg_args)
 args_segment_end = $(END_CT) $(seg_opts)
+args_split       = $(LABELS)
+args_split_end   = $(END_LABELS)
 args_voxelize    = $(START_LABELS) $(vox_args)
 args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
 args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT)
@@ -172,6 +178,8 @@ check-inputs:
 # summaries and prerequisites, which workflow/Snakefile reads) use the same lists.
 segment_deps     = $(CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS) $(TUMOR_RTSTRUCT)
 segment_end_deps = $(END_CT) $(BIN)/lungmps-segment $(SEGMENT_PARAMS)
+split_deps       = $(LABELS) $(BIN)/lungmps-segment
+split_end_deps   = $(END_LABELS) $(BIN)/lungmps-segment
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
 simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
@@ -181,12 +189,14 @@ args_phases      = $(phases_args)
 summary_phases = $(OUT)/phases_ct/phases.json
 summary_segment = $(OUT)/segment/segment.json
 summary_segment_end = $(OUT)/segment_end/segment.json
+summary_split = $(OUT)/split/segment.json
+summary_split_end = $(OUT)/split_end/segment.json
 summary_register = $(OUT)/register/register.json
 summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
+run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
@@ -204,6 +214,13 @@ $(OUT)/segment/labels.nii.gz: $(OUT)/segment/segment.json ;
 $(OUT)/segment_end/segment.json: $(segment_end_deps) $(OUT)/.args/segment_end
 	$(BIN)/lungmps-segment --ct $(END_CT) --out $(@D) $(common) $(seg_opts)
 $(OUT)/segment_end/labels.nii.gz: $(OUT)/segment_end/segment.json ;
+
+$(OUT)/split/segment.json: $(split_deps) $(OUT)/.args/split
+	$(BIN)/lungmps-segment --labels $(LABELS) --out $(@D) $(common)
+$(OUT)/split/labels.nii.gz: $(OUT)/split/segment.json ;
+$(OUT)/split_end/segment.json: $(split_end_deps) $(OUT)/.args/split_end
+	$(BIN)/lungmps-segment --labels $(END_LABELS) --out $(@D) $(common)
+$(OUT)/split_end/labels.nii.gz: $(OUT)/split_end/segment.json ;
 
 # The phases after the first (PHASE_CTS): one segment stage each, phases/KK/.
 define phase_segment_rule

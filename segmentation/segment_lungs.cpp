@@ -643,4 +643,44 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
 
 }  // namespace
 
+LungSplit split_lung_label(const LabelVolume& in, const std::string& source) {
+  LungSplit r;
+  r.labels = in;
+  std::size_t n1 = 0, n2 = 0;
+  for (auto v : in.data) n1 += v == 1, n2 += v == 2;
+  const double vml = in.grid.voxel_volume_mm3() / 1000.0;
+  if (n2 || !n1) {
+    r.right_ml = double(n1) * vml;
+    r.left_ml = double(n2) * vml;
+    return r;
+  }
+  LabelVolume m(in.grid);
+  for (std::size_t q = 0; q < in.data.size(); ++q) m.data[q] = in.data[q] == 1;
+  const auto cc = connected_components(m);
+  if (cc.sizes.size() < 2 || double(cc.sizes[1]) < 0.1 * double(cc.sizes[0]))
+    throw InputError(source + ": label 1 is one body (" + std::to_string(double(cc.sizes.empty() ? 0 : cc.sizes[0]) * vml) +
+                     " ml; the next piece " + std::to_string(cc.sizes.size() > 1 ? double(cc.sizes[1]) * vml : 0.0) +
+                     " ml): the lungs touch, so they cannot be split into right and left by their bodies");
+  // Each component's mean x (LPS, mm).
+  std::vector<double> sx(cc.sizes.size(), 0.0);
+  for (std::size_t k = 0; k < in.grid.size[2]; ++k)
+    for (std::size_t j = 0; j < in.grid.size[1]; ++j)
+      for (std::size_t i = 0; i < in.grid.size[0]; ++i) {
+        const auto c = cc.labels.at(i, j, k);
+        if (c) sx[c - 1] += in.grid.to_physical(double(i), double(j), double(k))[0];
+      }
+  for (std::size_t c = 0; c < sx.size(); ++c) sx[c] /= double(cc.sizes[c]);
+  const bool first_right = sx[0] < sx[1];
+  const double right_x = first_right ? sx[0] : sx[1], left_x = first_right ? sx[1] : sx[0];
+  for (std::size_t q = 0; q < in.data.size(); ++q) {
+    const auto c = cc.labels.data[q];
+    if (!c) continue;
+    const bool right = c == 1 ? first_right : c == 2 ? !first_right : std::fabs(sx[c - 1] - right_x) <= std::fabs(sx[c - 1] - left_x);
+    r.labels.data[q] = right ? 1 : 2;
+    (right ? r.right_ml : r.left_ml) += vml;
+  }
+  r.split = true;
+  return r;
+}
+
 }  // namespace lungmps::seg

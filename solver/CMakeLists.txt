@@ -22,6 +22,7 @@ add_library(lungmps_solver STATIC
   constraints/fixed.cpp
   constraints/rib_cage.cpp
   constraints/prescribed_displacement.cpp
+  constraints/centroid_path.cpp
   integrators/symplectic.cpp
   integrators/semi_implicit.cpp
   integrators/rk4.cpp

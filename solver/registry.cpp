@@ -56,7 +56,7 @@ const std::vector<LoadEntry>& loads() {
 }
 
 const std::vector<ConstraintEntry>& constraints() {
-  static const std::vector<ConstraintEntry> t = {fixed_entry(), rib_cage_entry(), prescribed_displacement_entry()};
+  static const std::vector<ConstraintEntry> t = {fixed_entry(), rib_cage_entry(), prescribed_displacement_entry(), centroid_path_entry()};
   return t;
 }
 

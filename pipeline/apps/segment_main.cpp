@@ -22,7 +22,9 @@ int main(int argc, char** argv) {
       "Segments a thorax CT into DIR/labels.nii.gz (uint8: 0 background, 1 right lung, 2 left lung, 3 airways,\n"
       "4 tumor; DIR/labels.mha the same for ParaView) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"
       "The CT's physical frame (origin, spacing, direction; LPS mm) is kept.";
-  def.options = {{"ct", "PATH", "DICOM series folder, or a .nii/.nii.gz/.mha/.mhd/.nrrd volume", true},
+  def.options = {{"ct", "PATH", "DICOM series folder, or a .nii/.nii.gz/.mha/.mhd/.nrrd volume (or --labels)", false},
+                 {"labels", "FILE", "a lung label map instead of a CT (e.g. Learn2Reg's masks): checked and written as the stage's labels, both "
+                                    "lungs given as one label split into right (1) and left (2) by their bodies", false},
                  {"series", "UID", "pick one series of a DICOM folder that holds several", false},
                  {"tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", false},
                  {"tumor-mask", "FILE", "a tumor mask, resampled into the CT frame", false},
@@ -31,6 +33,21 @@ int main(int argc, char** argv) {
                  {"overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", false}};
   def.read_params = [&](ConfigReader& r) { p = seg::read_segment_params(r); };
   def.run = [&](StageContext& ctx) {
+    if (ctx.has("ct") == ctx.has("labels")) throw UsageError("give --ct PATH or --labels FILE (one of them)");
+    if (ctx.has("labels")) {
+      const std::string lp = ctx.arg("labels");
+      ctx.add_input("labels", lp);
+      const auto sp = seg::split_lung_label(seg::read_labels(lp), lp);
+      if (sp.split)
+        ctx.log.info(lp + ": both lungs were label 1; split by their bodies into the right lung (1, " + std::to_string(sp.right_ml) +
+                     " ml) and the left lung (2, " + std::to_string(sp.left_ml) + " ml)");
+      for (const char* f : {"labels.nii.gz", "labels.mha"}) {
+        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sp.labels); });
+        ctx.add_output(f);
+      }
+      ctx.results = {{"labels", seg::label_report(sp.labels)}, {"lungs_split", sp.split}};
+      return;
+    }
     const std::string ct_path = ctx.arg("ct");
     ctx.add_input("ct", ct_path);
     seg::CtReadInfo info;

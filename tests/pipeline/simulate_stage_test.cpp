@@ -133,12 +133,13 @@ static void print_analysis(const char* what, const nlohmann::json& an) {
 
 static ::testing::AssertionResult surface_driven_chain(const fs::path& out, const fs::path& start, const std::string& vox_args,
                                                 const fs::path& target, const fs::path& truth, const fs::path& landmarks,
-                                                const std::string& landmark_args) {
+                                                const std::string& landmark_args,
+                                                const std::string& scene = "surface_driven.json") {
   auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
   if (run(bin("lungmps-voxelize") + " --labels " + start.string() + vox_args + " --out " + (out / "vox").string()) != 0)
     return ::testing::AssertionFailure() << "voxelize failed";
   if (run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
-          (test::source_dir() / "pipeline/scenes/surface_driven.json").string() + " --target-labels " + target.string() +
+          (test::source_dir() / "pipeline/scenes" / scene).string() + " --target-labels " + target.string() +
           " --start-labels " + start.string() + " --out " + (out / "sim").string()) != 0)
     return ::testing::AssertionFailure() << "simulate failed";
   if (run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
@@ -471,6 +472,34 @@ TEST(StudyStage, ErrorFallsWithResolution) {
   EXPECT_LT(runs[1]["error"].get<double>(), 0.15);
   EXPECT_TRUE(fs::exists(out / "study.csv"));
   EXPECT_TRUE(fs::exists(out / "study.svg"));
+  fs::remove_all(out);
+}
+
+// Learn2Reg case 12 with each lung's SI translation set by its targets (issue 16): the masks, both
+// lungs one label, split into right and left by lungmps-segment --labels, then the centroid_path
+// scene (pipeline/scenes/surface_driven_centroid.json) at 7 mm. The rigid SI motion a cut field of
+// view leaves to the pulls' balance is what most of the plain drive's error was (docs/study.md).
+TEST(SimulateStage, Learn2RegCase12EachLungsTranslationFromItsTargets) {
+  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
+  const auto d = test::shared_data() / "learn2reg-lungct-012";
+  const auto out = test::scratch("l2r-centroid");
+  for (const char* p : {"exp", "insp"})
+    ASSERT_EQ(test::run(bin("lungmps-segment") + " --labels " + (d / ("case_012_" + std::string(p) + ".nii.gz")).string() + " --out " +
+                        (out / p).string() + " 2>/dev/null"),
+              0);
+  const auto split = read_json(out / "exp/segment.json");
+  EXPECT_TRUE(split["results"]["lungs_split"].get<bool>());
+  const double right = split["results"]["labels"]["right_lung"]["volume_ml"], left = split["results"]["labels"]["left_lung"]["volume_ml"];
+  EXPECT_NEAR(right + left, 4950, 60);  // data/README: expiration 4.95 L
+  EXPECT_GT(right, left);
+  ASSERT_TRUE(surface_driven_chain(out, out / "exp/labels.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30", out / "insp/labels.nii.gz",
+                                   out / "insp/labels.nii.gz", d / "case_012.csv", " --landmarks-voxels", "surface_driven_centroid.json"));
+  const auto r = read_json(out / "cmp/report.json");
+  const double tre = r["landmarks"]["error_mm"]["mean"];
+  std::printf("learn2reg case 12, each lung's SI translation from its targets: TRE %.2f mm at 7 mm, right %.0f ml, left %.0f ml\n", tre,
+              right, left);
+  EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
+  EXPECT_LT(tre, 7.6);  // measured 7.22 mm (the plain drive at 7 mm: 8.12)
   fs::remove_all(out);
 }
 

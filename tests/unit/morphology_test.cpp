@@ -7,6 +7,7 @@
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
+#include "segmentation/segment_lungs.hpp"
 
 using namespace lungmps;
 using namespace lungmps::seg;
@@ -148,4 +149,39 @@ TEST(FrameCheck, LeftRightWarnedAndTheSuperiorChoiceKept) {
   EXPECT_EQ(b.superior_z, -1.0);
   EXPECT_EQ(b.record["superior"], "-z");
   EXPECT_THROW(seg::check_frame(v, "up", "map.nii.gz", warn), UsageError);
+}
+
+// Both lungs as one label split by their bodies: two boxes of label 1 (the larger x in LPS is the
+// patient's left) become 1 (right) and 2 (left), a small piece joins the nearer lung, a tumor
+// label is kept; a map with label 2 comes back as it was; one body is refused naming the map.
+TEST(SplitLungLabel, TwoBodiesBecomeRightAndLeft) {
+  ImageGrid g;
+  g.size = {30, 8, 8};
+  LabelVolume v(g);
+  for (std::size_t k = 1; k < 7; ++k)
+    for (std::size_t j = 1; j < 7; ++j) {
+      for (std::size_t i = 1; i < 12; ++i) v.at(i, j, k) = 1;   // right: smaller x, 11 x 6 x 6
+      for (std::size_t i = 18; i < 27; ++i) v.at(i, j, k) = 1;  // left: 9 x 6 x 6
+    }
+  v.at(14, 3, 3) = 1;  // a lone piece nearer the right body's centroid (x 6) than the left's (22)
+  v.at(20, 3, 3) = 4;  // a tumor voxel in the left lung
+  const auto s = split_lung_label(v, "m.nii.gz");
+  EXPECT_TRUE(s.split);
+  EXPECT_EQ(s.labels.at(5, 3, 3), 1);
+  EXPECT_EQ(s.labels.at(22, 3, 3), 2);
+  EXPECT_EQ(s.labels.at(14, 3, 3), 1);
+  EXPECT_EQ(s.labels.at(20, 3, 3), 4);
+  EXPECT_NEAR(s.right_ml, (11 * 36 + 1) * 1e-3, 1e-9);
+  EXPECT_NEAR(s.left_ml, (9 * 36 - 1) * 1e-3, 1e-9);
+  const auto again = split_lung_label(s.labels, "m.nii.gz");
+  EXPECT_FALSE(again.split);
+  EXPECT_EQ(again.labels.data, s.labels.data);
+  LabelVolume one(g);
+  for (std::size_t i = 1; i < 27; ++i) one.at(i, 3, 3) = 1;
+  try {
+    split_lung_label(one, "one.nii.gz");
+    ADD_FAILURE();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("one.nii.gz: label 1 is one body"), std::string::npos) << e.what();
+  }
 }

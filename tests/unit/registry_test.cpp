@@ -94,7 +94,7 @@ TEST(Registry, EveryEntryIsBuiltByItsNameFromItsOwnKeys) {
   for (const auto& e : constraints()) {
     auto j = base();
     j["constraints"] = json::array({constraint_of(e.name)});
-    Simulation sim(ps, test::scene(j), nullptr, &u);
+    Simulation sim(ps, test::scene(j), &targets, &u);
     ASSERT_EQ(sim.constraints().size(), 1u) << e.name;
     EXPECT_EQ(sim.constraints()[0]->type(), e.name);
     EXPECT_GT(sim.constraints()[0]->particles(), 0u) << e.name;
@@ -379,4 +379,36 @@ TEST(Initial, VelocityRotationAndBendingMode) {
     std::printf("bending mode: mean v_z %.3e m/s (V 1e-3)\n", pz / double(m.n));
     EXPECT_LT(std::fabs(pz) / double(m.n), 5e-5);  // a uniform field would read 1e-3
   }
+}
+
+// centroid_path: a block whose end surface's centroid lies 5 mm above its start surface's (two
+// spheres of 20 mm) is translated with it: at the end of the ramp the particles' mass centroid has
+// moved 5 mm in z (the voxel centroids' shift, to 1e-6 mm) and, with components "z", nothing in x or y; the
+// energy balance holds the work it booked.
+TEST(CentroidPath, TheLabelsCentroidFollowsItsTargetsShift) {
+  auto ps = test::block(6, 6, 6, 5.0);
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.x[i] -= 15, ps.y[i] -= 15, ps.z[i] -= 15;
+  TargetSurfaces t;
+  t.labels = {1};
+  t.start_sdf_mm.push_back(test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + z * z) - 20; }));
+  t.sdf_mm.push_back(test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + (z - 5) * (z - 5)) - 20; }));
+  auto j = base(0.3);
+  j["constraints"] = json::array({{{"type", "centroid_path"}, {"components", "z"}, {"profile", "smoothstep"}, {"ramp_s", 0.2}}});
+  Simulation sim(ps, test::scene(j), &t);
+  while (sim.state().t < 0.3 - 1e-12) sim.step();
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  double d[3] = {0, 0, 0}, mass = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    mass += m.mass[i];
+    d[0] += m.mass[i] * (s.x[i] - m.X[i]);
+    d[1] += m.mass[i] * (s.y[i] - m.Y[i]);
+    d[2] += m.mass[i] * (s.z[i] - m.Z[i]);
+  }
+  std::printf("centroid_path: shift (%.3e, %.3e, %.6f) mm\n", units::si_to_mm(d[0] / mass), units::si_to_mm(d[1] / mass),
+              units::si_to_mm(d[2] / mass));
+  EXPECT_NEAR(units::si_to_mm(d[2] / mass), 5.0, 1e-6);
+  EXPECT_LT(std::fabs(units::si_to_mm(d[0] / mass)) + std::fabs(units::si_to_mm(d[1] / mass)), 1e-9);
+  const auto e = sim.energies();
+  EXPECT_NEAR(e.external_work + e.constraint_work, e.kinetic + e.strain + e.dissipated, 1e-3 * std::max(1e-12, std::fabs(e.constraint_work)));
 }
