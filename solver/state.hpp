@@ -36,7 +36,9 @@ struct Forces {
   }
 };
 
-// The one loop over particles: every term's kernel runs inside it; OpenMP policy lives here.
+// The loop over particles the force, kick, drift and watch kernels run in (OpenMP policy lives here);
+// a part's own loop over its few particles (a nodal load, a constraint) and the order-fixed
+// reductions (sums_over_particles below) keep their bits by running in index order.
 template <typename Kernel>
 inline void for_each_particle(std::size_t n, Kernel&& k) {
 #pragma omp parallel for schedule(static)
