@@ -412,3 +412,20 @@ TEST(CentroidPath, TheLabelsCentroidFollowsItsTargetsShift) {
   const auto e = sim.energies();
   EXPECT_NEAR(e.external_work + e.constraint_work, e.kinetic + e.strain + e.dissipated, 1e-3 * std::max(1e-12, std::fabs(e.constraint_work)));
 }
+
+// Every constraint can select the surface only: fixed with surface_only holds the block's surface
+// particles and leaves its interior free.
+TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {
+  const auto ps = test::block(5, 5, 5, 5.0);
+  auto j = base();
+  j["constraints"] = json::array({{{"type", "fixed"}, {"surface_only", true}}});
+  Simulation sim(ps, test::scene(j));
+  std::size_t held = 0, surface = 0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    surface += ps.surface[i] != 0;
+    held += sim.model().fixed_mask[i] == 7;
+    EXPECT_EQ(sim.model().fixed_mask[i] == 7, ps.surface[i] != 0) << i;
+  }
+  EXPECT_EQ(held, surface);
+  EXPECT_EQ(held, 125u - 27u);  // the 3 x 3 x 3 interior is free
+}
