@@ -37,11 +37,11 @@ Calibration calibrate_load_scale(const std::function<std::unique_ptr<solver::Sim
     trial.set_load_scale(scale);
     // relax does not advance time: it stops when converged, or at its step limit (an error: the
     // trial's answer would be an unconverged state).
-    const bool relax = scene.integrator == "relax";
+    const bool relax = !trial.integrator().advances_time();
     while (trial.state().t < scene.end_time_s - 1e-9 * scene.end_time_s && !trial.relax_converged()) {
-      if (relax && trial.state().step >= scene.relax_max_steps)
+      if (relax && trial.state().step >= trial.integrator().step_limit())
         throw NumericalError("--calibrate-to: the relax trial run at load scale " + std::to_string(scale) + " did not converge in " +
-                             std::to_string(scene.relax_max_steps) + " steps (integrator.max_steps; residual " +
+                             std::to_string(trial.integrator().step_limit()) + " steps (integrator.max_steps; residual " +
                              std::to_string(trial.residual()) + ", tolerance " + std::to_string(scene.relax_tolerance) + ")");
       trial.step();
     }

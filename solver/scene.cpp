@@ -53,12 +53,6 @@ const Entry& known_type(ConfigReader& r, const std::vector<Entry>& table, const 
   return *e;
 }
 
-}  // namespace
-
-Region read_region(ConfigReader& r);
-
-namespace {
-
 // Each element of the array `key`: its entry by "type" reads its own keys, then the region every
 // part has (and `common`'s keys: a load's profile); an unknown key is refused.
 template <class T>
@@ -81,6 +75,12 @@ void read_parts(ConfigReader& r, const char* key, const std::vector<Entry>& tabl
 }
 
 }  // namespace
+
+std::array<double, 3> required_vector3(ConfigReader& r, const std::string& key, const std::string& help) {
+  const auto v = r.numbers(key, {}, 3, Range::any(), help);
+  if (v.size() != 3) r.fail(key, "is required (3 numbers)");
+  return {v[0], v[1], v[2]};
+}
 
 Region read_region(ConfigReader& r) {
   Region g;

@@ -38,6 +38,11 @@ struct Profile {
   double ramp_s = 1;
   std::vector<std::pair<double, double>> table;  // csv: (time s, factor)
   double factor(double t) const;
+  // d factor / dt at t by central differences over +-h (one-sided at t < h).
+  double rate(double t, double h) const {
+    const double lo = t - h > 0 ? t - h : 0.0;
+    return (factor(t + h) - factor(lo)) / (t + h - lo);
+  }
   static Kind kind_of(const std::string& name);  // "constant" | "linear" | "smoothstep" | "csv"
 };
 
@@ -91,6 +96,8 @@ struct SceneReadContext {
 
 // The keys every region-selecting part shares: labels, box_min_mm/box_max_mm, top_mm, bottom_mm.
 Region read_region(ConfigReader& r);
+// A required vector of 3 numbers (a direction, an acceleration, a velocity).
+std::array<double, 3> required_vector3(ConfigReader& r, const std::string& key, const std::string& help);
 // profile, ramp_s, profile_csv (relative to base_dir).
 Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir);
 

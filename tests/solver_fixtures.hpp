@@ -1,10 +1,13 @@
 #pragma once
 // Particle sets and scenes for the solver tests, made in code (mm on disk, like voxelize makes).
+#include <Eigen/Dense>
 #include <cmath>
 #include <nlohmann/json.hpp>
 
 #include "particles/particle_set.hpp"
 #include "solver/scene.hpp"
+#include "solver/model.hpp"
+#include "solver/state.hpp"
 
 namespace lungmps::test {
 
@@ -35,6 +38,16 @@ inline nlohmann::json material(double E, double nu, double rho, double kappa = 0
 }
 
 inline solver::SceneConfig scene(const nlohmann::json& j) { return solver::read_scene(j, "test-scene", "."); }
+
+// Positions x_i = A X_i (a linear map of the reference configuration; rotations untouched).
+inline void map_positions(solver::State& s, const solver::Model& m, const Eigen::Matrix3d& A) {
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const Eigen::Vector3d x = A * Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]);
+    s.x[i] = x[0];
+    s.y[i] = x[1];
+    s.z[i] = x[2];
+  }
+}
 
 // f(x, y, z) (mm) sampled on a cubic grid of n^3 voxels of `spacing` mm from `origin` mm (each axis).
 template <typename F>

@@ -51,7 +51,7 @@ class CentroidPath final : public Constraint {
   }
   void apply(const Model& m, State& s, double t, const Forces& f, double& work, double&) const override {
     const double sf = profile.factor(t);
-    const double ds = (profile.factor(t + h) - profile.factor(std::max(0.0, t - h))) / (t + h - std::max(0.0, t - h));
+    const double ds = profile.rate(t, h);
     for (const auto& g : groups) {
       double mass = 0, d[3] = {0, 0, 0}, v[3] = {0, 0, 0};
       for (auto i : g.idx) {

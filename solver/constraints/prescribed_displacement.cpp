@@ -24,7 +24,7 @@ class Prescribed final : public Constraint {
   std::size_t prescribed() const override { return idx.size(); }
   void apply(const Model& m, State& s, double t, const Forces& F, double& work, double&) const override {
     const double f = profile.factor(t);
-    const double df = (profile.factor(t + h) - profile.factor(std::max(0.0, t - h))) / (t + h - std::max(0.0, t - h));
+    const double df = profile.rate(t, h);
     double w = 0;
     for (std::size_t q = 0; q < idx.size(); ++q) {
       const auto i = idx[q];

@@ -41,8 +41,7 @@ struct RigidRotation final : InitialSpec {
 
 std::unique_ptr<InitialSpec> read(ConfigReader& c, const SceneReadContext&) {
   auto s = std::make_unique<RigidRotation>();
-  const auto w = c.numbers("angular_velocity_rad_s", {}, 3, Range::any(), "angular velocity (rad/s, patient frame)");
-  if (w.size() != 3) c.fail("angular_velocity_rad_s", "is required (3 numbers)");
+  const auto w = required_vector3(c, "angular_velocity_rad_s", "angular velocity (rad/s, patient frame)");
   for (int a = 0; a < 3; ++a) s->w[a] = w[std::size_t(a)];
   if (c.has("centre_mm")) {
     const auto p = c.numbers("centre_mm", {}, 3, Range::any(), "centre of rotation (mm; default the region's centroid)");

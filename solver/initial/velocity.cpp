@@ -15,8 +15,7 @@ struct Velocity final : InitialSpec {
 
 std::unique_ptr<InitialSpec> read(ConfigReader& c, const SceneReadContext&) {
   auto s = std::make_unique<Velocity>();
-  const auto v = c.numbers("velocity_m_s", {}, 3, Range::any(), "initial velocity (m/s, patient frame)");
-  if (v.size() != 3) c.fail("velocity_m_s", "is required (3 numbers)");
+  const auto v = required_vector3(c, "velocity_m_s", "initial velocity (m/s, patient frame)");
   for (int a = 0; a < 3; ++a) s->v[a] = v[std::size_t(a)];
   return s;
 }

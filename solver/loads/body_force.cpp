@@ -21,8 +21,7 @@ struct BodyForce final : LoadSpec {
 
 std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
   auto s = std::make_unique<BodyForce>();
-  const auto g = l.numbers("acceleration_m_s2", {}, 3, Range::any(), "body acceleration (m/s^2, patient frame)");
-  if (g.size() != 3) l.fail("acceleration_m_s2", "is required (3 numbers)");
+  const auto g = required_vector3(l, "acceleration_m_s2", "body acceleration (m/s^2, patient frame)");
   for (int a = 0; a < 3; ++a) s->accel[a] = g[std::size_t(a)];
   return s;
 }

@@ -39,8 +39,7 @@ struct SurfaceTraction final : LoadSpec {
 std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext& ctx) {
   auto s = std::make_unique<SurfaceTraction>();
   s->traction_pa = l.required_number("traction_pa", Range::any(), "traction magnitude (Pa)");
-  const auto d = l.numbers("direction", {}, 3, Range::any(), "traction direction (patient frame)");
-  if (d.size() != 3) l.fail("direction", "is required (3 numbers)");
+  const auto d = required_vector3(l, "direction", "traction direction (patient frame)");
   const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
   if (!(n > 0)) l.fail("direction", "must not be zero");
   s->direction = {d[0] / n, d[1] / n, d[2] / n};

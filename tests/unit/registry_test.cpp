@@ -257,12 +257,7 @@ TEST(NeoHookean, StrainEnergyOfAFiniteAffineDeformation) {
     Simulation sim(ps, test::scene(j));
     auto& s = sim.state();
     const auto& m = sim.model();
-    for (std::size_t i = 0; i < m.n; ++i) {
-      const Eigen::Vector3d x = F * Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]);
-      s.x[i] = x[0];
-      s.y[i] = x[1];
-      s.z[i] = x[2];
-    }
+    test::map_positions(s, m, F);
     double V = 0;
     for (std::size_t i = 0; i < m.n; ++i) V += m.volume[i];
     got[k++] = sim.formulation().strain_energy(s) / V;

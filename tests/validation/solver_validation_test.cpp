@@ -22,7 +22,7 @@ using verify::formulation;
 
 void run_to_end(Simulation& sim, long max_steps = 10000000) {
   for (long k = 0; k < max_steps; ++k) {
-    if (sim.scene().integrator == "relax" ? sim.relax_converged() : sim.state().t >= sim.scene().end_time_s - 1e-12) break;
+    if (!sim.integrator().advances_time() ? sim.relax_converged() : sim.state().t >= sim.scene().end_time_s - 1e-12) break;
     sim.step();
   }
 }
@@ -148,17 +148,12 @@ TEST(SolverValidation, RigidRotationGivesNoInternalForce) {
     Simulation sim(ps, test::scene(j));
     auto& s = sim.state();
     const auto& m = sim.model();
-    for (std::size_t i = 0; i < m.n; ++i) {
-      const Eigen::Vector3d x = Q * Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]);
-      s.x[i] = x[0];
-      s.y[i] = x[1];
-      s.z[i] = x[2];
-      if (s.has_rotation()) {
-        s.qw[i] = qq.w();
-        s.qx[i] = qq.x();
-        s.qy[i] = qq.y();
-        s.qz[i] = qq.z();
-      }
+    test::map_positions(s, m, Q);
+    if (s.has_rotation()) {
+      std::fill(s.qw.begin(), s.qw.end(), qq.w());
+      std::fill(s.qx.begin(), s.qx.end(), qq.x());
+      std::fill(s.qy.begin(), s.qy.end(), qq.y());
+      std::fill(s.qz.begin(), s.qz.end(), qq.z());
     }
     Forces fo;
     fo.resize(m.n, s.has_rotation());
