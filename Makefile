@@ -26,8 +26,10 @@ help:
 deps:
 	@scripts/install-deps.sh
 
+# Ninja (a no-op build in 0.05 s where make's recursion takes a second: make demo checks the stages
+# every time); a build folder made earlier keeps its generator.
 $(BUILD)/CMakeCache.txt:
-	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS)
+	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS)
 
 configure: deps $(BUILD)/CMakeCache.txt
 
@@ -80,7 +82,7 @@ bench: build
 # inside VTK and ITK readers are suppressed by name (tests/fuzz/lsan.supp).
 SAN_TESTS := unit_core_tests unit_particles_tests unit_scene_tests unit_fuzz_tests validation_solver_tests
 test-sanitize: configure
-	cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	cmake -S . -B build-sanitize $(if $(wildcard build-sanitize/CMakeCache.txt),,-G Ninja) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_FLAGS="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	  -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined"
 	cmake --build build-sanitize -j$(JOBS) --target $(SAN_TESTS)

@@ -82,7 +82,7 @@ std::string ConfigReader::where(const std::string& key) const {
       p += path_[i];
     }
   }
-  return sh_->source + ": " + (p.empty() ? key : (key.empty() ? p : p + "." + key));
+  return sh_->source + ": " + sh_->prefix + (p.empty() ? key : (key.empty() ? p : p + "." + key));
 }
 
 void ConfigReader::fail(const std::string& key, const std::string& what) const {
@@ -104,7 +104,7 @@ void ConfigReader::record(const std::string& key, const nlohmann::json& value, c
                           const std::string& help) {
   eff_node()[key] = value;
   std::string p = where(key);
-  p = p.substr(sh_->source.size() + 2);
+  p = p.substr(sh_->source.size() + 2 + sh_->prefix.size());
   sh_->help.push_back(p + " (" + type + ", default " + value.dump() + ")" + (help.empty() ? "" : ": " + help));
 }
 

@@ -59,6 +59,8 @@ class ConfigReader {
   std::vector<std::string> help_lines() const;
   std::string where(const std::string& key) const;  // "scene.json: materials.lung.poisson_ratio"
   [[noreturn]] void fail(const std::string& key, const std::string& what) const;
+  // Keys named with a prefix in messages ("--" for command-line options: "command line: --spacing-mm ...").
+  void set_key_prefix(const std::string& prefix) { sh_->prefix = prefix; }
 
  private:
   struct Shared {
@@ -66,6 +68,7 @@ class ConfigReader {
     nlohmann::json effective = nlohmann::json::object();
     std::vector<std::string> help;
     std::string source;
+    std::string prefix;
   };
   ConfigReader(const nlohmann::json* obj, std::shared_ptr<Shared> sh, std::string path);
   const nlohmann::json* get(const std::string& key);

@@ -4,10 +4,14 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <string>
+
+#include "particles/error.hpp"
 
 namespace lungmps {
 
-DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double> u_mm) : ps_(ref), u_(std::move(u_mm)) {
+DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double> u_mm) {
+  if (u_mm.size() != 3 * ref.size()) throw InputError("displacement field: " + std::to_string(u_mm.size()) + " numbers for " + std::to_string(ref.size()) + " particles (3 each expected)");
   r_ = 2.0 * ref.spacing_mm;
   cell_ = r_;
   lo_ = {1e300, 1e300, 1e300};
@@ -19,7 +23,18 @@ DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double>
       hi[std::size_t(a)] = std::max(hi[std::size_t(a)], p[a]);
     }
   }
-  for (int a = 0; a < 3; ++a) dims_[a] = std::max(1L, long((hi[std::size_t(a)] - lo_[std::size_t(a)]) / cell_) + 1);
+  // A sparse set (a few particles far apart) would ask for a cell grid far larger than itself:
+  // coarser cells then, until the grid holds at most 8 cells a particle (a lattice set has about
+  // 1/8 of a cell a particle, so this never changes the cells of a real one).
+  auto cells = [&](double c) {
+    double n = 1;
+    for (int a = 0; a < 3; ++a) n *= std::floor((hi[std::size_t(a)] - lo_[std::size_t(a)]) / c) + 1;
+    return n;
+  };
+  if (ref.size() > 0)
+    while (cells(cell_) > 8.0 * double(ref.size()) + 64) cell_ *= 2;
+  for (int a = 0; a < 3; ++a)
+    dims_[a] = ref.size() ? std::max(1L, long((hi[std::size_t(a)] - lo_[std::size_t(a)]) / cell_) + 1) : 1;
   const std::size_t nc = std::size_t(dims_[0] * dims_[1] * dims_[2]);
   start_.assign(nc + 1, 0);
   std::vector<std::uint32_t> cid(ref.size());
@@ -31,9 +46,18 @@ DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double>
     ++start_[cid[i] + 1];
   }
   std::partial_sum(start_.begin(), start_.end(), start_.begin());
-  order_.resize(ref.size());
   std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
-  for (std::size_t i = 0; i < ref.size(); ++i) order_[fill[cid[i]]++] = std::uint32_t(i);
+  x_.resize(ref.size());
+  y_.resize(ref.size());
+  z_.resize(ref.size());
+  u_.resize(3 * ref.size());
+  for (std::size_t i = 0; i < ref.size(); ++i) {
+    const std::size_t q = fill[cid[i]]++;
+    x_[q] = ref.x[i];
+    y_[q] = ref.y[i];
+    z_[q] = ref.z[i];
+    for (std::size_t a = 0; a < 3; ++a) u_[3 * q + a] = u_mm[3 * i + a];
+  }
 }
 
 bool DisplacementField::at(const Vec3d& p, Vec3d* u) const {
@@ -50,9 +74,8 @@ bool DisplacementField::at(const Vec3d& p, Vec3d* u) const {
         const long a = c[0] + dx, b = c[1] + dy, d = c[2] + dz;
         if (a < 0 || b < 0 || d < 0 || a >= dims_[0] || b >= dims_[1] || d >= dims_[2]) continue;
         const std::size_t k = std::size_t(a + dims_[0] * (b + dims_[1] * d));
-        for (auto q = start_[k]; q < start_[k + 1]; ++q) {
-          const std::size_t i = order_[q];
-          const double ex = ps_.x[i] - p[0], ey = ps_.y[i] - p[1], ez = ps_.z[i] - p[2];
+        for (std::size_t i = start_[k]; i < start_[k + 1]; ++i) {
+          const double ex = x_[i] - p[0], ey = y_[i] - p[1], ez = z_[i] - p[2];
           const double d2 = (ex * ex + ey * ey + ez * ez) / (r_ * r_);
           if (d2 >= 1) continue;
           const double w = (1 - d2) * (1 - d2);
@@ -99,11 +122,11 @@ bool DisplacementField::extrapolate(const Vec3d& p, double max_mm, Vec3d* u, dou
           const long a = c[0] + dx, b = c[1] + dy, d = c[2] + dz;
           if (a < 0 || b < 0 || d < 0 || a >= dims_[0] || b >= dims_[1] || d >= dims_[2]) continue;
           const std::size_t k = std::size_t(a + dims_[0] * (b + dims_[1] * d));
-          for (auto q = start_[k]; q < start_[k + 1]; ++q) f(std::size_t(order_[q]));
+          for (std::size_t i = start_[k]; i < start_[k + 1]; ++i) f(i);
         }
   };
   auto dist2 = [&](std::size_t i) {
-    const double ex = ps_.x[i] - p[0], ey = ps_.y[i] - p[1], ez = ps_.z[i] - p[2];
+    const double ex = x_[i] - p[0], ey = y_[i] - p[1], ez = z_[i] - p[2];
     return ex * ex + ey * ey + ez * ez;
   };
   // The nearest particle: grow the search until a particle is found, then once more (a particle

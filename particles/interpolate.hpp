@@ -2,6 +2,8 @@
 // A displacement field carried by particles, evaluated anywhere in the reference configuration by
 // moving least squares with a linear basis (exact for affine fields) over the particles within
 // 2 lattice spacings, weight (1 - (d/r)^2)^2. Used to move surfaces, landmarks and label maps.
+// The field keeps its own copy of the particles' positions and displacements, sorted by cell (a
+// lookup reads them in order; nothing refers to the ParticleSet it was built from).
 #include <cstdint>
 #include <vector>
 
@@ -23,12 +25,12 @@ class DisplacementField {
   double radius_mm() const { return r_; }
 
  private:
-  const ParticleSet& ps_;
-  std::vector<double> u_;
+  // Particle q of cell c is start_[c] <= q < start_[c + 1]; within a cell in the order of the set.
+  std::vector<double> x_, y_, z_, u_;  // u_ interleaved x,y,z, in the same (cell) order
   double r_, cell_;
   Vec3d lo_;
   long dims_[3];
-  std::vector<std::uint32_t> start_, order_;
+  std::vector<std::uint32_t> start_;
 };
 
 }  // namespace lungmps

@@ -61,16 +61,29 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
   });
   if (forward) *forward = std::move(fw);
   if (defined) *defined = std::move(def);
-  // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue.
+  // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue. Each
+  // closing runs on the label's bounding box with a margin of twice the radius and a voxel (its
+  // dilation reaches r beyond the label, its erosion reads r beyond that): the same voxels as on
+  // the whole grid, at the cost of the box.
   LabelVolume res(target);
   const double r = std::max({target.spacing[0], target.spacing[1], target.spacing[2]});
+  std::array<long, 3> margin{};
+  for (int a = 0; a < 3; ++a) margin[std::size_t(a)] = 2 * long(std::ceil(r / target.spacing[std::size_t(a)])) + 2;
+  std::array<std::size_t, 256> count{};
+  for (auto x : out.data) ++count[x];
   for (int l = 1; l < 256; ++l) {
-    bool any = false;
-    for (auto x : out.data) if (x == l) { any = true; break; }
-    if (!any) continue;
-    const auto m = seg::closing(seg::select_label(out, std::uint8_t(l)), r);
-    for (std::size_t q = 0; q < m.data.size(); ++q)
-      if (m.data[q] && (res.data[q] == 0 || out.data[q] == l)) res.data[q] = std::uint8_t(l);
+    if (!count[std::size_t(l)]) continue;
+    const auto one = seg::select_label(out, std::uint8_t(l));
+    const auto box = seg::bounding_box(one, margin);
+    const auto m = seg::closing(seg::crop(one, box), r);
+    for (long k = box.lo[2]; k < box.hi[2]; ++k)
+      for (long j = box.lo[1]; j < box.hi[1]; ++j)
+        for (long i = box.lo[0]; i < box.hi[0]; ++i) {
+          const auto q = target.linear(std::size_t(i), std::size_t(j), std::size_t(k));
+          if (m.at(std::size_t(i - box.lo[0]), std::size_t(j - box.lo[1]), std::size_t(k - box.lo[2])) &&
+              (res.data[q] == 0 || out.data[q] == l))
+            res.data[q] = std::uint8_t(l);
+        }
   }
   return res;
 }
@@ -86,25 +99,46 @@ void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defi
   const auto& t = deformed.grid;
   *back = VectorVolume(t, {0.f, 0.f, 0.f});
   *defined = LabelVolume(t);
-  std::vector<Vec3d> seed(t.voxel_count(), Vec3d{0, 0, 0});
-  std::vector<std::uint8_t> has(t.voxel_count(), 0);
+  // The work is confined to the box of the pushed voxels and four voxels around it (the seed
+  // passes below reach no further); seeds and flags are kept for that box only.
+  long lo[3] = {long(t.size[0]), long(t.size[1]), long(t.size[2])}, hi[3] = {-1, -1, -1};
+  for_each_pushed_voxel(forward, forward_defined, t, [&](std::size_t q, std::size_t, std::size_t, std::size_t, const Vec3d&) {
+    const long idx[3] = {long(q % t.size[0]), long((q / t.size[0]) % t.size[1]), long(q / (t.size[0] * t.size[1]))};
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], idx[a]);
+      hi[a] = std::max(hi[a], idx[a]);
+    }
+  });
+  if (hi[0] < 0) return;  // nothing lands on the end grid
+  constexpr int passes = 4;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::max(0L, lo[a] - passes);
+    hi[a] = std::min(long(t.size[std::size_t(a)]) - 1, hi[a] + passes);
+  }
+  const long n[3] = {hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1};
+  auto box = [&](long i, long j, long k) { return std::size_t((i - lo[0]) + n[0] * ((j - lo[1]) + n[1] * (k - lo[2]))); };
+  std::vector<Vec3d> seed(std::size_t(n[0] * n[1] * n[2]), Vec3d{0, 0, 0});
+  std::vector<std::uint8_t> has(seed.size(), 0);
   for_each_pushed_voxel(forward, forward_defined, t, [&](std::size_t q, std::size_t, std::size_t, std::size_t, const Vec3d& X) {
-    seed[q] = X;
-    has[q] = 1;
+    const auto b = box(long(q % t.size[0]), long((q / t.size[0]) % t.size[1]), long(q / (t.size[0] * t.size[1])));
+    seed[b] = X;
+    has[b] = 1;
   });
   // Voxels without a seed (forward mapping leaves holes where tissue expands, and the band around
-  // the tissue has none) take a neighbour's, four times over.
-  for (int pass = 0; pass < 4; ++pass) {
+  // the tissue has none) take a neighbour's, four times over. A pass writes only voxels without a
+  // seed and reads only voxels with one, so its slices run side by side.
+  for (int pass = 0; pass < passes; ++pass) {
     auto h2 = has;
-    for (std::size_t k = 0; k < t.size[2]; ++k)
-      for (std::size_t j = 0; j < t.size[1]; ++j)
-        for (std::size_t i = 0; i < t.size[0]; ++i) {
-          const auto q = t.linear(i, j, k);
+#pragma omp parallel for schedule(static)
+    for (long k = lo[2]; k <= hi[2]; ++k)
+      for (long j = lo[1]; j <= hi[1]; ++j)
+        for (long i = lo[0]; i <= hi[0]; ++i) {
+          const auto q = box(i, j, k);
           if (has[q]) continue;
           for (int c = 0; c < 27 && !h2[q]; ++c) {
-            const long a = long(i) + c % 3 - 1, b = long(j) + (c / 3) % 3 - 1, e = long(k) + c / 9 - 1;
-            if (!t.inside(a, b, e)) continue;
-            const auto r = t.linear(std::size_t(a), std::size_t(b), std::size_t(e));
+            const long a = i + c % 3 - 1, b = j + (c / 3) % 3 - 1, e = k + c / 9 - 1;
+            if (a < lo[0] || b < lo[1] || e < lo[2] || a > hi[0] || b > hi[1] || e > hi[2]) continue;
+            const auto r = box(a, b, e);
             if (has[r]) {
               seed[q] = seed[r];
               h2[q] = 1;
@@ -115,13 +149,14 @@ void pullback_field(const VectorVolume& forward, const LabelVolume& forward_defi
   }
   const double tol = 0.25 * std::min({t.spacing[0], t.spacing[1], t.spacing[2]});
 #pragma omp parallel for schedule(dynamic, 4)
-  for (long k = 0; k < long(t.size[2]); ++k)
-    for (std::size_t j = 0; j < t.size[1]; ++j)
-      for (std::size_t i = 0; i < t.size[0]; ++i) {
-        const auto q = t.linear(i, j, std::size_t(k));
-        if (!has[q]) continue;
+  for (long k = lo[2]; k <= hi[2]; ++k)
+    for (long j = lo[1]; j <= hi[1]; ++j)
+      for (long i = lo[0]; i <= hi[0]; ++i) {
+        const auto b = box(i, j, k);
+        if (!has[b]) continue;
+        const auto q = t.linear(std::size_t(i), std::size_t(j), std::size_t(k));
         const auto y = t.to_physical(double(i), double(j), double(k));
-        Vec3d X = seed[q], d{0, 0, 0};
+        Vec3d X = seed[b], d{0, 0, 0};
         bool ok = true;
         for (int it = 0; it < 20 && ok; ++it) {
           ok = u.at(X, &d);

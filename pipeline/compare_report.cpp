@@ -230,10 +230,25 @@ void report_surfaces(nlohmann::json& rep, const LabelVolume& start, const LabelV
     sink.surface("surface_simulated_" + name + ".vtp", moved);
     if (rep["labels"].contains(name)) rep["labels"][name].update(sj);
   }
-  if (!px.empty())
-    sink.plot("si_displacement_surface",
-                              scatter_colour_svg("SI displacement over the lung surface (coronal view, start positions)",
-                                                 "x (mm, patient left +)", "z (mm, superior +)", px, pz, pu, "u_SI (mm)"));
+  if (!px.empty()) {
+    // At most 20,000 dots (1 vertex in k): more only overlap, and a DICOM CT's surfaces (250,000
+    // vertices) made a 4.5 MB SVG that took 1.5 s to render.
+    const std::size_t k = (px.size() + 19999) / 20000;
+    std::string title = "SI displacement over the lung surface (coronal view, start positions)";
+    if (k > 1) {
+      std::size_t m = 0;
+      for (std::size_t q = 0; q < px.size(); q += k, ++m) {
+        px[m] = px[q];
+        pz[m] = pz[q];
+        pu[m] = pu[q];
+      }
+      px.resize(m);
+      pz.resize(m);
+      pu.resize(m);
+      title += "; 1 vertex in " + std::to_string(k);
+    }
+    sink.plot("si_displacement_surface", scatter_colour_svg(title, "x (mm, patient left +)", "z (mm, superior +)", px, pz, pu, "u_SI (mm)"));
+  }
 }
 
 void report_landmarks(nlohmann::json& rep, const std::vector<PointPair>& pairs, const DisplacementField& field, const LabelVolume* start,

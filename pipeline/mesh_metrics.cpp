@@ -99,34 +99,48 @@ std::vector<double> distance_to_mesh(const Surface& from, const Surface& to) {
     }
   }
   // For each point: search shells of cells outwards until the best distance found is below the
-  // distance to the next shell's nearest face.
+  // distance to the next shell's nearest face. (The nearest triangle is among those seen either way,
+  // so the bound only decides how soon the search stops, never the distance it returns.)
 #pragma omp parallel for schedule(dynamic, 256)
   for (long q = 0; q < long(from.x.size()); ++q) {
     const P p = point(from, q);
     long c[3];
     double outside2 = 0;  // the squared distance from p to the grid's box
+    double inner = std::numeric_limits<double>::infinity();  // from p to the nearest face of its own cell
     for (int a = 0; a < 3; ++a) {
       c[a] = cell_of(p[std::size_t(a)], a);
       const double d = std::max({lo[std::size_t(a)] - p[std::size_t(a)], 0.0, p[std::size_t(a)] - hi[std::size_t(a)]});
       outside2 += d * d;
+      const double c_lo = lo[std::size_t(a)] + double(c[a]) * cell;
+      inner = std::min({inner, p[std::size_t(a)] - c_lo, c_lo + cell - p[std::size_t(a)]});
     }
+    if (outside2 > 0 || !(inner > 0)) inner = 0;  // outside the grid (its cell clamped) or on a face
     double best2 = std::numeric_limits<double>::infinity();
     const long max_r = std::max({dims[0], dims[1], dims[2]});
+    auto visit = [&](long x, long y, long z) {
+      if (x < 0 || y < 0 || z < 0 || x >= dims[0] || y >= dims[1] || z >= dims[2]) return;
+      const auto k = std::size_t(x + dims[0] * (y + dims[1] * z));
+      for (auto e = start[k]; e < start[k + 1]; ++e) {
+        const std::size_t t = items[e];
+        best2 = std::min(best2, triangle_distance2(p, point(to, to.triangles[3 * t]), point(to, to.triangles[3 * t + 1]),
+                                                   point(to, to.triangles[3 * t + 2])));
+      }
+    };
     for (long r = 0; r <= max_r; ++r) {
+      // The shell of cells at Chebyshev distance r: whole rows on its two z faces and two y faces,
+      // the two end cells of every other row.
       for (long z = c[2] - r; z <= c[2] + r; ++z)
-        for (long y = c[1] - r; y <= c[1] + r; ++y)
-          for (long x = c[0] - r; x <= c[0] + r; ++x) {
-            if (std::max({std::labs(x - c[0]), std::labs(y - c[1]), std::labs(z - c[2])}) != r) continue;  // the shell only
-            if (x < 0 || y < 0 || z < 0 || x >= dims[0] || y >= dims[1] || z >= dims[2]) continue;
-            const auto k = std::size_t(x + dims[0] * (y + dims[1] * z));
-            for (auto e = start[k]; e < start[k + 1]; ++e) {
-              const std::size_t t = items[e];
-              best2 = std::min(best2, triangle_distance2(p, point(to, to.triangles[3 * t]), point(to, to.triangles[3 * t + 1]),
-                                                         point(to, to.triangles[3 * t + 2])));
-            }
+        for (long y = c[1] - r; y <= c[1] + r; ++y) {
+          if (std::labs(z - c[2]) == r || std::labs(y - c[1]) == r) {
+            for (long x = c[0] - r; x <= c[0] + r; ++x) visit(x, y, z);
+          } else {
+            visit(c[0] - r, y, z);
+            if (r > 0) visit(c[0] + r, y, z);
           }
-      // Every triangle not yet seen lies beyond r cells of p's cell (and beyond the box).
-      const double reach = std::max(double(r) * cell, std::sqrt(outside2));
+        }
+      // Every triangle not yet seen lies beyond the shell: further from p than r cells plus p's
+      // distance to its own cell's faces (and than the box, for a point outside it).
+      const double reach = std::max(double(r) * cell + inner, std::sqrt(outside2));
       if (best2 <= reach * reach) break;
     }
     out[std::size_t(q)] = std::sqrt(best2);

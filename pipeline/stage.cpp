@@ -33,6 +33,85 @@ std::string StageContext::arg_or(const std::string& opt, const std::string& def)
   return it == args_.end() ? def : it->second;
 }
 
+namespace {
+const nlohmann::json& option_value(const nlohmann::json& options, const std::string& opt) {
+  const auto it = options.find(opt);
+  if (it == options.end() || it->is_null()) throw UsageError("--" + opt + " is required (see --help)");
+  return *it;
+}
+}  // namespace
+
+double StageContext::number(const std::string& opt) const { return option_value(options, opt).get<double>(); }
+long StageContext::integer(const std::string& opt) const { return option_value(options, opt).get<long>(); }
+std::vector<double> StageContext::numbers(const std::string& opt) const { return option_value(options, opt).get<std::vector<double>>(); }
+std::vector<long> StageContext::integers(const std::string& opt) const { return option_value(options, opt).get<std::vector<long>>(); }
+std::string StageContext::text(const std::string& opt) const { return option_value(options, opt).get<std::string>(); }
+
+StageOption StageOption::flag(std::string name, std::string help) {
+  StageOption o{std::move(name), "", std::move(help)};
+  o.type = OptionType::flag;
+  return o;
+}
+StageOption StageOption::number(std::string name, std::string metavar, std::string help, nlohmann::json def, Range r) {
+  StageOption o{std::move(name), std::move(metavar), std::move(help)};
+  o.type = OptionType::number;
+  o.def = std::move(def);
+  o.range = r;
+  return o;
+}
+StageOption StageOption::integer(std::string name, std::string metavar, std::string help, nlohmann::json def, long lo, long hi) {
+  StageOption o{std::move(name), std::move(metavar), std::move(help)};
+  o.type = OptionType::integer;
+  o.def = std::move(def);
+  o.range = Range::closed(double(lo), double(hi));
+  return o;
+}
+StageOption StageOption::numbers(std::string name, std::string metavar, std::string help, std::size_t count, Range r) {
+  StageOption o{std::move(name), std::move(metavar), std::move(help)};
+  o.type = OptionType::numbers;
+  o.count = count;
+  o.range = r;
+  return o;
+}
+StageOption StageOption::integers(std::string name, std::string metavar, std::string help, long lo, long hi) {
+  StageOption o{std::move(name), std::move(metavar), std::move(help)};
+  o.type = OptionType::integers;
+  o.range = Range::closed(double(lo), double(hi));
+  return o;
+}
+StageOption StageOption::choice(std::string name, std::string metavar, std::string help, std::string def, std::vector<std::string> choices) {
+  StageOption o{std::move(name), std::move(metavar), std::move(help)};
+  o.type = OptionType::choice;
+  o.def = std::move(def);
+  o.choices = std::move(choices);
+  return o;
+}
+
+std::string StageOption::describe() const {
+  auto integer_range = [&] {
+    const bool any_hi = range.hi >= 1e299;
+    return "[" + std::to_string(long(range.lo)) + ", " + (any_hi ? std::string("inf)") : std::to_string(long(range.hi)) + "]");
+  };
+  std::string d;
+  switch (metavar.empty() ? OptionType::flag : type) {
+    case OptionType::flag: return "";
+    case OptionType::text: d = "text"; break;
+    case OptionType::number: d = "number in " + range.str(); break;
+    case OptionType::integer: d = "integer in " + integer_range(); break;
+    case OptionType::numbers:
+      d = (count ? std::to_string(count) + " numbers" : std::string("numbers")) + (range.lo <= -1e299 && range.hi >= 1e299 ? "" : " in " + range.str());
+      break;
+    case OptionType::integers: d = "integers in " + integer_range(); break;
+    case OptionType::choice: {
+      d = "one of ";
+      for (std::size_t i = 0; i < choices.size(); ++i) d += (i ? ", " : "") + choices[i];
+      break;
+    }
+  }
+  if (!def.is_null()) d += ", default " + (def.is_string() ? def.get<std::string>() : def.dump());
+  return d;
+}
+
 void StageContext::add_input(const std::string& role, const std::string& path) {
   if (!fs::exists(path)) throw InputError(path + ": no such file or folder (" + role + ")");
   inputs.push_back({{"role", role}, {"path", fs::absolute(path).string()}, {"sha256", sha256_path(path)}});
@@ -86,7 +165,8 @@ void print_help(const StageDef& def) {
   auto show = [](const StageOption& o) {
     std::string l = "  --" + o.name + (o.metavar.empty() ? "" : " " + o.metavar);
     if (l.size() < 28) l += std::string(28 - l.size(), ' ');
-    std::cout << l << " " << o.help << (o.required && o.name != "out" ? " (required)" : "") << "\n";
+    const std::string d = o.describe();
+    std::cout << l << " " << o.help << (d.empty() ? "" : " [" + d + "]") << (o.required && o.name != "out" ? " (required)" : "") << "\n";
   };
   for (const auto& o : def.options) show(o);
   for (const auto& o : common_options()) show(o);
@@ -131,7 +211,8 @@ void print_man(const StageDef& def) {
   auto show = [](const StageOption& o) {
     std::cout << ".TP\n.B \\-\\-" << troff(o.name);
     if (!o.metavar.empty()) std::cout << " \\fI" << troff(o.metavar) << "\\fR";
-    std::cout << "\n" << troff(o.help) << (o.required && o.name != "out" ? " (required)" : "") << "\n";
+    const std::string d = o.describe();
+    std::cout << "\n" << troff(o.help) << (d.empty() ? "" : " [" + troff(d) + "]") << (o.required && o.name != "out" ? " (required)" : "") << "\n";
   };
   for (const auto& o : def.options) show(o);
   for (const auto& o : common_options()) show(o);
@@ -172,11 +253,92 @@ void parse_args(const StageDef& def, int argc, char** argv, std::map<std::string
     if (args.count(name)) throw UsageError("--" + name + " given twice");
     args[name] = value;
   }
-  if (args.count("help") || args.count("man") || args.count("version")) return;
-  for (const auto& q : def.query_flags)
-    if (args.count(q)) return;
-  for (const auto& o : all)
-    if (o.required && !args.count(o.name)) throw UsageError("--" + o.name + " is required (see --help)");
+}
+
+// An option's text as the command line gives it, as the JSON value its type reads.
+nlohmann::json cli_value(const StageOption& o, const std::string& text) {
+  const std::string& name = o.name;
+  auto whole = [&](double v) {
+    if (v != std::floor(v)) throw UsageError("--" + name + ": '" + text + "' is not a whole number");
+    return long(v);
+  };
+  switch (o.metavar.empty() ? OptionType::flag : o.type) {
+    case OptionType::flag: return true;
+    case OptionType::text:
+    case OptionType::choice: return text;
+    case OptionType::number: return parse_number_list(name, text, 1)[0];
+    case OptionType::integer: return whole(parse_number_list(name, text, 1)[0]);
+    case OptionType::numbers: return parse_number_list(name, text, o.count);
+    case OptionType::integers: {
+      nlohmann::json a = nlohmann::json::array();
+      for (double v : parse_number_list(name, text)) a.push_back(whole(v));
+      return a;
+    }
+  }
+  return text;
+}
+
+// The text form of a value from the --params file's "options" (what StageContext::arg returns).
+std::string option_text(const nlohmann::json& v) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_boolean()) return "";
+  if (v.is_array()) {
+    std::string t;
+    for (const auto& e : v) t += (t.empty() ? "" : ",") + option_text(e);
+    return t;
+  }
+  if (v.is_number_integer()) return std::to_string(v.get<long>());
+  std::ostringstream o;
+  o.precision(17);
+  o << v.get<double>();
+  return o.str();
+}
+
+// Every stage option read by its type from the command line over the --params file's "options"
+// (the command line wins): the effective options, null where an option has neither a value nor a
+// default. Unknown names in the file's "options", wrong types and values out of range fail here,
+// before anything is created.
+nlohmann::json read_options(const StageDef& def, std::map<std::string, std::string>& args, const nlohmann::json& from_file,
+                            const std::string& file) {
+  nlohmann::json doc = from_file.is_null() ? nlohmann::json::object() : from_file;
+  if (!doc.is_object()) throw UsageError(file + ": \"options\" must be an object of stage options");
+  std::string names;
+  for (const auto& o : def.options) names += (names.empty() ? "" : ", ") + o.name;
+  for (auto it = doc.begin(); it != doc.end();) {
+    const bool known = std::any_of(def.options.begin(), def.options.end(), [&](const StageOption& o) { return o.name == it.key(); });
+    if (!known) throw UsageError(file + ": \"options\": " + it.key() + " is not an option of lungmps-" + def.name + " (options: " + names + ")");
+    it = it->is_null() ? doc.erase(it) : std::next(it);  // null: not given (as the effective file writes it)
+  }
+  for (const auto& o : def.options) {
+    const auto it = args.find(o.name);
+    if (it != args.end()) doc[o.name] = cli_value(o, it->second);
+  }
+  ConfigReader r(doc, from_file.is_null() ? std::string("command line") : "command line (or " + file + " \"options\")");
+  r.set_key_prefix("--");
+  nlohmann::json eff = nlohmann::json::object();
+  for (const auto& o : def.options) {
+    const auto& n = o.name;
+    const bool given = r.has(n);
+    if (given && !args.count(n)) args[n] = option_text(doc[n]);
+    if (!given && o.def.is_null()) {
+      eff[n] = o.metavar.empty() ? nlohmann::json(false) : nlohmann::json(nullptr);
+      continue;
+    }
+    const long lo = long(std::max(o.range.lo, -9.0e18)), hi = long(std::min(o.range.hi, 9.0e18));
+    switch (o.metavar.empty() ? OptionType::flag : o.type) {
+      case OptionType::flag: eff[n] = r.boolean(n, false); break;
+      case OptionType::text: eff[n] = r.text(n, o.def.is_null() ? "" : o.def.get<std::string>()); break;
+      case OptionType::choice: eff[n] = r.choice(n, o.def.is_null() ? "" : o.def.get<std::string>(), o.choices); break;
+      case OptionType::number: eff[n] = r.number(n, o.def.is_null() ? 0.0 : o.def.get<double>(), o.range); break;
+      case OptionType::integer: eff[n] = r.integer(n, o.def.is_null() ? 0 : o.def.get<long>(), lo, hi); break;
+      case OptionType::numbers: eff[n] = r.numbers(n, {}, o.count, o.range); break;
+      case OptionType::integers: eff[n] = r.integers(n, {}, lo, hi); break;
+    }
+    if (o.metavar.empty() && !given) args.erase(n);  // a flag is given only when set
+    if (o.metavar.empty() && given && !eff[n].get<bool>()) args.erase(n);
+  }
+  r.finish();
+  return eff;
 }
 
 class DirLock {
@@ -226,14 +388,28 @@ int run_stage(const StageDef& def, int argc, char** argv) {
     }
     ctx.threads = omp_get_max_threads();
 
-    // Parameters are validated before anything is created.
+    // Options and parameters are validated before anything is created.
     nlohmann::json pdoc = nlohmann::json::object();
     std::string psource = "defaults";
     if (ctx.has("params")) { psource = ctx.arg("params"); pdoc = read_json_file(psource); }
+    if (!pdoc.is_object()) throw UsageError(psource + ": must hold a JSON object of parameters");
+    nlohmann::json file_options = nullptr;
+    if (pdoc.contains("options")) {
+      file_options = pdoc["options"];
+      pdoc.erase("options");
+    }
+    ctx.options = read_options(def, ctx.args(), file_options, psource);
     ConfigReader reader(pdoc, psource);
     if (def.read_params) def.read_params(reader);
     reader.finish();
     ctx.params = reader.effective();
+    ctx.params["options"] = ctx.options;
+    bool query = false;
+    for (const auto& q : def.query_flags) query = query || ctx.has(q);
+    if (!query)
+      for (const auto& o : def.options)
+        if (o.required && !ctx.has(o.name)) throw UsageError("--" + o.name + " is required (see --help)");
+    if (!ctx.has("out") && !query) throw UsageError("--out is required (see --help)");
     for (const auto& q : def.query_flags)
       if (ctx.has(q)) {
         if (ctx.has("out")) throw UsageError("--" + q + " writes nothing: leave out --out");

@@ -2,11 +2,11 @@
 // resolutions, one curve per integrator or formulation, and writes DIR/study.csv and
 // DIR/study.svg/.png (error against wall time, points labelled by resolution).
 //
-// Case "bar" (spec 7a): the uniaxial bar of solver/verification.hpp, statically (relax); the
+// Case "bar" (solver.md 7a): the uniaxial bar of solver/verification.hpp, statically (relax); the
 // resolution is particles across the section; the errors are the end displacement against
 // sigma L / E and the width change of the middle section against -nu eps b; one curve per
 // formulation (--formulations, default mps_song,tl_corrected) and quantity.
-// Case "cantilever" (spec 7b): the 3-D beam of solver/verification.hpp; the resolution is
+// Case "cantilever" (solver.md 7b): the 3-D beam of solver/verification.hpp; the resolution is
 // particles across the thickness; the error is the first period against Euler-Bernoulli.
 //
 // Scene "creep_b": the Kelvin-Voigt bar in uniaxial strain with the lung values of the spec, 7d
@@ -97,11 +97,11 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
     if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
       throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
   const bool bar = cs == "bar";
-  std::string csv = bar ? "# reference: delta = sigma L / E and db = -nu eps b (solver-spec 7a); errors relative\n"
+  std::string csv = bar ? "# reference: delta = sigma L / E and db = -nu eps b (docs/solver.md 7a); errors relative\n"
                           "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
                         : std::string(cs == "free_bar" ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
                                                          "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
-                                                       : "# reference: Euler-Bernoulli first period T = 0.2770 s (solver-spec 7b); error = T / T_EB - 1\n") +
+                                                       : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
                               "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
   std::vector<Series> series;
   json table = json::array();
@@ -143,12 +143,12 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
-  const std::string title = bar ? "Uniaxial bar (spec 7a): |error| vs wall time; points: particles across"
+  const std::string title = bar ? "Uniaxial bar (solver.md 7a): |error| vs wall time; points: particles across"
                             : cs == "free_bar" ? "Free-free bar (MphElastic's example): |T/T_EB - 1| vs wall time; points: particles across"
-                                               : "Cantilever (spec 7b): |T/T_EB - 1| vs wall time; points: particles across";
+                                               : "Cantilever (solver.md 7b): |T/T_EB - 1| vs wall time; points: particles across";
   for (const auto& p : write_plot(ctx.out.string(), "study", line_plot_svg(title, "wall time (s)", "|relative error|", series)))
     ctx.add_output(p);
-  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, solver-spec 7a" : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s" : "Euler-Bernoulli, solver-spec 7b"},
+  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, docs/solver.md 7a" : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s" : "Euler-Bernoulli, docs/solver.md 7b"},
                  {"runs", table}};
 }
 
@@ -295,7 +295,7 @@ void run_creep_case(StageContext& ctx, const std::vector<int>& res) {
   const double E = 780, nu = 0.46, rho = 960, eta = 12.48, L = 0.05, sigma = 1.0;
   const double M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu));
   const double times[] = {0.005, 0.010, 0.020, 0.040, 0.080, 0.160};
-  std::string csv = "# reference: series solution of solver-spec 7d case B; error = max over t of |u/u_s - series|\n"
+  std::string csv = "# reference: series solution of docs/solver.md 7d case B; error = max over t of |u/u_s - series|\n"
                     "integrator,particles_along_L,particles,steps,dt_s,wall_s,error\n";
   std::vector<Series> series;
   json table = json::array();
@@ -342,10 +342,10 @@ void run_creep_case(StageContext& ctx, const std::vector<int>& res) {
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
   for (const auto& f : write_plot(ctx.out.string(), "study",
-                                  line_plot_svg("KV bar (spec 7d case B): error vs wall time; points: particles along L (spacing)", "wall time (s)",
+                                  line_plot_svg("KV bar (solver.md 7d case B): error vs wall time; points: particles along L (spacing)", "wall time (s)",
                                                 "max |u/u_s - series|", series)))
     ctx.add_output(f);
-  ctx.results = {{"reference", "series solution, solver-spec 7d case B"}, {"runs", table}};
+  ctx.results = {{"reference", "series solution, docs/solver.md 7d case B"}, {"runs", table}};
 }
 
 }  // namespace lungmps

@@ -8,7 +8,7 @@
 
 namespace lungmps {
 
-// creep_b: the Kelvin-Voigt bar of solver-spec 7d case B (lung values) against its series solution,
+// creep_b: the Kelvin-Voigt bar of docs/solver.md 7d case B (lung values) against its series solution,
 // one curve per --integrators (the registry's time-accurate ones), resolutions: particles along L.
 void run_creep_case(StageContext& ctx, const std::vector<int>& resolutions);
 // bar, cantilever, free_bar: one curve per --formulations; resolutions: particles across.

@@ -2,7 +2,7 @@
 # Installs the Debian packages lungmps builds against, only those that are missing.
 # Uses apt-get (with sudo when not root). Nothing is downloaded at configure or build time.
 set -euo pipefail
-PKGS=(cmake g++ make pkg-config zlib1g-dev
+PKGS=(cmake ninja-build g++ make pkg-config zlib1g-dev
       libinsighttoolkit5-dev libgdcm-tools
       libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev librsvg2-bin
       libfftw3-dev

@@ -24,7 +24,7 @@ class Formulation {
   virtual double strain_energy(const State& s) = 0;
   // Pressure (Pa, positive in compression) and von Mises stress (Pa) per particle.
   virtual void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) = 0;
-  // Highest discrete frequency of the elastic operator (rad/s) on a lattice of spacing dl (spec 5).
+  // Highest discrete frequency of the elastic operator (rad/s) on a lattice of spacing dl (solver.md 5).
   virtual double omega_max(const Model& m) const = 0;
 };
 

@@ -1,9 +1,9 @@
 #pragma once
-// Linear-elastic constants with Kelvin-Voigt viscosity, per label (spec 1.2):
+// Linear-elastic constants with Kelvin-Voigt viscosity, per label (solver.md 1.2):
 //   lambda = E nu / ((1 + nu)(1 - 2 nu)),  mu = E / (2 (1 + nu)),  K = lambda + 2 mu / 3
 //   c_p = sqrt((lambda + 2 mu) / rho),  c_s = sqrt(mu / rho)
 // The seeds' viscosity kappa (m^2/s) is kinematic: the term is rho kappa Laplacian(v), so the
-// dynamic viscosity is eta = rho kappa (spec 1.3, item 1).
+// dynamic viscosity is eta = rho kappa (solver.md 1.3, item 1).
 #include <cmath>
 #include <string>
 

@@ -47,7 +47,7 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
   m.pairs_between_lungs_dropped = drop_pairs(m.pairs, [&](std::size_t i, std::size_t j) {
     return (ps.label[i] == 1 && ps.label[j] == 2) || (ps.label[i] == 2 && ps.label[j] == 1);
   });
-  // n0 and lambda0 from the fullest (interior) particle of the actual set (spec 2): the weight sums
+  // n0 and lambda0 from the fullest (interior) particle of the actual set (solver.md 2): the weight sums
   // of each particle, accumulated over its pairs at both ends.
   double best_n = 0, best_s2 = 0;
   auto id_of = [&](std::size_t i) { return ps.id.size() == m.n ? ps.id[i] : std::int64_t(i); };

@@ -33,7 +33,7 @@ struct Model {
   // bytes per pair; every pair loop updates both ends (PairLoop; a row sum such as a moment
   // matrix adds each pair's term to both particles). Per-pair constants (r0 = X_j - X_i, |r0|, weights,
   // kernel gradients) are recomputed from the reference positions in the loops rather than
-  // stored: the recomputation is cheaper than the memory traffic it saves (spec 8.3).
+  // stored: the recomputation is cheaper than the memory traffic it saves (solver.md 8.3).
   NeighbourList pairs;
   std::size_t pairs_between_lungs_dropped = 0;  // label 1 - label 2 pairs left out (separate bodies)
   double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
@@ -51,7 +51,7 @@ std::vector<Model::Constants> material_constants(const std::vector<Material>& ma
 Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Material>& materials,
                   const std::vector<int>& material_of_label, const std::vector<int>* material_of_particle = nullptr);
 
-// MPS weight w(r) = re / r - 1 (r <= re), evaluated at reference distances (spec 1.3 item 7).
+// MPS weight w(r) = re / r - 1 (r <= re), evaluated at reference distances (solver.md 1.3 item 7).
 inline double mps_weight(double r, double re) { return r > 0 && r <= re ? re / r - 1 : 0; }
 // The same weight when 1/r is at hand (the per-pair kernels need 1/|r0| anyway): no division.
 inline double mps_weight_inv(double r, double inv_r, double re) { return r > 0 && r <= re ? re * inv_r - 1 : 0; }

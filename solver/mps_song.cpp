@@ -23,7 +23,7 @@ struct Pair {
 };
 
 // R_ij r0 with R_ij the sign-aligned mean rotation of q_i and q_j (q and -q are the same rotation;
-// spec 1.3 item 8): q = q_i + sign(q_i . q_j) q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic
+// solver.md 1.3 item 8): q = q_i + sign(q_i . q_j) q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic
 // terms of q]. Branch-free, so that the chunk kernel below vectorizes.
 __attribute__((always_inline)) inline void mean_rotation_apply(double wi, double xi, double yi, double zi, double wj, double xj,
                                                                double yj, double zj, double ax, double ay, double az, double& px,
@@ -283,7 +283,7 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
   volumetric_strain(s);
   pressure.resize(m.n);
   von_mises.resize(m.n);
-  // Strain tensor eps_i = sym[(d/n0) sum_j w0 u_ij (x) r0_ij / |r0_ij|^2] (spec 1.3 item 4),
+  // Strain tensor eps_i = sym[(d/n0) sum_j w0 u_ij (x) r0_ij / |r0_ij|^2] (solver.md 1.3 item 4),
   // stress sigma = lambda tr(eps) I + 2 mu eps. The pair (j, i) has u and r0 of opposite sign, so
   // the same term: once per pair, to both ends (the six components xx, yy, zz, xy, xz, yz).
   std::vector<double> sym(6 * m.n, 0.0);

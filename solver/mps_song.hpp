@@ -1,6 +1,6 @@
 #pragma once
 // Formulation "mps_song": the seeds' elastic MPS solid (Song, Koshizuka & Oka), in the consistent
-// variational total-Lagrangian form of solver-spec.md section 3.3. Reference pairs within
+// variational total-Lagrangian form of docs/solver.md 3.3. Reference pairs within
 // re = 2.1 dl, weights w0 = re/|r0| - 1 at reference distances, d = 3.
 //
 //   r_ij   = x_j - x_i,   r0_ij = X_j - X_i
@@ -8,13 +8,13 @@
 //   u_ij   = r_ij - R_ij r0_ij                                (rotation-free pair displacement)
 //   eps_i  = (d/n0) sum_j w0 (|r_ij| - |r0_ij|) / |r0_ij|      (volumetric strain)
 //   P_i    = -lambda_i eps_i
-//   k_ij   = V_ij (4 d mu_ij / n0) w0 / |r0_ij|^2              (pair shear stiffness; 4, not 2: spec 3.3)
+//   k_ij   = V_ij (4 d mu_ij / n0) w0 / |r0_ij|^2              (pair shear stiffness; 4, not 2: solver.md 3.3)
 //   f_i    = sum_j [ k_ij u_ij  -  (d/n0) (V_i P_i + V_j P_j) w0 e_ij / |r0_ij| ]
 //   T_i    = 1/2 sum_j (R_ij r0_ij) x (k_ij u_ij)
 //   U      = sum_i V_i lambda_i eps_i^2 / 2  +  sum_pairs k_ij |u_ij|^2 / 2
 // mu_ij is the harmonic mean of the two particles' shear moduli, V_ij the mean volume.
 // Where this differs from the seeds' printed equations (2 d mu / n0, P_hat = min P_j, current
-// distances in w) the seeds are wrong: spec 1.3 items 3, 6, 7.
+// distances in w) the seeds are wrong: solver.md 1.3 items 3, 6, 7.
 #include <string>
 #include <vector>
 
@@ -39,7 +39,7 @@ class MpsSong : public Formulation {
   double strain_energy(const State& s) override;
   void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) override;
   // max(sqrt(24) c_s, 1.05 c_p) / dl: the particle-rotation branch or the volumetric branch
-  // (spec 3.5; 1.333 c_p/dl at nu = 0.46), for the stiffest material present.
+  // (solver.md 3.5; 1.333 c_p/dl at nu = 0.46), for the stiffest material present.
   double omega_max(const Model& m) const override;
 
  private:

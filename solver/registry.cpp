@@ -35,7 +35,7 @@ std::unique_ptr<Formulation> make_tl_corrected(const SceneConfig& sc) {
 
 const std::vector<FormulationEntry>& formulations() {
   static const std::vector<FormulationEntry> t = {
-      {"mps_song", "the seeds' MPS solid in the consistent variational form of the solver spec (section 3.3): pair stiffness 4 d mu / n0, P = -lambda eps_vol, quaternion rotations", no_keys,
+      {"mps_song", "the seeds' MPS solid in the consistent variational form of docs/solver.md 3.3: pair stiffness 4 d mu / n0, P = -lambda eps_vol, quaternion rotations", no_keys,
        [](const SceneConfig&) -> std::unique_ptr<Formulation> { return std::make_unique<MpsSong>(); }},
       {"tl_corrected", "total-Lagrangian SPH with kernel-gradient correction: `stress_model` linear, svk or neo_hookean; Ganzenmueller hourglass `hourglass_alpha`; `gradient` linear (first-order, the default), quadratic (exact for quadratic fields: a surface particle reads its own strain) or quadratic_cell (also each cell integrated with its strain's gradient: beams in bending right at 5 particles across, 0.27 % from CalculiX on MphElastic's bar)",
        read_tl_corrected, make_tl_corrected},

@@ -1,5 +1,5 @@
 #pragma once
-// The time step of a simulation (spec 5): dt = safety x min(elastic limit, explicit viscous limit),
+// The time step of a simulation (solver.md 5): dt = safety x min(elastic limit, explicit viscous limit),
 // the elastic limit elastic_factor / omega_max with omega_max = max(lattice estimate, 1.1 x the
 // measured highest frequency of this particle set); a scene's dt_s above the limit is refused.
 #include <string>

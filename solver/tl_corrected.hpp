@@ -1,6 +1,6 @@
 #pragma once
 // Formulation "tl_corrected": total-Lagrangian SPH with kernel-gradient correction (O'Connor &
-// Rogers 2021; SPHinXsys/TrixiParticles form; solver-spec.md section 4.1). Wendland C2 kernel,
+// Rogers 2021; SPHinXsys/TrixiParticles form; docs/solver.md 4.1). Wendland C2 kernel,
 // h = 1.3 dl, support 2h; all kernel quantities at reference positions.
 //
 //   gradW_ab = W'(|X_ab|) X_ab / |X_ab|,   X_ab = X_a - X_b
@@ -8,7 +8,7 @@
 //   F_a      = -( sum_b V_b x_ab (x) gradW_ab ) L_a^T           (deformation gradient)
 //   P_a      = first Piola-Kirchhoff stress of F_a (model: linear | svk | neo_hookean)
 //   f_a      = V_a sum_b V_b (P_a L_a + P_b L_b) gradW_ab        (= -dU/dx_a, U = sum_a V_a psi(F_a))
-//   hourglass (Ganzenmueller 2015, spec 4.2), on when alpha > 0:
+//   hourglass (Ganzenmueller 2015, solver.md 4.2), on when alpha > 0:
 //   delta_ab = ((F_a + F_b) X_ab - 2 x_ab) . x_ab/|x_ab|
 //   f_a     += 1/2 alpha sum_b V_a V_b W_ab / |X_ab|^2 E_ab delta_ab x_ab/|x_ab|
 // gradient "quadratic" (issue 19): the gradient weights exact for quadratic fields, so that a
@@ -53,7 +53,7 @@ class TlCorrected : public Formulation {
   void forces(const State& s, Forces& f) override;
   double strain_energy(const State& s) override;
   void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) override;
-  double omega_max(const Model& m) const override;  // 0.897 c_p / dl (spec 5.1)
+  double omega_max(const Model& m) const override;  // 0.897 c_p / dl (solver.md 5.1)
 
  private:
   void deformation(const State& s);

@@ -1,5 +1,5 @@
 #pragma once
-// Analytic verification cases of solver-spec.md section 7 as functions, shared by the validation
+// Analytic verification cases of docs/solver.md 7 as functions, shared by the validation
 // tests (which assert the tolerances at one resolution) and lungmps-study (which runs them
 // at several resolutions and plots error against wall time).
 #include <cstddef>
@@ -12,7 +12,7 @@ class Simulation;
 
 namespace lungmps::solver::verify {
 
-// Kelvin-Voigt bar in uniaxial strain, fixed at x = 0, step traction at x = L (spec 7d): the series
+// Kelvin-Voigt bar in uniaxial strain, fixed at x = 0, step traction at x = L (solver.md 7d): the series
 // solution u(L,t) / u_static = 1 - sum_n 8/((2n-1)^2 pi^2) g_n(t), g'' + (eta k^2/rho) g' + (M k^2/rho) g = 0.
 double kv_series(double t, double L, double M, double eta, double rho);
 

@@ -1,5 +1,5 @@
 #pragma once
-// Kelvin-Voigt viscosity eta Laplacian(v), eta = rho kappa (spec 1.3 item 1), with the MPS
+// Kelvin-Voigt viscosity eta Laplacian(v), eta = rho kappa (solver.md 1.3 item 1), with the MPS
 // Laplacian on the reference neighbours (constant in the total-Lagrangian form):
 //   f^v_i = sum_j (2 d * 2 / (S_i + S_j)) eta_ij V_ij w0_ij (v_j - v_i),   S_i = sum_j w0_ij |r0_ij|^2
 // (S_i = lambda0 n0 inside; the pair mean of S keeps the operator consistent at a surface, where

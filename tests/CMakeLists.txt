@@ -2,17 +2,33 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 
-# lungmps_test(<name> LABEL <label> SOURCES ... LIBS ...)
-function(lungmps_test name)
-  cmake_parse_arguments(T "" "LABEL;TIMEOUT" "SOURCES;LIBS" ${ARGN})
-  add_executable(${name} ${T_SOURCES})
-  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main lungmps_warnings ${T_LIBS})
+# Default paths for a test program; the environment variables of the same names override them.
+function(lungmps_test_paths name)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  # Default paths; the environment variables of the same names override them.
   target_compile_definitions(${name} PRIVATE
     LUNGMPS_SHARED_DATA_DEFAULT="${LUNGMPS_SHARED_DATA}"
     LUNGMPS_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}"
     LUNGMPS_BIN_DIR_DEFAULT="${PROJECT_BINARY_DIR}/bin")
+endfunction()
+
+# Stage runs several pipeline tests share (tests/shared_runs.hpp): one setup test each,
+# Fixture.<name>, that makes the run afresh before the tests that require it.
+add_executable(lungmps_test_fixtures shared_runs_main.cpp)
+target_link_libraries(lungmps_test_fixtures PRIVATE GTest::gtest lungmps_warnings)
+lungmps_test_paths(lungmps_test_fixtures)
+add_dependencies(lungmps_test_fixtures lungmps-segment)
+foreach(run tcia_seed)
+  add_test(NAME Fixture.${run} COMMAND lungmps_test_fixtures ${run})
+  set_tests_properties(Fixture.${run} PROPERTIES FIXTURES_SETUP ${run} LABELS pipeline PROCESSORS 2 TIMEOUT 300)
+endforeach()
+
+# lungmps_test(<name> LABEL <label> SOURCES ... LIBS ... [FIXTURE <gtest filter> <fixture>]...)
+# The tests a FIXTURE filter selects require that shared run (CTest runs its setup first).
+function(lungmps_test name)
+  cmake_parse_arguments(T "" "LABEL;TIMEOUT" "SOURCES;LIBS;FIXTURE" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main lungmps_warnings ${T_LIBS})
+  lungmps_test_paths(${name})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
@@ -23,8 +39,21 @@ function(lungmps_test name)
   else()
     set(T_PROCS 2)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
+  set(others "")
+  while(T_FIXTURE)
+    list(POP_FRONT T_FIXTURE filter fixture)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter}
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS} FIXTURES_REQUIRED ${fixture})
+    string(APPEND others ":${filter}")
+  endwhile()
+  if(others)
+    string(SUBSTRING "${others}" 1 -1 others)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${others}"
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
+  endif()
 endfunction()
 
 lungmps_test(unit_core_tests LABEL unit
@@ -44,7 +73,8 @@ lungmps_test(validation_segmentation_tests LABEL validation
   LIBS lungmps_segmentation)
 lungmps_test(pipeline_segment_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/segment_data_test.cpp
-  LIBS lungmps_segmentation lungmps_pipeline)
+  LIBS lungmps_segmentation lungmps_pipeline
+  FIXTURE "SegmentRealData.Tcia*" tcia_seed)
 lungmps_test(unit_particles_tests LABEL unit
   SOURCES unit/particles_test.cpp unit/vtu_io_test.cpp
   LIBS lungmps_particles_io)

@@ -35,14 +35,14 @@ int main(int argc, char** argv) {
                  {"start-labels", "FILE", "label map of the start state (surfaces, warped labels, Dice)", false},
                  {"end-labels", "FILE", "end-inspiration label map", false},
                  {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
-                 {"landmarks-voxels", "", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels", false},
+                 StageOption::flag("landmarks-voxels", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels"),
                  {"landmarks-dirlab", "START,END", "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels", false},
                  {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false},
                  {"phase-landmarks", "F1,F2,..", "a run through phases (simulate --target-labels P1,..,PN): landmark pairs start -> phase k "
                                                  "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase", false},
-                 {"frame-labels", "", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)", false},
-                 {"frame-ct", "", "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)", false},
-                 {"frame-step", "N", "--frame-labels / --frame-ct: every N-th frame only, and the last (default 1: every frame; 2-4 s a frame on sample_ct)", false},
+                 StageOption::flag("frame-labels", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)"),
+                 StageOption::flag("frame-ct", "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)"),
+                 StageOption::integer("frame-step", "N", "--frame-labels / --frame-ct: every N-th frame only, and the last (1: every frame; 2-4 s a frame on sample_ct)", 1, 1, 1000000),
                  {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
                  {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
@@ -93,13 +93,7 @@ int main(int argc, char** argv) {
                            {}, ctx.has("frame-labels"), ctx.has("frame-ct"), state_field};
       if (rq.frame_labels || rq.frame_ct) {
         if (simdir.empty()) throw UsageError(std::string(rq.frame_labels ? "--frame-labels" : "--frame-ct") + " needs --sim DIR (its frames)");
-        std::size_t step = 1;
-        if (ctx.has("frame-step")) {
-          const double v = parse_number_list("frame-step", ctx.arg("frame-step"), 1)[0];
-          if (v < 1 || v != std::floor(v)) throw UsageError("--frame-step: give a whole number of frames (1 or more)");
-          step = std::size_t(v);
-        }
-        rq.frames = simulation_frames(fs::path(simdir) / "frames", step);
+        rq.frames = simulation_frames(fs::path(simdir) / "frames", std::size_t(ctx.integer("frame-step")));
         fs::create_directories(ctx.output("frames"));
       }
       ExportSink out;

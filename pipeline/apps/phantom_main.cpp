@@ -43,19 +43,16 @@ int main(int argc, char** argv) {
     spec.ap_hysteresis = r.number("ap_hysteresis", spec.ap_hysteresis, Range::closed(0, 1),
                                   "--phases: AP leads SI on the way in and lags on the way out by this fraction");
   };
-  def.options = {{"seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
-                                   "(overriding --params)", false},
-                 {"phases", "N", "a breathing cycle of N phases (2-20) instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
-                                 "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", false},
+  def.options = {StageOption::integer("seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
+                                                   "(overriding --params)", nullptr, 0, 1099511627776L),
+                 StageOption::integer("phases", "N", "a breathing cycle of N phases instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
+                                                     "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", nullptr, 2, 20),
                  {"four-d", "FORMATS", "with --phases, the phases as one 4-D CT too: nifti (DIR/phases/ct_4d.nii.gz), dicom (DIR/phases/dicom_4d/: one "
                                        "series per phase, one study and frame of reference, the phase in (0020,0100) and the series description) "
                                        "or nifti,dicom", false}};
   def.run = [&](StageContext& ctx) {
     if (ctx.has("seed")) {
-      const auto v = parse_number_list("seed", ctx.arg("seed"));
-      if (v.size() != 1 || v[0] < 0 || v[0] != std::floor(v[0]) || v[0] > 1099511627776.0)
-        throw UsageError("--seed: '" + ctx.arg("seed") + "' is not a non-negative integer");
-      spec = seg::vary_patient(spec, std::uint64_t(v[0]));
+      spec = seg::vary_patient(spec, std::uint64_t(ctx.integer("seed")));
     }
     seg::ThoraxPhantom ph(spec);
     if (!ph.ball_in_lung(spec.tumor_centre_mm, spec.tumor_radius_mm))
@@ -74,9 +71,7 @@ int main(int argc, char** argv) {
       }
     }
     if (ctx.has("phases")) {
-      const auto v = parse_number_list("phases", ctx.arg("phases"));
-      if (v.size() != 1 || v[0] != std::floor(v[0]) || v[0] < 2 || v[0] > 20) throw UsageError("--phases: give an integer from 2 to 20");
-      const int n = int(v[0]);
+      const int n = int(ctx.integer("phases"));
       std::filesystem::create_directories(ctx.out / "phases");
       std::string table = "# lungmps-phantom --phases: amplitude of each motion component (0 exhale, 1 inhale) and the true tumor centre (mm, LPS)\n"
                           "phase,lr,ap,si,tumor_x_mm,tumor_y_mm,tumor_z_mm\n";

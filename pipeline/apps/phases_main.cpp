@@ -17,13 +17,10 @@ namespace {
 seg::PhaseScan ordered_scan(const StageContext& ctx, std::size_t* first) {
   const std::string path = ctx.arg("ct4d");
   auto scan = seg::scan_phases(path);
-  *first = 0;
-  if (ctx.has("first")) {
-    const auto v = parse_number_list("first", ctx.arg("first"), 1)[0];
-    if (v < 0 || v != double(long(v)) || v >= double(scan.phases.size()))
-      throw UsageError("--first: " + ctx.arg("first") + " is not a phase of " + path + " (0 to " + std::to_string(scan.phases.size() - 1) + ")");
-    *first = std::size_t(v);
-  }
+  const long k = ctx.integer("first");
+  if (std::size_t(k) >= scan.phases.size())
+    throw UsageError("--first: " + std::to_string(k) + " is not a phase of " + path + " (0 to " + std::to_string(scan.phases.size() - 1) + ")");
+  *first = std::size_t(k);
   return scan;
 }
 
@@ -47,9 +44,9 @@ int main(int argc, char** argv) {
       "the series description, (0018,1060) trigger time). --first K starts the cycle at phase K (e.g. end-exhale, T50, when the\n"
       "scanner's phase 0 is end-inhale). --count and --list answer on stdout without a run.";
   def.options = {{"ct4d", "PATH", "a 4-D .nii/.nii.gz/.mha/.nrrd volume, or a DICOM folder holding one series per phase", true},
-                 {"first", "K", "the phase (0-based, in the file's order) the cycle starts from (default 0)", false},
-                 {"count", "", "print the number of phases and exit (nothing written; for make and Snakemake)", false},
-                 {"list", "", "print the phases in the run's order (index, ordering value, source) and exit", false}};
+                 StageOption::integer("first", "K", "the phase (0-based, in the file's order) the cycle starts from", 0, 0, 1000000),
+                 StageOption::flag("count", "print the number of phases and exit (nothing written; for make and Snakemake)"),
+                 StageOption::flag("list", "print the phases in the run's order (index, ordering value, source) and exit")};
   def.query_flags = {"count", "list"};
   def.query = [&](StageContext& ctx) {
     std::size_t first = 0;

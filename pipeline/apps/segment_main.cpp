@@ -26,11 +26,11 @@ int main(int argc, char** argv) {
                  {"labels", "FILE", "a lung label map instead of a CT (e.g. Learn2Reg's masks): checked and written as the stage's labels, both "
                                     "lungs given as one label split into right (1) and left (2) by their bodies", false},
                  {"series", "UID", "pick one series of a DICOM folder that holds several", false},
-                 {"tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", false},
+                 StageOption::numbers("tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", 3, Range::any()),
                  {"tumor-mask", "FILE", "a tumor mask, resampled into the CT frame", false},
                  {"tumor-rtstruct", "FILE", "the tumor from a DICOM RTSTRUCT drawn on this CT (its contours rasterised into the CT's grid; the Frame of Reference must be the CT's)", false},
                  {"roi", "NAME", "the RTSTRUCT's ROI to take as the tumor (default: the only ROI, or the only one named *GTV*)", false},
-                 {"overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", false}};
+                 StageOption::numbers("overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", 3, Range::any())};
   def.read_params = [&](ConfigReader& r) { p = seg::read_segment_params(r); };
   def.run = [&](StageContext& ctx) {
     if (ctx.has("ct") == ctx.has("labels")) throw UsageError("give --ct PATH or --labels FILE (one of them)");
@@ -60,7 +60,7 @@ int main(int argc, char** argv) {
 
     std::optional<Vec3d> seed;
     if (ctx.has("tumor-seed")) {
-      const auto v = parse_number_list("tumor-seed", ctx.arg("tumor-seed"), 3);
+      const auto v = ctx.numbers("tumor-seed");
       seed = Vec3d{v[0], v[1], v[2]};
     }
     LabelVolume tumor_mask;
@@ -110,7 +110,7 @@ int main(int argc, char** argv) {
       if (rep.contains("tumor")) centre = rep["tumor"]["centroid_mm"].get<Vec3d>();
       else if (rep.contains("right_lung")) centre = rep["right_lung"]["centroid_mm"].get<Vec3d>();
       if (ctx.has("overview-at")) {
-        const auto v = parse_number_list("overview-at", ctx.arg("overview-at"), 3);
+        const auto v = ctx.numbers("overview-at");
         centre = {v[0], v[1], v[2]};
       }
       const auto img = ct_label_montage(&ct, &res.labels, centre, std::min(1.0, g.spacing[0]));

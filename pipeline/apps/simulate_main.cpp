@@ -77,22 +77,24 @@ int main(int argc, char** argv) {
       "A checkpoint is kept; --resume continues a killed run to the same final state.";
   def.options = {{"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
                  {"scene", "FILE", "scene JSON (schema_version 1)", true},
-                 {"max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", false},
-                 {"resume", "", "continue from DIR/checkpoint.bin", false},
+                 StageOption::integer("max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", nullptr, 1,
+                                      1000000000000L),
+                 StageOption::flag("resume", "continue from DIR/checkpoint.bin"),
                  {"target-labels", "FILE[,..]", "end-state label map for target_surface loads (each label pulled to its own surface); several, "
                                                 "comma-separated: the phases the target passes through in order, the last the end (a breathing cycle)", false},
                  {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
-                 {"fixed-threads", "", "every step on all --threads (default: the team size is chosen by measurement, one thread "
-                                       "where a busy machine makes the full team slower; the results are the same bits either way)", false},
+                 StageOption::flag("fixed-threads", "every step on all --threads (default: the team size is chosen by measurement, one thread "
+                                                    "where a busy machine makes the full team slower; the results are the same bits either way)"),
                  {"target-displacement", "FILE", "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement constraints", false},
                  {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
-                 {"pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (default, the widest this CPU runs), avx512, avx2, base", false},
-                 {"parts", "", "print the registry's formulations, integrators, loads and constraints a scene may name (a Markdown table) and exit", false}};
+                 StageOption::choice("pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (the widest this CPU runs), avx512, avx2, base",
+                                     "auto", {"auto", "avx512", "avx2", "base"}),
+                 StageOption::flag("parts", "print the registry's formulations, integrators, loads and constraints a scene may name (a Markdown table) and exit")};
   def.query_flags = {"parts"};
   def.query = [](StageContext&) { std::cout << solver::parts_table(); };
   def.run = [&](StageContext& ctx) {
     const std::string pp = ctx.arg("particles"), sp = ctx.arg("scene");
-    if (ctx.has("pair-kernels")) set_pair_kernel_isa(ctx.arg("pair-kernels"));
+    set_pair_kernel_isa(ctx.text("pair-kernels"));
     ctx.add_input("particles", pp);
     ctx.add_input("scene", sp);
     // (the checkpoint identifies its run by these two hashes)
@@ -179,12 +181,7 @@ int main(int argc, char** argv) {
       }
     }
     fs::create_directories(ctx.output("frames"));
-    long max_steps = -1;
-    if (ctx.has("max-steps")) {
-      const double m = parse_number_list("max-steps", ctx.arg("max-steps"), 1)[0];
-      if (!(m >= 1 && m <= 1e12 && m == std::floor(m))) throw UsageError("--max-steps: must be a whole number >= 1, not " + ctx.arg("max-steps"));
-      max_steps = long(m);
-    }
+    const long max_steps = ctx.has("max-steps") ? ctx.integer("max-steps") : -1;
     auto checkpoint = [&]() {
       const auto b = solver::frame_checkpoint(sim.save(), drv.to_json().dump());
       write_atomic(ckpt, [&](const std::string& t) {

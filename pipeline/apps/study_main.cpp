@@ -14,11 +14,11 @@ int main(int argc, char** argv) {
   def.summary = "error against run time of verification cases, real runs and cohorts";
   def.description =
       "Error against run time of a verification case (--case) at several resolutions:\n"
-      "  creep_b     the Kelvin-Voigt bar of solver-spec 7d case B (lung values) against its series solution;\n"
+      "  creep_b     the Kelvin-Voigt bar of docs/solver.md 7d case B (lung values) against its series solution;\n"
       "              resolutions: particles along L (default 10,14,20,28); one curve per --integrators\n"
-      "  bar         the uniaxial bar of spec 7a, static; resolutions: particles across (default 5,9,13,17);\n"
+      "  bar         the uniaxial bar of solver.md 7a, static; resolutions: particles across (default 5,9,13,17);\n"
       "              one curve per --formulations and quantity (end displacement, width change)\n"
-      "  cantilever  the 3-D beam of spec 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
+      "  cantilever  the 3-D beam of solver.md 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
       "  free_bar    MphElastic's example, a free-free bar in its first bending mode, against Euler-Bernoulli (the peer: +0.54 %\n"
       "              at 5 across); resolutions: particles across (default 5,10)\n"
       "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
@@ -26,24 +26,23 @@ int main(int argc, char** argv) {
       "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
       "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {{"case", "NAME", "creep_b (default), bar, cantilever, free_bar, runs or cohort", false},
+  def.options = {StageOption::choice("case", "NAME", "the study", "creep_b", {"creep_b", "bar", "cantilever", "free_bar", "runs", "cohort"}),
                  {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
-                 {"resolutions", "N1,N2,..", "see above", false},
+                 StageOption::integers("resolutions", "N1,N2,..", "see above", 4, 100000),
                  {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
                  {"formulations", "F1,F2,..", "bar, cantilever, free_bar: default mps_song,tl_corrected (also tl_linear, tl_quadratic)", false}};
   def.run = [&](StageContext& ctx) {
-    const std::string cs = ctx.arg_or("case", "creep_b");
-    if (cs != "creep_b" && cs != "bar" && cs != "cantilever" && cs != "free_bar" && cs != "runs" && cs != "cohort")
-      throw UsageError("--case: '" + cs + "' is not known (known: creep_b, bar, cantilever, free_bar, runs, cohort)");
+    const std::string cs = ctx.text("case");
     if (cs == "runs" || cs == "cohort") {
       (cs == "runs" ? run_runs_case : run_cohort_case)(ctx);
       return;
     }
     std::vector<int> res;
-    const char* def_res = cs == "creep_b" ? "10,14,20,28" : cs == "bar" ? "5,9,13,17" : cs == "free_bar" ? "5,10" : "6,10,14,20";
-    for (double v : parse_number_list("resolutions", ctx.arg_or("resolutions", def_res)))
-      if (v >= 4 && v == std::floor(v)) res.push_back(int(v));
-      else throw UsageError("--resolutions: " + std::to_string(v) + " is not an integer of at least 4");
+    const std::vector<long> def_res = cs == "creep_b" ? std::vector<long>{10, 14, 20, 28}
+                                      : cs == "bar"   ? std::vector<long>{5, 9, 13, 17}
+                                      : cs == "free_bar" ? std::vector<long>{5, 10}
+                                                         : std::vector<long>{6, 10, 14, 20};
+    for (long v : ctx.has("resolutions") ? ctx.integers("resolutions") : def_res) res.push_back(int(v));
     if (cs != "creep_b") {
       run_formulation_case(ctx, cs, res);
       return;

@@ -25,29 +25,30 @@ int main(int argc, char** argv) {
       "A particle's label is the label at its lattice cell centre (--label-rule centre, default) or the most\n"
       "frequent label among the voxels in its cell (--label-rule majority). Normals come from the gradient of\n"
       "the smoothed signed distance of the kept mask. Markers are stored as interpolation weights.";
+  using O = StageOption;
   def.options = {{"labels", "FILE", "label map (NIfTI, MetaImage, NRRD; lungmps-segment's labels.nii.gz)", true},
-                 {"spacing-mm", "S", "lattice spacing in mm (default 5)", false},
-                 {"keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", false},
-                 {"label-rule", "RULE", "centre (default) or majority", false},
+                 O::number("spacing-mm", "S", "lattice spacing in mm", 5, Range::positive()),
+                 O::integers("keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", 1, 255),
+                 O::choice("label-rule", "RULE", "a particle's label: the label at its cell centre, or the most frequent in its cell", "centre",
+                           {"centre", "majority"}),
                  {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
                  {"open", "SIDES", "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles there are marked open (surface = 2) and get no surface load or pull", false},
-                 {"image-border", "open|closed", "tissue reaching the edge of the image: open (default; the scan cut it: surface = 2, no surface load or pull) or closed (an ordinary surface)", false},
-                 {"open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", false},
-                 {"drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all; default 0)", false},
+                 O::choice("image-border", "open|closed", "tissue reaching the edge of the image: open (the scan cut it: surface = 2, no surface load or pull) or closed (an ordinary surface)",
+                           "open", {"open", "closed"}),
+                 O::number("open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", nullptr, Range::positive()),
+                 O::integer("drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all)", 0, 0, 3),
                  {"ct", "PATH", "the start CT the labels came from (DICOM folder or volume): each particle gets its cell's HU (point array hu; the CT smoothed over half a spacing), for a scene material's ct_stiffness_exponent", false},
-                 {"superior", "auto|+z|-z", "which way the patient's superior lies: auto (default: +z, as LPS says, unless the lungs' apex and base domes both say -z: then -z with a warning), +z or -z; a scene's top and bottom, and --open superior/inferior, follow it", false},
-                 {"allow-upsample", "", "allow a spacing finer than the voxels", false},
-                 {"max-particles", "N", "allow more than 20 million particles, up to N", false}};
+                 O::choice("superior", "auto|+z|-z", "which way the patient's superior lies: auto (+z, as LPS says, unless the lungs' apex and base domes both say -z: then -z with a warning), +z or -z; a scene's top and bottom, and --open superior/inferior, follow it",
+                           "auto", {"auto", "+z", "-z"}),
+                 O::flag("allow-upsample", "allow a spacing finer than the voxels"),
+                 O::integer("max-particles", "N", "the most particles a run may make (raise it for a finer lattice)", 20000000, 1, 4000000000L)};
   def.run = [&](StageContext& ctx) {
     const std::string lp = ctx.arg("labels");
     ctx.add_input("labels", lp);
     VoxelizeOptions opt;
-    opt.spacing_mm = parse_number_list("spacing-mm", ctx.arg_or("spacing-mm", "5"), 1)[0];
-    if (!(opt.spacing_mm > 0)) throw UsageError("--spacing-mm must be positive");
-    const std::string rule = ctx.arg_or("label-rule", "centre");
-    if (rule == "centre") opt.rule = LabelRule::centre;
-    else if (rule == "majority") opt.rule = LabelRule::majority;
-    else throw UsageError("--label-rule '" + rule + "' is not known (known: centre, majority)");
+    opt.spacing_mm = ctx.number("spacing-mm");
+    const std::string rule = ctx.text("label-rule");
+    opt.rule = rule == "majority" ? LabelRule::majority : LabelRule::centre;
     if (ctx.has("open")) {
       std::string list = ctx.arg("open");
       std::size_t p0 = 0;
@@ -65,21 +66,12 @@ int main(int argc, char** argv) {
         p0 = p1 + 1;
       }
     }
-    if (ctx.has("image-border")) {
-      const std::string b = ctx.arg("image-border");
-      if (b != "open" && b != "closed") throw UsageError("--image-border " + b + ": give open or closed");
-      opt.border_open = b == "open";
-    }
+    opt.border_open = ctx.text("image-border") == "open";
     if (ctx.has("open-depth-mm")) {
       if (!ctx.has("open")) throw UsageError("--open-depth-mm needs --open");
-      opt.open_depth_mm = parse_number_list("open-depth-mm", ctx.arg("open-depth-mm"), 1)[0];
-      if (!(opt.open_depth_mm > 0)) throw UsageError("--open-depth-mm must be positive");
+      opt.open_depth_mm = ctx.number("open-depth-mm");
     }
-    if (ctx.has("drop-thin")) {
-      const double t = parse_number_list("drop-thin", ctx.arg("drop-thin"), 1)[0];
-      if (!(t == 0 || t == 1 || t == 2 || t == 3)) throw UsageError("--drop-thin must be 0, 1, 2 or 3");
-      opt.thin_axes = int(t);
-    }
+    opt.thin_axes = int(ctx.integer("drop-thin"));
     const auto labels = seg::read_labels(lp);
     const auto& g = labels.grid;
     std::vector<std::size_t> count(256, 0);
@@ -88,8 +80,7 @@ int main(int argc, char** argv) {
     for (int l = 1; l < 256; ++l)
       if (count[std::size_t(l)]) present += (present.empty() ? "" : ",") + std::to_string(l);
     if (ctx.has("keep")) {
-      for (double k : parse_number_list("keep", ctx.arg("keep"))) {
-        if (k < 1 || k > 255 || k != std::floor(k)) throw UsageError("--keep: " + std::to_string(k) + " is not a label (1..255)");
+      for (long k : ctx.integers("keep")) {
         if (!count[std::size_t(k)])
           throw UsageError("--keep: label " + std::to_string(int(k)) + " is absent from " + lp + " (present: " +
                            (present.empty() ? "none" : present) + ")");
@@ -98,7 +89,7 @@ int main(int argc, char** argv) {
     }
     // The frame is checked, not trusted (seg::check_frame): left/right from the lungs' centroids,
     // superior from their apex and base.
-    const auto fc = seg::check_frame(labels, ctx.arg_or("superior", "auto"), lp, [&](const std::string& m) { ctx.log.warn(m); });
+    const auto fc = seg::check_frame(labels, ctx.text("superior"), lp, [&](const std::string& m) { ctx.log.warn(m); });
     const double superior_z = fc.superior_z;
     const nlohmann::json frame_check = fc.record;
     nlohmann::json hu_summary = nullptr;
@@ -118,8 +109,7 @@ int main(int argc, char** argv) {
     if (!kept_vox) throw InputError(lp + ": the kept labels are empty (present: " + (present.empty() ? "none" : present) + ")");
     const double kept_ml = double(kept_vox) * g.voxel_volume_mm3() / 1000.0;
     const double expected = kept_ml * 1000.0 / std::pow(opt.spacing_mm, 3);
-    double max_particles = 20e6;
-    if (ctx.has("max-particles")) max_particles = parse_number_list("max-particles", ctx.arg("max-particles"), 1)[0];
+    const double max_particles = double(ctx.integer("max-particles"));
     if (expected > max_particles)
       throw UsageError("about " + std::to_string(long(expected)) + " particles at " + std::to_string(opt.spacing_mm) +
                        " mm exceed the limit of " + std::to_string(long(max_particles)) + " (raise it with --max-particles N)");

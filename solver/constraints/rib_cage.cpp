@@ -1,4 +1,4 @@
-// rib_cage (spec 9): after each drift the LR and AP displacement of the region's (surface)
+// rib_cage (solver.md 9): after each drift the LR and AP displacement of the region's (surface)
 // particles is clamped, |u_x| <= lr_mm and |u_y| <= ap_mm, and the velocity component that points
 // further out is zeroed; SI is free. No penalty forces, so dt is unaffected. The projection is not
 // energy-neutral: the work of the last forces over the position correction is booked as

@@ -1,5 +1,5 @@
 // relax: dynamic relaxation to the static equilibrium under the loads at their final value
-// (Papadrakakis 1981; spec 6.2): damped symplectic steps v <- ((1 - c dt/2) v + dt a) / (1 + c dt/2),
+// (Papadrakakis 1981; solver.md 6.2): damped symplectic steps v <- ((1 - c dt/2) v + dt a) / (1 + c dt/2),
 // c = 2 omega_min with omega_min^2 from the Rayleigh quotient of the last increment,
 // -dx.df / dx.M dx, until the residual force falls below `tolerance` x the load (or max_steps).
 // It does not advance time: every step is at the end time.
@@ -40,7 +40,7 @@ class Relax final : public Integrator {
 };
 
 void Relax::step(Simulation& sim) {
-  // Dynamic relaxation with adaptive viscous damping (Papadrakakis 1981; spec 6.2): the loads at
+  // Dynamic relaxation with adaptive viscous damping (Papadrakakis 1981; solver.md 6.2): the loads at
   // their final value, damped symplectic steps v <- ((1 - c dt/2) v + dt a) / (1 + c dt/2), and
   // c = 2 omega_min with omega_min^2 from the Rayleigh quotient of the last increment,
   // -dx.df / dx.M dx. (Kinetic damping, zeroing velocities at kinetic-energy peaks, pumps energy

@@ -1,5 +1,5 @@
 // rk4: classical fourth-order Runge-Kutta on (x, v, q, w), quaternions renormalised at every stage
-// (spec 1.3 item 8); the viscosity explicit. Its limits: dt <= 2 sqrt(2) / omega_max (elastic) and
+// (solver.md 1.3 item 8); the viscosity explicit. Its limits: dt <= 2 sqrt(2) / omega_max (elastic) and
 // dt <= 2.785 / rate (viscous, the real-axis reach of RK4's stability region).
 #include <cmath>
 
@@ -19,7 +19,7 @@ class Rk4 final : public Integrator {
 };
 
 void Rk4::step(Simulation& sim) {
-  // Classical RK4 on (x, v, q, w); quaternions renormalised at every stage (spec 1.3 item 8).
+  // Classical RK4 on (x, v, q, w); quaternions renormalised at every stage (solver.md 1.3 item 8).
   const double dt = sim.dt_info().dt_s;
   const State y0 = sim.state();
   const Model& m = sim.model();

@@ -4,7 +4,7 @@
 // profile, f_i(t) = s(t) F_i. A body force keeps only its acceleration, F_i = m_i a: no per-particle
 // forces for a load on every particle.
 //
-// NodalBasis gives them consistent nodal forces (spec 4.5): for a uniform stress sigma,
+// NodalBasis gives them consistent nodal forces (solver.md 4.5): for a uniform stress sigma,
 // F_i = -f_int_i(eps) of the uniform strain eps = C^-1 sigma of the same particles with one
 // material, so that the uniform state is in exact discrete equilibrium with the load (the patch
 // test) for either formulation. For sigma = I these are the nodal area vectors A_i of a unit

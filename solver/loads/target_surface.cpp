@@ -314,31 +314,44 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
   return tl;
 }
 
-void TargetSurfaceLoad::add_forces(const Model&, const State& s, double t, double scale, Forces& f) const {
+const TargetSurfaceLoad::PullCache& TargetSurfaceLoad::pulls(const State& s, double t, double scale) const {
+  PullCache& c = cache_;
+  if (c.valid && c.t == t && c.scale == scale && c.x == s.x && c.y == s.y && c.z == s.z) return c;
   const double k = target_stiffness(*this, t, scale);
-  if (k == 0) return;
-  if (relief_on > 0) update_relief(*this, s);
-  const double at = profile.factor(t);
-  // Each entry is a different particle: the entries run side by side.
+  c.f.assign(3 * idx.size(), 0.0);
+  c.on.assign(idx.size(), 0);
+  if (k != 0) {
+    if (relief_on > 0) update_relief(*this, s);
+    const double at = profile.factor(t);
+    // Each entry is a different particle: the entries run side by side.
+    for_each_particle(idx.size(), [&](std::size_t q) { c.on[q] = target_pull(*this, q, s, at, k, &c.f[3 * q]); });
+  }
+  c.t = t;
+  c.scale = scale;
+  c.x = s.x;
+  c.y = s.y;
+  c.z = s.z;
+  c.valid = true;
+  return c;
+}
+
+void TargetSurfaceLoad::add_forces(const Model&, const State& s, double t, double scale, Forces& f) const {
+  const PullCache& c = pulls(s, t, scale);
   for_each_particle(idx.size(), [&](std::size_t q) {
-    double fp[3];
-    if (!target_pull(*this, q, s, at, k, fp)) return;
+    if (!c.on[q]) return;
     const auto i = idx[q];
-    f.fx[i] += fp[0];
-    f.fy[i] += fp[1];
-    f.fz[i] += fp[2];
+    f.fx[i] += c.f[3 * q];
+    f.fy[i] += c.f[3 * q + 1];
+    f.fz[i] += c.f[3 * q + 2];
   });
 }
 
 double TargetSurfaceLoad::power(const Model&, const State& s, double t, double scale) const {
-  const double k = target_stiffness(*this, t, scale);
-  if (relief_on > 0) update_relief(*this, s);
-  const double at = profile.factor(t);
+  const PullCache& c = pulls(s, t, scale);
   return sum_over_particles(idx.size(), [&](std::size_t q) {
-    double fp[3];
-    if (!target_pull(*this, q, s, at, k, fp)) return 0.0;
+    if (!c.on[q]) return 0.0;
     const auto i = idx[q];
-    return fp[0] * s.vx[i] + fp[1] * s.vy[i] + fp[2] * s.vz[i];
+    return c.f[3 * q] * s.vx[i] + c.f[3 * q + 1] * s.vy[i] + c.f[3 * q + 2] * s.vz[i];
   });
 }
 

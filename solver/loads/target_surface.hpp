@@ -108,6 +108,21 @@ class TargetSurfaceLoad final : public Load {
   std::vector<std::uint32_t> nb_index;
   std::vector<float> nb_inv_r02;
   mutable std::vector<double> relief;
+
+ private:
+  // The pulls of the last state evaluated: the power at the end of a step and the forces at the
+  // start of the next see the same positions, time and scale, so the second reads what the first
+  // computed (the same numbers, half the field lookups). Keyed by every input: t, scale and all
+  // positions (a pull reads its particle's, the relief its neighbours').
+  struct PullCache {
+    bool valid = false;
+    double t = 0, scale = 0;
+    std::vector<double> x, y, z;
+    std::vector<double> f;         // 3 per entry
+    std::vector<std::uint8_t> on;  // 1 where the pull acts
+  };
+  mutable PullCache cache_;
+  const PullCache& pulls(const State& s, double t, double scale) const;
 };
 
 // target_surface loads at a state: how many particles they hold, how many the pull acts on, and

@@ -16,6 +16,7 @@
 #include "segmentation/metrics.hpp"
 #include "segmentation/segment_lungs.hpp"
 #include "test_env.hpp"
+#include "shared_runs.hpp"
 
 using namespace lungmps;
 using namespace lungmps::seg;
@@ -39,12 +40,10 @@ CtVolume small_ct(std::size_t phase) {
 }
 }  // namespace
 
+// The TCIA series segmented with --tumor-seed 45,200,-201 (the shared run tcia_seed).
 TEST(SegmentRealData, TciaDicomLungsAirwaysAndTumorFromSeed) {
   LUNGMPS_REQUIRE_SHARED("tcia-lung-dx-a0001/dicom");
-  const auto out = test::scratch("tcia");
-  const std::string cmd = segment_bin() + " --ct " + (test::shared_data() / "tcia-lung-dx-a0001/dicom").string() +
-                          " --tumor-seed 45,200,-201 --out " + out.string() + " 2>" + (out / "stderr.txt").string();
-  ASSERT_EQ(test::run(cmd), 0) << cmd;
+  const auto out = test::shared_run("tcia_seed");
   const auto j = read_json(out / "segment.json");
   const auto& L = j["results"]["labels"];
   std::printf("TCIA: right %.0f ml, left %.0f ml, airways %.1f ml, tumor %.1f ml, wall %.1f s\n",
@@ -68,7 +67,6 @@ TEST(SegmentRealData, TciaDicomLungsAirwaysAndTumorFromSeed) {
   for (int a = 0; a < 3; ++a) EXPECT_LT(bb[1][a].get<double>() - bb[0][a].get<double>(), 90.0) << "axis " << a;
   const double seed[3] = {45, 200, -201};
   for (int a = 0; a < 3; ++a) EXPECT_NEAR(L["tumor"]["centroid_mm"][a].get<double>(), seed[a], 30.0) << "axis " << a;
-  fs::remove_all(out);
 }
 
 TEST(SegmentRealData, ElastixRightLungAgainstReferenceMask) {
@@ -351,8 +349,8 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
     GTEST_SKIP() << "plastimatch is not installed (scripts/install-deps.sh installs it)";
   const auto out = test::scratch("rtstruct");
   const auto dicom = test::shared_data() / "tcia-lung-dx-a0001/dicom";
-  ASSERT_EQ(test::run(segment_bin() + " --ct " + dicom.string() + " --tumor-seed 45,200,-201 --out " + (out / "seed").string() + " 2>/dev/null"), 0);
-  const auto seeded = read_labels((out / "seed/labels.nii.gz").string());
+  const auto seed_run = test::shared_run("tcia_seed");  // the series segmented with --tumor-seed 45,200,-201
+  const auto seeded = read_labels((seed_run / "labels.nii.gz").string());
   fs::create_directories(out / "prefix");
   write_labels((out / "prefix/GTV.nii.gz").string(), select_label(seeded, 4));
   ASSERT_EQ(test::run("plastimatch convert --input-prefix " + (out / "prefix").string() + " --referenced-ct " + dicom.string() +
@@ -395,7 +393,7 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
   // series' grid that matches lungmps's own labels (Dice >= 0.99; >= 0.9 asked); lungmps's own
   // reader and rasteriser give back exactly the same voxels.
   const auto bin = [](const char* b) { return (test::bin_dir() / b).string(); };
-  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (out / "seed/labels.nii.gz").string() + " --spacing-mm 8 --out " +
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (seed_run / "labels.nii.gz").string() + " --spacing-mm 8 --out " +
                       (out / "vox").string() + " 2>/dev/null"),
             0);
   ASSERT_EQ(test::run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
@@ -403,7 +401,7 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
                       " 2>/dev/null"),
             0);
   ASSERT_EQ(test::run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
-                      " --start-labels " + (out / "seed/labels.nii.gz").string() + " --start-ct " + dicom.string() + " --out " +
+                      " --start-labels " + (seed_run / "labels.nii.gz").string() + " --start-ct " + dicom.string() + " --out " +
                       (out / "cmp").string() + " 2>/dev/null"),
             0);
   const auto deformed = read_labels((out / "cmp/deformed_start_labels.nii.gz").string());

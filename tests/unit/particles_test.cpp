@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cmath>
+#include <memory>
 #include <set>
 
 #include "particles/error.hpp"
@@ -47,7 +48,7 @@ TEST(Neighbours, InteriorCountsEqualExactLatticeCounts) {
     const std::size_t centre = std::size_t(c + n * (c + n * c));
     EXPECT_EQ(nl.count(centre), exact_count(r)) << "radius " << r;
   }
-  EXPECT_EQ(exact_count(2.1), 32u);  // spec section 2 table
+  EXPECT_EQ(exact_count(2.1), 32u);  // docs/solver.md 2
   EXPECT_EQ(exact_count(3.1), 122u);
 }
 
@@ -356,4 +357,29 @@ TEST(DisplacementField, ReproducesAnAffineFieldAndRefusesFarPoints) {
   }
   Vec3d d;
   EXPECT_FALSE(f.at({100, 100, 100}, &d));
+}
+
+// The field keeps its own copy of the particles (the set it was built from may be gone), a sparse
+// set (two particles 3.5 km apart) gets coarser cells instead of a grid of 8 10^15 cells, and a
+// displacement array of the wrong length is refused naming both counts.
+TEST(DisplacementField, OwnsItsDataAndCopesWithASparseSet) {
+  std::unique_ptr<DisplacementField> f;
+  {
+    ParticleSet ps;
+    ps.spacing_mm = 5;
+    for (const double x : {0.0, 2.0e6}) {
+      ps.x.push_back(x);
+      ps.y.push_back(x);
+      ps.z.push_back(x);
+    }
+    f = std::make_unique<DisplacementField>(ps, std::vector<double>{1, 2, 3, -4, -5, -6});
+    EXPECT_THROW(DisplacementField(ps, std::vector<double>{1, 2, 3}), InputError);
+  }
+  Vec3d d;
+  ASSERT_TRUE(f->at({1, 0, 0}, &d));  // one particle in reach: its displacement
+  EXPECT_DOUBLE_EQ(d[0], 1);
+  EXPECT_DOUBLE_EQ(d[2], 3);
+  ASSERT_TRUE(f->at({2.0e6 - 2, 2.0e6 + 1, 2.0e6}, &d));
+  EXPECT_DOUBLE_EQ(d[1], -5);
+  EXPECT_FALSE(f->at({1.0e6, 1.0e6, 1.0e6}, &d));
 }

@@ -7,6 +7,7 @@
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/csv.hpp"
 #include "pipeline/sha256.hpp"
+#include "pipeline/stage.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;
@@ -53,4 +54,57 @@ TEST(Csv, PointPairsRoundTripAndErrors) {
     EXPECT_NE(std::string(e.what()).find("bad.csv:2"), std::string::npos) << e.what();
   }
   fs::remove_all(dir);
+}
+
+// Typed stage options: a value of the wrong type or out of range is refused naming the option
+// before the body runs; the effective options (defaults included) land in DIR/<stage>.params.json
+// under "options", and that file given back as --params repeats them (the command line wins); a
+// name the stage does not have is refused listing its options.
+TEST(StageOptions, TypedCheckedRecordedAndRepeatedFromTheParamsFile) {
+  const auto out = lungmps::test::scratch("stage-options");
+  StageDef def;
+  def.name = "probe";
+  def.options = {StageOption::number("size-mm", "S", "a size", 5, Range::positive()),
+                 StageOption::integer("count", "N", "a count", 3, 1, 10),
+                 StageOption::numbers("at", "X,Y,Z", "a point", 3, Range::any()),
+                 StageOption::choice("rule", "R", "a rule", "centre", {"centre", "majority"}),
+                 StageOption::flag("loud", "say more")};
+  nlohmann::json seen;
+  def.run = [&](StageContext& ctx) {
+    seen = {{"size", ctx.number("size-mm")}, {"count", ctx.integer("count")}, {"rule", ctx.text("rule")}, {"loud", ctx.has("loud")},
+            {"at", ctx.has("at") ? nlohmann::json(ctx.numbers("at")) : nlohmann::json(nullptr)}};
+  };
+  auto call = [&](std::vector<std::string> a) {
+    a.insert(a.begin(), "lungmps-probe");
+    std::vector<char*> argv;
+    for (auto& s : a) argv.push_back(s.data());
+    seen = nullptr;
+    return run_stage(def, int(argv.size()), argv.data());
+  };
+  const std::string d1 = (out / "a").string(), d2 = (out / "b").string();
+  ASSERT_EQ(call({"--size-mm", "7.5", "--at", "1,2,3", "--loud", "--out", d1}), 0);
+  EXPECT_EQ(seen["size"], 7.5);
+  EXPECT_EQ(seen["count"], 3);  // the default
+  EXPECT_EQ(seen["at"], nlohmann::json({1.0, 2.0, 3.0}));
+  EXPECT_EQ(seen["loud"], true);
+  const auto params = nlohmann::json::parse(lungmps::test::slurp(out / "a/probe.params.json"));
+  EXPECT_EQ(params["options"], nlohmann::json({{"size-mm", 7.5}, {"count", 3}, {"at", {1.0, 2.0, 3.0}}, {"rule", "centre"}, {"loud", true}}));
+  // Given back: the same options; the command line overrides one of them.
+  ASSERT_EQ(call({"--params", (out / "a/probe.params.json").string(), "--count", "4", "--out", d2}), 0);
+  EXPECT_EQ(seen["size"], 7.5);
+  EXPECT_EQ(seen["count"], 4);
+  EXPECT_EQ(seen["loud"], true);
+  // Refused before the body runs, with exit code 1 (usage).
+  for (const auto& bad : std::vector<std::vector<std::string>>{{"--size-mm", "-1"}, {"--size-mm", "five"}, {"--count", "2.5"}, {"--count", "11"},
+                                                              {"--at", "1,2"}, {"--rule", "mean"}}) {
+    auto a = bad;
+    a.push_back("--out");
+    a.push_back((out / "bad").string());
+    EXPECT_EQ(call(a), 1) << bad[0] << " " << bad[1];
+    EXPECT_TRUE(seen.is_null()) << bad[0];
+  }
+  lungmps::test::write_file(out / "p.json", R"({"options": {"size": 2}})");
+  EXPECT_EQ(call({"--params", (out / "p.json").string(), "--out", (out / "bad").string()}), 1);
+  EXPECT_TRUE(seen.is_null());
+  std::filesystem::remove_all(out);
 }

@@ -1,4 +1,4 @@
-// The analytic verification cases of solver-spec.md section 7, with the issue's tolerances.
+// The analytic verification cases of docs/solver.md 7, with the issue's tolerances.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -221,7 +221,7 @@ TEST(SolverValidation, UniaxialBarStatic) {
                 100 * r.lateral_error, r.steps);
     // The issue: 0.5 % / 2 % (tl_corrected), 5 % / 5 % (mps_song). mps_song's lateral contraction,
     // measured between the outermost particle rows of the middle section, is +10.5 % at 9
-    // particles across (its free lateral faces are softer: n < n0 there, spec 7a) and falls with
+    // particles across (its free lateral faces are softer: n < n0 there, solver.md 7a) and falls with
     // resolution (lungmps-study --case bar); asserted at 12 % here so that a regression shows.
     EXPECT_LT(std::fabs(r.axial_error), f == "tl_corrected" ? 0.005 : 0.05);
     EXPECT_LT(std::fabs(r.lateral_error), f == "tl_corrected" ? 0.02 : 0.12);
@@ -533,7 +533,7 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
 
 // (b) Cantilever free oscillation: a 3-D square beam (L = 0.2 m, H = 0.02 m, 10 particles across)
 // clamped at one end, started with the first-mode velocity profile; its first period against
-// Euler-Bernoulli, T = 0.2770 s (spec 7b). The period is twice the time of the first zero crossing
+// Euler-Bernoulli, T = 0.2770 s (solver.md 7b). The period is twice the time of the first zero crossing
 // of the tip displacement.
 // prescribed_displacement: an affine field u = A X on the surface of a sphere; the elastic solution
 // under affine Dirichlet data is the same affine map everywhere (a uniform strain is in equilibrium),
