@@ -7,7 +7,7 @@ THREADS ?= $(JOBS)
 # Extra CMake settings for a fresh build folder (CI: -DLUNGMPS_DEVELOPER=ON, warnings as errors).
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
+.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
 
 all: build
 
@@ -15,6 +15,7 @@ help:
 	@echo "make demo    set up, build, run the whole pipeline on sample_ct/ (results in $(OUT))"
 	@echo "make test    set up, build, run every test (ctest labels: unit, validation, pipeline)"
 	@echo "make test-fast   the unit tests only (the edit-compile-test loop)"
+	@echo "make format  lay the C++ sources out as .clang-format says (checked by the unit tests)"
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
@@ -41,6 +42,10 @@ test: build
 
 test-unit test-validation test-pipeline: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) -L $(subst test-,,$@)
+
+# The C++ sources laid out as .clang-format says (the unit test Style.ClangFormat checks it).
+format:
+	@scripts/check-format.sh --fix
 
 # The edit-compile-test loop: the unit tier (under a minute here).
 test-fast: test-unit

@@ -74,10 +74,11 @@ int main(int argc, char** argv) {
   if (argc > 2 && std::string(argv[1]) == "--stability") {
     // The stiff and extreme cases as a markdown table (docs/stability.md).
     const auto cases = test::stability_suite();
-    std::string md = "# Stiff and extreme cases\n\nWritten by `build/bin/lungmps-bench --stability docs/stability.md` (`make stability`):\n"
-                     "a sphere of radius 5 spacings (515 particles, 5 mm, mps_song) under outward traction, Lame error of the\n"
-                     "interior u_r/r for the static (relax) cases. Each case runs stable, is refused before it starts, or is\n"
-                     "stopped with a message that names the step and the quantity; no NaN reaches an output.\n\n";
+    std::string md =
+        "# Stiff and extreme cases\n\nWritten by `build/bin/lungmps-bench --stability docs/stability.md` (`make stability`):\n"
+        "a sphere of radius 5 spacings (515 particles, 5 mm, mps_song) under outward traction, Lame error of the\n"
+        "interior u_r/r for the static (relax) cases. Each case runs stable, is refused before it starts, or is\n"
+        "stopped with a message that names the step and the quantity; no NaN reaches an output.\n\n";
     md += test::stability_table(cases);
     std::ofstream(argv[2]) << md;
     std::printf("%s", md.c_str());
@@ -88,10 +89,8 @@ int main(int argc, char** argv) {
   std::string csv = "bench.csv", only;
   for (int a = 1; a < argc; ++a) {
     const std::string arg = argv[a];
-    if (arg == "--only" && a + 1 < argc)
-      only = argv[++a];
-    else if (!arg.empty() && arg[0] != '-')
-      csv = arg;
+    if (arg == "--only" && a + 1 < argc) only = argv[++a];
+    else if (!arg.empty() && arg[0] != '-') csv = arg;
     else {
       std::fprintf(stderr, "lungmps-bench: unknown option %s (usage: lungmps-bench [CSV] [--only TEXT])\n", arg.c_str());
       return 2;
@@ -107,7 +106,8 @@ int main(int argc, char** argv) {
                 r.pairs_per_s, r.bytes, r.peak_bytes);
     std::fflush(stdout);
   };
-  std::printf("%-46s %9s %3s %10s %12s %12s %8s %8s\n", "case", "particles", "thr", "steps/s", "part-steps/s", "pairs/s", "B/part", "peak B/p");
+  std::printf("%-46s %9s %3s %10s %12s %12s %8s %8s\n", "case", "particles", "thr", "steps/s", "part-steps/s", "pairs/s", "B/part",
+              "peak B/p");
   const int sizes[] = {22, 46, 100};  // 10.6 k, 97 k, 1 M particles
   for (int side : sizes) {
     const auto ps = test::block(side, side, side, 5.0);
@@ -153,7 +153,8 @@ int main(int argc, char** argv) {
       for (int k = 0; k < 10; ++k) sim.step();
       const double sps = 10 / secs(a, Clock::now());
       const auto mem = probe.per_particle(sim.model().n);
-      report({label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().pairs.pairs()), mem.first, mem.second});
+      report(
+          {label, sim.model().n, maxt, sps, sps * double(sim.model().n), sps * double(sim.model().pairs.pairs()), mem.first, mem.second});
     };
     for (double kappa : {0.0, 0.013})
       time_scene(std::string("mps_song symplectic_euler viscosity ") + (kappa > 0 ? "on" : "off (not built)"),
@@ -179,7 +180,7 @@ int main(int argc, char** argv) {
           volatile double x = 1;
           while (!stop.load(std::memory_order_relaxed)) x = x * 1.0000001 + 1e-9;
         });
-      for (int t : {1, maxt, 0}) {  // 0: the tuner, from all threads
+      for (int t : {1, maxt, 0}) {          // 0: the tuner, from all threads
         omp_set_num_threads(t ? t : maxt);  // before the set-up: the pair loop's slabs are cut for it
         Simulation sim(ps, test::scene(scene_for("mps_song", "symplectic_euler", 0, 0)));
         sim.thread_tuner().set_enabled(t == 0);

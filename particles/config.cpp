@@ -44,8 +44,7 @@ const nlohmann::json& empty_object() {
 
 ConfigReader::ConfigReader(const nlohmann::json& doc, std::string source) : sh_(std::make_shared<Shared>()) {
   sh_->source = std::move(source);
-  if (!doc.is_object() && !doc.is_null())
-    throw UsageError(sh_->source + ": the top level must be a JSON object");
+  if (!doc.is_object() && !doc.is_null()) throw UsageError(sh_->source + ": the top level must be a JSON object");
   // The reader owns its document: a temporary may be passed.
   sh_->doc = doc.is_null() ? nlohmann::json::object() : doc;
   obj_ = &sh_->doc;
@@ -85,13 +84,9 @@ std::string ConfigReader::where(const std::string& key) const {
   return sh_->source + ": " + sh_->prefix + (p.empty() ? key : (key.empty() ? p : p + "." + key));
 }
 
-void ConfigReader::fail(const std::string& key, const std::string& what) const {
-  throw UsageError(where(key) + " " + what);
-}
+void ConfigReader::fail(const std::string& key, const std::string& what) const { throw UsageError(where(key) + " " + what); }
 
-nlohmann::json& ConfigReader::eff_node() const {
-  return sh_->effective[nlohmann::json::json_pointer(path_)];
-}
+nlohmann::json& ConfigReader::eff_node() const { return sh_->effective[nlohmann::json::json_pointer(path_)]; }
 
 const nlohmann::json* ConfigReader::get(const std::string& key) {
   read_.push_back(key);
@@ -100,8 +95,7 @@ const nlohmann::json* ConfigReader::get(const std::string& key) {
   return &*it;
 }
 
-void ConfigReader::record(const std::string& key, const nlohmann::json& value, const std::string& type,
-                          const std::string& help) {
+void ConfigReader::record(const std::string& key, const nlohmann::json& value, const std::string& type, const std::string& help) {
   eff_node()[key] = value;
   std::string p = where(key);
   p = p.substr(sh_->source.size() + 2 + sh_->prefix.size());
@@ -131,9 +125,7 @@ long ConfigReader::integer(const std::string& key, long def, long lo, long hi, c
   if (v) {
     if (!v->is_number_integer()) fail(key, "must be an integer, got " + v->dump());
     x = v->get<long>();
-    if (x < lo || x > hi)
-      fail(key, "= " + std::to_string(x) + " is out of range [" + std::to_string(lo) + ", " +
-                    std::to_string(hi) + "]");
+    if (x < lo || x > hi) fail(key, "= " + std::to_string(x) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
   record(key, x, "integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", help);
   return x;
@@ -150,8 +142,8 @@ bool ConfigReader::boolean(const std::string& key, bool def, const std::string& 
   return x;
 }
 
-std::string ConfigReader::choice(const std::string& key, const std::string& def,
-                                 const std::vector<std::string>& choices, const std::string& help) {
+std::string ConfigReader::choice(const std::string& key, const std::string& def, const std::vector<std::string>& choices,
+                                 const std::string& help) {
   const auto* v = get(key);
   std::string x = def;
   if (v) {
@@ -180,8 +172,8 @@ std::string ConfigReader::required_text(const std::string& key, const std::strin
   return text(key, "", help);
 }
 
-std::vector<double> ConfigReader::numbers(const std::string& key, const std::vector<double>& def,
-                                          std::size_t n, Range r, const std::string& help) {
+std::vector<double> ConfigReader::numbers(const std::string& key, const std::vector<double>& def, std::size_t n, Range r,
+                                          const std::string& help) {
   const auto* v = get(key);
   std::vector<double> x = def;
   if (v) {
@@ -199,8 +191,7 @@ std::vector<double> ConfigReader::numbers(const std::string& key, const std::vec
   return x;
 }
 
-std::vector<long> ConfigReader::integers(const std::string& key, const std::vector<long>& def, long lo,
-                                         long hi, const std::string& help) {
+std::vector<long> ConfigReader::integers(const std::string& key, const std::vector<long>& def, long lo, long hi, const std::string& help) {
   const auto* v = get(key);
   std::vector<long> x = def;
   if (v) {

@@ -19,7 +19,7 @@ struct Range {
   static Range closed(double a, double b) { return {a, b, false, false}; }
   static Range half_open(double a, double b) { return {a, b, false, true}; }  // a <= x < b
   static Range open(double a, double b) { return {a, b, true, true}; }
-  static Range positive() { return {0, 1e300, true, false}; }                 // x > 0
+  static Range positive() { return {0, 1e300, true, false}; }  // x > 0
   static Range non_negative() { return {0, 1e300, false, false}; }
   bool contains(double x) const;
   std::string str() const;
@@ -34,14 +34,11 @@ class ConfigReader {
   double required_number(const std::string& key, Range r, const std::string& help = "");
   long integer(const std::string& key, long def, long lo, long hi, const std::string& help = "");
   bool boolean(const std::string& key, bool def, const std::string& help = "");
-  std::string choice(const std::string& key, const std::string& def,
-                     const std::vector<std::string>& choices, const std::string& help = "");
+  std::string choice(const std::string& key, const std::string& def, const std::vector<std::string>& choices, const std::string& help = "");
   std::string text(const std::string& key, const std::string& def, const std::string& help = "");
   std::string required_text(const std::string& key, const std::string& help = "");
-  std::vector<double> numbers(const std::string& key, const std::vector<double>& def, std::size_t n,
-                              Range r, const std::string& help = "");
-  std::vector<long> integers(const std::string& key, const std::vector<long>& def, long lo, long hi,
-                             const std::string& help = "");
+  std::vector<double> numbers(const std::string& key, const std::vector<double>& def, std::size_t n, Range r, const std::string& help = "");
+  std::vector<long> integers(const std::string& key, const std::vector<long>& def, long lo, long hi, const std::string& help = "");
 
   bool has(const std::string& key) const;
   // A nested object (an empty one when absent and not required).
@@ -72,8 +69,7 @@ class ConfigReader {
   };
   ConfigReader(const nlohmann::json* obj, std::shared_ptr<Shared> sh, std::string path);
   const nlohmann::json* get(const std::string& key);
-  void record(const std::string& key, const nlohmann::json& value, const std::string& type,
-              const std::string& help);
+  void record(const std::string& key, const nlohmann::json& value, const std::string& type, const std::string& help);
   nlohmann::json& eff_node() const;
 
   const nlohmann::json* obj_;

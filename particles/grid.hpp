@@ -17,15 +17,13 @@ using Mat3d = std::array<double, 9>;  // row-major
 
 struct ImageGrid {
   std::array<std::size_t, 3> size{0, 0, 0};
-  Vec3d spacing{1, 1, 1};   // mm
-  Vec3d origin{0, 0, 0};    // mm, centre of voxel (0,0,0)
+  Vec3d spacing{1, 1, 1};  // mm
+  Vec3d origin{0, 0, 0};   // mm, centre of voxel (0,0,0)
   Mat3d direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
 
   std::size_t voxel_count() const { return size[0] * size[1] * size[2]; }
   double voxel_volume_mm3() const { return spacing[0] * spacing[1] * spacing[2]; }
-  std::size_t linear(std::size_t i, std::size_t j, std::size_t k) const {
-    return i + size[0] * (j + size[1] * k);
-  }
+  std::size_t linear(std::size_t i, std::size_t j, std::size_t k) const { return i + size[0] * (j + size[1] * k); }
   bool inside(long i, long j, long k) const {
     return i >= 0 && j >= 0 && k >= 0 && i < long(size[0]) && j < long(size[1]) && k < long(size[2]);
   }
@@ -59,7 +57,10 @@ struct ImageGrid {
     double bestv = 0;
     for (int c = 0; c < 3; ++c) {
       const double v = direction[patient_axis * 3 + c];
-      if (std::fabs(v) > std::fabs(bestv)) { bestv = v; best = c; }
+      if (std::fabs(v) > std::fabs(bestv)) {
+        bestv = v;
+        best = c;
+      }
     }
     if (sign) *sign = bestv >= 0 ? 1 : -1;
     return best;
@@ -67,8 +68,7 @@ struct ImageGrid {
   bool same_geometry(const ImageGrid& o, double tol = 1e-4) const {
     if (size != o.size) return false;
     for (int a = 0; a < 3; ++a)
-      if (std::fabs(spacing[a] - o.spacing[a]) > tol || std::fabs(origin[a] - o.origin[a]) > tol * 10)
-        return false;
+      if (std::fabs(spacing[a] - o.spacing[a]) > tol || std::fabs(origin[a] - o.origin[a]) > tol * 10) return false;
     for (int a = 0; a < 9; ++a)
       if (std::fabs(direction[a] - o.direction[a]) > tol) return false;
     return true;
@@ -97,7 +97,8 @@ inline void central_difference(const Volume<float>& v, long i, long j, long k, d
     hi[a] = c[a] + 1 < n[a] ? c[a] + 1 : n[a] - 1;
     const double span = double(hi[a] - lo[a]) * g.spacing[std::size_t(a)];
     di[a] = span > 0 ? (double(v.at(std::size_t(hi[0]), std::size_t(hi[1]), std::size_t(hi[2]))) -
-                        double(v.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2])))) / span
+                        double(v.at(std::size_t(lo[0]), std::size_t(lo[1]), std::size_t(lo[2])))) /
+                           span
                      : 0.0;
   }
 }

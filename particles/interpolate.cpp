@@ -11,7 +11,9 @@
 namespace lungmps {
 
 DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double> u_mm) {
-  if (u_mm.size() != 3 * ref.size()) throw InputError("displacement field: " + std::to_string(u_mm.size()) + " numbers for " + std::to_string(ref.size()) + " particles (3 each expected)");
+  if (u_mm.size() != 3 * ref.size())
+    throw InputError("displacement field: " + std::to_string(u_mm.size()) + " numbers for " + std::to_string(ref.size()) +
+                     " particles (3 each expected)");
   r_ = 2.0 * ref.spacing_mm;
   cell_ = r_;
   lo_ = {1e300, 1e300, 1e300};
@@ -33,8 +35,7 @@ DisplacementField::DisplacementField(const ParticleSet& ref, std::vector<double>
   };
   if (ref.size() > 0)
     while (cells(cell_) > 8.0 * double(ref.size()) + 64) cell_ *= 2;
-  for (int a = 0; a < 3; ++a)
-    dims_[a] = ref.size() ? std::max(1L, long((hi[std::size_t(a)] - lo_[std::size_t(a)]) / cell_) + 1) : 1;
+  for (int a = 0; a < 3; ++a) dims_[a] = ref.size() ? std::max(1L, long((hi[std::size_t(a)] - lo_[std::size_t(a)]) / cell_) + 1) : 1;
   const std::size_t nc = std::size_t(dims_[0] * dims_[1] * dims_[2]);
   start_.assign(nc + 1, 0);
   std::vector<std::uint32_t> cid(ref.size());
@@ -133,7 +134,8 @@ bool DisplacementField::extrapolate(const Vec3d& p, double max_mm, Vec3d* u, dou
   // in the next shell of cells may be nearer than the first one found).
   const long max_reach = long(std::ceil(max_mm / cell_)) + 1;
   double best2 = 1e300;
-  for (long reach = 1; reach <= max_reach && best2 == 1e300; ++reach) visit(reach, [&](std::size_t i) { best2 = std::min(best2, dist2(i)); });
+  for (long reach = 1; reach <= max_reach && best2 == 1e300; ++reach)
+    visit(reach, [&](std::size_t i) { best2 = std::min(best2, dist2(i)); });
   if (best2 == 1e300) return false;
   const double dmin = std::sqrt(best2);
   if (dmin > max_mm) return false;

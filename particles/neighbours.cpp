@@ -17,7 +17,10 @@ NeighbourList build_neighbours(const double* x, const double* y, const double* z
   double lo[3] = {x[0], y[0], z[0]}, hi[3] = {x[0], y[0], z[0]};
   for (std::size_t i = 0; i < n; ++i) {
     const double p[3] = {x[i], y[i], z[i]};
-    for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], p[a]); hi[a] = std::max(hi[a], p[a]); }
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], p[a]);
+      hi[a] = std::max(hi[a], p[a]);
+    }
   }
   // Cells at least as large as the radius (27 cells cover the sphere); a sparse set gets larger
   // cells so that the cell table stays small.

@@ -25,8 +25,7 @@ struct NeighbourList {
 
 // Neighbours within `radius` (|x_j - x_i| <= radius, with a relative tolerance of 1e-9 so lattice
 // points exactly on the sphere are included) of n points given as separate coordinate arrays.
-NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius,
-                               Rows rows = Rows::full);
+NeighbourList build_neighbours(const double* x, const double* y, const double* z, std::size_t n, double radius, Rows rows = Rows::full);
 
 // f(i, j, q) once per entry q of the list (j = index[q] in row i), rows in order, sequentially: for
 // an upper list, once per pair i < j (the setup's sums that add each pair's term to both ends).
@@ -45,7 +44,10 @@ std::size_t drop_pairs(NeighbourList& nb, Drop&& drop) {
     const auto q0 = nb.start[i], q1 = nb.start[i + 1];
     nb.start[i] = w;
     for (auto q = q0; q < q1; ++q) {
-      if (drop(i, std::size_t(nb.index[q]))) { ++removed; continue; }
+      if (drop(i, std::size_t(nb.index[q]))) {
+        ++removed;
+        continue;
+      }
       nb.index[w++] = nb.index[q];
     }
   }

@@ -47,20 +47,20 @@ ParticleSet lattice_block(int nx, int ny, int nz, double dl, std::uint8_t label)
 
 void ParticleSet::validate(const std::string& source) const {
   const std::size_t n = x.size();
-  if (y.size() != n || z.size() != n || id.size() != n || label.size() != n || volume_mm3.size() != n ||
-      surface.size() != n || nx.size() != n || ny.size() != n || nz.size() != n || depth_mm.size() != n)
+  if (y.size() != n || z.size() != n || id.size() != n || label.size() != n || volume_mm3.size() != n || surface.size() != n ||
+      nx.size() != n || ny.size() != n || nz.size() != n || depth_mm.size() != n)
     throw InputError(source + ": particle arrays differ in length");
   for (std::size_t i = 0; i < n; ++i) {
     if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || !std::isfinite(z[i]))
-      throw InputError(source + ": particle " + std::to_string(i) + " (id " + std::to_string(id[i]) +
-                       ") has a non-finite position");
+      throw InputError(source + ": particle " + std::to_string(i) + " (id " + std::to_string(id[i]) + ") has a non-finite position");
     if (!std::isfinite(volume_mm3[i]) || volume_mm3[i] <= 0)
       throw InputError(source + ": particle " + std::to_string(i) + " has volume " + std::to_string(volume_mm3[i]) +
                        " mm^3; volumes must be positive");
     if (!std::isfinite(nx[i]) || !std::isfinite(ny[i]) || !std::isfinite(nz[i]) || !std::isfinite(depth_mm[i]))
       throw InputError(source + ": particle " + std::to_string(i) + " has a non-finite normal or depth");
   }
-  if (!hu.empty() && hu.size() != n) throw InputError(source + ": point array 'hu' has " + std::to_string(hu.size()) + " values for " + std::to_string(n) + " particles");
+  if (!hu.empty() && hu.size() != n)
+    throw InputError(source + ": point array 'hu' has " + std::to_string(hu.size()) + " values for " + std::to_string(n) + " particles");
   for (std::size_t i = 0; i < hu.size(); ++i)
     if (!std::isfinite(hu[i])) throw InputError(source + ": particle " + std::to_string(i) + " has a non-finite 'hu'");
   for (const auto& m : markers) {

@@ -16,26 +16,26 @@ namespace lungmps {
 // sum_k weight_k * x(particle_k) in any configuration.
 struct Marker {
   std::string name;
-  Vec3d position_mm{0, 0, 0};             // reference position
-  std::vector<std::uint32_t> particles;   // indices into the set
-  std::vector<double> weights;            // sum to 1
+  Vec3d position_mm{0, 0, 0};            // reference position
+  std::vector<std::uint32_t> particles;  // indices into the set
+  std::vector<double> weights;           // sum to 1
 };
 
 constexpr std::uint8_t kOpenSurface = 2;
 
 struct ParticleSet {
-  std::vector<double> x, y, z;            // reference positions, mm (LPS)
+  std::vector<double> x, y, z;  // reference positions, mm (LPS)
   std::vector<std::int64_t> id;
   std::vector<std::uint8_t> label;
   std::vector<double> volume_mm3;
-  std::vector<std::uint8_t> surface;      // 1: a lattice neighbour lies outside the kept labels;
-                                          // kOpenSurface: the tissue was cut there by the scan's field
-                                          // of view and goes on beyond it (no surface load or pull)
-  std::vector<float> nx, ny, nz;          // outward unit normal (surface particles; 0 inside)
-  std::vector<float> depth_mm;            // distance below the surface
-  std::vector<float> hu;                  // optional (empty or one per particle): the start CT's HU
-                                          // over the particle's cell (lungmps-voxelize --ct)
-  double spacing_mm = 0;                  // lattice spacing
+  std::vector<std::uint8_t> surface;              // 1: a lattice neighbour lies outside the kept labels;
+                                                  // kOpenSurface: the tissue was cut there by the scan's field
+                                                  // of view and goes on beyond it (no surface load or pull)
+  std::vector<float> nx, ny, nz;                  // outward unit normal (surface particles; 0 inside)
+  std::vector<float> depth_mm;                    // distance below the surface
+  std::vector<float> hu;                          // optional (empty or one per particle): the start CT's HU
+                                                  // over the particle's cell (lungmps-voxelize --ct)
+  double spacing_mm = 0;                          // lattice spacing
   Mat3d lattice_axes{1, 0, 0, 0, 1, 0, 0, 0, 1};  // columns: lattice axes in the patient frame
   // Where the anatomy is superior: +1 along +z (LPS, as the frame says), -1 along -z (a label map
   // whose z axis was found flipped by lungmps-voxelize's frame check). A scene's "top" and "bottom",

@@ -14,9 +14,7 @@ inline long proc_status_kb(const char* key) {
     if (line.compare(0, k.size(), k) == 0) {
       try {
         return std::stol(line.substr(k.size()));
-      } catch (const std::exception&) {
-        return -1;
-      }
+      } catch (const std::exception&) { return -1; }
     }
   return -1;
 }

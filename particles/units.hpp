@@ -15,11 +15,7 @@ constexpr double per_mm_to_si(double per_mm) { return per_mm / kMetresPerMillime
 constexpr double mm3_to_si(double mm3) { return mm3 * 1e-9; }
 constexpr double si_to_mm3(double m3) { return m3 * 1e9; }
 
-inline std::array<double, 3> mm_to_si(const std::array<double, 3>& p) {
-  return {mm_to_si(p[0]), mm_to_si(p[1]), mm_to_si(p[2])};
-}
-inline std::array<double, 3> si_to_mm(const std::array<double, 3>& p) {
-  return {si_to_mm(p[0]), si_to_mm(p[1]), si_to_mm(p[2])};
-}
+inline std::array<double, 3> mm_to_si(const std::array<double, 3>& p) { return {mm_to_si(p[0]), mm_to_si(p[1]), mm_to_si(p[2])}; }
+inline std::array<double, 3> si_to_mm(const std::array<double, 3>& p) { return {si_to_mm(p[0]), si_to_mm(p[1]), si_to_mm(p[2])}; }
 
 }  // namespace lungmps::units

@@ -24,8 +24,7 @@ struct Lattice {
   // Continuous lattice coordinate of a physical point (node centres at integers).
   Vec3d coord(const Vec3d& p) const {
     const auto idx = g.to_index(p);
-    return {(idx[0] + 0.5) * g.spacing[0] / S - 0.5, (idx[1] + 0.5) * g.spacing[1] / S - 0.5,
-            (idx[2] + 0.5) * g.spacing[2] / S - 0.5};
+    return {(idx[0] + 0.5) * g.spacing[0] / S - 0.5, (idx[1] + 0.5) * g.spacing[1] / S - 0.5, (idx[2] + 0.5) * g.spacing[2] / S - 0.5};
   }
   std::size_t linear(std::size_t a, std::size_t b, std::size_t c) const { return a + n[0] * (b + n[1] * c); }
 };
@@ -60,7 +59,10 @@ std::uint8_t label_at_centre(const LabelVolume& labels, const Vec3d& idx, bool e
     int cnt = 0;
     for (int q = 0; q < nc; ++q) cnt += cand[q] == cand[p];
     const bool better = cnt > best_n || (cnt == best_n && cand[p] != 0 && (best == 0 || cand[p] < best));
-    if (better) { best = cand[p]; best_n = cnt; }
+    if (better) {
+      best = cand[p];
+      best_n = cnt;
+    }
   }
   if (best != 0 && !even_node) {
     int background = 0;
@@ -151,11 +153,17 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
       std::uint32_t best = 0;
       std::uint8_t bl = 0;
       for (std::uint8_t l = 0; l < 5; ++l)
-        if (small[node][l] > best) { best = small[node][l]; bl = l; }
+        if (small[node][l] > best) {
+          best = small[node][l];
+          bl = l;
+        }
       auto it = other.find(node);
       if (it != other.end())
         for (const auto& [l, cnt] : it->second)
-          if (cnt > best) { best = cnt; bl = l; }
+          if (cnt > best) {
+            best = cnt;
+            bl = l;
+          }
       if (kept_label(bl, opt.keep)) node_label[node] = bl;
     }
   }
@@ -273,7 +281,10 @@ ParticleSet voxelize(const LabelVolume& labels, const VoxelizeOptions& opt, cons
     std::vector<int> d(count, -1);
     std::vector<std::size_t> frontier;
     for (std::size_t i = 0; i < count; ++i)
-      if (ps.surface[i]) { d[i] = 0; frontier.push_back(i); }
+      if (ps.surface[i]) {
+        d[i] = 0;
+        frontier.push_back(i);
+      }
     std::vector<std::size_t> node_of(count);
     for (std::size_t q = 0; q < nn; ++q)
       if (node_particle[q] >= 0) node_of[std::size_t(node_particle[q])] = q;
@@ -329,8 +340,8 @@ void attach_markers(ParticleSet& ps, const ImageGrid& g, const std::vector<std::
           wsum += w;
         }
     if (m.particles.empty() || wsum < 1e-6)
-      throw InputError("marker " + name + " at (" + std::to_string(p[0]) + ", " + std::to_string(p[1]) + ", " +
-                       std::to_string(p[2]) + ") mm is outside the particle set");
+      throw InputError("marker " + name + " at (" + std::to_string(p[0]) + ", " + std::to_string(p[1]) + ", " + std::to_string(p[2]) +
+                       ") mm is outside the particle set");
     for (auto& w : m.weights) w /= wsum;
     ps.markers.push_back(std::move(m));
   }

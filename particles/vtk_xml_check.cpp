@@ -58,8 +58,7 @@ class Checker {
       Element el = read_start_tag();
       const std::string parent = stack.empty() ? "" : stack.back();
       if (parent.empty() && (root_seen || el.name != "VTKFile")) fail("the root element must be one <VTKFile>");
-      if (!parent.empty() && !child_allowed(parent, el.name))
-        fail("element <" + el.name + "> cannot be inside <" + parent + ">");
+      if (!parent.empty() && !child_allowed(parent, el.name)) fail("element <" + el.name + "> cannot be inside <" + parent + ">");
       root_seen = true;
       check_attributes(el);
       if (el.name == "AppendedData") {
@@ -81,18 +80,17 @@ class Checker {
   }
   static bool text_allowed(const std::string& e) { return e == "DataArray" || e == "Array" || e == "Value"; }
   static bool child_allowed(const std::string& parent, const std::string& child) {
-    static const std::map<std::string, std::set<std::string>> tree = {
-        {"VTKFile", {"UnstructuredGrid", "AppendedData"}},
-        {"UnstructuredGrid", {"FieldData", "Piece"}},
-        {"FieldData", {"DataArray", "Array"}},
-        {"Piece", {"PointData", "CellData", "Points", "Cells", "FieldData"}},
-        {"PointData", {"DataArray", "Array"}},
-        {"CellData", {"DataArray", "Array"}},
-        {"Points", {"DataArray"}},
-        {"Cells", {"DataArray"}},
-        {"DataArray", {"InformationKey"}},
-        {"Array", {"InformationKey"}},
-        {"InformationKey", {"Value"}}};
+    static const std::map<std::string, std::set<std::string>> tree = {{"VTKFile", {"UnstructuredGrid", "AppendedData"}},
+                                                                      {"UnstructuredGrid", {"FieldData", "Piece"}},
+                                                                      {"FieldData", {"DataArray", "Array"}},
+                                                                      {"Piece", {"PointData", "CellData", "Points", "Cells", "FieldData"}},
+                                                                      {"PointData", {"DataArray", "Array"}},
+                                                                      {"CellData", {"DataArray", "Array"}},
+                                                                      {"Points", {"DataArray"}},
+                                                                      {"Cells", {"DataArray"}},
+                                                                      {"DataArray", {"InformationKey"}},
+                                                                      {"Array", {"InformationKey"}},
+                                                                      {"InformationKey", {"Value"}}};
     auto it = tree.find(parent);
     return it != tree.end() && it->second.count(child);
   }
@@ -111,8 +109,8 @@ class Checker {
   std::string read_name(std::size_t from) {
     pos_ = from;
     const std::size_t b = pos_;
-    while (pos_ < s_.size() && (std::isalnum(static_cast<unsigned char>(s_[pos_])) || s_[pos_] == '_' || s_[pos_] == ':' ||
-                                s_[pos_] == '-' || s_[pos_] == '.'))
+    while (pos_ < s_.size() &&
+           (std::isalnum(static_cast<unsigned char>(s_[pos_])) || s_[pos_] == '_' || s_[pos_] == ':' || s_[pos_] == '-' || s_[pos_] == '.'))
       ++pos_;
     if (pos_ == b) fail("a tag without a name near byte " + std::to_string(b));
     return s_.substr(b, pos_ - b);
@@ -140,7 +138,8 @@ class Checker {
       const std::size_t vb = pos_ + 2, ve = s_.find('"', vb);
       if (ve == std::string::npos) fail("the file ends inside attribute " + a + " (truncated?)");
       const std::string v = s_.substr(vb, ve - vb);
-      if (v.find('<') != std::string::npos || v.find('>') != std::string::npos) fail("attribute " + a + " of <" + el.name + "> is malformed");
+      if (v.find('<') != std::string::npos || v.find('>') != std::string::npos)
+        fail("attribute " + a + " of <" + el.name + "> is malformed");
       if (el.attr.count(a)) fail("attribute " + a + " of <" + el.name + "> is given twice");
       el.attr[a] = v;
       pos_ = ve + 1;
@@ -164,8 +163,7 @@ class Checker {
     const std::string& v = el.attr.at(a);
     char* end = nullptr;
     const double x = std::strtod(v.c_str(), &end);
-    if (v.empty() || !end || *end != '\0' || !std::isfinite(x) || x < lo || x > hi)
-    {
+    if (v.empty() || !end || *end != '\0' || !std::isfinite(x) || x < lo || x > hi) {
       char range[96];
       std::snprintf(range, sizeof range, "[%g, %g]", lo, hi);
       fail(std::string(a) + "=\"" + v.substr(0, 40) + "\" of <" + el.name + "> is not a number in " + range);
@@ -228,7 +226,7 @@ class Checker {
     tail.erase(std::remove_if(tail.begin(), tail.end(), [](char c) { return std::isspace(static_cast<unsigned char>(c)); }), tail.end());
     if (tail != "</VTKFile>") fail("the file does not end with </VTKFile> (truncated?)");
     if (el.attr.at("encoding") != "raw") return;  // base64: VTK checks its own decoding
-    if (!little_) return;                          // the words below are read little-endian
+    if (!little_) return;                         // the words below are read little-endian
     const std::size_t base = underscore + 1, end = close, w = wide_ ? 8 : 4;
     auto word = [&](std::size_t at) -> double {
       if (at + w > end) fail("an appended block header at byte " + std::to_string(at) + " runs past the data (truncated?)");

@@ -30,8 +30,7 @@ namespace lungmps {
 
 namespace {
 
-vtkSmartPointer<vtkUnstructuredGrid> make_grid(const std::vector<double>& x, const std::vector<double>& y,
-                                               const std::vector<double>& z) {
+vtkSmartPointer<vtkUnstructuredGrid> make_grid(const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z) {
   const vtkIdType n = vtkIdType(x.size());
   auto grid = vtkSmartPointer<vtkUnstructuredGrid>::New();
   vtkNew<vtkPoints> pts;
@@ -103,8 +102,8 @@ vtkDataArray* need(vtkUnstructuredGrid* g, const std::string& path, const char* 
   auto* a = g->GetPointData()->GetArray(name);
   if (!a) throw InputError(path + ": point array '" + name + "' is missing");
   if (a->GetNumberOfComponents() != comps)
-    throw InputError(path + ": point array '" + name + "' has " + std::to_string(a->GetNumberOfComponents()) +
-                     " components, expected " + std::to_string(comps));
+    throw InputError(path + ": point array '" + name + "' has " + std::to_string(a->GetNumberOfComponents()) + " components, expected " +
+                     std::to_string(comps));
   if (a->GetNumberOfTuples() != g->GetNumberOfPoints())
     throw InputError(path + ": point array '" + name + "' has " + std::to_string(a->GetNumberOfTuples()) + " values for " +
                      std::to_string(g->GetNumberOfPoints()) + " points");
@@ -113,9 +112,8 @@ vtkDataArray* need(vtkUnstructuredGrid* g, const std::string& path, const char* 
 
 }  // namespace
 
-void write_points_vtu(const std::string& path, const std::vector<double>& x, const std::vector<double>& y,
-                      const std::vector<double>& z, const std::vector<VtuArray>& arrays,
-                      const std::map<std::string, double>& field) {
+void write_points_vtu(const std::string& path, const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z,
+                      const std::vector<VtuArray>& arrays, const std::map<std::string, double>& field) {
   auto grid = make_grid(x, y, z);
   for (const auto& a : arrays) add_array(grid->GetPointData(), a);
   for (const auto& [k, v] : field) {

@@ -27,9 +27,8 @@ struct VtuArray {
   std::vector<std::int64_t> i64;
 };
 // Points given as x,y,z arrays (mm); field data as named scalars (e.g. TimeValue).
-void write_points_vtu(const std::string& path, const std::vector<double>& x, const std::vector<double>& y,
-                      const std::vector<double>& z, const std::vector<VtuArray>& arrays,
-                      const std::map<std::string, double>& field = {});
+void write_points_vtu(const std::string& path, const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z,
+                      const std::vector<VtuArray>& arrays, const std::map<std::string, double>& field = {});
 // Reads the points and every numeric point array as doubles (for tests and for lungmps-compare).
 struct VtuData {
   std::vector<double> x, y, z;

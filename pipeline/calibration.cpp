@@ -11,8 +11,8 @@
 namespace lungmps {
 
 Calibration calibrate_load_scale(const std::function<std::unique_ptr<solver::Simulation>()>& make, const ParticleSet& ps,
-                                 const std::string& particles_file, const LabelVolume& end, const std::string& end_file, const solver::SceneConfig& scene,
-                                 const std::function<void(const std::string&)>& info) {
+                                 const std::string& particles_file, const LabelVolume& end, const std::string& end_file,
+                                 const solver::SceneConfig& scene, const std::function<void(const std::string&)>& info) {
   using solver::Simulation;
   std::vector<int> lungs;
   for (int l : {label::right_lung, label::left_lung})
@@ -21,7 +21,10 @@ Calibration calibrate_load_scale(const std::function<std::unique_ptr<solver::Sim
   auto particle_si = [&](const std::vector<double>& z, int l) {
     double lo = 1e300, hi = -1e300;
     for (std::size_t i = 0; i < ps.size(); ++i)
-      if (ps.label[i] == l) { lo = std::min(lo, z[i]); hi = std::max(hi, z[i]); }
+      if (ps.label[i] == l) {
+        lo = std::min(lo, z[i]);
+        hi = std::max(hi, z[i]);
+      }
     return hi - lo;
   };
   double target_gain = 0;
@@ -69,8 +72,11 @@ Calibration calibrate_load_scale(const std::function<std::unique_ptr<solver::Sim
   }
   Calibration c;
   c.load_scale = s1;
-  c.record = {{"measure", "mean SI extent gain of the lungs (mm)"}, {"target_si_gain_mm", target_gain},
-                 {"iterations", iters}, {"load_scale", s1}, {"final_si_gain_mm", g1}};
+  c.record = {{"measure", "mean SI extent gain of the lungs (mm)"},
+              {"target_si_gain_mm", target_gain},
+              {"iterations", iters},
+              {"load_scale", s1},
+              {"final_si_gain_mm", g1}};
   return c;
 }
 

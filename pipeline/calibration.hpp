@@ -24,7 +24,7 @@ struct Calibration {
 // lungs (labels 1, 2) at the end state. A relax trial that does not converge in its step limit is
 // a NumericalError.
 Calibration calibrate_load_scale(const std::function<std::unique_ptr<solver::Simulation>()>& make, const ParticleSet& ps,
-                                 const std::string& particles_file, const LabelVolume& end, const std::string& end_file, const solver::SceneConfig& scene,
-                                 const std::function<void(const std::string&)>& info);
+                                 const std::string& particles_file, const LabelVolume& end, const std::string& end_file,
+                                 const solver::SceneConfig& scene, const std::function<void(const std::string&)>& info);
 
 }  // namespace lungmps

@@ -45,11 +45,12 @@ LabelVolume export_deformation(nlohmann::json& rep, const DeformationExport& rq,
       for (const auto& [file, v] : sets) {
         const bool is_start = std::string(file) == "rtstruct_start.dcm";
         const auto rois = rtstruct_rois(*v);
-        sink.rtstruct(file, rois, ref, is_start ? "lungmps start" : "lungmps sim",
-                      is_start ? "lungmps: lungs and tumor at the start (segmented)" : "lungmps: lungs and tumor at the simulated end state");
+        sink.rtstruct(
+            file, rois, ref, is_start ? "lungmps start" : "lungmps sim",
+            is_start ? "lungmps: lungs and tumor at the start (segmented)" : "lungmps: lungs and tumor at the simulated end state");
       }
       sink.info("RTSTRUCTs referencing series " + ref.series_uid + " (" + std::to_string(ref.slices.size()) +
-                   " slices): rtstruct_start.dcm, rtstruct_simulated.dcm");
+                " slices): rtstruct_start.dcm, rtstruct_simulated.dcm");
     }
     const CtVolume warped = pull_ct_back(ct0, back, back_defined);
     sink.ct("deformed_start_ct.nii.gz", warped);
@@ -57,27 +58,28 @@ LabelVolume export_deformation(nlohmann::json& rep, const DeformationExport& rq,
       sink.input("end_ct", rq.end_ct);
       const CtVolume ct1 = sink.read_ct(rq.end_ct, nullptr);
       if (!(ct1.grid.size == warped.grid.size))
-        throw InputError(rq.end_ct + ": its grid (" + std::to_string(ct1.grid.size[0]) + " x " + std::to_string(ct1.grid.size[1]) +
-                         " x " + std::to_string(ct1.grid.size[2]) + ") is not the end labels' grid");
+        throw InputError(rq.end_ct + ": its grid (" + std::to_string(ct1.grid.size[0]) + " x " + std::to_string(ct1.grid.size[1]) + " x " +
+                         std::to_string(ct1.grid.size[2]) + ") is not the end labels' grid");
       // Before: the start CT where it lies on the end grid (no motion); after: deformed.
       const CtVolume unmoved = pull_ct_back(ct0, VectorVolume(ct1.grid, {0.f, 0.f, 0.f}), LabelVolume(ct1.grid));
       const auto before = ct_similarity(unmoved, ct1, *rq.end), after = ct_similarity(warped, ct1, *rq.end);
-      rep["ct_similarity"] = {{"region", "the end labels' lungs (1, 2)"}, {"voxels", after.n},
-                              {"ncc_before", before.ncc}, {"ncc_after", after.ncc},
-                              {"mean_abs_hu_difference_before", before.mean_abs}, {"mean_abs_hu_difference_after", after.mean_abs}};
+      rep["ct_similarity"] = {{"region", "the end labels' lungs (1, 2)"},
+                              {"voxels", after.n},
+                              {"ncc_before", before.ncc},
+                              {"ncc_after", after.ncc},
+                              {"mean_abs_hu_difference_before", before.mean_abs},
+                              {"mean_abs_hu_difference_after", after.mean_abs}};
       sink.info("the start CT against the end CT inside the end lungs: NCC " + mm(before.ncc) + " -> " + mm(after.ncc) +
-                   " deformed, mean |HU difference| " + mm(before.mean_abs) + " -> " + mm(after.mean_abs));
+                " deformed, mean |HU difference| " + mm(before.mean_abs) + " -> " + mm(after.mean_abs));
     }
   }
-  for (const char* f : {"deformed_start_labels.nii.gz", "deformed_start_labels.mha"}) {
-    sink.labels(f, sim);
-  }
+  for (const char* f : {"deformed_start_labels.nii.gz", "deformed_start_labels.mha"}) { sink.labels(f, sim); }
   if (rq.frame_labels || rq.frame_ct) {
     // The same for every frame asked for (rq.frames: frame_NNNNNN.vtu, in order).
     const auto& frames = rq.frames;
     for (std::size_t f = 0; f < frames.size(); ++f) {
-      sink.progress(0.1 * double(f) / double(frames.size()), "compare: deformed labels / CT of frame " + std::to_string(f + 1) + "/" +
-                                                                    std::to_string(frames.size()));
+      sink.progress(0.1 * double(f) / double(frames.size()),
+                    "compare: deformed labels / CT of frame " + std::to_string(f + 1) + "/" + std::to_string(frames.size()));
       const Deformation df = deform_labels(start, sim.grid, rq.state_field(frames[f].string()));
       const std::string number = frames[f].stem().string().substr(6);
       if (rq.frame_labels) {
@@ -91,9 +93,8 @@ LabelVolume export_deformation(nlohmann::json& rep, const DeformationExport& rq,
         sink.ct(name, cf);
       }
     }
-    sink.info(std::string("deformed ") + (rq.frame_labels ? "labels" : "") +
-                 (rq.frame_labels && rq.frame_ct ? " and " : "") + (rq.frame_ct ? "CT" : "") + " of " +
-                 std::to_string(frames.size()) + " frames in frames/");
+    sink.info(std::string("deformed ") + (rq.frame_labels ? "labels" : "") + (rq.frame_labels && rq.frame_ct ? " and " : "") +
+              (rq.frame_ct ? "CT" : "") + " of " + std::to_string(frames.size()) + " frames in frames/");
   }
   sink.vector("displacement_pullback_mm.mha", back);
   sink.labels("displacement_pullback_mask.nii.gz", back_defined);

@@ -41,11 +41,15 @@ std::vector<std::array<double, 4>> report_tumor_track(nlohmann::json& rep, const
   if (!series[0].x.empty()) {
     if (rep.contains("tumor") && rep["tumor"].contains("centroid_shift_end_mm"))
       for (int a = 0; a < 3; ++a)
-        series.push_back({std::string("end CT ") + axes[a], {tmax}, {rep["tumor"]["centroid_shift_end_mm"][std::size_t(a)].get<double>()},
-                          cols[a], true, true, {}});
-    sink.plot("tumor_trajectory",
-                               line_plot_svg("Tumor centroid displacement over time (tumor_trajectory.csv)", "time (s)",
-                                             "centroid displacement (mm)", series));
+        series.push_back({std::string("end CT ") + axes[a],
+                          {tmax},
+                          {rep["tumor"]["centroid_shift_end_mm"][std::size_t(a)].get<double>()},
+                          cols[a],
+                          true,
+                          true,
+                          {}});
+    sink.plot("tumor_trajectory", line_plot_svg("Tumor centroid displacement over time (tumor_trajectory.csv)", "time (s)",
+                                                "centroid displacement (mm)", series));
   }
   return track;
 }
@@ -56,11 +60,14 @@ void report_phases(nlohmann::json& rep, const nlohmann::json& tp, const std::str
                    const std::function<LabelVolume(const std::string&)>& read_labels, const ReportSink& sink) {
   if (!start) throw UsageError(simdir + " ran through phases: give --start-labels (the phases' tumors are judged against its)");
   const auto c0 = seg::label_stats(*start, label::tumor);
-  std::string csv = "phase,time_s,labels,tumor_shift_simulated_x_mm,tumor_shift_simulated_y_mm,tumor_shift_simulated_z_mm,"
-                    "tumor_shift_segmented_x_mm,tumor_shift_segmented_y_mm,tumor_shift_segmented_z_mm,tumor_error_mm,landmarks,landmark_error_mm,no_motion_mm\n";
+  std::string csv =
+      "phase,time_s,labels,tumor_shift_simulated_x_mm,tumor_shift_simulated_y_mm,tumor_shift_simulated_z_mm,"
+      "tumor_shift_segmented_x_mm,tumor_shift_segmented_y_mm,tumor_shift_segmented_z_mm,tumor_error_mm,landmarks,landmark_error_mm,no_"
+      "motion_mm\n";
   nlohmann::json rows = nlohmann::json::array();
   Series sim_si{"simulated SI (z)", {}, {}, "#d62728", false, false, {}}, sim_ap{"simulated AP (y)", {}, {}, "#2ca02c", false, false, {}};
-  Series seg_si{"phases' tumor SI (z)", {}, {}, "#d62728", true, true, {}}, seg_ap{"phases' tumor AP (y)", {}, {}, "#2ca02c", true, true, {}};
+  Series seg_si{"phases' tumor SI (z)", {}, {}, "#d62728", true, true, {}},
+      seg_ap{"phases' tumor AP (y)", {}, {}, "#2ca02c", true, true, {}};
   for (const auto& r : track) {
     sim_si.x.push_back(r[0]), sim_si.y.push_back(r[3]);
     sim_ap.x.push_back(r[0]), sim_ap.y.push_back(r[2]);
@@ -131,10 +138,9 @@ void report_phases(nlohmann::json& rep, const nlohmann::json& tp, const std::str
   if (!tumor_err.empty()) {
     rep["phases"]["tumor_error_mm"] = stats(tumor_err);
     sink.info("phases: tumor centroid error over " + std::to_string(tumor_err.size()) + " phases: mean " + mm(stats(tumor_err)["mean"]) +
-                 " mm, max " + mm(stats(tumor_err)["max"]) + " mm");
-    sink.plot("tumor_cycle",
-                               line_plot_svg("Tumor centroid over the breathing cycle",
-                                             "time (s)", "centroid displacement from the start (mm)", {sim_si, sim_ap, seg_si, seg_ap}));
+              " mm, max " + mm(stats(tumor_err)["max"]) + " mm");
+    sink.plot("tumor_cycle", line_plot_svg("Tumor centroid over the breathing cycle", "time (s)",
+                                           "centroid displacement from the start (mm)", {sim_si, sim_ap, seg_si, seg_ap}));
     // Hysteresis: the loop the tumor traces over the cycle (way in and way out apart), simulated
     // (the track up to the last phase) and from the phases' segmented tumors.
     const double t_end = tp.back()["time_s"].get<double>();
@@ -145,18 +151,22 @@ void report_phases(nlohmann::json& rep, const nlohmann::json& tp, const std::str
       nlohmann::json j;
       for (const auto& [name, across] : {std::pair<const char*, int>{"ap_si", 1}, {"lr_si", 0}}) {
         const auto h = hysteresis_loop(path, 2, across);
-        j[name] = {{"area_mm2", h.area_mm2}, {"width_mm", h.width_mm}, {"width_at_si_mm", h.width_at_mm}, {"si_amplitude_mm", h.amplitude_mm}};
+        j[name] = {
+            {"area_mm2", h.area_mm2}, {"width_mm", h.width_mm}, {"width_at_si_mm", h.width_at_mm}, {"si_amplitude_mm", h.amplitude_mm}};
       }
       return j;
     };
     if (seg_path.size() == tp.size() + 1) {
-      rep["phases"]["hysteresis"] = {{"simulated", loop_json(sim_path)}, {"phases", loop_json(seg_path)},
-                                     {"convention", "SI (z) against AP (y) and LR (x) of the tumor centroid from the start; width = "
-                                                    "way in minus way out at equal SI (over 10-90 % of the SI amplitude)"}};
+      rep["phases"]["hysteresis"] = {{"simulated", loop_json(sim_path)},
+                                     {"phases", loop_json(seg_path)},
+                                     {"convention",
+                                      "SI (z) against AP (y) and LR (x) of the tumor centroid from the start; width = "
+                                      "way in minus way out at equal SI (over 10-90 % of the SI amplitude)"}};
       const auto& hs = rep["phases"]["hysteresis"];
       sink.info("hysteresis (AP against SI): simulated loop " + mm(hs["simulated"]["ap_si"]["area_mm2"].get<double>()) + " mm^2, width " +
-                   mm(hs["simulated"]["ap_si"]["width_mm"].get<double>()) + " mm; the phases' tumors " + mm(hs["phases"]["ap_si"]["area_mm2"].get<double>()) +
-                   " mm^2, width " + mm(hs["phases"]["ap_si"]["width_mm"].get<double>()) + " mm");
+                mm(hs["simulated"]["ap_si"]["width_mm"].get<double>()) + " mm; the phases' tumors " +
+                mm(hs["phases"]["ap_si"]["area_mm2"].get<double>()) + " mm^2, width " +
+                mm(hs["phases"]["ap_si"]["width_mm"].get<double>()) + " mm");
       Series sim_loop{"simulated", {}, {}, "#1f77b4", false, false, {}};
       Series seg_loop{"phases (segmented)", {}, {}, "#d62728", true, true, {}};
       for (const auto& p : sim_path) sim_loop.x.push_back(p[2]), sim_loop.y.push_back(p[1]);
@@ -164,9 +174,8 @@ void report_phases(nlohmann::json& rep, const nlohmann::json& tp, const std::str
         seg_loop.x.push_back(seg_path[k][2]), seg_loop.y.push_back(seg_path[k][1]);
         seg_loop.point_labels.push_back(std::to_string(k % tp.size()));
       }
-      sink.plot("tumor_loop",
-                                 line_plot_svg("Tumor hysteresis over the cycle (phase numbers at the segmented points)",
-                                               "SI displacement, z (mm)", "AP displacement, y (mm)", {sim_loop, seg_loop}));
+      sink.plot("tumor_loop", line_plot_svg("Tumor hysteresis over the cycle (phase numbers at the segmented points)",
+                                            "SI displacement, z (mm)", "AP displacement, y (mm)", {sim_loop, seg_loop}));
     }
   }
 }
@@ -199,7 +208,8 @@ void report_markers(nlohmann::json& rep, const MarkerSeries& meas, MarkerSeries 
     }
     const auto& sv = it->second;
     double se = 0, emax = 0;
-    Series sm{name + " simulated SI", {}, {}, cols[ci % 4], false, false, {}}, ms{name + " measured SI", {}, {}, cols[ci % 4], true, true, {}};
+    Series sm{name + " simulated SI", {}, {}, cols[ci % 4], false, false, {}},
+        ms{name + " measured SI", {}, {}, cols[ci % 4], true, true, {}};
     for (const auto& r : mv) {
       // Linear interpolation of the simulated trajectory at the measured time.
       auto hi = std::lower_bound(sv.begin(), sv.end(), r[0], [](const auto& a, double t) { return a[0] < t; });
@@ -215,7 +225,10 @@ void report_markers(nlohmann::json& rep, const MarkerSeries& meas, MarkerSeries 
       ms.x.push_back(r[0]);
       ms.y.push_back(r[3]);
     }
-    for (const auto& r : sv) { sm.x.push_back(r[0]); sm.y.push_back(r[3]); }
+    for (const auto& r : sv) {
+      sm.x.push_back(r[0]);
+      sm.y.push_back(r[3]);
+    }
     series.push_back(sm);
     series.push_back(ms);
     ++ci;
@@ -223,7 +236,7 @@ void report_markers(nlohmann::json& rep, const MarkerSeries& meas, MarkerSeries 
   }
   rep["markers"] = mj;
   sink.plot("marker_trajectories",
-                            line_plot_svg("Marker SI displacement: simulated and measured", "time (s)", "SI displacement (mm)", series));
+            line_plot_svg("Marker SI displacement: simulated and measured", "time (s)", "SI displacement (mm)", series));
 }
 
 }  // namespace lungmps

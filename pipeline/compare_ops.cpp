@@ -38,8 +38,8 @@ void for_each_pushed_voxel(const VectorVolume& fw, const LabelVolume& def, const
 // then closes the small gaps that forward mapping leaves. With `forward`, also the field itself on
 // the start grid (mm; zero where undefined) and `defined` (1 where a tissue voxel has particles
 // within the field's support).
-LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
-                        VectorVolume* forward, LabelVolume* defined) {
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u, VectorVolume* forward,
+                        LabelVolume* defined) {
   LabelVolume out(target);
   const auto& g = start.grid;
   VectorVolume fw(g, {0.f, 0.f, 0.f});
@@ -56,9 +56,8 @@ LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const
         fw.at(i, j, std::size_t(k)) = {float(d[0]), float(d[1]), float(d[2])};
         def.at(i, j, std::size_t(k)) = 1;
       }
-  for_each_pushed_voxel(fw, def, target, [&](std::size_t q, std::size_t i, std::size_t j, std::size_t k, const Vec3d&) {
-    out.data[q] = start.at(i, j, k);
-  });
+  for_each_pushed_voxel(fw, def, target,
+                        [&](std::size_t q, std::size_t i, std::size_t j, std::size_t k, const Vec3d&) { out.data[q] = start.at(i, j, k); });
   if (forward) *forward = std::move(fw);
   if (defined) *defined = std::move(def);
   // Per label, a closing of one voxel fills the holes of forward mapping in expanded tissue. Each
@@ -285,7 +284,12 @@ CtSimilarity ct_similarity(const CtVolume& a, const CtVolume& b, const LabelVolu
     const auto l = region.data[q];
     if (l != 1 && l != 2) continue;
     const double x = a.data[q], y = b.data[q];
-    sa += x; sb += y; saa += x * x; sbb += y * y; sab += x * y; sd += std::fabs(x - y);
+    sa += x;
+    sb += y;
+    saa += x * x;
+    sbb += y * y;
+    sab += x * y;
+    sd += std::fabs(x - y);
     ++r.n;
   }
   if (!r.n) return r;
@@ -312,12 +316,18 @@ Extent extent(const LabelVolume& v, std::uint8_t l, double sup) {
   Extent e;
   if (pts.empty()) return e;
   double zlo = 1e300, zhi = -1e300;
-  for (const auto& p : pts) { zlo = std::min(zlo, p[2]); zhi = std::max(zhi, p[2]); }
+  for (const auto& p : pts) {
+    zlo = std::min(zlo, p[2]);
+    zhi = std::max(zhi, p[2]);
+  }
   e.si = zhi - zlo;
   auto width = [&](double z0, double z1, int axis) {
     double lo = 1e300, hi = -1e300;
     for (const auto& p : pts)
-      if (p[2] >= z0 && p[2] <= z1) { lo = std::min(lo, p[std::size_t(axis)]); hi = std::max(hi, p[std::size_t(axis)]); }
+      if (p[2] >= z0 && p[2] <= z1) {
+        lo = std::min(lo, p[std::size_t(axis)]);
+        hi = std::max(hi, p[std::size_t(axis)]);
+      }
     return hi > lo ? hi - lo : 0.0;
   };
   const double third = e.si / 3;
@@ -329,7 +339,8 @@ Extent extent(const LabelVolume& v, std::uint8_t l, double sup) {
 }
 
 nlohmann::json extent_json(const Extent& e) {
-  return {{"si_mm", e.si}, {"lr_upper_mm", e.lr_upper}, {"lr_lower_mm", e.lr_lower}, {"ap_upper_mm", e.ap_upper}, {"ap_lower_mm", e.ap_lower}};
+  return {
+      {"si_mm", e.si}, {"lr_upper_mm", e.lr_upper}, {"lr_lower_mm", e.lr_lower}, {"ap_upper_mm", e.ap_upper}, {"ap_lower_mm", e.ap_lower}};
 }
 
 Deformation deform_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u) {

@@ -21,8 +21,8 @@ namespace lungmps {
 // voxel), then closes the small gaps that forward mapping leaves (airways, label 3, are not
 // carried). With `forward`, also the field itself on the start grid (mm; zero where undefined) and
 // `defined` (1 where a tissue voxel has particles within the field's support).
-LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u,
-                        VectorVolume* forward = nullptr, LabelVolume* defined = nullptr);
+LabelVolume warp_labels(const LabelVolume& start, const ImageGrid& target, const DisplacementField& u, VectorVolume* forward = nullptr,
+                        LabelVolume* defined = nullptr);
 
 // The pull-back field on the end grid (ITK's and plastimatch's convention for warping: output(y) =
 // input(y + u(y))): for each voxel y of `deformed`'s grid in and within four voxels of the forward

@@ -34,12 +34,15 @@ std::uint8_t label_at(const LabelVolume& v, const Vec3d& p) {
 nlohmann::json stats(std::vector<double> v) {
   if (v.empty()) return nullptr;
   double s = 0, s2 = 0;
-  for (double x : v) { s += x; s2 += x * x; }
+  for (double x : v) {
+    s += x;
+    s2 += x * x;
+  }
   const double n = double(v.size()), mean = s / n;
   std::sort(v.begin(), v.end());
   auto q = [&](double f) { return v[std::min(v.size() - 1, std::size_t(f * double(v.size() - 1) + 0.5))]; };
-  return {{"n", v.size()}, {"mean", mean}, {"sd", std::sqrt(std::max(0.0, s2 / n - mean * mean))}, {"median", q(0.5)},
-          {"p95", q(0.95)}, {"max", v.back()}};
+  return {{"n", v.size()},    {"mean", mean},   {"sd", std::sqrt(std::max(0.0, s2 / n - mean * mean))},
+          {"median", q(0.5)}, {"p95", q(0.95)}, {"max", v.back()}};
 }
 
 namespace {
@@ -69,7 +72,6 @@ LandmarkSample landmark_sample(const Vec3d& start, const Vec3d& end, const Vec3d
   return ls;
 }
 
-
 // Predicted against true displacement of the landmarks, one colour per axis, and the identity.
 std::string displacement_plot_svg(const std::vector<LandmarkSample>& samples) {
   std::vector<Series> ax;
@@ -96,7 +98,8 @@ std::string displacement_plot_svg(const std::vector<LandmarkSample>& samples) {
   id.x = {lo, hi};
   id.y = {lo, hi};
   ax.push_back(id);
-  return line_plot_svg("Landmark displacement per axis: predicted against true", "true displacement (mm)", "predicted displacement (mm)", ax);
+  return line_plot_svg("Landmark displacement per axis: predicted against true", "true displacement (mm)", "predicted displacement (mm)",
+                       ax);
 }
 
 // The analysis's headline figures, for the log.
@@ -107,9 +110,9 @@ std::string analysis_line(const nlohmann::json& an, double band_mm) {
     line += "; the best affine fit of the true motion leaves " + mm(an["affine"]["true_motion_residual_mm"]) + " mm";
   if (an.contains("near_surface")) {
     const auto& ns = an["near_surface"];
-    line += "; within " + mm(band_mm) + " mm of the start surface (" + std::to_string(std::size_t(ns["n"])) + " points) the true motion is " +
-            mm(ns["true_normal_mm"]) + " mm normal and " + mm(ns["true_tangential_mm"]) + " mm tangential, the error " +
-            mm(ns["error_normal_mm"]) + " and " + mm(ns["error_tangential_mm"]) + " mm";
+    line += "; within " + mm(band_mm) + " mm of the start surface (" + std::to_string(std::size_t(ns["n"])) +
+            " points) the true motion is " + mm(ns["true_normal_mm"]) + " mm normal and " + mm(ns["true_tangential_mm"]) +
+            " mm tangential, the error " + mm(ns["error_normal_mm"]) + " and " + mm(ns["error_tangential_mm"]) + " mm";
   }
   return line;
 }
@@ -124,10 +127,12 @@ void report_labels(nlohmann::json& rep, const LabelVolume& start, const LabelVol
     const auto s0 = seg::label_stats(start, l);
     if (!s0.voxels) continue;
     const auto s1 = seg::label_stats(sim, std::uint8_t(l));
-    nlohmann::json j = {{"volume_start_ml", s0.volume_ml}, {"volume_simulated_ml", s1.volume_ml},
+    nlohmann::json j = {{"volume_start_ml", s0.volume_ml},
+                        {"volume_simulated_ml", s1.volume_ml},
                         {"extent_start", extent_json(extent(start, std::uint8_t(l), superior_z))},
                         {"extent_simulated", extent_json(extent(sim, std::uint8_t(l), superior_z))},
-                        {"centroid_start_mm", s0.centroid_mm}, {"centroid_simulated_mm", s1.centroid_mm}};
+                        {"centroid_start_mm", s0.centroid_mm},
+                        {"centroid_simulated_mm", s1.centroid_mm}};
     if (end) {
       const auto s2 = seg::label_stats(*end, std::uint8_t(l));
       j["volume_end_ml"] = s2.volume_ml;
@@ -136,14 +141,17 @@ void report_labels(nlohmann::json& rep, const LabelVolume& start, const LabelVol
       // The rigid part of the motion: the simulated centroid against the end labels'. A drive
       // whose pulls do not balance slides the whole body (Learn2Reg at 6 mm once slid 15 mm).
       if (s2.voxels && s1.voxels) {
-        const double ec = std::sqrt(std::pow(s1.centroid_mm[0] - s2.centroid_mm[0], 2) + std::pow(s1.centroid_mm[1] - s2.centroid_mm[1], 2) +
-                                    std::pow(s1.centroid_mm[2] - s2.centroid_mm[2], 2));
-        const double shift = std::sqrt(std::pow(s2.centroid_mm[0] - s0.centroid_mm[0], 2) + std::pow(s2.centroid_mm[1] - s0.centroid_mm[1], 2) +
-                                       std::pow(s2.centroid_mm[2] - s0.centroid_mm[2], 2));
+        const double ec =
+            std::sqrt(std::pow(s1.centroid_mm[0] - s2.centroid_mm[0], 2) + std::pow(s1.centroid_mm[1] - s2.centroid_mm[1], 2) +
+                      std::pow(s1.centroid_mm[2] - s2.centroid_mm[2], 2));
+        const double shift =
+            std::sqrt(std::pow(s2.centroid_mm[0] - s0.centroid_mm[0], 2) + std::pow(s2.centroid_mm[1] - s0.centroid_mm[1], 2) +
+                      std::pow(s2.centroid_mm[2] - s0.centroid_mm[2], 2));
         j["centroid_error_mm"] = ec;
         if (l != 4 && ec > 2.0 + 0.2 * shift)
-          sink.warn(std::string(seg::label_name(std::uint8_t(l))) + ": the simulated centroid lies " + mm(ec) + " mm from the end labels' (which moved " +
-                       mm(shift) + " mm): the body as a whole did not follow its targets (an unbalanced drive, tissue left behind or cut)");
+          sink.warn(std::string(seg::label_name(std::uint8_t(l))) + ": the simulated centroid lies " + mm(ec) +
+                    " mm from the end labels' (which moved " + mm(shift) +
+                    " mm): the body as a whole did not follow its targets (an unbalanced drive, tissue left behind or cut)");
       }
       if (s2.voxels) {
         j["dice_simulated_vs_end"] = seg::dice(sim, std::uint8_t(l), *end, std::uint8_t(l));
@@ -192,7 +200,10 @@ void report_surfaces(nlohmann::json& rep, const LabelVolume& start, const LabelV
         supported[q] = 0;
         ++unsupported;
         if (field.extrapolate({s.x[q], s.y[q], s.z[q]}, 50.0, &d, &near)) farthest = std::max(farthest, near);
-        else { d = {0, 0, 0}; ++lost; }
+        else {
+          d = {0, 0, 0};
+          ++lost;
+        }
       }
       moved.x[q] += d[0];
       moved.y[q] += d[1];
@@ -200,17 +211,21 @@ void report_surfaces(nlohmann::json& rep, const LabelVolume& start, const LabelV
       lr[q] = d[0];
       ap[q] = d[1];
       si[q] = d[2];
-      if (l != 4) { px.push_back(s.x[q]); pz.push_back(s.z[q]); pu.push_back(d[2]); }
+      if (l != 4) {
+        px.push_back(s.x[q]);
+        pz.push_back(s.z[q]);
+        pu.push_back(d[2]);
+      }
     }
     if (unsupported)
-      sink.warn(name + ": " + std::to_string(unsupported) + " of " + std::to_string(nv) +
-                   " surface vertices have no particle within " + mm(field.radius_mm()) +
-                   " mm; their motion is extended from particles up to " + mm(farthest) + " mm away" +
-                   (lost ? " (" + std::to_string(lost) + " farther than 50 mm keep zero)" : std::string()) +
-                   " (point array supported = 0 in surface_simulated_" + name + ".vtp)");
-    nlohmann::json sj = {{"volume_start_mesh_ml", mesh_volume_ml(s)}, {"volume_simulated_mesh_ml", mesh_volume_ml(moved)},
-                         {"unsupported_vertices", {{"count", unsupported}, {"of", nv}, {"beyond_50_mm", lost},
-                                                   {"max_distance_to_particle_mm", farthest}}}};
+      sink.warn(name + ": " + std::to_string(unsupported) + " of " + std::to_string(nv) + " surface vertices have no particle within " +
+                mm(field.radius_mm()) + " mm; their motion is extended from particles up to " + mm(farthest) + " mm away" +
+                (lost ? " (" + std::to_string(lost) + " farther than 50 mm keep zero)" : std::string()) +
+                " (point array supported = 0 in surface_simulated_" + name + ".vtp)");
+    nlohmann::json sj = {
+        {"volume_start_mesh_ml", mesh_volume_ml(s)},
+        {"volume_simulated_mesh_ml", mesh_volume_ml(moved)},
+        {"unsupported_vertices", {{"count", unsupported}, {"of", nv}, {"beyond_50_mm", lost}, {"max_distance_to_particle_mm", farthest}}}};
     moved.arrays = {{"lr_displacement_mm", lr}, {"ap_displacement_mm", ap}, {"si_displacement_mm", si}, {"supported", supported}};
     Surface e;
     if (end) e = label_surface(*end, std::uint8_t(l));
@@ -247,7 +262,8 @@ void report_surfaces(nlohmann::json& rep, const LabelVolume& start, const LabelV
       pu.resize(m);
       title += "; 1 vertex in " + std::to_string(k);
     }
-    sink.plot("si_displacement_surface", scatter_colour_svg(title, "x (mm, patient left +)", "z (mm, superior +)", px, pz, pu, "u_SI (mm)"));
+    sink.plot("si_displacement_surface",
+              scatter_colour_svg(title, "x (mm, patient left +)", "z (mm, superior +)", px, pz, pu, "u_SI (mm)"));
   }
 }
 
@@ -270,7 +286,10 @@ void report_landmarks(nlohmann::json& rep, const std::vector<PointPair>& pairs, 
     Vec3d d;
     // A point outside the start labels' tissue is still scored (by the particles' field).
     if (start && sample_trilinear(tissue_sdf, p.a) > 0) ++outside_tissue;
-    if (!field.at(p.a, &d)) { ++outside; continue; }
+    if (!field.at(p.a, &d)) {
+      ++outside;
+      continue;
+    }
     const Vec3d q{p.a[0] + d[0], p.a[1] + d[1], p.a[2] + d[2]};
     const double e = std::sqrt(std::pow(q[0] - p.b[0], 2) + std::pow(q[1] - p.b[1], 2) + std::pow(q[2] - p.b[2], 2));
     const double b = std::sqrt(std::pow(p.a[0] - p.b[0], 2) + std::pow(p.a[1] - p.b[1], 2) + std::pow(p.a[2] - p.b[2], 2));
@@ -303,12 +322,11 @@ void report_landmarks(nlohmann::json& rep, const std::vector<PointPair>& pairs, 
   sink.plot("landmark_displacement", displacement_plot_svg(samples));
   sink.info(analysis_line(rep["landmarks"]["analysis"], band));
   const double m = rep["landmarks"]["error_mm"]["mean"], b = rep["landmarks"]["no_motion_mm"]["mean"];
-  sink.plot("landmark_errors",
-                            histogram_svg("Landmark error (" + std::to_string(err.size()) + " points)", "error (mm)", err, 30,
-                                          {{"mean", m}, {"no-motion mean", b}}));
-  sink.info("landmarks: mean error " + std::to_string(m) + " mm (no motion " + std::to_string(b) + " mm), " +
-               std::to_string(outside) + " outside the particles" +
-               (start ? ", " + std::to_string(outside_tissue) + " outside the start labels' tissue" : std::string()));
+  sink.plot("landmark_errors", histogram_svg("Landmark error (" + std::to_string(err.size()) + " points)", "error (mm)", err, 30,
+                                             {{"mean", m}, {"no-motion mean", b}}));
+  sink.info("landmarks: mean error " + std::to_string(m) + " mm (no motion " + std::to_string(b) + " mm), " + std::to_string(outside) +
+            " outside the particles" +
+            (start ? ", " + std::to_string(outside_tissue) + " outside the start labels' tissue" : std::string()));
 }
 
 }  // namespace lungmps

@@ -22,7 +22,7 @@ namespace lungmps {
 
 struct ReportSink {
   std::function<void(const std::string& file, const std::string& text)> text;  // a CSV beside report.json
-  std::function<void(const std::string& name, const std::string& svg)> plot;    // name.svg (and .png)
+  std::function<void(const std::string& name, const std::string& svg)> plot;   // name.svg (and .png)
   std::function<void(const std::string& file, const Surface& s)> surface;      // a .vtp
   std::function<void(const std::string& key, const std::string& path)> input;  // provenance of a file read
   std::function<void(const std::string&)> info, warn;

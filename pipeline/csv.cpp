@@ -67,7 +67,8 @@ std::vector<NamedPoint> read_points_csv(const std::string& path) {
   std::vector<NamedPoint> pts;
   read_rows(path, [&](const std::vector<std::string>& f, int ln, bool first) {
     double d;
-    if (f.size() != 4) throw InputError(path + ":" + std::to_string(ln) + ": expected 4 fields name,x_mm,y_mm,z_mm, got " + std::to_string(f.size()));
+    if (f.size() != 4)
+      throw InputError(path + ":" + std::to_string(ln) + ": expected 4 fields name,x_mm,y_mm,z_mm, got " + std::to_string(f.size()));
     if (first && !to_number(f[1], &d)) return false;  // header
     pts.push_back({f[0], vec_at(path, ln, f, 1)});
     return true;
@@ -77,18 +78,22 @@ std::vector<NamedPoint> read_points_csv(const std::string& path) {
 
 MarkerSeries read_marker_series_csv(const std::string& path, std::size_t value_column, bool allow_empty) {
   MarkerSeries out;
-  read_rows(path, [&](const std::vector<std::string>& f, int ln, bool first) {
-    double t;
-    if (first && (f.empty() || !to_number(f[0], &t))) return false;  // header
-    if (f.size() < value_column + 3)
-      throw InputError(path + ":" + std::to_string(ln) + ": expected at least " + std::to_string(value_column + 3) + " fields, got " +
-                       std::to_string(f.size()));
-    if (!to_number(f[0], &t) || !std::isfinite(t)) throw InputError(path + ":" + std::to_string(ln) + ": time '" + f[0] + "' is not a finite number");
-    if (f[1].empty()) throw InputError(path + ":" + std::to_string(ln) + ": the marker name is empty");
-    const Vec3d v = vec_at(path, ln, f, value_column);
-    out[f[1]].push_back({t, v[0], v[1], v[2]});
-    return true;
-  }, allow_empty);
+  read_rows(
+      path,
+      [&](const std::vector<std::string>& f, int ln, bool first) {
+        double t;
+        if (first && (f.empty() || !to_number(f[0], &t))) return false;  // header
+        if (f.size() < value_column + 3)
+          throw InputError(path + ":" + std::to_string(ln) + ": expected at least " + std::to_string(value_column + 3) + " fields, got " +
+                           std::to_string(f.size()));
+        if (!to_number(f[0], &t) || !std::isfinite(t))
+          throw InputError(path + ":" + std::to_string(ln) + ": time '" + f[0] + "' is not a finite number");
+        if (f[1].empty()) throw InputError(path + ":" + std::to_string(ln) + ": the marker name is empty");
+        const Vec3d v = vec_at(path, ln, f, value_column);
+        out[f[1]].push_back({t, v[0], v[1], v[2]});
+        return true;
+      },
+      allow_empty);
   return out;
 }
 
@@ -101,7 +106,8 @@ std::vector<PointPair> read_point_pairs_csv(const std::string& path) {
       out.push_back({"p" + std::to_string(out.size() + 1), vec_at(path, ln, f, 0), vec_at(path, ln, f, 3)});
       return true;
     }
-    if (f.size() != 7) throw InputError(path + ":" + std::to_string(ln) + ": expected name,x0,y0,z0,x1,y1,z1 (7 fields), got " + std::to_string(f.size()));
+    if (f.size() != 7)
+      throw InputError(path + ":" + std::to_string(ln) + ": expected name,x0,y0,z0,x1,y1,z1 (7 fields), got " + std::to_string(f.size()));
     if (first && !to_number(f[1], &d)) return false;
     out.push_back({f[0], vec_at(path, ln, f, 1), vec_at(path, ln, f, 4)});
     return true;
@@ -126,7 +132,8 @@ std::vector<PointPair> read_dirlab_pairs(const std::string& start_path, const st
         throw InputError(path + ":" + std::to_string(ln) + ": expected three numbers \"x y z\" (1-based voxel indices)");
       for (int a = 0; a < 3; ++a) {
         if (!std::isfinite(p[std::size_t(a)]) || p[std::size_t(a)] < 1)
-          throw InputError(path + ":" + std::to_string(ln) + ": index " + std::to_string(p[std::size_t(a)]) + " is below 1 (the files are 1-based)");
+          throw InputError(path + ":" + std::to_string(ln) + ": index " + std::to_string(p[std::size_t(a)]) +
+                           " is below 1 (the files are 1-based)");
         p[std::size_t(a)] -= 1;
       }
       pts.push_back(p);
@@ -150,8 +157,7 @@ std::string point_pairs_csv(const std::vector<PointPair>& pairs) {
   std::string s = "name,x0_mm,y0_mm,z0_mm,x1_mm,y1_mm,z1_mm\n";
   char buf[256];
   for (const auto& p : pairs) {
-    std::snprintf(buf, sizeof buf, "%s,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2], p.b[0],
-                  p.b[1], p.b[2]);
+    std::snprintf(buf, sizeof buf, "%s,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2], p.b[0], p.b[1], p.b[2]);
     s += buf;
   }
   return s;

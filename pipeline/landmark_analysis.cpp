@@ -31,7 +31,8 @@ double mean_of(const std::vector<double>& v) {
 
 Affine fit_affine(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, const std::string& what) {
   const std::size_t n = from.size();
-  if (n != to.size()) throw InputError(what + ": " + std::to_string(n) + " start points against " + std::to_string(to.size()) + " end points");
+  if (n != to.size())
+    throw InputError(what + ": " + std::to_string(n) + " start points against " + std::to_string(to.size()) + " end points");
   if (n < 4) throw InputError(what + ": an affine fit needs at least 4 points, got " + std::to_string(n));
   // Centred, so that coordinates far from the origin (a scanner's table position) do not spoil the
   // normal equations.
@@ -51,8 +52,7 @@ Affine fit_affine(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, 
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cpp);
   const auto ev = es.eigenvalues();  // ascending
-  if (!(ev[2] > 0) || ev[0] < 1e-10 * ev[2])
-    throw InputError(what + ": the points lie on a plane or a line; no affine map is determined");
+  if (!(ev[2] > 0) || ev[0] < 1e-10 * ev[2]) throw InputError(what + ": the points lie on a plane or a line; no affine map is determined");
   const Eigen::Matrix3d A = cqp * cpp.inverse();
   const Eigen::Vector3d t = qm - A * pm;
   Affine a{};
@@ -71,7 +71,8 @@ Vec3d apply_affine(const Affine& a, const Vec3d& p) {
 
 double polynomial_fit_residual(const std::vector<Vec3d>& from, const std::vector<Vec3d>& to, int degree, const std::string& what) {
   const std::size_t n = from.size();
-  if (n != to.size()) throw InputError(what + ": " + std::to_string(n) + " start points against " + std::to_string(to.size()) + " end points");
+  if (n != to.size())
+    throw InputError(what + ": " + std::to_string(n) + " start points against " + std::to_string(to.size()) + " end points");
   std::vector<std::array<int, 3>> monos;
   for (int a = 0; a <= degree; ++a)
     for (int b = 0; a + b <= degree; ++b)
@@ -130,8 +131,8 @@ nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double su
       cv += t * p;
     }
     offset[a] = mp - mt;
-    nlohmann::json j = {{"true_mean_mm", mt}, {"predicted_mean_mm", mp}, {"true_sd_mm", std::sqrt(vt / dn)},
-                        {"predicted_sd_mm", std::sqrt(vp / dn)}};
+    nlohmann::json j = {
+        {"true_mean_mm", mt}, {"predicted_mean_mm", mp}, {"true_sd_mm", std::sqrt(vt / dn)}, {"predicted_sd_mm", std::sqrt(vp / dn)}};
     j["slope"] = vt > 0 ? nlohmann::json(cv / vt) : nlohmann::json(nullptr);
     j["correlation"] = vt > 0 && vp > 0 ? nlohmann::json(cv / std::sqrt(vt * vp)) : nlohmann::json(nullptr);
     axes[names[a]] = j;
@@ -183,7 +184,10 @@ nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double su
     any = true;
     const Vec3d u = sub(q.end, q.start), e = sub(q.predicted, q.end);
     const auto b = std::size_t(std::max(0.0, q.depth_mm) / depth_bin_mm);
-    if (b >= bins_e.size()) { bins_e.resize(b + 1); bins_b.resize(b + 1); }
+    if (b >= bins_e.size()) {
+      bins_e.resize(b + 1);
+      bins_b.resize(b + 1);
+    }
     bins_e[b].push_back(norm(e));
     bins_b[b].push_back(norm(u));
     if (q.depth_mm > surface_band_mm || !(norm(q.normal) > 0.5)) continue;
@@ -194,14 +198,17 @@ nlohmann::json analyse_landmarks(const std::vector<LandmarkSample>& s, double su
     et.push_back(se[1]);
   }
   if (any) {
-    out["near_surface"] = {{"within_mm", surface_band_mm}, {"n", tn.size()},
-                           {"true_normal_mm", mean_of(tn)}, {"true_tangential_mm", mean_of(tt)},
+    out["near_surface"] = {{"within_mm", surface_band_mm},   {"n", tn.size()},
+                           {"true_normal_mm", mean_of(tn)},  {"true_tangential_mm", mean_of(tt)},
                            {"error_normal_mm", mean_of(en)}, {"error_tangential_mm", mean_of(et)}};
     nlohmann::json bins = nlohmann::json::array();
     for (std::size_t b = 0; b < bins_e.size(); ++b) {
       if (bins_e[b].empty()) continue;
-      bins.push_back({{"depth_from_mm", double(b) * depth_bin_mm}, {"depth_to_mm", double(b + 1) * depth_bin_mm},
-                      {"n", bins_e[b].size()}, {"error_mean_mm", mean_of(bins_e[b])}, {"no_motion_mean_mm", mean_of(bins_b[b])}});
+      bins.push_back({{"depth_from_mm", double(b) * depth_bin_mm},
+                      {"depth_to_mm", double(b + 1) * depth_bin_mm},
+                      {"n", bins_e[b].size()},
+                      {"error_mean_mm", mean_of(bins_e[b])},
+                      {"no_motion_mean_mm", mean_of(bins_b[b])}});
     }
     out["by_depth"] = bins;
   }

@@ -34,9 +34,7 @@ void Logger::open_file(const std::string& path) {
   file_.open(path, std::ios::out | std::ios::trunc);
 }
 
-double Logger::elapsed_s() const {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-}
+double Logger::elapsed_s() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
 
 void Logger::log(LogLevel l, const std::string& msg) {
   if (l > level_) return;
@@ -45,7 +43,10 @@ void Logger::log(LogLevel l, const std::string& msg) {
   char stamp[32];
   std::snprintf(stamp, sizeof stamp, "[%8.2fs] ", elapsed_s());
   const std::string line = std::string(stamp) + (l == LogLevel::info ? "" : std::string(names[int(l)]) + ": ") + msg;
-  if (progress_open_) { std::cerr << "\n"; progress_open_ = false; }
+  if (progress_open_) {
+    std::cerr << "\n";
+    progress_open_ = false;
+  }
   std::cerr << line << std::endl;
   if (file_) file_ << line << std::endl;
 }

@@ -33,7 +33,7 @@ class Logger {
   bool tty_ = false;
   bool progress_open_ = false;
   std::chrono::steady_clock::time_point start_, last_progress_;
-  bool progress_clock_ = false;                                    // the ETA's clock has started
+  bool progress_clock_ = false;                                     // the ETA's clock has started
   double progress_t0_ = 0, progress_f0_ = 0, progress_f_last_ = 0;  // s, fraction at its start, last fraction
 };
 

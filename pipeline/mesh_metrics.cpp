@@ -17,7 +17,10 @@ P point(const Surface& s, std::int64_t i) { return {s.x[std::size_t(i)], s.y[std
 // The squared distance from p to triangle abc: the closest point by the Voronoi regions of the
 // vertices, edges and face (Ericson, Real-Time Collision Detection, 5.1.5).
 double triangle_distance2(const P& p, const P& a, const P& b, const P& c) {
-  auto d2 = [&](const P& q) { const P e = sub(p, q); return dot(e, e); };
+  auto d2 = [&](const P& q) {
+    const P e = sub(p, q);
+    return dot(e, e);
+  };
   auto along = [&](const P& o, const P& e, double t) { return P{o[0] + t * e[0], o[1] + t * e[1], o[2] + t * e[2]}; };
   const P ab = sub(b, a), ac = sub(c, a), ap = sub(p, a);
   const double d1 = dot(ab, ap), e1 = dot(ac, ap);
@@ -57,7 +60,10 @@ std::vector<double> distance_to_mesh(const Surface& from, const Surface& to) {
   P lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
   for (std::size_t i = 0; i < to.x.size(); ++i) {
     const P p = point(to, std::int64_t(i));
-    for (int a = 0; a < 3; ++a) { lo[std::size_t(a)] = std::min(lo[std::size_t(a)], p[std::size_t(a)]); hi[std::size_t(a)] = std::max(hi[std::size_t(a)], p[std::size_t(a)]); }
+    for (int a = 0; a < 3; ++a) {
+      lo[std::size_t(a)] = std::min(lo[std::size_t(a)], p[std::size_t(a)]);
+      hi[std::size_t(a)] = std::max(hi[std::size_t(a)], p[std::size_t(a)]);
+    }
   }
   double edge = 0;
   for (std::size_t t = 0; t < nt; ++t) {
@@ -105,7 +111,7 @@ std::vector<double> distance_to_mesh(const Surface& from, const Surface& to) {
   for (long q = 0; q < long(from.x.size()); ++q) {
     const P p = point(from, q);
     long c[3];
-    double outside2 = 0;  // the squared distance from p to the grid's box
+    double outside2 = 0;                                     // the squared distance from p to the grid's box
     double inner = std::numeric_limits<double>::infinity();  // from p to the nearest face of its own cell
     for (int a = 0; a < 3; ++a) {
       c[a] = cell_of(p[std::size_t(a)], a);

@@ -74,7 +74,10 @@ RgbImage ct_label_montage(const CtVolume* ct, const LabelVolume* labels, const V
   for (int corner = 0; corner < 8; ++corner) {
     const auto p = g.to_physical((corner & 1) ? double(g.size[0]) - 1 : 0, (corner & 2) ? double(g.size[1]) - 1 : 0,
                                  (corner & 4) ? double(g.size[2]) - 1 : 0);
-    for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], p[a]); hi[a] = std::max(hi[a], p[a]); }
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], p[a]);
+      hi[a] = std::max(hi[a], p[a]);
+    }
   }
   const int nx = int((hi[0] - lo[0]) / px) + 1, ny = int((hi[1] - lo[1]) / px) + 1, nz = int((hi[2] - lo[2]) / px) + 1;
   // Panels: axial (x right->left across, y anterior->posterior down), coronal (x across, z down from top),
@@ -99,7 +102,11 @@ RgbImage ct_label_montage(const CtVolume* ct, const LabelVolume* labels, const V
         const auto grey = std::uint8_t(255 * t);
         img.set(x0 + u, v, grey, grey, grey);
         labs[std::size_t(v) * std::size_t(w) + std::size_t(u)] = lab;
-        if (!ct && lab) { std::uint8_t col[3]; label_colour(lab, col); img.set(x0 + u, v, col[0] / 2, col[1] / 2, col[2] / 2); }
+        if (!ct && lab) {
+          std::uint8_t col[3];
+          label_colour(lab, col);
+          img.set(x0 + u, v, col[0] / 2, col[1] / 2, col[2] / 2);
+        }
       }
     for (int v = 1; v + 1 < h; ++v)
       for (int u = 1; u + 1 < w; ++u) {
@@ -109,7 +116,11 @@ RgbImage ct_label_montage(const CtVolume* ct, const LabelVolume* labels, const V
                           labs[std::size_t(v) * std::size_t(w) + std::size_t(u - 1)] != l ||
                           labs[std::size_t(v + 1) * std::size_t(w) + std::size_t(u)] != l ||
                           labs[std::size_t(v - 1) * std::size_t(w) + std::size_t(u)] != l;
-        if (edge) { std::uint8_t col[3]; label_colour(l, col); img.set(x0 + u, v, col[0], col[1], col[2]); }
+        if (edge) {
+          std::uint8_t col[3];
+          label_colour(l, col);
+          img.set(x0 + u, v, col[0], col[1], col[2]);
+        }
       }
   };
   panel(0, nx, ny, [&](int u, int v) { return Vec3d{lo[0] + u * px, lo[1] + v * px, c[2]}; });

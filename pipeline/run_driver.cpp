@@ -66,14 +66,14 @@ void RunDriver::watch_pairs() {
     return std::string(b);
   };
   hooks_.debug("pairs at t " + std::to_string(ex.t) + " s: most compressed " + std::to_string(ex.min_ratio) + " at " + at(ex.min_i) +
-                ", most stretched " + std::to_string(ex.max_ratio) + " at " + at(ex.max_i));
+               ", most stretched " + std::to_string(ex.max_ratio) + " at " + at(ex.max_i));
   if (prev_.t >= 0 && ex.t > prev_.t) {
     bool target = false, relieved = false;
     for (const auto* l : sc.loads_of<solver::TargetSurfaceSpec>()) {
       target = true;
       relieved = relieved || l->relief_ratio > 0;
     }
-    const std::string remedy = !target ? "a smaller load, a softer profile or a coarser spacing"
+    const std::string remedy = !target    ? "a smaller load, a softer profile or a coarser spacing"
                                : relieved ? "a coarser spacing, support_exponent 2 in the target_surface load "
                                             "(pipeline/scenes/surface_driven_capped.json) or a smaller max_pull_mm"
                                           : "relief_ratio 0.8 in the target_surface load, a coarser spacing, or a smaller max_pull_mm";
@@ -86,10 +86,10 @@ void RunDriver::watch_pairs() {
       if (!f.warn) continue;
       warned = true;
       hooks_.warn("t " + std::to_string(ex.t) + " s: the pair at " + at(side ? ex.max_i : ex.min_i) + " and " +
-                   at(side ? ex.max_j : ex.min_j) + " is " + (side ? "stretched" : "compressed") + " to " + std::to_string(r1) +
-                   " of its reference length (" + std::to_string(r0) + " at t " + std::to_string(prev_.t) +
-                   " s); at this rate it reaches the limit " + std::to_string(limit) + " at t " + std::to_string(f.t_hit_s) +
-                   " s, before the end (" + std::to_string(sc.end_time_s) + " s), and the run would stop there: " + remedy);
+                  at(side ? ex.max_j : ex.min_j) + " is " + (side ? "stretched" : "compressed") + " to " + std::to_string(r1) +
+                  " of its reference length (" + std::to_string(r0) + " at t " + std::to_string(prev_.t) +
+                  " s); at this rate it reaches the limit " + std::to_string(limit) + " at t " + std::to_string(f.t_hit_s) +
+                  " s, before the end (" + std::to_string(sc.end_time_s) + " s), and the run would stop there: " + remedy);
     }
   }
   prev_ = ex;
@@ -114,8 +114,8 @@ void RunDriver::frame() {
   // Energy watch: the stored and kinetic energy cannot exceed the work done on the body.
   if (!relax && e.external_work > 0 && e.kinetic + e.strain > 1.1 * (e.external_work + std::max(0.0, e.constraint_work)) + 1e-12)
     throw NumericalError("step " + std::to_string(sim_.state().step) + " (t " + std::to_string(sim_.state().t) +
-                         " s): kinetic + strain energy " + std::to_string(e.kinetic + e.strain) +
-                         " J exceeds the work done " + std::to_string(e.external_work) + " J: the run is unstable (dt too large)");
+                         " s): kinetic + strain energy " + std::to_string(e.kinetic + e.strain) + " J exceeds the work done " +
+                         std::to_string(e.external_work) + " J: the run is unstable (dt too large)");
 }
 
 void RunDriver::sample() {
@@ -123,9 +123,9 @@ void RunDriver::sample() {
     const auto r = label_motion(sim_.model(), sim_.state(), by_label_[k].second, ps_.superior_z);
     char row[512];
     std::snprintf(row, sizeof row, "%.6f,%d,%s,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.6f,%.5f", sim_.state().t, by_label_[k].first,
-                  seg::label_key(std::uint8_t(by_label_[k].first)).c_str(), units::si_to_mm(r.c1[0]), units::si_to_mm(r.c1[1]), units::si_to_mm(r.c1[2]),
-                  units::si_to_mm(r.c1[0] - r.c0[0]), units::si_to_mm(r.c1[1] - r.c0[1]), units::si_to_mm(r.c1[2] - r.c0[2]), ref_ml_[k] * r.J, r.J - 1,
-                  units::si_to_mm(r.umax));
+                  seg::label_key(std::uint8_t(by_label_[k].first)).c_str(), units::si_to_mm(r.c1[0]), units::si_to_mm(r.c1[1]),
+                  units::si_to_mm(r.c1[2]), units::si_to_mm(r.c1[0] - r.c0[0]), units::si_to_mm(r.c1[1] - r.c0[1]),
+                  units::si_to_mm(r.c1[2] - r.c0[2]), ref_ml_[k] * r.J, r.J - 1, units::si_to_mm(r.umax));
     rec_.label_rows.push_back(row);
   }
   for (const auto& mk : ps_.markers) {
@@ -153,7 +153,10 @@ bool RunDriver::run(long max_steps) {
   while (true) {
     const auto& s = sim_.state();
     if (relax ? sim_.relax_converged() || s.step >= total : s.t >= sc.end_time_s - 1e-9 * sc.end_time_s) break;
-    if (max_steps >= 0 && s.step >= max_steps) { stopped = true; break; }
+    if (max_steps >= 0 && s.step >= max_steps) {
+      stopped = true;
+      break;
+    }
     if (stop_requested()) {
       hooks_.checkpoint();
       throw Error(ExitCode::interrupted, "interrupted at step " + std::to_string(s.step) + " (t " + std::to_string(s.t) +
@@ -172,10 +175,10 @@ bool RunDriver::run(long max_steps) {
       hooks_.debug("relax step " + std::to_string(s.step) + " residual " + std::to_string(sim_.residual()));
       if (s.step % 5000 == 0) hooks_.checkpoint();
     }
-    const double frac = relax ? std::min(1.0, std::log(std::max(sim_.residual(), 1e-30)) / std::log(sc.relax_tolerance))
-                              : s.t / sc.end_time_s;
-    hooks_.progress(std::max(0.0, frac), "step " + std::to_string(s.step) + (relax ? "" : "/" + std::to_string(total)) +
-                                               ", t " + std::to_string(s.t) + " s");
+    const double frac =
+        relax ? std::min(1.0, std::log(std::max(sim_.residual(), 1e-30)) / std::log(sc.relax_tolerance)) : s.t / sc.end_time_s;
+    hooks_.progress(std::max(0.0, frac),
+                    "step " + std::to_string(s.step) + (relax ? "" : "/" + std::to_string(total)) + ", t " + std::to_string(s.t) + " s");
   }
   wall_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   steps_ = sim_.state().step - step0;
@@ -185,8 +188,8 @@ bool RunDriver::run(long max_steps) {
   }
   if (relax) {
     if (!sim_.relax_converged())
-      throw NumericalError("relax did not converge in " + std::to_string(total) + " steps (residual " +
-                           std::to_string(sim_.residual()) + ", tolerance " + std::to_string(sc.relax_tolerance) + ")");
+      throw NumericalError("relax did not converge in " + std::to_string(total) + " steps (residual " + std::to_string(sim_.residual()) +
+                           ", tolerance " + std::to_string(sc.relax_tolerance) + ")");
     frame();
     sample();
   }
@@ -226,47 +229,64 @@ nlohmann::json RunDriver::results() const {
   nlohmann::json markers = nlohmann::json::object();
   for (const auto& mkr : ps_.markers) {
     const auto p = marker_position_mm(sim_, mkr);
-    markers[mkr.name] = {{"final_mm", p}, {"displacement_mm", {p[0] - mkr.position_mm[0], p[1] - mkr.position_mm[1], p[2] - mkr.position_mm[2]}}};
+    markers[mkr.name] = {{"final_mm", p},
+                         {"displacement_mm", {p[0] - mkr.position_mm[0], p[1] - mkr.position_mm[1], p[2] - mkr.position_mm[2]}}};
   }
-  nlohmann::json r = {{"status", "complete"},
-                 {"formulation", sim_.formulation().name()},
-                 {"integrator", sim_.integrator().name()},
-                 {"particles", m.n},
-                 {"pairs", m.pairs.pairs()},
-                 {"materials", material_summary(m)},
-                 {"steps", s.step},
-                 {"simulated_time_s", s.t},
-                 {"dt", {{"dt_s", dt.dt_s}, {"limited_by", dt.limited_by}, {"elastic_limit_s", dt.elastic_limit_s},
-                         {"viscous_limit_s", std::isfinite(dt.viscous_limit_s) ? nlohmann::json(dt.viscous_limit_s) : nlohmann::json(nullptr)},
-                         {"omega_max_rad_s", dt.omega_max}, {"omega_lattice_rad_s", dt.omega_lattice},
-                         {"omega_measured_rad_s", dt.omega_measured},
-                         {"seed_courant_dt_s", vmax > 0 ? nlohmann::json(0.2 * m.dl / vmax) : nlohmann::json(nullptr)},
-                         {"note", "the seeds' 0.2 dl / U_max is reported only: it is not a stability limit"}}},
-                 {"solver_wall_time_s", wall_s_},
-                 {"particle_steps_per_s", pss},
-                 {"pair_kernels", solver::pair_kernel_isa()},
-                 {"threads", {{"full_team", sim_.thread_tuner().max_threads()}, {"tuner", sim_.thread_tuner().enabled()},
-                              {"steps_on_one_thread", sim_.thread_tuner().steps_on_one()},
-                              {"steps_on_full_team", sim_.thread_tuner().steps_on_full()}, {"switches", sim_.thread_tuner().switches()}}},
-                 {"max_displacement_mm", units::si_to_mm(umax)},
-                 {"pair_ratio_range", {{"min", worst_min_}, {"max", worst_max_}, {"limits", {sim_.scene().min_stretch, sim_.scene().max_stretch}},
-                                       {"note", "current over reference length of the neighbour pairs, over the frames"}}},
-                 {"energy_j", {{"kinetic", e.kinetic}, {"strain", e.strain}, {"external_work", e.external_work},
-                               {"constraint_work", e.constraint_work}, {"dissipated", e.dissipated},
-                               {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
-                 {"relax_residual", !sim_.integrator().advances_time() ? nlohmann::json(sim_.residual()) : nlohmann::json(nullptr)},
-                 {"target_surface", target_summary(sim_)},
-                 {"prescribed_particles", sim_.prescribed_particles()},
-                 {"pairs_between_lungs_dropped", sim_.model().pairs_between_lungs_dropped},
-                                    {"viscosity_cg", sim_.viscosity() && sim_.viscosity()->updates()
-                                      ? nlohmann::json({{"updates", sim_.viscosity()->updates()},
-                                                        {"mean_iterations", double(sim_.viscosity()->total_iterations()) / double(sim_.viscosity()->updates())}})
-                                      : nlohmann::json(nullptr)},
-                 {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
-                 {"labels", motion_summary(sim_, ps_)},
-                 {"markers", markers},
-                 {"frames", rec_.frame_times.size()},
-};
+  nlohmann::json r = {
+      {"status", "complete"},
+      {"formulation", sim_.formulation().name()},
+      {"integrator", sim_.integrator().name()},
+      {"particles", m.n},
+      {"pairs", m.pairs.pairs()},
+      {"materials", material_summary(m)},
+      {"steps", s.step},
+      {"simulated_time_s", s.t},
+      {"dt",
+       {{"dt_s", dt.dt_s},
+        {"limited_by", dt.limited_by},
+        {"elastic_limit_s", dt.elastic_limit_s},
+        {"viscous_limit_s", std::isfinite(dt.viscous_limit_s) ? nlohmann::json(dt.viscous_limit_s) : nlohmann::json(nullptr)},
+        {"omega_max_rad_s", dt.omega_max},
+        {"omega_lattice_rad_s", dt.omega_lattice},
+        {"omega_measured_rad_s", dt.omega_measured},
+        {"seed_courant_dt_s", vmax > 0 ? nlohmann::json(0.2 * m.dl / vmax) : nlohmann::json(nullptr)},
+        {"note", "the seeds' 0.2 dl / U_max is reported only: it is not a stability limit"}}},
+      {"solver_wall_time_s", wall_s_},
+      {"particle_steps_per_s", pss},
+      {"pair_kernels", solver::pair_kernel_isa()},
+      {"threads",
+       {{"full_team", sim_.thread_tuner().max_threads()},
+        {"tuner", sim_.thread_tuner().enabled()},
+        {"steps_on_one_thread", sim_.thread_tuner().steps_on_one()},
+        {"steps_on_full_team", sim_.thread_tuner().steps_on_full()},
+        {"switches", sim_.thread_tuner().switches()}}},
+      {"max_displacement_mm", units::si_to_mm(umax)},
+      {"pair_ratio_range",
+       {{"min", worst_min_},
+        {"max", worst_max_},
+        {"limits", {sim_.scene().min_stretch, sim_.scene().max_stretch}},
+        {"note", "current over reference length of the neighbour pairs, over the frames"}}},
+      {"energy_j",
+       {{"kinetic", e.kinetic},
+        {"strain", e.strain},
+        {"external_work", e.external_work},
+        {"constraint_work", e.constraint_work},
+        {"dissipated", e.dissipated},
+        {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
+      {"relax_residual", !sim_.integrator().advances_time() ? nlohmann::json(sim_.residual()) : nlohmann::json(nullptr)},
+      {"target_surface", target_summary(sim_)},
+      {"prescribed_particles", sim_.prescribed_particles()},
+      {"pairs_between_lungs_dropped", sim_.model().pairs_between_lungs_dropped},
+      {"viscosity_cg",
+       sim_.viscosity() && sim_.viscosity()->updates()
+           ? nlohmann::json({{"updates", sim_.viscosity()->updates()},
+                             {"mean_iterations", double(sim_.viscosity()->total_iterations()) / double(sim_.viscosity()->updates())}})
+           : nlohmann::json(nullptr)},
+      {"stability", "stable: no NaN, pair stretch within bounds, energy within the work done"},
+      {"labels", motion_summary(sim_, ps_)},
+      {"markers", markers},
+      {"frames", rec_.frame_times.size()},
+  };
   return r;
 }
 

@@ -23,9 +23,8 @@ struct RunRecord {
   std::vector<std::string> marker_rows, energy_rows, label_rows;
   std::string particles_sha, scene_sha;
   nlohmann::json to_json() const {
-    return {{"next_frame", next_frame}, {"next_marker", next_marker}, {"frame_times", frame_times},
-            {"marker_rows", marker_rows}, {"energy_rows", energy_rows}, {"label_rows", label_rows},
-            {"particles_sha", particles_sha}, {"scene_sha", scene_sha}};
+    return {{"next_frame", next_frame},   {"next_marker", next_marker}, {"frame_times", frame_times},     {"marker_rows", marker_rows},
+            {"energy_rows", energy_rows}, {"label_rows", label_rows},   {"particles_sha", particles_sha}, {"scene_sha", scene_sha}};
   }
   void from_json(const nlohmann::json& j) {
     next_frame = j.at("next_frame");

@@ -15,7 +15,9 @@ namespace lungmps {
 nlohmann::json target_summary(const solver::Simulation& sim) {
   const auto r = sim.target_residual();
   if (!r.particles) return nullptr;
-  return {{"particles", r.particles}, {"interface_particles", r.interface}, {"pulled", r.acting},
+  return {{"particles", r.particles},
+          {"interface_particles", r.interface},
+          {"pulled", r.acting},
           {"distance_to_go_mm", {{"mean", r.mean_mm}, {"p95", r.p95_mm}, {"max", r.max_mm}}}};
 }
 
@@ -37,9 +39,10 @@ nlohmann::json material_summary(const solver::Model& m) {
     std::sort(E.begin(), E.end());
     std::sort(rho.begin(), rho.end());
     auto q = [](const std::vector<double>& v, double p) { return v[std::min(v.size() - 1, std::size_t(p * double(v.size())))]; };
-    out[name] = {{"particles", idx.size()},
-                 {"youngs_modulus_pa", {{"min", E.front()}, {"p05", q(E, 0.05)}, {"median", q(E, 0.5)}, {"p95", q(E, 0.95)}, {"max", E.back()}}},
-                 {"density_kg_m3", {{"min", rho.front()}, {"median", q(rho, 0.5)}, {"max", rho.back()}}}};
+    out[name] = {
+        {"particles", idx.size()},
+        {"youngs_modulus_pa", {{"min", E.front()}, {"p05", q(E, 0.05)}, {"median", q(E, 0.5)}, {"p95", q(E, 0.95)}, {"max", E.back()}}},
+        {"density_kg_m3", {{"min", rho.front()}, {"median", q(rho, 0.5)}, {"max", rho.back()}}}};
   }
   return out;
 }
@@ -54,8 +57,8 @@ LabelMotion label_motion(const solver::Model& m, const solver::State& s, const s
   for (auto i : idx) {
     zmin = std::min(zmin, sup * m.Z[i]);
     zmax = std::max(zmax, sup * m.Z[i]);
-    const double u = std::sqrt((s.x[i] - m.X[i]) * (s.x[i] - m.X[i]) + (s.y[i] - m.Y[i]) * (s.y[i] - m.Y[i]) +
-                               (s.z[i] - m.Z[i]) * (s.z[i] - m.Z[i]));
+    const double u =
+        std::sqrt((s.x[i] - m.X[i]) * (s.x[i] - m.X[i]) + (s.y[i] - m.Y[i]) * (s.y[i] - m.Y[i]) + (s.z[i] - m.Z[i]) * (s.z[i] - m.Z[i]));
     r.umean += u * w;
     r.umax = std::max(r.umax, u);
     const double X[3] = {m.X[i], m.Y[i], m.Z[i]}, x[3] = {s.x[i], s.y[i], s.z[i]};
@@ -70,9 +73,16 @@ LabelMotion label_motion(const solver::Model& m, const solver::State& s, const s
   double A[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, B[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
   for (auto i : idx) {
     const double uz = s.z[i] - m.Z[i];
-    if (sup * m.Z[i] >= zmax - 0.1 * (zmax - zmin)) { r.apex += std::fabs(uz); ++na; }
-    if (sup * m.Z[i] <= zmin + 0.1 * (zmax - zmin)) { r.base += std::fabs(uz); ++nb; }
-    const double X[3] = {m.X[i] - r.c0[0], m.Y[i] - r.c0[1], m.Z[i] - r.c0[2]}, x[3] = {s.x[i] - r.c1[0], s.y[i] - r.c1[1], s.z[i] - r.c1[2]};
+    if (sup * m.Z[i] >= zmax - 0.1 * (zmax - zmin)) {
+      r.apex += std::fabs(uz);
+      ++na;
+    }
+    if (sup * m.Z[i] <= zmin + 0.1 * (zmax - zmin)) {
+      r.base += std::fabs(uz);
+      ++nb;
+    }
+    const double X[3] = {m.X[i] - r.c0[0], m.Y[i] - r.c0[1], m.Z[i] - r.c0[2]},
+                 x[3] = {s.x[i] - r.c1[0], s.y[i] - r.c1[1], s.z[i] - r.c1[2]};
     for (int a = 0; a < 3; ++a)
       for (int c = 0; c < 3; ++c) {
         A[3 * a + c] += x[a] * X[c];
@@ -112,13 +122,13 @@ nlohmann::json motion_summary(const solver::Simulation& sim, const ParticleSet& 
     const auto r = label_motion(sim.model(), sim.state(), idx, ps.superior_z);
     const double dc[3] = {units::si_to_mm(r.c1[0] - r.c0[0]), units::si_to_mm(r.c1[1] - r.c0[1]), units::si_to_mm(r.c1[2] - r.c0[2])};
     out[seg::label_key(std::uint8_t(l))] = {{"particles", idx.size()},
-                         {"mean_displacement_mm", units::si_to_mm(r.umean)},
-                         {"max_displacement_mm", units::si_to_mm(r.umax)},
-                         {"apex_si_displacement_mm", units::si_to_mm(r.apex)},
-                         {"base_si_displacement_mm", units::si_to_mm(r.base)},
-                         {"affine_volume_change", r.J - 1},
-                         {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
-                         {"centroid_shift_norm_mm", std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2])}};
+                                            {"mean_displacement_mm", units::si_to_mm(r.umean)},
+                                            {"max_displacement_mm", units::si_to_mm(r.umax)},
+                                            {"apex_si_displacement_mm", units::si_to_mm(r.apex)},
+                                            {"base_si_displacement_mm", units::si_to_mm(r.base)},
+                                            {"affine_volume_change", r.J - 1},
+                                            {"centroid_shift_mm", {dc[0], dc[1], dc[2]}},
+                                            {"centroid_shift_norm_mm", std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2])}};
   }
   return out;
 }
@@ -157,14 +167,16 @@ nlohmann::json target_phase_rows(const solver::SceneConfig& scene, const std::ve
   const auto times = phase_times(tl->profile, files.size(), scene.end_time_s);
   for (std::size_t ph = 0; ph < times.size(); ++ph) {
     const double t = times[ph];
-    nlohmann::json row = {{"phase", ph + 1}, {"labels", files[ph]}, {"time_s", std::isnan(t) ? nlohmann::json(nullptr) : nlohmann::json(t)}};
+    nlohmann::json row = {
+        {"phase", ph + 1}, {"labels", files[ph]}, {"time_s", std::isnan(t) ? nlohmann::json(nullptr) : nlohmann::json(t)}};
     if (!std::isnan(t)) {
       const long f = std::lround(t / scene.frame_interval_s);
       char name[64];
       std::snprintf(name, sizeof name, "frames/frame_%06ld.vtu", f);
       if (std::fabs(double(f) * scene.frame_interval_s - t) < 1e-6 && frame_exists(name)) row["frame"] = name;
-      else warn("target phase " + std::to_string(ph + 1) + " (" + files[ph] + ") is reached at t = " + std::to_string(t) +
-                        " s, between frames: set output.frame_interval_s to divide the phase interval");
+      else
+        warn("target phase " + std::to_string(ph + 1) + " (" + files[ph] + ") is reached at t = " + std::to_string(t) +
+             " s, between frames: set output.frame_interval_s to divide the phase interval");
     } else {
       warn("target phase " + std::to_string(ph + 1) + " (" + files[ph] + ") is not reached by time.end_s");
     }
@@ -182,8 +194,8 @@ nlohmann::json unbalanced_loads(const solver::Simulation& sim, const std::string
     const double ratio = ld.net_force_fraction();
     if (ratio > 0.05) {
       warn(scene_file + ": loads[" + std::to_string(k) + "] (" + ld.type() + ") is unbalanced: its net force is " +
-                   std::to_string(100 * ratio) + " % of its magnitude (open sides or a one-sided region) and no " +
-                   "constraint holds the body: it moves as a whole");
+           std::to_string(100 * ratio) + " % of its magnitude (open sides or a one-sided region) and no " +
+           "constraint holds the body: it moves as a whole");
       unbalanced.push_back({{"load", k}, {"type", ld.type()}, {"net_fraction", ratio}});
     }
   }

@@ -79,7 +79,8 @@ StageOption StageOption::integers(std::string name, std::string metavar, std::st
   o.range = Range::closed(double(lo), double(hi));
   return o;
 }
-StageOption StageOption::choice(std::string name, std::string metavar, std::string help, std::string def, std::vector<std::string> choices) {
+StageOption StageOption::choice(std::string name, std::string metavar, std::string help, std::string def,
+                                std::vector<std::string> choices) {
   StageOption o{std::move(name), std::move(metavar), std::move(help)};
   o.type = OptionType::choice;
   o.def = std::move(def);
@@ -99,7 +100,8 @@ std::string StageOption::describe() const {
     case OptionType::number: d = "number in " + range.str(); break;
     case OptionType::integer: d = "integer in " + integer_range(); break;
     case OptionType::numbers:
-      d = (count ? std::to_string(count) + " numbers" : std::string("numbers")) + (range.lo <= -1e299 && range.hi >= 1e299 ? "" : " in " + range.str());
+      d = (count ? std::to_string(count) + " numbers" : std::string("numbers")) +
+          (range.lo <= -1e299 && range.hi >= 1e299 ? "" : " in " + range.str());
       break;
     case OptionType::integers: d = "integers in " + integer_range(); break;
     case OptionType::choice: {
@@ -129,12 +131,9 @@ std::vector<double> parse_number_list(const std::string& opt, const std::string&
       const double d = std::stod(item, &used);
       if (used != item.size() || !std::isfinite(d)) throw std::invalid_argument(item);
       v.push_back(d);
-    } catch (const std::exception&) {
-      throw UsageError("--" + opt + ": '" + item + "' is not a number");
-    }
+    } catch (const std::exception&) { throw UsageError("--" + opt + ": '" + item + "' is not a number"); }
   }
-  if (n && v.size() != n)
-    throw UsageError("--" + opt + ": expected " + std::to_string(n) + " comma-separated numbers, got '" + text + "'");
+  if (n && v.size() != n) throw UsageError("--" + opt + ": expected " + std::to_string(n) + " comma-separated numbers, got '" + text + "'");
   return v;
 }
 
@@ -198,7 +197,8 @@ void print_man(const StageDef& def) {
   for (auto& c : upper) c = char(std::toupper(static_cast<unsigned char>(c)));
   const std::string first = def.summary.empty() ? def.description.substr(0, def.description.find('\n')) : def.summary;
   std::cout << ".TH " << upper << " 1 \"\" \"lungmps " << LUNGMPS_VERSION << "\" \"lungmps manual\"\n"
-            << ".SH NAME\nlungmps\\-" << troff(def.name) << " \\- " << troff(first) << "\n.SH SYNOPSIS\n.B lungmps\\-" << troff(def.name) << "\n";
+            << ".SH NAME\nlungmps\\-" << troff(def.name) << " \\- " << troff(first) << "\n.SH SYNOPSIS\n.B lungmps\\-" << troff(def.name)
+            << "\n";
   for (const auto& o : def.options)
     if (o.required) std::cout << ".BI \"\\-\\-" << troff(o.name) << " \" " << troff(o.metavar) << "\n";
   std::cout << ".BI \"\\-\\-out \" DIR\n[\\fIoptions\\fR]\n.SH DESCRIPTION\n";
@@ -212,7 +212,8 @@ void print_man(const StageDef& def) {
     std::cout << ".TP\n.B \\-\\-" << troff(o.name);
     if (!o.metavar.empty()) std::cout << " \\fI" << troff(o.metavar) << "\\fR";
     const std::string d = o.describe();
-    std::cout << "\n" << troff(o.help) << (d.empty() ? "" : " [" + troff(d) + "]") << (o.required && o.name != "out" ? " (required)" : "") << "\n";
+    std::cout << "\n"
+              << troff(o.help) << (d.empty() ? "" : " [" + troff(d) + "]") << (o.required && o.name != "out" ? " (required)" : "") << "\n";
   };
   for (const auto& o : def.options) show(o);
   for (const auto& o : common_options()) show(o);
@@ -239,7 +240,11 @@ void parse_args(const StageDef& def, int argc, char** argv, std::map<std::string
     std::string name = a.substr(2), value;
     const auto eq = name.find('=');
     bool has_value = false;
-    if (eq != std::string::npos) { value = name.substr(eq + 1); name = name.substr(0, eq); has_value = true; }
+    if (eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+      has_value = true;
+    }
     const StageOption* opt = nullptr;
     for (const auto& o : all)
       if (o.name == name) opt = &o;
@@ -306,7 +311,8 @@ nlohmann::json read_options(const StageDef& def, std::map<std::string, std::stri
   for (const auto& o : def.options) names += (names.empty() ? "" : ", ") + o.name;
   for (auto it = doc.begin(); it != doc.end();) {
     const bool known = std::any_of(def.options.begin(), def.options.end(), [&](const StageOption& o) { return o.name == it.key(); });
-    if (!known) throw UsageError(file + ": \"options\": " + it.key() + " is not an option of lungmps-" + def.name + " (options: " + names + ")");
+    if (!known)
+      throw UsageError(file + ": \"options\": " + it.key() + " is not an option of lungmps-" + def.name + " (options: " + names + ")");
     it = it->is_null() ? doc.erase(it) : std::next(it);  // null: not given (as the effective file writes it)
   }
   for (const auto& o : def.options) {
@@ -352,7 +358,8 @@ class DirLock {
       fd_ = ::open(p.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0644);
     }
     const std::string pid = std::to_string(::getpid()) + "\n";
-    if (fd_ >= 0 && ::write(fd_, pid.data(), pid.size()) < 0) { /* the lock still holds */ }
+    if (fd_ >= 0 && ::write(fd_, pid.data(), pid.size()) < 0) { /* the lock still holds */
+    }
   }
   ~DirLock() {
     if (fd_ >= 0) ::close(fd_);
@@ -377,9 +384,18 @@ int run_stage(const StageDef& def, int argc, char** argv) {
   int code = 0;
   try {
     parse_args(def, argc, argv, ctx.args());
-    if (ctx.has("help")) { print_help(def); return 0; }
-    if (ctx.has("man")) { print_man(def); return 0; }
-    if (ctx.has("version")) { std::cout << "lungmps-" << def.name << " " << LUNGMPS_VERSION << "\n"; return 0; }
+    if (ctx.has("help")) {
+      print_help(def);
+      return 0;
+    }
+    if (ctx.has("man")) {
+      print_man(def);
+      return 0;
+    }
+    if (ctx.has("version")) {
+      std::cout << "lungmps-" << def.name << " " << LUNGMPS_VERSION << "\n";
+      return 0;
+    }
     if (ctx.has("log-level")) log.set_level(parse_log_level(ctx.arg("log-level")));
     if (ctx.has("threads")) {
       const auto t = parse_number_list("threads", ctx.arg("threads"), 1)[0];
@@ -391,7 +407,10 @@ int run_stage(const StageDef& def, int argc, char** argv) {
     // Options and parameters are validated before anything is created.
     nlohmann::json pdoc = nlohmann::json::object();
     std::string psource = "defaults";
-    if (ctx.has("params")) { psource = ctx.arg("params"); pdoc = read_json_file(psource); }
+    if (ctx.has("params")) {
+      psource = ctx.arg("params");
+      pdoc = read_json_file(psource);
+    }
     if (!pdoc.is_object()) throw UsageError(psource + ": must hold a JSON object of parameters");
     nlohmann::json file_options = nullptr;
     if (pdoc.contains("options")) {
@@ -438,16 +457,10 @@ int run_stage(const StageDef& def, int argc, char** argv) {
 
     const double wall = log.elapsed_s();
     const long peak_kb = proc_status_kb("VmHWM");  // the process's peak resident set
-    nlohmann::json summary = {{"stage", def.name},
-                              {"version", LUNGMPS_VERSION},
-                              {"command", cmdline},
-                              {"started", started},
-                              {"wall_time_s", wall},
-                              {"threads", ctx.threads},
-                              {"inputs", ctx.inputs},
-                              {"parameters", def.name + ".params.json"},
-                              {"outputs", ctx.outputs},
-                              {"results", ctx.results}};
+    nlohmann::json summary = {
+        {"stage", def.name},      {"version", LUNGMPS_VERSION}, {"command", cmdline},   {"started", started},
+        {"wall_time_s", wall},    {"threads", ctx.threads},     {"inputs", ctx.inputs}, {"parameters", def.name + ".params.json"},
+        {"outputs", ctx.outputs}, {"results", ctx.results}};
     if (peak_kb > 0) summary["peak_resident_mb"] = double(peak_kb) / 1024.0;
     write_json_atomic(ctx.output(def.name + ".json"), summary);
     log.info("done in " + std::to_string(wall) + " s" +

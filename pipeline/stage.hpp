@@ -34,7 +34,7 @@ struct StageOption {
   std::string help;
   bool required = false;
   OptionType type = OptionType::text;  // a flag when metavar is empty
-  nlohmann::json def = nullptr;       // the default (null: none; the option is then absent unless given)
+  nlohmann::json def = nullptr;        // the default (null: none; the option is then absent unless given)
   Range range = Range::any();          // number, numbers; integer, integers: [range.lo, range.hi]
   std::size_t count = 0;               // numbers, integers: how many (0: any)
   std::vector<std::string> choices;    // choice
@@ -55,7 +55,7 @@ class StageContext {
   std::filesystem::path out;
   Logger& log;
   int threads = 1;
-  nlohmann::json params;   // effective parameters
+  nlohmann::json params;  // effective parameters
   nlohmann::json results = nlohmann::json::object();
   nlohmann::json inputs = nlohmann::json::array();
   nlohmann::json outputs = nlohmann::json::array();

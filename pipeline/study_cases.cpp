@@ -97,12 +97,14 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
     if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
       throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
   const bool bar = cs == "bar";
-  std::string csv = bar ? "# reference: delta = sigma L / E and db = -nu eps b (docs/solver.md 7a); errors relative\n"
-                          "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
-                        : std::string(cs == "free_bar" ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
-                                                         "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
-                                                       : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
-                              "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
+  std::string csv =
+      bar ? "# reference: delta = sigma L / E and db = -nu eps b (docs/solver.md 7a); errors relative\n"
+            "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
+          : std::string(cs == "free_bar"
+                            ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
+                              "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
+                            : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
+                "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
   std::vector<Series> series;
   json table = json::array();
   int colour = 0;
@@ -122,16 +124,24 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
         lat.x.push_back(r.wall_s);
         lat.y.push_back(std::fabs(r.lateral_error));
         lat.point_labels.push_back(std::to_string(n));
-        rec.update({{"particles", r.particles}, {"steps", r.steps}, {"wall_s", r.wall_s}, {"axial_error", r.axial_error},
+        rec.update({{"particles", r.particles},
+                    {"steps", r.steps},
+                    {"wall_s", r.wall_s},
+                    {"axial_error", r.axial_error},
                     {"lateral_error", r.lateral_error}});
       } else {
         const auto r = cs == "free_bar" ? verify::free_bar(f, n) : verify::cantilever(f, n);
-        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f,%.2e,%.3e\n", f.c_str(), n, r.particles, r.steps, r.dt_s, r.wall_s,
-                      r.period_s, r.error, r.energy_drift, double(r.particles) * double(r.steps) / r.wall_s);
+        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f,%.2e,%.3e\n", f.c_str(), n, r.particles, r.steps, r.dt_s,
+                      r.wall_s, r.period_s, r.error, r.energy_drift, double(r.particles) * double(r.steps) / r.wall_s);
         ax.x.push_back(r.wall_s);
         ax.y.push_back(std::fabs(r.error));
-        rec.update({{"particles", r.particles}, {"steps", r.steps}, {"dt_s", r.dt_s}, {"wall_s", r.wall_s}, {"period_s", r.period_s},
-                    {"error", r.error}, {"energy_drift", r.energy_drift}});
+        rec.update({{"particles", r.particles},
+                    {"steps", r.steps},
+                    {"dt_s", r.dt_s},
+                    {"wall_s", r.wall_s},
+                    {"period_s", r.period_s},
+                    {"error", r.error},
+                    {"energy_drift", r.energy_drift}});
       }
       ax.point_labels.push_back(std::to_string(n));
       csv += row;
@@ -143,12 +153,15 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
-  const std::string title = bar ? "Uniaxial bar (solver.md 7a): |error| vs wall time; points: particles across"
+  const std::string title = bar                ? "Uniaxial bar (solver.md 7a): |error| vs wall time; points: particles across"
                             : cs == "free_bar" ? "Free-free bar (MphElastic's example): |T/T_EB - 1| vs wall time; points: particles across"
                                                : "Cantilever (solver.md 7b): |T/T_EB - 1| vs wall time; points: particles across";
   for (const auto& p : write_plot(ctx.out.string(), "study", line_plot_svg(title, "wall time (s)", "|relative error|", series)))
     ctx.add_output(p);
-  ctx.results = {{"case", cs}, {"reference", bar ? "sigma L / E and -nu eps b, docs/solver.md 7a" : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s" : "Euler-Bernoulli, docs/solver.md 7b"},
+  ctx.results = {{"case", cs},
+                 {"reference", bar                ? "sigma L / E and -nu eps b, docs/solver.md 7a"
+                               : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s"
+                                                  : "Euler-Bernoulli, docs/solver.md 7b"},
                  {"runs", table}};
 }
 
@@ -161,7 +174,8 @@ void run_runs_case(StageContext& ctx) {
   std::map<std::string, Series> curves;
   std::string csv =
       "# error: mean landmark error (mm) of compare/report.json; wall: voxelize + simulate (+ register) (s)\n"
-      "run,integrator,spacing_mm,particles,steps,wall_s,landmark_error_mm,no_motion_mm,p95_mm,dice_right,dice_left,tumor_centroid_error_mm\n";
+      "run,integrator,spacing_mm,particles,steps,wall_s,landmark_error_mm,no_motion_mm,p95_mm,dice_right,dice_left,tumor_centroid_error_"
+      "mm\n";
   json table = json::array();
   for (const auto& dir : split_names(ctx.arg("runs"))) {
     const fs::path d(dir);
@@ -174,8 +188,8 @@ void run_runs_case(StageContext& ctx) {
     if (!rep.contains("landmarks")) throw InputError((d / "compare/report.json").string() + ": no landmark errors (run with LANDMARKS=)");
     // The registration (the registration drive's) is part of what the run costs.
     const double reg_s = num(rep, {"stage_wall_time_s", "register"});
-    const double wall = num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"}) +
-                        (std::isnan(reg_s) ? 0.0 : reg_s);
+    const double wall =
+        num(rep, {"stage_wall_time_s", "voxelize"}) + num(rep, {"stage_wall_time_s", "simulate"}) + (std::isnan(reg_s) ? 0.0 : reg_s);
     const double err = num(rep, {"landmarks", "error_mm", "mean"});
     const std::string integ = sim["results"].value("integrator", std::string("?"));
     const double spacing = num(vox, {"results", "spacing_mm"});
@@ -201,12 +215,11 @@ void run_runs_case(StageContext& ctx) {
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
   for (const auto& p : write_plot(ctx.out.string(), "study",
-                                  line_plot_svg("Workflow runs: mean landmark error vs wall time; points: particle spacing", "wall time (s)",
-                                                "mean landmark error (mm)", series)))
+                                  line_plot_svg("Workflow runs: mean landmark error vs wall time; points: particle spacing",
+                                                "wall time (s)", "mean landmark error (mm)", series)))
     ctx.add_output(p);
   ctx.results = {{"case", "runs"}, {"reference", "landmarks of each run's compare/report.json"}, {"runs", table}};
 }
-
 
 // Case "cohort": the finished runs of a cohort (workflow/Snakefile: one folder per patient, named
 // by the patient), one row per patient: particles, wall time and peak memory over the run's stages,
@@ -228,7 +241,8 @@ void run_cohort_case(StageContext& ctx) {
     const fs::path d(dir);
     for (const char* f : {"voxelize/voxelize.json", "simulate/simulate.json", "compare/compare.json", "compare/report.json"})
       if (!fs::exists(d / f)) throw InputError((d / f).string() + ": missing (is " + dir + " a finished run?)");
-    const std::string patient = fs::path(dir).filename().empty() ? fs::path(dir).parent_path().filename().string() : fs::path(dir).filename().string();
+    const std::string patient =
+        fs::path(dir).filename().empty() ? fs::path(dir).parent_path().filename().string() : fs::path(dir).filename().string();
     const json vox = read_json_file((d / "voxelize/voxelize.json").string());
     const json sim = read_json_file((d / "simulate/simulate.json").string());
     const json cmp = read_json_file((d / "compare/compare.json").string());
@@ -245,11 +259,12 @@ void run_cohort_case(StageContext& ctx) {
     const double e = num(rep, {"landmarks", "error_mm", "mean"}), nm = num(rep, {"landmarks", "no_motion_mm", "mean"});
     const double ts = norm3(rep, {"tumor", "centroid_shift_simulated_mm"}), te = norm3(rep, {"tumor", "centroid_shift_end_mm"});
     const double n_lm = num(rep, {"landmarks", "error_mm", "n"});
-    std::string row = patient + "," + cell(num(vox, {"results", "spacing_mm"}), "%g") + "," + cell(num(sim, {"results", "particles"}), "%.0f") +
-                      "," + cell(wall, "%.1f") + "," + cell(peak, "%.0f") + "," + cell(n_lm, "%.0f") + "," + cell(e) + "," + cell(nm) + "," +
-                      cell(num(rep, {"landmarks", "error_mm", "p95"})) + "," + cell(num(rep, {"labels", "right_lung", "dice_simulated_vs_end"}), "%.4f") +
-                      "," + cell(num(rep, {"labels", "left_lung", "dice_simulated_vs_end"}), "%.4f") + "," + cell(ts) + "," + cell(te) + "," +
-                      cell(num(rep, {"tumor", "centroid_error_norm_mm"})) + "," + cell(num(rep, {"tumor", "volume_change_simulated"}), "%.4f") + "\n";
+    std::string row =
+        patient + "," + cell(num(vox, {"results", "spacing_mm"}), "%g") + "," + cell(num(sim, {"results", "particles"}), "%.0f") + "," +
+        cell(wall, "%.1f") + "," + cell(peak, "%.0f") + "," + cell(n_lm, "%.0f") + "," + cell(e) + "," + cell(nm) + "," +
+        cell(num(rep, {"landmarks", "error_mm", "p95"})) + "," + cell(num(rep, {"labels", "right_lung", "dice_simulated_vs_end"}), "%.4f") +
+        "," + cell(num(rep, {"labels", "left_lung", "dice_simulated_vs_end"}), "%.4f") + "," + cell(ts) + "," + cell(te) + "," +
+        cell(num(rep, {"tumor", "centroid_error_norm_mm"})) + "," + cell(num(rep, {"tumor", "volume_change_simulated"}), "%.4f") + "\n";
     csv += row;
     ctx.log.info(row.substr(0, row.size() - 1));
     ++k;
@@ -263,19 +278,24 @@ void run_cohort_case(StageContext& ctx) {
     add(still, nm);
     add(tsim, ts);
     add(tend, te);
-    table.push_back({{"patient", patient}, {"run", dir}, {"wall_s", wall}, {"peak_mb", peak},
+    table.push_back({{"patient", patient},
+                     {"run", dir},
+                     {"wall_s", wall},
+                     {"peak_mb", peak},
                      {"landmark_error_mm", std::isnan(e) ? json(nullptr) : json(e)},
                      {"tumor_motion_simulated_mm", std::isnan(ts) ? json(nullptr) : json(ts)}});
   }
   write_text_atomic(ctx.output("cohort.csv"), csv);
   ctx.add_output("cohort.csv");
   if (!err.x.empty())
-    for (const auto& p : write_plot(ctx.out.string(), "cohort_landmarks",
-                                    line_plot_svg("Cohort: mean landmark error per patient", "patient", "mean landmark error (mm)", {err, still})))
+    for (const auto& p :
+         write_plot(ctx.out.string(), "cohort_landmarks",
+                    line_plot_svg("Cohort: mean landmark error per patient", "patient", "mean landmark error (mm)", {err, still})))
       ctx.add_output(p);
   if (!tsim.x.empty())
-    for (const auto& p : write_plot(ctx.out.string(), "cohort_tumor",
-                                    line_plot_svg("Cohort: tumor centroid motion per patient", "patient", "centroid motion (mm)", {tsim, tend})))
+    for (const auto& p :
+         write_plot(ctx.out.string(), "cohort_tumor",
+                    line_plot_svg("Cohort: tumor centroid motion per patient", "patient", "centroid motion (mm)", {tsim, tend})))
       ctx.add_output(p);
   ctx.results = {{"case", "cohort"}, {"patients", table}};
 }
@@ -295,8 +315,9 @@ void run_creep_case(StageContext& ctx, const std::vector<int>& res) {
   const double E = 780, nu = 0.46, rho = 960, eta = 12.48, L = 0.05, sigma = 1.0;
   const double M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu));
   const double times[] = {0.005, 0.010, 0.020, 0.040, 0.080, 0.160};
-  std::string csv = "# reference: series solution of docs/solver.md 7d case B; error = max over t of |u/u_s - series|\n"
-                    "integrator,particles_along_L,particles,steps,dt_s,wall_s,error\n";
+  std::string csv =
+      "# reference: series solution of docs/solver.md 7d case B; error = max over t of |u/u_s - series|\n"
+      "integrator,particles_along_L,particles,steps,dt_s,wall_s,error\n";
   std::vector<Series> series;
   json table = json::array();
   for (std::size_t ii = 0; ii < integ.size(); ++ii) {
@@ -305,16 +326,20 @@ void run_creep_case(StageContext& ctx, const std::vector<int>& res) {
       const double dl = units::si_to_mm(L) / n;
       const int nx = 2 * n + 1;
       const double xm = n * dl + 0.5 * dl, xend = nx * dl;
-      json scene = {{"schema_version", 1},
-                    {"formulation", verify::formulation("tl_linear")},
-                    {"integrator", {{"type", integ[ii]}}},
-                    {"time", {{"end_s", 0.16}}},
-                    {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho},
-                                             {"viscosity_m2_s", eta / rho}}}}},
-                    {"loads", verify::end_tractions(sigma, dl, nx, true)},
-                    {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
-                                                 {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.01 * dl, -1e3, -1e3}},
-                                                  {"box_max_mm", {xm + 0.01 * dl, 1e3, 1e3}}}})}};
+      json scene = {
+          {"schema_version", 1},
+          {"formulation", verify::formulation("tl_linear")},
+          {"integrator", {{"type", integ[ii]}}},
+          {"time", {{"end_s", 0.16}}},
+          {"materials",
+           {{"lung",
+             {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}, {"viscosity_m2_s", eta / rho}}}}},
+          {"loads", verify::end_tractions(sigma, dl, nx, true)},
+          {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
+                                       {{"type", "fixed"},
+                                        {"components", "x"},
+                                        {"box_min_mm", {xm - 0.01 * dl, -1e3, -1e3}},
+                                        {"box_max_mm", {xm + 0.01 * dl, 1e3, 1e3}}}})}};
       const auto ps = lattice_block(nx, 3, 3, dl);
       const auto t0 = std::chrono::steady_clock::now();
       Simulation sim(ps, read_scene(scene, "study", "."));
@@ -328,22 +353,28 @@ void run_creep_case(StageContext& ctx, const std::vector<int>& res) {
       }
       const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       char row[256];
-      std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.4f,%.6f\n", integ[ii].c_str(), n, m.n, sim.state().step, sim.dt_info().dt_s, wall, worst);
+      std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.4f,%.6f\n", integ[ii].c_str(), n, m.n, sim.state().step, sim.dt_info().dt_s,
+                    wall, worst);
       csv += row;
       ctx.log.info(std::string(row, std::strlen(row) - 1));
       s.x.push_back(wall);
       s.y.push_back(worst);
       s.point_labels.push_back(std::to_string(n) + " (" + std::to_string(dl).substr(0, 4) + " mm)");
-      table.push_back({{"integrator", integ[ii]}, {"particles_along_L", n}, {"particles", m.n}, {"steps", sim.state().step},
-                       {"dt_s", sim.dt_info().dt_s}, {"wall_s", wall}, {"error", worst}});
+      table.push_back({{"integrator", integ[ii]},
+                       {"particles_along_L", n},
+                       {"particles", m.n},
+                       {"steps", sim.state().step},
+                       {"dt_s", sim.dt_info().dt_s},
+                       {"wall_s", wall},
+                       {"error", worst}});
     }
     series.push_back(s);
   }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
   for (const auto& f : write_plot(ctx.out.string(), "study",
-                                  line_plot_svg("KV bar (solver.md 7d case B): error vs wall time; points: particles along L (spacing)", "wall time (s)",
-                                                "max |u/u_s - series|", series)))
+                                  line_plot_svg("KV bar (solver.md 7d case B): error vs wall time; points: particles along L (spacing)",
+                                                "wall time (s)", "max |u/u_s - series|", series)))
     ctx.add_output(f);
   ctx.results = {{"reference", "series solution, docs/solver.md 7d case B"}, {"runs", table}};
 }

@@ -10,8 +10,8 @@
 namespace lungmps {
 
 struct Surface {
-  std::vector<double> x, y, z;          // points (mm, LPS)
-  std::vector<std::int64_t> triangles;  // 3 point indices each
+  std::vector<double> x, y, z;                                      // points (mm, LPS)
+  std::vector<std::int64_t> triangles;                              // 3 point indices each
   std::vector<std::pair<std::string, std::vector<double>>> arrays;  // 1 value per point
 };
 

@@ -40,7 +40,10 @@ struct Frame {
 };
 
 void nice(double& lo, double& hi) {
-  if (!(hi > lo)) { lo -= 1; hi += 1; }
+  if (!(hi > lo)) {
+    lo -= 1;
+    hi += 1;
+  }
   const double pad = 0.05 * (hi - lo);
   lo -= pad;
   hi += pad;
@@ -48,7 +51,8 @@ void nice(double& lo, double& hi) {
 
 std::string axes(const Frame& f, const std::string& title, const std::string& xl, const std::string& yl) {
   std::ostringstream s;
-  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H << "\" font-family=\"sans-serif\" font-size=\"13\">\n";
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H
+    << "\" font-family=\"sans-serif\" font-size=\"13\">\n";
   s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   s << "<text x=\"" << W / 2 << "\" y=\"28\" text-anchor=\"middle\" font-size=\"16\">" << esc(title) << "</text>\n";
   s << "<rect x=\"" << L << "\" y=\"" << T << "\" width=\"" << W - L - R << "\" height=\"" << H - T - B
@@ -61,8 +65,8 @@ std::string axes(const Frame& f, const std::string& title, const std::string& xl
     s << "<text x=\"" << L - 8 << "\" y=\"" << f.Y(yv) + 4 << "\" text-anchor=\"end\">" << num(yv) << "</text>\n";
   }
   s << "<text x=\"" << (L + W - R) / 2 << "\" y=\"" << H - 15 << "\" text-anchor=\"middle\">" << esc(xl) << "</text>\n";
-  s << "<text x=\"20\" y=\"" << (T + H - B) / 2 << "\" text-anchor=\"middle\" transform=\"rotate(-90 20 " << (T + H - B) / 2
-    << ")\">" << esc(yl) << "</text>\n";
+  s << "<text x=\"20\" y=\"" << (T + H - B) / 2 << "\" text-anchor=\"middle\" transform=\"rotate(-90 20 " << (T + H - B) / 2 << ")\">"
+    << esc(yl) << "</text>\n";
   return s.str();
 }
 
@@ -136,8 +140,8 @@ std::string histogram_svg(const std::string& title, const std::string& xl, const
     const char* col = cols[row % 4];
     o << "<line x1=\"" << f.X(m.second) << "\" y1=\"" << T << "\" x2=\"" << f.X(m.second) << "\" y2=\"" << H - B << "\" stroke=\"" << col
       << "\" stroke-width=\"2\" stroke-dasharray=\"5 3\"/>";
-    o << "<text x=\"" << W - R + 10 << "\" y=\"" << T + 15 + 20 * row << "\" fill=\"" << col << "\">" << esc(m.first) << " " << num(m.second)
-      << "</text>\n";
+    o << "<text x=\"" << W - R + 10 << "\" y=\"" << T + 15 + 20 * row << "\" fill=\"" << col << "\">" << esc(m.first) << " "
+      << num(m.second) << "</text>\n";
     ++row;
   }
   o << "</svg>\n";
@@ -158,15 +162,29 @@ std::string scatter_colour_svg(const std::string& title, const std::string& xl, 
   nice(f.y0, f.y1);
   // Equal scales: widen the narrower range.
   const double sx = (f.x1 - f.x0) / (W - L - R), sy = (f.y1 - f.y0) / (H - T - B);
-  if (sx > sy) { const double c = 0.5 * (f.y0 + f.y1), h = 0.5 * sx * (H - T - B); f.y0 = c - h; f.y1 = c + h; }
-  else { const double c = 0.5 * (f.x0 + f.x1), h = 0.5 * sy * (W - L - R); f.x0 = c - h; f.x1 = c + h; }
+  if (sx > sy) {
+    const double c = 0.5 * (f.y0 + f.y1), h = 0.5 * sx * (H - T - B);
+    f.y0 = c - h;
+    f.y1 = c + h;
+  } else {
+    const double c = 0.5 * (f.x0 + f.x1), h = 0.5 * sy * (W - L - R);
+    f.x0 = c - h;
+    f.x1 = c + h;
+  }
   double vmax = 1e-12;
   for (double a : v) vmax = std::max(vmax, std::fabs(a));
   auto colour = [&](double a) {
     const double t = std::clamp(a / vmax, -1.0, 1.0);
     int r, g, b;
-    if (t < 0) { r = int(255 * (1 + t)); g = int(255 * (1 + t)); b = 255; }
-    else { r = 255; g = int(255 * (1 - t)); b = int(255 * (1 - t)); }
+    if (t < 0) {
+      r = int(255 * (1 + t));
+      g = int(255 * (1 + t));
+      b = 255;
+    } else {
+      r = 255;
+      g = int(255 * (1 - t));
+      b = int(255 * (1 - t));
+    }
     char c[16];
     std::snprintf(c, sizeof c, "#%02x%02x%02x", r, g, b);
     return std::string(c);

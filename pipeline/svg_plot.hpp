@@ -17,12 +17,11 @@ struct Series {
 
 std::string line_plot_svg(const std::string& title, const std::string& xlabel, const std::string& ylabel,
                           const std::vector<Series>& series);
-std::string histogram_svg(const std::string& title, const std::string& xlabel, const std::vector<double>& values,
-                          int bins, const std::vector<std::pair<std::string, double>>& marks = {});
+std::string histogram_svg(const std::string& title, const std::string& xlabel, const std::vector<double>& values, int bins,
+                          const std::vector<std::pair<std::string, double>>& marks = {});
 // Points coloured by value (a blue-white-red map), equal axis scales.
-std::string scatter_colour_svg(const std::string& title, const std::string& xlabel, const std::string& ylabel,
-                               const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& v,
-                               const std::string& value_label);
+std::string scatter_colour_svg(const std::string& title, const std::string& xlabel, const std::string& ylabel, const std::vector<double>& x,
+                               const std::vector<double>& y, const std::vector<double>& v, const std::string& value_label);
 // Writes DIR/name.svg and, when possible, DIR/name.png; returns the files written.
 std::vector<std::string> write_plot(const std::string& dir, const std::string& name, const std::string& svg);
 

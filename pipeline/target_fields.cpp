@@ -82,7 +82,8 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
     for (std::size_t m = 0; m < via.size(); ++m) {
       const auto mask = pleural(seg::select_label(seg::crop(via[m], b), std::uint8_t(l)));
       if (std::find(mask.data.begin(), mask.data.end(), std::uint8_t(1)) == mask.data.end())
-        throw InputError(maps.via_files[m] + ": has no voxel of label " + std::to_string(l) + ", which the particles carry and the last phase has");
+        throw InputError(maps.via_files[m] + ": has no voxel of label " + std::to_string(l) +
+                         ", which the particles carry and the last phase has");
       targets.via_sdf_mm[m].push_back(field(mask));
     }
     // The start surface of the same label: from the start label map when given (on the end
@@ -106,9 +107,9 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
         outside += sample_trilinear(targets.start_sdf_mm.back(), ps.position(i)) > ps.spacing_mm;
       }
       if (outside > of / 20)
-        throw InputError(maps.start_file + ": " + std::to_string(outside) + " of the " + std::to_string(of) +
-                         " particles of label " + std::to_string(l) + " lie more than one spacing outside its label " +
-                         std::to_string(l) + " (give the label map the particles came from)");
+        throw InputError(maps.start_file + ": " + std::to_string(outside) + " of the " + std::to_string(of) + " particles of label " +
+                         std::to_string(l) + " lie more than one spacing outside its label " + std::to_string(l) +
+                         " (give the label map the particles came from)");
     } else {
       const auto start = pleural(particle_mask(ps, seg::box_grid(end.grid, b), {std::uint8_t(l)}));
       targets.start_sdf_mm.push_back(embed(seg::gaussian_smooth(seg::surface_signed_distance_mm(start), 0.5 * ps.spacing_mm), b));
@@ -119,23 +120,22 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
       std::size_t k = 0;
       for (std::size_t i = 0; i < ps.size(); ++i) {
         if (ps.label[i] != l || ps.surface[i] != 1) continue;
-        const double d = sample_trilinear(targets.start_sdf_mm.back(), ps.position(i)) - sample_trilinear(targets.sdf_mm.back(), ps.position(i));
+        const double d =
+            sample_trilinear(targets.start_sdf_mm.back(), ps.position(i)) - sample_trilinear(targets.sdf_mm.back(), ps.position(i));
         sum += d;
         sum_abs += std::fabs(d);
         ++k;
       }
       if (k)
         info("target surface for label " + std::to_string(l) + ": the end surface lies " + std::to_string(sum / double(k)) +
-                     " mm outside the start surface on average over " + std::to_string(k) + " surface particles (mean |.| " +
-                     std::to_string(sum_abs / double(k)) + " mm)");
+             " mm outside the start surface on average over " + std::to_string(k) + " surface particles (mean |.| " +
+             std::to_string(sum_abs / double(k)) + " mm)");
     }
     info("target surface for label " + std::to_string(l) + ": " +
-                 std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
+         std::to_string(double(cnt[std::size_t(l)]) * end.grid.voxel_volume_mm3() / 1000) + " ml");
   }
-  if (targets.labels.empty())
-    throw InputError(maps.end_file + ": shares no label with the particles that a target_surface load pulls");
-  if (!via.empty())
-    info("target surface: " + std::to_string(via.size() + 1) + " phases in order, each leg an equal share of the profile");
+  if (targets.labels.empty()) throw InputError(maps.end_file + ": shares no label with the particles that a target_surface load pulls");
+  if (!via.empty()) info("target surface: " + std::to_string(via.size() + 1) + " phases in order, each leg an equal share of the profile");
   if (cnt[3]) {
     targets.airway_distance_mm = seg::signed_distance_mm(seg::select_label(end, 3));
     targets.clearance_mm = 10;

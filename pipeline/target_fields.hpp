@@ -16,11 +16,11 @@
 namespace lungmps {
 
 struct TargetMaps {
-  LabelVolume end;                     // the end state (the last phase)
+  LabelVolume end;  // the end state (the last phase)
   std::string end_file;
-  std::vector<LabelVolume> via;        // the phases before it, in order, on the end grid
+  std::vector<LabelVolume> via;  // the phases before it, in order, on the end grid
   std::vector<std::string> via_files;
-  LabelVolume start;                   // optional: the map the particles came from, on the end grid
+  LabelVolume start;  // optional: the map the particles came from, on the end grid
   std::string start_file;
 };
 

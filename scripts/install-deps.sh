@@ -8,7 +8,8 @@ PKGS=(cmake ninja-build g++ make pkg-config zlib1g-dev
       libfftw3-dev
       plastimatch   # a second tool to check the exported displacement fields against (tests)
       python3-pydicom   # a second DICOM reader for the RTSTRUCT lungmps writes (tests/pipeline/check_rtstruct.py)
-      snakemake)    # the cohort workflow (workflow/Snakefile, make cohort)
+      snakemake     # the cohort workflow (workflow/Snakefile, make cohort)
+      clang-format-14)   # the C++ layout check (.clang-format, scripts/check-format.sh)
 # --fuzz: also clang with its libFuzzer/sanitizer runtime and OpenMP (make fuzz).
 if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev libomp-dev); fi
 # One dpkg-query for all of them (make demo runs this every time: 0.05 s instead of 0.6).

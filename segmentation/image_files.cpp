@@ -74,9 +74,13 @@ void check_nifti(const std::string& path, std::uint64_t payload, bool payload_kn
   const std::int32_t swapped = get<std::int32_t>(head, 0, true);
   bool swap = false;
   int version = 0;
-  if (raw == 348 || swapped == 348) { version = 1; swap = raw != 348; }
-  else if (raw == 540 || swapped == 540) { version = 2; swap = raw != 540; }
-  else throw InputError(path + ": not a NIfTI header (sizeof_hdr is " + std::to_string(raw) + ", 348 or 540 expected)");
+  if (raw == 348 || swapped == 348) {
+    version = 1;
+    swap = raw != 348;
+  } else if (raw == 540 || swapped == 540) {
+    version = 2;
+    swap = raw != 540;
+  } else throw InputError(path + ": not a NIfTI header (sizeof_hdr is " + std::to_string(raw) + ", 348 or 540 expected)");
   std::uint64_t offset = 0;
   if (version == 1) {
     // dim[0] 1..7 and dim[1..dim0] >= 1; every float of the geometry finite (pixdim, scaling,
@@ -88,7 +92,8 @@ void check_nifti(const std::string& path, std::uint64_t payload, bool payload_kn
       if (get<std::int16_t>(head, std::size_t(40 + 2 * k), swap) < 1)
         throw InputError(path + ": NIfTI dim[" + std::to_string(k) + "] is not positive (corrupt header)");
     for (std::size_t off = 76; off < 140; off += 4)
-      if (!std::isfinite(get<float>(head, off, swap))) throw InputError(path + ": the NIfTI header holds a non-finite number at byte " + std::to_string(off));
+      if (!std::isfinite(get<float>(head, off, swap)))
+        throw InputError(path + ": the NIfTI header holds a non-finite number at byte " + std::to_string(off));
     for (std::size_t off = 256; off < 328; off += 4)
       if (!std::isfinite(get<float>(head, off, swap)))
         throw InputError(path + ": the NIfTI orientation (quatern/qoffset/srow) holds a non-finite number at byte " + std::to_string(off));
@@ -160,7 +165,8 @@ MetaHeader read_metaimage_header(const std::string& path) {
     while (is >> tok) {
       char* end = nullptr;
       const double x = std::strtod(tok.c_str(), &end);
-      if (!end || *end != '\0' || !std::isfinite(x)) throw InputError(path + ": " + key + " '" + h.field.at(key) + "' is not a list of numbers");
+      if (!end || *end != '\0' || !std::isfinite(x))
+        throw InputError(path + ": " + key + " '" + h.field.at(key) + "' is not a list of numbers");
       v.push_back(x);
     }
     return v;
@@ -172,19 +178,23 @@ MetaHeader read_metaimage_header(const std::string& path) {
   const std::size_t dims = std::size_t(nd[0]);
   if (!h.field.count("DimSize")) throw InputError(path + ": the MetaImage header has no DimSize");
   const auto ds = numbers("DimSize");
-  if (ds.size() != dims) throw InputError(path + ": DimSize has " + std::to_string(ds.size()) + " values for NDims " + std::to_string(dims));
+  if (ds.size() != dims)
+    throw InputError(path + ": DimSize has " + std::to_string(ds.size()) + " values for NDims " + std::to_string(dims));
   for (double d : ds)
-    if (d < 1 || d > 1e6 || d != std::floor(d)) throw InputError(path + ": DimSize '" + h.field["DimSize"] + "' is not positive whole numbers");
+    if (d < 1 || d > 1e6 || d != std::floor(d))
+      throw InputError(path + ": DimSize '" + h.field["DimSize"] + "' is not positive whole numbers");
   for (const char* key : {"ElementSpacing", "ElementSize"})
     if (h.field.count(key)) {
       const auto sp = numbers(key);
-      if (sp.size() < dims) throw InputError(path + ": " + key + " has " + std::to_string(sp.size()) + " values for NDims " + std::to_string(dims));
+      if (sp.size() < dims)
+        throw InputError(path + ": " + key + " has " + std::to_string(sp.size()) + " values for NDims " + std::to_string(dims));
       for (double x : sp)
         if (!(x > 0)) throw InputError(path + ": " + key + " '" + h.field[key] + "' is not positive");
     }
   if (h.field.count("CompressedDataSize")) {
     const auto c = numbers("CompressedDataSize");
-    if (c.size() != 1 || !(c[0] > 0)) throw InputError(path + ": CompressedDataSize '" + h.field["CompressedDataSize"] + "' is not positive");
+    if (c.size() != 1 || !(c[0] > 0))
+      throw InputError(path + ": CompressedDataSize '" + h.field["CompressedDataSize"] + "' is not positive");
   }
   const std::string& df = h.field["ElementDataFile"];
   if (df.empty() || df == "LIST" || df.find('%') != std::string::npos || df.rfind("LIST", 0) == 0)
@@ -207,8 +217,8 @@ void check_metaimage(const std::string& path, std::uint64_t payload) {
   if (data_file == "LOCAL") {
     // Deflate packs at most about 1032:1: a header cannot promise more than that from its file.
     if (compressed ? local * 1100 < payload : local < payload)
-      throw InputError(path + ": truncated: " + std::to_string(local) + (compressed ? " compressed" : "") + " bytes of data where the header needs " +
-                       std::to_string(payload));
+      throw InputError(path + ": truncated: " + std::to_string(local) + (compressed ? " compressed" : "") +
+                       " bytes of data where the header needs " + std::to_string(payload));
     return;
   }
   const fs::path raw = fs::path(data_file).is_absolute() ? fs::path(data_file) : fs::path(path).parent_path() / data_file;

@@ -55,13 +55,15 @@ void check_readable_volume(const std::string& path, unsigned components = 1, boo
   if (io->GetNumberOfDimensions() < 3)
     throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image; a 3-D volume is needed");
   if (four_d && (io->GetNumberOfDimensions() < 4 || io->GetDimensions(3) < 2))
-    throw InputError(path + ": a 3-D volume (one phase); a 4-D CT needs its phases along a fourth axis (or give the phases as "
+    throw InputError(path +
+                     ": a 3-D volume (one phase); a 4-D CT needs its phases along a fourth axis (or give the phases as "
                      "one file each, in order: PHASE_CTS=)");
   for (unsigned a = four_d ? 4 : 3; a < io->GetNumberOfDimensions(); ++a)
     if (io->GetDimensions(a) > 1)
-      throw InputError(path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
-                       " volumes along axis " + std::to_string(a) +
-                       (four_d ? "; a 4-D CT (phases along the fourth axis) is needed" : "; one 3-D volume is needed (e.g. one phase of a 4-D CT)"));
+      throw InputError(
+          path + ": a " + std::to_string(io->GetNumberOfDimensions()) + "-D image with " + std::to_string(io->GetDimensions(a)) +
+          " volumes along axis " + std::to_string(a) +
+          (four_d ? "; a 4-D CT (phases along the fourth axis) is needed" : "; one 3-D volume is needed (e.g. one phase of a 4-D CT)"));
   if (io->GetNumberOfComponents() != components)
     throw InputError(path + ": has " + std::to_string(io->GetNumberOfComponents()) + " components per voxel; " +
                      (components == 1 ? std::string("a scalar image is needed") : std::to_string(components) + " are needed"));
@@ -71,7 +73,8 @@ void check_readable_volume(const std::string& path, unsigned components = 1, boo
                        " voxel(s); a 3-D volume is needed");
   for (unsigned a = 0; a < 3; ++a) {
     if (!(io->GetSpacing(a) > 0) || !std::isfinite(io->GetSpacing(a)))
-      throw InputError(path + ": voxel spacing " + std::to_string(io->GetSpacing(a)) + " along axis " + std::to_string(a) + " is not positive");
+      throw InputError(path + ": voxel spacing " + std::to_string(io->GetSpacing(a)) + " along axis " + std::to_string(a) +
+                       " is not positive");
     if (!std::isfinite(io->GetOrigin(a))) throw InputError(path + ": the origin is not finite");
     for (unsigned b = 0; b < 3; ++b)
       if (!std::isfinite(io->GetDirection(a)[b])) throw InputError(path + ": the direction matrix is not finite");
@@ -97,9 +100,7 @@ typename Image::Pointer read_image(const std::string& path) {
   StderrCapture quiet;
   try {
     reader->Update();
-  } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot read the image (" + one_line(e.GetDescription()) + ")");
-  }
+  } catch (const itk::ExceptionObject& e) { throw InputError(path + ": cannot read the image (" + one_line(e.GetDescription()) + ")"); }
   const std::string said = quiet.release();
   // MetaIO reports a short read on stderr only.
   if (said.find("not read completely") != std::string::npos || said.find("Cannot open data file") != std::string::npos)
@@ -121,9 +122,7 @@ void write_image(const std::string& path, const ImgPtr& img) {
   writer->SetUseCompression(true);
   try {
     writer->Update();
-  } catch (const itk::ExceptionObject& e) {
-    throw InputError(path + ": cannot write the image (" + std::string(e.GetDescription()) + ")");
-  }
+  } catch (const itk::ExceptionObject& e) { throw InputError(path + ": cannot write the image (" + std::string(e.GetDescription()) + ")"); }
 }
 
 template <typename T>
@@ -171,7 +170,8 @@ CtVolume read_dicom(const std::string& dir, const std::string& want_uid, CtReadI
 }
 
 CtVolume read_dicom_files(const std::string& dir, const std::string& uid, const std::vector<std::string>& files, CtReadInfo* info) {
-  if (files.size() < 2) throw InputError(dir + ": series " + uid + " has " + std::to_string(files.size()) + " slice(s); a 3-D volume is needed");
+  if (files.size() < 2)
+    throw InputError(dir + ": series " + uid + " has " + std::to_string(files.size()) + " slice(s); a 3-D volume is needed");
   StderrCapture quiet;
   auto io = itk::GDCMImageIO::New();
   auto reader = itk::ImageSeriesReader<Image3<std::int16_t>>::New();
@@ -184,8 +184,7 @@ CtVolume read_dicom_files(const std::string& dir, const std::string& uid, const 
     throw InputError(dir + ": cannot read the DICOM series (" + one_line(e.GetDescription()) + ")");
   }
   const std::string modality = tag(io->GetMetaDataDictionary(), "0008|0060");
-  if (!modality.empty() && modality != "CT")
-    throw InputError(dir + ": the series has modality " + modality + ", not CT");
+  if (!modality.empty() && modality != "CT") throw InputError(dir + ": the series has modality " + modality + ", not CT");
 
   // Slice positions along the slice normal: a missing or duplicated slice breaks the geometry.
   auto dicts = reader->GetMetaDataDictionaryArray();
@@ -237,7 +236,8 @@ CtVolume hu_volume(const std::string& what, const ImageGrid& grid, const float* 
     hi = std::max(hi, x);
   }
   if (hi - lo < 50 || (lo >= 0 && hi <= 255 && hi - lo <= 10))
-    throw InputError(what + ": values " + std::to_string(lo) + ".." + std::to_string(hi) + " look like a mask or label map, not a CT in HU");
+    throw InputError(what + ": values " + std::to_string(lo) + ".." + std::to_string(hi) +
+                     " look like a mask or label map, not a CT in HU");
   CtVolume v;
   v.grid = grid;
   v.data.resize(n);
@@ -404,9 +404,7 @@ bool parse_double(const std::string& text, double* v) {
     if (used != text.size() || !std::isfinite(d)) return false;
     *v = d;
     return true;
-  } catch (const std::exception&) {
-    return false;
-  }
+  } catch (const std::exception&) { return false; }
 }
 
 // The number before the last '%' of a series description ("CT 4D T=50%", "Gated, 50.0 %").
@@ -468,9 +466,9 @@ PhaseScan scan_dicom_phases(const std::string& dir) {
     throw InputError(dir + ": holds one CT series (" + label(heads[0]) + "); a 4-D CT folder holds one series per phase");
   for (const auto& h : heads)
     if (h.files.size() != heads[0].files.size() || h.rows != heads[0].rows || h.cols != heads[0].cols)
-      throw InputError(dir + ": " + label(h) + " has " + h.cols + " x " + h.rows + " x " + std::to_string(h.files.size()) +
-                       " voxels, " + label(heads[0]) + " " + heads[0].cols + " x " + heads[0].rows + " x " +
-                       std::to_string(heads[0].files.size()) + ": not the phases of one 4-D CT");
+      throw InputError(dir + ": " + label(h) + " has " + h.cols + " x " + h.rows + " x " + std::to_string(h.files.size()) + " voxels, " +
+                       label(heads[0]) + " " + heads[0].cols + " x " + heads[0].rows + " x " + std::to_string(heads[0].files.size()) +
+                       ": not the phases of one 4-D CT");
   PhaseScan scan;
   scan.kind = "dicom-series";
   std::string missing;
@@ -495,14 +493,15 @@ PhaseScan scan_dicom_phases(const std::string& dir) {
     if (!distinct) continue;
     scan.order_by = t.name;
     for (auto i : order)
-      scan.phases.push_back({label(heads[i]), heads[i].instance_uid.empty() ? heads[i].uid : heads[i].instance_uid, vals[i], heads[i].uid,
-                             heads[i].files});
+      scan.phases.push_back(
+          {label(heads[i]), heads[i].instance_uid.empty() ? heads[i].uid : heads[i].instance_uid, vals[i], heads[i].uid, heads[i].files});
     return scan;
   }
   std::string tried;
   for (const auto& t : kPhaseTags) tried += (tried.empty() ? "" : ", ") + std::string(t.name);
   throw InputError(dir + ": " + std::to_string(heads.size()) + " CT series, but no phase tag orders them (" + missing +
-                   " lacks one, or two series share a value; tried " + tried + "): give the phases as one file each, in order (PHASE_CTS=)");
+                   " lacks one, or two series share a value; tried " + tried +
+                   "): give the phases as one file each, in order (PHASE_CTS=)");
 }
 
 }  // namespace

@@ -11,9 +11,9 @@
 namespace lungmps::seg {
 
 struct CtReadInfo {
-  std::string kind;          // "dicom" or "volume"
-  std::string series_uid;    // DICOM only
-  std::string modality;      // DICOM only
+  std::string kind;                    // "dicom" or "volume"
+  std::string series_uid;              // DICOM only
+  std::string modality;                // DICOM only
   std::string frame_of_reference_uid;  // DICOM only (0020,0052)
   std::size_t slices = 0;
   std::vector<std::string> notes;
@@ -38,8 +38,7 @@ VectorVolume read_vector(const std::string& path);
 // Writes a CT as a DICOM series, one file per slice (slice_0000.dcm ...), with the positions,
 // orientation, spacing, series UID and modality tags a reader needs. For tests and for handing the
 // phantom to DICOM tools; `series_uid` empty: a new one.
-void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid = "",
-                        const std::string& modality = "CT");
+void write_dicom_series(const std::string& dir, const CtVolume& v, const std::string& series_uid = "", const std::string& modality = "CT");
 
 // The same with more say: the study and frame-of-reference UIDs (several series of one 4D-CT share
 // them), the slice files' name prefix (several series in one folder) and extra tags ("gggg|eeee" ->
@@ -60,15 +59,15 @@ void write_dicom_series(const std::string& dir, const CtVolume& v, const DicomSe
 // (0018,1060) Trigger Time. Headers only; refuses (naming the file or series) a 3-D volume, one
 // series, series no tag orders, two phases with the same value, or phases of different grids.
 struct PhaseEntry {
-  std::string source;      // "volume K of N along axis 4", or the series' UID and description
-  std::string series_uid;  // DICOM only
-  double order_value = 0;  // the ordering tag's value (the 4-D volume: K)
-  std::string series_id;   // DICOM only: the reader's series identifier (the UID and its details)
+  std::string source;              // "volume K of N along axis 4", or the series' UID and description
+  std::string series_uid;          // DICOM only
+  double order_value = 0;          // the ordering tag's value (the 4-D volume: K)
+  std::string series_id;           // DICOM only: the reader's series identifier (the UID and its details)
   std::vector<std::string> files;  // DICOM only: the series' slice files (read_phases reads them, no second scan)
 };
 struct PhaseScan {
-  std::string kind;       // "4d-volume" or "dicom-series"
-  std::string order_by;   // the tag (or "the fourth axis") the phases are ordered by
+  std::string kind;                // "4d-volume" or "dicom-series"
+  std::string order_by;            // the tag (or "the fourth axis") the phases are ordered by
   std::vector<PhaseEntry> phases;  // in order
 };
 PhaseScan scan_phases(const std::string& path);

@@ -9,8 +9,8 @@
 namespace lungmps::seg {
 
 struct Components {
-  Volume<std::uint32_t> labels;       // 0 background, 1 = largest, 2 = next, ...
-  std::vector<std::size_t> sizes;     // voxels per component, sizes[0] = component 1
+  Volume<std::uint32_t> labels;    // 0 background, 1 = largest, 2 = next, ...
+  std::vector<std::size_t> sizes;  // voxels per component, sizes[0] = component 1
 };
 // Connected components of mask != 0 (face connectivity unless full), relabelled by size.
 Components connected_components(const LabelVolume& mask, bool full_connectivity = false);

@@ -123,7 +123,10 @@ std::vector<std::size_t> boundary_voxels(const LabelVolume& m) {
         const long d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
         for (const auto& o : d) {
           const long a = long(i) + o[0], b = long(j) + o[1], c = long(k) + o[2];
-          if (!g.inside(a, b, c) || !m.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))]) { edge = true; break; }
+          if (!g.inside(a, b, c) || !m.data[g.linear(std::size_t(a), std::size_t(b), std::size_t(c))]) {
+            edge = true;
+            break;
+          }
         }
         if (edge) out.push_back(lin);
       }
@@ -175,12 +178,12 @@ nlohmann::json label_report(const LabelVolume& v) {
     if (!count[std::size_t(l)]) continue;
     const auto s = label_stats(v, std::uint8_t(l));
     const std::string name = label_key(std::uint8_t(l));
-    j[name] = {{"label", l},
-               {"voxels", s.voxels},
-               {"volume_ml", s.volume_ml},
-               {"centroid_mm", {s.centroid_mm[0], s.centroid_mm[1], s.centroid_mm[2]}},
-               {"bbox_mm", {{s.bbox_min_mm[0], s.bbox_min_mm[1], s.bbox_min_mm[2]},
-                            {s.bbox_max_mm[0], s.bbox_max_mm[1], s.bbox_max_mm[2]}}}};
+    j[name] = {
+        {"label", l},
+        {"voxels", s.voxels},
+        {"volume_ml", s.volume_ml},
+        {"centroid_mm", {s.centroid_mm[0], s.centroid_mm[1], s.centroid_mm[2]}},
+        {"bbox_mm", {{s.bbox_min_mm[0], s.bbox_min_mm[1], s.bbox_min_mm[2]}, {s.bbox_max_mm[0], s.bbox_max_mm[1], s.bbox_max_mm[2]}}}};
   }
   return j;
 }
@@ -196,16 +199,15 @@ FrameCheck check_frame(const LabelVolume& labels, const std::string& want, const
     const auto r = seg::label_stats(labels, 1), l = seg::label_stats(labels, 2);
     if (r.centroid_mm[0] > l.centroid_mm[0])
       warn(source + ": label 1 (right lung, centroid x " + std::to_string(r.centroid_mm[0]) +
-                   " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
-                   " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
+           " mm) lies on the patient's left of label 2 (x " + std::to_string(l.centroid_mm[0]) +
+           " mm; LPS: +x is the patient's left): swapped labels or a flipped x axis?");
   }
   // The superior axis is checked the same way, from the lungs' shapes (seg::superior_cue): the
   // apex and the base both bow towards the superior side.
   FrameCheck fc;
   double& superior_z = fc.superior_z;
   {
-    if (want != "auto" && want != "+z" && want != "-z")
-      throw UsageError("--superior '" + want + "' is not known (known: auto, +z, -z)");
+    if (want != "auto" && want != "+z" && want != "-z") throw UsageError("--superior '" + want + "' is not known (known: auto, +z, -z)");
     nlohmann::json cues = nlohmann::json::array();
     int plus = 0, minus = 0;
     std::string seen;
@@ -223,9 +225,9 @@ FrameCheck check_frame(const LabelVolume& labels, const std::string& want, const
       if (flipped) {
         superior_z = -1;
         warn(source + ": the lungs' apex and base both bow towards -z (" + seen +
-                     "; the correlation of a column's top and bottom z with its distance from the centre, negative when "
-                     "+z is superior): the z axis looks flipped; taking -z as superior for the scene's top and bottom "
-                     "(--superior +z to keep the frame's)");
+             "; the correlation of a column's top and bottom z with its distance from the centre, negative when "
+             "+z is superior): the z axis looks flipped; taking -z as superior for the scene's top and bottom "
+             "(--superior +z to keep the frame's)");
       }
     } else {
       superior_z = want == "+z" ? 1 : -1;

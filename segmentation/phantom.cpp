@@ -31,11 +31,13 @@ struct Segment {
 // Trachea, main bronchi (lumen radii) and vessels (from the hila outwards), mirrored per side.
 const Segment kTrachea{{0, -5, 160}, {0, -5, 45}, 9, 9};
 const Segment kBronchi[2] = {{{0, -5, 45}, {-48, 5, 15}, 6.5, 5.5}, {{0, -5, 45}, {52, 5, 5}, 6, 5}};
-const Segment kVesselsR[] = {{{-25, 0, 10}, {-95, -40, 65}, 3.5, 2.0},  {{-25, 0, 10}, {-110, 25, -35}, 3.5, 2.0},
-                             {{-25, 0, 10}, {-85, 50, 75}, 3.0, 1.8},   {{-25, 0, 10}, {-75, -45, -55}, 3.0, 1.8},
-                             {{-25, 0, 10}, {-120, 0, 5}, 3.0, 1.8},    {{-25, 5, -5}, {-60, 55, -70}, 3.0, 1.8}};
-const Segment kVesselsL[] = {{{25, 0, 10}, {95, -40, 65}, 3.5, 2.0},  {{25, 0, 10}, {120, 10, 10}, 3.0, 1.8},
-                             {{25, 0, 10}, {85, 50, 75}, 3.0, 1.8},   {{25, 5, 0}, {115, 55, -20}, 3.0, 1.8}};
+const Segment kVesselsR[] = {{{-25, 0, 10}, {-95, -40, 65}, 3.5, 2.0}, {{-25, 0, 10}, {-110, 25, -35}, 3.5, 2.0},
+                             {{-25, 0, 10}, {-85, 50, 75}, 3.0, 1.8},  {{-25, 0, 10}, {-75, -45, -55}, 3.0, 1.8},
+                             {{-25, 0, 10}, {-120, 0, 5}, 3.0, 1.8},   {{-25, 5, -5}, {-60, 55, -70}, 3.0, 1.8}};
+const Segment kVesselsL[] = {{{25, 0, 10}, {95, -40, 65}, 3.5, 2.0},
+                             {{25, 0, 10}, {120, 10, 10}, 3.0, 1.8},
+                             {{25, 0, 10}, {85, 50, 75}, 3.0, 1.8},
+                             {{25, 5, 0}, {115, 55, -20}, 3.0, 1.8}};
 
 double seg_dist(const Vec3d& p, const Segment& s, double* radius) {
   const double d[3] = {s.b[0] - s.a[0], s.b[1] - s.a[1], s.b[2] - s.a[2]};
@@ -124,13 +126,22 @@ bool ThoraxPhantom::lung_tissue(const Vec3d& X, Tissue* t, bool with_tumor) cons
   const Segment& br = kBronchi[side - 1];
   double r;
   const double d = seg_dist(X, br, &r);
-  if (d <= r) { *t = {-1000.f, kAirway}; return true; }
+  if (d <= r) {
+    *t = {-1000.f, kAirway};
+    return true;
+  }
   const std::uint8_t lab = side == 1 ? kRightLung : kLeftLung;
-  if (d <= r + 1.5) { *t = {40.f, lab}; return true; }  // bronchial wall
+  if (d <= r + 1.5) {
+    *t = {40.f, lab};
+    return true;
+  }  // bronchial wall
   const auto* vs = side == 1 ? kVesselsR : kVesselsL;
   const int nv = side == 1 ? int(std::size(kVesselsR)) : int(std::size(kVesselsL));
   for (int v = 0; v < nv; ++v)
-    if (in_segment(X, vs[v])) { *t = {40.f, lab}; return true; }
+    if (in_segment(X, vs[v])) {
+      *t = {40.f, lab};
+      return true;
+    }
   // Parenchyma, slightly denser posteriorly (gravity, supine).
   *t = {float(-860 + 20 * (X[1] + 75) / 160), lab};
   return true;
@@ -218,8 +229,7 @@ PhantomSpec vary_patient(PhantomSpec base, std::uint64_t seed) {
 Vec3d ThoraxPhantom::ref_displacement(const Vec3d& X, const Breath& b) const {
   const double w = smoothstep((kFieldTopZ - X[2]) / (kFieldTopZ - kFieldBottomZ));
   const double yp = kLungCy + kLungB, ya = kLungCy - kLungB;
-  return {b.lr * (spec_.lr_expansion_mm * X[0] / (kLungCx + kLungA)),
-          b.ap * (-spec_.ap_expansion_mm * (yp - X[1]) / (yp - ya)),
+  return {b.lr * (spec_.lr_expansion_mm * X[0] / (kLungCx + kLungA)), b.ap * (-spec_.ap_expansion_mm * (yp - X[1]) / (yp - ya)),
           b.si * (-spec_.diaphragm_descent_mm * w)};
 }
 

@@ -90,8 +90,8 @@ class ThoraxPhantom {
   };
   bool lung_tissue(const Vec3d& X, Tissue* t, bool with_tumor) const;  // reference (exhale) lung model
   bool in_tumor(const Vec3d& X) const;
-  Tissue static_tissue(const Vec3d& x) const;          // everything that does not move
-  int lung_side(const Vec3d& X) const;                 // 1 right, 2 left, 0 none
+  Tissue static_tissue(const Vec3d& x) const;  // everything that does not move
+  int lung_side(const Vec3d& X) const;         // 1 right, 2 left, 0 none
   Tissue tissue(const Vec3d& x, const Breath& b) const;
   double jacobian(const Vec3d& X, const Breath& b) const;
   // The anatomy is defined at scale 1 (the reference frame): a patient point x is the reference

@@ -42,8 +42,7 @@ class LevelObserver : public itk::Command {
  public:
   using Self = LevelObserver;
   using Pointer = itk::SmartPointer<Self>;
-  itkNewMacro(Self)
-  const RegisterInfoFn* info = nullptr;
+  itkNewMacro(Self) const RegisterInfoFn* info = nullptr;
   int level = 0;
   double last_rms = 0;
   void Execute(itk::Object* caller, const itk::EventObject& event) override { Execute((const itk::Object*)caller, event); }
@@ -54,8 +53,9 @@ class LevelObserver : public itk::Command {
     if (!f) return;
     last_rms = f->GetRMSChange();
     const auto it = f->GetElapsedIterations();
-    if (info && *info && (it % 20 == 0)) (*info)("register: level " + std::to_string(level) + ", iteration " + std::to_string(it) +
-                                                 ", RMS change " + std::to_string(last_rms));
+    if (info && *info && (it % 20 == 0))
+      (*info)("register: level " + std::to_string(level) + ", iteration " + std::to_string(it) + ", RMS change " +
+              std::to_string(last_rms));
   }
 };
 
@@ -63,8 +63,7 @@ class LevelSwitch : public itk::Command {
  public:
   using Self = LevelSwitch;
   using Pointer = itk::SmartPointer<Self>;
-  itkNewMacro(Self)
-  LevelObserver* obs = nullptr;
+  itkNewMacro(Self) LevelObserver* obs = nullptr;
   RegisterResult* res = nullptr;
   Clock::time_point t0 = Clock::now();
   void Execute(itk::Object* caller, const itk::EventObject& event) override { Execute((const itk::Object*)caller, event); }
@@ -88,10 +87,10 @@ RegisterParams read_register_params(ConfigReader& r) {
   p.iterations = r.integers("iterations", p.iterations, 0, 5000, "demons iterations per level, coarse to fine");
   if (p.iterations.size() != std::size_t(p.levels))
     r.fail("iterations", "needs one count per level (" + std::to_string(p.levels) + "), has " + std::to_string(p.iterations.size()));
-  p.field_sigma_voxels = r.number("field_sigma_voxels", p.field_sigma_voxels, Range::closed(0, 10),
-                                  "Gaussian regularisation of the field, voxels");
-  p.update_sigma_voxels = r.number("update_sigma_voxels", p.update_sigma_voxels, Range::closed(0, 10),
-                                   "Gaussian smoothing of each update, voxels (0: off)");
+  p.field_sigma_voxels =
+      r.number("field_sigma_voxels", p.field_sigma_voxels, Range::closed(0, 10), "Gaussian regularisation of the field, voxels");
+  p.update_sigma_voxels =
+      r.number("update_sigma_voxels", p.update_sigma_voxels, Range::closed(0, 10), "Gaussian smoothing of each update, voxels (0: off)");
   p.max_step_voxels = r.number("max_step_voxels", p.max_step_voxels, Range::positive(), "largest update per iteration, voxels");
   p.mask_margin_mm = r.number("mask_margin_mm", p.mask_margin_mm, Range::closed(0, 50), "lung masks grown by this before masking");
   p.outside_hu = r.number("outside_hu", p.outside_hu, Range::closed(-1100, 3000), "value set outside the grown masks");
@@ -165,8 +164,7 @@ RegisterResult demons(const Volume<float>& fixed_v, const Volume<float>& moving_
   res.u_mm = VectorVolume(start_grid);
   const auto* fp = field->GetBufferPointer();
   const std::size_t n = start_grid.voxel_count();
-  if (field->GetLargestPossibleRegion().GetNumberOfPixels() != n)
-    throw NumericalError("register: the field's grid is not the start CT's");
+  if (field->GetLargestPossibleRegion().GetNumberOfPixels() != n) throw NumericalError("register: the field's grid is not the start CT's");
   bool finite = true;
   for (std::size_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a) {
@@ -202,8 +200,8 @@ void mean_abs_change(const Volume<float>& fixed, const Volume<float>& moving, Re
 
 }  // namespace
 
-RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
-                           const LabelVolume& end_mask, const RegisterParams& p, const RegisterInfoFn& info) {
+RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask, const LabelVolume& end_mask,
+                           const RegisterParams& p, const RegisterInfoFn& info) {
   if (!start_mask.data.empty() && !start_mask.grid.same_geometry(start.grid))
     throw UsageError("register: the start mask is not on the start CT's grid");
   if (!end_mask.data.empty() && !end_mask.grid.same_geometry(end.grid))

@@ -19,30 +19,30 @@
 namespace lungmps::seg {
 
 struct RegisterParams {
-  int levels = 3;                          // multi-resolution levels (each halves the grid)
+  int levels = 3;                               // multi-resolution levels (each halves the grid)
   std::vector<long> iterations = {80, 60, 30};  // demons iterations per level, coarse to fine
-  double field_sigma_voxels = 1.5;         // Gaussian regularisation of the field (diffusion-like)
-  double update_sigma_voxels = 0.0;        // ... of each update (fluid-like; 0: off)
-  double max_step_voxels = 2.0;            // largest update length per iteration
-  double mask_margin_mm = 4;               // each lung mask grown by this before masking the CT
-  double outside_hu = -124;                // value outside the masks (soft tissue of a clipped CT)
+  double field_sigma_voxels = 1.5;              // Gaussian regularisation of the field (diffusion-like)
+  double update_sigma_voxels = 0.0;             // ... of each update (fluid-like; 0: off)
+  double max_step_voxels = 2.0;                 // largest update length per iteration
+  double mask_margin_mm = 4;                    // each lung mask grown by this before masking the CT
+  double outside_hu = -124;                     // value outside the masks (soft tissue of a clipped CT)
   bool histogram_match = true;
-  double sdf_clamp_mm = 20;                // masks only: the signed distances registered are clamped to +-this
+  double sdf_clamp_mm = 20;  // masks only: the signed distances registered are clamped to +-this
 };
 RegisterParams read_register_params(ConfigReader& r);
 
 struct RegisterResult {
-  VectorVolume u_mm;                       // on the start CT's grid
+  VectorVolume u_mm;  // on the start CT's grid
   std::vector<double> level_seconds;
-  std::vector<double> level_rms_change;    // the demons' RMS change at the end of each level
+  std::vector<double> level_rms_change;                                // the demons' RMS change at the end of each level
   double mean_abs_intensity_before = 0, mean_abs_intensity_after = 0;  // |start - end| inside the start mask
 };
 
 using RegisterInfoFn = std::function<void(const std::string&)>;
 
 // start_mask / end_mask: the lungs (non-zero) of each CT, on that CT's grid; empty volumes: no masking.
-RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask,
-                           const LabelVolume& end_mask, const RegisterParams& p, const RegisterInfoFn& info);
+RegisterResult register_ct(const CtVolume& start, const CtVolume& end, const LabelVolume& start_mask, const LabelVolume& end_mask,
+                           const RegisterParams& p, const RegisterInfoFn& info);
 
 // Masks only (no CTs): the demons on the two masks' signed distance maps (clamped to
 // +-sdf_clamp_mm), so that each surface and the layers beneath it map onto the end's without

@@ -226,8 +226,8 @@ DicomSeriesRef read_series_ref(const std::string& dir, const std::string& series
   d.Load(dir.c_str(), true);
   const auto& files = d.GetFilenames();
   if (files.empty()) throw InputError(dir + ": holds no files (a DICOM series folder is needed for an RTSTRUCT)");
-  const gdcm::Tag t_sop(0x0008, 0x0018), t_class(0x0008, 0x0016), t_series(0x0020, 0x000e), t_study(0x0020, 0x000d),
-      t_for(0x0020, 0x0052), t_ipp(0x0020, 0x0032), t_iop(0x0020, 0x0037);
+  const gdcm::Tag t_sop(0x0008, 0x0018), t_class(0x0008, 0x0016), t_series(0x0020, 0x000e), t_study(0x0020, 0x000d), t_for(0x0020, 0x0052),
+      t_ipp(0x0020, 0x0032), t_iop(0x0020, 0x0037);
   gdcm::Scanner sc;
   for (const auto& t : {t_sop, t_class, t_series, t_study, t_for, t_ipp, t_iop}) sc.AddTag(t);
   if (!sc.Scan(files)) throw InputError(dir + ": the DICOM files cannot be scanned");
@@ -246,7 +246,8 @@ DicomSeriesRef read_series_ref(const std::string& dir, const std::string& series
   if (series.empty()) throw InputError(dir + ": holds no DICOM image slices (SOP Instance UID and Image Position Patient)");
   std::string uid = series_uid;
   if (uid.empty()) {
-    if (series.size() > 1) throw InputError(dir + ": holds " + std::to_string(series.size()) + " series; the RTSTRUCT needs the one the CT was read from");
+    if (series.size() > 1)
+      throw InputError(dir + ": holds " + std::to_string(series.size()) + " series; the RTSTRUCT needs the one the CT was read from");
     uid = series.begin()->first;
   }
   auto it = series.find(uid);
@@ -268,11 +269,11 @@ DicomSeriesRef read_series_ref(const std::string& dir, const std::string& series
   const struct {
     std::string* field;
     std::uint16_t group, element;
-  } tags[] = {{&ref.study_uid, 0x0020, 0x000d},       {&ref.frame_of_reference_uid, 0x0020, 0x0052},
-              {&ref.sop_class_uid, 0x0008, 0x0016},   {&ref.patient_name, 0x0010, 0x0010},
-              {&ref.patient_id, 0x0010, 0x0020},      {&ref.patient_birth_date, 0x0010, 0x0030},
-              {&ref.patient_sex, 0x0010, 0x0040},     {&ref.study_date, 0x0008, 0x0020},
-              {&ref.study_time, 0x0008, 0x0030},      {&ref.study_id, 0x0020, 0x0010},
+  } tags[] = {{&ref.study_uid, 0x0020, 0x000d},        {&ref.frame_of_reference_uid, 0x0020, 0x0052},
+              {&ref.sop_class_uid, 0x0008, 0x0016},    {&ref.patient_name, 0x0010, 0x0010},
+              {&ref.patient_id, 0x0010, 0x0020},       {&ref.patient_birth_date, 0x0010, 0x0030},
+              {&ref.patient_sex, 0x0010, 0x0040},      {&ref.study_date, 0x0008, 0x0020},
+              {&ref.study_time, 0x0008, 0x0030},       {&ref.study_id, 0x0020, 0x0010},
               {&ref.accession_number, 0x0008, 0x0050}, {&ref.referring_physician, 0x0008, 0x0090}};
   for (const auto& t : tags) *t.field = value(ds, t.group, t.element);
   if (ref.frame_of_reference_uid.empty()) throw InputError(dir + ": the series has no Frame of Reference UID (0020,0052)");
@@ -296,7 +297,9 @@ std::vector<std::vector<Vec3d>> label_contours(const LabelVolume& v, std::uint8_
   std::vector<std::vector<Vec3d>> out;
   const auto& g = v.grid;
   const long nx = long(g.size[0]), ny = long(g.size[1]);
-  auto in = [&](long i, long j, std::size_t k) { return i >= 0 && j >= 0 && i < nx && j < ny && v.at(std::size_t(i), std::size_t(j), k) == l; };
+  auto in = [&](long i, long j, std::size_t k) {
+    return i >= 0 && j >= 0 && i < nx && j < ny && v.at(std::size_t(i), std::size_t(j), k) == l;
+  };
   // Corner (ci, cj) is the voxel corner at index (ci - 0.5, cj - 0.5); a directed edge runs with the
   // label's voxels on its left (counter-clockwise in index space).
   const long cx = nx + 1;
@@ -362,7 +365,8 @@ void write_rtstruct(const std::string& path, const std::vector<RtRoi>& rois, con
     for (auto s = ref.slices.begin(); s != ref.slices.end(); ++s)
       if (std::fabs(s->second - pos) < std::fabs(best->second - pos)) best = s;
     if (std::fabs(best->second - pos) > 0.5 * spacing)
-      throw InputError(path + ": ROI '" + roi + "' has a contour at " + decimal(pos) + " mm along the slice normal, on none of the series' slices");
+      throw InputError(path + ": ROI '" + roi + "' has a contour at " + decimal(pos) +
+                       " mm along the slice normal, on none of the series' slices");
     return best->first;
   };
 
@@ -408,7 +412,8 @@ void write_rtstruct(const std::string& path, const std::vector<RtRoi>& rois, con
     put(series, 0x0020, 0x000e, gdcm::VR::UI, ref.series_uid);
     put_sequence(series, 0x3006, 0x0016, images);
     gdcm::DataSet study;
-    put(study, 0x0008, 0x1150, gdcm::VR::UI, "1.2.840.10008.3.1.2.3.1");  // Detached Study Management (retired), as planning systems write it
+    put(study, 0x0008, 0x1150, gdcm::VR::UI,
+        "1.2.840.10008.3.1.2.3.1");  // Detached Study Management (retired), as planning systems write it
     put(study, 0x0008, 0x1155, gdcm::VR::UI, ref.study_uid);
     put_sequence(study, 0x3006, 0x0014, {series});
     gdcm::DataSet fr;
@@ -445,8 +450,8 @@ void write_rtstruct(const std::string& path, const std::vector<RtRoi>& rois, con
     gdcm::DataSet rc;
     const std::string lname = lower(roi.name);
     const char* colour = lname.find("gtv") != std::string::npos || lname.find("tumor") != std::string::npos ? "255\\0\\0"
-                         : lname.find("left") != std::string::npos                                         ? "0\\128\\255"
-                                                                                                          : "0\\200\\100";
+                         : lname.find("left") != std::string::npos                                          ? "0\\128\\255"
+                                                                                                            : "0\\200\\100";
     put(rc, 0x3006, 0x002a, gdcm::VR::IS, colour);
     put_sequence(rc, 0x3006, 0x0040, contours);
     put(rc, 0x3006, 0x0084, gdcm::VR::IS, number);
@@ -454,7 +459,8 @@ void write_rtstruct(const std::string& path, const std::vector<RtRoi>& rois, con
     gdcm::DataSet ob;
     put(ob, 0x3006, 0x0082, gdcm::VR::IS, std::to_string(r + 1));
     put(ob, 0x3006, 0x0084, gdcm::VR::IS, number);
-    put(ob, 0x3006, 0x00a4, gdcm::VR::CS, lname.find("gtv") != std::string::npos || lname.find("tumor") != std::string::npos ? "GTV" : "ORGAN");
+    put(ob, 0x3006, 0x00a4, gdcm::VR::CS,
+        lname.find("gtv") != std::string::npos || lname.find("tumor") != std::string::npos ? "GTV" : "ORGAN");
     put(ob, 0x3006, 0x00a6, gdcm::VR::PN, "");
     observation_items.push_back(ob);
   }

@@ -17,12 +17,12 @@ namespace lungmps::seg {
 struct RtRoi {
   int number = 0;
   std::string name;
-  std::string frame_of_reference_uid;         // the ROI's own (3006,0024), else the set's
-  std::vector<std::vector<Vec3d>> contours;   // closed planar polygons, mm (LPS)
+  std::string frame_of_reference_uid;        // the ROI's own (3006,0024), else the set's
+  std::vector<std::vector<Vec3d>> contours;  // closed planar polygons, mm (LPS)
 };
 
 struct RtStructureSet {
-  std::string frame_of_reference_uid;         // (3006,0010) > (0020,0052), the first
+  std::string frame_of_reference_uid;  // (3006,0010) > (0020,0052), the first
   std::vector<RtRoi> rois;
 };
 

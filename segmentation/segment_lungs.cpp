@@ -35,7 +35,10 @@ std::vector<std::size_t> flood(const ImageGrid& g, const std::vector<std::size_t
   std::vector<std::uint8_t> seen(g.voxel_count(), 0);
   std::vector<std::size_t> out, stack;
   for (auto s : seeds)
-    if (allowed(s) && !seen[s]) { seen[s] = 1; stack.push_back(s); }
+    if (allowed(s) && !seen[s]) {
+      seen[s] = 1;
+      stack.push_back(s);
+    }
   const long nx = long(g.size[0]), ny = long(g.size[1]);
   while (!stack.empty()) {
     const std::size_t c = stack.back();
@@ -56,15 +59,20 @@ std::vector<std::size_t> flood(const ImageGrid& g, const std::vector<std::size_t
 }
 
 // Splits `mask` into two labels grown (geodesically, in the mask) from the two cores.
-void geodesic_split(const LabelVolume& mask, const Volume<std::uint32_t>& cores, std::uint32_t ca, std::uint32_t cb,
-                    LabelVolume& out, std::uint8_t la, std::uint8_t lb) {
+void geodesic_split(const LabelVolume& mask, const Volume<std::uint32_t>& cores, std::uint32_t ca, std::uint32_t cb, LabelVolume& out,
+                    std::uint8_t la, std::uint8_t lb) {
   const auto& g = mask.grid;
   std::deque<std::size_t> q;
   std::vector<std::uint8_t> lab(g.voxel_count(), 0);
   for (std::size_t i = 0; i < lab.size(); ++i) {
     if (!mask.data[i]) continue;
-    if (cores.data[i] == ca) { lab[i] = la; q.push_back(i); }
-    else if (cores.data[i] == cb) { lab[i] = lb; q.push_back(i); }
+    if (cores.data[i] == ca) {
+      lab[i] = la;
+      q.push_back(i);
+    } else if (cores.data[i] == cb) {
+      lab[i] = lb;
+      q.push_back(i);
+    }
   }
   const long nx = long(g.size[0]), ny = long(g.size[1]);
   while (!q.empty()) {
@@ -102,16 +110,16 @@ Vec3d centroid_of(const Volume<std::uint32_t>& lab, std::uint32_t id) {
 double ml(std::size_t voxels, const ImageGrid& g) { return double(voxels) * g.voxel_volume_mm3() / 1000.0; }
 
 SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, const SegmentParams& p,
-                               const std::optional<Vec3d>& tumor_seed_mm, const LabelVolume* tumor_mask,
-                               const InfoFn& info);
+                               const std::optional<Vec3d>& tumor_seed_mm, const LabelVolume* tumor_mask, const InfoFn& info);
 
 }  // namespace
 
 SegmentParams read_segment_params(ConfigReader& r) {
   SegmentParams p;
   if (r.has("air_threshold_hu")) {
-    p.air_threshold_hu = r.number("air_threshold_hu", p.air_threshold_hu, Range::closed(-1000, 0),
-                                  "lung/air below this (absent: -400 where the histogram's valley holds it, else half-way between the lung and tissue peaks)");
+    p.air_threshold_hu = r.number(
+        "air_threshold_hu", p.air_threshold_hu, Range::closed(-1000, 0),
+        "lung/air below this (absent: -400 where the histogram's valley holds it, else half-way between the lung and tissue peaks)");
     p.auto_air_threshold = false;
   }
   if (r.has("outside_air_hu")) {
@@ -158,7 +166,10 @@ Intensities estimate_intensities(const CtVolume& ct) {
   // Otsu: the cut that maximises the between-class variance.
   {
     double tot = 0, sum = 0;
-    for (int b = 0; b < nb; ++b) { tot += h[b]; sum += h[b] * centre(b); }
+    for (int b = 0; b < nb; ++b) {
+      tot += h[b];
+      sum += h[b] * centre(b);
+    }
     double w0 = 0, s0 = 0, best = -1;
     int cut = nb / 2;
     for (int b = 0; b + 1 < nb; ++b) {
@@ -167,7 +178,10 @@ Intensities estimate_intensities(const CtVolume& ct) {
       const double w1 = tot - w0;
       if (w0 <= 0 || w1 <= 0) continue;
       const double m0 = s0 / w0, m1 = (sum - s0) / w1, between = w0 * w1 * (m0 - m1) * (m0 - m1);
-      if (between > best) { best = between; cut = b; }
+      if (between > best) {
+        best = between;
+        cut = b;
+      }
     }
     out.otsu_hu = lo + (cut + 1) * w;
     // The soft-tissue peak: the fullest bin between Otsu's cut and 200 HU.
@@ -238,8 +252,7 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
     if (p.auto_air_threshold) {
       double t = -400;
       const double dark = I.lung_peak_found ? I.lung_peak_hu : I.air_peak_hu;
-      if (!(t >= dark + 150 && t <= I.tissue_peak_hu - 150))
-        t = I.lung_peak_found ? 0.5 * (I.lung_peak_hu + I.tissue_peak_hu) : I.otsu_hu;
+      if (!(t >= dark + 150 && t <= I.tissue_peak_hu - 150)) t = I.lung_peak_found ? 0.5 * (I.lung_peak_hu + I.tissue_peak_hu) : I.otsu_hu;
       p.air_threshold_hu = std::clamp(t, -700.0, -200.0);
     }
     if (p.auto_outside_air) p.outside_air_hu = I.outside_cut_hu;
@@ -256,10 +269,10 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
     }
     r.air_threshold_hu = p.air_threshold_hu;
     r.outside_air_hu = p.outside_air_hu;
-    info("histogram: air peak " + std::to_string(int(I.air_peak_hu)) + " HU" + (I.air_peak_found ? "" : " (none seen)") +
-         ", lung peak " + std::to_string(int(I.lung_peak_hu)) + " HU, tissue peak " + std::to_string(int(I.tissue_peak_hu)) + " HU, Otsu " + std::to_string(int(I.otsu_hu)) +
-         " HU; air below " + std::to_string(int(p.air_threshold_hu)) + " HU, regions with a median below " +
-         std::to_string(int(p.outside_air_hu)) + " HU are not lung");
+    info("histogram: air peak " + std::to_string(int(I.air_peak_hu)) + " HU" + (I.air_peak_found ? "" : " (none seen)") + ", lung peak " +
+         std::to_string(int(I.lung_peak_hu)) + " HU, tissue peak " + std::to_string(int(I.tissue_peak_hu)) + " HU, Otsu " +
+         std::to_string(int(I.otsu_hu)) + " HU; air below " + std::to_string(int(p.air_threshold_hu)) +
+         " HU, regions with a median below " + std::to_string(int(p.outside_air_hu)) + " HU are not lung");
   }
   Timer timer{r};
   const auto& g = ct.grid;
@@ -311,8 +324,14 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
       const double face = double(g.voxel_count() / g.size[a]);
       side_frac = std::max({side_frac, double(face_touch[c - 1][2 * a]) / face, double(face_touch[c - 1][2 * a + 1]) / face});
     }
-    if (median < p.outside_air_hu) { ++(side_frac > 0 ? outside : gas); continue; }
-    if (side_frac > 0.5 && median < 0.5 * (p.outside_air_hu + r.intensities.lung_peak_hu)) { ++outside; continue; }
+    if (median < p.outside_air_hu) {
+      ++(side_frac > 0 ? outside : gas);
+      continue;
+    }
+    if (side_frac > 0.5 && median < 0.5 * (p.outside_air_hu + r.intensities.lung_peak_hu)) {
+      ++outside;
+      continue;
+    }
     lung_ids.push_back(c);
   }
   if (lung_ids.empty())
@@ -324,9 +343,8 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
     const auto c = cc.labels.data[i];
     cand.data[i] = c && (c == lung_ids[0] || (lung_ids.size() > 1 && c == lung_ids[1]));
   }
-  info("air below " + std::to_string(int(p.air_threshold_hu)) + " HU: " + std::to_string(ncomp) + " regions, " +
-       std::to_string(outside) + " outside the body, " + std::to_string(gas) + " gas inside, " +
-       std::to_string(lung_ids.size()) + " lung region(s)");
+  info("air below " + std::to_string(int(p.air_threshold_hu)) + " HU: " + std::to_string(ncomp) + " regions, " + std::to_string(outside) +
+       " outside the body, " + std::to_string(gas) + " gas inside, " + std::to_string(lung_ids.size()) + " lung region(s)");
   timer.lap("air_and_body");
 
   // Everything else works on the box around the lung regions (plus the largest radius used).
@@ -336,8 +354,7 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
   const Box box = bounding_box(cand, margin);
   LabelVolume mask_c;
   if (tumor_mask) mask_c = crop(*tumor_mask, box);
-  SegmentResult inner = segment_lung_box(crop(ct, box), crop(cand, box), p, tumor_seed_mm,
-                                         tumor_mask ? &mask_c : nullptr, info);
+  SegmentResult inner = segment_lung_box(crop(ct, box), crop(cand, box), p, tumor_seed_mm, tumor_mask ? &mask_c : nullptr, info);
   inner.timings_s.insert(inner.timings_s.begin(), r.timings_s.begin(), r.timings_s.end());
   inner.intensities = r.intensities;
   inner.air_threshold_hu = r.air_threshold_hu;
@@ -352,8 +369,7 @@ SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p_in, cons
 namespace {
 
 SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, const SegmentParams& p,
-                               const std::optional<Vec3d>& tumor_seed_mm, const LabelVolume* tumor_mask,
-                               const InfoFn& info) {
+                               const std::optional<Vec3d>& tumor_seed_mm, const LabelVolume* tumor_mask, const InfoFn& info) {
   SegmentResult r;
   Timer timer{r};
   const auto& g = ct.grid;
@@ -397,7 +413,10 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
     for (auto lin : top) {
       const std::size_t i = lin % g.size[0], j = (lin / g.size[0]) % g.size[1], k = lin / (g.size[0] * g.size[1]);
       const double d = std::fabs(g.to_physical(double(i), double(j), double(k))[0] - xmid);
-      if (d < best) { best = d; seed = lin; }
+      if (d < best) {
+        best = d;
+        seed = lin;
+      }
     }
     if (seed != SIZE_MAX && best < 40) {
       const std::size_t i = seed % g.size[0], j = (seed / g.size[0]) % g.size[1], k = seed / (g.size[0] * g.size[1]);
@@ -406,7 +425,8 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       std::vector<std::size_t> prev;
       double used = 0;
       for (double t = p.airway_start_hu; t <= p.airway_stop_hu + 1e-9; t += p.airway_step_hu) {
-        auto reg = flood(g, {seed}, [&](std::size_t l) { return cand.data[l] && ct.data[l] < t; }, max_vox);
+        auto reg = flood(
+            g, {seed}, [&](std::size_t l) { return cand.data[l] && ct.data[l] < t; }, max_vox);
         // A jump to more than twice the previous volume, or past the cap, is a leak into the lung.
         if (reg.size() > max_vox || (prev.size() > 50 && reg.size() > 2 * prev.size())) break;
         prev.swap(reg);
@@ -414,8 +434,8 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       }
       airway.swap(prev);
       r.airway_threshold_hu = used;
-      info("airways: seed at (" + std::to_string(int(r.trachea_seed_mm[0])) + ", " + std::to_string(int(r.trachea_seed_mm[1])) +
-           ", " + std::to_string(int(r.trachea_seed_mm[2])) + ") mm, threshold " + std::to_string(int(used)) + " HU, " +
+      info("airways: seed at (" + std::to_string(int(r.trachea_seed_mm[0])) + ", " + std::to_string(int(r.trachea_seed_mm[1])) + ", " +
+           std::to_string(int(r.trachea_seed_mm[2])) + ") mm, threshold " + std::to_string(int(used)) + " HU, " +
            std::to_string(ml(airway.size(), g)) + " ml");
     } else {
       r.notes.push_back("no trachea found in the top slices: no airway label");
@@ -481,8 +501,8 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       }
       const std::uint8_t l = c1[0] < 0 ? 1 : 2;
       for (std::size_t i = 0; i < n; ++i) side.data[i] = lc.labels.data[i] == 1 ? l : 0;
-      r.notes.push_back(std::string("one lung region only, taken as the ") + (l == 1 ? "right" : "left") +
-                        " lung from its position (x " + std::to_string(c1[0]) + " mm)");
+      r.notes.push_back(std::string("one lung region only, taken as the ") + (l == 1 ? "right" : "left") + " lung from its position (x " +
+                        std::to_string(c1[0]) + " mm)");
     }
   }
   timer.lap("left_right");
@@ -554,12 +574,14 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
               if (!g.inside(a + di, b + dj, c + dk)) continue;
               const std::size_t l = g.linear(std::size_t(a + di), std::size_t(b + dj), std::size_t(c + dk));
               const double d2 = std::pow(di * g.spacing[0], 2) + std::pow(dj * g.spacing[1], 2) + std::pow(dk * g.spacing[2], 2);
-              if (soft(l) && d2 < best && d2 <= 25.0) { best = d2; bs = l; }
+              if (soft(l) && d2 < best && d2 <= 25.0) {
+                best = d2;
+                bs = l;
+              }
             }
         if (bs == SIZE_MAX)
-          throw InputError("--tumor-seed " + where + " is not in soft tissue (" + std::to_string(ct.data[s]) +
-                           " HU; the tumor range is " + std::to_string(int(p.tumor_low_hu)) + ".." +
-                           std::to_string(int(p.tumor_high_hu)) + " HU)");
+          throw InputError("--tumor-seed " + where + " is not in soft tissue (" + std::to_string(ct.data[s]) + " HU; the tumor range is " +
+                           std::to_string(int(p.tumor_low_hu)) + ".." + std::to_string(int(p.tumor_high_hu)) + " HU)");
         s = bs;
       }
       // Grow inside a ball around the seed whose radius increases until the region stops growing
@@ -570,20 +592,27 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       std::vector<std::size_t> best;
       for (double R = p.tumor_ball_step_mm; R <= p.tumor_ball_max_mm + 1e-9; R += p.tumor_ball_step_mm) {
         const double R2 = R * R;
-        reg = flood(g, {s}, [&](std::size_t l) {
-          if (!soft(l)) return false;
-          const std::size_t i = l % g.size[0], j = (l / g.size[0]) % g.size[1], k = l / (g.size[0] * g.size[1]);
-          const auto q = g.to_physical(double(i), double(j), double(k));
-          const double d2 = (q[0] - sp[0]) * (q[0] - sp[0]) + (q[1] - sp[1]) * (q[1] - sp[1]) + (q[2] - sp[2]) * (q[2] - sp[2]);
-          return d2 <= R2;
-        }, tumor_max);
+        reg = flood(
+            g, {s},
+            [&](std::size_t l) {
+              if (!soft(l)) return false;
+              const std::size_t i = l % g.size[0], j = (l / g.size[0]) % g.size[1], k = l / (g.size[0] * g.size[1]);
+              const auto q = g.to_physical(double(i), double(j), double(k));
+              const double d2 = (q[0] - sp[0]) * (q[0] - sp[0]) + (q[1] - sp[1]) * (q[1] - sp[1]) + (q[2] - sp[2]) * (q[2] - sp[2]);
+              return d2 <= R2;
+            },
+            tumor_max);
         if (reg.size() > tumor_max) break;
         if (!prev.empty()) {
           // Growth of the volume relative to a ball's growth: 1 while the ball is filled, -> 0 once the
           // region is enclosed by air.
           const double ball_ratio = std::pow(R / (R - p.tumor_ball_step_mm), 3) - 1;
           const double ratio = (double(reg.size()) / double(prev.size()) - 1) / ball_ratio;
-          if (ratio < best_ratio) { best_ratio = ratio; best = prev; chosen_r = R - p.tumor_ball_step_mm; }
+          if (ratio < best_ratio) {
+            best_ratio = ratio;
+            best = prev;
+            chosen_r = R - p.tumor_ball_step_mm;
+          }
           if (ratio < p.tumor_ball_saturation) break;
         }
         prev = reg;
@@ -596,8 +625,8 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       auto keep = flood(g, {s}, [&](std::size_t l) { return o.data[l] != 0; });
       if (keep.empty()) keep = best;  // a tumor smaller than the opening: keep the grown region
       if (keep.size() > tumor_max)
-        throw NumericalError("tumor grown from --tumor-seed " + where + " leaks: more than " +
-                             std::to_string(p.tumor_max_ml) + " ml (raise tumor_low_hu or lower tumor_hull_mm)");
+        throw NumericalError("tumor grown from --tumor-seed " + where + " leaks: more than " + std::to_string(p.tumor_max_ml) +
+                             " ml (raise tumor_low_hu or lower tumor_hull_mm)");
       for (auto l : keep) tumor.data[l] = 1;
       tumor_vox = keep.size();
       info("tumor from seed: ball radius " + std::to_string(chosen_r) + " mm (growth ratio " + std::to_string(best_ratio) + ")");
@@ -606,15 +635,17 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
       // Soft tissue enclosed by lung: holes of the air lung mask inside the filled lungs.
       LabelVolume enclosed(g);
       for (std::size_t i = 0; i < n; ++i)
-        enclosed.data[i] = (r.labels.data[i] == 1 || r.labels.data[i] == 2) && !lungs.data[i] &&
-                           ct.data[i] >= p.air_threshold_hu;
+        enclosed.data[i] = (r.labels.data[i] == 1 || r.labels.data[i] == 2) && !lungs.data[i] && ct.data[i] >= p.air_threshold_hu;
       auto o = opening(enclosed, p.tumor_auto_opening_mm);
       auto ec = connected_components(o);
       const double min_vox_t = p.tumor_auto_min_ml * 1000.0 / g.voxel_volume_mm3();
       for (std::size_t c = 0; c < ec.sizes.size(); ++c) {
         if (double(ec.sizes[c]) < min_vox_t) break;
         for (std::size_t i = 0; i < n; ++i)
-          if (ec.labels.data[i] == c + 1) { tumor.data[i] = 1; ++tumor_vox; }
+          if (ec.labels.data[i] == c + 1) {
+            tumor.data[i] = 1;
+            ++tumor_vox;
+          }
       }
       // Back to the soft-tissue boundary (opening rounds it off).
       if (tumor_vox) {

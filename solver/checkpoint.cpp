@@ -19,8 +19,8 @@ void Simulation::visit(Archive& a) {
   a.value(work_);
   a.value(dissipated_);
   a.value(constraint_work_);
-  for (auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx, &state_.qy,
-                  &state_.qz, &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
+  for (auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx, &state_.qy, &state_.qz,
+                  &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
     a.array(*v);
   std::vector<double> warm, warm_before;
   if (!a.loading() && visc_) {

@@ -16,8 +16,8 @@ namespace lungmps::solver {
 
 class Archive {
  public:
-  Archive() = default;                                              // writes into bytes()
-  explicit Archive(const std::vector<char>& in) : in_(&in) {}      // reads from `in`
+  Archive() = default;                                         // writes into bytes()
+  explicit Archive(const std::vector<char>& in) : in_(&in) {}  // reads from `in`
   bool loading() const { return in_ != nullptr; }
   template <typename T>
   void value(T& v) {

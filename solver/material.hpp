@@ -24,9 +24,7 @@ struct Material {
   // alveolar walls; tissue fraction from HU as in e.g. Simon, Crit Rev Biomed Eng 2000).
   double ct_stiffness_exponent = 0;
 
-  double lambda() const {
-    return youngs_modulus_pa * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio));
-  }
+  double lambda() const { return youngs_modulus_pa * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio)); }
   double mu() const { return youngs_modulus_pa / (2 * (1 + poisson_ratio)); }
   double bulk() const { return lambda() + 2 * mu() / 3; }
   double eta() const { return density_kg_m3 * viscosity_m2_s; }

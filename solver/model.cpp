@@ -67,7 +67,10 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
       s2[j] += r2 * w;
     });
     for (std::size_t i = 0; i < m.n; ++i)
-      if (ni[i] > best_n * (1 + 1e-12)) { best_n = ni[i]; best_s2 = s2[i]; }
+      if (ni[i] > best_n * (1 + 1e-12)) {
+        best_n = ni[i];
+        best_s2 = s2[i];
+      }
     m.number_density = std::move(ni);
   }
   m.n0 = best_n;

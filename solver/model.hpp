@@ -13,18 +13,18 @@ namespace lungmps::solver {
 
 struct Model {
   std::size_t n = 0;
-  double dl = 0;                        // lattice spacing (m)
-  double support = 0;                   // neighbour radius (m)
-  std::vector<double> X, Y, Z;          // reference positions (m)
-  std::vector<double> volume, mass;     // m^3, kg
-  std::vector<std::uint16_t> mat;       // index into materials
+  double dl = 0;                     // lattice spacing (m)
+  double support = 0;                // neighbour radius (m)
+  std::vector<double> X, Y, Z;       // reference positions (m)
+  std::vector<double> volume, mass;  // m^3, kg
+  std::vector<std::uint16_t> mat;    // index into materials
   std::vector<Material> materials;
   // Each material's constants for the inner loops, looked up through mat (2 bytes per particle,
   // not 32: the table stays in cache).
   struct Constants {
     double lam = 0, mu = 0, eta = 0;  // Pa, Pa, Pa s
   };
-  std::vector<Constants> constants;   // parallel to materials
+  std::vector<Constants> constants;  // parallel to materials
   double lam_of(std::size_t i) const { return constants[mat[i]].lam; }
   double mu_of(std::size_t i) const { return constants[mat[i]].mu; }
   double eta_of(std::size_t i) const { return constants[mat[i]].eta; }
@@ -36,8 +36,8 @@ struct Model {
   // stored: the recomputation is cheaper than the memory traffic it saves (solver.md 8.3).
   NeighbourList pairs;
   std::size_t pairs_between_lungs_dropped = 0;  // label 1 - label 2 pairs left out (separate bodies)
-  double n0 = 0, lambda0 = 0;           // MPS reference number density and Laplacian lambda
-  std::vector<double> number_density;   // n_i = sum_j w0(|r0_ij|) per particle (n0 is the largest)
+  double n0 = 0, lambda0 = 0;                   // MPS reference number density and Laplacian lambda
+  std::vector<double> number_density;           // n_i = sum_j w0(|r0_ij|) per particle (n0 is the largest)
   // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
   std::vector<std::uint8_t> fixed_mask;
 };

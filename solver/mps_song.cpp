@@ -25,9 +25,9 @@ struct Pair {
 // R_ij r0 with R_ij the sign-aligned mean rotation of q_i and q_j (q and -q are the same rotation;
 // solver.md 1.3 item 8): q = q_i + sign(q_i . q_j) q_j, R(q / |q|) = I + (2 / |q|^2) [the quadratic
 // terms of q]. Branch-free, so that the chunk kernel below vectorizes.
-__attribute__((always_inline)) inline void mean_rotation_apply(double wi, double xi, double yi, double zi, double wj, double xj,
-                                                               double yj, double zj, double ax, double ay, double az, double& px,
-                                                               double& py, double& pz) {
+__attribute__((always_inline)) inline void mean_rotation_apply(double wi, double xi, double yi, double zi, double wj, double xj, double yj,
+                                                               double zj, double ax, double ay, double az, double& px, double& py,
+                                                               double& pz) {
   const double sg = std::copysign(1.0, wi * wj + xi * xj + yi * yj + zi * zj);
   const double w = wi + sg * wj, x = xi + sg * xj, y = yi + sg * yj, z = zi + sg * zj;
   const double k = 2.0 / (w * w + x * x + y * y + z * z);
@@ -54,8 +54,8 @@ inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::
   p.inv_r0 = 1.0 / p.r0len;
   p.rlen = std::sqrt(p.r[0] * p.r[0] + p.r[1] * p.r[1] + p.r[2] * p.r[2]);
   p.w0 = mps_weight_inv(p.r0len, p.inv_r0, m.support);
-  mean_rotation_apply(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.qw[j], s.qx[j], s.qy[j], s.qz[j], p.r0[0], p.r0[1], p.r0[2], p.Rr0[0],
-                      p.Rr0[1], p.Rr0[2]);
+  mean_rotation_apply(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.qw[j], s.qx[j], s.qy[j], s.qz[j], p.r0[0], p.r0[1], p.r0[2], p.Rr0[0], p.Rr0[1],
+                      p.Rr0[2]);
   for (int a = 0; a < 3; ++a) p.u[a] = p.r[a] - p.Rr0[a];
 }
 
@@ -168,7 +168,8 @@ void set_pair_kernel_isa(const std::string& name) {
   else if (name == "avx2") want = Isa::avx2;
   else if (name == "base") want = Isa::base;
   else throw UsageError("pair kernel build '" + name + "': unknown (known: auto, avx512, avx2, base)");
-  if (int(want) > int(widest)) throw UsageError("pair kernel build '" + name + "': this CPU runs at most '" + pair_kernel_isa_name(widest) + "'");
+  if (int(want) > int(widest))
+    throw UsageError("pair kernel build '" + name + "': this CPU runs at most '" + pair_kernel_isa_name(widest) + "'");
   isa_in_use().store(want);
 }
 
@@ -220,7 +221,8 @@ void MpsSong::forces(const State& s, Forces& f) {
   const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
-    const RowConst c{s.qw[i], s.qx[i], s.qy[i], s.qz[i], m.mu_of(i), m.volume[i], -m.volume[i] * m.lam_of(i) * eps_[i], m.support, 4 * kD / m.n0, kD / m.n0};
+    const RowConst c{s.qw[i],   s.qx[i],       s.qy[i],  s.qz[i], m.mu_of(i), m.volume[i], -m.volume[i] * m.lam_of(i) * eps_[i],
+                     m.support, 4 * kD / m.n0, kD / m.n0};
     double fi[6] = {0, 0, 0, 0, 0, 0};
     for (auto q = q0; q < q1; q += kChunk) {
       const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
@@ -293,8 +295,11 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
       Pair p;
       pair_kinematics(m, s, i, j, p);
       const double c = (kD / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
-      const double t[6] = {c * p.u[0] * p.r0[0], c * p.u[1] * p.r0[1], c * p.u[2] * p.r0[2],
-                           0.5 * c * (p.u[0] * p.r0[1] + p.u[1] * p.r0[0]), 0.5 * c * (p.u[0] * p.r0[2] + p.u[2] * p.r0[0]),
+      const double t[6] = {c * p.u[0] * p.r0[0],
+                           c * p.u[1] * p.r0[1],
+                           c * p.u[2] * p.r0[2],
+                           0.5 * c * (p.u[0] * p.r0[1] + p.u[1] * p.r0[0]),
+                           0.5 * c * (p.u[0] * p.r0[2] + p.u[2] * p.r0[0]),
                            0.5 * c * (p.u[1] * p.r0[2] + p.u[2] * p.r0[1])};
       for (int a = 0; a < 6; ++a) {
         sym[6 * i + std::size_t(a)] += t[a];
@@ -306,8 +311,12 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
     const double* e = &sym[6 * i];
     const double tr = eps_[i];  // volumetric strain from the rotation-invariant pair form
     const double two_mu = 2 * m.mu_of(i);
-    const double sig[6] = {two_mu * e[0] + m.lam_of(i) * tr, two_mu * e[1] + m.lam_of(i) * tr, two_mu * e[2] + m.lam_of(i) * tr,
-                           two_mu * e[3], two_mu * e[4], two_mu * e[5]};
+    const double sig[6] = {two_mu * e[0] + m.lam_of(i) * tr,
+                           two_mu * e[1] + m.lam_of(i) * tr,
+                           two_mu * e[2] + m.lam_of(i) * tr,
+                           two_mu * e[3],
+                           two_mu * e[4],
+                           two_mu * e[5]};
     const double mean = (sig[0] + sig[1] + sig[2]) / 3;
     const double d0 = sig[0] - mean, d1 = sig[1] - mean, d2 = sig[2] - mean;
     const double j2 = d0 * d0 + d1 * d1 + d2 * d2 + 2 * (sig[3] * sig[3] + sig[4] * sig[4] + sig[5] * sig[5]);

@@ -46,7 +46,7 @@ class MpsSong : public Formulation {
   void volumetric_strain(const State& s);
   const Model* m_ = nullptr;
   std::vector<double> eps_;  // volumetric strain per particle
-  PairLoop pairs_;  // the force and strain loops, once per pair, a row at a time
+  PairLoop pairs_;           // the force and strain loops, once per pair, a row at a time
 };
 
 }  // namespace lungmps::solver

@@ -25,7 +25,7 @@ void read_tl_corrected(ConfigReader& f, SceneConfig& sc) {
 }
 
 std::unique_ptr<Formulation> make_tl_corrected(const SceneConfig& sc) {
-  const StressModel sm = sc.stress_model == "linear" ? StressModel::linear
+  const StressModel sm = sc.stress_model == "linear"        ? StressModel::linear
                          : sc.stress_model == "neo_hookean" ? StressModel::neo_hookean
                                                             : StressModel::svk;
   return std::make_unique<TlCorrected>(sm, sc.hourglass_alpha, sc.gradient == "quadratic", sc.gradient == "quadratic_cell");
@@ -35,23 +35,29 @@ std::unique_ptr<Formulation> make_tl_corrected(const SceneConfig& sc) {
 
 const std::vector<FormulationEntry>& formulations() {
   static const std::vector<FormulationEntry> t = {
-      {"mps_song", "the seeds' MPS solid in the consistent variational form of docs/solver.md 3.3: pair stiffness 4 d mu / n0, P = -lambda eps_vol, quaternion rotations", no_keys,
-       [](const SceneConfig&) -> std::unique_ptr<Formulation> { return std::make_unique<MpsSong>(); }},
-      {"tl_corrected", "total-Lagrangian SPH with kernel-gradient correction: `stress_model` linear, svk or neo_hookean; Ganzenmueller hourglass `hourglass_alpha`; `gradient` linear (first-order, the default), quadratic (exact for quadratic fields: a surface particle reads its own strain) or quadratic_cell (also each cell integrated with its strain's gradient: beams in bending right at 5 particles across, 0.27 % from CalculiX on MphElastic's bar)",
+      {"mps_song",
+       "the seeds' MPS solid in the consistent variational form of docs/solver.md 3.3: pair stiffness 4 d mu / n0, P = -lambda eps_vol, "
+       "quaternion rotations",
+       no_keys, [](const SceneConfig&) -> std::unique_ptr<Formulation> { return std::make_unique<MpsSong>(); }},
+      {"tl_corrected",
+       "total-Lagrangian SPH with kernel-gradient correction: `stress_model` linear, svk or neo_hookean; Ganzenmueller hourglass "
+       "`hourglass_alpha`; `gradient` linear (first-order, the default), quadratic (exact for quadratic fields: a surface particle reads "
+       "its own strain) or quadratic_cell (also each cell integrated with its strain's gradient: beams in bending right at 5 particles "
+       "across, 0.27 % from CalculiX on MphElastic's bar)",
        read_tl_corrected, make_tl_corrected},
   };
   return t;
 }
 
 const std::vector<IntegratorEntry>& integrators() {
-  static const std::vector<IntegratorEntry> t = {symplectic_euler_entry(), velocity_verlet_entry(), rk4_entry(),
-                                                 semi_implicit_entry(), relax_entry()};
+  static const std::vector<IntegratorEntry> t = {symplectic_euler_entry(), velocity_verlet_entry(), rk4_entry(), semi_implicit_entry(),
+                                                 relax_entry()};
   return t;
 }
 
 const std::vector<LoadEntry>& loads() {
-  static const std::vector<LoadEntry> t = {surface_radial_entry(), bottom_pressure_entry(), surface_traction_entry(),
-                                           body_force_entry(), target_surface_entry()};
+  static const std::vector<LoadEntry> t = {surface_radial_entry(), bottom_pressure_entry(), surface_traction_entry(), body_force_entry(),
+                                           target_surface_entry()};
   return t;
 }
 

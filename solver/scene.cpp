@@ -96,13 +96,15 @@ Region read_region(ConfigReader& r) {
     }
   }
   g.top_mm = r.number("top_mm", 0, Range::non_negative(), "only particles within this of their label's most superior particle (0: off)");
-  g.bottom_mm = r.number("bottom_mm", 0, Range::non_negative(), "only particles within this of their label's most inferior particle (0: off)");
+  g.bottom_mm =
+      r.number("bottom_mm", 0, Range::non_negative(), "only particles within this of their label's most inferior particle (0: off)");
   return g;
 }
 
 Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir) {
   Profile p;
-  p.kind = Profile::kind_of(r.choice("profile", "smoothstep", {"constant", "linear", "smoothstep", "csv"}, "time profile of the load factor"));
+  p.kind =
+      Profile::kind_of(r.choice("profile", "smoothstep", {"constant", "linear", "smoothstep", "csv"}, "time profile of the load factor"));
   p.ramp_s = r.number("ramp_s", end_s, Range::non_negative(), "ramp duration for linear and smoothstep");
   const std::string csv = r.text("profile_csv", "", "CSV of time_s,factor for profile csv");
   if (p.kind == Profile::Kind::csv) {
@@ -122,7 +124,8 @@ Profile read_profile(ConfigReader& r, double end_s, const std::string& base_dir)
         if (ln == 1) continue;  // header
         r.fail("profile_csv", ": " + path + ":" + std::to_string(ln) + " is not 'time_s,factor'");
       }
-      if (!std::isfinite(t) || !std::isfinite(v)) r.fail("profile_csv", ": " + path + ":" + std::to_string(ln) + " holds a non-finite number");
+      if (!std::isfinite(t) || !std::isfinite(v))
+        r.fail("profile_csv", ": " + path + ":" + std::to_string(ln) + " holds a non-finite number");
       if (!p.table.empty() && t <= p.table.back().first)
         r.fail("profile_csv", ": " + path + ":" + std::to_string(ln) + ": times must increase");
       p.table.push_back({t, v});
@@ -153,7 +156,8 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
   }
   {
     auto g = r.child("integrator");
-    const auto& e = g.has("type") ? known_type(g, integrators(), "integrator") : *find_entry(integrators(), g.text("type", "semi_implicit"));
+    const auto& e =
+        g.has("type") ? known_type(g, integrators(), "integrator") : *find_entry(integrators(), g.text("type", "semi_implicit"));
     sc.integrator = e.name;
     sc.safety = g.number("safety", 0.5, Range::open(0, 1), "fraction of the stability limit used for dt");
     sc.dt_s = g.number("dt_s", 0, Range::non_negative(), "time step (0: automatic from the stability limits)");
@@ -172,13 +176,16 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
       const auto labels = m.integers("labels", {}, 1, 255, "particle labels with this material");
       if (labels.empty()) m.fail("labels", "is required (a non-empty list of labels)");
       for (long l : labels) {
-        if (std::find(seen.begin(), seen.end(), l) != seen.end()) m.fail("labels", "gives label " + std::to_string(l) + " a second material");
+        if (std::find(seen.begin(), seen.end(), l) != seen.end())
+          m.fail("labels", "gives label " + std::to_string(l) + " a second material");
         seen.push_back(l);
       }
       mt.youngs_modulus_pa = m.required_number("youngs_modulus_pa", Range::positive(), "Young's modulus E (Pa)");
-      mt.poisson_ratio = m.required_number("poisson_ratio", Range::open(-1, 0.5), "Poisson's ratio (0.5 or more: incompressible, not allowed)");
+      mt.poisson_ratio =
+          m.required_number("poisson_ratio", Range::open(-1, 0.5), "Poisson's ratio (0.5 or more: incompressible, not allowed)");
       mt.density_kg_m3 = m.required_number("density_kg_m3", Range::positive(), "density (kg/m^3)");
-      mt.viscosity_m2_s = m.number("viscosity_m2_s", 0, Range::non_negative(), "kinematic Kelvin-Voigt viscosity kappa (m^2/s); eta = rho kappa");
+      mt.viscosity_m2_s =
+          m.number("viscosity_m2_s", 0, Range::non_negative(), "kinematic Kelvin-Voigt viscosity kappa (m^2/s); eta = rho kappa");
       mt.ct_stiffness_exponent =
           m.number("ct_stiffness_exponent", 0, Range::closed(0, 4),
                    "tissue from the CT (0: off; needs particles voxelized with --ct): E_i = E (f_i / f_ref)^p and rho_i = 1000 f_i "

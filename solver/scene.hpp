@@ -47,11 +47,11 @@ struct Profile {
 };
 
 struct Region {
-  std::vector<long> labels;               // empty: all
+  std::vector<long> labels;  // empty: all
   bool has_box = false;
   std::array<double, 3> box_min_mm{0, 0, 0}, box_max_mm{0, 0, 0};
-  double top_mm = 0;                      // > 0: only particles within this of their label's top (S)
-  double bottom_mm = 0;                   // > 0: only particles within this of their label's bottom
+  double top_mm = 0;     // > 0: only particles within this of their label's top (S)
+  double bottom_mm = 0;  // > 0: only particles within this of their label's bottom
 };
 
 class Load;
@@ -142,10 +142,10 @@ struct SceneConfig {
   std::string gradient = "linear";  // tl_corrected: "linear" | "quadratic"
   std::string integrator = "semi_implicit";
   double safety = 0.5;
-  double dt_s = 0;                        // 0: automatic
+  double dt_s = 0;  // 0: automatic
   double end_time_s = 1;
-  double relax_tolerance = 1e-6;          // relax: stop when the residual force falls below this x load
-  double viscosity_tolerance = 1e-3;      // semi_implicit: relative residual of the viscosity CG
+  double relax_tolerance = 1e-6;      // relax: stop when the residual force falls below this x load
+  double viscosity_tolerance = 1e-3;  // semi_implicit: relative residual of the viscosity CG
   long relax_max_steps = 200000;
   std::vector<Material> materials;
   std::vector<std::vector<long>> material_labels;
@@ -154,9 +154,9 @@ struct SceneConfig {
   std::vector<std::shared_ptr<const InitialSpec>> initial;
   double frame_interval_s = 0.05;
   double marker_interval_s = 0.01;
-  long checkpoint_every_steps = 0;        // 0: at each frame
+  long checkpoint_every_steps = 0;  // 0: at each frame
   double max_stretch = 3, min_stretch = 0.2;
-  nlohmann::json effective;               // the effective scene, defaults filled in
+  nlohmann::json effective;  // the effective scene, defaults filled in
   // The loads of one kind (e.g. TargetSurfaceSpec), in scene order.
   template <class Spec>
   std::vector<const Spec*> loads_of() const {

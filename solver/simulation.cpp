@@ -42,8 +42,7 @@ inline void rotate_quaternion(double& qw, double& qx, double& qy, double& qz, do
 
 }  // namespace
 
-Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets,
-                       const VectorVolume* displacement_mm)
+Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const TargetSurfaces* targets, const VectorVolume* displacement_mm)
     : scene_(scene), tuner_(omp_get_max_threads()) {
   // Materials by label: every label the particles carry needs one.
   std::vector<int> mat_of_label(256, -1);
@@ -215,9 +214,7 @@ void Simulation::drift(State& s, double dt) {
 
 void Simulation::drift_rotations(State& s, double dt) const {
   if (!s.has_rotation()) return;
-  for_each_particle(model_.n, [&](std::size_t i) {
-    rotate_quaternion(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.wx[i], s.wy[i], s.wz[i], dt);
-  });
+  for_each_particle(model_.n, [&](std::size_t i) { rotate_quaternion(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.wx[i], s.wy[i], s.wz[i], dt); });
 }
 
 void Simulation::apply_constraints(State& s, const Forces& last) {

@@ -102,8 +102,8 @@ class Simulation {
   void drift_rotations(State& s, double dt) const;
   // Every constraint on the new state (time_of_new_state()), its work booked with `last`.
   void apply_constraints(State& s, const Forces& last);
-  Forces& forces() { return f_; }            // the step's force buffer (kept in the checkpoint)
-  Forces& stage_forces() { return f2_; }     // a second buffer (rk4's stages, relax's external part); sized by its user
+  Forces& forces() { return f_; }         // the step's force buffer (kept in the checkpoint)
+  Forces& stage_forces() { return f2_; }  // a second buffer (rk4's stages, relax's external part); sized by its user
   Viscosity* viscosity() { return visc_.get(); }
   void book_dissipation(double e) { dissipated_ += e; }
   double time_of_new_state() const { return t_next_; }
@@ -127,7 +127,7 @@ class Simulation {
   TimeStepInfo dt_;
   double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;
   double last_power_ = 0, last_power_t_ = -1;  // external power at the end of the last step, and its time
-  bool power_valid_ = false;  // ... for the current state (false after load() or a new scale)
+  bool power_valid_ = false;                   // ... for the current state (false after load() or a new scale)
   double load_scale_ = 1;
   long total_steps_ = 0;
   std::vector<std::uint32_t> free_;  // particles with at least one free component

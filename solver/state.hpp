@@ -7,8 +7,8 @@
 namespace lungmps::solver {
 
 struct State {
-  std::vector<double> x, y, z;      // current positions (m)
-  std::vector<double> vx, vy, vz;   // velocities (m/s)
+  std::vector<double> x, y, z;     // current positions (m)
+  std::vector<double> vx, vy, vz;  // velocities (m/s)
   // Orientation (unit quaternion w,x,y,z) and angular velocity (rad/s); empty unless the
   // formulation carries particle rotations (mps_song).
   std::vector<double> qw, qx, qy, qz, wx, wy, wz;
@@ -18,13 +18,17 @@ struct State {
 };
 
 struct Forces {
-  std::vector<double> fx, fy, fz;   // N
-  std::vector<double> tx, ty, tz;   // N m (rotational formulations)
+  std::vector<double> fx, fy, fz;  // N
+  std::vector<double> tx, ty, tz;  // N m (rotational formulations)
   void resize(std::size_t n, bool rot) {
     fx.assign(n, 0);
     fy.assign(n, 0);
     fz.assign(n, 0);
-    if (rot) { tx.assign(n, 0); ty.assign(n, 0); tz.assign(n, 0); }
+    if (rot) {
+      tx.assign(n, 0);
+      ty.assign(n, 0);
+      tz.assign(n, 0);
+    }
   }
   void zero() {
     std::fill(fx.begin(), fx.end(), 0.0);

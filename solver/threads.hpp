@@ -39,10 +39,10 @@ class ThreadTuner {
   int other() const { return cur_ == 1 ? max_ : 1; }
   int max_ = 1, cur_ = 1;
   bool enabled_ = true, probing_ = false;
-  int n_ = 0;         // steps in the current window or probe
-  double sum_ = 0;    // their wall time (s)
+  int n_ = 0;       // steps in the current window or probe
+  double sum_ = 0;  // their wall time (s)
   double last_window_ = 0;
-  double best_window_ = 0;  // the fastest window's mean step since the last switch (0: none)
+  double best_window_ = 0;         // the fastest window's mean step since the last switch (0: none)
   int gap_ = 1, since_probe_ = 0;  // windows to wait before the next probe; windows since the last
   long steps_one_ = 0, steps_full_ = 0, switches_ = 0;
 };

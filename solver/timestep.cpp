@@ -101,13 +101,18 @@ TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Visco
   const std::string which = dt.viscous_limit_s < dt.elastic_limit_s ? "viscous" : "elastic";
   double cp = 0, nu = 0, E = 0;
   for (const auto& m : model.materials)
-    if (m.c_p() > cp) { cp = m.c_p(); nu = m.poisson_ratio; E = m.youngs_modulus_pa; }
+    if (m.c_p() > cp) {
+      cp = m.c_p();
+      nu = m.poisson_ratio;
+      E = m.youngs_modulus_pa;
+    }
   if (scene.dt_s > 0) {
     if (scene.dt_s > limit)
-      throw UsageError("integrator.dt_s = " + format_number(scene.dt_s) + " s exceeds the " + which + " limit " + format_number(limit) +
-                       " s of " + in + (which == "elastic" ? " set by E " + format_number(E) + " Pa, nu " + format_number(nu) + " (omega_max " +
-                                                                 format_number(dt.omega_max) + " rad/s)"
-                                                           : " set by the viscosity"));
+      throw UsageError(
+          "integrator.dt_s = " + format_number(scene.dt_s) + " s exceeds the " + which + " limit " + format_number(limit) + " s of " + in +
+          (which == "elastic"
+               ? " set by E " + format_number(E) + " Pa, nu " + format_number(nu) + " (omega_max " + format_number(dt.omega_max) + " rad/s)"
+               : " set by the viscosity"));
     dt.dt_s = scene.dt_s;
     dt.limited_by = "user";
   } else {

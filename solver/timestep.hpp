@@ -13,13 +13,13 @@ namespace lungmps::solver {
 class Integrator;
 
 struct TimeStepInfo {
-  double omega_max = 0;            // rad/s, elastic, used
-  double omega_lattice = 0;        // the formulation's perfect-lattice estimate
-  double omega_measured = 0;       // power iteration on this particle set
-  double elastic_limit_s = 0;      // undamped limit of the integrator
-  double viscous_limit_s = 0;      // explicit viscosity limit (inf when implicit or off)
-  double dt_s = 0;                 // used
-  std::string limited_by;          // "elastic" | "viscous" | "user"
+  double omega_max = 0;        // rad/s, elastic, used
+  double omega_lattice = 0;    // the formulation's perfect-lattice estimate
+  double omega_measured = 0;   // power iteration on this particle set
+  double elastic_limit_s = 0;  // undamped limit of the integrator
+  double viscous_limit_s = 0;  // explicit viscosity limit (inf when implicit or off)
+  double dt_s = 0;             // used
+  std::string limited_by;      // "elastic" | "viscous" | "user"
 };
 
 // The highest discrete frequency of M^-1 K (rad/s) by power iteration (K by a directional

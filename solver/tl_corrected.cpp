@@ -267,7 +267,8 @@ void TlCorrected::force_pass(const State& s, Forces& f) {
               m.volume[b] * (load(PL_, b) * Eigen::Vector3d(Gba_[3 * q], Gba_[3 * q + 1], Gba_[3 * q + 2]));
         if (cell_)
           for (std::size_t k = 0; k < 3; ++k)
-            fab += m.volume[a] * (load(Q_, 3 * a + k) * hcol(&Hab_[6 * q], int(k))) - m.volume[b] * (load(Q_, 3 * b + k) * hcol(&Hba_[6 * q], int(k)));
+            fab += m.volume[a] * (load(Q_, 3 * a + k) * hcol(&Hab_[6 * q], int(k))) -
+                   m.volume[b] * (load(Q_, 3 * b + k) * hcol(&Hba_[6 * q], int(k)));
       } else {
         fab = m.volume[a] * m.volume[b] * ((PLa + load(PL_, b)) * (wendland_c2_dr(r, h_) / r * Xab));
       }

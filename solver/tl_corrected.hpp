@@ -70,11 +70,11 @@ class TlCorrected : public Formulation {
   double h_ = 0;
   std::vector<double> Gab_, Gba_;  // quadratic: 3 per upper pair, the gradient weights of each end
   std::size_t first_order_ = 0;    // quadratic: particles left on the first-order weights
-  std::vector<double> L_;   // 9 per particle
-  std::vector<double> F_;   // 9 per particle
-  std::vector<double> PL_;  // 9 per particle: P_a L_a
-  std::vector<double> psi_; // energy density per particle
-  std::vector<double> E_;   // Young's modulus per particle (hourglass)
+  std::vector<double> L_;          // 9 per particle
+  std::vector<double> F_;          // 9 per particle
+  std::vector<double> PL_;         // 9 per particle: P_a L_a
+  std::vector<double> psi_;        // energy density per particle
+  std::vector<double> E_;          // Young's modulus per particle (hourglass)
 };
 
 // Wendland C2 kernel in 3-D and its derivative, support 2h.

@@ -21,7 +21,8 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }
 
 json pin(const std::string& comps, double x, double y, double z) {
-  return {{"type", "fixed"}, {"components", comps}, {"box_min_mm", {x - 0.1, y - 0.1, z - 0.1}}, {"box_max_mm", {x + 0.1, y + 0.1, z + 0.1}}};
+  return {
+      {"type", "fixed"}, {"components", comps}, {"box_min_mm", {x - 0.1, y - 0.1, z - 0.1}}, {"box_max_mm", {x + 0.1, y + 0.1, z + 0.1}}};
 }
 
 void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t0) {
@@ -88,18 +89,28 @@ double kv_series(double t, double L, double M, double eta, double rho) {
 json end_tractions(double sigma, double dl, int nx, bool consistent) {
   const double xend = nx * dl, depth = consistent ? 3 * dl : dl;
   json t = json::array();
-  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {1, 0, 0}},
-               {"box_min_mm", {xend - depth, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 1e3}}, {"profile", "constant"}});
-  t.push_back({{"type", "surface_traction"}, {"traction_pa", sigma}, {"direction", {-1, 0, 0}},
-               {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {depth, 1e3, 1e3}}, {"profile", "constant"}});
+  t.push_back({{"type", "surface_traction"},
+               {"traction_pa", sigma},
+               {"direction", {1, 0, 0}},
+               {"box_min_mm", {xend - depth, -1e3, -1e3}},
+               {"box_max_mm", {1e3, 1e3, 1e3}},
+               {"profile", "constant"}});
+  t.push_back({{"type", "surface_traction"},
+               {"traction_pa", sigma},
+               {"direction", {-1, 0, 0}},
+               {"box_min_mm", {-1e3, -1e3, -1e3}},
+               {"box_max_mm", {depth, 1e3, 1e3}},
+               {"profile", "constant"}});
   return t;
 }
 
 json formulation(const std::string& name, double hourglass_alpha) {
   if (name == "tl_corrected") return {{"type", name}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}};
   if (name == "tl_linear") return {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}};
-  if (name == "tl_quadratic") return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic"}};
-  if (name == "tl_cell") return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic_cell"}};
+  if (name == "tl_quadratic")
+    return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic"}};
+  if (name == "tl_cell")
+    return {{"type", "tl_corrected"}, {"stress_model", "svk"}, {"hourglass_alpha", hourglass_alpha}, {"gradient", "quadratic_cell"}};
   return {{"type", name}};
 }
 
@@ -136,8 +147,14 @@ BarResult uniaxial_bar(const std::string& f, int across) {
   int nl = 0, nh = 0;
   for (std::size_t i = 0; i < m.n; ++i) {
     if (std::fabs(units::si_to_mm(m.X[i]) - xm) > 0.1) continue;  // the middle cross-section
-    if (units::si_to_mm(m.Y[i]) < dl) { ylo += s.y[i] - m.Y[i]; ++nl; }
-    if (units::si_to_mm(m.Y[i]) > (ny - 1) * dl) { yhi += s.y[i] - m.Y[i]; ++nh; }
+    if (units::si_to_mm(m.Y[i]) < dl) {
+      ylo += s.y[i] - m.Y[i];
+      ++nl;
+    }
+    if (units::si_to_mm(m.Y[i]) > (ny - 1) * dl) {
+      yhi += s.y[i] - m.Y[i];
+      ++nh;
+    }
   }
   const double eps = sigma / E, L = units::mm_to_si((nx - 1) * dl), b = units::mm_to_si((ny - 1) * dl);
   r.axial_error = delta / (eps * L) - 1;
@@ -193,7 +210,10 @@ CantileverResult free_bar(const std::string& f, int across) {
             {"integrator", {{"type", "symplectic_euler"}, {"dt_s", 1e-4}}},
             {"time", {{"end_s", 0.6}}},
             {"materials", {{"bar", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}},
-            {"initial", json::array({{{"type", "bending_mode"}, {"axis", "x"}, {"direction", "y"}, {"length_mm", units::si_to_mm(L)},
+            {"initial", json::array({{{"type", "bending_mode"},
+                                      {"axis", "x"},
+                                      {"direction", "y"},
+                                      {"length_mm", units::si_to_mm(L)},
                                       {"end_velocity_m_s", 1e-3}}})}};
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, "free bar", "."));

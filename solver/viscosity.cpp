@@ -236,7 +236,8 @@ void Viscosity::implicit_update(State& s, double dt, double tolerance) {
   }
   if (!converged(rr) || !std::isfinite(rr[0] + rr[1] + rr[2]))
     throw NumericalError("viscosity: the implicit velocity solve did not converge in " + std::to_string(max_it) +
-                         " iterations (relative residual " + std::to_string(std::sqrt(std::max({rr[0] / bb[0], rr[1] / bb[1], rr[2] / bb[2]}))) + ")");
+                         " iterations (relative residual " +
+                         std::to_string(std::sqrt(std::max({rr[0] / bb[0], rr[1] / bb[1], rr[2] / bb[2]}))) + ")");
   last_iterations_ = it;
   total_iterations_ += it;
   ++updates_;

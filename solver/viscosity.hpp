@@ -3,9 +3,9 @@
 // Laplacian on the reference neighbours (constant in the total-Lagrangian form):
 //   f^v_i = sum_j (2 d * 2 / (S_i + S_j)) eta_ij V_ij w0_ij (v_j - v_i),   S_i = sum_j w0_ij |r0_ij|^2
 // (S_i = lambda0 n0 inside; the pair mean of S keeps the operator consistent at a surface, where
-// the plain lambda0 n0 under-counts, and the matrix symmetric). eta_ij and V_ij are pair means. Explicitly it is one more neighbour pass; implicitly
-// (integrator semi_implicit) it is the constant symmetric matrix C of the same sum, and each step
-// solves (M - dt C) v_new = M v* for the three components at once (Jacobi-preconditioned CG).
+// the plain lambda0 n0 under-counts, and the matrix symmetric). eta_ij and V_ij are pair means. Explicitly it is one more neighbour pass;
+// implicitly (integrator semi_implicit) it is the constant symmetric matrix C of the same sum, and each step solves (M - dt C) v_new = M v*
+// for the three components at once (Jacobi-preconditioned CG).
 #include <memory>
 #include <vector>
 
@@ -42,7 +42,7 @@ class Viscosity {
  private:
   double coefficient(std::size_t i, std::size_t j) const;
   const Model& m_;
-  PairLoop pairs_;  // each pair once (the explicit force and the implicit matrix product)
+  PairLoop pairs_;              // each pair once (the explicit force and the implicit matrix product)
   std::vector<double> moment_;  // S_i
   double max_rate_ = 0;
   double last_dissipation_ = 0;

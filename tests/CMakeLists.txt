@@ -99,3 +99,7 @@ lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
 lungmps_test(unit_fuzz_tests LABEL unit
   SOURCES unit/fuzz_regression_test.cpp
   LIBS lungmps_fuzz_entries)
+
+# The C++ layout against .clang-format (skipped where clang-format 14 is not installed).
+add_test(NAME Style.ClangFormat COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+set_tests_properties(Style.ClangFormat PROPERTIES LABELS unit SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -52,7 +52,8 @@ inline std::filesystem::path shared_run(const std::string& name, bool force = fa
   fs::remove_all(dir, ec);
   fs::create_directories(shared_runs_dir());
   if (run(cmd + " 2> " + (shared_runs_dir() / (name + ".stderr.txt")).string()) != 0)
-    throw std::runtime_error("shared run " + name + " failed: " + cmd + " (stderr in " + (shared_runs_dir() / (name + ".stderr.txt")).string() + ")");
+    throw std::runtime_error("shared run " + name + " failed: " + cmd + " (stderr in " +
+                             (shared_runs_dir() / (name + ".stderr.txt")).string() + ")");
   write_file(stamp, cmd);
   return dir;
 }

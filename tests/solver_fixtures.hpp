@@ -12,9 +12,7 @@
 namespace lungmps::test {
 
 // A block of nx x ny x nz particles at cell centres, spacing dl_mm, corner at the origin.
-inline ParticleSet block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1) {
-  return lattice_block(nx, ny, nz, dl_mm, label);
-}
+inline ParticleSet block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1) { return lattice_block(nx, ny, nz, dl_mm, label); }
 
 // Lattice points within radius R (in spacings) of the origin; surface = a 6-neighbour missing.
 inline ParticleSet sphere(double R_dl, double dl_mm, std::uint8_t label = 1) {

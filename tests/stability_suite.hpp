@@ -18,10 +18,10 @@ struct StabilityCase {
   std::string name;
   std::string outcome;  // stable | refused | stopped
   std::string message;
-  double error = NAN;   // relative error of the interior u_r/r against Lame (static cases)
+  double error = NAN;  // relative error of the interior u_r/r against Lame (static cases)
   long steps = 0;
   double wall_s = 0;
-  bool finite = true;   // no NaN or Inf in the final state
+  bool finite = true;  // no NaN or Inf in the final state
 };
 
 inline StabilityCase run_stability_case(const std::string& name, nlohmann::json scene, double p, double E, double nu,
@@ -89,13 +89,14 @@ inline std::vector<StabilityCase> stability_suite() {
                 {"integrator", {{"type", integ}}},
                 {"time", {{"end_s", 0.3}}},
                 {"materials", {{"lung", material(E, nu, 960, kappa)}}},
-                {"loads", json::array({{{"type", "surface_radial"}, {"traction_pa", pr}, {"profile", integ == "relax" ? "constant" : "smoothstep"},
+                {"loads", json::array({{{"type", "surface_radial"},
+                                        {"traction_pa", pr},
+                                        {"profile", integ == "relax" ? "constant" : "smoothstep"},
                                         {"ramp_s", 0.2}}})}};
   };
   for (double nu : {0.30, 0.45, 0.49, 0.499})
     out.push_back(run_stability_case("nu " + std::to_string(nu).substr(0, 5) + ", relax", base(nu, "relax"), p, E, nu));
-  for (double f : {1.0, 100.0, 1000.0})
-  {
+  for (double f : {1.0, 100.0, 1000.0}) {
     auto sc = base(0.46, "semi_implicit", 0.013);
     sc["time"]["end_s"] = 0.1;  // the stiff core sets dt: 0.1 s keeps the case short
     out.push_back(run_stability_case("stiff core E x" + std::to_string(int(f)) + ", semi_implicit, 0.1 s", sc, p, E, 0.46, true, f));

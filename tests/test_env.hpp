@@ -49,9 +49,8 @@ inline int run(const std::string& cmd) {
 
 }  // namespace lungmps::test
 
-#define LUNGMPS_REQUIRE_SHARED(rel)                                                        \
-  do {                                                                                     \
-    if (!std::filesystem::exists(::lungmps::test::shared_data() / (rel)))                 \
-      GTEST_SKIP() << "shared data " << (::lungmps::test::shared_data() / (rel)).string() \
-                   << " is absent; set LUNGMPS_SHARED_DATA";                               \
+#define LUNGMPS_REQUIRE_SHARED(rel)                                                                                                 \
+  do {                                                                                                                              \
+    if (!std::filesystem::exists(::lungmps::test::shared_data() / (rel)))                                                           \
+      GTEST_SKIP() << "shared data " << (::lungmps::test::shared_data() / (rel)).string() << " is absent; set LUNGMPS_SHARED_DATA"; \
   } while (0)

@@ -29,22 +29,35 @@ int main(int argc, char** argv) {
       "expansion of each lung (upper and lower part), tumor volume and centroid shift, landmark error with\n"
       "the no-motion baseline, marker RMSE against measured trajectories. Writes DIR/report.json,\n"
       "surfaces (surface_<start|simulated|end>_<label>.vtp) and plots (.svg, .png).";
-  def.options = {{"initial", "FILE", "particles.vtu (the reference configuration)", true},
-                 {"final", "FILE", "final.vtu of lungmps-simulate", false},
-                 {"sim", "DIR", "a lungmps-simulate folder (final.vtu, markers.csv)", false},
-                 {"start-labels", "FILE", "label map of the start state (surfaces, warped labels, Dice)", false},
-                 {"end-labels", "FILE", "end-inspiration label map", false},
-                 {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
-                 StageOption::flag("landmarks-voxels", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels"),
-                 {"landmarks-dirlab", "START,END", "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels", false},
-                 {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false},
-                 {"phase-landmarks", "F1,F2,..", "a run through phases (simulate --target-labels P1,..,PN): landmark pairs start -> phase k "
-                                                 "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase", false},
-                 StageOption::flag("frame-labels", "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)"),
-                 StageOption::flag("frame-ct", "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)"),
-                 StageOption::integer("frame-step", "N", "--frame-labels / --frame-ct: every N-th frame only, and the last (1: every frame; 2-4 s a frame on sample_ct)", 1, 1, 1000000),
-                 {"start-ct", "FILE|DIR", "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
-                 {"end-ct", "FILE|DIR", "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
+  def.options = {
+      {"initial", "FILE", "particles.vtu (the reference configuration)", true},
+      {"final", "FILE", "final.vtu of lungmps-simulate", false},
+      {"sim", "DIR", "a lungmps-simulate folder (final.vtu, markers.csv)", false},
+      {"start-labels", "FILE", "label map of the start state (surfaces, warped labels, Dice)", false},
+      {"end-labels", "FILE", "end-inspiration label map", false},
+      {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm; start and end of the same tissue point)", false},
+      StageOption::flag("landmarks-voxels", "the landmark CSV holds voxel indices: x0.. into --start-labels, x1.. into --end-labels"),
+      {"landmarks-dirlab", "START,END",
+       "DIR-Lab landmark files as they come (x y z, 1-based voxel indices, one file per phase), into --start-labels and --end-labels",
+       false},
+      {"trajectories", "FILE", "measured marker displacement: CSV time_s,marker,dx_mm,dy_mm,dz_mm", false},
+      {"phase-landmarks", "F1,F2,..",
+       "a run through phases (simulate --target-labels P1,..,PN): landmark pairs start -> phase k "
+       "(CSV as --landmarks), one file per phase in the same order, judged at the frame of each phase",
+       false},
+      StageOption::flag(
+          "frame-labels",
+          "also the deformed start labels at every frame of --sim DIR (frames/deformed_labels_NNNNNN.nii.gz, on the end grid)"),
+      StageOption::flag(
+          "frame-ct",
+          "also the deformed start CT at every frame of --sim DIR (frames/deformed_ct_NNNNNN.nii.gz, on the end grid; needs --start-ct)"),
+      StageOption::integer("frame-step", "N",
+                           "--frame-labels / --frame-ct: every N-th frame only, and the last (1: every frame; 2-4 s a frame on sample_ct)",
+                           1, 1, 1000000),
+      {"start-ct", "FILE|DIR",
+       "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
+      {"end-ct", "FILE|DIR",
+       "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
     const std::string ip = ctx.arg("initial");
     std::string fp = ctx.arg_or("final", "");
@@ -58,8 +71,8 @@ int main(int argc, char** argv) {
     auto state_field = [&](const std::string& path) {
       const auto st = read_points_vtu(path);
       if (st.x.size() != ps.size() || !st.arrays.count("displacement_mm"))
-        throw InputError(path + ": does not match " + ip + " (" + std::to_string(st.x.size()) + " points for " +
-                         std::to_string(ps.size()) + " particles, or no displacement_mm)");
+        throw InputError(path + ": does not match " + ip + " (" + std::to_string(st.x.size()) + " points for " + std::to_string(ps.size()) +
+                         " particles, or no displacement_mm)");
       return DisplacementField(ps, st.arrays.at("displacement_mm"));
     };
     const DisplacementField field = state_field(fp);
@@ -86,13 +99,28 @@ int main(int argc, char** argv) {
     if (ctx.has("start-ct") && !has_start) throw UsageError("--start-ct needs --start-labels (the pull-back field is built from them)");
     if (ctx.has("end-ct") && !(ctx.has("start-ct") && has_end))
       throw UsageError("--end-ct needs --start-ct and --end-labels (the deformed start CT, compared inside the end lungs)");
-    if (has_start) { ctx.add_input("start_labels", ctx.arg("start-labels")); start = seg::read_labels(ctx.arg("start-labels")); }
-    if (has_end) { ctx.add_input("end_labels", ctx.arg("end-labels")); end = seg::read_labels(ctx.arg("end-labels")); }
     if (has_start) {
-      DeformationExport rq{start, has_end ? &end : nullptr, field, ctx.arg("start-labels"), ctx.arg_or("start-ct", ""), ctx.arg_or("end-ct", ""),
-                           {}, ctx.has("frame-labels"), ctx.has("frame-ct"), state_field};
+      ctx.add_input("start_labels", ctx.arg("start-labels"));
+      start = seg::read_labels(ctx.arg("start-labels"));
+    }
+    if (has_end) {
+      ctx.add_input("end_labels", ctx.arg("end-labels"));
+      end = seg::read_labels(ctx.arg("end-labels"));
+    }
+    if (has_start) {
+      DeformationExport rq{start,
+                           has_end ? &end : nullptr,
+                           field,
+                           ctx.arg("start-labels"),
+                           ctx.arg_or("start-ct", ""),
+                           ctx.arg_or("end-ct", ""),
+                           {},
+                           ctx.has("frame-labels"),
+                           ctx.has("frame-ct"),
+                           state_field};
       if (rq.frame_labels || rq.frame_ct) {
-        if (simdir.empty()) throw UsageError(std::string(rq.frame_labels ? "--frame-labels" : "--frame-ct") + " needs --sim DIR (its frames)");
+        if (simdir.empty())
+          throw UsageError(std::string(rq.frame_labels ? "--frame-labels" : "--frame-ct") + " needs --sim DIR (its frames)");
         rq.frames = simulation_frames(fs::path(simdir) / "frames", std::size_t(ctx.integer("frame-step")));
         fs::create_directories(ctx.output("frames"));
       }
@@ -104,8 +132,8 @@ int main(int argc, char** argv) {
       out.labels = [&](const std::string& f, const LabelVolume& v) { writer(f, [&](const std::string& t) { seg::write_labels(t, v); }); };
       out.vector = [&](const std::string& f, const VectorVolume& v) { writer(f, [&](const std::string& t) { seg::write_vector(t, v); }); };
       out.ct = [&](const std::string& f, const CtVolume& v) { writer(f, [&](const std::string& t) { seg::write_ct(t, v); }); };
-      out.rtstruct = [&](const std::string& f, const std::vector<seg::RtRoi>& rois, const seg::DicomSeriesRef& ref, const std::string& label,
-                         const std::string& description) {
+      out.rtstruct = [&](const std::string& f, const std::vector<seg::RtRoi>& rois, const seg::DicomSeriesRef& ref,
+                         const std::string& label, const std::string& description) {
         writer(f, [&](const std::string& t) { seg::write_rtstruct(t, rois, ref, label, description); });
       };
       out.read_ct = [](const std::string& path, seg::CtReadInfo* info) { return seg::read_ct(path, "", info); };
@@ -168,13 +196,15 @@ int main(int argc, char** argv) {
       std::vector<std::string> lm_files;
       if (ctx.has("phase-landmarks")) {
         lm_files = split_csv_line(ctx.arg("phase-landmarks"));
-        if (!tp.is_array()) throw UsageError("--phase-landmarks: " + simdir + " is not a run through phases (simulate.json has no target_phases)");
+        if (!tp.is_array())
+          throw UsageError("--phase-landmarks: " + simdir + " is not a run through phases (simulate.json has no target_phases)");
         if (lm_files.size() != tp.size())
           throw UsageError("--phase-landmarks: " + std::to_string(lm_files.size()) + " files for " + std::to_string(tp.size()) + " phases");
       }
       if (tp.is_array())
-        report_phases(rep, tp, simdir, has_start ? &start : nullptr, lm_files, tumor_track, state_field,
-                      [](const std::string& f) { return seg::read_labels(f); }, sink);
+        report_phases(
+            rep, tp, simdir, has_start ? &start : nullptr, lm_files, tumor_track, state_field,
+            [](const std::string& f) { return seg::read_labels(f); }, sink);
     }
     // Markers against measured trajectories.
     if (ctx.has("trajectories")) {

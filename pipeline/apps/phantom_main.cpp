@@ -34,8 +34,8 @@ int main(int argc, char** argv) {
     spec.lr_expansion_mm = r.number("lr_expansion_mm", spec.lr_expansion_mm, Range::closed(0, 20));
     spec.supersample = int(r.integer("supersample", spec.supersample, 1, 4, "CT samples per voxel and axis"));
     spec.landmark_step_mm = r.number("landmark_step_mm", spec.landmark_step_mm, Range::closed(3, 100));
-    spec.anatomy_scale = r.number("anatomy_scale", spec.anatomy_scale, Range::closed(0.8, 1.1),
-                                  "the anatomy and its motion scaled about the origin");
+    spec.anatomy_scale =
+        r.number("anatomy_scale", spec.anatomy_scale, Range::closed(0.8, 1.1), "the anatomy and its motion scaled about the origin");
     auto tc = r.numbers("tumor_centre_mm", {spec.tumor_centre_mm[0], spec.tumor_centre_mm[1], spec.tumor_centre_mm[2]}, 3,
                         Range::closed(-200, 200), "tumor centre at exhale (LPS); must lie inside a lung");
     spec.tumor_centre_mm = {tc[0], tc[1], tc[2]};
@@ -43,23 +43,26 @@ int main(int argc, char** argv) {
     spec.ap_hysteresis = r.number("ap_hysteresis", spec.ap_hysteresis, Range::closed(0, 1),
                                   "--phases: AP leads SI on the way in and lags on the way out by this fraction");
   };
-  def.options = {StageOption::integer("seed", "N", "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
-                                                   "(overriding --params)", nullptr, 0, 1099511627776L),
-                 StageOption::integer("phases", "N", "a breathing cycle of N phases instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
-                                                     "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)", nullptr, 2, 20),
-                 {"four-d", "FORMATS", "with --phases, the phases as one 4-D CT too: nifti (DIR/phases/ct_4d.nii.gz), dicom (DIR/phases/dicom_4d/: one "
-                                       "series per phase, one study and frame of reference, the phase in (0020,0100) and the series description) "
-                                       "or nifti,dicom", false}};
+  def.options = {StageOption::integer("seed", "N",
+                                      "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "
+                                      "(overriding --params)",
+                                      nullptr, 0, 1099511627776L),
+                 StageOption::integer("phases", "N",
+                                      "a breathing cycle of N phases instead of the two states: DIR/phases/phase_KK_{ct,labels}.nii.gz, "
+                                      "landmarks_KK.csv (phase 0 -> K) and phases.csv (each phase's amplitudes and true tumor centre)",
+                                      nullptr, 2, 20),
+                 {"four-d", "FORMATS",
+                  "with --phases, the phases as one 4-D CT too: nifti (DIR/phases/ct_4d.nii.gz), dicom (DIR/phases/dicom_4d/: one "
+                  "series per phase, one study and frame of reference, the phase in (0020,0100) and the series description) "
+                  "or nifti,dicom",
+                  false}};
   def.run = [&](StageContext& ctx) {
-    if (ctx.has("seed")) {
-      spec = seg::vary_patient(spec, std::uint64_t(ctx.integer("seed")));
-    }
+    if (ctx.has("seed")) { spec = seg::vary_patient(spec, std::uint64_t(ctx.integer("seed"))); }
     seg::ThoraxPhantom ph(spec);
     if (!ph.ball_in_lung(spec.tumor_centre_mm, spec.tumor_radius_mm))
       throw UsageError("tumor_centre_mm / tumor_radius_mm: the tumor does not lie inside one lung's parenchyma");
     const auto& g = ph.grid();
-    ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
-                 std::to_string(g.size[2]) + " voxels");
+    ctx.log.info("grid " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " + std::to_string(g.size[2]) + " voxels");
     nlohmann::json phases = nlohmann::json::object();
     bool four_d_nifti = false, four_d_dicom = false;
     if (ctx.has("four-d")) {
@@ -73,12 +76,13 @@ int main(int argc, char** argv) {
     if (ctx.has("phases")) {
       const int n = int(ctx.integer("phases"));
       std::filesystem::create_directories(ctx.out / "phases");
-      std::string table = "# lungmps-phantom --phases: amplitude of each motion component (0 exhale, 1 inhale) and the true tumor centre (mm, LPS)\n"
-                          "phase,lr,ap,si,tumor_x_mm,tumor_y_mm,tumor_z_mm\n";
+      std::string table =
+          "# lungmps-phantom --phases: amplitude of each motion component (0 exhale, 1 inhale) and the true tumor centre (mm, LPS)\n"
+          "phase,lr,ap,si,tumor_x_mm,tumor_y_mm,tumor_z_mm\n";
       const auto tc = ph.tumor_centre_mm();
       std::vector<CtVolume> cts;
       if (four_d_dicom) std::filesystem::remove_all(ctx.output("phases/dicom_4d"));  // no series of an earlier run left beside
-      seg::DicomSeriesSpec dicom;  // one study and one frame of reference for every phase
+      seg::DicomSeriesSpec dicom;                                                    // one study and one frame of reference for every phase
       dicom.study_uid = "2.25.4242" + std::to_string(spec.seed) + "1";
       dicom.frame_uid = "2.25.4242" + std::to_string(spec.seed) + "2";
       for (int k = 0; k < n; ++k) {

@@ -19,7 +19,8 @@ seg::PhaseScan ordered_scan(const StageContext& ctx, std::size_t* first) {
   auto scan = seg::scan_phases(path);
   const long k = ctx.integer("first");
   if (std::size_t(k) >= scan.phases.size())
-    throw UsageError("--first: " + std::to_string(k) + " is not a phase of " + path + " (0 to " + std::to_string(scan.phases.size() - 1) + ")");
+    throw UsageError("--first: " + std::to_string(k) + " is not a phase of " + path + " (0 to " + std::to_string(scan.phases.size() - 1) +
+                     ")");
   *first = std::size_t(k);
   return scan;
 }
@@ -37,7 +38,8 @@ int main(int argc, char** argv) {
   def.name = "phases";
   def.summary = "split a 4-D CT into one 3-D CT per phase, in breathing order";
   def.description =
-      "Splits a 4-D CT into its phases: DIR/phase_KK_ct.nii (one 3-D CT per phase, HU, the scan's frame; uncompressed: an intermediate read once per stage) and DIR/phases.csv\n"
+      "Splits a 4-D CT into its phases: DIR/phase_KK_ct.nii (one 3-D CT per phase, HU, the scan's frame; uncompressed: an intermediate "
+      "read once per stage) and DIR/phases.csv\n"
       "(each phase's source and the value it was ordered by). A 4-D volume file keeps the order of its fourth axis; a DICOM\n"
       "folder of one series per phase is ordered by the first phase tag every series has ((0020,9245) respiratory or (0020,9241)\n"
       "cardiac phase percentage, (0020,0100) temporal position identifier, (0020,9128) temporal position index, a percentage in\n"
@@ -79,11 +81,15 @@ int main(int argc, char** argv) {
       const std::size_t k = (k_file + n - first) % n;  // the run's index
       if (done == 0) grid0 = ct.grid;
       else if (ct.grid.size != grid0.size)
-        throw InputError(path + ": phase " + std::to_string(k_file) + " (" + scan.phases[k_file].source + ") has another grid than the first");
+        throw InputError(path + ": phase " + std::to_string(k_file) + " (" + scan.phases[k_file].source +
+                         ") has another grid than the first");
       const std::string f = phase_file(k);
       write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_ct(t, ct); });
       ctx.add_output(f);
-      rows[k] = {{"phase", k}, {"file", f}, {"order_value", scan.phases[k_file].order_value}, {"source", scan.phases[k_file].source},
+      rows[k] = {{"phase", k},
+                 {"file", f},
+                 {"order_value", scan.phases[k_file].order_value},
+                 {"source", scan.phases[k_file].source},
                  {"series_uid", scan.phases[k_file].series_uid}};
       ++done;
       ctx.log.progress(double(done) / double(n), "phase " + std::to_string(k) + " written (" + scan.phases[k_file].source + ")");

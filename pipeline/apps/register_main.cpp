@@ -27,11 +27,12 @@ int main(int argc, char** argv) {
       "fixed-image convention of ITK and plastimatch: start(x) ~ end(x + u(x))); DIR/register.json: timings,\n"
       "the mean |start - end| inside the start lungs before and after, and with --landmarks the field's own\n"
       "landmark error.";
-  def.options = {{"start-ct", "PATH", "start (end-exhale) CT: DICOM folder or volume (without the CTs: the label maps are registered)", false},
-                 {"end-ct", "PATH", "end (end-inhale) CT", false},
-                 {"start-labels", "FILE", "lung labels of the start CT (lungmps-segment); without: no masking", false},
-                 {"end-labels", "FILE", "lung labels of the end CT", false},
-                 {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm): report the field's error at these points", false}};
+  def.options = {
+      {"start-ct", "PATH", "start (end-exhale) CT: DICOM folder or volume (without the CTs: the label maps are registered)", false},
+      {"end-ct", "PATH", "end (end-inhale) CT", false},
+      {"start-labels", "FILE", "lung labels of the start CT (lungmps-segment); without: no masking", false},
+      {"end-labels", "FILE", "lung labels of the end CT", false},
+      {"landmarks", "FILE", "CSV name,x0,y0,z0,x1,y1,z1 (mm): report the field's error at these points", false}};
   def.read_params = [&](ConfigReader& r) { p = seg::read_register_params(r); };
   def.run = [&](StageContext& ctx) {
     if (ctx.has("start-ct") != ctx.has("end-ct")) throw UsageError("--start-ct and --end-ct go together");
@@ -84,8 +85,8 @@ int main(int argc, char** argv) {
                     {{"before", res.mean_abs_intensity_before}, {"after", res.mean_abs_intensity_after}}}};
     ctx.log.info("register: mean |start - end| " + std::string(cts ? "in the start lungs " : "of the distances near the start surface ") +
                  std::to_string(res.mean_abs_intensity_before) + " -> " + std::to_string(res.mean_abs_intensity_after) +
-                 (cts ? " HU" : " mm") + "; displacement mean " + std::to_string(cnt ? umean / cnt : 0.0) +
-                 " mm, max " + std::to_string(umax) + " mm");
+                 (cts ? " HU" : " mm") + "; displacement mean " + std::to_string(cnt ? umean / cnt : 0.0) + " mm, max " +
+                 std::to_string(umax) + " mm");
     if (ctx.has("landmarks")) {
       ctx.add_input("landmarks", ctx.arg("landmarks"));
       const auto pairs = read_point_pairs_csv(ctx.arg("landmarks"));
@@ -102,8 +103,8 @@ int main(int argc, char** argv) {
       }
       const double n = double(pairs.size());
       ctx.results["landmarks"] = {{"count", pairs.size()}, {"error_mm_mean", e / n}, {"no_motion_mm_mean", b / n}};
-      ctx.log.info("register: landmark error of the field " + std::to_string(e / n) + " mm (no motion " + std::to_string(b / n) +
-                   " mm), " + std::to_string(pairs.size()) + " points");
+      ctx.log.info("register: landmark error of the field " + std::to_string(e / n) + " mm (no motion " + std::to_string(b / n) + " mm), " +
+                   std::to_string(pairs.size()) + " points");
     }
   };
   return run_stage(def, argc, argv);

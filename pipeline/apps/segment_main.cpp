@@ -20,17 +20,24 @@ int main(int argc, char** argv) {
   def.summary = "segment a thorax CT into lungs, airways and tumor";
   def.description =
       "Segments a thorax CT into DIR/labels.nii.gz (uint8: 0 background, 1 right lung, 2 left lung, 3 airways,\n"
-      "4 tumor; DIR/labels.mha the same for ParaView) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, timings).\n"
+      "4 tumor; DIR/labels.mha the same for ParaView) and DIR/segment.json (volumes in ml, centroids and bounding boxes in mm, thresholds, "
+      "timings).\n"
       "The CT's physical frame (origin, spacing, direction; LPS mm) is kept.";
   def.options = {{"ct", "PATH", "DICOM series folder, or a .nii/.nii.gz/.mha/.mhd/.nrrd volume (or --labels)", false},
-                 {"labels", "FILE", "a lung label map instead of a CT (e.g. Learn2Reg's masks): checked and written as the stage's labels, both "
-                                    "lungs given as one label split into right (1) and left (2) by their bodies", false},
+                 {"labels", "FILE",
+                  "a lung label map instead of a CT (e.g. Learn2Reg's masks): checked and written as the stage's labels, both "
+                  "lungs given as one label split into right (1) and left (2) by their bodies",
+                  false},
                  {"series", "UID", "pick one series of a DICOM folder that holds several", false},
                  StageOption::numbers("tumor-seed", "X,Y,Z", "a point inside the tumor (mm, the CT's physical frame)", 3, Range::any()),
                  {"tumor-mask", "FILE", "a tumor mask, resampled into the CT frame", false},
-                 {"tumor-rtstruct", "FILE", "the tumor from a DICOM RTSTRUCT drawn on this CT (its contours rasterised into the CT's grid; the Frame of Reference must be the CT's)", false},
+                 {"tumor-rtstruct", "FILE",
+                  "the tumor from a DICOM RTSTRUCT drawn on this CT (its contours rasterised into the CT's grid; the Frame of Reference "
+                  "must be the CT's)",
+                  false},
                  {"roi", "NAME", "the RTSTRUCT's ROI to take as the tumor (default: the only ROI, or the only one named *GTV*)", false},
-                 StageOption::numbers("overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)", 3, Range::any())};
+                 StageOption::numbers("overview-at", "X,Y,Z", "centre of the quick-look slices (default: the tumor, else the right lung)",
+                                      3, Range::any())};
   def.read_params = [&](ConfigReader& r) { p = seg::read_segment_params(r); };
   def.run = [&](StageContext& ctx) {
     if (ctx.has("ct") == ctx.has("labels")) throw UsageError("give --ct PATH or --labels FILE (one of them)");
@@ -53,9 +60,9 @@ int main(int argc, char** argv) {
     seg::CtReadInfo info;
     const auto ct = seg::read_ct(ct_path, ctx.arg_or("series", ""), &info);
     const auto& g = ct.grid;
-    ctx.log.info("CT " + ct_path + " (" + info.kind + "): " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) +
-                 " x " + std::to_string(g.size[2]) + ", spacing " + std::to_string(g.spacing[0]) + " x " +
-                 std::to_string(g.spacing[1]) + " x " + std::to_string(g.spacing[2]) + " mm");
+    ctx.log.info("CT " + ct_path + " (" + info.kind + "): " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
+                 std::to_string(g.size[2]) + ", spacing " + std::to_string(g.spacing[0]) + " x " + std::to_string(g.spacing[1]) + " x " +
+                 std::to_string(g.spacing[2]) + " mm");
     const double read_s = ctx.log.elapsed_s();
 
     std::optional<Vec3d> seed;
@@ -78,16 +85,15 @@ int main(int argc, char** argv) {
       const auto rs = seg::read_rtstruct(rp);
       const auto& roi = seg::select_roi(rs, ctx.arg_or("roi", ""), rp);
       if (info.kind == "dicom" && !info.frame_of_reference_uid.empty() && roi.frame_of_reference_uid != info.frame_of_reference_uid)
-        throw InputError(rp + ": ROI '" + roi.name + "' lies in Frame of Reference " + roi.frame_of_reference_uid + ", the CT " +
-                         ct_path + " in " + info.frame_of_reference_uid + " (an RTSTRUCT of another scan)");
+        throw InputError(rp + ": ROI '" + roi.name + "' lies in Frame of Reference " + roi.frame_of_reference_uid + ", the CT " + ct_path +
+                         " in " + info.frame_of_reference_uid + " (an RTSTRUCT of another scan)");
       if (info.kind != "dicom" || info.frame_of_reference_uid.empty())
-        ctx.log.warn(rp + ": the CT " + (info.kind != "dicom" ? std::string("is not a DICOM series") : std::string("has no Frame of Reference UID")) +
+        ctx.log.warn(rp + ": the CT " +
+                     (info.kind != "dicom" ? std::string("is not a DICOM series") : std::string("has no Frame of Reference UID")) +
                      ", so the RTSTRUCT's Frame of Reference cannot be checked against it");
       try {
         tumor_mask = seg::rasterize_roi(roi, g);
-      } catch (const InputError& e) {
-        throw InputError(rp + ": " + e.what());
-      }
+      } catch (const InputError& e) { throw InputError(rp + ": " + e.what()); }
       std::size_t nv = 0;
       for (auto v : tumor_mask.data) nv += v;
       if (!nv) throw InputError(rp + ": ROI '" + roi.name + "' covers no voxel centre of the CT " + ct_path);
@@ -120,23 +126,29 @@ int main(int argc, char** argv) {
 
     nlohmann::json timings = {{"read_s", read_s}};
     for (const auto& [k, v] : res.timings_s) timings[k + "_s"] = v;
-    ctx.results = {{"ct", {{"kind", info.kind},
-                           {"series_uid", info.series_uid},
-                           {"slices", info.slices},
-                           {"size", g.size},
-                           {"spacing_mm", g.spacing},
-                           {"origin_mm", g.origin},
-                           {"direction", g.direction}}},
+    ctx.results = {{"ct",
+                    {{"kind", info.kind},
+                     {"series_uid", info.series_uid},
+                     {"slices", info.slices},
+                     {"size", g.size},
+                     {"spacing_mm", g.spacing},
+                     {"origin_mm", g.origin},
+                     {"direction", g.direction}}},
                    {"labels", seg::label_report(res.labels)},
                    {"tumor", {{"found", res.tumor_found}, {"method", res.tumor_method}}},
-                   {"thresholds_hu", {{"air", res.air_threshold_hu}, {"outside_air", res.outside_air_hu},
-                                      {"airway", res.airway_threshold_hu}, {"airway_offset", res.airway_offset_hu},
-                                      {"auto", p.auto_air_threshold && p.auto_outside_air}}},
-                   {"histogram_hu", {{"otsu", res.intensities.otsu_hu}, {"air_peak", res.intensities.air_peak_hu},
-                                     {"air_peak_found", res.intensities.air_peak_found},
-                                     {"lung_peak", res.intensities.lung_peak_hu},
-                                     {"lung_peak_found", res.intensities.lung_peak_found},
-                                     {"tissue_peak", res.intensities.tissue_peak_hu}}},
+                   {"thresholds_hu",
+                    {{"air", res.air_threshold_hu},
+                     {"outside_air", res.outside_air_hu},
+                     {"airway", res.airway_threshold_hu},
+                     {"airway_offset", res.airway_offset_hu},
+                     {"auto", p.auto_air_threshold && p.auto_outside_air}}},
+                   {"histogram_hu",
+                    {{"otsu", res.intensities.otsu_hu},
+                     {"air_peak", res.intensities.air_peak_hu},
+                     {"air_peak_found", res.intensities.air_peak_found},
+                     {"lung_peak", res.intensities.lung_peak_hu},
+                     {"lung_peak_found", res.intensities.lung_peak_found},
+                     {"tissue_peak", res.intensities.tissue_peak_hu}}},
                    {"trachea_seed_mm", res.trachea_seed_mm},
                    {"lungs_were_joined", res.lungs_were_joined},
                    {"notes", res.notes},

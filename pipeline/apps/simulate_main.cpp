@@ -73,23 +73,35 @@ int main(int argc, char** argv) {
   def.description =
       "Runs the viscoelastic MPS solid solver on a particle set through the scene (validated JSON, see\n"
       "pipeline/scenes/). Writes series.pvd (physical times) + frames/frame_NNNNNN.vtu (displacement_mm,\n"
-      "velocity_m_s, pressure_pa, von_mises_pa, label), final.vtu, markers.csv, tumor_trajectory.csv (every label: centroid, volume, max displacement over time), energy.csv and simulate.json.\n"
+      "velocity_m_s, pressure_pa, von_mises_pa, label), final.vtu, markers.csv, tumor_trajectory.csv (every label: centroid, volume, max "
+      "displacement over time), energy.csv and simulate.json.\n"
       "A checkpoint is kept; --resume continues a killed run to the same final state.";
-  def.options = {{"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
-                 {"scene", "FILE", "scene JSON (schema_version 1)", true},
-                 StageOption::integer("max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", nullptr, 1,
-                                      1000000000000L),
-                 StageOption::flag("resume", "continue from DIR/checkpoint.bin"),
-                 {"target-labels", "FILE[,..]", "end-state label map for target_surface loads (each label pulled to its own surface); several, "
-                                                "comma-separated: the phases the target passes through in order, the last the end (a breathing cycle)", false},
-                 {"start-labels", "FILE", "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice cells)", false},
-                 StageOption::flag("fixed-threads", "every step on all --threads (default: the team size is chosen by measurement, one thread "
-                                                    "where a busy machine makes the full team slower; the results are the same bits either way)"),
-                 {"target-displacement", "FILE", "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement constraints", false},
-                 {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
-                 StageOption::choice("pair-kernels", "ISA", "build of mps_song's SIMD pair kernels: auto (the widest this CPU runs), avx512, avx2, base",
-                                     "auto", {"auto", "avx512", "avx2", "base"}),
-                 StageOption::flag("parts", "print the registry's formulations, integrators, loads and constraints a scene may name (a Markdown table) and exit")};
+  def.options = {
+      {"particles", "FILE", "particles.vtu from lungmps-voxelize", true},
+      {"scene", "FILE", "scene JSON (schema_version 1)", true},
+      StageOption::integer("max-steps", "N", "stop after N steps (checkpoint written; the run can be resumed)", nullptr, 1, 1000000000000L),
+      StageOption::flag("resume", "continue from DIR/checkpoint.bin"),
+      {"target-labels", "FILE[,..]",
+       "end-state label map for target_surface loads (each label pulled to its own surface); several, "
+       "comma-separated: the phases the target passes through in order, the last the end (a breathing cycle)",
+       false},
+      {"start-labels", "FILE",
+       "start-state label map the particles came from: the target surfaces move from its surfaces (default: from the particles' lattice "
+       "cells)",
+       false},
+      StageOption::flag("fixed-threads",
+                        "every step on all --threads (default: the team size is chosen by measurement, one thread "
+                        "where a busy machine makes the full team slower; the results are the same bits either way)"),
+      {"target-displacement", "FILE",
+       "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement "
+       "constraints",
+       false},
+      {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
+      StageOption::choice("pair-kernels", "ISA",
+                          "build of mps_song's SIMD pair kernels: auto (the widest this CPU runs), avx512, avx2, base", "auto",
+                          {"auto", "avx512", "avx2", "base"}),
+      StageOption::flag(
+          "parts", "print the registry's formulations, integrators, loads and constraints a scene may name (a Markdown table) and exit")};
   def.query_flags = {"parts"};
   def.query = [](StageContext&) { std::cout << solver::parts_table(); };
   def.run = [&](StageContext& ctx) {
@@ -111,7 +123,8 @@ int main(int argc, char** argv) {
         if (!f.empty()) target_files.push_back(f);
       if (target_files.empty()) throw UsageError("--target-labels: no file given");
       if (target_files.size() > 1 && !ctx.has("start-labels"))
-        throw UsageError("--target-labels with " + std::to_string(target_files.size()) + " phases needs --start-labels (where the cycle starts)");
+        throw UsageError("--target-labels with " + std::to_string(target_files.size()) +
+                         " phases needs --start-labels (where the cycle starts)");
       for (std::size_t m = 0; m < target_files.size(); ++m)
         ctx.add_input(target_files.size() == 1 ? std::string("target_labels") : "target_labels_" + std::to_string(m + 1), target_files[m]);
       TargetMaps maps;
@@ -142,14 +155,12 @@ int main(int argc, char** argv) {
                                                 displacement.data.empty() ? nullptr : &displacement);
         sim->thread_tuner().set_enabled(!ctx.has("fixed-threads"));
         return sim;
-      } catch (const InputError& e) {
-        throw InputError(pp + ": " + e.what());
-      }
+      } catch (const InputError& e) { throw InputError(pp + ": " + e.what()); }
     };
     if (ctx.has("calibrate-to")) {
       ctx.add_input("calibrate_to", ctx.arg("calibrate-to"));
-      const auto c = calibrate_load_scale(make_simulation, ps, pp, seg::read_labels(ctx.arg("calibrate-to")), ctx.arg("calibrate-to"), scene,
-                                          [&](const std::string& m) { ctx.log.info(m); });
+      const auto c = calibrate_load_scale(make_simulation, ps, pp, seg::read_labels(ctx.arg("calibrate-to")), ctx.arg("calibrate-to"),
+                                          scene, [&](const std::string& m) { ctx.log.info(m); });
       load_scale = c.load_scale;
       calibration = c.record;
     }
@@ -158,10 +169,13 @@ int main(int argc, char** argv) {
     sim.set_load_scale(load_scale);
     const auto unbalanced = unbalanced_loads(sim, sp, [&](const std::string& m) { ctx.log.warn(m); });
     const auto& dt = sim.dt_info();
-    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) +
-                 " pairs" + (sim.model().pairs_between_lungs_dropped ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)" : std::string()) + "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) +
-                 ", measured " + std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " +
-                 dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
+    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
+                 (sim.model().pairs_between_lungs_dropped
+                      ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)"
+                      : std::string()) +
+                 "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
+                 std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " + dt.limited_by +
+                 (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
                  (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
 
     RunRecord drv;
@@ -214,10 +228,11 @@ int main(int argc, char** argv) {
 
     auto results = driver.results();
     results["unbalanced_loads"] = unbalanced;
-    results["target_phases"] = target_files.size() > 1 ? target_phase_rows(scene, target_files,
-                                                                          [&](const std::string& f) { return fs::exists(ctx.out / f); },
-                                                                          [&](const std::string& m) { ctx.log.warn(m); })
-                                                       : nlohmann::json(nullptr);
+    results["target_phases"] = target_files.size() > 1
+                                   ? target_phase_rows(
+                                         scene, target_files, [&](const std::string& f) { return fs::exists(ctx.out / f); },
+                                         [&](const std::string& m) { ctx.log.warn(m); })
+                                   : nlohmann::json(nullptr);
     results["calibration"] = calibration;
     ctx.results = results;
     ctx.log.info(std::to_string(sim.state().step) + " steps, " + std::to_string(results["particle_steps_per_s"].get<double>() / 1e6) +

@@ -26,11 +26,12 @@ int main(int argc, char** argv) {
       "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
       "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
-  def.options = {StageOption::choice("case", "NAME", "the study", "creep_b", {"creep_b", "bar", "cantilever", "free_bar", "runs", "cohort"}),
-                 {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
-                 StageOption::integers("resolutions", "N1,N2,..", "see above", 4, 100000),
-                 {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
-                 {"formulations", "F1,F2,..", "bar, cantilever, free_bar: default mps_song,tl_corrected (also tl_linear, tl_quadratic)", false}};
+  def.options = {
+      StageOption::choice("case", "NAME", "the study", "creep_b", {"creep_b", "bar", "cantilever", "free_bar", "runs", "cohort"}),
+      {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
+      StageOption::integers("resolutions", "N1,N2,..", "see above", 4, 100000),
+      {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
+      {"formulations", "F1,F2,..", "bar, cantilever, free_bar: default mps_song,tl_corrected (also tl_linear, tl_quadratic)", false}};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.text("case");
     if (cs == "runs" || cs == "cohort") {
@@ -38,8 +39,8 @@ int main(int argc, char** argv) {
       return;
     }
     std::vector<int> res;
-    const std::vector<long> def_res = cs == "creep_b" ? std::vector<long>{10, 14, 20, 28}
-                                      : cs == "bar"   ? std::vector<long>{5, 9, 13, 17}
+    const std::vector<long> def_res = cs == "creep_b"    ? std::vector<long>{10, 14, 20, 28}
+                                      : cs == "bar"      ? std::vector<long>{5, 9, 13, 17}
                                       : cs == "free_bar" ? std::vector<long>{5, 10}
                                                          : std::vector<long>{6, 10, 14, 20};
     for (long v : ctx.has("resolutions") ? ctx.integers("resolutions") : def_res) res.push_back(int(v));

@@ -26,22 +26,37 @@ int main(int argc, char** argv) {
       "frequent label among the voxels in its cell (--label-rule majority). Normals come from the gradient of\n"
       "the smoothed signed distance of the kept mask. Markers are stored as interpolation weights.";
   using O = StageOption;
-  def.options = {{"labels", "FILE", "label map (NIfTI, MetaImage, NRRD; lungmps-segment's labels.nii.gz)", true},
-                 O::number("spacing-mm", "S", "lattice spacing in mm", 5, Range::positive()),
-                 O::integers("keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", 1, 255),
-                 O::choice("label-rule", "RULE", "a particle's label: the label at its cell centre, or the most frequent in its cell", "centre",
-                           {"centre", "majority"}),
-                 {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
-                 {"open", "SIDES", "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles there are marked open (surface = 2) and get no surface load or pull", false},
-                 O::choice("image-border", "open|closed", "tissue reaching the edge of the image: open (the scan cut it: surface = 2, no surface load or pull) or closed (an ordinary surface)",
-                           "open", {"open", "closed"}),
-                 O::number("open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", nullptr, Range::positive()),
-                 O::integer("drop-thin", "N", "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all)", 0, 0, 3),
-                 {"ct", "PATH", "the start CT the labels came from (DICOM folder or volume): each particle gets its cell's HU (point array hu; the CT smoothed over half a spacing), for a scene material's ct_stiffness_exponent", false},
-                 O::choice("superior", "auto|+z|-z", "which way the patient's superior lies: auto (+z, as LPS says, unless the lungs' apex and base domes both say -z: then -z with a warning), +z or -z; a scene's top and bottom, and --open superior/inferior, follow it",
-                           "auto", {"auto", "+z", "-z"}),
-                 O::flag("allow-upsample", "allow a spacing finer than the voxels"),
-                 O::integer("max-particles", "N", "the most particles a run may make (raise it for a finer lattice)", 20000000, 1, 4000000000L)};
+  def.options = {
+      {"labels", "FILE", "label map (NIfTI, MetaImage, NRRD; lungmps-segment's labels.nii.gz)", true},
+      O::number("spacing-mm", "S", "lattice spacing in mm", 5, Range::positive()),
+      O::integers("keep", "L1,L2,..", "labels to turn into particles (default: every non-zero label but 3, airways)", 1, 255),
+      O::choice("label-rule", "RULE", "a particle's label: the label at its cell centre, or the most frequent in its cell", "centre",
+                {"centre", "majority"}),
+      {"markers", "FILE", "CSV name,x_mm,y_mm,z_mm in the image's physical frame", false},
+      {"open", "SIDES",
+       "sides where the scan cut the tissue (superior, inferior, left, right, anterior, posterior; comma-separated): surface particles "
+       "there are marked open (surface = 2) and get no surface load or pull",
+       false},
+      O::choice("image-border", "open|closed",
+                "tissue reaching the edge of the image: open (the scan cut it: surface = 2, no surface load or pull) or closed (an "
+                "ordinary surface)",
+                "open", {"open", "closed"}),
+      O::number("open-depth-mm", "D", "how far below the extreme of an open side its surface counts as cut (default one spacing)", nullptr,
+                Range::positive()),
+      O::integer(
+          "drop-thin", "N",
+          "drop nodes one site thick along N or more lattice axes, repeatedly (2: lines and lone points, 1: sheets too, 0: keep all)", 0, 0,
+          3),
+      {"ct", "PATH",
+       "the start CT the labels came from (DICOM folder or volume): each particle gets its cell's HU (point array hu; the CT smoothed over "
+       "half a spacing), for a scene material's ct_stiffness_exponent",
+       false},
+      O::choice("superior", "auto|+z|-z",
+                "which way the patient's superior lies: auto (+z, as LPS says, unless the lungs' apex and base domes both say -z: then -z "
+                "with a warning), +z or -z; a scene's top and bottom, and --open superior/inferior, follow it",
+                "auto", {"auto", "+z", "-z"}),
+      O::flag("allow-upsample", "allow a spacing finer than the voxels"),
+      O::integer("max-particles", "N", "the most particles a run may make (raise it for a finer lattice)", 20000000, 1, 4000000000L)};
   def.run = [&](StageContext& ctx) {
     const std::string lp = ctx.arg("labels");
     ctx.add_input("labels", lp);
@@ -82,8 +97,8 @@ int main(int argc, char** argv) {
     if (ctx.has("keep")) {
       for (long k : ctx.integers("keep")) {
         if (!count[std::size_t(k)])
-          throw UsageError("--keep: label " + std::to_string(int(k)) + " is absent from " + lp + " (present: " +
-                           (present.empty() ? "none" : present) + ")");
+          throw UsageError("--keep: label " + std::to_string(int(k)) + " is absent from " + lp +
+                           " (present: " + (present.empty() ? "none" : present) + ")");
         opt.keep.push_back(std::uint8_t(k));
       }
     }
@@ -113,8 +128,8 @@ int main(int argc, char** argv) {
     if (expected > max_particles)
       throw UsageError("about " + std::to_string(long(expected)) + " particles at " + std::to_string(opt.spacing_mm) +
                        " mm exceed the limit of " + std::to_string(long(max_particles)) + " (raise it with --max-particles N)");
-    ctx.log.info("labels " + lp + ": kept " + std::to_string(kept_ml) + " ml; lattice " + std::to_string(opt.spacing_mm) +
-                 " mm, about " + std::to_string(long(expected)) + " particles");
+    ctx.log.info("labels " + lp + ": kept " + std::to_string(kept_ml) + " ml; lattice " + std::to_string(opt.spacing_mm) + " mm, about " +
+                 std::to_string(long(expected)) + " particles");
     // Normals from the smoothed signed distance of the kept mask.
     auto sdf = seg::gaussian_smooth(seg::surface_signed_distance_mm(kept), std::max(vmin, 0.5 * opt.spacing_mm));
     auto ps = voxelize(labels, opt, &sdf);
@@ -142,11 +157,13 @@ int main(int argc, char** argv) {
       if (outside)
         throw InputError(cp + ": " + std::to_string(outside) + " of the " + std::to_string(ps.size()) +
                          " particles lie outside this CT (give the CT the labels were segmented from)");
-      ctx.log.info("HU per particle from " + cp + ": mean " + std::to_string(mean) + ", range " + std::to_string(lo) + " to " + std::to_string(hi));
+      ctx.log.info("HU per particle from " + cp + ": mean " + std::to_string(mean) + ", range " + std::to_string(lo) + " to " +
+                   std::to_string(hi));
       hu_summary = {{"ct", cp}, {"mean", mean}, {"min", lo}, {"max", hi}};
     }
     if (ps.size() == 0)
-      throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) + " mm (the kept labels are smaller than a lattice cell)");
+      throw InputError(lp + ": no particles at " + std::to_string(opt.spacing_mm) +
+                       " mm (the kept labels are smaller than a lattice cell)");
     if (ctx.has("markers")) {
       ctx.add_input("markers", ctx.arg("markers"));
       std::vector<std::pair<std::string, Vec3d>> mk;
@@ -164,7 +181,10 @@ int main(int argc, char** argv) {
       ++pc[ps.label[i]];
       sc[ps.label[i]] += ps.surface[i] != 0;
       const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
-      for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], p[a]); hi[a] = std::max(hi[a], p[a]); }
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], p[a]);
+        hi[a] = std::max(hi[a], p[a]);
+      }
     }
     const double pv = std::pow(opt.spacing_mm, 3) / 1000.0;
     for (int l = 1; l < 256; ++l) {
@@ -184,7 +204,8 @@ int main(int argc, char** argv) {
       open += s == kOpenSurface;
     }
     nlohmann::json markers = nlohmann::json::array();
-    for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
+    for (const auto& m : ps.markers)
+      markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
     ctx.results = {{"frame_check", frame_check},
                    {"hu", hu_summary},
                    {"particles", ps.size()},
@@ -200,8 +221,8 @@ int main(int argc, char** argv) {
                    {"bbox_mm", {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}},
                    {"labels", per},
                    {"markers", markers}};
-    ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface, " + std::to_string(open) + " of them open), volume ratio " +
-                 std::to_string(double(ps.size()) * pv / kept_ml));
+    ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface, " + std::to_string(open) +
+                 " of them open), volume ratio " + std::to_string(double(ps.size()) * pv / kept_ml));
   };
   return run_stage(def, argc, argv);
 }

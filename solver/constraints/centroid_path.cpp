@@ -29,7 +29,8 @@ std::array<double, 3> inside_centroid(const Volume<float>& f, bool* any) {
           s[3] += 1;
         }
   *any = s[3] > 0;
-  return {units::mm_to_si(s[0] / std::max(s[3], 1.0)), units::mm_to_si(s[1] / std::max(s[3], 1.0)), units::mm_to_si(s[2] / std::max(s[3], 1.0))};
+  return {units::mm_to_si(s[0] / std::max(s[3], 1.0)), units::mm_to_si(s[1] / std::max(s[3], 1.0)),
+          units::mm_to_si(s[2] / std::max(s[3], 1.0))};
 }
 
 class CentroidPath final : public Constraint {
@@ -127,7 +128,8 @@ struct CentroidPathSpec final : ConstraintSpec {
 
 std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ctx) {
   auto s = std::make_unique<CentroidPathSpec>();
-  s->components = c.text("components", "xyz", "the components of the centroid set by the targets: any of x, y, z (the rest left to the loads)");
+  s->components =
+      c.text("components", "xyz", "the components of the centroid set by the targets: any of x, y, z (the rest left to the loads)");
   if (s->components.empty() || s->components.find_first_not_of("xyz") != std::string::npos)
     c.fail("components", "= \"" + s->components + "\" must be letters from x, y, z");
   s->profile = read_profile(c, ctx.scene.end_time_s, ctx.base_dir);
@@ -137,7 +139,8 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ct
 }  // namespace
 
 ConstraintEntry centroid_path_entry() {
-  return {"centroid_path", "each label's mass centroid moved along its target surfaces' centroid shift (a rigid correction; a time profile)", read};
+  return {"centroid_path",
+          "each label's mass centroid moved along its target surfaces' centroid shift (a rigid correction; a time profile)", read};
 }
 
 }  // namespace lungmps::solver

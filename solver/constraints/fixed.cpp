@@ -52,6 +52,8 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext&) {
 
 }  // namespace
 
-ConstraintEntry fixed_entry() { return {"fixed", "the `components` (any of x, y, z) held at zero (`surface_only`: on the surface particles only)", read}; }
+ConstraintEntry fixed_entry() {
+  return {"fixed", "the `components` (any of x, y, z) held at zero (`surface_only`: on the surface particles only)", read};
+}
 
 }  // namespace lungmps::solver

@@ -55,8 +55,7 @@ struct PrescribedSpec final : ConstraintSpec {
     const auto& g = ctx.displacement_mm->grid;
     std::size_t outside = 0;
     for (std::size_t i = 0; i < m.n; ++i) {
-      if ((surface_only && !ps.surface[i]) || (ps.surface[i] == kOpenSurface && !include_open) || !ctx.region.contains(region, i))
-        continue;
+      if ((surface_only && !ps.surface[i]) || (ps.surface[i] == kOpenSurface && !include_open) || !ctx.region.contains(region, i)) continue;
       const Vec3d X{units::si_to_mm(m.X[i]), units::si_to_mm(m.Y[i]), units::si_to_mm(m.Z[i])};
       std::size_t lin;
       if (!g.nearest_voxel(X, &lin)) ++outside;
@@ -77,8 +76,8 @@ struct PrescribedSpec final : ConstraintSpec {
 
 std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ctx) {
   auto s = std::make_unique<PrescribedSpec>();
-  s->surface_only = c.boolean("surface_only", true,
-                              "true: the surface particles only (the interior follows by elasticity); false: every particle");
+  s->surface_only =
+      c.boolean("surface_only", true, "true: the surface particles only (the interior follows by elasticity); false: every particle");
   s->include_open = c.boolean("include_open", false,
                               "also the open surface (tissue cut by the image or --open: surface = 2), where a CT "
                               "registration still sees the motion but a mask's cut face is not a boundary");
@@ -89,7 +88,8 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ct
 }  // namespace
 
 ConstraintEntry prescribed_displacement_entry() {
-  return {"prescribed_displacement", "particles moved along `--target-displacement`, x = X + s(t) u(X) (`surface_only`, `include_open`, a time profile)", read};
+  return {"prescribed_displacement",
+          "particles moved along `--target-displacement`, x = X + s(t) u(X) (`surface_only`, `include_open`, a time profile)", read};
 }
 
 }  // namespace lungmps::solver

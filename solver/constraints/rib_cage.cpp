@@ -26,13 +26,19 @@ class RibCage final : public Constraint {
         const double nx = m.X[i] + (ux > 0 ? cap_x : -cap_x);
         w += f.fx[i] * (nx - s.x[i]);
         s.x[i] = nx;
-        if (s.vx[i] * ux > 0) { l += 0.5 * mass * s.vx[i] * s.vx[i]; s.vx[i] = 0; }
+        if (s.vx[i] * ux > 0) {
+          l += 0.5 * mass * s.vx[i] * s.vx[i];
+          s.vx[i] = 0;
+        }
       }
       if (uy > cap_y || uy < -cap_y) {
         const double ny = m.Y[i] + (uy > 0 ? cap_y : -cap_y);
         w += f.fy[i] * (ny - s.y[i]);
         s.y[i] = ny;
-        if (s.vy[i] * uy > 0) { l += 0.5 * mass * s.vy[i] * s.vy[i]; s.vy[i] = 0; }
+        if (s.vy[i] * uy > 0) {
+          l += 0.5 * mass * s.vy[i] * s.vy[i];
+          s.vy[i] = 0;
+        }
       }
     }
     work += w;
@@ -64,8 +70,6 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext&) {
 
 }  // namespace
 
-ConstraintEntry rib_cage_entry() {
-  return {"rib_cage", "LR / AP surface displacement capped at `lr_mm` / `ap_mm`, SI free", read};
-}
+ConstraintEntry rib_cage_entry() { return {"rib_cage", "LR / AP surface displacement capped at `lr_mm` / `ap_mm`, SI free", read}; }
 
 }  // namespace lungmps::solver

@@ -50,7 +50,8 @@ std::unique_ptr<InitialSpec> read(ConfigReader& c, const SceneReadContext&) {
 }  // namespace
 
 InitialEntry bending_mode_entry() {
-  return {"bending_mode", "a free-free beam's first bending mode as a velocity (`axis`, `direction`, `start_mm`, `length_mm`, `end_velocity_m_s`)", read};
+  return {"bending_mode",
+          "a free-free beam's first bending mode as a velocity (`axis`, `direction`, `start_mm`, `length_mm`, `end_velocity_m_s`)", read};
 }
 
 }  // namespace lungmps::solver

@@ -73,7 +73,10 @@ void Relax::step(Simulation& sim) {
     if (!(fm & 4)) res += f.fz[i] * f.fz[i];
   }
   residual_ = load > 0 ? std::sqrt(res / load) : std::sqrt(res);
-  if (residual_ < tol_ && s.step > 0) { done_ = true; return; }
+  if (residual_ < tol_ && s.step > 0) {
+    done_ = true;
+    return;
+  }
   if (prev_x_.empty()) {
     c_ = 0.1 * sim.dt_info().omega_max;
   } else {
@@ -123,8 +126,9 @@ void read(ConfigReader& g, SceneConfig& sc) {
 }  // namespace
 
 IntegratorEntry relax_entry() {
-  return {"relax", "dynamic relaxation with adaptive viscous damping to the end state (`tolerance`, `max_steps`); does not advance time", read,
-          [](const SceneConfig& sc) -> std::unique_ptr<Integrator> { return std::make_unique<Relax>(sc.relax_tolerance, sc.relax_max_steps); }};
+  return {
+      "relax", "dynamic relaxation with adaptive viscous damping to the end state (`tolerance`, `max_steps`); does not advance time", read,
+      [](const SceneConfig& sc) -> std::unique_ptr<Integrator> { return std::make_unique<Relax>(sc.relax_tolerance, sc.relax_max_steps); }};
 }
 
 }  // namespace lungmps::solver

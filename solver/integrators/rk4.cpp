@@ -102,8 +102,8 @@ void Rk4::step(Simulation& sim) {
   advance(y0, k3, dt, tmp);
   const double p4 = derivative(tmp, y0.t + dt, k4);
   State& s = sim.state();
-  auto comb = [&](std::vector<double>& v, const std::vector<double>& a, const std::vector<double>& b,
-                  const std::vector<double>& c, const std::vector<double>& d) {
+  auto comb = [&](std::vector<double>& v, const std::vector<double>& a, const std::vector<double>& b, const std::vector<double>& c,
+                  const std::vector<double>& d) {
     for_each_particle(n, [&](std::size_t i) { v[i] += dt / 6 * (a[i] + 2 * b[i] + 2 * c[i] + d[i]); });
   };
   comb(s.x, k1.dx, k2.dx, k3.dx, k4.dx);

@@ -30,14 +30,17 @@ class SemiImplicit final : public Integrator {
 };
 
 void read(ConfigReader& g, SceneConfig& sc) {
-  sc.viscosity_tolerance = g.number("viscosity_tolerance", 1e-3, Range::open(0, 0.1),
-                                    "relative residual of the implicit viscosity solve (CG) at convergence");
+  sc.viscosity_tolerance =
+      g.number("viscosity_tolerance", 1e-3, Range::open(0, 0.1), "relative residual of the implicit viscosity solve (CG) at convergence");
 }
 
 }  // namespace
 
 IntegratorEntry semi_implicit_entry() {
-  return {"semi_implicit", "elastic explicit, viscosity implicit (CG on the constant matrix to `viscosity_tolerance`): the step the elasticity allows; the default", read,
+  return {"semi_implicit",
+          "elastic explicit, viscosity implicit (CG on the constant matrix to `viscosity_tolerance`): the step the elasticity allows; the "
+          "default",
+          read,
           [](const SceneConfig& sc) -> std::unique_ptr<Integrator> { return std::make_unique<SemiImplicit>(sc.viscosity_tolerance); }};
 }
 

@@ -25,5 +25,4 @@ GradientField::GradientField(const Volume<float>& f, const std::array<long, 3>& 
       }
 }
 
-
 }  // namespace lungmps::solver

@@ -140,8 +140,7 @@ std::vector<std::uint8_t> region_mask(const BuildContext& ctx, const Region& g) 
   return take;
 }
 
-void for_each_loaded(BuildContext& ctx, const std::vector<std::uint8_t>& take, bool need_area,
-                     const std::function<void(std::size_t)>& f) {
+void for_each_loaded(BuildContext& ctx, const std::vector<std::uint8_t>& take, bool need_area, const std::function<void(std::size_t)>& f) {
   const NodalBasis::Area* a = need_area ? &ctx.basis.area() : nullptr;
   for (std::size_t i = 0; i < ctx.model.n; ++i) {
     if (!take[i] || ctx.ps.surface[i] == kOpenSurface) continue;

@@ -55,7 +55,7 @@ class NodalLoad final : public Load {
   std::vector<double> fx_, fy_, fz_;  // full-scale forces (N); empty for a body force
   bool per_mass_ = false;
   double accel_[3] = {0, 0, 0};
-  double total_n_ = 0;                // sum of |F_i|
+  double total_n_ = 0;  // sum of |F_i|
 };
 
 // The consistent nodal forces of uniform stresses on the model's particles. It computes on the
@@ -98,7 +98,6 @@ std::vector<std::uint8_t> region_mask(const BuildContext& ctx, const Region& g);
 // tissue carries no surface load) and, with `need_area`, with a non-zero area vector (|A_i| > 1e-9
 // max |A|): the near-surface layers within the support carry part of a consistent load, with
 // either sign, not only the particles flagged as surface.
-void for_each_loaded(BuildContext& ctx, const std::vector<std::uint8_t>& take, bool need_area,
-                     const std::function<void(std::size_t)>& f);
+void for_each_loaded(BuildContext& ctx, const std::vector<std::uint8_t>& take, bool need_area, const std::function<void(std::size_t)>& f);
 
 }  // namespace lungmps::solver

@@ -54,7 +54,8 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
 }  // namespace
 
 LoadEntry surface_radial_entry() {
-  return {"surface_radial", "`traction_pa` outward on the surface, `direction` normal (the consistent pleural pressure) or radial (the seeds')", read};
+  return {"surface_radial",
+          "`traction_pa` outward on the surface, `direction` normal (the consistent pleural pressure) or radial (the seeds')", read};
 }
 
 }  // namespace lungmps::solver

@@ -53,7 +53,8 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext& ctx) {
 }  // namespace
 
 LoadEntry surface_traction_entry() {
-  return {"surface_traction", "`traction_pa` along `direction` on the surface, `distribution` consistent (exact for tl_corrected) or area", read};
+  return {"surface_traction", "`traction_pa` along `direction` on the surface, `distribution` consistent (exact for tl_corrected) or area",
+          read};
 }
 
 }  // namespace lungmps::solver

@@ -128,7 +128,10 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
 }  // namespace
 
 LoadEntry target_surface_entry() {
-  return {"target_surface", "each surface particle pulled to its label's target surface (`--target-labels`) at `stiffness_pa_per_mm`, sliding free; `max_pull_mm`, `support_exponent`, `relief_ratio`, `morph` blend or displacement", read};
+  return {"target_surface",
+          "each surface particle pulled to its label's target surface (`--target-labels`) at `stiffness_pa_per_mm`, sliding free; "
+          "`max_pull_mm`, `support_exponent`, `relief_ratio`, `morph` blend or displacement",
+          read};
 }
 
 std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
@@ -143,7 +146,9 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
   if (!T.via_sdf_mm.empty() && !has_start)
     throw UsageError(ctx.where + ": targets on the way (phases) need the start surfaces (--start-labels)");
   for (const auto& v : T.via_sdf_mm)
-    if (v.size() != T.labels.size()) throw UsageError("TargetSurfaces: a via target has " + std::to_string(v.size()) + " fields for " + std::to_string(T.labels.size()) + " labels");
+    if (v.size() != T.labels.size())
+      throw UsageError("TargetSurfaces: a via target has " + std::to_string(v.size()) + " fields for " + std::to_string(T.labels.size()) +
+                       " labels");
   if (!ctx.packed) {
     ctx.packed = std::make_shared<PackedTargets>();
     // The box the pulled particles can reach: their start positions and the end surfaces of
@@ -202,8 +207,7 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
   if (morph == "displacement") {
     if (!ctx.displacement_mm || ctx.displacement_mm->data.empty())
       throw UsageError(ctx.where + " morph \"displacement\" needs a displacement field: give --target-displacement");
-    if (!has_start)
-      throw UsageError(ctx.where + " morph \"displacement\" needs the start surfaces (TargetSurfaces::start_sdf_mm)");
+    if (!has_start) throw UsageError(ctx.where + " morph \"displacement\" needs the start surfaces (TargetSurfaces::start_sdf_mm)");
     if (!T.via_sdf_mm.empty())
       throw UsageError(ctx.where + " morph \"displacement\" carries one start -> end leg: give one target, not phases");
     if (pk.path.data.empty()) pk.path = *ctx.displacement_mm;
@@ -273,8 +277,7 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
     tl->nz.push_back(nrm[2]);
     if (!ctx.ps.surface[i]) ++tl->interface;
   }
-  if (tl->idx.empty())
-    throw UsageError(ctx.where + ": no surface particle has a label present in the target labels");
+  if (tl->idx.empty()) throw UsageError(ctx.where + ": no surface particle has a label present in the target labels");
   if (support_exponent > 0) {
     // The support cap: n_face, the median number density of the pulled body-surface particles
     // (a flat face's), and each particle's saturated pull scaled by (n_i / n_face)^p.

@@ -72,22 +72,22 @@ class TargetSurfaceLoad final : public Load {
   Profile profile;
   double k_pa_per_m = 0;
   std::vector<std::uint32_t> idx;
-  std::vector<double> area;                 // |A_i| (m^2)
-  std::vector<double> depth;                // the particle's depth below its start surface (m)
-  std::vector<const GradientField*> sdf;    // per particle: its label's field
-  std::vector<const GradientField*> sdf0;   // per particle: its label's start field (morph only)
-  std::vector<double> phi0;                 // d_start(X_i) (m, morph only)
-  std::size_t n_via = 0;                    // targets passed on the way (TargetSurfaces::via_sdf_mm)
-  std::vector<const GradientField*> via;    // per particle and via target: via[q * n_via + m]
+  std::vector<double> area;                // |A_i| (m^2)
+  std::vector<double> depth;               // the particle's depth below its start surface (m)
+  std::vector<const GradientField*> sdf;   // per particle: its label's field
+  std::vector<const GradientField*> sdf0;  // per particle: its label's start field (morph only)
+  std::vector<double> phi0;                // d_start(X_i) (m, morph only)
+  std::size_t n_via = 0;                   // targets passed on the way (TargetSurfaces::via_sdf_mm)
+  std::vector<const GradientField*> via;   // per particle and via target: via[q * n_via + m]
   bool morph = false;
   // morph "displacement": the start surface is carried by s u (mm, start grid: x + u(x) is where
   // start point x goes), d = (1 - s^4) d_start(psi_s(x)) + s^4 d_end(x), psi_s the inverse of
   // X -> X + s u(X) (fixed-point iterations); the gradient is taken as (1 - s^4) grad d_start(psi_s)
   // + s^4 grad d_end (the field's own gradient left out). Null: the blend.
   const VectorVolume* path = nullptr;
-  double max_pull_m = 0;                    // saturation distance (0: none)
-  std::vector<double> nx, ny, nz;           // reference outward normal of the particle
-  std::size_t interface = 0;                // pulled particles inside the body, on their label's boundary
+  double max_pull_m = 0;           // saturation distance (0: none)
+  std::vector<double> nx, ny, nz;  // reference outward normal of the particle
+  std::size_t interface = 0;       // pulled particles inside the body, on their label's boundary
   // support_exponent p > 0: |f_i| <= k max_pull dl^2 min(1, n_i / n_face)^p (N), n_i the particle's
   // reference number density, n_face the median over the pulled surface particles: no particle is
   // pulled harder than a flat face particle, and one with less support (a corner, a ridge the

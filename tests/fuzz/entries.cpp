@@ -27,9 +27,7 @@ bool refusal_or(F&& f) {
   try {
     f();
     return true;
-  } catch (const Error&) {
-    return false;
-  }
+  } catch (const Error&) { return false; }
 }
 
 bool scene_json(const std::uint8_t* data, std::size_t size) {

@@ -16,13 +16,11 @@ bool image(const std::uint8_t* data, std::size_t size) {
   try {
     (void)seg::read_ct(path);
     ok = true;
-  } catch (const Error&) {
-  }
+  } catch (const Error&) {}
   try {
     (void)seg::read_labels(path);
     ok = true;
-  } catch (const Error&) {
-  }
+  } catch (const Error&) {}
   return ok;
 }
 

@@ -37,8 +37,8 @@ int write_seeds(const std::string& dir_s) {
   // scene_json: the shipped scenes and one with every load, constraint and output key.
   for (const auto& e : fs::directory_iterator(fs::path(LUNGMPS_SOURCE_DIR_DEFAULT) / "pipeline/scenes"))
     if (e.path().extension() == ".json") put("scene_json", e.path().filename().string(), slurp(e.path()));
-  const nlohmann::json mat = {{"labels", {1, 2}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.45}, {"density_kg_m3", 960},
-                              {"viscosity_m2_s", 0.013}};
+  const nlohmann::json mat = {
+      {"labels", {1, 2}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.45}, {"density_kg_m3", 960}, {"viscosity_m2_s", 0.013}};
   const nlohmann::json every = {
       {"schema_version", 1},
       {"formulation", {{"type", "tl_corrected"}, {"stress_model", "neo_hookean"}, {"hourglass_alpha", 0.1}}},
@@ -46,10 +46,10 @@ int write_seeds(const std::string& dir_s) {
       {"time", {{"end_s", 0.5}}},
       {"materials", {{"lung", mat}}},
       {"loads", nlohmann::json::array({{{"type", "surface_radial"}, {"traction_pa", 5}, {"profile", "linear"}, {"ramp_s", 0.4}},
-                                        {{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}},
-                                        {{"type", "bottom_pressure"}, {"pressure_pa", 50}, {"labels", {1}}}})},
-      {"constraints", nlohmann::json::array({{{"type", "rib_cage"}, {"lr_mm", 2}, {"ap_mm", 4}},
-                                              {{"type", "fixed"}, {"components", "z"}, {"top_mm", 5}}})},
+                                       {{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}},
+                                       {{"type", "bottom_pressure"}, {"pressure_pa", 50}, {"labels", {1}}}})},
+      {"constraints", nlohmann::json::array(
+                          {{{"type", "rib_cage"}, {"lr_mm", 2}, {"ap_mm", 4}}, {{"type", "fixed"}, {"components", "z"}, {"top_mm", 5}}})},
       {"output", {{"frame_interval_s", 0.1}, {"marker_interval_s", 0.01}, {"checkpoint_every_steps", 100}}},
       {"stability", {{"max_stretch", 3}, {"min_stretch", 0.3}}}};
   put("scene_json", "every_key.json", every.dump(2));

@@ -27,11 +27,11 @@ using nlohmann::json;
 namespace {
 
 struct Case {
-  std::string stage;    // segment, voxelize, simulate, compare
-  std::string what;     // what is wrong
-  std::string args;     // the stage's arguments except --out
-  std::string names;    // a text the error line must contain (file, key or slice)
-  std::set<int> codes;  // accepted exit codes (all within 1..3)
+  std::string stage;                                   // segment, voxelize, simulate, compare
+  std::string what;                                    // what is wrong
+  std::string args;                                    // the stage's arguments except --out
+  std::string names;                                   // a text the error line must contain (file, key or slice)
+  std::set<int> codes;                                 // accepted exit codes (all within 1..3)
   std::function<void(const fs::path& out)> prep = {};  // puts files into the output folder first
 };
 
@@ -39,11 +39,10 @@ using test::slurp;
 void spit(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
 
 // The outputs that would tell a user or a Makefile that a stage finished.
-const std::map<std::string, std::vector<std::string>> kComplete = {
-    {"segment", {"labels.nii.gz", "segment.json", "segment_overview.png"}},
-    {"voxelize", {"particles.vtu", "voxelize.json"}},
-    {"simulate", {"final.vtu", "simulate.json"}},
-    {"compare", {"report.json", "compare.json", "landmark_errors.csv"}}};
+const std::map<std::string, std::vector<std::string>> kComplete = {{"segment", {"labels.nii.gz", "segment.json", "segment_overview.png"}},
+                                                                   {"voxelize", {"particles.vtu", "voxelize.json"}},
+                                                                   {"simulate", {"final.vtu", "simulate.json"}},
+                                                                   {"compare", {"report.json", "compare.json", "landmark_errors.csv"}}};
 
 // A MetaImage with a header written by hand and `data_bytes` bytes of data.
 void write_mha(const fs::path& p, const std::string& header_lines, std::size_t data_bytes) {
@@ -77,7 +76,10 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
   spit(I("header_only.nii"), nii.substr(0, 348));
   {
     std::string s = nii;  // dim[1..3] = 32767: the header promises far more data than there is
-    for (int k = 0; k < 3; ++k) { s[std::size_t(42 + 2 * k)] = '\xff'; s[std::size_t(43 + 2 * k)] = '\x7f'; }
+    for (int k = 0; k < 3; ++k) {
+      s[std::size_t(42 + 2 * k)] = '\xff';
+      s[std::size_t(43 + 2 * k)] = '\x7f';
+    }
     spit(I("huge_dims.nii"), s);
   }
   {
@@ -159,7 +161,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     fs::remove(files[4]);
     write_dicom_series(I("dcm_two"), d, "1.2.826.0.1.3680043.2.1125.11");
     write_dicom_series(I("dcm_two_b"), d, "1.2.826.0.1.3680043.2.1125.12");
-    for (const auto& e : fs::directory_iterator(in / "dcm_two_b")) fs::copy(e.path(), in / "dcm_two" / ("b_" + e.path().filename().string()));
+    for (const auto& e : fs::directory_iterator(in / "dcm_two_b"))
+      fs::copy(e.path(), in / "dcm_two" / ("b_" + e.path().filename().string()));
     write_dicom_series(I("dcm_mr"), d, "1.2.826.0.1.3680043.2.1125.13", "MR");
     write_dicom_series(I("dcm_dup"), d, "1.2.826.0.1.3680043.2.1125.14");
     ImageGrid g1 = dg;
@@ -167,7 +170,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     CtVolume one(g1);
     one.data.assign(d.data.begin(), d.data.begin() + long(dg.size[0] * dg.size[1]));
     write_dicom_series(I("dcm_dup_one"), one, "1.2.826.0.1.3680043.2.1125.14");
-    for (const auto& e : fs::directory_iterator(in / "dcm_dup_one")) fs::copy(e.path(), in / "dcm_dup" / ("again_" + e.path().filename().string()));
+    for (const auto& e : fs::directory_iterator(in / "dcm_dup_one"))
+      fs::copy(e.path(), in / "dcm_dup" / ("again_" + e.path().filename().string()));
     write_dicom_series(I("dcm_single"), one, "1.2.826.0.1.3680043.2.1125.15");
     fs::create_directories(in / "dcm_empty");
     fs::create_directories(in / "dcm_text");
@@ -194,7 +198,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
     dup.y[1] = dup.y[0];
     dup.z[1] = dup.z[0];
     write_particles_vtu(I("coincident.vtu"), dup);
-    write_points_vtu(I("missing_arrays.vtu"), good.x, good.y, good.z, {VtuArray{"id", 1, {}, {}, {}, std::vector<std::int64_t>(good.size(), 0)}});
+    write_points_vtu(I("missing_arrays.vtu"), good.x, good.y, good.z,
+                     {VtuArray{"id", 1, {}, {}, {}, std::vector<std::int64_t>(good.size(), 0)}});
     const std::string v = slurp(I("p.vtu"));
     spit(I("truncated.vtu"), v.substr(0, v.size() / 2));
     spit(I("garbage.vtu"), std::string(4096, 'Z'));
@@ -239,7 +244,8 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
   scene_with("scene_frame_neg.json", [](json& s) { s["output"] = {{"frame_interval_s", -0.1}}; });
   scene_with("scene_blowup.json", [](json& s) {  // the bottom layer held, the body pulled down hard
     s["loads"][0]["acceleration_m_s2"] = {0, 0, -1e7};
-    s["constraints"] = json::array({{{"type", "fixed"}, {"components", "xyz"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 3}}}});
+    s["constraints"] =
+        json::array({{{"type", "fixed"}, {"components", "xyz"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {1e3, 1e3, 3}}}});
     s["time"]["end_s"] = 1.0;
   });
   spit(I("scene_malformed.json"), "{\"schema_version\": 1, \"time\": {\"end_s\": 0.1}");
@@ -257,9 +263,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
   fs::create_directories(in / "sim_empty");
   // A real simulation of p.vtu, for the compare cases and a checkpoint to spoil.
   ASSERT_EQ(test::run((test::bin_dir() / "lungmps-simulate").string() + " --particles " + I("p.vtu") + " --scene " + I("scene_ok.json") +
-                      " --max-steps 5 --threads 1 --out " + I("sim_ok") + " 2>/dev/null"), 0);
+                      " --max-steps 5 --threads 1 --out " + I("sim_ok") + " 2>/dev/null"),
+            0);
   ASSERT_EQ(test::run((test::bin_dir() / "lungmps-simulate").string() + " --particles " + I("p.vtu") + " --scene " + I("scene_ok.json") +
-                      " --threads 1 --out " + I("sim_done") + " 2>/dev/null"), 0);
+                      " --threads 1 --out " + I("sim_done") + " 2>/dev/null"),
+            0);
   const std::string fin = I("sim_done/final.vtu");
 
   const std::string ok_scene = I("scene_ok.json");
@@ -296,7 +304,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       {"segment", "DICOM single slice", "--ct " + I("dcm_single"), "slice", {2}},
       {"segment", "empty folder", "--ct " + I("dcm_empty"), "dcm_empty", {2}},
       {"segment", "folder without DICOM", "--ct " + I("dcm_text"), "dcm_text", {2}},
-      {"segment", "params malformed JSON", "--ct " + sample_ct + " --params " + I("params_malformed.json"), "params_malformed.json", {1, 2}},
+      {"segment",
+       "params malformed JSON",
+       "--ct " + sample_ct + " --params " + I("params_malformed.json"),
+       "params_malformed.json",
+       {1, 2}},
       {"segment", "params unknown key", "--ct " + sample_ct + " --params " + I("params_unknown.json"), "air_treshold_hu", {1}},
       {"segment", "params wrong type", "--ct " + sample_ct + " --params " + I("params_type.json"), "air_threshold_hu", {1}},
       {"segment", "params out of range", "--ct " + sample_ct + " --params " + I("params_range.json"), "air_threshold_hu", {1}},
@@ -324,7 +336,11 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       // simulate
       {"simulate", "missing particle file", "--particles " + I("nothere.vtu") + " --scene " + ok_scene, "nothere.vtu", {2}},
       {"simulate", "NaN particle position", "--particles " + I("nan_position.vtu") + " --scene " + ok_scene, "nan_position.vtu", {2}},
-      {"simulate", "negative particle volume", "--particles " + I("negative_volume.vtu") + " --scene " + ok_scene, "negative_volume.vtu", {2}},
+      {"simulate",
+       "negative particle volume",
+       "--particles " + I("negative_volume.vtu") + " --scene " + ok_scene,
+       "negative_volume.vtu",
+       {2}},
       {"simulate", "two particles at one place", "--particles " + I("coincident.vtu") + " --scene " + ok_scene, "coincident.vtu", {2}},
       {"simulate", "particle arrays missing", "--particles " + I("missing_arrays.vtu") + " --scene " + ok_scene, "label", {2}},
       {"simulate", "truncated .vtu", "--particles " + I("truncated.vtu") + " --scene " + ok_scene, "truncated.vtu", {2}},
@@ -353,24 +369,62 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       {"simulate", "a label without material", "--particles " + p + " --scene " + I("scene_no_material.json"), "label", {1, 2}},
       {"simulate", "negative frame interval", "--particles " + p + " --scene " + I("scene_frame_neg.json"), "frame_interval_s", {1}},
       {"simulate", "blow-up", "--particles " + p + " --scene " + I("scene_blowup.json"), "step", {3}},
-      {"simulate", "target labels missing", "--particles " + p + " --scene " + ok_scene + " --target-labels " + I("nothere.nii.gz"), "nothere.nii.gz", {1, 2}},
-      {"simulate", "start labels without target labels", "--particles " + p + " --scene " + ok_scene + " --start-labels " + sample_lab, "start-labels", {1}},
-      {"simulate", "start labels missing", "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") +
-       " --start-labels " + I("nothere.nii.gz"), "nothere.nii.gz", {1, 2}},
-      {"simulate", "start labels without the pulled label", "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " +
-       I("all_label1.nii.gz") + " --start-labels " + I("only_label9.nii.gz"), "only_label9.nii.gz", {2}},
-      {"simulate", "start labels the particles did not come from", "--particles " + p + " --scene " + I("scene_target.json") +
-       " --target-labels " + I("all_label1.nii.gz") + " --start-labels " + I("label1_corner.nii.gz"), "label1_corner.nii.gz", {2}},
-      {"simulate", "resume from a corrupt checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},
-       [&](const fs::path& out) { fs::create_directories(out); spit(out / "checkpoint.bin", std::string(100, 'k')); }},
-      {"simulate", "resume from a truncated checkpoint", "--particles " + p + " --scene " + ok_scene + " --resume", "checkpoint", {2},
+      {"simulate",
+       "target labels missing",
+       "--particles " + p + " --scene " + ok_scene + " --target-labels " + I("nothere.nii.gz"),
+       "nothere.nii.gz",
+       {1, 2}},
+      {"simulate",
+       "start labels without target labels",
+       "--particles " + p + " --scene " + ok_scene + " --start-labels " + sample_lab,
+       "start-labels",
+       {1}},
+      {"simulate",
+       "start labels missing",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --start-labels " +
+           I("nothere.nii.gz"),
+       "nothere.nii.gz",
+       {1, 2}},
+      {"simulate",
+       "start labels without the pulled label",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --start-labels " +
+           I("only_label9.nii.gz"),
+       "only_label9.nii.gz",
+       {2}},
+      {"simulate",
+       "start labels the particles did not come from",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --start-labels " +
+           I("label1_corner.nii.gz"),
+       "label1_corner.nii.gz",
+       {2}},
+      {"simulate",
+       "resume from a corrupt checkpoint",
+       "--particles " + p + " --scene " + ok_scene + " --resume",
+       "checkpoint",
+       {2},
+       [&](const fs::path& out) {
+         fs::create_directories(out);
+         spit(out / "checkpoint.bin", std::string(100, 'k'));
+       }},
+      {"simulate",
+       "resume from a truncated checkpoint",
+       "--particles " + p + " --scene " + ok_scene + " --resume",
+       "checkpoint",
+       {2},
        [&](const fs::path& out) {
          fs::create_directories(out);
          const std::string c = slurp(in / "sim_ok" / "checkpoint.bin");
          spit(out / "checkpoint.bin", c.substr(0, c.size() / 2));
        }},
-      {"simulate", "resume with another particle file", "--particles " + I("other_count.vtu") + " --scene " + ok_scene + " --resume", "checkpoint", {2},
-       [&](const fs::path& out) { fs::create_directories(out); fs::copy(in / "sim_ok" / "checkpoint.bin", out / "checkpoint.bin"); }},
+      {"simulate",
+       "resume with another particle file",
+       "--particles " + I("other_count.vtu") + " --scene " + ok_scene + " --resume",
+       "checkpoint",
+       {2},
+       [&](const fs::path& out) {
+         fs::create_directories(out);
+         fs::copy(in / "sim_ok" / "checkpoint.bin", out / "checkpoint.bin");
+       }},
       {"simulate", "unknown pair-kernel build", "--particles " + p + " --scene " + ok_scene + " --pair-kernels sse9", "sse9", {1}},
       {"simulate", "max-steps negative", "--particles " + p + " --scene " + ok_scene + " --max-steps -3", "max-steps", {1}},
       // compare
@@ -380,25 +434,51 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
       {"compare", "sim folder without final.vtu", "--initial " + p + " --sim " + I("sim_empty"), "final.vtu", {2}},
       {"compare", "final of another particle set", "--initial " + p + " --final " + I("other_count.vtu"), "other_count.vtu", {2}},
       {"compare", "garbage final", "--initial " + p + " --final " + I("garbage.vtu"), "garbage.vtu", {2}},
-      {"compare", "landmark not a number", "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_text.csv"), "landmarks_text.csv", {2}},
-      {"compare", "landmark line short", "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_short.csv"), "landmarks_short.csv", {2}},
-      {"compare", "landmark NaN", "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_nan.csv"), "landmarks_nan.csv", {2}},
+      {"compare",
+       "landmark not a number",
+       "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_text.csv"),
+       "landmarks_text.csv",
+       {2}},
+      {"compare",
+       "landmark line short",
+       "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_short.csv"),
+       "landmarks_short.csv",
+       {2}},
+      {"compare",
+       "landmark NaN",
+       "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_nan.csv"),
+       "landmarks_nan.csv",
+       {2}},
       {"compare", "landmarks missing", "--initial " + p + " --final " + fin + " --landmarks " + I("nothere.csv"), "nothere.csv", {2}},
-      {"compare", "voxel landmarks without start labels", "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_ok.csv") + " --landmarks-voxels", "start-labels", {1}},
-      {"compare", "end labels truncated", "--initial " + p + " --final " + fin + " --end-labels " + I("truncated.nii.gz"), "truncated.nii.gz", {2}},
+      {"compare",
+       "voxel landmarks without start labels",
+       "--initial " + p + " --final " + fin + " --landmarks " + I("landmarks_ok.csv") + " --landmarks-voxels",
+       "start-labels",
+       {1}},
+      {"compare",
+       "end labels truncated",
+       "--initial " + p + " --final " + fin + " --end-labels " + I("truncated.nii.gz"),
+       "truncated.nii.gz",
+       {2}},
       {"compare", "end labels are a CT", "--initial " + p + " --final " + fin + " --end-labels " + sample_ct, "exhale_ct.nii.gz", {2}},
-      {"compare", "trajectory not a number", "--initial " + p + " --sim " + I("sim_done") + " --trajectories " + I("trajectories_text.csv"), "trajectories_text.csv", {2}},
+      {"compare",
+       "trajectory not a number",
+       "--initial " + p + " --sim " + I("sim_done") + " --trajectories " + I("trajectories_text.csv"),
+       "trajectories_text.csv",
+       {2}},
   };
 
-  struct Tally { int tried = 0, handled = 0; };
+  struct Tally {
+    int tried = 0, handled = 0;
+  };
   std::map<std::string, Tally> tally;
   int k = 0;
   for (const auto& c : cases) {
     ++k;
     const fs::path out = dir / ("out" + std::to_string(k));
     const fs::path err = dir / ("err" + std::to_string(k) + ".txt");
-    const std::string cmd = "timeout 120 " + (test::bin_dir() / ("lungmps-" + c.stage)).string() + " " + c.args + " --threads 1 --log-level error --out " +
-                            out.string() + " > /dev/null 2> " + err.string();
+    const std::string cmd = "timeout 120 " + (test::bin_dir() / ("lungmps-" + c.stage)).string() + " " + c.args +
+                            " --threads 1 --log-level error --out " + out.string() + " > /dev/null 2> " + err.string();
     if (c.prep) c.prep(out);
     const int rc = test::run(cmd);
     const std::string e = slurp(err);

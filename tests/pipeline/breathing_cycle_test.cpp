@@ -45,8 +45,8 @@ TEST(BreathingCycle, TenPhasePhantomFromIts4dCtTumorWithinOneAndAHalfMmOfTheTrut
   const std::string bin = test::bin_dir().string();
   // One CT sample per voxel (no partial-volume supersampling): 10 phases in 2 s instead of 12.
   test::write_file(dir / "phantom.json", "{\"supersample\": 1}");
-  ASSERT_EQ(test::run(bin + "/lungmps-phantom --phases 10 --four-d nifti --params " + (dir / "phantom.json").string() + " --out " + (dir / "ph").string() +
-                      " 2>/dev/null"),
+  ASSERT_EQ(test::run(bin + "/lungmps-phantom --phases 10 --four-d nifti --params " + (dir / "phantom.json").string() + " --out " +
+                      (dir / "ph").string() + " 2>/dev/null"),
             0);
   const fs::path P = dir / "ph/phases";
   std::string lms;
@@ -56,7 +56,8 @@ TEST(BreathingCycle, TenPhasePhantomFromIts4dCtTumorWithinOneAndAHalfMmOfTheTrut
     lms += (k ? "," : "") + (P / b).string();
   }
   const std::string cmd = "cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" + bin +
-                          " THREADS=2 SPACING=7 CT4D=" + (P / "ct_4d.nii.gz").string() + " PHASE_LANDMARKS=" + lms + " OUT=" + (dir / "run").string();
+                          " THREADS=2 SPACING=7 CT4D=" + (P / "ct_4d.nii.gz").string() + " PHASE_LANDMARKS=" + lms +
+                          " OUT=" + (dir / "run").string();
   ASSERT_EQ(test::run(cmd + " > " + (dir / "make.txt").string() + " 2>&1"), 0) << test::slurp(dir / "make.txt");
 
   const auto truth = csv_rows(P / "phases.csv");  // phase, lr, ap, si, true tumor centre x y z
@@ -77,8 +78,8 @@ TEST(BreathingCycle, TenPhasePhantomFromIts4dCtTumorWithinOneAndAHalfMmOfTheTrut
       e2 += std::pow(c0 + std::stod(g[std::size_t(3 + a)]) - ck, 2);
     }
     const double e_truth = std::sqrt(e2), e_seg = std::stod(g[9]), lm = std::stod(g[11]), still = std::stod(g[12]);
-    std::printf("phase %d (t %.1f s): tumor %.3f mm from the truth, %.3f from the segmented tumor; landmarks %.3f mm (no motion %.3f)\n", phase,
-                std::stod(g[1]), e_truth, e_seg, lm, still);
+    std::printf("phase %d (t %.1f s): tumor %.3f mm from the truth, %.3f from the segmented tumor; landmarks %.3f mm (no motion %.3f)\n",
+                phase, std::stod(g[1]), e_truth, e_seg, lm, still);
     EXPECT_LT(e_truth, 1.5) << "phase " << phase;
     EXPECT_LT(e_seg, 1.5) << "phase " << phase;
     EXPECT_LT(lm, 0.25 * still + 0.3) << "phase " << phase;
@@ -95,7 +96,8 @@ TEST(BreathingCycle, TenPhasePhantomFromIts4dCtTumorWithinOneAndAHalfMmOfTheTrut
   // the simulated track's and the segmented phases' loops in report.json.
   std::vector<Vec3d> true_path;
   for (const auto& t : truth)
-    true_path.push_back({std::stod(t[4]) - std::stod(truth[0][4]), std::stod(t[5]) - std::stod(truth[0][5]), std::stod(t[6]) - std::stod(truth[0][6])});
+    true_path.push_back(
+        {std::stod(t[4]) - std::stod(truth[0][4]), std::stod(t[5]) - std::stod(truth[0][5]), std::stod(t[6]) - std::stod(truth[0][6])});
   const auto h_true = hysteresis_loop(true_path, 2, 1);
   std::ifstream rf(dir / "run/compare/report.json");
   const auto rep = nlohmann::json::parse(rf);

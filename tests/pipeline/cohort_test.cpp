@@ -70,7 +70,8 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   for (int seed : {1, 3, 7}) {
     const std::string p = "ph" + std::to_string(seed);
     ASSERT_EQ(test::run(bindir + "/lungmps-phantom --seed " + std::to_string(seed) + " --out " + (dir / p).string() + " 2>/dev/null"), 0);
-    table += p + "," + p + "/exhale_ct.nii.gz," + p + "/inhale_ct.nii.gz," + p + "/landmarks.csv," + p + "/inhale_labels.nii.gz,7,surface\n";
+    table +=
+        p + "," + p + "/exhale_ct.nii.gz," + p + "/inhale_ct.nii.gz," + p + "/landmarks.csv," + p + "/inhale_labels.nii.gz,7,surface\n";
   }
   test::write_file(dir / "cohort.csv", table);
   const fs::path out = dir / "out";
@@ -83,9 +84,9 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   ASSERT_EQ(rows.size(), 3u) << test::slurp(out / "cohort/cohort.csv");
   for (const char* p : {"ph1", "ph3", "ph7"}) {
     const auto& r = rows.at(p);
-    std::printf("%s: landmark error %.3f mm (no motion %.3f), tumor moved %.2f mm (end CT %.2f), centroid error %.3f mm, %.1f s, %.0f MB\n", p,
-                cell(r, "landmark_error_mm"), cell(r, "no_motion_mm"), cell(r, "tumor_motion_simulated_mm"), cell(r, "tumor_motion_end_mm"),
-                cell(r, "tumor_centroid_error_mm"), cell(r, "wall_s"), cell(r, "peak_mb"));
+    std::printf("%s: landmark error %.3f mm (no motion %.3f), tumor moved %.2f mm (end CT %.2f), centroid error %.3f mm, %.1f s, %.0f MB\n",
+                p, cell(r, "landmark_error_mm"), cell(r, "no_motion_mm"), cell(r, "tumor_motion_simulated_mm"),
+                cell(r, "tumor_motion_end_mm"), cell(r, "tumor_centroid_error_mm"), cell(r, "wall_s"), cell(r, "peak_mb"));
     // sample_ct's bars at 7 mm (docs/study.md: 2.05 mm), for patients the project never tuned on.
     EXPECT_LT(cell(r, "landmark_error_mm"), 2.5) << p;
     EXPECT_LT(cell(r, "landmark_error_mm"), 0.2 * cell(r, "no_motion_mm")) << p;
@@ -173,7 +174,8 @@ TEST(Cohort, ABreathingCyclePatientSegmentsEveryPhase) {
   ASSERT_EQ(test::run(test::bin_dir().string() + "/lungmps-phantom --phases 3 --four-d nifti --params " + (dir / "phantom.json").string() +
                       " --out " + (dir / "ph").string() + " 2>/dev/null"),
             0);
-  test::write_file(dir / "cohort.csv", "patient,phase_cts,ct4d,ct4d_first,spacing\ncycle1,\"" + cts + "\",,,7\ncycle2,,ph/phases/ct_4d.nii.gz,1,7\n");
+  test::write_file(dir / "cohort.csv",
+                   "patient,phase_cts,ct4d,ct4d_first,spacing\ncycle1,\"" + cts + "\",,,7\ncycle2,,ph/phases/ct_4d.nii.gz,1,7\n");
   const std::string cmd = "snakemake -s " + (test::source_dir() / "workflow/Snakefile").string() + " -d " + (dir / "out").string() +
                           " --cores 2 --dry-run --config cohort=" + (dir / "cohort.csv").string() + " bin=" + test::bin_dir().string() +
                           " > " + (dir / "dry.txt").string() + " 2>&1";

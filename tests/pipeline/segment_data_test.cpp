@@ -48,8 +48,7 @@ TEST(SegmentRealData, TciaDicomLungsAirwaysAndTumorFromSeed) {
   const auto& L = j["results"]["labels"];
   std::printf("TCIA: right %.0f ml, left %.0f ml, airways %.1f ml, tumor %.1f ml, wall %.1f s\n",
               L["right_lung"]["volume_ml"].get<double>(), L["left_lung"]["volume_ml"].get<double>(),
-              L["airways"]["volume_ml"].get<double>(), L["tumor"]["volume_ml"].get<double>(),
-              j["wall_time_s"].get<double>());
+              L["airways"]["volume_ml"].get<double>(), L["tumor"]["volume_ml"].get<double>(), j["wall_time_s"].get<double>());
   for (const char* lung : {"right_lung", "left_lung"}) {
     EXPECT_GE(L[lung]["volume_ml"].get<double>(), 1000.0) << lung;
     EXPECT_LE(L[lung]["volume_ml"].get<double>(), 4000.0) << lung;
@@ -116,10 +115,11 @@ TEST(SegmentRealData, DirLabCase1BothPhasesFromTheHistogram) {
       ours.data[i] = (res.labels.data[i] == 1 || res.labels.data[i] == 2) && ct.data[i] > -940;
     }
     const double d = dice(ours, 1, ref, 1);
-    std::printf("DIR-Lab case 1 %s: right %.0f ml, left %.0f ml, airways %.1f ml; air peak %.0f HU, lung peak %.0f HU, "
-                "Otsu %.0f HU; union Dice against the threshold mask %.4f\n",
-                phase, vr, vl, rep.contains("airways") ? rep["airways"]["volume_ml"].get<double>() : 0.0,
-                res.intensities.air_peak_hu, res.intensities.lung_peak_hu, res.intensities.otsu_hu, d);
+    std::printf(
+        "DIR-Lab case 1 %s: right %.0f ml, left %.0f ml, airways %.1f ml; air peak %.0f HU, lung peak %.0f HU, "
+        "Otsu %.0f HU; union Dice against the threshold mask %.4f\n",
+        phase, vr, vl, rep.contains("airways") ? rep["airways"]["volume_ml"].get<double>() : 0.0, res.intensities.air_peak_hu,
+        res.intensities.lung_peak_hu, res.intensities.otsu_hu, d);
     EXPECT_GE(d, 0.95) << phase;
   }
 }
@@ -136,9 +136,11 @@ TEST(SegmentRealData, DirLabLandmarkFilesAsTheyCome) {
   ASSERT_EQ(pairs.size(), mm.size());
   double worst = 0;
   for (std::size_t k = 0; k < pairs.size(); ++k) {
-    const auto a = g0.to_physical(pairs[k].a[0], pairs[k].a[1], pairs[k].a[2]), b = g1.to_physical(pairs[k].b[0], pairs[k].b[1], pairs[k].b[2]);
+    const auto a = g0.to_physical(pairs[k].a[0], pairs[k].a[1], pairs[k].a[2]),
+               b = g1.to_physical(pairs[k].b[0], pairs[k].b[1], pairs[k].b[2]);
     for (int c = 0; c < 3; ++c)
-      worst = std::max({worst, std::fabs(a[std::size_t(c)] - mm[k].a[std::size_t(c)]), std::fabs(b[std::size_t(c)] - mm[k].b[std::size_t(c)])});
+      worst =
+          std::max({worst, std::fabs(a[std::size_t(c)] - mm[k].a[std::size_t(c)]), std::fabs(b[std::size_t(c)] - mm[k].b[std::size_t(c)])});
   }
   std::printf("DIR-Lab landmark files: %zu pairs, largest difference from the mm CSV %.4f mm\n", pairs.size(), worst);
   EXPECT_LT(worst, 0.01);
@@ -151,9 +153,7 @@ TEST(SegmentRealData, DirLabLandmarkFilesAsTheyCome) {
     try {
       read_dirlab_pairs((out / a).string(), (out / b).string());
       ADD_FAILURE() << a << " " << b << ": accepted";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
+    } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what(); }
   };
   fails_with("a.txt", "b.txt", "1 landmarks where");
   fails_with("a.txt", "c.txt", "c.txt:2: index 0.000000 is below 1");
@@ -200,9 +200,10 @@ TEST(Register, MasksOnlyMovesASphereOntoALargerOne) {
     tangential += std::sqrt(std::max(0.0, u[0] * u[0] + u[1] * u[1] + u[2] * u[2] - ur * ur));
     ++n;
   }
-  std::printf("masks-only registration of a 30 mm ball onto a 34 mm ball: radial %.3f mm, tangential %.3f mm (mean over the surface); "
-              "distance difference near the surface %.3f -> %.3f mm\n",
-              radial / n, tangential / n, res.mean_abs_intensity_before, res.mean_abs_intensity_after);
+  std::printf(
+      "masks-only registration of a 30 mm ball onto a 34 mm ball: radial %.3f mm, tangential %.3f mm (mean over the surface); "
+      "distance difference near the surface %.3f -> %.3f mm\n",
+      radial / n, tangential / n, res.mean_abs_intensity_before, res.mean_abs_intensity_after);
   EXPECT_NEAR(radial / n, 4.0, 0.5);
   EXPECT_LT(tangential / n, 0.5);
   EXPECT_LT(res.mean_abs_intensity_after, 0.25 * res.mean_abs_intensity_before);
@@ -219,8 +220,8 @@ TEST(SegmentCli, BadInputGivesOneLineAndNoOutput) {
   // Unknown parameter key.
   {
     std::ofstream(out / "p.json") << R"({"air_treshold_hu": -400})";
-    EXPECT_EQ(test::run(segment_bin() + " --ct x --params " + (out / "p.json").string() + " --out " + out.string() +
-                        " 2>" + (out / "err.txt").string()),
+    EXPECT_EQ(test::run(segment_bin() + " --ct x --params " + (out / "p.json").string() + " --out " + out.string() + " 2>" +
+                        (out / "err.txt").string()),
               1);
     std::ifstream e(out / "err.txt");
     std::string all((std::istreambuf_iterator<char>(e)), {});
@@ -298,9 +299,7 @@ TEST(SegmentCli, DicomSeriesOrderGapsDuplicatesSeriesAndModality) {
     try {
       read_ct(dir.string());
       ADD_FAILURE() << dir << ": accepted";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
+    } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what(); }
   };
   // Missing slice.
   const auto gap = out / "gap";
@@ -381,8 +380,8 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
   // Another scan's frame: sample_ct as a DICOM series of its own.
   write_dicom_series((out / "other").string(), read_ct((test::source_dir() / "sample_ct/exhale_ct.nii.gz").string()),
                      "1.2.826.0.1.3680043.2.1125.9");
-  EXPECT_EQ(test::run(segment_bin() + " --ct " + (out / "other").string() + " --tumor-rtstruct " + rt + " --out " + (out / "bad2").string() +
-                      " 2>" + err.string()),
+  EXPECT_EQ(test::run(segment_bin() + " --ct " + (out / "other").string() + " --tumor-rtstruct " + rt + " --out " +
+                      (out / "bad2").string() + " 2>" + err.string()),
             2);
   EXPECT_NE(test::slurp(err).find("Frame of Reference"), std::string::npos) << test::slurp(err);
   EXPECT_FALSE(fs::exists(out / "bad2/labels.nii.gz"));
@@ -414,8 +413,8 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
     // pydicom (a second DICOM reader, as a planning system's import): the structure set references
     // the series slice by slice, and every contour lies in the plane of the slice it names.
     const auto py = out / ("pydicom_" + std::string(state) + ".txt");
-    EXPECT_EQ(test::run("/usr/bin/python3 " + (test::source_dir() / "tests/pipeline/check_rtstruct.py").string() + " " + file.string() + " " +
-                        dicom.string() + " Lung_R,Lung_L,GTV > " + py.string() + " 2>&1"),
+    EXPECT_EQ(test::run("/usr/bin/python3 " + (test::source_dir() / "tests/pipeline/check_rtstruct.py").string() + " " + file.string() +
+                        " " + dicom.string() + " Lung_R,Lung_L,GTV > " + py.string() + " 2>&1"),
               0)
         << test::slurp(py);
     std::printf("%s", test::slurp(py).c_str());
@@ -432,8 +431,8 @@ TEST(SegmentRealData, TciaTumorFromAnRtstructPlastimatchWrote) {
       const auto it = std::find_if(mine.rois.begin(), mine.rois.end(), [&](const RtRoi& r) { return r.name == name; });
       ASSERT_NE(it, mine.rois.end()) << name;
       const double d_own = dice(rasterize_roi(*it, own.grid), 1, own, l);
-      std::printf("RTSTRUCT %s %s: %zu contours; plastimatch's mask Dice %.4f, lungmps's reader %.4f against lungmps's labels\n", state, name,
-                  it->contours.size(), d_pm, d_own);
+      std::printf("RTSTRUCT %s %s: %zu contours; plastimatch's mask Dice %.4f, lungmps's reader %.4f against lungmps's labels\n", state,
+                  name, it->contours.size(), d_pm, d_own);
       EXPECT_GE(d_pm, 0.99) << state << " " << name;
       EXPECT_EQ(d_own, 1.0) << state << " " << name;
     }
@@ -502,7 +501,8 @@ TEST(FourDct, PhasesFromADicomFolderByTheirTagAndFromA4dNiftiVoxelForVoxel) {
   };
   // Phases 0, 1, 2 by their Temporal Position Identifier; by a percentage in the description only.
   write_folder(out / "by_tag", {{{"0020|0100", "1"}}, {{"0020|0100", "2"}}, {{"0020|0100", "3"}}});
-  write_folder(out / "by_description", {{{"0008|103e", "CT 4D T=0%"}}, {{"0008|103e", "CT 4D T=33.3 %"}}, {{"0008|103e", "CT 4D T=66.7%"}}});
+  write_folder(out / "by_description",
+               {{{"0008|103e", "CT 4D T=0%"}}, {{"0008|103e", "CT 4D T=33.3 %"}}, {{"0008|103e", "CT 4D T=66.7%"}}});
   for (const char* folder : {"by_tag", "by_description"}) {
     const auto scan = scan_phases((out / folder).string());
     EXPECT_EQ(scan.kind, "dicom-series");
@@ -560,12 +560,10 @@ TEST(FourDct, PhasesFromADicomFolderByTheirTagAndFromA4dNiftiVoxelForVoxel) {
     spec.tags = {{"0020|0100", "2"}};
     write_dicom_series((out / "other_grid").string(), small, spec);
   }
-  const std::pair<const char*, const char*> bad[] = {{"one_phase.nii.gz", "a 3-D volume (one phase)"},
-                                                     {"untagged", "no phase tag orders them"},
-                                                     {"same_value", "no phase tag orders them"},
-                                                     {"one_series", "holds one CT series"},
-                                                     {"other_grid", "not the phases of one 4-D CT"},
-                                                     {"missing", "no such file"}};
+  const std::pair<const char*, const char*> bad[] = {
+      {"one_phase.nii.gz", "a 3-D volume (one phase)"}, {"untagged", "no phase tag orders them"},
+      {"same_value", "no phase tag orders them"},       {"one_series", "holds one CT series"},
+      {"other_grid", "not the phases of one 4-D CT"},   {"missing", "no such file"}};
   for (const auto& [name, what] : bad) {
     const auto dir = out / (std::string("refused_") + name);
     const int rc = test::run(bin + " --ct4d " + (out / name).string() + " --out " + dir.string() + " 2> " + (out / "err.txt").string());

@@ -34,10 +34,11 @@ json read_json(const fs::path& p) {
 TEST(SimulateStage, SampleCtSeed001IsStableAndMovesTheBaseMost) {
   const auto out = test::scratch("sim-sample");
   const std::string lab = (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string();
-  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + lab + " --spacing-mm 5 --out " + (out / "vox").string() + " 2>/dev/null"), 0);
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + lab + " --spacing-mm 5 --out " + (out / "vox").string() + " 2>/dev/null"),
+            0);
   const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
-                          (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --out " +
-                          (out / "sim").string() + " 2>" + (out / "err.txt").string();
+                          (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --out " + (out / "sim").string() +
+                          " 2>" + (out / "err.txt").string();
   ASSERT_EQ(test::run(cmd), 0) << cmd;
   const auto j = read_json(out / "sim/simulate.json");
   const auto& L = j["results"]["labels"];
@@ -132,19 +133,18 @@ static void print_analysis(const char* what, const nlohmann::json& an) {
 }
 
 static ::testing::AssertionResult surface_driven_chain(const fs::path& out, const fs::path& start, const std::string& vox_args,
-                                                const fs::path& target, const fs::path& truth, const fs::path& landmarks,
-                                                const std::string& landmark_args,
-                                                const std::string& scene = "surface_driven.json") {
+                                                       const fs::path& target, const fs::path& truth, const fs::path& landmarks,
+                                                       const std::string& landmark_args, const std::string& scene = "surface_driven.json") {
   auto run = [&](const std::string& c) { return test::run(c + " 2>>" + (out / "err.txt").string()); };
   if (run(bin("lungmps-voxelize") + " --labels " + start.string() + vox_args + " --out " + (out / "vox").string()) != 0)
     return ::testing::AssertionFailure() << "voxelize failed";
   if (run(bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
-          (test::source_dir() / "pipeline/scenes" / scene).string() + " --target-labels " + target.string() +
-          " --start-labels " + start.string() + " --out " + (out / "sim").string()) != 0)
+          (test::source_dir() / "pipeline/scenes" / scene).string() + " --target-labels " + target.string() + " --start-labels " +
+          start.string() + " --out " + (out / "sim").string()) != 0)
     return ::testing::AssertionFailure() << "simulate failed";
   if (run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
-          " --start-labels " + start.string() + " --end-labels " + truth.string() + " --landmarks " + landmarks.string() +
-          landmark_args + " --out " + (out / "cmp").string()) != 0)
+          " --start-labels " + start.string() + " --end-labels " + truth.string() + " --landmarks " + landmarks.string() + landmark_args +
+          " --out " + (out / "cmp").string()) != 0)
     return ::testing::AssertionFailure() << "compare failed";
   return ::testing::AssertionSuccess();
 }
@@ -226,17 +226,18 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // lungmps's own deformed labels (Dice >= 0.98 per lung) and lands on the end labels (>= 0.95).
   if (std::system("command -v plastimatch > /dev/null 2>&1") == 0) {
     const auto warped = out / "cmp/plastimatch_warped.nii.gz";
-    ASSERT_EQ(run("plastimatch warp --input " + (out / "se/labels.nii.gz").string() + " --xf " +
-                  (out / "cmp/displacement_pullback_mm.mha").string() + " --output-img " + warped.string() +
-                  " --interpolation nn > /dev/null"),
-              0);
+    ASSERT_EQ(
+        run("plastimatch warp --input " + (out / "se/labels.nii.gz").string() + " --xf " +
+            (out / "cmp/displacement_pullback_mm.mha").string() + " --output-img " + warped.string() + " --interpolation nn > /dev/null"),
+        0);
     const auto pw = seg::read_labels(warped.string());
     const auto own = seg::read_labels((out / "cmp/deformed_start_labels.nii.gz").string());
     const auto truth = seg::read_labels((s / "inhale_labels.nii.gz").string());
     for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
       const double d_own = seg::dice(pw, l, own, l), d_end = seg::dice(pw, l, truth, l);
-      std::printf("plastimatch warp with the pull-back field, label %d: Dice %.4f against lungmps's deformed labels, %.4f against the end labels\n",
-                  l, d_own, d_end);
+      std::printf(
+          "plastimatch warp with the pull-back field, label %d: Dice %.4f against lungmps's deformed labels, %.4f against the end labels\n",
+          l, d_own, d_end);
       EXPECT_GE(d_own, 0.98);
       EXPECT_GE(d_end, 0.95);
     }
@@ -252,7 +253,10 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
     double diff = 0;
     std::size_t n = 0;
     for (std::size_t q = 0; q < mask.data.size(); ++q)
-      if (mask.data[q]) { diff += std::fabs(double(pct.data[q]) - double(oct.data[q])); ++n; }
+      if (mask.data[q]) {
+        diff += std::fabs(double(pct.data[q]) - double(oct.data[q]));
+        ++n;
+      }
     std::printf("plastimatch's warp of the start CT against lungmps's deformed start CT: mean |difference| %.2f HU over %zu voxels\n",
                 diff / double(n), n);
     EXPECT_GT(n, 100000u);
@@ -308,7 +312,8 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // zero), the last the end state's deformed labels, voxel for voxel.
   ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
                 " --start-labels " + (out / "se/labels.nii.gz").string() + " --end-labels " + (s / "inhale_labels.nii.gz").string() +
-                " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --frame-labels --frame-ct --frame-step 5 --out " + (out / "cmp4").string()),
+                " --start-ct " + (s / "exhale_ct.nii.gz").string() + " --frame-labels --frame-ct --frame-step 5 --out " +
+                (out / "cmp4").string()),
             0);
   {
     std::vector<fs::path> fl, fc;
@@ -360,7 +365,8 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // And per lung (the start labels carry two): nearly every point lies in one of them.
   const auto& bl = r["landmarks"]["analysis_by_label"];
   ASSERT_TRUE(bl.contains("right_lung") && bl.contains("left_lung")) << bl.dump();
-  const int nl = bl["right_lung"]["n"].get<int>() + bl["left_lung"]["n"].get<int>() + (bl.contains("tumor") ? bl["tumor"]["n"].get<int>() : 0);
+  const int nl =
+      bl["right_lung"]["n"].get<int>() + bl["left_lung"]["n"].get<int>() + (bl.contains("tumor") ? bl["tumor"]["n"].get<int>() : 0);
   EXPECT_LE(nl, an["n"].get<int>());
   EXPECT_GE(nl, int(0.95 * an["n"].get<int>()));
   for (const char* l : {"right_lung", "left_lung"}) EXPECT_LT(bl[l]["affine"]["true_motion_residual_mm"].get<double>(), 1.5) << l;
@@ -385,22 +391,25 @@ TEST(SimulateStage, SampleCtSurfaceDrivenAgainstTheTruth) {
   // volume the moved mesh encloses; vertices without a particle within the field's support counted.
   for (const char* l : {"right_lung", "left_lung"}) {
     const auto& lj = r["labels"][l];
-    std::printf("%s: surface distance mean %.2f p95 %.2f max %.2f mm; label map %.1f ml, moved mesh %.1f ml; %d of %d vertices unsupported\n", l,
-                lj["surface_distance_mm"]["mean"].get<double>(), lj["surface_distance_mm"]["p95"].get<double>(),
-                lj["surface_distance_mm"]["max"].get<double>(), lj["volume_simulated_ml"].get<double>(),
-                lj["volume_simulated_mesh_ml"].get<double>(), lj["unsupported_vertices"]["count"].get<int>(),
-                lj["unsupported_vertices"]["of"].get<int>());
+    std::printf(
+        "%s: surface distance mean %.2f p95 %.2f max %.2f mm; label map %.1f ml, moved mesh %.1f ml; %d of %d vertices unsupported\n", l,
+        lj["surface_distance_mm"]["mean"].get<double>(), lj["surface_distance_mm"]["p95"].get<double>(),
+        lj["surface_distance_mm"]["max"].get<double>(), lj["volume_simulated_ml"].get<double>(),
+        lj["volume_simulated_mesh_ml"].get<double>(), lj["unsupported_vertices"]["count"].get<int>(),
+        lj["unsupported_vertices"]["of"].get<int>());
     EXPECT_LT(lj["surface_distance_mm"]["p95"].get<double>(), 3.0) << l;
     EXPECT_LT(lj["surface_distance_mm"]["mean"].get<double>(), 1.0) << l;
     EXPECT_NEAR(lj["volume_simulated_ml"].get<double>() / lj["volume_simulated_mesh_ml"].get<double>(),
-                lj["volume_start_ml"].get<double>() / lj["volume_start_mesh_ml"].get<double>(), 0.01) << l;
+                lj["volume_start_ml"].get<double>() / lj["volume_start_mesh_ml"].get<double>(), 0.01)
+        << l;
     EXPECT_LT(lj["unsupported_vertices"]["count"].get<int>(), lj["unsupported_vertices"]["of"].get<int>() / 50) << l;
     EXPECT_EQ(lj["unsupported_vertices"]["beyond_50_mm"].get<int>(), 0) << l;
   }
   fs::create_directories(out / "decoy");
   test::write_file(out / "decoy/voxelize.json", R"({"stage": "voxelize", "wall_time_s": 99, "outputs": ["particles.vtu"], "inputs": []})");
   ASSERT_EQ(run(bin("lungmps-compare") + " --initial " + (out / "vox/particles.vtu").string() + " --sim " + (out / "sim").string() +
-                " --out " + (out / "cmp2").string()), 0);
+                " --out " + (out / "cmp2").string()),
+            0);
   const auto r2 = read_json(out / "cmp2/report.json");
   EXPECT_FALSE(r2["stage_wall_time_s"].contains("decoy")) << r2["stage_wall_time_s"].dump();
   EXPECT_EQ(r2["stage_wall_time_s"].size(), 4u) << r2["stage_wall_time_s"].dump();
@@ -440,9 +449,7 @@ TEST(SimulateStage, KillResumeLockAndDeterminism) {
   test::run("kill -9 $(cat " + c + ".pid) 2>/dev/null; sleep 0.3");
   ASSERT_TRUE(fs::exists(out / "c/checkpoint.bin"));
   const bool finished = fs::exists(out / "c/simulate.json");
-  if (!finished) {
-    ASSERT_EQ(test::run(common + " --threads 2 --out " + c + " --resume --force 2>/dev/null"), 0);
-  }
+  if (!finished) { ASSERT_EQ(test::run(common + " --threads 2 --out " + c + " --resume --force 2>/dev/null"), 0); }
   const auto A = read_points_vtu((out / "a/final.vtu").string()), A2 = read_points_vtu((out / "a2/final.vtu").string());
   const auto B = read_points_vtu((out / "b/final.vtu").string()), O = read_points_vtu((out / "one/final.vtu").string());
   const auto C = read_points_vtu((out / "c/final.vtu").string());
@@ -454,8 +461,8 @@ TEST(SimulateStage, KillResumeLockAndDeterminism) {
     EXPECT_EQ(A.x[i], C.x[i]);
     worst = std::max(worst, std::fabs(A.arrays.at("displacement_mm")[3 * i] - O.arrays.at("displacement_mm")[3 * i]));
   }
-  std::printf("stopped at 45 steps and resumed: same bits; kill/resume: %s; 1 vs 2 threads: max displacement difference %.2e mm\n", finished ? "finished before the kill" : "resumed",
-              worst);
+  std::printf("stopped at 45 steps and resumed: same bits; kill/resume: %s; 1 vs 2 threads: max displacement difference %.2e mm\n",
+              finished ? "finished before the kill" : "resumed", worst);
   EXPECT_LT(worst, 1e-6);
   fs::remove_all(out);
 }
@@ -492,8 +499,9 @@ TEST(SimulateStage, Learn2RegCase12EachLungsTranslationFromItsTargets) {
   const double right = split["results"]["labels"]["right_lung"]["volume_ml"], left = split["results"]["labels"]["left_lung"]["volume_ml"];
   EXPECT_NEAR(right + left, 4950, 60);  // data/README: expiration 4.95 L
   EXPECT_GT(right, left);
-  ASSERT_TRUE(surface_driven_chain(out, out / "exp/labels.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30", out / "insp/labels.nii.gz",
-                                   out / "insp/labels.nii.gz", d / "case_012.csv", " --landmarks-voxels", "surface_driven_centroid.json"));
+  ASSERT_TRUE(surface_driven_chain(out, out / "exp/labels.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30",
+                                   out / "insp/labels.nii.gz", out / "insp/labels.nii.gz", d / "case_012.csv", " --landmarks-voxels",
+                                   "surface_driven_centroid.json"));
   const auto r = read_json(out / "cmp/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"];
   std::printf("learn2reg case 12, each lung's SI translation from its targets: TRE %.2f mm at 7 mm, right %.0f ml, left %.0f ml\n", tre,
@@ -540,7 +548,6 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   fs::remove_all(out);
 }
 
-
 // DIR-Lab case 1 from its two CTs, as a user runs it (`make run CT= END_CT= LANDMARKS=` with no other
 // option): both phases segmented from their histograms, the CTs registered inside the lungs, the
 // lung surfaces driven by the registration's displacement, the interior by elasticity, scored
@@ -550,20 +557,20 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   LUNGMPS_REQUIRE_SHARED("dirlab-4dct-case1/case1_exhale_ct.nii.gz");
   const auto d = test::shared_data() / "dirlab-4dct-case1";
   const auto out = test::scratch("dirlab");
-  const std::string cmd = "cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" +
-                          test::bin_dir().string() + " THREADS=2 CT=" + (d / "case1_exhale_ct.nii.gz").string() +
-                          " END_CT=" + (d / "case1_inhale_ct.nii.gz").string() + " LANDMARKS=" +
-                          (d / "case1_landmarks_mm.csv").string() + " OUT=" + out.string() + " >" + (out / "make.txt").string() +
-                          " 2>&1";
+  const std::string cmd =
+      "cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" + test::bin_dir().string() +
+      " THREADS=2 CT=" + (d / "case1_exhale_ct.nii.gz").string() + " END_CT=" + (d / "case1_inhale_ct.nii.gz").string() +
+      " LANDMARKS=" + (d / "case1_landmarks_mm.csv").string() + " OUT=" + out.string() + " >" + (out / "make.txt").string() + " 2>&1";
   ASSERT_EQ(test::run(cmd), 0) << test::slurp(out / "make.txt");
   const auto r = read_json(out / "compare/report.json");
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   const auto reg = read_json(out / "register/register.json");
   const auto sim = read_json(out / "simulate/simulate.json");
-  std::printf("DIR-Lab case 1 registration-driven: TRE %.3f mm (no motion %.3f) over %d points; the field alone %.3f mm; "
-              "%d prescribed particles\n",
-              tre, base, r["landmarks"]["error_mm"]["n"].get<int>(), reg["results"]["landmarks"]["error_mm_mean"].get<double>(),
-              sim["results"]["prescribed_particles"].get<int>());
+  std::printf(
+      "DIR-Lab case 1 registration-driven: TRE %.3f mm (no motion %.3f) over %d points; the field alone %.3f mm; "
+      "%d prescribed particles\n",
+      tre, base, r["landmarks"]["error_mm"]["n"].get<int>(), reg["results"]["landmarks"]["error_mm_mean"].get<double>(),
+      sim["results"]["prescribed_particles"].get<int>());
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 150);
   EXPECT_NEAR(base, 4.16, 0.01);
   EXPECT_LE(tre, 1.2);
@@ -579,9 +586,10 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   // deformed_start_ct.nii.gz) correlates better with the inhale CT inside the inhale lungs than the
   // exhale CT does.
   const auto& cs = r["ct_similarity"];
-  std::printf("DIR-Lab case 1: exhale CT against inhale CT inside the inhale lungs: NCC %.3f -> %.3f deformed, mean |HU difference| %.1f -> %.1f\n",
-              cs["ncc_before"].get<double>(), cs["ncc_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>(),
-              cs["mean_abs_hu_difference_after"].get<double>());
+  std::printf(
+      "DIR-Lab case 1: exhale CT against inhale CT inside the inhale lungs: NCC %.3f -> %.3f deformed, mean |HU difference| %.1f -> %.1f\n",
+      cs["ncc_before"].get<double>(), cs["ncc_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>(),
+      cs["mean_abs_hu_difference_after"].get<double>());
   EXPECT_GT(cs["ncc_after"].get<double>(), cs["ncc_before"].get<double>() + 0.05);
   EXPECT_LT(cs["mean_abs_hu_difference_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>());
   fs::remove_all(out);
@@ -598,15 +606,15 @@ TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
     std::ofstream(scene) << R"({"schema_version": 1, "time": {"end_s": 0.2}, "materials": {"lung": {"labels": [1, 2, 4], )"
                          << R"("youngs_modulus_pa": 780, "poisson_ratio": 0.3, "density_kg_m3": 960}}, "loads": [)" << loads
                          << "], \"constraints\": [" << constraints << "]}";
-    const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
-                            scene.string() + " --max-steps 2 --force --out " + (out / "s").string() + " 2>" + (out / "err.txt").string();
+    const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " + scene.string() +
+                            " --max-steps 2 --force --out " + (out / "s").string() + " 2>" + (out / "err.txt").string();
     EXPECT_EQ(test::run(cmd), 0) << test::slurp(out / "err.txt");
     return test::slurp(out / "err.txt").find("is unbalanced") != std::string::npos;
   };
   EXPECT_TRUE(warns(R"({"type": "bottom_pressure", "pressure_pa": 20, "labels": [1, 2]})", ""));
   EXPECT_FALSE(warns(R"({"type": "surface_radial", "traction_pa": 20, "labels": [1, 2]})", ""));
-  EXPECT_FALSE(warns(R"({"type": "bottom_pressure", "pressure_pa": 20, "labels": [1, 2]})",
-                     R"({"type": "fixed", "labels": [1, 2], "top_mm": 10})"));
+  EXPECT_FALSE(
+      warns(R"({"type": "bottom_pressure", "pressure_pa": 20, "labels": [1, 2]})", R"({"type": "fixed", "labels": [1, 2], "top_mm": 10})"));
   fs::remove_all(out);
 }
 
@@ -621,10 +629,10 @@ TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
   ASSERT_NE(a, std::string::npos);
   scene.replace(a, b - a + 1, R"("integrator": {"type": "relax", "tolerance": 1e-12, "max_steps": 30})");
   std::ofstream(out / "relax.json") << scene;
-  const int rc = test::run(bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
-                           (out / "relax.json").string() + " --calibrate-to " +
-                           (test::source_dir() / "sample_ct/inhale_labels.nii.gz").string() + " --out " + (out / "s").string() +
-                           " 2>" + (out / "err.txt").string());
+  const int rc =
+      test::run(bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
+                (out / "relax.json").string() + " --calibrate-to " + (test::source_dir() / "sample_ct/inhale_labels.nii.gz").string() +
+                " --out " + (out / "s").string() + " 2>" + (out / "err.txt").string());
   EXPECT_EQ(rc, 3);
   EXPECT_NE(test::slurp(out / "err.txt").find("did not converge in 30 steps"), std::string::npos) << test::slurp(out / "err.txt");
   EXPECT_FALSE(fs::exists(out / "s/simulate.json"));

@@ -48,8 +48,8 @@ TEST(VoxelizeStage, Learn2RegMaskAt5And2mm) {
   for (double s : {5.0, 2.0}) {
     const auto j = run_voxelize(path, s, "vox-l2r");
     const auto& r = j["results"];
-    std::printf("learn2reg exp %.0f mm: %zu particles, volume ratio %.4f, wall %.2f s\n", s,
-                r["particles"].get<std::size_t>(), r["volume_ratio"].get<double>(), j["wall_time_s"].get<double>());
+    std::printf("learn2reg exp %.0f mm: %zu particles, volume ratio %.4f, wall %.2f s\n", s, r["particles"].get<std::size_t>(),
+                r["volume_ratio"].get<double>(), j["wall_time_s"].get<double>());
     EXPECT_NEAR(r["volume_ratio"].get<double>(), 1.0, 0.03);
     fs::remove_all(j["out"].get<std::string>());
   }
@@ -62,11 +62,10 @@ TEST(VoxelizeStage, BadInputIsRefusedWithoutOutput) {
   EXPECT_EQ(test::run(bin + " --labels " + lab + " --keep 7 --out " + out.string() + " 2>/dev/null"), 1);
   EXPECT_EQ(test::run(bin + " --labels " + lab + " --spacing-mm 1 --out " + out.string() + " 2>/dev/null"), 1);
   EXPECT_EQ(test::run(bin + " --labels " + lab + " --spacing-mm 0.2 --allow-upsample --out " + out.string() + " 2>/dev/null"), 1);
-  EXPECT_EQ(test::run(bin + " --labels " + (test::source_dir() / "sample_ct/exhale_ct.nii.gz").string() + " --out " +
-                      out.string() + " 2>/dev/null"), 2);
-  {
-    std::ofstream(out / "m.csv") << "name,x_mm,y_mm,z_mm\nS6,500,0,0\n";
-  }
+  EXPECT_EQ(test::run(bin + " --labels " + (test::source_dir() / "sample_ct/exhale_ct.nii.gz").string() + " --out " + out.string() +
+                      " 2>/dev/null"),
+            2);
+  { std::ofstream(out / "m.csv") << "name,x_mm,y_mm,z_mm\nS6,500,0,0\n"; }
   EXPECT_EQ(test::run(bin + " --labels " + lab + " --markers " + (out / "m.csv").string() + " --out " + out.string() + " 2>/dev/null"), 2);
   EXPECT_FALSE(fs::exists(out / "particles.vtu"));
   EXPECT_FALSE(fs::exists(out / "voxelize.json"));
@@ -85,13 +84,14 @@ TEST(VoxelizeStage, WarnsWhenLabelOneLiesOnThePatientsLeft) {
       for (int j = 1; j < ny - 1; ++j)
         for (int i = 1; i < nx - 1; ++i) {
           if (i == nx / 2 || i == nx / 2 - 1) continue;  // a gap between the two "lungs"
-          const bool low_x = i < nx / 2;  // smaller x: the patient's right
+          const bool low_x = i < nx / 2;                 // smaller x: the patient's right
           data[std::size_t(i + nx * (j + ny * k))] = char(low_x != swapped ? 1 : 2);
         }
     std::ofstream f(p, std::ios::binary);
     f << "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nOffset = -50 -20 -20\n"
-         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = " << nx << " " << ny << " " << nz
-      << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n" << data;
+         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = "
+      << nx << " " << ny << " " << nz << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+      << data;
   };
   for (bool swapped : {false, true}) {
     const auto p = out / (swapped ? "swapped.mha" : "usual.mha");
@@ -99,12 +99,11 @@ TEST(VoxelizeStage, WarnsWhenLabelOneLiesOnThePatientsLeft) {
     const auto o = out / (swapped ? "s" : "u");
     ASSERT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + p.string() + " --spacing-mm 5 --out " +
                         o.string() + " 2>" + (out / "err.txt").string()),
-              0) << test::slurp(out / "err.txt");
+              0)
+        << test::slurp(out / "err.txt");
     const auto err = test::slurp(out / "err.txt");
     EXPECT_EQ(err.find("lies on the patient's left") != std::string::npos, swapped) << err;
-    if (swapped) {
-      EXPECT_NE(err.find(p.string()), std::string::npos) << err;
-    }
+    if (swapped) { EXPECT_NE(err.find(p.string()), std::string::npos) << err; }
   }
   fs::remove_all(out);
 }
@@ -121,8 +120,9 @@ TEST(VoxelizeStage, ImageBorderOpenOrClosed) {
   {
     std::ofstream f(out / "box.mha", std::ios::binary);
     f << "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nOffset = 0 0 0\n"
-         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = " << nx << " " << ny << " " << nz
-      << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n" << data;
+         "TransformMatrix = 1 0 0 0 1 0 0 0 1\nElementSpacing = 5 5 5\nDimSize = "
+      << nx << " " << ny << " " << nz << "\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+      << data;
   }
   auto open_count = [&](const std::string& extra) {
     const auto o = out / ("o" + std::to_string(extra.size()));
@@ -131,7 +131,10 @@ TEST(VoxelizeStage, ImageBorderOpenOrClosed) {
               0);
     const auto ps = read_particles_vtu((o / "particles.vtu").string());
     std::size_t n = 0, surf = 0;
-    for (auto s : ps.surface) { n += s == 2; surf += s != 0; }
+    for (auto s : ps.surface) {
+      n += s == 2;
+      surf += s != 0;
+    }
     EXPECT_GT(surf, 0u);
     return n;
   };
@@ -154,8 +157,7 @@ TEST(VoxelizeStage, SuperiorAxisFollowsTheAnatomy) {
   const auto& g = labels.grid;
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i)
-        flipped.data[g.linear(i, j, k)] = labels.data[g.linear(i, j, g.size[2] - 1 - k)];
+      for (std::size_t i = 0; i < g.size[0]; ++i) flipped.data[g.linear(i, j, k)] = labels.data[g.linear(i, j, g.size[2] - 1 - k)];
   for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
     const auto c = seg::superior_cue(labels, l), f = seg::superior_cue(flipped, l);
     std::printf("label %d: top r %.3f bottom r %.3f; flipped %.3f %.3f\n", l, c.top_r, c.bottom_r, f.top_r, f.bottom_r);
@@ -170,7 +172,8 @@ TEST(VoxelizeStage, SuperiorAxisFollowsTheAnatomy) {
     const auto o = out / (flip ? "f" : "u");
     ASSERT_EQ(test::run((test::bin_dir() / "lungmps-voxelize").string() + " --labels " + in +
                         " --spacing-mm 10 --open superior --open-depth-mm 20 --out " + o.string() + " 2>" + (out / "err.txt").string()),
-              0) << test::slurp(out / "err.txt");
+              0)
+        << test::slurp(out / "err.txt");
     const auto err = test::slurp(out / "err.txt");
     EXPECT_EQ(err.find("the z axis looks flipped") != std::string::npos, flip) << err;
     const auto ps = read_particles_vtu((o / "particles.vtu").string());

@@ -66,9 +66,7 @@ TEST(CompareOps, ARigidShiftMovesLabelsAndCtByItsVoxels) {
     for (std::size_t j = 0; j < 40; ++j)
       for (std::size_t i = 0; i < 40; ++i) ct.at(i, j, k) = std::int16_t(10 * i);
   const auto moved = pull_ct_back(ct, back, back_defined);
-  for (std::size_t i = 13; i < 23; ++i) {
-    EXPECT_EQ(moved.at(i, 15, 15), std::int16_t(10 * (i - 3))) << i;
-  }
+  for (std::size_t i = 13; i < 23; ++i) { EXPECT_EQ(moved.at(i, 15, 15), std::int16_t(10 * (i - 3))) << i; }
   EXPECT_EQ(moved.at(2, 2, 2), ct.at(2, 2, 2));  // outside the field: unmoved
 }
 

@@ -10,9 +10,7 @@ namespace {
 std::string usage_message(const std::function<void()>& f) {
   try {
     f();
-  } catch (const UsageError& e) {
-    return e.what();
-  }
+  } catch (const UsageError& e) { return e.what(); }
   return "";
 }
 }  // namespace

@@ -65,7 +65,5 @@ TEST(FuzzEntries, RegressionInputsDoNotEscape) {
   std::printf("fuzz regressions replayed: %d\n", files);
   // Every folder under regressions/ is a known target.
   for (const auto& d : fs::directory_iterator(reg))
-    if (d.is_directory()) {
-      EXPECT_TRUE(fuzz::entries().count(d.path().filename().string())) << d.path();
-    }
+    if (d.is_directory()) { EXPECT_TRUE(fuzz::entries().count(d.path().filename().string())) << d.path(); }
 }

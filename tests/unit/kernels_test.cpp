@@ -70,9 +70,10 @@ TEST(PairLoop, VisitsEveryPairOnceRowByRow) {
 // refused with the known ones. Builds this CPU cannot run are skipped, and say so.
 TEST(PairKernels, EveryBuildGivesTheSameForces) {
   const auto ps = test::sphere(5, 5.0);
-  const auto scene = test::scene({{"schema_version", 1},
-                                  {"time", {{"end_s", 0.01}}},
-                                  {"materials", {{"lung", test::material(780, 0.3, 960)}, {"tumor", test::material(7800, 0.45, 960, 0, {4})}}}});
+  const auto scene =
+      test::scene({{"schema_version", 1},
+                   {"time", {{"end_s", 0.01}}},
+                   {"materials", {{"lung", test::material(780, 0.3, 960)}, {"tumor", test::material(7800, 0.45, 960, 0, {4})}}}});
   auto two = ps;
   for (std::size_t i = 0; i < two.size(); i += 3) two.label[i] = 4;  // two materials: the harmonic mean of mu
   solver::Simulation sim(two, scene);
@@ -120,19 +121,20 @@ TEST(PairKernels, EveryBuildGivesTheSameForces) {
   for (std::size_t k = 1; k < got.size(); ++k) {
     double df = 0, dt = 0;
     for (std::size_t i = 0; i < s.x.size(); ++i) {
-      df = std::max({df, std::fabs(got[k].fx[i] - got[0].fx[i]), std::fabs(got[k].fy[i] - got[0].fy[i]), std::fabs(got[k].fz[i] - got[0].fz[i])});
-      dt = std::max({dt, std::fabs(got[k].tx[i] - got[0].tx[i]), std::fabs(got[k].ty[i] - got[0].ty[i]), std::fabs(got[k].tz[i] - got[0].tz[i])});
+      df = std::max(
+          {df, std::fabs(got[k].fx[i] - got[0].fx[i]), std::fabs(got[k].fy[i] - got[0].fy[i]), std::fabs(got[k].fz[i] - got[0].fz[i])});
+      dt = std::max(
+          {dt, std::fabs(got[k].tx[i] - got[0].tx[i]), std::fabs(got[k].ty[i] - got[0].ty[i]), std::fabs(got[k].tz[i] - got[0].tz[i])});
     }
-    std::printf("pair kernels: %s against base: max force difference %.2e of %.2e, torque %.2e of %.2e\n", names[k].c_str(), df, fmax, dt, tmax);
+    std::printf("pair kernels: %s against base: max force difference %.2e of %.2e, torque %.2e of %.2e\n", names[k].c_str(), df, fmax, dt,
+                tmax);
     EXPECT_LT(df, 1e-11 * fmax);
     EXPECT_LT(dt, 1e-11 * tmax);
   }
   try {
     solver::set_pair_kernel_isa("sse9");
     FAIL() << "an unknown build was accepted";
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("auto, avx512, avx2, base"), std::string::npos) << e.what();
-  }
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("auto, avx512, avx2, base"), std::string::npos) << e.what(); }
 }
 
 // The viscosity CG's tolerance: 1e-3 by default for semi_implicit, written back with the effective
@@ -258,4 +260,3 @@ TEST(ThreadTuner, KeepsTheFasterTeamSizeAndProbesRarely) {
   EXPECT_EQ(single.threads(), 1);
   EXPECT_FALSE(single.enabled());
 }
-

@@ -35,9 +35,7 @@ TEST(LandmarkAnalysis, AffineFitRecoversAKnownMapAndRefusesAPlane) {
   try {
     fit_affine(flat, q, "points.csv");
     FAIL() << "a plane of points was fitted";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("points.csv"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("points.csv"), std::string::npos) << e.what(); }
   EXPECT_THROW(fit_affine({p[0], p[1], p[2]}, {q[0], q[1], q[2]}, "points.csv"), InputError);
 }
 

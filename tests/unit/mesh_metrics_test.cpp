@@ -54,7 +54,7 @@ TEST(MeshMetrics, CubeVolumeAndDistances) {
   ASSERT_EQ(d.size(), 5u);
   EXPECT_NEAR(d[0], 5.0, 1e-12);
   EXPECT_NEAR(d[1], 5.0, 1e-12);
-  EXPECT_NEAR(d[2], std::sqrt(25.0 + 16.0), 1e-12);  // to the edge x = y = 10
+  EXPECT_NEAR(d[2], std::sqrt(25.0 + 16.0), 1e-12);        // to the edge x = y = 10
   EXPECT_NEAR(d[3], std::sqrt(9.0 + 16.0 + 16.0), 1e-12);  // to the corner (10, 10, 10)
   EXPECT_NEAR(d[4], 0.0, 1e-12);
 }
@@ -66,7 +66,11 @@ TEST(MeshMetrics, ConcentricSpheres) {
   EXPECT_NEAR(mesh_volume_ml(a), 4.0 / 3 * pi * 8000 / 1000, 0.03 * 4.0 / 3 * pi * 8);
   const auto d = distance_to_mesh(a, b);
   double mean = 0, lo = 1e300, hi = 0;
-  for (double x : d) { mean += x / double(d.size()); lo = std::min(lo, x); hi = std::max(hi, x); }
+  for (double x : d) {
+    mean += x / double(d.size());
+    lo = std::min(lo, x);
+    hi = std::max(hi, x);
+  }
   std::printf("sphere 20 mm to sphere 23 mm: %zu vertices, distance mean %.3f mm (%.3f to %.3f)\n", d.size(), mean, lo, hi);
   EXPECT_NEAR(mean, 3.0, 0.25);
   EXPECT_GT(lo, 2.3);

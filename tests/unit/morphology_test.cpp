@@ -181,7 +181,5 @@ TEST(SplitLungLabel, TwoBodiesBecomeRightAndLeft) {
   try {
     split_lung_label(one, "one.nii.gz");
     ADD_FAILURE();
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("one.nii.gz: label 1 is one body"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("one.nii.gz: label 1 is one body"), std::string::npos) << e.what(); }
 }

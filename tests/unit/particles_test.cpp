@@ -62,9 +62,7 @@ TEST(Neighbours, SymmetricSortedNoDuplicatesAndEdgesFound) {
       const auto j = nl.index[q];
       EXPECT_NE(j, i);
       EXPECT_TRUE(seen.insert(j).second) << "duplicate";
-      if (q > nl.start[i]) {
-        EXPECT_LT(nl.index[q - 1], j);
-      }
+      if (q > nl.start[i]) { EXPECT_LT(nl.index[q - 1], j); }
       // symmetric: i is in j's list
       bool found = false;
       for (auto r = nl.start[j]; r < nl.start[j + 1]; ++r) found |= nl.index[r] == i;
@@ -253,18 +251,14 @@ TEST(Voxelize, OpenSidesAndTheImageEdge) {
   // The two x ends (6 x 6 particles each) are open; the four other faces are surface.
   EXPECT_EQ(count(a, kOpenSurface), 72u);
   for (std::size_t i = 0; i < a.size(); ++i) {
-    if (a.surface[i] == kOpenSurface) {
-      EXPECT_TRUE(a.x[i] < 2 || a.x[i] > 17) << a.x[i];
-    }
+    if (a.surface[i] == kOpenSurface) { EXPECT_TRUE(a.x[i] < 2 || a.x[i] > 17) << a.x[i]; }
   }
   // Superior (+z) named open too: its top layer joins them (8 x 6 more between the x ends).
   opt.open = {{0, 0, 1}};
   const auto b = voxelize(v, opt, nullptr);
   EXPECT_EQ(count(b, kOpenSurface), 72u + 48u);
   for (std::size_t i = 0; i < b.size(); ++i) {
-    if (b.surface[i] == kOpenSurface && b.x[i] > 2 && b.x[i] < 17) {
-      EXPECT_GT(b.z[i], 13.0);
-    }
+    if (b.surface[i] == kOpenSurface && b.x[i] > 2 && b.x[i] < 17) { EXPECT_GT(b.z[i], 13.0); }
   }
 }
 
@@ -276,7 +270,7 @@ TEST(Voxelize, DropThinRemovesSheetsLinesAndLonePointsOnly) {
   auto v = box_labels({20, 12, 12}, {2, 2, 2}, {8, 8, 8});
   for (std::size_t k = 8; k < 11; ++k)
     for (std::size_t j = 2; j < 8; ++j) v.at(4, j, k) = 1;  // the fin: one site thick in x
-  for (std::size_t i = 8; i < 11; ++i) v.at(i, 4, 4) = 1;    // the line
+  for (std::size_t i = 8; i < 11; ++i) v.at(i, 4, 4) = 1;   // the line
   v.at(16, 9, 9) = 1;                                       // the lone point
   VoxelizeOptions opt;
   opt.spacing_mm = 1;

@@ -50,9 +50,7 @@ TEST(Csv, PointPairsRoundTripAndErrors) {
   try {
     read_points_csv((dir / "bad.csv").string());
     FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.csv:2"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("bad.csv:2"), std::string::npos) << e.what(); }
   fs::remove_all(dir);
 }
 
@@ -65,13 +63,14 @@ TEST(StageOptions, TypedCheckedRecordedAndRepeatedFromTheParamsFile) {
   StageDef def;
   def.name = "probe";
   def.options = {StageOption::number("size-mm", "S", "a size", 5, Range::positive()),
-                 StageOption::integer("count", "N", "a count", 3, 1, 10),
-                 StageOption::numbers("at", "X,Y,Z", "a point", 3, Range::any()),
-                 StageOption::choice("rule", "R", "a rule", "centre", {"centre", "majority"}),
-                 StageOption::flag("loud", "say more")};
+                 StageOption::integer("count", "N", "a count", 3, 1, 10), StageOption::numbers("at", "X,Y,Z", "a point", 3, Range::any()),
+                 StageOption::choice("rule", "R", "a rule", "centre", {"centre", "majority"}), StageOption::flag("loud", "say more")};
   nlohmann::json seen;
   def.run = [&](StageContext& ctx) {
-    seen = {{"size", ctx.number("size-mm")}, {"count", ctx.integer("count")}, {"rule", ctx.text("rule")}, {"loud", ctx.has("loud")},
+    seen = {{"size", ctx.number("size-mm")},
+            {"count", ctx.integer("count")},
+            {"rule", ctx.text("rule")},
+            {"loud", ctx.has("loud")},
             {"at", ctx.has("at") ? nlohmann::json(ctx.numbers("at")) : nlohmann::json(nullptr)}};
   };
   auto call = [&](std::vector<std::string> a) {
@@ -88,15 +87,16 @@ TEST(StageOptions, TypedCheckedRecordedAndRepeatedFromTheParamsFile) {
   EXPECT_EQ(seen["at"], nlohmann::json({1.0, 2.0, 3.0}));
   EXPECT_EQ(seen["loud"], true);
   const auto params = nlohmann::json::parse(lungmps::test::slurp(out / "a/probe.params.json"));
-  EXPECT_EQ(params["options"], nlohmann::json({{"size-mm", 7.5}, {"count", 3}, {"at", {1.0, 2.0, 3.0}}, {"rule", "centre"}, {"loud", true}}));
+  EXPECT_EQ(params["options"],
+            nlohmann::json({{"size-mm", 7.5}, {"count", 3}, {"at", {1.0, 2.0, 3.0}}, {"rule", "centre"}, {"loud", true}}));
   // Given back: the same options; the command line overrides one of them.
   ASSERT_EQ(call({"--params", (out / "a/probe.params.json").string(), "--count", "4", "--out", d2}), 0);
   EXPECT_EQ(seen["size"], 7.5);
   EXPECT_EQ(seen["count"], 4);
   EXPECT_EQ(seen["loud"], true);
   // Refused before the body runs, with exit code 1 (usage).
-  for (const auto& bad : std::vector<std::vector<std::string>>{{"--size-mm", "-1"}, {"--size-mm", "five"}, {"--count", "2.5"}, {"--count", "11"},
-                                                              {"--at", "1,2"}, {"--rule", "mean"}}) {
+  for (const auto& bad : std::vector<std::vector<std::string>>{
+           {"--size-mm", "-1"}, {"--size-mm", "five"}, {"--count", "2.5"}, {"--count", "11"}, {"--at", "1,2"}, {"--rule", "mean"}}) {
     auto a = bad;
     a.push_back("--out");
     a.push_back((out / "bad").string());

@@ -87,9 +87,7 @@ TEST(Registry, EveryEntryIsBuiltByItsNameFromItsOwnKeys) {
     try {
       test::scene(j);
       ADD_FAILURE() << e.name << " took lr_mm";
-    } catch (const UsageError& err) {
-      EXPECT_NE(std::string(err.what()).find("lr_mm"), std::string::npos) << err.what();
-    }
+    } catch (const UsageError& err) { EXPECT_NE(std::string(err.what()).find("lr_mm"), std::string::npos) << err.what(); }
   }
   for (const auto& e : constraints()) {
     auto j = base();
@@ -111,7 +109,8 @@ TEST(Registry, EveryEntryIsBuiltByItsNameFromItsOwnKeys) {
     j["initial"] = json::array({ic});
     Simulation sim(ps, test::scene(j));
     double v2 = 0;
-    for (std::size_t i = 0; i < sim.model().n; ++i) v2 += std::pow(sim.state().vx[i], 2) + std::pow(sim.state().vy[i], 2) + std::pow(sim.state().vz[i], 2);
+    for (std::size_t i = 0; i < sim.model().n; ++i)
+      v2 += std::pow(sim.state().vx[i], 2) + std::pow(sim.state().vy[i], 2) + std::pow(sim.state().vz[i], 2);
     EXPECT_GT(v2, 0) << e.name;
     EXPECT_NE(table.find("`" + e.name + "`"), std::string::npos) << e.name;
     j["initial"][0]["traction_pa"] = 2;
@@ -143,8 +142,9 @@ TEST(BodyForce, ABarStretchesUnderItsOwnWeight) {
   j["materials"]["lung"] = test::material(E, 0.0, rho);
   j["integrator"] = {{"type", "relax"}, {"tolerance", 1e-9}};
   j["loads"] = json::array({{{"type", "body_force"}, {"acceleration_m_s2", {g, 0, 0}}, {"profile", "constant"}}});
-  j["constraints"] = json::array({{{"type", "fixed"}, {"components", "yz"}},
-                                  {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {0, -1e3, -1e3}}, {"box_max_mm", {dl, 1e3, 1e3}}}});
+  j["constraints"] =
+      json::array({{{"type", "fixed"}, {"components", "yz"}},
+                   {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {0, -1e3, -1e3}}, {"box_max_mm", {dl, 1e3, 1e3}}}});
   Simulation sim(ps, test::scene(j));
   while (!sim.relax_converged() && sim.state().step < 200000) sim.step();
   ASSERT_TRUE(sim.relax_converged());
@@ -153,7 +153,10 @@ TEST(BodyForce, ABarStretchesUnderItsOwnWeight) {
     double u = 0;
     int c = 0;
     for (std::size_t i = 0; i < m.n; ++i)
-      if (std::fabs(m.X[i] * 1e3 - (k + 0.5) * dl) < 0.1 * dl) { u += sim.state().x[i] - m.X[i]; ++c; }
+      if (std::fabs(m.X[i] * 1e3 - (k + 0.5) * dl) < 0.1 * dl) {
+        u += sim.state().x[i] - m.X[i];
+        ++c;
+      }
     return u / c;
   };
   const int k1 = 5, k2 = 15;
@@ -289,9 +292,7 @@ TEST(Profile, CsvFileIsReadAndInterpolated) {
   try {
     test::scene(j);
     ADD_FAILURE();
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("times must increase"), std::string::npos) << e.what();
-  }
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("times must increase"), std::string::npos) << e.what(); }
 }
 
 // The README's table of parts is the registry's (`lungmps-simulate --parts`): every row of it
@@ -326,7 +327,8 @@ TEST(Initial, VelocityRotationAndBendingMode) {
     const auto& s = sim.state();
     double worst = 0;
     for (std::size_t i = 0; i < m.n; ++i)
-      worst = std::max({worst, std::fabs(s.x[i] - m.X[i] - 1e-3 * s.t), std::fabs(s.z[i] - m.Z[i] + 2e-3 * s.t), std::fabs(s.y[i] - m.Y[i])});
+      worst =
+          std::max({worst, std::fabs(s.x[i] - m.X[i] - 1e-3 * s.t), std::fabs(s.z[i] - m.Z[i] + 2e-3 * s.t), std::fabs(s.y[i] - m.Y[i])});
     EXPECT_LT(worst, 1e-12) << "a uniform velocity is a rigid translation";
   }
   {
@@ -349,7 +351,8 @@ TEST(Initial, VelocityRotationAndBendingMode) {
   {
     const double L = 30;  // mm: the block's length along x (6 cells of 5 mm)
     auto j = base();
-    j["initial"] = json::array({{{"type", "bending_mode"}, {"axis", "x"}, {"direction", "z"}, {"length_mm", L}, {"end_velocity_m_s", 1e-3}}});
+    j["initial"] =
+        json::array({{{"type", "bending_mode"}, {"axis", "x"}, {"direction", "z"}, {"length_mm", L}, {"end_velocity_m_s", 1e-3}}});
     j["constraints"] = json::array({{{"type", "fixed"}, {"components", "z"}, {"box_min_mm", {0, 0, 0}}, {"box_max_mm", {5, 5, 5}}}});
     Simulation sim(ps, test::scene(j));
     const auto& m = sim.model();
@@ -385,8 +388,10 @@ TEST(CentroidPath, TheLabelsCentroidFollowsItsTargetsShift) {
   for (std::size_t i = 0; i < ps.size(); ++i) ps.x[i] -= 15, ps.y[i] -= 15, ps.z[i] -= 15;
   TargetSurfaces t;
   t.labels = {1};
-  t.start_sdf_mm.push_back(test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + z * z) - 20; }));
-  t.sdf_mm.push_back(test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + (z - 5) * (z - 5)) - 20; }));
+  t.start_sdf_mm.push_back(
+      test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + z * z) - 20; }));
+  t.sdf_mm.push_back(
+      test::sampled_field(41, 2.0, -40.0, [](double x, double y, double z) { return std::sqrt(x * x + y * y + (z - 5) * (z - 5)) - 20; }));
   auto j = base(0.3);
   j["constraints"] = json::array({{{"type", "centroid_path"}, {"components", "z"}, {"profile", "smoothstep"}, {"ramp_s", 0.2}}});
   Simulation sim(ps, test::scene(j), &t);
@@ -405,7 +410,8 @@ TEST(CentroidPath, TheLabelsCentroidFollowsItsTargetsShift) {
   EXPECT_NEAR(units::si_to_mm(d[2] / mass), 5.0, 1e-6);
   EXPECT_LT(std::fabs(units::si_to_mm(d[0] / mass)) + std::fabs(units::si_to_mm(d[1] / mass)), 1e-9);
   const auto e = sim.energies();
-  EXPECT_NEAR(e.external_work + e.constraint_work, e.kinetic + e.strain + e.dissipated, 1e-3 * std::max(1e-12, std::fabs(e.constraint_work)));
+  EXPECT_NEAR(e.external_work + e.constraint_work, e.kinetic + e.strain + e.dissipated,
+              1e-3 * std::max(1e-12, std::fabs(e.constraint_work)));
 }
 
 // Every constraint can select the surface only: fixed with surface_only holds the block's surface

@@ -21,15 +21,11 @@ using namespace lungmps::solver;
 using nlohmann::json;
 
 namespace {
-json base() {
-  return {{"schema_version", 1}, {"time", {{"end_s", 0.01}}}, {"materials", {{"lung", test::material(780, 0.46, 960)}}}};
-}
+json base() { return {{"schema_version", 1}, {"time", {{"end_s", 0.01}}}, {"materials", {{"lung", test::material(780, 0.46, 960)}}}}; }
 std::string usage_error(const json& j) {
   try {
     read_scene(j, "scene.json", ".");
-  } catch (const UsageError& e) {
-    return e.what();
-  }
+  } catch (const UsageError& e) { return e.what(); }
   return "";
 }
 }  // namespace
@@ -61,20 +57,19 @@ TEST(Scene, SurfaceDrivenScenesParse) {
   auto load = [](const nlohmann::json& extra) {
     nlohmann::json l = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}};
     l.update(extra);
-    return nlohmann::json{{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}, {"loads", {l}}};
+    return nlohmann::json{
+        {"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}, {"loads", {l}}};
   };
   auto error_of = [](const nlohmann::json& j) {
     try {
       test::scene(j);
-    } catch (const std::exception& e) {
-      return std::string(e.what());
-    }
+    } catch (const std::exception& e) { return std::string(e.what()); }
     return std::string();
   };
   EXPECT_NE(error_of(load({{"morph", "sideways"}})).find("morph"), std::string::npos);
   EXPECT_NE(error_of(load({{"support_exponent", 5}})).find("support_exponent"), std::string::npos);
   EXPECT_EQ(error_of(load({{"morph", "displacement"}, {"support_exponent", 2}})), "");
-  EXPECT_NE(error_of(load({{"relief_ratio", 1.0}})).find("relief_ratio"), std::string::npos);   // [0, 1)
+  EXPECT_NE(error_of(load({{"relief_ratio", 1.0}})).find("relief_ratio"), std::string::npos);  // [0, 1)
   EXPECT_NE(error_of(load({{"relief_ratio", -0.1}})).find("relief_ratio"), std::string::npos);
   EXPECT_EQ(error_of(load({{"relief_ratio", 0.8}})), "");
   auto mat = nlohmann::json{{"schema_version", 1}, {"time", {{"end_s", 1}}}, {"materials", {{"lung", test::material(780, 0.3, 960)}}}};
@@ -119,9 +114,7 @@ TEST(Model, NoPairsBetweenTheTwoLungs) {
   for (std::size_t i = 0; i < two.n; ++i)
     for (auto q = two.pairs.start[i]; q < two.pairs.start[i + 1]; ++q) {
       EXPECT_GT(two.pairs.index[q], i);
-      if (q > two.pairs.start[i]) {
-        EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]);
-      }
+      if (q > two.pairs.start[i]) { EXPECT_GT(two.pairs.index[q], two.pairs.index[q - 1]); }
     }
 }
 
@@ -158,10 +151,12 @@ TEST(Simulation, RegionTopFollowsTheSuperiorAxis) {
 // the particles' HU the scene is refused naming the key and the voxelize option.
 TEST(Simulation, MaterialFromTheCtFollowsTheTissueFraction) {
   auto ps = test::block(4, 4, 4, 5.0);
-  nlohmann::json j = {{"schema_version", 1},
-                      {"time", {{"end_s", 0.1}}},
-                      {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3},
-                                               {"density_kg_m3", 960}, {"ct_stiffness_exponent", 2}}}}}};
+  nlohmann::json j = {
+      {"schema_version", 1},
+      {"time", {{"end_s", 0.1}}},
+      {"materials",
+       {{"lung",
+         {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3}, {"density_kg_m3", 960}, {"ct_stiffness_exponent", 2}}}}}};
   try {
     Simulation bad(ps, test::scene(j));
     ADD_FAILURE() << "no HU, no error";
@@ -188,7 +183,7 @@ TEST(Simulation, MaterialFromTheCtFollowsTheTissueFraction) {
   }
   std::printf("E from the CT: worst relative error %.3f, density %.3f over %zu particles in %zu bands\n", worst_e, worst_rho, m.n,
               m.materials.size() - 1);
-  EXPECT_LT(worst_e, 0.051);    // one band is 5 % in f: E within 1.025^2 - 1
+  EXPECT_LT(worst_e, 0.051);  // one band is 5 % in f: E within 1.025^2 - 1
   EXPECT_LT(worst_rho, 0.026);
   EXPECT_GT(m.materials.size(), 20u);
 }
@@ -198,11 +193,12 @@ TEST(Simulation, MaterialFromTheCtFollowsTheTissueFraction) {
 // step and 2 g dt in the next after the load is doubled (it gained 1.5 g dt with the stale force).
 TEST(Simulation, LoadScaleRefreshesTheVerletForces) {
   const auto ps = test::block(3, 3, 3, 5.0);
-  nlohmann::json j = {{"schema_version", 1},
-                      {"integrator", {{"type", "velocity_verlet"}, {"dt_s", 1e-3}}},
-                      {"time", {{"end_s", 1}}},
-                      {"materials", {{"lung", test::material(780, 0.3, 960)}}},
-                      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -2.0}}, {"profile", "constant"}}})}};
+  nlohmann::json j = {
+      {"schema_version", 1},
+      {"integrator", {{"type", "velocity_verlet"}, {"dt_s", 1e-3}}},
+      {"time", {{"end_s", 1}}},
+      {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -2.0}}, {"profile", "constant"}}})}};
   Simulation sim(ps, test::scene(j));
   sim.step();
   const double v1 = sim.state().vz[13];
@@ -283,9 +279,7 @@ TEST(Scene, EveryParticleLabelNeedsAMaterial) {
   try {
     Simulation sim(ps, read_scene(base(), "scene.json", "."));
     FAIL();
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("label 4"), std::string::npos) << e.what();
-  }
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("label 4"), std::string::npos) << e.what(); }
 }
 
 TEST(Scene, ProfilesRampAsDeclared) {
@@ -334,11 +328,12 @@ TEST(Simulation, SameBitsOnAnyTeamSize) {
   const int before = omp_get_max_threads();
   omp_set_num_threads(2);
   const auto ps = test::block(14, 12, 10, 5.0);
-  nlohmann::json j = {{"schema_version", 1},
-                      {"integrator", {{"type", "semi_implicit"}}},
-                      {"time", {{"end_s", 1}}},
-                      {"materials", {{"lung", test::material(780, 0.46, 960, 0.013)}}},
-                      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0.5, -1.0, -9.81}}, {"profile", "constant"}}})}};
+  nlohmann::json j = {
+      {"schema_version", 1},
+      {"integrator", {{"type", "semi_implicit"}}},
+      {"time", {{"end_s", 1}}},
+      {"materials", {{"lung", test::material(780, 0.46, 960, 0.013)}}},
+      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0.5, -1.0, -9.81}}, {"profile", "constant"}}})}};
   std::vector<double> xs[2];
   double energy[2];
   for (int t : {1, 2}) {

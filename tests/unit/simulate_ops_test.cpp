@@ -38,8 +38,9 @@ LabelVolume box_map(const std::array<double, 3>& lo, const std::array<double, 3>
 json scene_json() {
   return {{"schema_version", 1},
           {"time", {{"end_s", 0.2}}},
-          {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3}, {"density_kg_m3", 960},
-                                   {"viscosity_m2_s", 0.013}}}}},
+          {"materials",
+           {{"lung",
+             {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3}, {"density_kg_m3", 960}, {"viscosity_m2_s", 0.013}}}}},
           {"loads", json::array({{{"type", "surface_radial"}, {"traction_pa", 20}, {"profile", "linear"}, {"ramp_s", 0.2}}})},
           {"output", {{"frame_interval_s", 0.05}, {"marker_interval_s", 0.01}}}};
 }
@@ -77,15 +78,11 @@ TEST(TargetFields, ABlockAndItsLongerEndMap) {
   try {
     build_target_surfaces(ps, pulled, bad, [](const std::string&) {});
     ADD_FAILURE();
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("start.nii.gz"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("start.nii.gz"), std::string::npos) << e.what(); }
   try {
     build_target_surfaces(ps, std::vector<bool>(256, false), maps, [](const std::string&) {});
     ADD_FAILURE();
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("end.nii.gz"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("end.nii.gz"), std::string::npos) << e.what(); }
 }
 
 // The calibration finds the load scale whose SI gain matches the end map's: a block stretched
@@ -148,9 +145,9 @@ TEST(RunDriver, FramesSamplesAndAResumedRunAreTheSame) {
   std::vector<std::string> fb;
   std::string pb;
   RunDriver db(b, ps, rb, hooks_for(fb, pb, [&] {
-    bytes = b.save();
-    record = rb.to_json().dump();
-  }));
+                 bytes = b.save();
+                 record = rb.to_json().dump();
+               }));
   ASSERT_FALSE(db.run(7));
   solver::Simulation c(ps, scene);
   c.load(bytes);

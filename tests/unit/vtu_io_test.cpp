@@ -57,8 +57,7 @@ TEST(VtuIo, VtkReaderSeesNamedArraysAndVertexCells) {
   // read_points_vtu goes through vtkXMLUnstructuredGridReader and returns every array as doubles.
   const auto d = read_points_vtu((dir / "p.vtu").string());
   ASSERT_EQ(d.x.size(), ps.size());
-  for (const char* name : {"id", "label", "volume_mm3", "surface", "normal", "depth_mm"})
-    EXPECT_TRUE(d.arrays.count(name)) << name;
+  for (const char* name : {"id", "label", "volume_mm3", "surface", "normal", "depth_mm"}) EXPECT_TRUE(d.arrays.count(name)) << name;
   EXPECT_EQ(d.components.at("normal"), 3);
   EXPECT_DOUBLE_EQ(d.field.at("spacing_mm"), 2.0);
   for (std::size_t i = 0; i < ps.size(); ++i) EXPECT_DOUBLE_EQ(d.arrays.at("label")[i], ps.label[i]);
@@ -73,9 +72,7 @@ TEST(VtuIo, MissingArraysTruncatedAndNanFilesAreRejected) {
   try {
     read_particles_vtu((dir / "bare.vtu").string());
     FAIL();
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("'id' is missing"), std::string::npos) << e.what();
-  }
+  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("'id' is missing"), std::string::npos) << e.what(); }
   // Truncated file.
   write_particles_vtu((dir / "p.vtu").string(), ps);
   const auto sz = std::filesystem::file_size(dir / "p.vtu");

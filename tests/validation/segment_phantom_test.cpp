@@ -30,10 +30,9 @@ Scores segment_and_score(Phase phase, bool with_seed) {
     seed = t;
   }
   const auto r = segment_thorax(c.ct, SegmentParams{}, seed, nullptr, [](const std::string&) {});
-  Scores s{dice(r.labels, 1, c.labels, 1), dice(r.labels, 2, c.labels, 2), dice(r.labels, 4, c.labels, 4),
-           dice(r.labels, 3, c.labels, 3)};
-  std::printf("phase %s seed %d: Dice right %.4f left %.4f tumor %.4f airway %.4f\n",
-              phase == Phase::exhale ? "exhale" : "inhale", int(with_seed), s.right, s.left, s.tumor, s.airway);
+  Scores s{dice(r.labels, 1, c.labels, 1), dice(r.labels, 2, c.labels, 2), dice(r.labels, 4, c.labels, 4), dice(r.labels, 3, c.labels, 3)};
+  std::printf("phase %s seed %d: Dice right %.4f left %.4f tumor %.4f airway %.4f\n", phase == Phase::exhale ? "exhale" : "inhale",
+              int(with_seed), s.right, s.left, s.tumor, s.airway);
   return s;
 }
 

@@ -131,9 +131,10 @@ TEST(SolverValidation, FreeBarFirstPeriodAgainstCalculix) {
   ASSERT_GT(T3d, 0.4) << "tests/validation/reference/free_bar_calculix.txt: no period_s line";
   const auto c = verify::free_bar("tl_cell", 5);
   const auto m = verify::free_bar("mps_song", 5);
-  std::printf("free-free bar, 5 across: tl_cell T = %.5f s (%+.2f %% against CalculiX %.5f s, %+.2f %% against Euler-Bernoulli), "
-              "mps_song %.5f s (%+.2f %%); %ld steps\n",
-              c.period_s, 100 * (c.period_s / T3d - 1), T3d, 100 * c.error, m.period_s, 100 * (m.period_s / T3d - 1), c.steps);
+  std::printf(
+      "free-free bar, 5 across: tl_cell T = %.5f s (%+.2f %% against CalculiX %.5f s, %+.2f %% against Euler-Bernoulli), "
+      "mps_song %.5f s (%+.2f %%); %ld steps\n",
+      c.period_s, 100 * (c.period_s / T3d - 1), T3d, 100 * c.error, m.period_s, 100 * (m.period_s / T3d - 1), c.steps);
   EXPECT_NEAR(c.period_s / T3d, 1.0, 0.01);
   EXPECT_GT(m.period_s / T3d, 1.1);
 }
@@ -202,8 +203,8 @@ TEST(SolverValidation, LameSphereUnderRadialTraction) {
       ++cnt;
     }
     const double err = sum / cnt / expect - 1;
-    std::printf("Lame sphere %s: interior mean u_r/r error %+.4f %%, pointwise max %.3f %%, %ld steps\n", f.c_str(), 100 * err,
-                100 * worst, sim.state().step);
+    std::printf("Lame sphere %s: interior mean u_r/r error %+.4f %%, pointwise max %.3f %%, %ld steps\n", f.c_str(), 100 * err, 100 * worst,
+                sim.state().step);
     EXPECT_LT(std::fabs(err), f == "tl_corrected" ? 0.005 : 0.03) << f;
   }
 }
@@ -217,8 +218,8 @@ TEST(SolverValidation, UniaxialBarStatic) {
   for (std::string f : {"tl_corrected", "mps_song"}) {
     const auto r = verify::uniaxial_bar(f, 9);
     ASSERT_TRUE(r.converged) << f;
-    std::printf("bar %s: axial error %+.3f %%, lateral error %+.3f %%, %ld steps\n", f.c_str(), 100 * r.axial_error,
-                100 * r.lateral_error, r.steps);
+    std::printf("bar %s: axial error %+.3f %%, lateral error %+.3f %%, %ld steps\n", f.c_str(), 100 * r.axial_error, 100 * r.lateral_error,
+                r.steps);
     // The issue: 0.5 % / 2 % (tl_corrected), 5 % / 5 % (mps_song). mps_song's lateral contraction,
     // measured between the outermost particle rows of the middle section, is +10.5 % at 9
     // particles across (its free lateral faces are softer: n < n0 there, solver.md 7a) and falls with
@@ -252,15 +253,16 @@ TEST(SolverValidation, KelvinVoigtCreepCaseA) {
   const double xm = 20.5 * dl;
   const double M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu));
   const double tau = eta / M;
-  json j = {{"schema_version", 1},
-            {"formulation", {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}}},
-            {"integrator", {{"type", "semi_implicit"}}},
-            {"time", {{"end_s", 5 * tau}}},
-            {"materials", {{"lung", test::material(E, nu, rho, eta / rho)}}},
-            {"loads", end_tractions(sigma, dl, nx, true)},
-            {"constraints", json::array({{{"type", "fixed"}, {"components", "yz"}},
-                                         {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.1, -1, -1}},
-                                          {"box_max_mm", {xm + 0.1, 1e3, 1e3}}}})}};
+  json j = {
+      {"schema_version", 1},
+      {"formulation", {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0}}},
+      {"integrator", {{"type", "semi_implicit"}}},
+      {"time", {{"end_s", 5 * tau}}},
+      {"materials", {{"lung", test::material(E, nu, rho, eta / rho)}}},
+      {"loads", end_tractions(sigma, dl, nx, true)},
+      {"constraints",
+       json::array({{{"type", "fixed"}, {"components", "yz"}},
+                    {{"type", "fixed"}, {"components", "x"}, {"box_min_mm", {xm - 0.1, -1, -1}}, {"box_max_mm", {xm + 0.1, 1e3, 1e3}}}})}};
   Simulation sim(ps, test::scene(j));
   const double L = 20 * dl * 1e-3, us = sigma * L / M;
   double worst = 0;
@@ -306,8 +308,14 @@ TEST(SolverValidation, EnergyConservedWithoutViscosity) {
       const auto e = sim.energies();
       const double E = e.kinetic + e.strain;
       excursion = std::max(excursion, std::fabs(E - e0) / e0);
-      if (s.t < T) { first += E; ++nf; }
-      if (s.t > 3 * T) { last += E; ++nl; }
+      if (s.t < T) {
+        first += E;
+        ++nf;
+      }
+      if (s.t > 3 * T) {
+        last += E;
+        ++nl;
+      }
     }
     const double drift = std::fabs(last / nl - first / nf) / e0;
     std::printf("energy %s: drift %.2e, largest excursion %.2e, over %ld steps\n", f.c_str(), drift, excursion, s.step);
@@ -355,12 +363,14 @@ TEST(SolverValidation, TargetSurfacePullsASphereToALargerOne) {
   for (std::size_t i = 0; i < m.n; ++i) {
     if (!ps.surface[i]) continue;
     const double r0 = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
-    const double r1 = std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
+    const double r1 =
+        std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
     before += std::fabs(r0 - Rt) * 1e3;
     after += std::fabs(r1 - Rt) * 1e3;
     ++n;
   }
-  std::printf("target surface: mean distance of the surface particles to the target %.3f mm before, %.3f mm after\n", before / n, after / n);
+  std::printf("target surface: mean distance of the surface particles to the target %.3f mm before, %.3f mm after\n", before / n,
+              after / n);
   EXPECT_LT(after / n, 0.5);
   EXPECT_LT(after, 0.15 * before);
 }
@@ -380,8 +390,11 @@ TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMot
             {"integrator", {{"type", "semi_implicit"}}},
             {"time", {{"end_s", 1.5}}},
             {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
-            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
-                                    {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
+            {"loads", json::array({{{"type", "target_surface"},
+                                    {"stiffness_pa_per_mm", 1000},
+                                    {"max_pull_mm", 0.3},
+                                    {"profile", "smoothstep"},
+                                    {"ramp_s", 0.6}}})}};
   Simulation sim(ps, test::scene(j), &t);
   run_to_end(sim);
   const auto& m = sim.model();
@@ -389,7 +402,8 @@ TEST(SolverValidation, TargetSurfaceMorphMovesEachSurfaceParticleByTheSurfaceMot
   int ns = 0, ni = 0;
   for (std::size_t i = 0; i < m.n; ++i) {
     const double r0 = std::sqrt(m.X[i] * m.X[i] + m.Y[i] * m.Y[i] + m.Z[i] * m.Z[i]);
-    const double r1 = std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
+    const double r1 =
+        std::sqrt(sim.state().x[i] * sim.state().x[i] + sim.state().y[i] * sim.state().y[i] + sim.state().z[i] * sim.state().z[i]);
     if (ps.surface[i]) {
       surf += (r1 - r0) * 1e3;
       ++ns;
@@ -423,12 +437,14 @@ TEST(SolverValidation, TargetSurfaceThroughPhasesVisitsEachInOrder) {
   t.start_sdf_mm = {ball(0)};
   t.via_sdf_mm = {{ball(2.0)}, {ball(3.0)}};
   t.sdf_mm = {ball(0)};
-  json j = {{"schema_version", 1},
-            {"integrator", {{"type", "semi_implicit"}}},
-            {"time", {{"end_s", 1.8}}},
-            {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
-            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
-                                    {"profile", "linear"}, {"ramp_s", 1.5}}})}};
+  json j = {
+      {"schema_version", 1},
+      {"integrator", {{"type", "semi_implicit"}}},
+      {"time", {{"end_s", 1.8}}},
+      {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
+      {"loads",
+       json::array(
+           {{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}, {"profile", "linear"}, {"ramp_s", 1.5}}})}};
   Simulation sim(ps, test::scene(j), &t);
   auto surface_out = [&] {
     const auto& m = sim.model();
@@ -481,12 +497,14 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
   t.labels = {1, 4};
   t.sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z - shift) - Rb; })};
   t.start_sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - Rb; })};
-  json j = {{"schema_version", 1},
-            {"integrator", {{"type", "semi_implicit"}}},
-            {"time", {{"end_s", 1.2}}},
-            {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}, {"tumor", test::material(780, 0.3, 960, 0.013, {4})}}},
-            {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 5000}, {"max_pull_mm", 0},
-                                    {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
+  json j = {
+      {"schema_version", 1},
+      {"integrator", {{"type", "semi_implicit"}}},
+      {"time", {{"end_s", 1.2}}},
+      {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}, {"tumor", test::material(780, 0.3, 960, 0.013, {4})}}},
+      {"loads",
+       json::array(
+           {{{"type", "target_surface"}, {"stiffness_pa_per_mm", 5000}, {"max_pull_mm", 0}, {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
   Simulation sim(ps, test::scene(j), &t);
   run_to_end(sim);
   const auto res = sim.target_residual();
@@ -516,10 +534,11 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
     }
   }
   shell /= double(n_shell);
-  std::printf("embedded target: %zu pulled, %zu of them on the ball's boundary (%zu ball particles, %zu on its boundary); boundary "
-              "off its target %.3f mm; ball centroid moved (%.3f, %.3f, %.3f) mm (sphere moved 0, 0, %.1f); outer surface %.3f mm "
-              "in z\n",
-              res.particles, res.interface, inner, n_shell, shell, c[0], c[1], c[2], shift, c_out);
+  std::printf(
+      "embedded target: %zu pulled, %zu of them on the ball's boundary (%zu ball particles, %zu on its boundary); boundary "
+      "off its target %.3f mm; ball centroid moved (%.3f, %.3f, %.3f) mm (sphere moved 0, 0, %.1f); outer surface %.3f mm "
+      "in z\n",
+      res.particles, res.interface, inner, n_shell, shell, c[0], c[1], c[2], shift, c_out);
   // The outer surface and the ball's boundary shell (more than half of a 93-particle ball), not
   // the outer label's particles around the ball.
   EXPECT_EQ(res.particles - res.interface, outer_surface);
@@ -583,8 +602,14 @@ TEST(SolverValidation, PrescribedAffineSurfaceDisplacementGivesTheAffineInterior
       e2 += std::pow(x[a] - X[a] - ua, 2);
       u2 += ua * ua;
     }
-    if (ps.surface[i]) { surf_err = std::max(surf_err, std::sqrt(e2)); ++ns; }
-    else { int_err += std::sqrt(e2); int_motion += std::sqrt(u2); ++ni; }
+    if (ps.surface[i]) {
+      surf_err = std::max(surf_err, std::sqrt(e2));
+      ++ns;
+    } else {
+      int_err += std::sqrt(e2);
+      int_motion += std::sqrt(u2);
+      ++ni;
+    }
   }
   std::printf("prescribed affine surface: %zu surface particles (max error %.2e mm), %zu interior: mean error %.4f mm of %.4f mm motion\n",
               ns, surf_err, ni, int_err / double(ni), int_motion / double(ni));
@@ -632,8 +657,12 @@ TEST(SolverValidation, TargetSurfaceCarriedByADisplacementMovesASlabFurtherThanI
               {"integrator", {{"type", "semi_implicit"}}},
               {"time", {{"end_s", 1.4}}},
               {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}}},
-              {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
-                                      {"profile", "smoothstep"}, {"ramp_s", 0.9}, {"morph", morph}}})}};
+              {"loads", json::array({{{"type", "target_surface"},
+                                      {"stiffness_pa_per_mm", 1000},
+                                      {"max_pull_mm", 0.3},
+                                      {"profile", "smoothstep"},
+                                      {"ramp_s", 0.9},
+                                      {"morph", morph}}})}};
     Simulation sim(ps, test::scene(j), &t, &u);
     auto measure = [&](double out[2]) {  // mean x displacement (mm), thickness along x (mm)
       const auto& m = sim.model();
@@ -653,8 +682,10 @@ TEST(SolverValidation, TargetSurfaceCarriedByADisplacementMovesASlabFurtherThanI
   };
   double mid[2], end[2];
   run("displacement", mid, end);
-  std::printf("slab moved 30 mm: carried by the displacement, %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f; start 15)\n",
-              mid[0], mid[1], end[0], end[1]);
+  std::printf(
+      "slab moved 30 mm: carried by the displacement, %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f; start "
+      "15)\n",
+      mid[0], mid[1], end[0], end[1]);
   EXPECT_NEAR(mid[0], 15.0, 2.0);
   EXPECT_NEAR(end[0], 30.0, 1.0);
   EXPECT_NEAR(end[1], 15.0, 1.0);
@@ -662,11 +693,10 @@ TEST(SolverValidation, TargetSurfaceCarriedByADisplacementMovesASlabFurtherThanI
   double bmid[2], bend[2];
   try {
     run("blend", bmid, bend);
-    std::printf("the blend: %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f)\n", bmid[0], bmid[1], bend[0], bend[1]);
+    std::printf("the blend: %.2f mm at mid-ramp (thickness %.2f), %.2f mm at the end (thickness %.2f)\n", bmid[0], bmid[1], bend[0],
+                bend[1]);
     EXPECT_GT(std::fabs(bmid[1] - 15.0) + std::fabs(bmid[0] - 15.0), 2.0);
-  } catch (const InputError& e) {
-    std::printf("the blend stops: %s\n", e.what());
-  }
+  } catch (const InputError& e) { std::printf("the blend stops: %s\n", e.what()); }
 }
 
 // target_surface support_exponent p: no particle is pulled harder than a flat face particle at
@@ -684,8 +714,11 @@ TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries)
               {"integrator", {{"type", "symplectic_euler"}, {"dt_s", dt}}},
               {"time", {{"end_s", 1}}},
               {"materials", {{"lung", test::material(780, 0.3, 960)}}},
-              {"loads", json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3},
-                                      {"support_exponent", exponent}, {"profile", "constant"}}})}};
+              {"loads", json::array({{{"type", "target_surface"},
+                                      {"stiffness_pa_per_mm", 1000},
+                                      {"max_pull_mm", 0.3},
+                                      {"support_exponent", exponent},
+                                      {"profile", "constant"}}})}};
     Simulation sim(ps, test::scene(j), &t);
     sim.step();
     const auto& m = sim.model();
@@ -701,7 +734,8 @@ TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries)
   for (std::size_t i = 0; i < m.n; ++i) {
     for (std::size_t k = 0; k < m.n; ++k)
       if (k != i)
-        ndens[i] += solver::mps_weight(std::sqrt(std::pow(m.X[k] - m.X[i], 2) + std::pow(m.Y[k] - m.Y[i], 2) + std::pow(m.Z[k] - m.Z[i], 2)), m.support);
+        ndens[i] += solver::mps_weight(
+            std::sqrt(std::pow(m.X[k] - m.X[i], 2) + std::pow(m.Y[k] - m.Y[i], 2) + std::pow(m.Z[k] - m.Z[i], 2)), m.support);
     if (ps.surface[i]) nsurf.push_back(ndens[i]);
   }
   std::nth_element(nsurf.begin(), nsurf.begin() + long(nsurf.size() / 2), nsurf.end());
@@ -725,8 +759,9 @@ TEST(SolverValidation, TargetSurfacePullNeverExceedsWhatItsNeighbourhoodCarries)
       centre0 = f0[i];
     }
   }
-  std::printf("support cap: %zu of %zu surface particles capped; a corner %.3e N (%.3e uncapped), a face centre %.3e N (%.3e); face pull %.3e N\n",
-              capped, surface, corner, corner0, centre, centre0, face);
+  std::printf(
+      "support cap: %zu of %zu surface particles capped; a corner %.3e N (%.3e uncapped), a face centre %.3e N (%.3e); face pull %.3e N\n",
+      capped, surface, corner, corner0, centre, centre0, face);
   EXPECT_LT(corner, 0.5 * corner0);
   EXPECT_NEAR(centre, centre0, 1e-9 * face);
   EXPECT_GT(centre, 0.0);
@@ -813,9 +848,7 @@ TEST(SolverValidation, TargetSurfaceReliefRunsWhereThePlainPullFolds) {
   try {
     make(0.1);
     ADD_FAILURE() << "relief_ratio 0.1 (below min_stretch 0.2) was accepted";
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("relief_ratio"), std::string::npos) << e.what();
-  }
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("relief_ratio"), std::string::npos) << e.what(); }
   auto plain = make(0);
   std::string stop;
   try {
@@ -823,9 +856,7 @@ TEST(SolverValidation, TargetSurfaceReliefRunsWhereThePlainPullFolds) {
       plain->step();
       plain->check_state(true);
     }
-  } catch (const NumericalError& e) {
-    stop = e.what();
-  }
+  } catch (const NumericalError& e) { stop = e.what(); }
   std::printf("plain pull: %s\n", stop.empty() ? "ran to the end" : stop.c_str());
   EXPECT_NE(stop.find("compressed"), std::string::npos);
   auto relieved = make(0.8);
@@ -870,19 +901,13 @@ TEST(SolverValidation, StiffAndExtremeCases) {
   std::printf("%s", test::stability_table(cases).c_str());
   for (const auto& c : cases) {
     EXPECT_TRUE(c.finite) << c.name;  // stable or stopped: the watch stops a run before a NaN
-    if (c.outcome == "refused") {
-      EXPECT_NE(c.message.find("limit"), std::string::npos) << c.name << ": " << c.message;
-    }
-    if (c.outcome == "stopped") {
-      EXPECT_NE(c.message.find("step"), std::string::npos) << c.name << ": " << c.message;
-    }
+    if (c.outcome == "refused") { EXPECT_NE(c.message.find("limit"), std::string::npos) << c.name << ": " << c.message; }
+    if (c.outcome == "stopped") { EXPECT_NE(c.message.find("step"), std::string::npos) << c.name << ": " << c.message; }
     if (c.name.rfind("nu ", 0) == 0 || c.name.rfind("load x10", 0) == 0) {
       EXPECT_EQ(c.outcome, "stable") << c.name << ": " << c.message;
       EXPECT_LT(std::fabs(c.error), 0.01) << c.name;
     }
-    if (c.name.rfind("dt 2", 0) == 0) {
-      EXPECT_EQ(c.outcome, "refused") << c.name;
-    }
+    if (c.name.rfind("dt 2", 0) == 0) { EXPECT_EQ(c.outcome, "refused") << c.name; }
     if (c.name.rfind("dt 0.5", 0) == 0 || c.name.rfind("dt 1.0", 0) == 0 || c.name.rfind("stiff core", 0) == 0 ||
         c.name.rfind("viscosity", 0) == 0) {
       EXPECT_EQ(c.outcome, "stable") << c.name << ": " << c.message;

@@ -11,11 +11,12 @@
 int main() {
   using namespace lungmps;
   const auto ps = lattice_block(4, 4, 4, 5.0, 1);
-  nlohmann::json j = {{"schema_version", 1},
-                      {"integrator", {{"type", "symplectic_euler"}}},
-                      {"time", {{"end_s", 1}}},
-                      {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3}, {"density_kg_m3", 960}}}}},
-                      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}, {"profile", "constant"}}})}};
+  nlohmann::json j = {
+      {"schema_version", 1},
+      {"integrator", {{"type", "symplectic_euler"}}},
+      {"time", {{"end_s", 1}}},
+      {"materials", {{"lung", {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.3}, {"density_kg_m3", 960}}}}},
+      {"loads", nlohmann::json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, 0, -9.81}}, {"profile", "constant"}}})}};
   solver::Simulation sim(ps, solver::read_scene(j, "consumer", "."), nullptr);
   for (int k = 0; k < 20; ++k) sim.step();
   double umax = 0;
