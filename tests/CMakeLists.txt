@@ -16,8 +16,8 @@ endfunction()
 add_executable(lungmps_test_fixtures shared_runs_main.cpp)
 target_link_libraries(lungmps_test_fixtures PRIVATE GTest::gtest lungmps_warnings)
 lungmps_test_paths(lungmps_test_fixtures)
-add_dependencies(lungmps_test_fixtures lungmps-segment)
-foreach(run tcia_seed)
+add_dependencies(lungmps_test_fixtures lungmps-segment lungmps-voxelize)
+foreach(run tcia_seed sample_ct_10mm)
   add_test(NAME Fixture.${run} COMMAND lungmps_test_fixtures ${run})
   set_tests_properties(Fixture.${run} PROPERTIES FIXTURES_SETUP ${run} LABELS pipeline PROCESSORS 2 TIMEOUT 300)
 endforeach()
@@ -89,7 +89,8 @@ lungmps_test(unit_scene_tests LABEL unit
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp
-  LIBS lungmps_particles_io lungmps_segmentation)
+  LIBS lungmps_particles_io lungmps_segmentation
+  FIXTURE "SimulateStage.WarnsOfAnUnbalancedLoadOnAFreeBody:SimulateStage.Calibrate*" sample_ct_10mm)
 lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/bad_input_corpus_test.cpp
   LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)

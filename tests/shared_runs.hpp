@@ -15,17 +15,22 @@ namespace lungmps::test {
 
 struct SharedRun {
   const char* name;
-  const char* shared_input;  // under shared_data(): the run is skipped (nothing made) when it is absent
-  const char* stage;         // the binary whose age the stamp is checked against
+  const char* input;  // under shared_data() (the run is skipped, nothing made, when it is absent), or source_dir()
+  bool in_source;     // the input is the project's own (sample_ct/)
+  const char* stage;  // the binary whose age the stamp is checked against
   std::string (*args)(const std::filesystem::path& input);
 };
 
 inline const SharedRun* find_shared_run(const std::string& name) {
   // The TCIA series segmented with the tumor grown from its seed (SegmentRealData: the labels'
   // figures, and the RTSTRUCT round trip that starts from that tumor).
+  // sample_ct's true exhale labels as particles at 10 mm (SimulateStage: the unbalanced-load
+  // warning and the two calibration runs).
   static const SharedRun runs[] = {
-      {"tcia_seed", "tcia-lung-dx-a0001/dicom", "lungmps-segment",
+      {"tcia_seed", "tcia-lung-dx-a0001/dicom", false, "lungmps-segment",
        [](const std::filesystem::path& in) { return " --ct " + in.string() + " --tumor-seed 45,200,-201"; }},
+      {"sample_ct_10mm", "sample_ct/exhale_labels.nii.gz", true, "lungmps-voxelize",
+       [](const std::filesystem::path& in) { return " --labels " + in.string() + " --spacing-mm 10"; }},
   };
   for (const auto& r : runs)
     if (name == r.name) return &r;
@@ -42,7 +47,7 @@ inline std::filesystem::path shared_run(const std::string& name, bool force = fa
   const SharedRun* r = find_shared_run(name);
   if (!r) throw std::runtime_error("no shared run named '" + name + "'");
   const fs::path dir = shared_runs_dir() / name, stamp = shared_runs_dir() / (name + ".stamp");
-  const fs::path in = shared_data() / r->shared_input, bin = bin_dir() / r->stage;
+  const fs::path in = (r->in_source ? source_dir() : shared_data()) / r->input, bin = bin_dir() / r->stage;
   if (!fs::exists(in)) return dir;
   const std::string cmd = bin.string() + r->args(in) + " --out " + dir.string();
   std::error_code ec;

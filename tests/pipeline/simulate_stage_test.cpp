@@ -12,6 +12,7 @@
 #include "segmentation/image_io.hpp"
 #include "segmentation/metrics.hpp"
 #include "solver_fixtures.hpp"
+#include "shared_runs.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;
@@ -20,11 +21,8 @@ using nlohmann::json;
 
 namespace {
 std::string bin(const char* s) { return (test::bin_dir() / s).string(); }
-// sample_ct's true exhale labels as particles at `spacing_mm` into dir (0 on success).
-int voxelize_sample_ct(const fs::path& dir, double spacing_mm) {
-  return test::run(bin("lungmps-voxelize") + " --labels " + (test::source_dir() / "sample_ct/exhale_labels.nii.gz").string() +
-                   " --spacing-mm " + std::to_string(spacing_mm) + " --out " + dir.string() + " 2>/dev/null");
-}
+// sample_ct's true exhale labels as particles at 10 mm (the shared run sample_ct_10mm).
+fs::path sample_ct_10mm() { return test::shared_run("sample_ct_10mm") / "particles.vtu"; }
 json read_json(const fs::path& p) {
   std::ifstream f(p);
   return json::parse(f);
@@ -600,13 +598,13 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
 // lungs) and the same unbalanced one with a constraint are not.
 TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
   const auto out = test::scratch("unbalanced");
-  ASSERT_EQ(voxelize_sample_ct(out / "v", 10), 0);
+  const auto particles = sample_ct_10mm();
   auto warns = [&](const std::string& loads, const std::string& constraints) {
     const auto scene = out / "scene.json";
     std::ofstream(scene) << R"({"schema_version": 1, "time": {"end_s": 0.2}, "materials": {"lung": {"labels": [1, 2, 4], )"
                          << R"("youngs_modulus_pa": 780, "poisson_ratio": 0.3, "density_kg_m3": 960}}, "loads": [)" << loads
                          << "], \"constraints\": [" << constraints << "]}";
-    const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " + scene.string() +
+    const std::string cmd = bin("lungmps-simulate") + " --particles " + particles.string() + " --scene " + scene.string() +
                             " --max-steps 2 --force --out " + (out / "s").string() + " 2>" + (out / "err.txt").string();
     EXPECT_EQ(test::run(cmd), 0) << test::slurp(out / "err.txt");
     return test::slurp(out / "err.txt").find("is unbalanced") != std::string::npos;
@@ -622,7 +620,6 @@ TEST(SimulateStage, WarnsOfAnUnbalancedLoadOnAFreeBody) {
 // not converge stops at integrator.max_steps with one line naming it (it looped forever before).
 TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
   const auto out = test::scratch("relaxcal");
-  ASSERT_EQ(voxelize_sample_ct(out / "v", 10), 0);
   std::ifstream in(test::source_dir() / "pipeline/scenes/seed001_inspiration.json");
   std::string scene((std::istreambuf_iterator<char>(in)), {});
   const auto a = scene.find("\"integrator\""), b = scene.find('}', a);
@@ -630,9 +627,9 @@ TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
   scene.replace(a, b - a + 1, R"("integrator": {"type": "relax", "tolerance": 1e-12, "max_steps": 30})");
   std::ofstream(out / "relax.json") << scene;
   const int rc =
-      test::run(bin("lungmps-simulate") + " --particles " + (out / "v/particles.vtu").string() + " --scene " +
-                (out / "relax.json").string() + " --calibrate-to " + (test::source_dir() / "sample_ct/inhale_labels.nii.gz").string() +
-                " --out " + (out / "s").string() + " 2>" + (out / "err.txt").string());
+      test::run(bin("lungmps-simulate") + " --particles " + sample_ct_10mm().string() + " --scene " + (out / "relax.json").string() +
+                " --calibrate-to " + (test::source_dir() / "sample_ct/inhale_labels.nii.gz").string() + " --out " + (out / "s").string() +
+                " 2>" + (out / "err.txt").string());
   EXPECT_EQ(rc, 3);
   EXPECT_NE(test::slurp(out / "err.txt").find("did not converge in 30 steps"), std::string::npos) << test::slurp(out / "err.txt");
   EXPECT_FALSE(fs::exists(out / "s/simulate.json"));
@@ -644,8 +641,7 @@ TEST(SimulateStage, CalibrateWithRelaxStopsAtItsStepLimit) {
 TEST(SimulateStage, CalibrateToMatchesTheEndStateSiGain) {
   const auto out = test::scratch("sim-calibrate");
   const auto s = test::source_dir() / "sample_ct";
-  ASSERT_EQ(voxelize_sample_ct(out / "vox", 10), 0);
-  const std::string cmd = bin("lungmps-simulate") + " --particles " + (out / "vox/particles.vtu").string() + " --scene " +
+  const std::string cmd = bin("lungmps-simulate") + " --particles " + sample_ct_10mm().string() + " --scene " +
                           (test::source_dir() / "pipeline/scenes/seed001_inspiration.json").string() + " --calibrate-to " +
                           (s / "inhale_labels.nii.gz").string() + " --out " + (out / "sim").string() + " 2>" + (out / "err.txt").string();
   ASSERT_EQ(test::run(cmd), 0) << cmd;
