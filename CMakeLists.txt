@@ -41,9 +41,7 @@ configure_file(pipeline/version.hpp.in ${PROJECT_BINARY_DIR}/generated/lungmps_v
 
 add_subdirectory(particles)   # base layer: frames, units, errors, particle sets, neighbour search
 # solver: Eigen + particles only
-if(EXISTS ${PROJECT_SOURCE_DIR}/solver/CMakeLists.txt)
-  add_subdirectory(solver)
-endif()
+add_subdirectory(solver)
 add_subdirectory(segmentation) # ITK only here (and thin image I/O)
 add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, stage mains
 # The stage binaries of the workflow as one goal, so that make builds them in parallel
@@ -81,6 +79,4 @@ if(LUNGMPS_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
-if(EXISTS ${PROJECT_SOURCE_DIR}/bench/CMakeLists.txt)
-  add_subdirectory(bench)
-endif()
+add_subdirectory(bench)

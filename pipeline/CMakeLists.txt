@@ -4,6 +4,8 @@ add_library(lungmps_pipeline STATIC
   atomic_file.cpp
   sha256.cpp
   stage.cpp
+  stage_options.cpp
+  stage_help.cpp
   csv.cpp
   png.cpp
   landmark_analysis.cpp
@@ -32,7 +34,7 @@ target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIB
 
 # What compare computes (warping, the pull-back field and labels, the CT similarity, extents,
 # the run's stage summaries): library code with unit tests, the compare main thin over it.
-add_library(lungmps_compare STATIC compare_ops.cpp)
+add_library(lungmps_compare STATIC compare_ops.cpp run_files.cpp)
 target_link_libraries(lungmps_compare PUBLIC lungmps_pipeline lungmps_segmentation PRIVATE lungmps_warnings)
 
 # What compare reports (labels, surfaces, landmarks, tumor, phases, markers, the deformation's
@@ -43,8 +45,8 @@ target_link_libraries(lungmps_compare_report PUBLIC lungmps_compare lungmps_surf
 # What simulate reports of a run (per-label motion, materials, the target loads)
 # ... and what it computes before and around the solver: the target fields, the load calibration,
 # the run driver (frames, samples, the watches), each with unit tests.
-add_library(lungmps_sim_summary STATIC sim_summary.cpp target_fields.cpp calibration.cpp run_driver.cpp)
-target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_warnings)
+add_library(lungmps_sim_summary STATIC sim_summary.cpp target_fields.cpp calibration.cpp run_driver.cpp state_vtu.cpp)
+target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_particles_io lungmps_warnings)
 
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(phases phases_main.cpp lungmps_itk)

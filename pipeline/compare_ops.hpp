@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "particles/grid.hpp"
+#include "pipeline/run_files.hpp"
 #include "particles/interpolate.hpp"
 #include "pipeline/log.hpp"
 #include "segmentation/rtstruct.hpp"
@@ -58,12 +59,6 @@ struct CtSimilarity {
 };
 CtSimilarity ct_similarity(const CtVolume& a, const CtVolume& b, const LabelVolume& region);
 
-// A stage summary (DIR/<stage>.json) and, through the "inputs" it lists, the summaries of the
-// stages that wrote them (an input's folder holds a summary whose "outputs" name that file), each
-// once, keyed by its folder's name; the phantom (input data, not a stage of the run) is left out.
-// A summary that cannot be read is left out with a warning.
-std::vector<std::pair<std::string, nlohmann::json>> upstream_stage_summaries(const std::filesystem::path& first, Logger& log);
-
 // SI length of a label, and its LR and AP widths in the upper and lower thirds of its SI range.
 // `sup`: the particles' superior_z (+1: +z superior; -1: voxelize found the z axis flipped), so that
 // "upper" is the anatomy's.
@@ -94,8 +89,5 @@ HysteresisLoop hysteresis_loop(const std::vector<Vec3d>& path, int along, int ac
 // The ROIs of an RT Structure Set from a label map: the lungs and tumor present, named as TG-263
 // does (Lung_R, Lung_L, GTV), numbered by their labels, contoured on the map's slices.
 std::vector<seg::RtRoi> rtstruct_rois(const LabelVolume& v);
-
-// A simulation's frames (frame_NNNNNN.vtu in `dir`, in order), every `step`-th and the last.
-std::vector<std::filesystem::path> simulation_frames(const std::filesystem::path& dir, std::size_t step);
 
 }  // namespace lungmps
