@@ -13,7 +13,8 @@ PKGS=(cmake ninja-build g++ make pkg-config zlib1g-dev
 # --fuzz: also clang with its libFuzzer/sanitizer runtime and OpenMP (make fuzz).
 if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev libomp-dev); fi
 # One dpkg-query for all of them (make demo runs this every time: 0.05 s instead of 0.6).
-installed=" $(dpkg-query -W -f='${Package} ${Status}\n' "${PKGS[@]}" 2>/dev/null | awk '$NF == "installed" {printf "%s ", $1}')"
+# (dpkg-query exits 1 when a package is not known at all, as on a fresh machine: not an error here.)
+installed=" $({ dpkg-query -W -f='${Package} ${Status}\n' "${PKGS[@]}" 2>/dev/null || true; } | awk '$NF == "installed" {printf "%s ", $1}')"
 missing=()
 for p in "${PKGS[@]}"; do
   case "$installed" in *" $p "*) ;; *) missing+=("$p") ;; esac
