@@ -73,15 +73,20 @@ void RunDriver::watch_pairs() {
       target = true;
       relieved = relieved || l->relief_ratio > 0;
     }
-    const std::string remedy = !target    ? "a smaller load, a softer profile or a coarser spacing"
-                               : relieved ? "a coarser spacing, support_exponent 2 in the target_surface load "
-                                            "(pipeline/scenes/surface_driven_capped.json) or a smaller max_pull_mm"
-                                          : "relief_ratio 0.8 in the target_surface load, a coarser spacing, or a smaller max_pull_mm";
+    double floor = 0;  // a compression_limit keeps the pairs above its ratio
+    for (const auto& c : sc.constraints) floor = std::max(floor, c->compression_floor());
+    const std::string remedy =
+        !target    ? "a smaller load, a softer profile or a coarser spacing"
+        : relieved ? std::string(floor > 0 ? "" : "a compression_limit constraint (pipeline/scenes/surface_driven.json), ") +
+                         "a coarser spacing, support_exponent 2 in the target_surface load "
+                         "(pipeline/scenes/surface_driven_capped.json) or a smaller max_pull_mm"
+                   : "relief_ratio 0.8 in the target_surface load, a coarser spacing, or a smaller max_pull_mm";
     for (int side = 0; side < 2; ++side) {
       bool& warned = side ? warned_max_ : warned_min_;
       if (warned) continue;
       const double r0 = side ? prev_.max_ratio : prev_.min_ratio, r1 = side ? ex.max_ratio : ex.min_ratio;
       const double limit = side ? sc.max_stretch : sc.min_stretch;
+      if (!side && floor > limit) continue;  // held above the limit
       const auto f = solver::forecast_fold(prev_.t, r0, ex.t, r1, limit, sc.end_time_s);
       if (!f.warn) continue;
       warned = true;

@@ -23,6 +23,7 @@ add_library(lungmps_solver STATIC
   constraints/rib_cage.cpp
   constraints/prescribed_displacement.cpp
   constraints/centroid_path.cpp
+  constraints/compression_limit.cpp
   integrators/symplectic.cpp
   integrators/semi_implicit.cpp
   integrators/rk4.cpp

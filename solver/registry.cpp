@@ -14,7 +14,12 @@ namespace lungmps::solver {
 
 namespace {
 
-void no_keys(ConfigReader&, SceneConfig&) {}
+void read_mps_song(ConfigReader& f, SceneConfig& sc) {
+  sc.spin_viscosity =
+      f.boolean("spin_viscosity", false,
+                "the viscosity also on the particles' spins, relaxed towards their neighbourhood's rotation rate: where spins "
+                "are excited and nothing else damps them (one-site ridges at fine spacing)");
+}
 
 void read_tl_corrected(ConfigReader& f, SceneConfig& sc) {
   sc.stress_model = f.choice("stress_model", "svk", stress_model_names(), "PK1 stress model");
@@ -37,8 +42,8 @@ const std::vector<FormulationEntry>& formulations() {
   static const std::vector<FormulationEntry> t = {
       {"mps_song",
        "the seeds' MPS solid in the consistent variational form of docs/solver.md 3.3: pair stiffness 4 d mu / n0, P = -lambda eps_vol, "
-       "quaternion rotations",
-       no_keys, [](const SceneConfig&) -> std::unique_ptr<Formulation> { return std::make_unique<MpsSong>(); }},
+       "quaternion rotations; `spin_viscosity` the viscosity on the spins too",
+       read_mps_song, [](const SceneConfig&) -> std::unique_ptr<Formulation> { return std::make_unique<MpsSong>(); }},
       {"tl_corrected",
        "total-Lagrangian SPH with kernel-gradient correction: `stress_model` linear, svk or neo_hookean; Ganzenmueller hourglass "
        "`hourglass_alpha`; `gradient` linear (first-order, the default), quadratic (exact for quadratic fields: a surface particle reads "
@@ -62,7 +67,8 @@ const std::vector<LoadEntry>& loads() {
 }
 
 const std::vector<ConstraintEntry>& constraints() {
-  static const std::vector<ConstraintEntry> t = {fixed_entry(), rib_cage_entry(), prescribed_displacement_entry(), centroid_path_entry()};
+  static const std::vector<ConstraintEntry> t = {fixed_entry(), rib_cage_entry(), prescribed_displacement_entry(), centroid_path_entry(),
+                                                 compression_limit_entry()};
   return t;
 }
 

@@ -6,10 +6,9 @@
 // {
 //   "schema_version": 1,
 //   "description": "...",
-//   "formulation": {"type": "mps_song"} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1, "gradient": "linear"},
-//   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3},
-//   "time": {"end_s": 1.3},
-//   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
+//   "formulation": {"type": "mps_song", "spin_viscosity": false} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1,
+//   "gradient": "linear"}, "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3}, "time":
+//   {"end_s": 1.3}, "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
 //                          "density_kg_m3": 960, "viscosity_m2_s": 0.013}, ...},
 //   "loads": [{"type": "bottom_pressure", "pressure_pa": 100, "profile": "smoothstep", "ramp_s": 1.3}, ...],
 //   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]},
@@ -76,6 +75,9 @@ struct ConstraintSpec {
   Region region;
   virtual ~ConstraintSpec() = default;
   virtual std::unique_ptr<Constraint> build(BuildContext& ctx) const = 0;
+  // The shortest a reference pair of its region can get, as a fraction of its length (0: no floor;
+  // compression_limit): the fold forecast does not warn of a limit the constraint keeps it from.
+  virtual double compression_floor() const { return 0; }
 };
 
 // An initial condition (initial/*.cpp): set on the state at rest before the first step.
@@ -140,6 +142,7 @@ struct SceneConfig {
   std::string stress_model = "svk";
   double hourglass_alpha = 0.1;
   std::string gradient = "linear";  // tl_corrected: "linear" | "quadratic"
+  bool spin_viscosity = false;      // mps_song: the viscosity also on the spins (Viscosity::relax_spins)
   std::string integrator = "semi_implicit";
   double safety = 0.5;
   double dt_s = 0;  // 0: automatic

@@ -67,6 +67,71 @@ Viscosity::Viscosity(const Model& m) : m_(m) {
   max_rate_ = r;
 }
 
+double Viscosity::relax_spins(State& s, double dt) {
+  const Model& m = m_;
+  const std::size_t n = m.n;
+  if (!s.has_rotation()) return 0;
+  if (spin_rate_.empty()) {
+    spin_rate_.assign(n, 0.0);
+    for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
+      const double dx = m.X[j] - m.X[i], dy = m.Y[j] - m.Y[i], dz = m.Z[j] - m.Z[i];
+      const double t = coefficient(i, j) * (dx * dx + dy * dy + dz * dz);
+      spin_rate_[i] += t;
+      spin_rate_[j] += t;
+    });
+    for (std::size_t i = 0; i < n; ++i) spin_rate_[i] /= m.mass[i] * m.dl * m.dl;
+    spin_sums_.assign(9 * n, 0.0);
+  }
+  // Per particle: b = sum_j w r x v (3) and M = sum_j w r r^T (6: xx yy zz xy xz yz); r_ji x v_ji =
+  // r_ij x v_ij and r_ji r_ji^T = r_ij r_ij^T, so each pair adds the same to both ends.
+  std::fill(spin_sums_.begin(), spin_sums_.end(), 0.0);
+  pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
+    double a[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (auto q = q0; q < q1; ++q) {
+      const std::size_t j = m.pairs.index[q];
+      const double X = m.X[j] - m.X[i], Y = m.Y[j] - m.Y[i], Z = m.Z[j] - m.Z[i];
+      const double w = mps_weight(std::sqrt(X * X + Y * Y + Z * Z), m.support);
+      const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
+      const double vx = s.vx[j] - s.vx[i], vy = s.vy[j] - s.vy[i], vz = s.vz[j] - s.vz[i];
+      const double c[9] = {w * (ry * vz - rz * vy),
+                           w * (rz * vx - rx * vz),
+                           w * (rx * vy - ry * vx),
+                           w * rx * rx,
+                           w * ry * ry,
+                           w * rz * rz,
+                           w * rx * ry,
+                           w * rx * rz,
+                           w * ry * rz};
+      double* o = &spin_sums_[9 * j];
+      for (int k = 0; k < 9; ++k) a[k] += c[k], o[k] += c[k];
+    }
+    double* o = &spin_sums_[9 * i];
+    for (int k = 0; k < 9; ++k) o[k] += a[k];
+  });
+  return sum_over_particles(n, [&](std::size_t i) {
+    // sum_j w r x (W x r) = (tr M I - M) W: the rate W of the neighbourhood's rigid rotation solves
+    // (tr M I - M) W = b, exact for a rigid rotation whatever the neighbourhood's shape (one-sided at a
+    // surface); a neighbourhood on a line (the matrix nearly singular) leaves the spin alone.
+    const double* p = &spin_sums_[9 * i];
+    const double tr = p[3] + p[4] + p[5];
+    const double A[9] = {tr - p[3], -p[6], -p[7], -p[6], tr - p[4], -p[8], -p[7], -p[8], tr - p[5]};
+    const double det = A[0] * (A[4] * A[8] - A[5] * A[7]) - A[1] * (A[3] * A[8] - A[5] * A[6]) + A[2] * (A[3] * A[7] - A[4] * A[6]);
+    if (!(tr > 0) || !(det > 1e-6 * tr * tr * tr)) return 0.0;
+    const double inv[9] = {A[4] * A[8] - A[5] * A[7], A[2] * A[7] - A[1] * A[8], A[1] * A[5] - A[2] * A[4],
+                           A[5] * A[6] - A[3] * A[8], A[0] * A[8] - A[2] * A[6], A[2] * A[3] - A[0] * A[5],
+                           A[3] * A[7] - A[4] * A[6], A[1] * A[6] - A[0] * A[7], A[0] * A[4] - A[1] * A[3]};
+    double W[3];
+    for (int r = 0; r < 3; ++r) W[r] = (inv[3 * r] * p[0] + inv[3 * r + 1] * p[1] + inv[3 * r + 2] * p[2]) / det;
+    const double I = m.inertia_of(i), g = dt * spin_rate_[i];
+    const double e0 = s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i];
+    s.wx[i] = (s.wx[i] + g * W[0]) / (1 + g);
+    s.wy[i] = (s.wy[i] + g * W[1]) / (1 + g);
+    s.wz[i] = (s.wz[i] + g * W[2]) / (1 + g);
+    const double e1 = s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i];
+    return 0.5 * I * (e0 - e1);
+  });
+}
+
 double Viscosity::add_forces(const State& s, Forces& f) const {
   const Model& m = m_;
   // Once per pair: f_i += c (v_j - v_i), f_j -= c (v_j - v_i); the pair's power c (v_j - v_i) . v_i

@@ -26,6 +26,19 @@ class Viscosity {
   // The CG stops at ||r|| <= tolerance ||M v*|| per component.
   void implicit_update(State& s, double dt, double tolerance);
   double last_dissipation() const { return last_dissipation_; }
+  // The particles' spins (formulations with rotation) relaxed, backward-Euler, towards the rigid
+  // rotation rate of their neighbourhood, w_i <- (w_i + dt g_i wbar_i) / (1 + dt g_i), with
+  //   wbar_i = (tr M_i I - M_i)^-1 sum_j w0_ij r_ij x v_ij,   M_i = sum_j w0_ij r_ij r_ij^T
+  //            (the rate of the neighbourhood's best rigid rotation: exact for a rigid rotation)
+  //   g_i    = sum_j c_ij |r0_ij|^2 / (m_i dl^2)
+  // g_i is the rate at which the same pair coefficients c_ij damp a spin mismatch d: the pair's contact
+  // velocity d x r/2 under the viscous force c, its torque (r/2) x (c d x r/2), summed over an isotropic
+  // neighbourhood and divided by the inertia m dl^2 / 6. Without it a spin has no viscosity at all:
+  // the Kelvin-Voigt term acts on velocity differences only, and the spins of particles whose pairs
+  // are compressed (one-site ridges at fine spacing) grew without bound once the load stopped
+  // (Learn2Reg at 2 mm: the spins' energy doubled every 0.1 s after the ramp, docs/study.md).
+  // Returns the kinetic energy of the spins it removed (J).
+  double relax_spins(State& s, double dt);
   int last_iterations() const { return last_iterations_; }  // CG iterations of the last implicit update
   long total_iterations() const { return total_iterations_; }
   long updates() const { return updates_; }
@@ -42,8 +55,10 @@ class Viscosity {
  private:
   double coefficient(std::size_t i, std::size_t j) const;
   const Model& m_;
-  PairLoop pairs_;              // each pair once (the explicit force and the implicit matrix product)
-  std::vector<double> moment_;  // S_i
+  PairLoop pairs_;                 // each pair once (the explicit force and the implicit matrix product)
+  std::vector<double> moment_;     // S_i
+  std::vector<double> spin_rate_;  // g_i (1/s)
+  std::vector<double> spin_sums_;  // the rotation rate's sums, 9 per particle (scratch)
   double max_rate_ = 0;
   double last_dissipation_ = 0;
   int last_iterations_ = 0;

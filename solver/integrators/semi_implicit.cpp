@@ -1,5 +1,6 @@
 // semi_implicit: the elastic and external forces explicit, the Kelvin-Voigt viscosity implicit,
-// v* = v + dt M^-1 (f_el + f_ext), (M - dt C) v_new = M v* (CG to viscosity_tolerance), x += dt v_new:
+// v* = v + dt M^-1 (f_el + f_ext), (M - dt C) v_new = M v* (CG to viscosity_tolerance), the spins
+// relaxed to the new velocities' rotation rate (Viscosity::relax_spins), x += dt v_new:
 // the elastic limit dt <= 2 / omega_max only, whatever the viscosity.
 #include "solver/integrators/integrator.hpp"
 #include "solver/integrators/integrators.hpp"
@@ -21,6 +22,7 @@ class SemiImplicit final : public Integrator {
     if (Viscosity* v = sim.viscosity()) {
       v->implicit_update(s, dt, tol_);
       sim.book_dissipation(v->last_dissipation());
+      if (sim.scene().spin_viscosity) sim.book_dissipation(v->relax_spins(s, dt));
     }
     sim.drift(s, dt);
   }

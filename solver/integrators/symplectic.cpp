@@ -1,7 +1,8 @@
 // symplectic_euler: v += dt a(x, v), x += dt v (the viscosity explicit, in a).
 // velocity_verlet: v += dt/2 a(x), x += dt v, v += dt/2 a(x_new); the forces at the end of a step
 // are those at the start of the next, kept between steps (and in the checkpoint).
-// Both: the elastic limit dt <= 2 / omega_max, the explicit viscosity's dt <= 2 / rate.
+// Both: the elastic limit dt <= 2 / omega_max, the explicit viscosity's dt <= 2 / rate; the spins'
+// viscosity (Viscosity::relax_spins) relaxed implicitly before the drift.
 #include "solver/checkpoint.hpp"
 #include "solver/integrators/integrator.hpp"
 #include "solver/integrators/integrators.hpp"
@@ -25,6 +26,7 @@ class Symplectic final : public Integrator {
       if (!valid_) sim.total_forces(s, s.t, f, true);
       sim.kick(s, f, 0.5 * dt);
     }
+    if (Viscosity* v = sim.viscosity(); v && sim.scene().spin_viscosity) sim.book_dissipation(v->relax_spins(s, dt));  // any dt
     sim.drift(s, dt);
     if (verlet_) {
       sim.total_forces(s, s.t + dt, f, true);

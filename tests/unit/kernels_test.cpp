@@ -260,3 +260,59 @@ TEST(ThreadTuner, KeepsTheFasterTeamSizeAndProbesRarely) {
   EXPECT_EQ(single.threads(), 1);
   EXPECT_FALSE(single.enabled());
 }
+
+// The spins' viscosity: a rigid rotation (v = W x x, every spin W) is left as it is, surface
+// particles included (their neighbourhoods are one-sided); spins that differ from it relax towards
+// W, each by the same factor in every component, and the kinetic energy the call returns is the
+// spins' loss.
+TEST(Viscosity, SpinsRelaxTowardsTheNeighbourhoodsRigidRotation) {
+  const auto ps = test::block(5, 5, 5, 5.0);
+  std::vector<Material> mats(1);
+  mats[0].viscosity_m2_s = 0.013;
+  std::vector<int> of_label(256, -1);
+  of_label[1] = 0;
+  Model m = build_model(ps, 2.1, mats, of_label);
+  Viscosity visc(m);
+  State s;
+  for (auto* v : {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.qw, &s.qx, &s.qy, &s.qz, &s.wx, &s.wy, &s.wz}) v->assign(m.n, 0.0);
+  const double W[3] = {0.3, -0.2, 0.5};  // rad/s
+  for (std::size_t i = 0; i < m.n; ++i) {
+    s.x[i] = m.X[i], s.y[i] = m.Y[i], s.z[i] = m.Z[i], s.qw[i] = 1;
+    s.vx[i] = W[1] * m.Z[i] - W[2] * m.Y[i];
+    s.vy[i] = W[2] * m.X[i] - W[0] * m.Z[i];
+    s.vz[i] = W[0] * m.Y[i] - W[1] * m.X[i];
+    s.wx[i] = W[0], s.wy[i] = W[1], s.wz[i] = W[2];
+  }
+  const double dt = 1e-3;
+  const double lost_rigid = visc.relax_spins(s, dt);
+  double worst = 0;
+  for (std::size_t i = 0; i < m.n; ++i)
+    worst = std::max({worst, std::fabs(s.wx[i] - W[0]), std::fabs(s.wy[i] - W[1]), std::fabs(s.wz[i] - W[2])});
+  EXPECT_LT(worst, 1e-12);
+  EXPECT_LT(std::fabs(lost_rigid), 1e-18);
+  // Spins off the rigid rotation by a pattern: each mismatch shrinks by one factor per particle.
+  double ke0 = 0, ke1 = 0, fmin = 1, fmax = 0;
+  std::vector<double> d0(3 * m.n);
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double d[3] = {0.1 * (1.5 + std::sin(double(i))), 0.1 * std::cos(double(i)), 0.05};
+    s.wx[i] = W[0] + d[0], s.wy[i] = W[1] + d[1], s.wz[i] = W[2] + d[2];
+    for (int c = 0; c < 3; ++c) d0[3 * i + std::size_t(c)] = d[c];
+    ke0 += 0.5 * m.inertia_of(i) * (s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i]);
+  }
+  const double lost = visc.relax_spins(s, dt);
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double d[3] = {s.wx[i] - W[0], s.wy[i] - W[1], s.wz[i] - W[2]};
+    const double f = d[0] / d0[3 * i];
+    EXPECT_NEAR(d[1], f * d0[3 * i + 1], 1e-12);
+    EXPECT_NEAR(d[2], f * d0[3 * i + 2], 1e-12);
+    fmin = std::min(fmin, f), fmax = std::max(fmax, f);
+    ke1 += 0.5 * m.inertia_of(i) * (s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i]);
+  }
+  std::printf("spin relaxation in 1 ms: mismatch kept %.4f-%.4f (interior to corner); energy %.6e J (spins' loss %.6e)\n", fmin, fmax, lost,
+              ke0 - ke1);
+  EXPECT_GT(fmin, 0.0);
+  EXPECT_LT(fmax, 0.999);  // every particle's mismatch damped
+  EXPECT_NEAR(lost, ke0 - ke1, 1e-12 * ke0);
+  // Rate: g = sum_j c_ij |r0|^2 / (m dl^2); kappa 0.013 m^2/s at 5 mm is about 1e3 / s, so 1 ms damps by a good part.
+  EXPECT_LT(fmin, 0.8);
+}

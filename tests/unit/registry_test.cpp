@@ -430,3 +430,52 @@ TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {
   EXPECT_EQ(held, surface);
   EXPECT_EQ(held, 125u - 27u);  // the 3 x 3 x 3 interior is free
 }
+
+// compression_limit: two face neighbours of a block at rest in its reference state, thrown at each
+// other at 2 m/s each, would end the step at 0.2 of their spacing; they end it at min_ratio, with
+// the momentum kept and the kinetic energy of their approach, (1/2) (m/2) (4 m/s)^2, booked as
+// dissipated; a run in which no pair gets that short has the same bits as one without it.
+TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {
+  const auto ps = test::block(4, 4, 4, 5.0);
+  auto j = base(1e-3);
+  j["integrator"] = {{"type", "symplectic_euler"}, {"dt_s", 1e-3}};
+  auto with = j;
+  with["constraints"] = json::array({{{"type", "compression_limit"}, {"min_ratio", 0.5}}});
+  Simulation sim(ps, test::scene(with));
+  auto& s = sim.state();
+  const auto& m = sim.model();
+  std::size_t a = m.n, b = m.n;  // (1,1,1) and (2,1,1): face neighbours along x
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const long ix = std::lround(m.X[i] / m.dl), iy = std::lround(m.Y[i] / m.dl), iz = std::lround(m.Z[i] / m.dl);
+    if (iy == 1 && iz == 1 && ix == 1) a = i;
+    if (iy == 1 && iz == 1 && ix == 2) b = i;
+  }
+  ASSERT_LT(a, m.n);
+  ASSERT_LT(b, m.n);
+  s.vx[a] = 2, s.vx[b] = -2;
+  sim.step();
+  const double gx = s.x[b] - s.x[a], gy = s.y[b] - s.y[a], gz = s.z[b] - s.z[a];
+  const double ratio = std::sqrt(gx * gx + gy * gy + gz * gz) / m.dl;
+  double p = 0;
+  for (std::size_t i = 0; i < m.n; ++i) p += m.mass[i] * s.vx[i];
+  const auto e = sim.energies();
+  std::printf("compression_limit: the pair at %.6f of its length (0.2 without), momentum %.3e kg m/s, dissipated %.6e J (expected %.6e)\n",
+              ratio, p, e.dissipated, 4 * m.mass[a]);
+  EXPECT_NEAR(ratio, 0.5, 1e-9);
+  EXPECT_NEAR(p, 0.0, 1e-15);
+  EXPECT_NEAR(e.dissipated, 0.5 * (0.5 * m.mass[a]) * 16, 1e-9 * m.mass[a]);
+  EXPECT_NEAR(s.vx[a], 0.0, 1e-12);  // the approach removed: both ends at the pair's mean velocity
+  EXPECT_NEAR(s.vx[b], 0.0, 1e-12);
+  // Gently loaded (no pair near half its length): the same bits with and without it.
+  auto gentle = [&](const json& scene) {
+    auto g = scene;
+    g["time"]["end_s"] = 0.02;
+    g["integrator"] = {{"type", "semi_implicit"}};
+    g["materials"]["lung"] = test::material(780, 0.3, 960, 0.013);
+    g["loads"] = json::array({{{"type", "surface_radial"}, {"traction_pa", 5}}});
+    Simulation run(ps, test::scene(g));
+    while (run.state().t < 0.02 - 1e-12) run.step();
+    return run.state().x;
+  };
+  EXPECT_EQ(gentle(j), gentle(with));
+}

@@ -54,6 +54,11 @@ TEST(Scene, SurfaceDrivenScenesParse) {
   EXPECT_EQ(p.relief_ratio, 0.8);
   EXPECT_EQ(c.relief_ratio, 0.0);
   EXPECT_EQ(c.max_pull_mm, p.max_pull_mm);
+  // The default holds its pairs above half their length and damps the spins (Learn2Reg at 2 mm).
+  EXPECT_TRUE(plain.spin_viscosity);
+  EXPECT_FALSE(capped.spin_viscosity);
+  ASSERT_EQ(plain.constraints.size(), 1u);
+  EXPECT_EQ(plain.constraints[0]->compression_floor(), 0.5);
   auto load = [](const nlohmann::json& extra) {
     nlohmann::json l = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 1000}, {"max_pull_mm", 0.3}};
     l.update(extra);
