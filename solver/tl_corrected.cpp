@@ -82,12 +82,34 @@ void TlCorrected::setup(const Model& m) {
     store(L_, a, load(L_, a) - m.volume[b] * gX);
     store(L_, b, load(L_, b) - m.volume[a] * gX);
   });
+  // L_a = M_a^+ : M_a is symmetric (gradW lies along X); a direction its neighbourhood hardly spans
+  // (an eigenvalue below kWeak of the largest: a sheet one site thick, a line, a lone particle) is
+  // not inverted: L has 0 there and F_a gets that direction's projector N_a (no strain is read along
+  // a direction no neighbour measures). The blind inverse - or L = I where M was singular, whose F
+  // at rest is M_a itself, not I - put one sheet particle at 1.2e6 rad/s.
+  null_.assign(9 * m.n, 0.0);
+  std::vector<char> weak(m.n, 0);
   for_each_particle(m.n, [&](std::size_t a) {
-    const M3 M = load(L_, a);
-    // A particle with too few neighbours for an invertible moment matrix keeps L = I.
-    Eigen::FullPivLU<M3> lu(M);
-    store(L_, a, lu.isInvertible() && std::fabs(M.determinant()) > 1e-12 * std::pow(M.norm(), 3) ? M3(lu.inverse()) : M3::Identity());
+    Eigen::SelfAdjointEigenSolver<M3> es(load(L_, a));
+    const auto& ev = es.eigenvalues();
+    const double top = ev.maxCoeff();
+    Eigen::Vector3d inv, nul;
+    for (int k = 0; k < 3; ++k) {
+      const bool ok = top > 0 && ev[k] > kWeak * top;
+      inv[k] = ok ? 1.0 / ev[k] : 0.0;
+      nul[k] = ok ? 0.0 : 1.0;
+      weak[a] = char(weak[a] | !ok);
+    }
+    if (!weak[a]) {  // well conditioned (a lattice's faces, edges and corners: ratios 0.47 and up)
+      store(L_, a, M3(Eigen::FullPivLU<M3>(load(L_, a)).inverse()));
+      return;
+    }
+    const M3 V = es.eigenvectors();
+    store(L_, a, M3(V * inv.asDiagonal() * V.transpose()));
+    store(null_, a, M3(V * nul.asDiagonal() * V.transpose()));
   });
+  weak_ = 0;
+  for (char c : weak) weak_ += std::size_t(c);
   if (quadratic_) {
     if (cell_) {
       dF_.assign(27 * m.n, 0);
@@ -199,7 +221,8 @@ void TlCorrected::deformation(const State& s) {
         for (std::size_t k = 0; k < 3; ++k) store(dF_, 3 * a + k, load(dF_, 3 * a + k) + dFa[k]);
     });
     for_each_particle(m.n, [&](std::size_t a) {
-      const M3 F = load(F_, a);
+      const M3 F = load(F_, a) + load(null_, a);
+      store(F_, a, F);
       double psi = 0;
       M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);  // P_a (no L with G)
       if (cell_) {
@@ -235,7 +258,7 @@ void TlCorrected::deformation(const State& s) {
   });
   for_each_particle(m.n, [&](std::size_t a) {
     const M3 L = load(L_, a);
-    const M3 F = load(F_, a) * L.transpose();
+    const M3 F = load(F_, a) * L.transpose() + load(null_, a);
     store(F_, a, F);
     double psi = 0;
     const M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);

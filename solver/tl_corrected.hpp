@@ -47,6 +47,8 @@ class TlCorrected : public Formulation {
   // strain gradient in the energy (gradient "quadratic_cell").
   TlCorrected(StressModel sm, double hourglass_alpha, bool quadratic = false, bool cell = false)
       : model_(sm), alpha_(hourglass_alpha), quadratic_(quadratic || cell), cell_(cell) {}
+  // Particles whose moment matrix left a direction out (a neighbourhood that hardly spans it).
+  std::size_t weak_directions() const { return weak_; }
   std::string name() const override { return "tl_corrected"; }
   double support_dl() const override { return 2.6; }
   void setup(const Model& m) override;
@@ -71,10 +73,13 @@ class TlCorrected : public Formulation {
   std::vector<double> Gab_, Gba_;  // quadratic: 3 per upper pair, the gradient weights of each end
   std::size_t first_order_ = 0;    // quadratic: particles left on the first-order weights
   std::vector<double> L_;          // 9 per particle
-  std::vector<double> F_;          // 9 per particle
-  std::vector<double> PL_;         // 9 per particle: P_a L_a
-  std::vector<double> psi_;        // energy density per particle
-  std::vector<double> E_;          // Young's modulus per particle (hourglass)
+  std::vector<double> null_;       // 9 per particle: the projector on the directions L leaves out
+  std::size_t weak_ = 0;           // particles with such a direction
+  static constexpr double kWeak = 0.05;
+  std::vector<double> F_;    // 9 per particle
+  std::vector<double> PL_;   // 9 per particle: P_a L_a
+  std::vector<double> psi_;  // energy density per particle
+  std::vector<double> E_;    // Young's modulus per particle (hourglass)
 };
 
 // Wendland C2 kernel in 3-D and its derivative, support 2h.

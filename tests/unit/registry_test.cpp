@@ -479,3 +479,28 @@ TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {
   };
   EXPECT_EQ(gentle(j), gentle(with));
 }
+
+// tl_corrected on a real particle set's thin parts: a sheet one site thick standing out of a block
+// (its far particles have neighbours in their own plane only, so their moment matrix is singular
+// across it). The correction leaves that direction out (L the pseudo-inverse, F completed by the
+// direction's projector) instead of falling back to L = I, whose F at rest was the moment matrix
+// itself: the measured highest frequency stays within a few times the lattice's (Learn2Reg's raw
+// set at 5 mm: 1.17e6 rad/s before, 1,695 after, lattice 348), and the block at rest stays at rest.
+TEST(TlCorrected, ASheetOneSiteThickKeepsTheTimeStep) {
+  auto ps = test::block(6, 6, 6, 5.0);
+  for (int i = 6; i < 12; ++i)  // out to 6 spacings from the block: its far half sees the sheet's plane only
+    for (int j = 0; j < 6; ++j) ps.push(5.0 * i, 5.0 * j, 15.0, 1, 125.0, true);
+  auto j = base(1e-3);
+  j["formulation"] = {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0.1}};
+  j["materials"]["lung"] = test::material(780, 0.46, 960, 0.013);
+  Simulation sim(ps, test::scene(j));
+  const auto& dt = sim.dt_info();
+  std::printf("tl_corrected with a sheet: omega measured %.1f rad/s, lattice %.1f\n", dt.omega_measured, dt.omega_lattice);
+  EXPECT_LT(dt.omega_measured, 6 * dt.omega_lattice);
+  // At rest nothing moves: F = I at the reference state, sheet included.
+  for (int k = 0; k < 20; ++k) sim.step();
+  double worst = 0;
+  for (std::size_t i = 0; i < sim.model().n; ++i)
+    worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().z[i] - sim.model().Z[i])});
+  EXPECT_LT(worst, 1e-15);
+}
