@@ -6,9 +6,11 @@
 // {
 //   "schema_version": 1,
 //   "description": "...",
-//   "formulation": {"type": "mps_song", "spin_viscosity": false} | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1,
-//   "gradient": "linear"}, "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3}, "time":
-//   {"end_s": 1.3}, "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
+//   "formulation": {"type": "mps_song", "spin_viscosity": false}
+//                | {"type": "tl_corrected", "stress_model": "svk", "hourglass_alpha": 0.1, "gradient": "linear"},
+//   "integrator": {"type": "semi_implicit", "safety": 0.5, "dt_s": 0 (auto), "viscosity_tolerance": 1e-3},
+//   "time": {"end_s": 1.3},
+//   "materials": {"lung": {"labels": [1, 2], "youngs_modulus_pa": 780, "poisson_ratio": 0.46,
 //                          "density_kg_m3": 960, "viscosity_m2_s": 0.013}, ...},
 //   "loads": [{"type": "bottom_pressure", "pressure_pa": 100, "profile": "smoothstep", "ramp_s": 1.3}, ...],
 //   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]},

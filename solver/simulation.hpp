@@ -106,6 +106,11 @@ class Simulation {
   Forces& stage_forces() { return f2_; }  // a second buffer (rk4's stages, relax's external part); sized by its user
   Viscosity* viscosity() { return visc_.get(); }
   void book_dissipation(double e) { dissipated_ += e; }
+  // The spins' viscosity where the scene asks for it (mps_song's spin_viscosity): Viscosity::relax_spins,
+  // its loss booked as dissipated.
+  void relax_spins(State& s, double dt) {
+    if (visc_ && scene_.spin_viscosity) dissipated_ += visc_->relax_spins(s, dt);
+  }
   double time_of_new_state() const { return t_next_; }
   const std::vector<std::uint32_t>& free_particles() const { return free_; }  // a free component or more
 

@@ -24,6 +24,11 @@ inline void store(std::vector<double>& v, std::size_t i, const M3& a) {
     for (int c = 0; c < 3; ++c) v[9 * i + std::size_t(3 * r + c)] = a(r, c);
 }
 
+// F completed by the projector on the directions the particle's correction leaves out (none: F).
+inline M3 completed(const std::vector<std::int32_t>& slot, const std::vector<double>& proj, std::size_t a, const M3& F) {
+  return slot[a] < 0 ? F : M3(F + load(proj, std::size_t(slot[a])));
+}
+
 // Column k of a symmetric Hessian stored as (xx, yy, zz, xy, yz, zx).
 inline Eigen::Vector3d hcol(const double* h, int k) {
   switch (k) {
@@ -87,17 +92,18 @@ void TlCorrected::setup(const Model& m) {
   // not inverted: L has 0 there and F_a gets that direction's projector N_a (no strain is read along
   // a direction no neighbour measures). The blind inverse - or L = I where M was singular, whose F
   // at rest is M_a itself, not I - put one sheet particle at 1.2e6 rad/s.
-  null_.assign(9 * m.n, 0.0);
+  // The projectors are kept for the few particles that have one (null_of_: their slot, -1 for none).
+  std::vector<M3> nul(m.n, M3::Zero());
   std::vector<char> weak(m.n, 0);
   for_each_particle(m.n, [&](std::size_t a) {
     Eigen::SelfAdjointEigenSolver<M3> es(load(L_, a));
     const auto& ev = es.eigenvalues();
     const double top = ev.maxCoeff();
-    Eigen::Vector3d inv, nul;
+    Eigen::Vector3d inv, out;
     for (int k = 0; k < 3; ++k) {
       const bool ok = top > 0 && ev[k] > kWeak * top;
       inv[k] = ok ? 1.0 / ev[k] : 0.0;
-      nul[k] = ok ? 0.0 : 1.0;
+      out[k] = ok ? 0.0 : 1.0;
       weak[a] = char(weak[a] | !ok);
     }
     if (!weak[a]) {  // well conditioned (a lattice's faces, edges and corners: ratios 0.47 and up)
@@ -106,10 +112,16 @@ void TlCorrected::setup(const Model& m) {
     }
     const M3 V = es.eigenvectors();
     store(L_, a, M3(V * inv.asDiagonal() * V.transpose()));
-    store(null_, a, M3(V * nul.asDiagonal() * V.transpose()));
+    nul[a] = V * out.asDiagonal() * V.transpose();
   });
-  weak_ = 0;
-  for (char c : weak) weak_ += std::size_t(c);
+  null_of_.assign(m.n, -1);
+  null_.clear();
+  for (std::size_t a = 0; a < m.n; ++a)
+    if (weak[a]) {
+      null_of_[a] = std::int32_t(null_.size() / 9);
+      null_.resize(null_.size() + 9);
+      store(null_, std::size_t(null_of_[a]), nul[a]);
+    }
   if (quadratic_) {
     if (cell_) {
       dF_.assign(27 * m.n, 0);
@@ -221,7 +233,7 @@ void TlCorrected::deformation(const State& s) {
         for (std::size_t k = 0; k < 3; ++k) store(dF_, 3 * a + k, load(dF_, 3 * a + k) + dFa[k]);
     });
     for_each_particle(m.n, [&](std::size_t a) {
-      const M3 F = load(F_, a) + load(null_, a);
+      const M3 F = completed(null_of_, null_, a, load(F_, a));
       store(F_, a, F);
       double psi = 0;
       M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);  // P_a (no L with G)
@@ -258,7 +270,7 @@ void TlCorrected::deformation(const State& s) {
   });
   for_each_particle(m.n, [&](std::size_t a) {
     const M3 L = load(L_, a);
-    const M3 F = load(F_, a) * L.transpose() + load(null_, a);
+    const M3 F = completed(null_of_, null_, a, load(F_, a) * L.transpose());
     store(F_, a, F);
     double psi = 0;
     const M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);

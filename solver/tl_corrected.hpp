@@ -31,6 +31,7 @@
 //                neo_hookean  S = mu (I - C^-1) + lambda ln(J) C^-1, P = F S (objective);
 //                linear  P = lambda tr(e) I + 2 mu e, e = (F + F^T)/2 - I (small strain; NOT
 //                objective under large rotations, kept for comparison with linear theory).
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -47,8 +48,6 @@ class TlCorrected : public Formulation {
   // strain gradient in the energy (gradient "quadratic_cell").
   TlCorrected(StressModel sm, double hourglass_alpha, bool quadratic = false, bool cell = false)
       : model_(sm), alpha_(hourglass_alpha), quadratic_(quadratic || cell), cell_(cell) {}
-  // Particles whose moment matrix left a direction out (a neighbourhood that hardly spans it).
-  std::size_t weak_directions() const { return weak_; }
   std::string name() const override { return "tl_corrected"; }
   double support_dl() const override { return 2.6; }
   void setup(const Model& m) override;
@@ -73,8 +72,10 @@ class TlCorrected : public Formulation {
   std::vector<double> Gab_, Gba_;  // quadratic: 3 per upper pair, the gradient weights of each end
   std::size_t first_order_ = 0;    // quadratic: particles left on the first-order weights
   std::vector<double> L_;          // 9 per particle
-  std::vector<double> null_;       // 9 per particle: the projector on the directions L leaves out
-  std::size_t weak_ = 0;           // particles with such a direction
+  // The projector on the directions L leaves out, 9 per particle that has one, at slot null_of_[a]
+  // (-1: none); F_a is completed by it.
+  std::vector<double> null_;
+  std::vector<std::int32_t> null_of_;
   static constexpr double kWeak = 0.05;
   std::vector<double> F_;    // 9 per particle
   std::vector<double> PL_;   // 9 per particle: P_a L_a

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -114,14 +115,10 @@ double Viscosity::relax_spins(State& s, double dt) {
     // surface); a neighbourhood on a line (the matrix nearly singular) leaves the spin alone.
     const double* p = &spin_sums_[9 * i];
     const double tr = p[3] + p[4] + p[5];
-    const double A[9] = {tr - p[3], -p[6], -p[7], -p[6], tr - p[4], -p[8], -p[7], -p[8], tr - p[5]};
-    const double det = A[0] * (A[4] * A[8] - A[5] * A[7]) - A[1] * (A[3] * A[8] - A[5] * A[6]) + A[2] * (A[3] * A[7] - A[4] * A[6]);
-    if (!(tr > 0) || !(det > 1e-6 * tr * tr * tr)) return 0.0;
-    const double inv[9] = {A[4] * A[8] - A[5] * A[7], A[2] * A[7] - A[1] * A[8], A[1] * A[5] - A[2] * A[4],
-                           A[5] * A[6] - A[3] * A[8], A[0] * A[8] - A[2] * A[6], A[2] * A[3] - A[0] * A[5],
-                           A[3] * A[7] - A[4] * A[6], A[1] * A[6] - A[0] * A[7], A[0] * A[4] - A[1] * A[3]};
-    double W[3];
-    for (int r = 0; r < 3; ++r) W[r] = (inv[3 * r] * p[0] + inv[3 * r + 1] * p[1] + inv[3 * r + 2] * p[2]) / det;
+    Eigen::Matrix3d A;
+    A << tr - p[3], -p[6], -p[7], -p[6], tr - p[4], -p[8], -p[7], -p[8], tr - p[5];
+    if (!(tr > 0) || !(A.determinant() > 1e-6 * tr * tr * tr)) return 0.0;
+    const Eigen::Vector3d W = A.inverse() * Eigen::Vector3d(p[0], p[1], p[2]);
     const double I = m.inertia_of(i), g = dt * spin_rate_[i];
     const double e0 = s.wx[i] * s.wx[i] + s.wy[i] * s.wy[i] + s.wz[i] * s.wz[i];
     s.wx[i] = (s.wx[i] + g * W[0]) / (1 + g);

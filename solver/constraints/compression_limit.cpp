@@ -28,16 +28,11 @@ class CompressionLimit final : public Constraint {
   int passes = 1;
   std::vector<std::uint8_t> in;  // 1 for the region's particles (those with a fixed component are skipped)
   std::size_t count = 0;
-  mutable std::vector<std::uint8_t> free_;  // in, less the particles with a fixed component
-  mutable std::size_t acted = 0;            // pair corrections so far
   std::string type() const override { return "compression_limit"; }
   std::size_t particles() const override { return count; }
   void apply(const Model& m, State& s, double, const Forces& f, double& work, double& lost) const override {
-    if (free_.empty()) {  // the fixed components are known once every constraint is built
-      free_.resize(m.n);
-      for (std::size_t i = 0; i < m.n; ++i) free_[i] = std::uint8_t(in[i] && m.fixed_mask[i] == 0);
-    }
-    const auto& use = free_;
+    // The fixed components are known once every constraint is built: read them here.
+    auto use = [&](std::size_t i) { return in[i] && m.fixed_mask[i] == 0; };
     const auto& nb = m.pairs;
     const double r2 = ratio * ratio;
     for (int pass = 0; pass < passes; ++pass) {
@@ -48,10 +43,10 @@ class CompressionLimit final : public Constraint {
       for (long b = 0; b < blocks; ++b) {
         const std::size_t end = std::min(m.n, std::size_t(b + 1) * kSumBlock);
         for (std::size_t i = std::size_t(b) * kSumBlock; i < end; ++i) {
-          if (!use[i]) continue;
+          if (!use(i)) continue;
           for (auto q = nb.start[i]; q < nb.start[i + 1]; ++q) {
             const std::size_t j = nb.index[q];
-            if (!use[j]) continue;
+            if (!use(j)) continue;
             const double dx = s.x[j] - s.x[i], dy = s.y[j] - s.y[i], dz = s.z[j] - s.z[i];
             const double X = m.X[j] - m.X[i], Y = m.Y[j] - m.Y[i], Z = m.Z[j] - m.Z[i];
             if (dx * dx + dy * dy + dz * dz < r2 * (X * X + Y * Y + Z * Z)) found[std::size_t(b)].push_back(q);
@@ -93,7 +88,6 @@ class CompressionLimit final : public Constraint {
             s.vx[i] += di * ex, s.vy[i] += di * ey, s.vz[i] += di * ez;
             s.vx[j] += dj * ex, s.vy[j] += dj * ey, s.vz[j] += dj * ez;
           }
-          ++acted;
         }
       work += w;
       lost += l;

@@ -22,8 +22,8 @@ class SemiImplicit final : public Integrator {
     if (Viscosity* v = sim.viscosity()) {
       v->implicit_update(s, dt, tol_);
       sim.book_dissipation(v->last_dissipation());
-      if (sim.scene().spin_viscosity) sim.book_dissipation(v->relax_spins(s, dt));
     }
+    sim.relax_spins(s, dt);
     sim.drift(s, dt);
   }
 

@@ -26,7 +26,7 @@ class Symplectic final : public Integrator {
       if (!valid_) sim.total_forces(s, s.t, f, true);
       sim.kick(s, f, 0.5 * dt);
     }
-    if (Viscosity* v = sim.viscosity(); v && sim.scene().spin_viscosity) sim.book_dissipation(v->relax_spins(s, dt));  // any dt
+    sim.relax_spins(s, dt);  // backward Euler: any dt
     sim.drift(s, dt);
     if (verlet_) {
       sim.total_forces(s, s.t + dt, f, true);
