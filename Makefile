@@ -7,7 +7,7 @@ THREADS ?= $(JOBS)
 # Extra CMake settings for a fresh build folder (CI: -DLUNGMPS_DEVELOPER=ON, warnings as errors).
 CMAKE_ARGS ?=
 
-.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-sample study-dirlab sample_ct clean help run
+.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-fe study-sample study-dirlab sample_ct clean help run
 
 all: build
 
@@ -19,6 +19,7 @@ help:
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
+	@echo "make study-fe   the static cross-checks against CalculiX (block, sphere, cantilever; out/study/fe_*)"
 	@echo "make study-dirlab   the same for DIR-Lab case 1 from its two CTs at 10/7/5/3.5 mm (../shared/data)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
 	@echo "make cohort COHORT=table.csv [COHORT_OUT=out/cohort]   every patient of a cohort table on Snakemake (workflow/Snakefile)"
@@ -106,6 +107,13 @@ study: build
 	$(BIN)/lungmps-study --case creep_b --out out/study/creep_b
 	$(BIN)/lungmps-study --case bar --out out/study/bar
 	$(BIN)/lungmps-study --case cantilever --formulations mps_song --out out/study/cantilever
+
+# The static cross-checks against CalculiX (issue 19; references in tests/validation/reference/).
+FE_REF = tests/validation/reference
+study-fe: build
+	$(BIN)/lungmps-study --case fe_block --reference $(FE_REF)/static_block_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_block
+	$(BIN)/lungmps-study --case fe_sphere --reference $(FE_REF)/static_sphere_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_sphere
+	$(BIN)/lungmps-study --case fe_cantilever --reference $(FE_REF)/static_cantilever_calculix.txt --resolutions 5 --formulations mps_song,tl_corrected --out out/study/fe_cantilever
 
 # The workflow on sample_ct/ (labels, surface-driven) at several spacings, then the runs' mean
 # landmark error against wall time (out/study/sample_ct/).

@@ -87,6 +87,12 @@ std::string cell(double v, const char* fmt = "%.3f") {
   return b;
 }
 
+std::string fmt_row(const verify::FeSample& q) {
+  char b[200];
+  std::snprintf(b, sizeof b, "%.6f,%.6f,%.6f,%.9e,%.9e,%.9e\n", q.x, q.y, q.z, q.ux, q.uy, q.uz);
+  return b;
+}
+
 // The verification cases with a formulation axis (bar, cantilever): one run per formulation and
 // resolution, each row of the CSV and each point of the plot from `row` (error, extra columns).
 }  // namespace
@@ -96,15 +102,22 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   for (const auto& f : forms)
     if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
       throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
-  const bool bar = cs == "bar";
+  const bool bar = cs == "bar", fe = cs.rfind("fe_", 0) == 0;
+  if (fe && !ctx.has("reference"))
+    throw UsageError("--case " + cs + " needs --reference FILE (tests/validation/reference/static_" + cs.substr(3) +
+                     "_calculix.txt, made by docs/calculix/static_cases.py)");
   std::string csv =
-      bar ? "# reference: delta = sigma L / E and db = -nu eps b (docs/solver.md 7a); errors relative\n"
-            "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
-          : std::string(cs == "free_bar"
-                            ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
-                              "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
-                            : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
-                "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
+      fe ? "# reference: CalculiX linear static (docs/calculix/static_cases.py) at the samples of " + ctx.text("reference") +
+               "; rms_error = |u - u_fe|_2 / |u_fe|_2, max_error = max |u - u_fe| / max |u_fe|, peak_error = max |u| / max |u_fe| - 1, "
+               "rotation_mrad = the rigid rotation in u - u_fe\n"
+               "formulation,particles_across,particles,steps,wall_s,rms_error,max_error,peak_error,rotation_mrad,fe_rotation_mrad\n"
+      : bar ? "# reference: delta = sigma L / E and db = -nu eps b (docs/solver.md 7a); errors relative\n"
+              "formulation,particles_across,particles,steps,wall_s,axial_error,lateral_error\n"
+            : std::string(cs == "free_bar"
+                              ? "# reference: Euler-Bernoulli free-free first period T = 0.4863 s; peer: MphElastic +0.54 % at 5 across "
+                                "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
+                              : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
+                  "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
   std::vector<Series> series;
   json table = json::array();
   int colour = 0;
@@ -114,7 +127,30 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
     for (int n : res) {
       char row[320];
       json rec = {{"formulation", f}, {"particles_across", n}};
-      if (bar) {
+      if (fe) {
+        const auto r = verify::static_fe(cs, f, n, ctx.text("reference"), ctx.has("mirror-clamp"));
+        if (!r.converged) throw NumericalError(cs + " " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
+        std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.4f\n", f.c_str(), n, r.particles, r.steps, r.wall_s,
+                      r.rms_error, r.max_error, r.peak_error, r.rotation_mrad, r.fe_rotation_mrad);
+        std::string samples = "# " + cs + " " + f + " at " + std::to_string(n) +
+                              " across: the reference's samples (mm) and the displacement there\n"
+                              "x_mm,y_mm,z_mm,ux_mm,uy_mm,uz_mm\n";
+        for (const auto& q : r.predicted) samples += fmt_row(q);
+        const std::string name = "samples_" + f + "_" + std::to_string(n) + ".csv";
+        write_text_atomic(ctx.output(name), samples);
+        ctx.add_output(name);
+        ax.x.push_back(r.wall_s);
+        ax.y.push_back(r.rms_error);
+        rec.update({{"particles", r.particles},
+                    {"steps", r.steps},
+                    {"wall_s", r.wall_s},
+                    {"samples", r.samples},
+                    {"rms_error", r.rms_error},
+                    {"max_error", r.max_error},
+                    {"peak_error", r.peak_error},
+                    {"rotation_mrad", r.rotation_mrad},
+                    {"fe_rotation_mrad", r.fe_rotation_mrad}});
+      } else if (bar) {
         const auto r = verify::uniaxial_bar(f, n);
         if (!r.converged) throw NumericalError("bar " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
         std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.3f,%.6f,%.6f\n", f.c_str(), n, r.particles, r.steps, r.wall_s, r.axial_error,
@@ -153,13 +189,15 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
-  const std::string title = bar                ? "Uniaxial bar (solver.md 7a): |error| vs wall time; points: particles across"
+  const std::string title = fe                 ? cs + " against CalculiX: |u - u_fe|_2 / |u_fe|_2 vs wall time; points: particles across"
+                            : bar              ? "Uniaxial bar (solver.md 7a): |error| vs wall time; points: particles across"
                             : cs == "free_bar" ? "Free-free bar (MphElastic's example): |T/T_EB - 1| vs wall time; points: particles across"
                                                : "Cantilever (solver.md 7b): |T/T_EB - 1| vs wall time; points: particles across";
   for (const auto& p : write_plot(ctx.out.string(), "study", line_plot_svg(title, "wall time (s)", "|relative error|", series)))
     ctx.add_output(p);
   ctx.results = {{"case", cs},
-                 {"reference", bar                ? "sigma L / E and -nu eps b, docs/solver.md 7a"
+                 {"reference", fe                 ? "CalculiX linear static, " + ctx.text("reference")
+                               : bar              ? "sigma L / E and -nu eps b, docs/solver.md 7a"
                                : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s"
                                                   : "Euler-Bernoulli, docs/solver.md 7b"},
                  {"runs", table}};

@@ -24,6 +24,7 @@ add_library(lungmps_solver STATIC
   constraints/prescribed_displacement.cpp
   constraints/centroid_path.cpp
   constraints/compression_limit.cpp
+  constraints/mirror_clamp.cpp
   integrators/symplectic.cpp
   integrators/semi_implicit.cpp
   integrators/rk4.cpp

@@ -67,8 +67,8 @@ const std::vector<LoadEntry>& loads() {
 }
 
 const std::vector<ConstraintEntry>& constraints() {
-  static const std::vector<ConstraintEntry> t = {fixed_entry(), rib_cage_entry(), prescribed_displacement_entry(), centroid_path_entry(),
-                                                 compression_limit_entry()};
+  static const std::vector<ConstraintEntry> t = {fixed_entry(),         rib_cage_entry(),          prescribed_displacement_entry(),
+                                                 centroid_path_entry(), compression_limit_entry(), mirror_clamp_entry()};
   return t;
 }
 

@@ -1,10 +1,14 @@
 #include "solver/verification.hpp"
 
+#include <Eigen/Dense>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <functional>
+#include <sstream>
 #include <vector>
 
+#include "particles/error.hpp"
 #include "particles/particle_set.hpp"
 #include "particles/units.hpp"
 #include "solver/scene.hpp"
@@ -232,6 +236,163 @@ CantileverResult free_bar(const std::string& f, int across) {
   const double I = H * H * H * H / 12, A = H * H;
   r.reference_s = 2 * M_PI / (b * b * std::sqrt(E * I / (rho * A)));
   half_period(sim, mid_u, r, t0);
+  return r;
+}
+
+std::vector<FeSample> read_fe_reference(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open the finite-element reference (docs/calculix/static_cases.py writes it)");
+  std::vector<FeSample> out;
+  int line_no = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    FeSample q{};
+    if (!(ls >> q.x >> q.y >> q.z >> q.ux >> q.uy >> q.uz) || !std::isfinite(q.ux + q.uy + q.uz + q.x + q.y + q.z))
+      throw InputError(path + ":" + std::to_string(line_no) + ": expected six numbers 'x y z ux uy uz' (mm)");
+    out.push_back(q);
+  }
+  if (out.empty()) throw InputError(path + ": no samples");
+  return out;
+}
+
+namespace {
+
+// The clamp of the plane through the origin with normal n (into the body): the layers behind it
+// fixed, or ghosts mirroring the body (mirror_clamp).
+json clamp(bool mirror, const std::array<double, 3>& n, double offset_mm = 0) {
+  json p = {n[0] * offset_mm, n[1] * offset_mm, n[2] * offset_mm};  // the plane n . x = offset (n one of +-e_a)
+  if (mirror) return {{"type", "mirror_clamp"}, {"point_mm", p}, {"normal", n}};
+  json lo = {-1e3, -1e3, -1e3}, hi = {1e3, 1e3, 1e3};
+  for (std::size_t a = 0; a < 3; ++a) {
+    if (n[a] > 0) hi[a] = double(p[a]);
+    if (n[a] < 0) lo[a] = double(p[a]) + 1e-6;
+  }
+  return {{"type", "fixed"}, {"box_min_mm", lo}, {"box_max_mm", hi}};
+}
+
+// The particle set and scene of a static case (docs/calculix/static_cases.py has the same shapes).
+std::pair<ParticleSet, json> static_case(const std::string& cs, const std::string& f, int across, bool mirror) {
+  // A residual of 1e-5 of the load: the cantilever's errors agree with 1e-7's to 2e-5 (a third of the steps).
+  const json relax = {{"type", "relax"}, {"tolerance", 1e-5}};
+  const json lung = {{"labels", {1}}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.46}, {"density_kg_m3", 960}};
+  json j = {{"schema_version", 1}, {"formulation", formulation(f)}, {"integrator", relax}, {"time", {{"end_s", 1}}}};
+  if (cs == "fe_block") {
+    const double dl = 25.0 / across;
+    const int nxy = int(std::lround(50.0 / dl)), nclamp = 3;
+    auto ps = lattice_block(nxy, nxy, across + nclamp, dl);
+    for (auto& z : ps.z) z -= nclamp * dl;  // clamped over z < 0
+    j["materials"] = {{"lung", lung}};
+    j["constraints"] = json::array({clamp(mirror, {0, 0, 1})});
+    j["loads"] = json::array({{{"type", "surface_traction"},
+                               {"traction_pa", 0.5},
+                               {"direction", {1, 0, 0}},
+                               {"distribution", "area"},
+                               {"box_min_mm", {-1e3, -1e3, 25.0 - dl}},
+                               {"box_max_mm", {1e3, 1e3, 1e3}},
+                               {"profile", "constant"}}});
+    return {ps, j};
+  }
+  if (cs == "fe_sphere") {
+    const double dl = 50.0 / across, R = 25.0 / dl;  // R in spacings
+    ParticleSet ps;
+    ps.spacing_mm = dl;
+    const int n = int(std::ceil(R)) + 1;
+    auto inside = [&](int a, int b, int c) { return a * a + b * b + c * c <= R * R + 1e-9; };
+    for (int c = -n; c <= n; ++c)
+      for (int b = -n; b <= n; ++b)
+        for (int a = -n; a <= n; ++a)
+          if (inside(a, b, c))
+            ps.push(a * dl, b * dl, c * dl, 1, dl * dl * dl,
+                    !inside(a + 1, b, c) || !inside(a - 1, b, c) || !inside(a, b + 1, c) || !inside(a, b - 1, c) || !inside(a, b, c + 1) ||
+                        !inside(a, b, c - 1));
+    j["materials"] = {{"lung", lung}};
+    j["constraints"] = json::array({clamp(mirror, {0, 0, -1}, -12.5)});  // the cap z > 12.5 mm
+    j["loads"] = json::array({{{"type", "surface_radial"}, {"traction_pa", 1.0}, {"direction", "normal"}, {"profile", "constant"}}});
+    return {ps, j};
+  }
+  if (cs == "fe_cantilever") {
+    const double dl = 20.0 / across;
+    const int nl = int(std::lround(200.0 / dl)), nclamp = 3;
+    auto ps = lattice_block(nl + nclamp, across, across, dl);
+    for (auto& x : ps.x) x -= nclamp * dl;  // clamped over x < 0
+    j["materials"] = {{"beam", {{"labels", {1}}, {"youngs_modulus_pa", 2e6}, {"poisson_ratio", 0.3975}, {"density_kg_m3", 1000}}}};
+    j["constraints"] = json::array({clamp(mirror, {1, 0, 0})});
+    j["loads"] = json::array({{{"type", "body_force"}, {"acceleration_m_s2", {0, -0.1, 0}}, {"profile", "constant"}}});
+    return {ps, j};
+  }
+  throw UsageError("static case '" + cs + "' is not known (known: fe_block, fe_sphere, fe_cantilever)");
+}
+
+// u at p (mm): the linear moving least-squares fit u(X) = a + B (X - p) over the particles within
+// h of p (Wendland C2 weights, reference positions), a.
+Eigen::Vector3d mls_displacement(const Simulation& sim, const Eigen::Vector3d& p, double h_mm) {
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
+  Eigen::Matrix<double, 4, 3> rhs = Eigen::Matrix<double, 4, 3>::Zero();
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const Eigen::Vector3d d(units::si_to_mm(m.X[i]) - p.x(), units::si_to_mm(m.Y[i]) - p.y(), units::si_to_mm(m.Z[i]) - p.z());
+    const double q = d.norm() / h_mm;
+    if (q >= 1) continue;
+    const double w = std::pow(1 - q, 4) * (1 + 4 * q);
+    const Eigen::Vector4d b(1, d.x(), d.y(), d.z());
+    const Eigen::RowVector3d u(units::si_to_mm(s.x[i] - m.X[i]), units::si_to_mm(s.y[i] - m.Y[i]), units::si_to_mm(s.z[i] - m.Z[i]));
+    M += w * b * b.transpose();
+    rhs += w * b * u;
+  }
+  return (M.fullPivLu().solve(rhs)).row(0).transpose();
+}
+
+// The rotation (rad) of the least-squares rigid motion t + w x (p - c) fitted to d at the points p.
+double rigid_rotation(const std::vector<Eigen::Vector3d>& p, const std::vector<Eigen::Vector3d>& d) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& q : p) c += q / double(p.size());
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(3 * Eigen::Index(p.size()), 6);
+  Eigen::VectorXd b(3 * Eigen::Index(p.size()));
+  for (std::size_t k = 0; k < p.size(); ++k) {
+    const Eigen::Vector3d r = p[k] - c;
+    const auto row = 3 * Eigen::Index(k);
+    A.block<3, 3>(row, 0).setIdentity();
+    A.block<3, 3>(row, 3) << 0, r.z(), -r.y(), -r.z(), 0, r.x(), r.y(), -r.x(), 0;  // w x r = -[r]x w
+    b.segment<3>(row) = d[k];
+  }
+  return A.colPivHouseholderQr().solve(b).tail<3>().norm();
+}
+
+}  // namespace
+
+StaticFeResult static_fe(const std::string& cs, const std::string& f, int across, const std::string& reference_path, bool mirror) {
+  const auto ref = read_fe_reference(reference_path);
+  auto [ps, j] = static_case(cs, f, across, mirror);
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, cs, "."));
+  while (!sim.relax_converged() && sim.state().step < 2000000) sim.step();
+  StaticFeResult r;
+  fill(r, sim, t0);
+  r.converged = sim.relax_converged();
+  r.samples = ref.size();
+  std::vector<Eigen::Vector3d> pts, diff, fe;
+  double sum_d2 = 0, sum_f2 = 0, max_d = 0, max_f = 0, max_u = 0;
+  for (const auto& q : ref) {
+    const Eigen::Vector3d p(q.x, q.y, q.z), uf(q.ux, q.uy, q.uz);
+    const Eigen::Vector3d u = mls_displacement(sim, p, 2.5 * ps.spacing_mm);
+    r.predicted.push_back({q.x, q.y, q.z, u.x(), u.y(), u.z()});
+    pts.push_back(p);
+    diff.push_back(u - uf);
+    fe.push_back(uf);
+    sum_d2 += (u - uf).squaredNorm();
+    sum_f2 += uf.squaredNorm();
+    max_d = std::max(max_d, (u - uf).norm());
+    max_f = std::max(max_f, uf.norm());
+    max_u = std::max(max_u, u.norm());
+  }
+  r.rms_error = std::sqrt(sum_d2 / sum_f2);
+  r.max_error = max_d / max_f;
+  r.peak_error = max_u / max_f - 1;
+  r.rotation_mrad = 1e3 * rigid_rotation(pts, diff);
+  r.fe_rotation_mrad = 1e3 * rigid_rotation(pts, fe);
   return r;
 }
 

@@ -2,9 +2,11 @@
 // Analytic verification cases of docs/solver.md 7 as functions, shared by the validation
 // tests (which assert the issue's tolerances at one resolution) and lungmps-study (which runs them
 // at several resolutions and plots error against wall time).
+#include <array>
 #include <cstddef>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace lungmps::solver {
 class Simulation;
@@ -62,5 +64,37 @@ CantileverResult cantilever(const std::string& formulation, int across, const st
 // the middle section's mean lateral displacement, against Euler-Bernoulli T = 0.4863 s.
 // MphElastic reaches +0.54 % on it (issue 19, measured on this machine).
 CantileverResult free_bar(const std::string& formulation, int across);
+
+// Static cross-checks against CalculiX (issue 19; docs/calculix/static_cases.py writes the
+// references: linear static, quadratic elements, the displacement at a few hundred sample nodes):
+//   fe_block       a block 50 x 50 x 25 mm of lung tissue (E 780 Pa, nu 0.46), z = 0 clamped (three
+//                  layers of fixed particles below it), a shear traction of 0.5 Pa along +x on z = 25 mm;
+//                  `across`: particles through the thickness (spacing 25 / across mm)
+//   fe_sphere      a sphere of radius 25 mm of lung tissue, its cap above z = 12.5 mm held, 1 Pa outward
+//                  traction on the rest; `across`: particles over the diameter (spacing 50 / across mm; 10,
+//                  14, 18 put the held plane on a cell face)
+//   fe_cantilever  spec 7b's beam clamped at x = 0, gravity 0.1 m/s^2 along -y; `across` as in cantilever()
+// Solved by dynamic relaxation; each particle set's displacement is read at the sample points by a
+// linear moving least-squares fit over the particles within 2.5 spacings (reference positions).
+struct FeSample {
+  double x, y, z, ux, uy, uz;  // mm
+};
+// The samples of a reference file (lines "x y z ux uy uz" in mm, '#' comments); a missing or malformed
+// file is an InputError naming it and the line.
+std::vector<FeSample> read_fe_reference(const std::string& path);
+
+struct StaticFeResult : Run {
+  bool converged = false;
+  std::size_t samples = 0;
+  double rms_error = 0;             // sqrt(sum |u - u_fe|^2 / sum |u_fe|^2)
+  double max_error = 0;             // max |u - u_fe| / max |u_fe|
+  double peak_error = 0;            // max |u| / max |u_fe| - 1 (signed: < 0 too stiff)
+  double rotation_mrad = 0;         // the rigid rotation in u - u_fe (least squares over the samples)
+  double fe_rotation_mrad = 0;      // the same fit of u_fe itself, for scale
+  std::vector<FeSample> predicted;  // the samples with this run's displacement
+};
+// mirror: the clamp (the sphere's held cap too) by mirror_clamp's ghosts instead of fixed layers.
+StaticFeResult static_fe(const std::string& case_name, const std::string& formulation, int across, const std::string& reference_path,
+                         bool mirror = false);
 
 }  // namespace lungmps::solver::verify

@@ -21,17 +21,25 @@ int main(int argc, char** argv) {
       "  cantilever  the 3-D beam of solver.md 7b against Euler-Bernoulli; resolutions: particles across (default 6,10,14,20)\n"
       "  free_bar    MphElastic's example, a free-free bar in its first bending mode, against Euler-Bernoulli (the peer: +0.54 %\n"
       "              at 5 across); resolutions: particles across (default 5,10)\n"
+      "  fe_block, fe_sphere, fe_cantilever  static cross-checks against CalculiX (docs/calculix/static_cases.py, --reference\n"
+      "              FILE: tests/validation/reference/static_*_calculix.txt): a clamped block under shear traction, a sphere\n"
+      "              inflated with its cap held, a cantilever under gravity; the displacement at the reference's samples;\n"
+      "              resolutions: particles across (default 5,10; the sphere: over its diameter, default 10,14,18)\n"
       "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
       "              of voxelize + simulate, one curve per integrator\n"
       "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
       "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
   def.options = {
-      StageOption::choice("case", "NAME", "the study", "creep_b", {"creep_b", "bar", "cantilever", "free_bar", "runs", "cohort"}),
+      StageOption::choice("case", "NAME", "the study", "creep_b",
+                          {"creep_b", "bar", "cantilever", "free_bar", "fe_block", "fe_sphere", "fe_cantilever", "runs", "cohort"}),
       {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
       StageOption::integers("resolutions", "N1,N2,..", "see above", 4, 100000),
       {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
-      {"formulations", "F1,F2,..", "bar, cantilever, free_bar: default mps_song,tl_corrected (also tl_linear, tl_quadratic)", false}};
+      {"formulations", "F1,F2,..", "bar, cantilever, free_bar, fe_*: default mps_song,tl_corrected (also tl_linear, tl_quadratic, tl_cell)",
+       false},
+      {"reference", "FILE", "fe_*: the CalculiX samples (x y z ux uy uz, mm)", false},
+      StageOption::flag("mirror-clamp", "fe_*: clamp (the sphere's cap too) by mirror_clamp's ghosts instead of fixed layers")};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.text("case");
     if (cs == "runs" || cs == "cohort") {
@@ -39,10 +47,11 @@ int main(int argc, char** argv) {
       return;
     }
     std::vector<int> res;
-    const std::vector<long> def_res = cs == "creep_b"    ? std::vector<long>{10, 14, 20, 28}
-                                      : cs == "bar"      ? std::vector<long>{5, 9, 13, 17}
-                                      : cs == "free_bar" ? std::vector<long>{5, 10}
-                                                         : std::vector<long>{6, 10, 14, 20};
+    const std::vector<long> def_res = cs == "creep_b"                                                 ? std::vector<long>{10, 14, 20, 28}
+                                      : cs == "bar"                                                   ? std::vector<long>{5, 9, 13, 17}
+                                      : cs == "free_bar" || cs == "fe_block" || cs == "fe_cantilever" ? std::vector<long>{5, 10}
+                                      : cs == "fe_sphere"                                             ? std::vector<long>{10, 14, 18}
+                                                                                                      : std::vector<long>{6, 10, 14, 20};
     for (long v : ctx.has("resolutions") ? ctx.integers("resolutions") : def_res) res.push_back(int(v));
     if (cs != "creep_b") {
       run_formulation_case(ctx, cs, res);

@@ -9,6 +9,7 @@ ConstraintEntry rib_cage_entry();                 // constraints/rib_cage.cpp
 ConstraintEntry prescribed_displacement_entry();  // constraints/prescribed_displacement.cpp
 ConstraintEntry centroid_path_entry();            // constraints/centroid_path.cpp
 ConstraintEntry compression_limit_entry();        // constraints/compression_limit.cpp
+ConstraintEntry mirror_clamp_entry();             // constraints/mirror_clamp.cpp
 
 // "<where> applies to no particle" when n is 0.
 void check_applies(std::size_t n, const std::string& where);

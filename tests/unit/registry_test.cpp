@@ -38,6 +38,7 @@ json load_of(const std::string& type) {
 }
 json constraint_of(const std::string& type) {
   if (type == "fixed") return {{"type", type}, {"components", "z"}};
+  if (type == "mirror_clamp") return {{"type", type}, {"point_mm", {0, 0, -7.5}}, {"normal", {0, 0, 1}}};  // on a cell face
   return {{"type", type}};
 }
 
@@ -435,6 +436,47 @@ TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {
 // other at 2 m/s each, would end the step at 0.2 of their spacing; they end it at min_ratio, with
 // the momentum kept and the kinetic energy of their approach, (1/2) (m/2) (4 m/s)^2, booked as
 // dissipated; a run in which no pair gets that short has the same bits as one without it.
+// mirror_clamp: the particles behind the plane are the odd reflection of their mirror images
+// (u_g = -u_image, v_g = -v_image) at every step, whatever the load does; a plane off the cell
+// faces (ghosts without an image) is refused naming a particle.
+TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
+  auto ps = test::block(4, 4, 6, 5.0);
+  for (auto& z : ps.z) z -= 10.0;  // two layers behind z = 0 (centres -7.5, -2.5 mm)
+  auto j = base(0.02);
+  j["integrator"] = {{"type", "symplectic_euler"}};
+  j["constraints"] = json::array({{{"type", "mirror_clamp"}, {"point_mm", {0, 0, 0}}, {"normal", {0, 0, 1}}}});
+  j["loads"] = json::array({{{"type", "body_force"}, {"acceleration_m_s2", {3, -2, 1}}}});
+  Simulation sim(ps, test::scene(j));
+  for (int k = 0; k < 40; ++k) sim.step();
+  const auto& m = sim.model();
+  const auto& s = sim.state();
+  int ghosts = 0;
+  double worst = 0, moved = 0;
+  for (std::size_t g = 0; g < m.n; ++g) {
+    if (m.Z[g] >= 0) {
+      moved = std::max(moved, std::fabs(s.x[g] - m.X[g]));
+      continue;
+    }
+    ++ghosts;
+    for (std::size_t p = 0; p < m.n; ++p) {
+      if (std::fabs(m.X[p] - m.X[g]) > 1e-9 || std::fabs(m.Y[p] - m.Y[g]) > 1e-9 || std::fabs(m.Z[p] + m.Z[g]) > 1e-9) continue;
+      worst = std::max({worst, std::fabs((s.x[g] - m.X[g]) + (s.x[p] - m.X[p])), std::fabs((s.y[g] - m.Y[g]) + (s.y[p] - m.Y[p])),
+                        std::fabs((s.z[g] - m.Z[g]) + (s.z[p] - m.Z[p])), std::fabs(s.vx[g] + s.vx[p]), std::fabs(s.vz[g] + s.vz[p])});
+    }
+  }
+  std::printf("mirror_clamp: %d ghosts, largest |u_g + u_image| or |v_g + v_image| %.3e, the body's largest |u_x| %.3e m\n", ghosts, worst,
+              moved);
+  EXPECT_EQ(ghosts, 32);
+  EXPECT_GT(moved, 1e-6);  // the load moved the body: the check is not of a body at rest
+  EXPECT_LT(worst, 1e-15);
+  auto off = j;
+  off["constraints"][0]["point_mm"] = {0, 0, 1.0};  // not on a cell face
+  try {
+    Simulation bad(ps, test::scene(off));
+    ADD_FAILURE() << "a mirror clamp without images was accepted";
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("no mirror image"), std::string::npos) << e.what(); }
+}
+
 TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {
   const auto ps = test::block(4, 4, 4, 5.0);
   auto j = base(1e-3);

@@ -4,6 +4,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <cstdio>
 
 #include "particles/error.hpp"
@@ -889,6 +890,58 @@ TEST(SolverValidation, CantileverFirstPeriod) {
   std::printf("cantilever (mps_song, H/dx = 10): T = %.4f s, Euler-Bernoulli %.4f s, error %+.2f %%, %ld steps\n", r.period_s,
               r.reference_s, 100 * r.error, r.steps);
   EXPECT_NEAR(r.period_s / r.reference_s, 1.0, 0.07);
+}
+
+// Static cross-checks against CalculiX (issue 19): linear static answers with quadratic elements
+// (docs/calculix/static_cases.py; the displacement at 189-336 sample nodes committed in
+// tests/validation/reference/static_*_calculix.txt), each particle answer read at the same points
+// (solver/verification.hpp static_fe). A clamped block under shear traction, a sphere inflated with
+// its cap held, a cantilever under gravity. Asserted: each formulation's relative L2 error at the
+// test's resolution (the figures of docs/study.md, with a margin), no rigid rotation in the error
+// (the block's answer rotates 1.03 mrad, the rotation in its error is a sixth of it or less; the
+// sphere's answer has none), the block and the sphere clamped by mirror_clamp's ghosts against
+// fixed layers, and
+// mps_song converging to CalculiX's answer at first order where it is cheap to refine.
+TEST(SolverValidation, StaticAnswersAgainstCalculix) {
+  auto ref = [](const std::string& c) {
+    return (test::source_dir() / ("tests/validation/reference/static_" + c + "_calculix.txt")).string();
+  };
+  struct Case {
+    const char* name;
+    const char* formulation;
+    int across;
+    double rms_below;
+    bool mirror = false;
+  };
+  const Case cases[] = {
+      {"fe_block", "mps_song", 5, 0.19},        {"fe_block", "tl_corrected", 5, 0.29},   {"fe_block", "tl_cell", 5, 0.32},
+      {"fe_block", "mps_song", 10, 0.10},       {"fe_block", "mps_song", 5, 0.12, true}, {"fe_block", "tl_corrected", 5, 0.12, true},
+      {"fe_block", "tl_cell", 5, 0.12, true},   {"fe_sphere", "mps_song", 10, 0.30},     {"fe_sphere", "tl_corrected", 10, 0.32},
+      {"fe_sphere", "tl_cell", 10, 0.17},       {"fe_sphere", "mps_song", 14, 0.23},     {"fe_sphere", "mps_song", 10, 0.04, true},
+      {"fe_sphere", "tl_cell", 10, 0.14, true}, {"fe_cantilever", "mps_song", 5, 0.34}};
+  std::map<std::string, double> rms;
+  for (const auto& c : cases) {
+    const auto r = verify::static_fe(c.name, c.formulation, c.across, ref(std::string(c.name).substr(3)), c.mirror);
+    ASSERT_TRUE(r.converged) << c.name << " " << c.formulation;
+    std::printf(
+        "%s %s, %d across%s (%zu particles, %ld steps): L2 error %.2f %%, max %.2f %%, peak %+.2f %%, rotation in the error %.4f "
+        "mrad (CalculiX's answer %.4f mrad), %zu samples\n",
+        c.name, c.formulation, c.across, c.mirror ? ", mirror clamp" : "", r.particles, r.steps, 100 * r.rms_error, 100 * r.max_error,
+        100 * r.peak_error, r.rotation_mrad, r.fe_rotation_mrad, r.samples);
+    EXPECT_LT(r.rms_error, c.rms_below) << c.name << " " << c.formulation << " " << c.across;
+    // A rigid rotation in the error of the squat block or the sphere is spurious; the cantilever's is
+    // its bending error (a beam too soft by 30 % rotates 30 % more), asserted by its L2 error.
+    if (std::string(c.name) != "fe_cantilever")
+      EXPECT_LT(r.rotation_mrad, 0.2 * std::max(r.fe_rotation_mrad, 1.0)) << c.name << " " << c.formulation;
+    rms[std::string(c.name) + c.formulation + std::to_string(c.across) + (c.mirror ? "m" : "")] = r.rms_error;
+  }
+  // The mirror clamp takes out the fixed layers' soft root: the block's error falls by a third or more.
+  for (std::string f : {"mps_song", "tl_corrected", "tl_cell"}) EXPECT_LT(rms["fe_block" + f + "5m"], 0.7 * rms["fe_block" + f + "5"]) << f;
+  // The sphere's held cap likewise: mps_song 25.8 % -> 2.1 % at 10 across (its error was the cap's soft root).
+  EXPECT_LT(rms["fe_spheremps_song10m"], 0.15 * rms["fe_spheremps_song10"]);
+  // First order: the error falls at least like the spacing (5 -> 10 across halves it; 10 -> 14 by 10/14).
+  EXPECT_LT(rms["fe_blockmps_song10"], 0.6 * rms["fe_blockmps_song5"]);
+  EXPECT_LT(rms["fe_spheremps_song14"], 0.8 * rms["fe_spheremps_song10"]);
 }
 
 #include "stability_suite.hpp"
