@@ -36,6 +36,19 @@ void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t
   r.wall_s = seconds_since(t0);
 }
 
+// The clamp of the plane through the origin with normal n (into the body): the layers behind it
+// fixed, or ghosts mirroring the body (mirror_clamp).
+json clamp(bool mirror, const std::array<double, 3>& n, double offset_mm = 0) {
+  json p = {n[0] * offset_mm, n[1] * offset_mm, n[2] * offset_mm};  // the plane n . x = offset (n one of +-e_a)
+  if (mirror) return {{"type", "mirror_clamp"}, {"point_mm", p}, {"normal", n}};
+  json lo = {-1e3, -1e3, -1e3}, hi = {1e3, 1e3, 1e3};
+  for (std::size_t a = 0; a < 3; ++a) {
+    if (n[a] > 0) hi[a] = double(p[a]);
+    if (n[a] < 0) lo[a] = double(p[a]) + 1e-6;
+  }
+  return {{"type", "fixed"}, {"box_min_mm", lo}, {"box_max_mm", hi}};
+}
+
 // A free oscillation started from rest shape with a mode's velocity: steps until the signal u()
 // (0 at the start) first changes sign, up to 0.75 of r.reference_s; the period is twice that time
 // (interpolated between steps), its error against r.reference_s, and the energy drift over it.
@@ -177,7 +190,7 @@ CantileverResult cantilever(const std::string& f, int across, const std::string&
             {"integrator", {{"type", integrator}, {"safety", 0.8}}},
             {"time", {{"end_s", 0.2}}},
             {"materials", {{"beam", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}},
-            {"constraints", json::array({{{"type", "fixed"}, {"box_min_mm", {-1e3, -1e3, -1e3}}, {"box_max_mm", {0, 1e3, 1e3}}}})}};
+            {"constraints", json::array({clamp(false, {1, 0, 0})})}};
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, "cantilever", "."));
   auto& s = sim.state();
@@ -258,19 +271,6 @@ std::vector<FeSample> read_fe_reference(const std::string& path) {
 }
 
 namespace {
-
-// The clamp of the plane through the origin with normal n (into the body): the layers behind it
-// fixed, or ghosts mirroring the body (mirror_clamp).
-json clamp(bool mirror, const std::array<double, 3>& n, double offset_mm = 0) {
-  json p = {n[0] * offset_mm, n[1] * offset_mm, n[2] * offset_mm};  // the plane n . x = offset (n one of +-e_a)
-  if (mirror) return {{"type", "mirror_clamp"}, {"point_mm", p}, {"normal", n}};
-  json lo = {-1e3, -1e3, -1e3}, hi = {1e3, 1e3, 1e3};
-  for (std::size_t a = 0; a < 3; ++a) {
-    if (n[a] > 0) hi[a] = double(p[a]);
-    if (n[a] < 0) lo[a] = double(p[a]) + 1e-6;
-  }
-  return {{"type", "fixed"}, {"box_min_mm", lo}, {"box_max_mm", hi}};
-}
 
 // The particle set and scene of a static case (docs/calculix/static_cases.py has the same shapes).
 std::pair<ParticleSet, json> static_case(const std::string& cs, const std::string& f, int across, bool mirror) {

@@ -7,7 +7,10 @@
 // same material instead, whose cells deform beside the root and soften the clamp by about a
 // spacing (docs/study.md: the clamped block and the cantilever against CalculiX).
 // Every ghost needs its mirror image among the body's particles (a lattice with the plane on a
-// cell face); a ghost's spin and rotation stay at rest. The work of the last forces over the
+// cell face); a ghost's spin and rotation stay at rest. For static answers only (the relax
+// integrator): the ghosts take no force back to their images, so the coupling is not variational,
+// and a dynamic run gains energy until it tears (every formulation: docs/study.md); the scene
+// reader refuses it with another integrator. The work of the last forces over the
 // ghosts' moves and the kinetic energy given to them are booked as constraint work.
 #include <cmath>
 #include <unordered_map>
@@ -91,7 +94,11 @@ struct MirrorClampSpec final : ConstraintSpec {
   }
 };
 
-std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext&) {
+std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ctx) {
+  if (ctx.scene.integrator != "relax")
+    c.fail("type", "= \"mirror_clamp\" needs the relax integrator (a static answer), not " + ctx.scene.integrator +
+                       ": its ghosts' coupling is not variational, and a dynamic run gains energy until it tears (the cantilever "
+                       "of docs/study.md at t = 0.2-0.4 s); use fixed for a dynamic run");
   auto s = std::make_unique<MirrorClampSpec>();
   s->point_mm = required_vector3(c, "point_mm", "a point of the clamped plane (mm, patient frame)");
   const auto n = required_vector3(c, "normal", "the plane's normal, pointing into the body");

@@ -92,6 +92,7 @@ TEST(Registry, EveryEntryIsBuiltByItsNameFromItsOwnKeys) {
   }
   for (const auto& e : constraints()) {
     auto j = base();
+    if (e.name == "mirror_clamp") j["integrator"] = {{"type", "relax"}};  // static answers only
     j["constraints"] = json::array({constraint_of(e.name)});
     Simulation sim(ps, test::scene(j), &targets, &u);
     ASSERT_EQ(sim.constraints().size(), 1u) << e.name;
@@ -438,16 +439,17 @@ TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {
 // dissipated; a run in which no pair gets that short has the same bits as one without it.
 // mirror_clamp: the particles behind the plane are the odd reflection of their mirror images
 // (u_g = -u_image, v_g = -v_image) at every step, whatever the load does; a plane off the cell
-// faces (ghosts without an image) is refused naming a particle.
+// faces (ghosts without an image) is refused naming a particle, and so is a dynamic integrator
+// (the ghosts' coupling is not variational: a dynamic run gains energy until it tears).
 TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
   auto ps = test::block(4, 4, 6, 5.0);
   for (auto& z : ps.z) z -= 10.0;  // two layers behind z = 0 (centres -7.5, -2.5 mm)
-  auto j = base(0.02);
-  j["integrator"] = {{"type", "symplectic_euler"}};
+  auto j = base();
+  j["integrator"] = {{"type", "relax"}, {"tolerance", 1e-6}};
   j["constraints"] = json::array({{{"type", "mirror_clamp"}, {"point_mm", {0, 0, 0}}, {"normal", {0, 0, 1}}}});
   j["loads"] = json::array({{{"type", "body_force"}, {"acceleration_m_s2", {3, -2, 1}}}});
   Simulation sim(ps, test::scene(j));
-  for (int k = 0; k < 40; ++k) sim.step();
+  for (int k = 0; k < 40; ++k) sim.step();  // mid-relaxation: the ghosts follow a moving body
   const auto& m = sim.model();
   const auto& s = sim.state();
   int ghosts = 0;
@@ -467,7 +469,7 @@ TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
   std::printf("mirror_clamp: %d ghosts, largest |u_g + u_image| or |v_g + v_image| %.3e, the body's largest |u_x| %.3e m\n", ghosts, worst,
               moved);
   EXPECT_EQ(ghosts, 32);
-  EXPECT_GT(moved, 1e-6);  // the load moved the body: the check is not of a body at rest
+  EXPECT_GT(moved, 1e-7);  // the load moved the body: the check is not of a body at rest
   EXPECT_LT(worst, 1e-15);
   auto off = j;
   off["constraints"][0]["point_mm"] = {0, 0, 1.0};  // not on a cell face
@@ -475,6 +477,12 @@ TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
     Simulation bad(ps, test::scene(off));
     ADD_FAILURE() << "a mirror clamp without images was accepted";
   } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("no mirror image"), std::string::npos) << e.what(); }
+  auto dynamic = j;
+  dynamic["integrator"] = {{"type", "symplectic_euler"}};
+  try {
+    test::scene(dynamic);
+    ADD_FAILURE() << "a mirror clamp with a dynamic integrator was accepted";
+  } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("needs the relax integrator"), std::string::npos) << e.what(); }
 }
 
 TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {

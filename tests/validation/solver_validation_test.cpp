@@ -931,12 +931,15 @@ TEST(SolverValidation, StaticAnswersAgainstCalculix) {
     EXPECT_LT(r.rms_error, c.rms_below) << c.name << " " << c.formulation << " " << c.across;
     // A rigid rotation in the error of the squat block or the sphere is spurious; the cantilever's is
     // its bending error (a beam too soft by 30 % rotates 30 % more), asserted by its L2 error.
-    if (std::string(c.name) != "fe_cantilever")
+    if (std::string(c.name) != "fe_cantilever") {
       EXPECT_LT(r.rotation_mrad, 0.2 * std::max(r.fe_rotation_mrad, 1.0)) << c.name << " " << c.formulation;
+    }
     rms[std::string(c.name) + c.formulation + std::to_string(c.across) + (c.mirror ? "m" : "")] = r.rms_error;
   }
   // The mirror clamp takes out the fixed layers' soft root: the block's error falls by a third or more.
-  for (std::string f : {"mps_song", "tl_corrected", "tl_cell"}) EXPECT_LT(rms["fe_block" + f + "5m"], 0.7 * rms["fe_block" + f + "5"]) << f;
+  for (std::string f : {"mps_song", "tl_corrected", "tl_cell"}) {
+    EXPECT_LT(rms["fe_block" + f + "5m"], 0.7 * rms["fe_block" + f + "5"]) << f;
+  }
   // The sphere's held cap likewise: mps_song 25.8 % -> 2.1 % at 10 across (its error was the cap's soft root).
   EXPECT_LT(rms["fe_spheremps_song10m"], 0.15 * rms["fe_spheremps_song10"]);
   // First order: the error falls at least like the spacing (5 -> 10 across halves it; 10 -> 14 by 10/14).
