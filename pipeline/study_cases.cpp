@@ -166,7 +166,7 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
                     {"axial_error", r.axial_error},
                     {"lateral_error", r.lateral_error}});
       } else {
-        const auto r = cs == "free_bar" ? verify::free_bar(f, n) : verify::cantilever(f, n);
+        const auto r = cs == "free_bar" ? verify::free_bar(f, n) : verify::cantilever(f, n, "symplectic_euler", ctx.has("mirror-clamp"));
         std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.6g,%.3f,%.5f,%.6f,%.2e,%.3e\n", f.c_str(), n, r.particles, r.steps, r.dt_s,
                       r.wall_s, r.period_s, r.error, r.energy_drift, double(r.particles) * double(r.steps) / r.wall_s);
         ax.x.push_back(r.wall_s);

@@ -40,6 +40,10 @@ struct Model {
   std::vector<double> number_density;           // n_i = sum_j w0(|r0_ij|) per particle (n0 is the largest)
   // Particles whose motion is prescribed component-wise (bit 0 x, 1 y, 2 z).
   std::vector<std::uint8_t> fixed_mask;
+  // Ghost particles (mirror_clamp with tl_corrected): positions set from their images, no strain
+  // energy of their own (tl_corrected's stress left out), their internal force handed to the image.
+  // Empty when there are none.
+  std::vector<std::uint8_t> stress_free;
 };
 
 // The constants of each material.

@@ -64,6 +64,9 @@ class Constraint {
   virtual void apply(const Model& m, State& s, double t, const Forces& f, double& work, double& lost) const {
     (void)m, (void)s, (void)t, (void)f, (void)work, (void)lost;
   }
+  // After the internal forces, before the loads: a constraint whose particles are functions of
+  // others' positions (mirror_clamp's ghosts) hands their forces to those (the chain rule).
+  virtual void transfer_forces(Forces& f) const { (void)f; }
 };
 
 }  // namespace lungmps::solver

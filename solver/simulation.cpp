@@ -178,8 +178,13 @@ double Simulation::external_power(const State& s, double t) const {
   return p;
 }
 
-void Simulation::total_forces(const State& s, double t, Forces& f, bool with_viscosity) {
+void Simulation::internal_forces(const State& s, Forces& f) {
   form_->forces(s, f);
+  for (const auto& c : constraints_) c->transfer_forces(f);
+}
+
+void Simulation::total_forces(const State& s, double t, Forces& f, bool with_viscosity) {
+  internal_forces(s, f);
   if (with_viscosity && visc_) last_visc_power_ = visc_->add_forces(s, f);
   add_external(s, t, f);
 }

@@ -90,6 +90,8 @@ class Simulation {
 
   // --- The phases of a step, which the integrators compose (integrators/*.cpp) ---
   // Internal + external forces (+ explicit viscosity when `with_viscosity`) at state s, time t.
+  // The formulation's forces, the constraints' transfers applied (mirror_clamp's ghosts).
+  void internal_forces(const State& s, Forces& f);
   void total_forces(const State& s, double t, Forces& f, bool with_viscosity);
   double last_viscous_power() const { return last_visc_power_; }
   // f += every load's forces at state s, time t (scaled by the calibration's load scale).

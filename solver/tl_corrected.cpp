@@ -250,6 +250,11 @@ void TlCorrected::deformation(const State& s) {
           store(Q_, 3 * a + k, c * F * S);
         }
       }
+      if (!m.stress_free.empty() && m.stress_free[a]) {  // a ghost: no energy of its own
+        P.setZero(), psi = 0;
+        if (cell_)
+          for (std::size_t k = 0; k < 3; ++k) store(Q_, 3 * a + k, M3::Zero());
+      }
       store(PL_, a, P);
       psi_[a] = psi;
     });
@@ -273,7 +278,8 @@ void TlCorrected::deformation(const State& s) {
     const M3 F = completed(null_of_, null_, a, load(F_, a) * L.transpose());
     store(F_, a, F);
     double psi = 0;
-    const M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
+    M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
+    if (!m.stress_free.empty() && m.stress_free[a]) P.setZero(), psi = 0;  // a ghost: no energy of its own
     psi_[a] = psi;
     store(PL_, a, P * L);
   });

@@ -38,9 +38,9 @@ void fill(Run& r, const Simulation& sim, std::chrono::steady_clock::time_point t
 
 // The clamp of the plane through the origin with normal n (into the body): the layers behind it
 // fixed, or ghosts mirroring the body (mirror_clamp).
-json clamp(bool mirror, const std::array<double, 3>& n, double offset_mm = 0) {
+json clamp(bool mirror, const std::array<double, 3>& n, double offset_mm = 0, bool variational = false) {
   json p = {n[0] * offset_mm, n[1] * offset_mm, n[2] * offset_mm};  // the plane n . x = offset (n one of +-e_a)
-  if (mirror) return {{"type", "mirror_clamp"}, {"point_mm", p}, {"normal", n}};
+  if (mirror) return {{"type", "mirror_clamp"}, {"point_mm", p}, {"normal", n}, {"variational", variational}};
   json lo = {-1e3, -1e3, -1e3}, hi = {1e3, 1e3, 1e3};
   for (std::size_t a = 0; a < 3; ++a) {
     if (n[a] > 0) hi[a] = double(p[a]);
@@ -179,7 +179,7 @@ BarResult uniaxial_bar(const std::string& f, int across) {
   return r;
 }
 
-CantileverResult cantilever(const std::string& f, int across, const std::string& integrator) {
+CantileverResult cantilever(const std::string& f, int across, const std::string& integrator, bool mirror) {
   const double L = 0.2, H = 0.02, E = 2e6, nu = 0.3975, rho = 1000;
   const double dl = units::si_to_mm(H) / across;
   const int nl = int(std::lround(units::si_to_mm(L) / dl)), nclamp = 3;
@@ -190,7 +190,7 @@ CantileverResult cantilever(const std::string& f, int across, const std::string&
             {"integrator", {{"type", integrator}, {"safety", 0.8}}},
             {"time", {{"end_s", 0.2}}},
             {"materials", {{"beam", {{"labels", {1}}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}}}}},
-            {"constraints", json::array({clamp(false, {1, 0, 0})})}};
+            {"constraints", json::array({clamp(mirror, {1, 0, 0}, 0, true)})}};
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, "cantilever", "."));
   auto& s = sim.state();

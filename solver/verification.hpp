@@ -55,7 +55,9 @@ struct CantileverResult : Run {
   double period_s = 0, reference_s = 0, error = 0;
   double energy_drift = 0;  // (kinetic + strain at the end) / (at the start) - 1: no damping, no load
 };
-CantileverResult cantilever(const std::string& formulation, int across, const std::string& integrator = "symplectic_euler");
+// mirror: clamped by mirror_clamp's ghosts, variational (tl_corrected formulations), instead of the fixed layers.
+CantileverResult cantilever(const std::string& formulation, int across, const std::string& integrator = "symplectic_euler",
+                            bool mirror = false);
 
 // (peer) MphElastic's shipped example (the public Moving Particle Hamiltonian elastic code): a
 // free-free bar 0.5 x 0.05 x 0.05 m with `across` particles across (5: its 10 mm spacing, 1,250

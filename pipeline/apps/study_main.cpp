@@ -39,7 +39,9 @@ int main(int argc, char** argv) {
       {"formulations", "F1,F2,..", "bar, cantilever, free_bar, fe_*: default mps_song,tl_corrected (also tl_linear, tl_quadratic, tl_cell)",
        false},
       {"reference", "FILE", "fe_*: the CalculiX samples (x y z ux uy uz, mm)", false},
-      StageOption::flag("mirror-clamp", "fe_*: clamp (the sphere's cap too) by mirror_clamp's ghosts instead of fixed layers")};
+      StageOption::flag(
+          "mirror-clamp",
+          "cantilever (tl_corrected formulations), fe_*: clamp (the sphere's cap too) by mirror_clamp's ghosts instead of fixed layers")};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.text("case");
     if (cs == "runs" || cs == "cohort") {

@@ -7,10 +7,14 @@
 // same material instead, whose cells deform beside the root and soften the clamp by about a
 // spacing (docs/study.md: the clamped block and the cantilever against CalculiX).
 // Every ghost needs its mirror image among the body's particles (a lattice with the plane on a
-// cell face); a ghost's spin and rotation stay at rest. For static answers only (the relax
-// integrator): the ghosts take no force back to their images, so the coupling is not variational,
-// and a dynamic run gains energy until it tears (every formulation: docs/study.md); the scene
-// reader refuses it with another integrator. The work of the last forces over the
+// cell face); a ghost's spin and rotation stay at rest. As it is, for static answers (the relax
+// integrator; the scene reader refuses another): the ghosts take no force back to their images, so
+// the coupling is not variational, and a dynamic run gains energy until it tears (every
+// formulation: docs/study.md). "variational": true (tl_corrected) leaves the ghosts' own strain
+// energy out and hands each ghost's force to its image, f_p -= f_g (the chain rule of
+// x_g = X_g - u_p): energy-conserving, for dynamic runs (the cantilever's period within 0.25 % of
+// CalculiX at 5 across with quadratic_cell), but wrong where a loaded surface meets the plane (the
+// sphere's held cap: docs/study.md). The work of the last forces over the
 // ghosts' moves and the kinetic energy given to them are booked as constraint work.
 #include <cmath>
 #include <unordered_map>
@@ -27,7 +31,17 @@ namespace {
 class MirrorClamp final : public Constraint {
  public:
   std::vector<std::size_t> ghost, image;
+  bool variational = false;  // tl_corrected: the ghosts stress-free, their forces handed to the images
   std::string type() const override { return "mirror_clamp"; }
+  void transfer_forces(Forces& f) const override {
+    if (!variational) return;
+    // x_g = X_g - (x_p - X_p): dE/dx_p gains -dE/dx_g, f_p -= f_g.
+    for (std::size_t k = 0; k < ghost.size(); ++k) {
+      const std::size_t g = ghost[k], p = image[k];
+      f.fx[p] -= f.fx[g], f.fy[p] -= f.fy[g], f.fz[p] -= f.fz[g];
+      f.fx[g] = f.fy[g] = f.fz[g] = 0;
+    }
+  }
   std::size_t particles() const override { return ghost.size(); }
   void apply(const Model& m, State& s, double, const Forces& f, double& work, double& lost) const override {
     (void)lost;
@@ -47,6 +61,7 @@ class MirrorClamp final : public Constraint {
 
 struct MirrorClampSpec final : ConstraintSpec {
   std::array<double, 3> point_mm{0, 0, 0}, normal{0, 0, 1};
+  bool variational = false;
   std::unique_ptr<Constraint> build(BuildContext& ctx) const override {
     Model& m = ctx.model;
     auto c = std::make_unique<MirrorClamp>();
@@ -90,21 +105,31 @@ struct MirrorClampSpec final : ConstraintSpec {
       if (d <= 0) throw UsageError(ctx.where + ": a ghost's mirror image lies on the plane");
       m.fixed_mask[c->ghost[k]] = 7;  // the kick skips the ghosts: apply() sets them
     }
+    c->variational = variational;
+    if (c->variational) {
+      if (m.stress_free.empty()) m.stress_free.assign(m.n, 0);
+      for (auto g : c->ghost) m.stress_free[g] = 1;
+    }
     return c;
   }
 };
 
 std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ctx) {
-  if (ctx.scene.integrator != "relax")
-    c.fail("type", "= \"mirror_clamp\" needs the relax integrator (a static answer), not " + ctx.scene.integrator +
-                       ": its ghosts' coupling is not variational, and a dynamic run gains energy until it tears (the cantilever "
-                       "of docs/study.md at t = 0.2-0.4 s); use fixed for a dynamic run");
   auto s = std::make_unique<MirrorClampSpec>();
   s->point_mm = required_vector3(c, "point_mm", "a point of the clamped plane (mm, patient frame)");
   const auto n = required_vector3(c, "normal", "the plane's normal, pointing into the body");
   const double len = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
   if (!(len > 0)) c.fail("normal", "must not be zero");
   s->normal = {n[0] / len, n[1] / len, n[2] / len};
+  s->variational = c.boolean("variational", false,
+                             "tl_corrected: the ghosts without strain energy of their own and their forces handed to their images "
+                             "(energy-conserving: dynamic runs; false: static answers with the relax integrator)");
+  if (s->variational && ctx.scene.formulation != "tl_corrected")
+    c.fail("variational", "needs the tl_corrected formulation (its ghosts' stress is left out), not " + ctx.scene.formulation);
+  if (!s->variational && ctx.scene.integrator != "relax")
+    c.fail("type", "= \"mirror_clamp\" needs the relax integrator (a static answer), not " + ctx.scene.integrator +
+                       ": its ghosts take no force back, and a dynamic run gains energy until it tears (docs/study.md); for a "
+                       "dynamic run use \"variational\": true (tl_corrected) or fixed");
   return s;
 }
 
@@ -113,7 +138,8 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ct
 ConstraintEntry mirror_clamp_entry() {
   return {"mirror_clamp",
           "a clamped plane (`point_mm`, `normal` into the body): the particles behind it are ghosts, the odd reflection of "
-          "their mirror images (u = 0 on the plane, the strain across it free)",
+          "their mirror images (u = 0 on the plane, the strain across it free); the relax integrator only, unless `variational` "
+          "(tl_corrected: energy-conserving)",
           read};
 }
 

@@ -58,7 +58,7 @@ void Relax::step(Simulation& sim) {
   std::fill(ext.fy.begin(), ext.fy.end(), 0.0);
   std::fill(ext.fz.begin(), ext.fz.end(), 0.0);
   sim.add_external(s, tend, ext);
-  sim.formulation().forces(s, f);
+  sim.internal_forces(s, f);
   double res = 0, load = 0;
   for (std::size_t i = 0; i < m.n; ++i) {
     load += ext.fx[i] * ext.fx[i] + ext.fy[i] * ext.fy[i] + ext.fz[i] * ext.fz[i];

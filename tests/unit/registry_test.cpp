@@ -440,7 +440,8 @@ TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {
 // mirror_clamp: the particles behind the plane are the odd reflection of their mirror images
 // (u_g = -u_image, v_g = -v_image) at every step, whatever the load does; a plane off the cell
 // faces (ghosts without an image) is refused naming a particle, and so is a dynamic integrator
-// (the ghosts' coupling is not variational: a dynamic run gains energy until it tears).
+// (the ghosts' coupling is not variational: a dynamic run gains energy until it tears) unless
+// "variational" (tl_corrected only).
 TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
   auto ps = test::block(4, 4, 6, 5.0);
   for (auto& z : ps.z) z -= 10.0;  // two layers behind z = 0 (centres -7.5, -2.5 mm)
@@ -479,6 +480,11 @@ TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
   } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("no mirror image"), std::string::npos) << e.what(); }
   auto dynamic = j;
   dynamic["integrator"] = {{"type", "symplectic_euler"}};
+  auto variational = dynamic;
+  variational["constraints"][0]["variational"] = true;  // needs tl_corrected
+  EXPECT_THROW(test::scene(variational), UsageError);
+  variational["formulation"] = {{"type", "tl_corrected"}};
+  EXPECT_NO_THROW(test::scene(variational));
   try {
     test::scene(dynamic);
     ADD_FAILURE() << "a mirror clamp with a dynamic integrator was accepted";

@@ -884,6 +884,23 @@ TEST(SolverValidation, TargetSurfaceReliefRunsWhereThePlainPullFolds) {
   EXPECT_LT(1e3 * (thick_hi - thick_lo), 17.0);  // it was squeezed, not left alone
 }
 
+// The cantilever clamped by mirror_clamp's variational ghosts instead of three fixed layers
+// (docs/study.md): with tl_corrected's quadratic_cell the first period at 5 particles across is
+// within 1 % of CalculiX's 3-D answer (0.27674 s; +0.25 % measured, +3.3 % with the fixed layers),
+// and the ghosts' coupling conserves energy (drift over the half period below 1e-3).
+TEST(SolverValidation, CantileverWithAMirrorClampAgainstCalculix) {
+  std::ifstream ref(test::source_dir() / "tests/validation/reference/cantilever_calculix.txt");
+  double T3d = 0;
+  for (std::string line; std::getline(ref, line);)
+    if (line.rfind("period_s ", 0) == 0) T3d = std::stod(line.substr(9));
+  ASSERT_GT(T3d, 0.2) << "tests/validation/reference/cantilever_calculix.txt: no period_s line";
+  const auto r = verify::cantilever("tl_cell", 5, "symplectic_euler", true);
+  std::printf("cantilever, tl_cell, 5 across, mirror clamp: T = %.5f s (%+.3f %% against CalculiX %.5f s), energy drift %.2e, %ld steps\n",
+              r.period_s, 100 * (r.period_s / T3d - 1), T3d, r.energy_drift, r.steps);
+  EXPECT_NEAR(r.period_s / T3d, 1.0, 0.01);
+  EXPECT_LT(std::fabs(r.energy_drift), 1e-3);
+}
+
 TEST(SolverValidation, CantileverFirstPeriod) {
   const auto r = verify::cantilever("mps_song", 10);
   ASSERT_TRUE(std::isfinite(r.error)) << "no zero crossing";
