@@ -28,6 +28,15 @@ void run_to_end(Simulation& sim, long max_steps = 10000000) {
   }
 }
 
+// The "period_s" line of a CalculiX reference in tests/validation/reference/ (0 when it has none).
+double calculix_period(const std::string& name) {
+  std::ifstream ref(test::source_dir() / "tests/validation/reference" / name);
+  double T = 0;
+  for (std::string line; std::getline(ref, line);)
+    if (line.rfind("period_s ", 0) == 0) T = std::stod(line.substr(9));
+  return T;
+}
+
 // A signed-distance field sampled on a 2 mm grid over [-60, 60] mm^3: f(x, y, z) in mm.
 template <typename F>
 Volume<float> field_mm(F f) {
@@ -125,10 +134,7 @@ TEST(SolverValidation, CellQuadratureIntegratesALinearlyVaryingStrain) {
 // not slender enough for it). tl_corrected with "quadratic_cell" lands within 1 %; mps_song's soft
 // surface layer makes it 14 % long.
 TEST(SolverValidation, FreeBarFirstPeriodAgainstCalculix) {
-  std::ifstream ref(test::source_dir() / "tests/validation/reference/free_bar_calculix.txt");
-  double T3d = 0;
-  for (std::string line; std::getline(ref, line);)
-    if (line.rfind("period_s ", 0) == 0) T3d = std::stod(line.substr(9));
+  const double T3d = calculix_period("free_bar_calculix.txt");
   ASSERT_GT(T3d, 0.4) << "tests/validation/reference/free_bar_calculix.txt: no period_s line";
   const auto c = verify::free_bar("tl_cell", 5);
   const auto m = verify::free_bar("mps_song", 5);
@@ -889,10 +895,7 @@ TEST(SolverValidation, TargetSurfaceReliefRunsWhereThePlainPullFolds) {
 // within 1 % of CalculiX's 3-D answer (0.27674 s; +0.25 % measured, +3.3 % with the fixed layers),
 // and the ghosts' coupling conserves energy (drift over the half period below 1e-3).
 TEST(SolverValidation, CantileverWithAMirrorClampAgainstCalculix) {
-  std::ifstream ref(test::source_dir() / "tests/validation/reference/cantilever_calculix.txt");
-  double T3d = 0;
-  for (std::string line; std::getline(ref, line);)
-    if (line.rfind("period_s ", 0) == 0) T3d = std::stod(line.substr(9));
+  const double T3d = calculix_period("cantilever_calculix.txt");
   ASSERT_GT(T3d, 0.2) << "tests/validation/reference/cantilever_calculix.txt: no period_s line";
   const auto r = verify::cantilever("tl_cell", 5, "symplectic_euler", true);
   std::printf("cantilever, tl_cell, 5 across, mirror clamp: T = %.5f s (%+.3f %% against CalculiX %.5f s), energy drift %.2e, %ld steps\n",
