@@ -45,6 +45,21 @@ ParticleSet lattice_block(int nx, int ny, int nz, double dl, std::uint8_t label)
   return ps;
 }
 
+ParticleSet lattice_sphere(double R_dl, double dl, std::uint8_t label) {
+  ParticleSet ps;
+  ps.spacing_mm = dl;
+  const int n = int(std::ceil(R_dl)) + 1;
+  auto inside = [&](int i, int j, int k) { return i * i + j * j + k * k <= R_dl * R_dl + 1e-9; };
+  for (int k = -n; k <= n; ++k)
+    for (int j = -n; j <= n; ++j)
+      for (int i = -n; i <= n; ++i)
+        if (inside(i, j, k))
+          ps.push(i * dl, j * dl, k * dl, label, dl * dl * dl,
+                  !inside(i + 1, j, k) || !inside(i - 1, j, k) || !inside(i, j + 1, k) || !inside(i, j - 1, k) || !inside(i, j, k + 1) ||
+                      !inside(i, j, k - 1));
+  return ps;
+}
+
 void ParticleSet::validate(const std::string& source) const {
   const std::size_t n = x.size();
   if (y.size() != n || z.size() != n || id.size() != n || label.size() != n || volume_mm3.size() != n || surface.size() != n ||

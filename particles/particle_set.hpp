@@ -55,5 +55,8 @@ struct ParticleSet {
 // A block of nx x ny x nz particles at cell centres of spacing dl_mm, corner at the origin; the
 // surface flag marks the outer layer (verification scenes, benchmarks).
 ParticleSet lattice_block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1);
+// The lattice points i dl_mm (i integer) within R_dl spacings of the origin (to 1e-9 of R_dl^2, so a
+// radius computed in floating point keeps the points it should); surface = a 6-neighbour missing.
+ParticleSet lattice_sphere(double R_dl, double dl_mm, std::uint8_t label = 1);
 
 }  // namespace lungmps

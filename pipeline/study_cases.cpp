@@ -118,6 +118,7 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
                                 "(1,250 particles, 6,000 steps, 0.36-0.42 M particle-steps/s); error = T / T_EB - 1\n"
                               : "# reference: Euler-Bernoulli first period T = 0.2770 s (docs/solver.md 7b); error = T / T_EB - 1\n") +
                   "formulation,particles_across,particles,steps,dt_s,wall_s,period_s,error,energy_drift,particle_steps_per_s\n";
+  const auto samples_fe = fe ? verify::read_fe_reference(ctx.text("reference")) : std::vector<verify::FeSample>{};
   std::vector<Series> series;
   json table = json::array();
   int colour = 0;
@@ -128,7 +129,7 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
       char row[320];
       json rec = {{"formulation", f}, {"particles_across", n}};
       if (fe) {
-        const auto r = verify::static_fe(cs, f, n, ctx.text("reference"), ctx.has("mirror-clamp"));
+        const auto r = verify::static_fe(cs, f, n, samples_fe, ctx.has("mirror-clamp"));
         if (!r.converged) throw NumericalError(cs + " " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
         std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.4f\n", f.c_str(), n, r.particles, r.steps, r.wall_s,
                       r.rms_error, r.max_error, r.peak_error, r.rotation_mrad, r.fe_rotation_mrad);

@@ -295,18 +295,8 @@ std::pair<ParticleSet, json> static_case(const std::string& cs, const std::strin
     return {ps, j};
   }
   if (cs == "fe_sphere") {
-    const double dl = 50.0 / across, R = 25.0 / dl;  // R in spacings
-    ParticleSet ps;
-    ps.spacing_mm = dl;
-    const int n = int(std::ceil(R)) + 1;
-    auto inside = [&](int a, int b, int c) { return a * a + b * b + c * c <= R * R + 1e-9; };
-    for (int c = -n; c <= n; ++c)
-      for (int b = -n; b <= n; ++b)
-        for (int a = -n; a <= n; ++a)
-          if (inside(a, b, c))
-            ps.push(a * dl, b * dl, c * dl, 1, dl * dl * dl,
-                    !inside(a + 1, b, c) || !inside(a - 1, b, c) || !inside(a, b + 1, c) || !inside(a, b - 1, c) || !inside(a, b, c + 1) ||
-                        !inside(a, b, c - 1));
+    const double dl = 50.0 / across;
+    auto ps = lattice_sphere(25.0 / dl, dl);
     j["materials"] = {{"lung", lung}};
     j["constraints"] = json::array({clamp(mirror, {0, 0, -1}, -12.5)});  // the cap z > 12.5 mm
     j["loads"] = json::array({{{"type", "surface_radial"}, {"traction_pa", 1.0}, {"direction", "normal"}, {"profile", "constant"}}});
@@ -363,8 +353,7 @@ double rigid_rotation(const std::vector<Eigen::Vector3d>& p, const std::vector<E
 
 }  // namespace
 
-StaticFeResult static_fe(const std::string& cs, const std::string& f, int across, const std::string& reference_path, bool mirror) {
-  const auto ref = read_fe_reference(reference_path);
+StaticFeResult static_fe(const std::string& cs, const std::string& f, int across, const std::vector<FeSample>& ref, bool mirror) {
   auto [ps, j] = static_case(cs, f, across, mirror);
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, cs, "."));

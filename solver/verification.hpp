@@ -96,7 +96,8 @@ struct StaticFeResult : Run {
   std::vector<FeSample> predicted;  // the samples with this run's displacement
 };
 // mirror: the clamp (the sphere's held cap too) by mirror_clamp's ghosts instead of fixed layers.
-StaticFeResult static_fe(const std::string& case_name, const std::string& formulation, int across, const std::string& reference_path,
+// `reference`: the samples of read_fe_reference.
+StaticFeResult static_fe(const std::string& case_name, const std::string& formulation, int across, const std::vector<FeSample>& reference,
                          bool mirror = false);
 
 }  // namespace lungmps::solver::verify

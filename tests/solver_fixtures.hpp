@@ -15,21 +15,7 @@ namespace lungmps::test {
 inline ParticleSet block(int nx, int ny, int nz, double dl_mm, std::uint8_t label = 1) { return lattice_block(nx, ny, nz, dl_mm, label); }
 
 // Lattice points within radius R (in spacings) of the origin; surface = a 6-neighbour missing.
-inline ParticleSet sphere(double R_dl, double dl_mm, std::uint8_t label = 1) {
-  ParticleSet ps;
-  ps.spacing_mm = dl_mm;
-  const int n = int(std::ceil(R_dl)) + 1;
-  auto inside = [&](int i, int j, int k) { return i * i + j * j + k * k <= R_dl * R_dl; };
-  for (int k = -n; k <= n; ++k)
-    for (int j = -n; j <= n; ++j)
-      for (int i = -n; i <= n; ++i) {
-        if (!inside(i, j, k)) continue;
-        const bool s = !inside(i + 1, j, k) || !inside(i - 1, j, k) || !inside(i, j + 1, k) || !inside(i, j - 1, k) ||
-                       !inside(i, j, k + 1) || !inside(i, j, k - 1);
-        ps.push(i * dl_mm, j * dl_mm, k * dl_mm, label, dl_mm * dl_mm * dl_mm, s);
-      }
-  return ps;
-}
+inline ParticleSet sphere(double R_dl, double dl_mm, std::uint8_t label = 1) { return lattice_sphere(R_dl, dl_mm, label); }
 
 inline nlohmann::json material(double E, double nu, double rho, double kappa = 0, std::vector<int> labels = {1}) {
   return {{"labels", labels}, {"youngs_modulus_pa", E}, {"poisson_ratio", nu}, {"density_kg_m3", rho}, {"viscosity_m2_s", kappa}};

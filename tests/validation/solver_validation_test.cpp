@@ -923,8 +923,12 @@ TEST(SolverValidation, CantileverFirstPeriod) {
 // fixed layers, and
 // mps_song converging to CalculiX's answer at first order where it is cheap to refine.
 TEST(SolverValidation, StaticAnswersAgainstCalculix) {
-  auto ref = [](const std::string& c) {
-    return (test::source_dir() / ("tests/validation/reference/static_" + c + "_calculix.txt")).string();
+  std::map<std::string, std::vector<verify::FeSample>> refs;  // each reference read once
+  auto ref = [&](const std::string& c) -> const std::vector<verify::FeSample>& {
+    auto& r = refs[c];
+    if (r.empty())
+      r = verify::read_fe_reference((test::source_dir() / ("tests/validation/reference/static_" + c + "_calculix.txt")).string());
+    return r;
   };
   struct Case {
     const char* name;
