@@ -7,7 +7,7 @@ THREADS ?= $(JOBS)
 # Extra CMake settings for a fresh build folder (CI: -DLUNGMPS_DEVELOPER=ON, warnings as errors).
 CMAKE_ARGS ?=
 
-.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-fe study-sample study-dirlab sample_ct clean help run
+.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-fe study-fe-lung study-sample study-dirlab sample_ct clean help run
 
 all: build
 
@@ -20,6 +20,7 @@ help:
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
 	@echo "make study-fe   the static cross-checks against CalculiX (block, sphere, cantilever; out/study/fe_*)"
+	@echo "make study-fe-lung   the lung-shape traction case against CalculiX (Learn2Reg's mask, ../shared/data; out/study/fe_lung)"
 	@echo "make study-dirlab   the same for DIR-Lab case 1 from its two CTs at 10/7/5/3.5 mm (../shared/data)"
 	@echo "make run CT=... [END_CT=...] OUT=...   the pipeline on your own data (see README)"
 	@echo "make cohort COHORT=table.csv [COHORT_OUT=out/cohort]   every patient of a cohort table on Snakemake (workflow/Snakefile)"
@@ -114,6 +115,16 @@ study-fe: build
 	$(BIN)/lungmps-study --case fe_block --reference $(FE_REF)/static_block_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_block
 	$(BIN)/lungmps-study --case fe_sphere --reference $(FE_REF)/static_sphere_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_sphere
 	$(BIN)/lungmps-study --case fe_cantilever --reference $(FE_REF)/static_cantilever_calculix.txt --resolutions 5 --formulations mps_song,tl_corrected --out out/study/fe_cantilever
+
+# Issue 19's lung-shape traction case (the Learn2Reg expiration mask split into its lungs, 5 mm,
+# ../shared/data) against CalculiX on the same cells (docs/calculix/lung_traction.py made the reference).
+L2R ?= ../shared/data/learn2reg-lungct-012
+study-fe-lung: build
+	@test -f $(L2R)/case_012_exp.nii.gz || { echo "make study-fe-lung: $(L2R) is absent (set L2R=)" >&2; exit 1; }
+	$(BIN)/lungmps-segment --labels $(L2R)/case_012_exp.nii.gz --out out/study/fe_lung/segment
+	$(BIN)/lungmps-voxelize --labels out/study/fe_lung/segment/labels.nii.gz --spacing-mm 5 --image-border closed --out out/study/fe_lung/voxelize
+	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_lung/fixed
+	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song,tl_corrected --mirror-clamp --out out/study/fe_lung/mirror
 
 # The workflow on sample_ct/ (labels, surface-driven) at several spacings, then the runs' mean
 # landmark error against wall time (out/study/sample_ct/).

@@ -3,6 +3,7 @@
 add_library(lungmps_particles STATIC
   config.cpp
   particle_set.cpp
+  lattice_sites.cpp
   neighbours.cpp
   voxelize.cpp
   interpolate.cpp

@@ -57,5 +57,5 @@ lungmps_stage(simulate simulate_main.cpp lungmps_sim_summary lungmps_solver lung
 lungmps_stage(compare compare_main.cpp lungmps_compare_report lungmps_particles_io)
 # lungmps-study's cases.
 add_library(lungmps_study_cases STATIC study_cases.cpp)
-target_link_libraries(lungmps_study_cases PUBLIC lungmps_pipeline lungmps_verification lungmps_surfaces PRIVATE lungmps_warnings)
+target_link_libraries(lungmps_study_cases PUBLIC lungmps_pipeline lungmps_verification lungmps_surfaces lungmps_particles_io PRIVATE lungmps_warnings)
 lungmps_stage(study study_main.cpp lungmps_study_cases)

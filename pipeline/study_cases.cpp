@@ -27,6 +27,7 @@
 #include "particles/config.hpp"
 #include "particles/error.hpp"
 #include "particles/units.hpp"
+#include "particles/vtu_io.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/svg_plot.hpp"
 #include "solver/integrators/integrator.hpp"
@@ -87,10 +88,35 @@ std::string cell(double v, const char* fmt = "%.3f") {
   return b;
 }
 
-std::string fmt_row(const verify::FeSample& q) {
-  char b[200];
-  std::snprintf(b, sizeof b, "%.6f,%.6f,%.6f,%.9e,%.9e,%.9e\n", q.x, q.y, q.z, q.ux, q.uy, q.uz);
-  return b;
+// DIR/name: a run's displacement at the reference's samples (CSV, mm), for a look beside the reference.
+void write_samples(StageContext& ctx, const std::string& what, const std::string& name, const std::vector<verify::FeSample>& predicted) {
+  std::string out = "# " + what + ": the reference's samples (mm) and the displacement there\nx_mm,y_mm,z_mm,ux_mm,uy_mm,uz_mm\n";
+  for (const auto& q : predicted) {
+    char b[200];
+    std::snprintf(b, sizeof b, "%.6f,%.6f,%.6f,%.9e,%.9e,%.9e\n", q.x, q.y, q.z, q.ux, q.uy, q.uz);
+    out += b;
+  }
+  write_text_atomic(ctx.output(name), out);
+  ctx.add_output(name);
+}
+
+// The figures of a static comparison with a finite-element reference, as the study's JSON records them.
+json fe_record(const verify::StaticFeResult& r) {
+  return {{"particles", r.particles},
+          {"steps", r.steps},
+          {"wall_s", r.wall_s},
+          {"samples", r.samples},
+          {"rms_error", r.rms_error},
+          {"max_error", r.max_error},
+          {"peak_error", r.peak_error},
+          {"rotation_mrad", r.rotation_mrad},
+          {"fe_rotation_mrad", r.fe_rotation_mrad}};
+}
+
+void check_formulations(const std::vector<std::string>& forms) {
+  for (const auto& f : forms)
+    if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
+      throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
 }
 
 // The verification cases with a formulation axis (bar, cantilever): one run per formulation and
@@ -99,9 +125,7 @@ std::string fmt_row(const verify::FeSample& q) {
 
 void run_formulation_case(StageContext& ctx, const std::string& cs, const std::vector<int>& res) {
   const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
-  for (const auto& f : forms)
-    if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
-      throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
+  check_formulations(forms);
   const bool bar = cs == "bar", fe = cs.rfind("fe_", 0) == 0;
   if (fe && !ctx.has("reference"))
     throw UsageError("--case " + cs + " needs --reference FILE (tests/validation/reference/static_" + cs.substr(3) +
@@ -133,24 +157,11 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
         if (!r.converged) throw NumericalError(cs + " " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
         std::snprintf(row, sizeof row, "%s,%d,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.4f\n", f.c_str(), n, r.particles, r.steps, r.wall_s,
                       r.rms_error, r.max_error, r.peak_error, r.rotation_mrad, r.fe_rotation_mrad);
-        std::string samples = "# " + cs + " " + f + " at " + std::to_string(n) +
-                              " across: the reference's samples (mm) and the displacement there\n"
-                              "x_mm,y_mm,z_mm,ux_mm,uy_mm,uz_mm\n";
-        for (const auto& q : r.predicted) samples += fmt_row(q);
-        const std::string name = "samples_" + f + "_" + std::to_string(n) + ".csv";
-        write_text_atomic(ctx.output(name), samples);
-        ctx.add_output(name);
+        write_samples(ctx, cs + " " + f + " at " + std::to_string(n) + " across", "samples_" + f + "_" + std::to_string(n) + ".csv",
+                      r.predicted);
         ax.x.push_back(r.wall_s);
         ax.y.push_back(r.rms_error);
-        rec.update({{"particles", r.particles},
-                    {"steps", r.steps},
-                    {"wall_s", r.wall_s},
-                    {"samples", r.samples},
-                    {"rms_error", r.rms_error},
-                    {"max_error", r.max_error},
-                    {"peak_error", r.peak_error},
-                    {"rotation_mrad", r.rotation_mrad},
-                    {"fe_rotation_mrad", r.fe_rotation_mrad}});
+        rec.update(fe_record(r));
       } else if (bar) {
         const auto r = verify::uniaxial_bar(f, n);
         if (!r.converged) throw NumericalError("bar " + f + " at " + std::to_string(n) + " across: relaxation did not converge");
@@ -188,6 +199,17 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
     series.push_back(ax);
     if (bar) series.push_back(lat);
   }
+  if (cs == "free_bar") {
+    // The peer's point (issue 19, measured on this machine, not run here): MphElastic's shipped
+    // example, 1,250 particles (5 across), 6,000 steps at 0.36-0.42 M particle-steps/s, +0.54 %.
+    series.push_back({"MphElastic (peer)", {1250.0 * 6000 / 0.39e6}, {0.0054}, kColours[colour % 6], false, true, {"5"}});
+    table.push_back({{"formulation", "MphElastic (peer, measured in issue 19, not run here)"},
+                     {"particles_across", 5},
+                     {"particles", 1250},
+                     {"steps", 6000},
+                     {"wall_s", 1250.0 * 6000 / 0.39e6},
+                     {"error", 0.0054}});
+  }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
   const std::string title = fe                 ? cs + " against CalculiX: |u - u_fe|_2 / |u_fe|_2 vs wall time; points: particles across"
@@ -202,6 +224,83 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
                                : cs == "free_bar" ? "Euler-Bernoulli free-free, T = 0.4863 s"
                                                   : "Euler-Bernoulli, docs/solver.md 7b"},
                  {"runs", table}};
+}
+
+// Case "fe_lung" (issue 19's lung-shape traction case): the particle set of --particles under a uniform
+// outward traction with each label's top held, against docs/calculix/lung_traction.py's reference of
+// the same set (its traction and held fraction are the reference's "#:" values); one run per formulation.
+void run_lung_traction_case(StageContext& ctx) {
+  if (!ctx.has("particles") || !ctx.has("reference"))
+    throw UsageError(
+        "--case fe_lung needs --particles FILE.vtu (lungmps-voxelize) and --reference FILE (docs/calculix/lung_traction.py of it)");
+  const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
+  check_formulations(forms);
+  const std::string ref_path = ctx.text("reference");
+  const auto samples = verify::read_fe_reference(ref_path);
+  const auto values = verify::read_fe_values(ref_path);
+  for (const char* k : {"traction_pa", "top_fraction", "external_work_j", "volume_m3"})
+    if (!values.count(k)) throw InputError(ref_path + ": no '#: " + std::string(k) + "' line (docs/calculix/lung_traction.py writes it)");
+  const double T = values.at("traction_pa"), top = values.at("top_fraction"), fe_work = values.at("external_work_j");
+  const ParticleSet ps = read_particles_vtu(ctx.text("particles"));
+  ctx.log.info("fe_lung: " + std::to_string(ps.size()) + " particles of " + cell(ps.spacing_mm, "%g") + " mm, " +
+               std::to_string(samples.size()) + " samples, traction " + cell(T, "%g") + " Pa, top " + cell(top, "%g") +
+               " of each label held");
+  std::string csv = "# reference: CalculiX linear static of the same cells (docs/calculix/lung_traction.py), " + ref_path +
+                    "; rms_error = |u - u_fe|_2 / |u_fe|_2; rotation_L_mrad = the rigid rotation in u - u_fe of label L's samples; "
+                    "work_ratio = sum f.u / the FE's external work; virial_ratio = (1/3) sum f.(X - c) / (T V)\n"
+                    "formulation,particles,steps,wall_s,rms_error,max_error,peak_error,rotation_mrad,work_ratio,virial_ratio";
+  std::vector<int> labels;
+  for (auto l : ps.label)
+    if (std::find(labels.begin(), labels.end(), int(l)) == labels.end()) labels.push_back(int(l));
+  std::sort(labels.begin(), labels.end());
+  for (int l : labels) csv += ",rotation_" + std::to_string(l) + "_mrad,fe_rotation_" + std::to_string(l) + "_mrad";
+  csv += "\n";
+  Series pts{"formulations", {}, {}, kColours[0], false, false, {}};
+  json table = json::array();
+  for (const auto& f : forms) {
+    const auto r = verify::lung_traction(ps, f, samples, T, top, ctx.has("mirror-clamp"));
+    if (!r.converged) throw NumericalError("fe_lung " + f + ": relaxation did not converge");
+    const double work_ratio = r.external_work_j / fe_work, virial_ratio = r.load_virial_j / (T * r.volume_m3);
+    char row[400];
+    std::snprintf(row, sizeof row, "%s,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.5f,%.5f", f.c_str(), r.particles, r.steps, r.wall_s, r.rms_error,
+                  r.max_error, r.peak_error, r.rotation_mrad, work_ratio, virial_ratio);
+    std::string line = row;
+    json rot = json::object(), fe_rot = json::object(), free_load = json::object();
+    for (const auto& [l, F] : r.label_free_load_n) free_load[std::to_string(l)] = F;
+    for (int l : labels) {
+      const double a = r.label_rotation_mrad.count(l) ? r.label_rotation_mrad.at(l) : std::nan("");
+      const double b = r.label_fe_rotation_mrad.count(l) ? r.label_fe_rotation_mrad.at(l) : std::nan("");
+      line += "," + cell(a, "%.4f") + "," + cell(b, "%.4f");
+      rot[std::to_string(l)] = a;
+      fe_rot[std::to_string(l)] = b;
+    }
+    csv += line + "\n";
+    if (r.dropped) ctx.log.info("fe_lung " + f + ": " + std::to_string(r.dropped) + " particles off the face-connected bodies left out");
+    ctx.log.info(line);
+    write_samples(ctx, "fe_lung " + f, "samples_" + f + ".csv", r.predicted);
+    pts.x.push_back(r.wall_s);
+    pts.y.push_back(r.rms_error);
+    pts.point_labels.push_back(f);
+    json rec = fe_record(r);
+    rec.update({{"formulation", f},
+                {"dropped_particles", r.dropped},
+                {"label_rotation_mrad", rot},
+                {"label_fe_rotation_mrad", fe_rot},
+                {"label_free_load_n", free_load},
+                {"external_work_j", r.external_work_j},
+                {"fe_external_work_j", fe_work},
+                {"load_virial_j", r.load_virial_j},
+                {"traction_times_volume_j", T * r.volume_m3}});
+    table.push_back(rec);
+  }
+  write_text_atomic(ctx.output("study.csv"), csv);
+  ctx.add_output("study.csv");
+  for (const auto& p :
+       write_plot(ctx.out.string(), "study",
+                  line_plot_svg("Lung-shape traction against CalculiX: |u - u_fe|_2 / |u_fe|_2 vs wall time; points: formulations",
+                                "wall time (s)", "|relative error|", {pts})))
+    ctx.add_output(p);
+  ctx.results = {{"case", "fe_lung"}, {"reference", "CalculiX linear static, " + ref_path}, {"runs", table}};
 }
 
 // Case "runs": finished workflow runs (make run / make study-sample), each a folder with

@@ -19,6 +19,9 @@ bool RegionSelector::contains(const Region& g, std::size_t i) const {
   const double h = sup_ * ps.z[i];
   if (g.top_mm > 0 && h < hmax_[ps.label[i]] - g.top_mm) return false;
   if (g.bottom_mm > 0 && h > hmin_[ps.label[i]] + g.bottom_mm) return false;
+  const double extent = hmax_[ps.label[i]] - hmin_[ps.label[i]];
+  if (g.top_fraction > 0 && h < hmax_[ps.label[i]] - g.top_fraction * extent) return false;
+  if (g.bottom_fraction > 0 && h > hmin_[ps.label[i]] + g.bottom_fraction * extent) return false;
   if (g.has_box) {
     const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
     for (int a = 0; a < 3; ++a)

@@ -98,6 +98,11 @@ Region read_region(ConfigReader& r) {
   g.top_mm = r.number("top_mm", 0, Range::non_negative(), "only particles within this of their label's most superior particle (0: off)");
   g.bottom_mm =
       r.number("bottom_mm", 0, Range::non_negative(), "only particles within this of their label's most inferior particle (0: off)");
+  g.top_fraction = r.number("top_fraction", 0, Range::closed(0, 1),
+                            "only particles within this fraction of their label's superior extent of its most superior particle (0: off)");
+  g.bottom_fraction =
+      r.number("bottom_fraction", 0, Range::closed(0, 1),
+               "only particles within this fraction of their label's superior extent of its most inferior particle (0: off)");
   return g;
 }
 

@@ -51,8 +51,9 @@ struct Region {
   std::vector<long> labels;  // empty: all
   bool has_box = false;
   std::array<double, 3> box_min_mm{0, 0, 0}, box_max_mm{0, 0, 0};
-  double top_mm = 0;     // > 0: only particles within this of their label's top (S)
-  double bottom_mm = 0;  // > 0: only particles within this of their label's bottom
+  double top_mm = 0;                             // > 0: only particles within this of their label's top (S)
+  double bottom_mm = 0;                          // > 0: only particles within this of their label's bottom
+  double top_fraction = 0, bottom_fraction = 0;  // > 0: the same, as a fraction of the label's superior extent
 };
 
 class Load;
@@ -98,7 +99,8 @@ struct SceneReadContext {
   std::string base_dir;
 };
 
-// The keys every region-selecting part shares: labels, box_min_mm/box_max_mm, top_mm, bottom_mm.
+// The keys every region-selecting part shares: labels, box_min_mm/box_max_mm, top_mm, bottom_mm,
+// top_fraction, bottom_fraction.
 Region read_region(ConfigReader& r);
 // A required vector of 3 numbers (a direction, an acceleration, a velocity).
 std::array<double, 3> required_vector3(ConfigReader& r, const std::string& key, const std::string& help);

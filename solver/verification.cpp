@@ -1,14 +1,18 @@
 #include "solver/verification.hpp"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <sstream>
+#include <unordered_map>
 #include <vector>
 
 #include "particles/error.hpp"
+#include "particles/lattice_sites.hpp"
 #include "particles/particle_set.hpp"
 #include "particles/units.hpp"
 #include "solver/scene.hpp"
@@ -316,13 +320,14 @@ std::pair<ParticleSet, json> static_case(const std::string& cs, const std::strin
 }
 
 // u at p (mm): the linear moving least-squares fit u(X) = a + B (X - p) over the particles within
-// h of p (Wendland C2 weights, reference positions), a.
-Eigen::Vector3d mls_displacement(const Simulation& sim, const Eigen::Vector3d& p, double h_mm) {
+// h of p (Wendland C2 weights, reference positions; only label `label`'s unless it is -1), a.
+Eigen::Vector3d mls_displacement(const Simulation& sim, const ParticleSet& ps, const Eigen::Vector3d& p, double h_mm, int label) {
   const auto& m = sim.model();
   const auto& s = sim.state();
   Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
   Eigen::Matrix<double, 4, 3> rhs = Eigen::Matrix<double, 4, 3>::Zero();
   for (std::size_t i = 0; i < m.n; ++i) {
+    if (label >= 0 && ps.label[i] != label) continue;
     const Eigen::Vector3d d(units::si_to_mm(m.X[i]) - p.x(), units::si_to_mm(m.Y[i]) - p.y(), units::si_to_mm(m.Z[i]) - p.z());
     const double q = d.norm() / h_mm;
     if (q >= 1) continue;
@@ -351,14 +356,11 @@ double rigid_rotation(const std::vector<Eigen::Vector3d>& p, const std::vector<E
   return A.colPivHouseholderQr().solve(b).tail<3>().norm();
 }
 
-}  // namespace
-
-StaticFeResult static_fe(const std::string& cs, const std::string& f, int across, const std::vector<FeSample>& ref, bool mirror) {
-  auto [ps, j] = static_case(cs, f, across, mirror);
-  const auto t0 = std::chrono::steady_clock::now();
-  Simulation sim(ps, read_scene(j, cs, "."));
+// Relax `sim` to its tolerance and compare its answer with the reference's samples (r's common part;
+// `label_of(p)`: the label whose particles the fit at p uses, -1 all).
+void relax_and_compare(Simulation& sim, const ParticleSet& ps, const std::vector<FeSample>& ref, std::chrono::steady_clock::time_point t0,
+                       const std::function<int(const Eigen::Vector3d&)>& label_of, StaticFeResult& r) {
   while (!sim.relax_converged() && sim.state().step < 2000000) sim.step();
-  StaticFeResult r;
   fill(r, sim, t0);
   r.converged = sim.relax_converged();
   r.samples = ref.size();
@@ -366,7 +368,7 @@ StaticFeResult static_fe(const std::string& cs, const std::string& f, int across
   double sum_d2 = 0, sum_f2 = 0, max_d = 0, max_f = 0, max_u = 0;
   for (const auto& q : ref) {
     const Eigen::Vector3d p(q.x, q.y, q.z), uf(q.ux, q.uy, q.uz);
-    const Eigen::Vector3d u = mls_displacement(sim, p, 2.5 * ps.spacing_mm);
+    const Eigen::Vector3d u = mls_displacement(sim, ps, p, 2.5 * ps.spacing_mm, label_of(p));
     r.predicted.push_back({q.x, q.y, q.z, u.x(), u.y(), u.z()});
     pts.push_back(p);
     diff.push_back(u - uf);
@@ -382,6 +384,161 @@ StaticFeResult static_fe(const std::string& cs, const std::string& f, int across
   r.peak_error = max_u / max_f - 1;
   r.rotation_mrad = 1e3 * rigid_rotation(pts, diff);
   r.fe_rotation_mrad = 1e3 * rigid_rotation(pts, fe);
+}
+
+}  // namespace
+
+StaticFeResult static_fe(const std::string& cs, const std::string& f, int across, const std::vector<FeSample>& ref, bool mirror) {
+  auto [ps, j] = static_case(cs, f, across, mirror);
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, cs, "."));
+  StaticFeResult r;
+  relax_and_compare(
+      sim, ps, ref, t0, [](const Eigen::Vector3d&) { return -1; }, r);
+  return r;
+}
+
+std::map<std::string, double> read_fe_values(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open the finite-element reference");
+  std::map<std::string, double> out;
+  int line_no = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++line_no;
+    if (line.rfind("#:", 0) != 0) continue;
+    std::istringstream ls(line.substr(2));
+    std::string key;
+    double v = 0;
+    if (!(ls >> key >> v) || !std::isfinite(v)) throw InputError(path + ":" + std::to_string(line_no) + ": expected '#: key number'");
+    out[key] = v;
+  }
+  return out;
+}
+
+ParticleSet face_connected_body(const ParticleSet& in, std::size_t& dropped) {
+  const LatticeSites sites(in);
+  std::vector<long> comp(in.size(), -1);
+  std::map<int, std::pair<std::size_t, long>> best;  // label: (size, component)
+  for (std::size_t s0 = 0; s0 < in.size(); ++s0) {
+    if (comp[s0] >= 0) continue;
+    std::vector<std::size_t> stack{s0};
+    comp[s0] = long(s0);
+    std::size_t size = 0;
+    while (!stack.empty()) {
+      const std::size_t i = stack.back();
+      stack.pop_back();
+      ++size;
+      for (int a = 0; a < 3; ++a)
+        for (long sgn : {-1L, 1L}) {
+          auto s = sites.site(i);
+          s[std::size_t(a)] += sgn;
+          const std::size_t j = sites.at(s);
+          if (j != LatticeSites::npos && in.label[j] == in.label[i] && comp[j] < 0) comp[j] = long(s0), stack.push_back(j);
+        }
+    }
+    auto& b = best[in.label[s0]];
+    if (size > b.first) b = {size, long(s0)};
+  }
+  ParticleSet out = in;
+  out.markers.clear();
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    if (comp[i] != best[in.label[i]].second) continue;
+    out.x[k] = in.x[i], out.y[k] = in.y[i], out.z[k] = in.z[i], out.id[k] = in.id[i], out.label[k] = in.label[i];
+    out.volume_mm3[k] = in.volume_mm3[i], out.surface[k] = in.surface[i], out.depth_mm[k] = in.depth_mm[i];
+    out.nx[k] = in.nx[i], out.ny[k] = in.ny[i], out.nz[k] = in.nz[i];
+    if (!in.hu.empty()) out.hu[k] = in.hu[i];
+    ++k;
+  }
+  dropped = in.size() - k;
+  for (auto* v : {&out.x, &out.y, &out.z, &out.volume_mm3}) v->resize(k);
+  out.id.resize(k), out.label.resize(k), out.surface.resize(k), out.depth_mm.resize(k), out.nx.resize(k), out.ny.resize(k),
+      out.nz.resize(k);
+  if (!in.hu.empty()) out.hu.resize(k);
+  return out;
+}
+
+LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, const std::vector<FeSample>& ref, double traction_pa,
+                                 double top_fraction, bool mirror) {
+  std::size_t dropped = 0;
+  const ParticleSet ps = face_connected_body(all, dropped);
+  std::vector<int> labels;
+  for (auto l : ps.label)
+    if (std::find(labels.begin(), labels.end(), int(l)) == labels.end()) labels.push_back(int(l));
+  json j = {{"schema_version", 1},
+            {"formulation", formulation(f)},
+            {"integrator", {{"type", "relax"}, {"tolerance", 1e-5}}},
+            {"time", {{"end_s", 1}}},
+            {"materials", {{"lung", {{"labels", labels}, {"youngs_modulus_pa", 780}, {"poisson_ratio", 0.46}, {"density_kg_m3", 960}}}}},
+            {"constraints", json::array()},
+            {"loads",
+             json::array({{{"type", "surface_radial"}, {"traction_pa", traction_pa}, {"direction", "normal"}, {"profile", "constant"}}})}};
+  if (!mirror) {
+    j["constraints"].push_back({{"type", "fixed"}, {"components", "xyz"}, {"top_fraction", top_fraction}});
+  } else {
+    // Each label's held band as a mirror clamp: the plane half a spacing below its lowest held
+    // particle (a cell face of the lattice), normal towards the feet; the band's particles are the ghosts.
+    for (int l : labels) {
+      double hmin = 1e300, hmax = -1e300;
+      for (std::size_t i = 0; i < ps.size(); ++i)
+        if (ps.label[i] == l) hmin = std::min(hmin, ps.superior_z * ps.z[i]), hmax = std::max(hmax, ps.superior_z * ps.z[i]);
+      double low = 1e300;
+      for (std::size_t i = 0; i < ps.size(); ++i)
+        if (ps.label[i] == l && ps.superior_z * ps.z[i] >= hmax - top_fraction * (hmax - hmin))
+          low = std::min(low, ps.superior_z * ps.z[i]);
+      const double plane = ps.superior_z * (low - 0.5 * ps.spacing_mm);
+      j["constraints"].push_back({{"type", "mirror_clamp"},
+                                  {"labels", {l}},
+                                  {"point_mm", {0, 0, plane}},
+                                  {"normal", {0, 0, -ps.superior_z}},
+                                  {"unmirrored", "hold"}});
+    }
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  Simulation sim(ps, read_scene(j, "fe_lung", "."));
+  // A sample's label: its nearest particle's (the samples are cell centres, i.e. particles).
+  auto label_of = [&ps](const Eigen::Vector3d& p) {
+    std::size_t best = 0;
+    double d2 = 1e300;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      const double e =
+          (ps.x[i] - p.x()) * (ps.x[i] - p.x()) + (ps.y[i] - p.y()) * (ps.y[i] - p.y()) + (ps.z[i] - p.z()) * (ps.z[i] - p.z());
+      if (e < d2) d2 = e, best = i;
+    }
+    return int(ps.label[best]);
+  };
+  LungTractionResult r;
+  r.dropped = dropped;
+  relax_and_compare(sim, ps, ref, t0, label_of, r);
+  std::map<int, std::vector<Eigen::Vector3d>> pts, diff, fe;
+  for (std::size_t k = 0; k < ref.size(); ++k) {
+    const Eigen::Vector3d p(ref[k].x, ref[k].y, ref[k].z);
+    const int l = label_of(p);
+    pts[l].push_back(p);
+    fe[l].push_back(Eigen::Vector3d(ref[k].ux, ref[k].uy, ref[k].uz));
+    diff[l].push_back(Eigen::Vector3d(r.predicted[k].ux, r.predicted[k].uy, r.predicted[k].uz) - fe[l].back());
+  }
+  for (const auto& [l, p] : pts) {
+    r.label_rotation_mrad[l] = 1e3 * rigid_rotation(p, diff[l]);
+    r.label_fe_rotation_mrad[l] = 1e3 * rigid_rotation(p, fe[l]);
+  }
+  // The load at full scale on the reference configuration (a dead load), its work and virial.
+  const auto& m = sim.model();
+  Forces load;
+  load.resize(m.n, false);
+  sim.add_external(sim.state(), sim.state().t, load);
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < m.n; ++i) c += Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) / double(m.n);
+  const auto& s = sim.state();
+  for (std::size_t i = 0; i < m.n; ++i) {
+    if (!m.fixed_mask[i]) {
+      auto& F = r.label_free_load_n[int(ps.label[i])];
+      F[0] += load.fx[i], F[1] += load.fy[i], F[2] += load.fz[i];
+    }
+    r.external_work_j += load.fx[i] * (s.x[i] - m.X[i]) + load.fy[i] * (s.y[i] - m.Y[i]) + load.fz[i] * (s.z[i] - m.Z[i]);
+    r.load_virial_j += (load.fx[i] * (m.X[i] - c.x()) + load.fy[i] * (m.Y[i] - c.y()) + load.fz[i] * (m.Z[i] - c.z())) / 3;
+    r.volume_m3 += m.volume[i];
+  }
   return r;
 }
 

@@ -5,8 +5,11 @@
 #include <array>
 #include <cstddef>
 #include <nlohmann/json.hpp>
+#include <map>
 #include <string>
 #include <vector>
+
+#include "particles/particle_set.hpp"
 
 namespace lungmps::solver {
 class Simulation;
@@ -99,5 +102,34 @@ struct StaticFeResult : Run {
 // `reference`: the samples of read_fe_reference.
 StaticFeResult static_fe(const std::string& case_name, const std::string& formulation, int across, const std::vector<FeSample>& reference,
                          bool mirror = false);
+
+// The "#: key value" lines of a reference file (docs/calculix/lung_traction.py writes its external
+// work, volume and load virial so); a malformed one is an InputError naming the file and line.
+std::map<std::string, double> read_fe_values(const std::string& path);
+
+// fe_lung (issue 19's lung-shape traction case) on a given particle set, e.g. lungmps-voxelize's of
+// the Learn2Reg expiration mask split into its lungs: lung tissue (E 780 Pa, nu 0.46), a uniform
+// outward traction `traction_pa` on the surface (surface_radial "normal"), each label's top
+// `top_fraction` of its superior extent held (fixed), solved by dynamic relaxation and read at the
+// samples of docs/calculix/lung_traction.py's reference (its mesh: one C3D20R per particle cell). A
+// sample's displacement is fitted over the particles of its own label (the lungs are separate bodies).
+// Each label's largest face-connected body (a particle touching it by an edge or a corner of its
+// lattice cell alone left out, as docs/calculix/lung_traction.py leaves its cell out of the mesh: a
+// hinge there); `dropped` the number left out.
+ParticleSet face_connected_body(const ParticleSet& ps, std::size_t& dropped);
+
+struct LungTractionResult : StaticFeResult {
+  std::size_t dropped = 0;                                 // particles off the face-connected bodies (face_connected_body)
+  std::map<int, double> label_rotation_mrad;               // the rigid rotation in u - u_fe of each label's samples
+  std::map<int, double> label_fe_rotation_mrad;            // ... and of u_fe itself
+  double external_work_j = 0;                              // sum f . u of the load at the answer
+  double load_virial_j = 0;                                // (1/3) sum f . (X - c): T V for a closed surface's pressure
+  double volume_m3 = 0;                                    // sum of the particles' volumes
+  std::map<int, std::array<double, 3>> label_free_load_n;  // the net load on each label's free particles (N)
+};
+// mirror: each label's held band as a mirror_clamp (the plane half a spacing below its lowest held
+// particle) instead of fixed particles.
+LungTractionResult lung_traction(const ParticleSet& ps, const std::string& formulation, const std::vector<FeSample>& reference,
+                                 double traction_pa, double top_fraction, bool mirror = false);
 
 }  // namespace lungmps::solver::verify

@@ -25,25 +25,35 @@ int main(int argc, char** argv) {
       "              FILE: tests/validation/reference/static_*_calculix.txt): a clamped block under shear traction, a sphere\n"
       "              inflated with its cap held, a cantilever under gravity; the displacement at the reference's samples;\n"
       "              resolutions: particles across (default 5,10; the sphere: over its diameter, default 10,14,18)\n"
+      "  fe_lung     issue 19's lung-shape traction case: the particle set of --particles (e.g. the Learn2Reg expiration\n"
+      "              mask split into its lungs) under a uniform outward traction, each lung's top held, against CalculiX on\n"
+      "              the same cells (docs/calculix/lung_traction.py, --reference); the error, each lung's rigid rotation in\n"
+      "              it, the load's work against the FE's and its virial against T V; one run per --formulations\n"
       "  runs        finished workflow runs (--runs, e.g. make study-sample): mean landmark error against the wall time\n"
       "              of voxelize + simulate, one curve per integrator\n"
       "  cohort      finished runs of a cohort (--runs, one folder per patient, e.g. workflow/Snakefile): DIR/cohort.csv and\n"
       "              plots of the landmark error and the tumor's motion per patient\n"
       "Writes DIR/study.csv and DIR/study.svg (and .png).";
   def.options = {
-      StageOption::choice("case", "NAME", "the study", "creep_b",
-                          {"creep_b", "bar", "cantilever", "free_bar", "fe_block", "fe_sphere", "fe_cantilever", "runs", "cohort"}),
+      StageOption::choice(
+          "case", "NAME", "the study", "creep_b",
+          {"creep_b", "bar", "cantilever", "free_bar", "fe_block", "fe_sphere", "fe_cantilever", "fe_lung", "runs", "cohort"}),
       {"runs", "D1,D2,..", "case runs, cohort: finished make-run folders (voxelize/, simulate/, compare/)", false},
       StageOption::integers("resolutions", "N1,N2,..", "see above", 4, 100000),
       {"integrators", "I1,I2,..", "creep_b: default semi_implicit,symplectic_euler,rk4", false},
       {"formulations", "F1,F2,..", "bar, cantilever, free_bar, fe_*: default mps_song,tl_corrected (also tl_linear, tl_quadratic, tl_cell)",
        false},
       {"reference", "FILE", "fe_*: the CalculiX samples (x y z ux uy uz, mm)", false},
+      {"particles", "FILE.vtu", "fe_lung: the particle set (lungmps-voxelize) the reference was made of", false},
       StageOption::flag(
           "mirror-clamp",
           "cantilever (tl_corrected formulations), fe_*: clamp (the sphere's cap too) by mirror_clamp's ghosts instead of fixed layers")};
   def.run = [&](StageContext& ctx) {
     const std::string cs = ctx.text("case");
+    if (cs == "fe_lung") {
+      run_lung_traction_case(ctx);
+      return;
+    }
     if (cs == "runs" || cs == "cohort") {
       (cs == "runs" ? run_runs_case : run_cohort_case)(ctx);
       return;

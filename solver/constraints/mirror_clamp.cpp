@@ -7,15 +7,14 @@
 // same material instead, whose cells deform beside the root and soften the clamp by about a
 // spacing (docs/study.md: the clamped block and the cantilever against CalculiX).
 // Every ghost needs its mirror image among the body's particles (a lattice with the plane on a
-// cell face); a ghost's spin and rotation stay at rest. As it is, for static answers (the relax
-// integrator; the scene reader refuses another): the ghosts take no force back to their images, so
-// the coupling is not variational, and a dynamic run gains energy until it tears (every
-// formulation: docs/study.md). "variational": true (tl_corrected) leaves the ghosts' own strain
-// energy out and hands each ghost's force to its image, f_p -= f_g (the chain rule of
-// x_g = X_g - u_p): energy-conserving, for dynamic runs (the cantilever's period within 0.25 % of
-// CalculiX at 5 across with quadratic_cell), but wrong where a loaded surface meets the plane (the
-// sphere's held cap: docs/study.md). The work of the last forces over the
-// ghosts' moves and the kinetic energy given to them are booked as constraint work.
+// cell face), or, with "unmirrored": "hold", one without is held fixed (where the body behind the
+// plane overhangs the body in front, as a lung's apex band may); a ghost's spin and rotation stay at rest. As it is, for static answers
+// (the relax integrator; the scene reader refuses another): the ghosts take no force back to their images, so the coupling is not
+// variational, and a dynamic run gains energy until it tears (every formulation: docs/study.md). "variational": true (tl_corrected) leaves
+// the ghosts' own strain energy out and hands each ghost's force to its image, f_p -= f_g (the chain rule of x_g = X_g - u_p):
+// energy-conserving, for dynamic runs (the cantilever's period within 0.25 % of CalculiX at 5 across with quadratic_cell), but wrong where
+// a loaded surface meets the plane (the sphere's held cap: docs/study.md). The work of the last forces over the ghosts' moves and the
+// kinetic energy given to them are booked as constraint work.
 #include <cmath>
 #include <unordered_map>
 
@@ -31,6 +30,7 @@ namespace {
 class MirrorClamp final : public Constraint {
  public:
   std::vector<std::size_t> ghost, image;
+  std::size_t held = 0;      // particles behind the plane without an image, held fixed ("unmirrored": "hold")
   bool variational = false;  // tl_corrected: the ghosts stress-free, their forces handed to the images
   std::string type() const override { return "mirror_clamp"; }
   void transfer_forces(Forces& f) const override {
@@ -42,7 +42,7 @@ class MirrorClamp final : public Constraint {
       f.fx[g] = f.fy[g] = f.fz[g] = 0;
     }
   }
-  std::size_t particles() const override { return ghost.size(); }
+  std::size_t particles() const override { return ghost.size() + held; }
   void apply(const Model& m, State& s, double, const Forces& f, double& work, double& lost) const override {
     (void)lost;
     double w = 0;
@@ -62,6 +62,7 @@ class MirrorClamp final : public Constraint {
 struct MirrorClampSpec final : ConstraintSpec {
   std::array<double, 3> point_mm{0, 0, 0}, normal{0, 0, 1};
   bool variational = false;
+  bool hold_unmirrored = false;
   std::unique_ptr<Constraint> build(BuildContext& ctx) const override {
     Model& m = ctx.model;
     auto c = std::make_unique<MirrorClamp>();
@@ -90,15 +91,21 @@ struct MirrorClampSpec final : ConstraintSpec {
               if (r2 < best_r2) best_r2 = r2, best = j;
             }
           }
+      if (best == m.n && hold_unmirrored) {
+        m.fixed_mask[g] = 7;  // held where it is, as `fixed` holds it
+        ++c->held;
+        continue;
+      }
       if (best == m.n)
         throw UsageError(ctx.where + ": the particle at (" + std::to_string(units::si_to_mm(m.X[g])) + ", " +
                          std::to_string(units::si_to_mm(m.Y[g])) + ", " + std::to_string(units::si_to_mm(m.Z[g])) +
                          ") mm behind the plane has no mirror image in the body (a mirror clamp needs the particles "
-                         "mirrored about the plane: a lattice with the plane on a cell face)");
+                         "mirrored about the plane: a lattice with the plane on a cell face; \"unmirrored\": \"hold\" holds "
+                         "such particles fixed instead)");
       c->ghost.push_back(g);
       c->image.push_back(best);
     }
-    check_applies(c->ghost.size(), ctx.where);
+    check_applies(c->ghost.size() + c->held, ctx.where);
     for (std::size_t k = 0; k < c->ghost.size(); ++k) {
       const std::size_t p = c->image[k];
       const double d = (m.X[p] - P[0]) * normal[0] + (m.Y[p] - P[1]) * normal[1] + (m.Z[p] - P[2]) * normal[2];
@@ -124,6 +131,9 @@ std::unique_ptr<ConstraintSpec> read(ConfigReader& c, const SceneReadContext& ct
   s->variational = c.boolean("variational", false,
                              "tl_corrected: the ghosts without strain energy of their own and their forces handed to their images "
                              "(energy-conserving: dynamic runs; false: static answers with the relax integrator)");
+  s->hold_unmirrored = c.choice("unmirrored", "error", {"error", "hold"},
+                                "a particle behind the plane without a mirror image: an error (the plane off the cell faces), "
+                                "or held fixed where it is (a body whose section narrows towards the plane, a lung's apex band)") == "hold";
   if (s->variational && ctx.scene.formulation != "tl_corrected")
     c.fail("variational", "needs the tl_corrected formulation (its ghosts' stress is left out), not " + ctx.scene.formulation);
   if (!s->variational && ctx.scene.integrator != "relax")

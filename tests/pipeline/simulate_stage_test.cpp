@@ -480,6 +480,56 @@ TEST(StudyStage, ErrorFallsWithResolution) {
   fs::remove_all(out);
 }
 
+// Issue 19's lung-shape traction case against CalculiX: the Learn2Reg expiration mask split into its
+// lungs, particles at 7 mm, a uniform outward traction of 1 Pa, each lung's top 5 % of its height
+// held; the reference is CalculiX on the same cells (docs/calculix/lung_traction.py, committed in
+// tests/validation/reference/lung_traction_7mm_calculix.txt). Asserted, with a margin over what this
+// machine measured (docs/study.md, seventeenth session), for mps_song, the lung default: its load is
+// its own consistent load, 0.80 of T V (as the issue found; tl_corrected's is T V:
+// SurfaceRadial.TheNormalLoadsVirial...); the displacement's relative L2 error with fixed particles
+// (8.1 %) and with the held band as a mirror clamp (3.0 %, the rigid rotation in the error a fifth
+// less). tl_corrected (9.3 %, 72 s) is in the docs, not here.
+TEST(StudyStage, LungShapeTractionAgainstCalculix) {
+  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
+  const auto out = test::scratch("fe-lung");
+  const std::string ref = (test::source_dir() / "tests/validation/reference/lung_traction_7mm_calculix.txt").string();
+  ASSERT_EQ(test::run(bin("lungmps-segment") + " --labels " + (test::shared_data() / "learn2reg-lungct-012/case_012_exp.nii.gz").string() +
+                      " --out " + (out / "seg").string() + " 2>/dev/null"),
+            0);
+  ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (out / "seg/labels.nii.gz").string() +
+                      " --spacing-mm 7 --image-border closed --out " + (out / "vox").string() + " 2>/dev/null"),
+            0);
+  auto study = [&](const std::string& forms, const std::string& extra, const std::string& dir) {
+    EXPECT_EQ(test::run(bin("lungmps-study") + " --case fe_lung --particles " + (out / "vox/particles.vtu").string() + " --reference " +
+                        ref + " --formulations " + forms + extra + " --out " + (out / dir).string() + " 2>/dev/null"),
+              0);
+    return read_json(out / dir / "study.json")["results"]["runs"];
+  };
+  const auto fixed = study("mps_song", "", "fixed"), mirror = study("mps_song", " --mirror-clamp", "mirror");
+  ASSERT_EQ(fixed.size(), 1u);
+  ASSERT_EQ(mirror.size(), 1u);
+  auto rot = [](const nlohmann::json& r) {
+    return std::max(r["label_rotation_mrad"]["1"].get<double>(), r["label_rotation_mrad"]["2"].get<double>());
+  };
+  for (const auto* r : {&fixed[0], &mirror[0]})
+    std::printf(
+        "fe_lung %s%s: %zu particles, L2 error %.4f, rotation in the error %.4f mrad (the FE's %.4f), work %.4f of the FE's, virial "
+        "%.4f of T V, %.1f s\n",
+        (*r)["formulation"].get<std::string>().c_str(), r == &mirror[0] ? " (mirror clamp)" : "", (*r)["particles"].get<std::size_t>(),
+        (*r)["rms_error"].get<double>(), rot(*r), (*r)["label_fe_rotation_mrad"]["1"].get<double>(),
+        (*r)["external_work_j"].get<double>() / (*r)["fe_external_work_j"].get<double>(),
+        (*r)["load_virial_j"].get<double>() / (*r)["traction_times_volume_j"].get<double>(), (*r)["wall_s"].get<double>());
+  const auto& song = fixed[0];
+  const auto& song_m = mirror[0];
+  EXPECT_EQ(song["dropped_particles"].get<std::size_t>(), 12u);  // as the reference's mesh (dropped_cells)
+  EXPECT_NEAR(song["load_virial_j"].get<double>() / song["traction_times_volume_j"].get<double>(), 0.80, 0.02);
+  EXPECT_LT(song["rms_error"].get<double>(), 0.095);
+  EXPECT_LT(song_m["rms_error"].get<double>(), 0.04);
+  EXPECT_LT(song_m["rms_error"].get<double>(), 0.5 * song["rms_error"].get<double>());
+  EXPECT_LT(rot(song_m), 0.9 * rot(song));
+  fs::remove_all(out);
+}
+
 // Learn2Reg case 12 with each lung's SI translation set by its targets (issue 16): the masks, both
 // lungs one label, split into right and left by lungmps-segment --labels, then the centroid_path
 // scene (pipeline/scenes/surface_driven_centroid.json) at 7 mm. The rigid SI motion a cut field of

@@ -170,6 +170,40 @@ TEST(BodyForce, ABarStretchesUnderItsOwnWeight) {
   EXPECT_NEAR(got / want, 1.0, 0.01);
 }
 
+// surface_radial "normal" is the nodal forces of the uniform stress T I in the formulation's own
+// discretisation: for tl_corrected (first-order complete) their virial (1/3) sum F . (X - c) is
+// T V on any particle set (to the basis's own 1e-6 strain), the pressure's; for mps_song it is 0.80-0.85 of it on the
+// lungs (docs/study.md, the lung-shape traction case) and here on a lattice sphere, measured and
+// bounded: the load under which mps_song's own body is uniformly strained, not the pressure.
+TEST(SurfaceRadial, TheNormalLoadsVirialIsThePressureTimesTheVolumeForTlCorrected) {
+  const auto ps = test::sphere(6.0, 5.0);
+  for (const char* f : {"tl_corrected", "mps_song"}) {
+    auto j = base(1);
+    j["formulation"] = {{"type", f}};
+    j["loads"] = json::array({{{"type", "surface_radial"}, {"traction_pa", 2.0}, {"direction", "normal"}, {"profile", "constant"}}});
+    Simulation sim(ps, test::scene(j));
+    const auto& m = sim.model();
+    Forces F;
+    F.resize(m.n, false);
+    sim.add_external(sim.state(), 0, F);
+    double virial = 0, V = 0, net[3] = {0, 0, 0};
+    for (std::size_t i = 0; i < m.n; ++i) {
+      virial += (F.fx[i] * m.X[i] + F.fy[i] * m.Y[i] + F.fz[i] * m.Z[i]) / 3;
+      V += m.volume[i];
+      net[0] += F.fx[i], net[1] += F.fy[i], net[2] += F.fz[i];
+    }
+    const double ratio = virial / (2.0 * V);
+    std::printf("surface_radial normal, %s: virial / (T V) = %.6f over %zu particles, |net force| %.2e N\n", f, ratio, m.n,
+                std::sqrt(net[0] * net[0] + net[1] * net[1] + net[2] * net[2]));
+    if (std::string(f) == "tl_corrected") {
+      EXPECT_NEAR(ratio, 1.0, 2e-6);  // the basis is taken at a strain of 1e-6 (svk: second order in it)
+    } else {
+      EXPECT_GT(ratio, 0.7);
+      EXPECT_LT(ratio, 0.95);
+    }
+  }
+}
+
 // rib_cage: the surface particles' LR and AP displacement never exceeds its caps, while without it
 // the same outward pressure carries them further.
 TEST(RibCage, CapsTheSurfaceDisplacement) {
@@ -478,6 +512,21 @@ TEST(MirrorClamp, GhostsAreTheOddReflectionOfTheirImages) {
     Simulation bad(ps, test::scene(off));
     ADD_FAILURE() << "a mirror clamp without images was accepted";
   } catch (const UsageError& e) { EXPECT_NE(std::string(e.what()).find("no mirror image"), std::string::npos) << e.what(); }
+  // "unmirrored": "hold": the plane at z = 10 mm leaves two layers in front (12.5, 17.5 mm), so the two
+  // deepest layers behind it (-7.5, -2.5 mm) have no image and are held where they are.
+  auto hold = j;
+  hold["constraints"][0]["point_mm"] = {0, 0, 10.0};
+  hold["constraints"][0]["unmirrored"] = "hold";
+  Simulation held(ps, test::scene(hold));
+  for (int k = 0; k < 40; ++k) held.step();
+  EXPECT_EQ(held.constraints()[0]->particles(), 64u);
+  std::size_t still = 0;
+  for (std::size_t i = 0; i < m.n; ++i)
+    if (held.model().Z[i] < 0) {
+      EXPECT_EQ(held.model().fixed_mask[i], 7);
+      still += held.state().x[i] == held.model().X[i] && held.state().z[i] == held.model().Z[i];
+    }
+  EXPECT_EQ(still, 32u);
   auto dynamic = j;
   dynamic["integrator"] = {{"type", "symplectic_euler"}};
   auto variational = dynamic;

@@ -8,6 +8,7 @@
 
 #include "particles/error.hpp"
 #include "particles/neighbours.hpp"
+#include "particles/units.hpp"
 #include "solver/mps_song.hpp"
 #include "solver/pair_loop.hpp"
 #include "solver/registry.hpp"
@@ -124,31 +125,42 @@ TEST(Model, NoPairsBetweenTheTwoLungs) {
 }
 
 // A region's "top" is the anatomy's superior side (ParticleSet::superior_z): a constraint on the
-// top 6 mm of a 5 x 5 x 5 block holds its highest layer under the usual frame and its lowest when
-// voxelize found the z axis flipped (superior_z = -1).
+// top 4 mm of a 5 x 5 x 5 block (or the top 0.2 of its 20 mm superior extent) holds its highest
+// layer under the usual frame and its lowest when voxelize found the z axis flipped (superior_z =
+// -1); bottom_fraction 0.3 (6 mm) holds the two layers at the other end.
 TEST(Simulation, RegionTopFollowsTheSuperiorAxis) {
-  for (double sup : {1.0, -1.0}) {
-    auto ps = test::block(5, 5, 5, 5.0);
-    ps.superior_z = sup;
-    nlohmann::json j = {{"schema_version", 1},
-                        {"time", {{"end_s", 0.1}}},
-                        {"materials", {{"lung", test::material(780, 0.3, 960)}}},
-                        {"constraints", nlohmann::json::array({{{"type", "fixed"}, {"top_mm", 4.0}}})}};
-    Simulation sim(ps, test::scene(j));
-    const auto& m = sim.model();
-    double zlo = 1e300, zhi = -1e300;
-    for (std::size_t i = 0; i < m.n; ++i) {
-      zlo = std::min(zlo, m.Z[i]);
-      zhi = std::max(zhi, m.Z[i]);
+  struct Case {
+    nlohmann::json region;
+    bool top;
+    std::size_t layers;
+  };
+  for (const auto& c :
+       {Case{{{"top_mm", 4.0}}, true, 1}, Case{{{"top_fraction", 0.2}}, true, 1}, Case{{{"bottom_fraction", 0.3}}, false, 2}})
+    for (double sup : {1.0, -1.0}) {
+      auto ps = test::block(5, 5, 5, 5.0);
+      ps.superior_z = sup;
+      nlohmann::json fixed = c.region;
+      fixed["type"] = "fixed";
+      nlohmann::json j = {{"schema_version", 1},
+                          {"time", {{"end_s", 0.1}}},
+                          {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+                          {"constraints", nlohmann::json::array({fixed})}};
+      Simulation sim(ps, test::scene(j));
+      const auto& m = sim.model();
+      double zlo = 1e300, zhi = -1e300;
+      for (std::size_t i = 0; i < m.n; ++i) {
+        zlo = std::min(zlo, m.Z[i]);
+        zhi = std::max(zhi, m.Z[i]);
+      }
+      const double end = (sup > 0) == c.top ? zhi : zlo, dl = units::mm_to_si(5.0);
+      std::size_t held = 0;
+      for (std::size_t i = 0; i < m.n; ++i) {
+        if (!m.fixed_mask[i]) continue;
+        ++held;
+        EXPECT_LT(std::fabs(m.Z[i] - end), (double(c.layers) - 0.5) * dl) << c.region.dump() << " superior_z " << sup;
+      }
+      EXPECT_EQ(held, 25u * c.layers) << c.region.dump() << " superior_z " << sup;
     }
-    std::size_t held = 0;
-    for (std::size_t i = 0; i < m.n; ++i) {
-      if (!m.fixed_mask[i]) continue;
-      ++held;
-      EXPECT_NEAR(m.Z[i], sup > 0 ? zhi : zlo, 1e-9) << "superior_z " << sup;
-    }
-    EXPECT_EQ(held, 25u);
-  }
 }
 
 // Tissue from the CT: with ct_stiffness_exponent p, a particle's E is E (f / f_ref)^p and its
