@@ -174,6 +174,7 @@ void set_pair_kernel_isa(const std::string& name) {
 }
 
 std::string pair_kernel_isa() { return pair_kernel_isa_name(isa_in_use().load()); }
+int pair_kernel_isa_level() { return int(isa_in_use().load(std::memory_order_relaxed)); }
 
 void MpsSong::setup(const Model& m) {
   m_ = &m;

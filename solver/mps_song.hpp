@@ -23,11 +23,13 @@
 
 namespace lungmps::solver {
 
-// Which build of mps_song's SIMD pair kernels runs: "auto" (the default: the widest this CPU runs),
+// Which build of the SIMD pair kernels (mps_song's, tl_corrected's) runs: "auto" (the default: the widest this CPU runs),
 // "avx512", "avx2" (with FMA) or "base" (any x86-64). Throws UsageError for an unknown name or one
 // this CPU cannot run. pair_kernel_isa() names the build in use.
 void set_pair_kernel_isa(const std::string& name);
 std::string pair_kernel_isa();
+// The same choice for the other formulations' row kernels (tl_corrected): 0 base, 1 avx2, 2 avx512.
+int pair_kernel_isa_level();
 
 class MpsSong : public Formulation {
  public:

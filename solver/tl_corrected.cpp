@@ -1,5 +1,7 @@
 #include "solver/tl_corrected.hpp"
 
+#include "solver/mps_song.hpp"
+
 #include <omp.h>
 
 #include <Eigen/Dense>
@@ -27,15 +29,6 @@ inline void store(std::vector<double>& v, std::size_t i, const M3& a) {
 // F completed by the projector on the directions the particle's correction leaves out (none: F).
 inline M3 completed(const std::vector<std::int32_t>& slot, const std::vector<double>& proj, std::size_t a, const M3& F) {
   return slot[a] < 0 ? F : M3(F + load(proj, std::size_t(slot[a])));
-}
-
-// Column k of a symmetric Hessian stored as (xx, yy, zz, xy, yz, zx).
-inline Eigen::Vector3d hcol(const double* h, int k) {
-  switch (k) {
-    case 0: return {h[0], h[3], h[5]};
-    case 1: return {h[3], h[1], h[4]};
-    default: return {h[5], h[4], h[2]};
-  }
 }
 
 // First Piola-Kirchhoff stress and energy density of F.
@@ -78,6 +71,17 @@ void TlCorrected::setup(const Model& m) {
   psi_.assign(m.n, 0);
   E_.resize(m.n);
   for (std::size_t i = 0; i < m.n; ++i) E_[i] = m.materials[m.mat[i]].youngs_modulus_pa;
+  // The hourglass term's constant of each pair, 1/2 alpha V_a V_b W_ab / |X_ab|^2 E_ab (reference
+  // configuration: computed once; the quadratic gradients, whose pairs carry their weights anyway).
+  hg_.clear();
+  if (alpha_ > 0 && quadratic_) {
+    hg_.assign(m.pairs.index.size(), 0);
+    for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t q) {
+      const double r =
+          std::sqrt((m.X[a] - m.X[b]) * (m.X[a] - m.X[b]) + (m.Y[a] - m.Y[b]) * (m.Y[a] - m.Y[b]) + (m.Z[a] - m.Z[b]) * (m.Z[a] - m.Z[b]));
+      hg_[q] = m.volume[a] * m.volume[b] * 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * 0.5 * (E_[a] + E_[b]);
+    });
+  }
   // M_a = -sum_b V_b gradW_ab (x) X_ab, each pair once: (b, a) has gradW and X of opposite sign,
   // the same product, and V_a for V_b (accumulated in L_, then inverted in place).
   for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t) {
@@ -122,13 +126,19 @@ void TlCorrected::setup(const Model& m) {
       null_.resize(null_.size() + 9);
       store(null_, std::size_t(null_of_[a]), nul[a]);
     }
+  K_ = cell_ ? 9 : 3;
+  KP_ = cell_ ? 12 : 4;
+  cell_c_.clear();
+  if (cell_)
+    for (std::size_t a = 0; a < m.n; ++a) cell_c_.push_back(std::cbrt(m.volume[a]) * std::cbrt(m.volume[a]) / 12);
+  D_.assign(3 * KP_ * m.n, 0);
+  T_.assign(3 * KP_ * m.n, 0);
   if (quadratic_) {
-    if (cell_) {
-      dF_.assign(27 * m.n, 0);
-      Q_.assign(27 * m.n, 0);
-    }
     quadratic_weights();
+    return;
   }
+  // First order: the kernel gradient is evaluated per pair in each pass (no per-pair storage: the
+  // first-order set stays at its memory), D_a = sum_b V_b (x_b - x_a) (x) gradW_ab and F_a = D_a L_a^T.
 }
 
 void TlCorrected::quadratic_weights() {
@@ -167,12 +177,8 @@ void TlCorrected::quadratic_weights() {
   first_order_ = 0;
   for (char c : full) first_order_ += !c;
   const std::size_t np = m.pairs.index.size();
-  Gab_.assign(3 * np, 0);
-  Gba_.assign(3 * np, 0);
-  if (cell_) {
-    Hab_.assign(6 * np, 0);
-    Hba_.assign(6 * np, 0);
-  }
+  Wab_.assign(KP_ * np, 0);
+  Wba_.assign(KP_ * np, 0);
   // The Hessian weights from the quadratic coefficients (p's last six: s_x^2 .. s_z s_x, s = r / h):
   // H_xx = 2 c3 / h^2, H_yy = 2 c4 / h^2, H_zz = 2 c5 / h^2, H_xy = c6 / h^2, H_yz = c7 / h^2, H_zx = c8 / h^2.
   auto hessian = [&](const V9& c, double* out) {
@@ -192,12 +198,12 @@ void TlCorrected::quadratic_weights() {
     const Eigen::Vector3d ga = full[a] ? Eigen::Vector3d(ca.head<3>() / h_) : Eigen::Vector3d(m.volume[b] * (load(L_, a) * gW));
     const Eigen::Vector3d gb = full[b] ? Eigen::Vector3d(cb.head<3>() / h_) : Eigen::Vector3d(-m.volume[a] * (load(L_, b) * gW));
     if (cell_) {  // a first-order particle has no Hessian (zeros): no cell term
-      if (full[a]) hessian(ca, &Hab_[6 * q]);
-      if (full[b]) hessian(cb, &Hba_[6 * q]);
+      if (full[a]) hessian(ca, &Wab_[KP_ * q + 3]);
+      if (full[b]) hessian(cb, &Wba_[KP_ * q + 3]);
     }
     for (int c = 0; c < 3; ++c) {
-      Gab_[3 * q + std::size_t(c)] = ga[c];
-      Gba_[3 * q + std::size_t(c)] = gb[c];
+      Wab_[KP_ * q + std::size_t(c)] = ga[c];
+      Wba_[KP_ * q + std::size_t(c)] = gb[c];
     }
   });
 }
@@ -210,140 +216,275 @@ double TlCorrected::omega_max(const Model& m) const {
 
 void TlCorrected::deformation(const State& s) {
   const Model& m = *m_;
-  // A_a = -sum_b V_b x_ab (x) gradW_ab, each pair once ((b, a): x and gradW both change sign),
-  // accumulated in F_; then F_a = A_a L_a^T.
-  std::fill(F_.begin(), F_.end(), 0.0);
-  if (quadratic_) {
-    // F_a = sum_b (x_b - x_a) (x) G_ab, each pair once: b's term has -(x_b - x_a) and G_ba.
-    if (cell_) std::fill(dF_.begin(), dF_.end(), 0.0);
-    pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
-      M3 Fa = M3::Zero();
-      std::array<M3, 3> dFa{M3::Zero(), M3::Zero(), M3::Zero()};
-      for (auto q = q0; q < q1; ++q) {
-        const std::size_t b = m.pairs.index[q];
-        const Eigen::Vector3d d(s.x[b] - s.x[a], s.y[b] - s.y[a], s.z[b] - s.z[a]);
-        Fa += d * Eigen::Vector3d(Gab_[3 * q], Gab_[3 * q + 1], Gab_[3 * q + 2]).transpose();
-        store(F_, b, load(F_, b) - d * Eigen::Vector3d(Gba_[3 * q], Gba_[3 * q + 1], Gba_[3 * q + 2]).transpose());
-        if (cell_) {
-          // dF_k = sum_b (x_b - x_a) (x) H_ab(:, k), the Hessian column k of each end.
-          for (int k = 0; k < 3; ++k) {
-            dFa[std::size_t(k)] += d * hcol(&Hab_[6 * q], k).transpose();
-            store(dF_, 3 * b + std::size_t(k), load(dF_, 3 * b + std::size_t(k)) - d * hcol(&Hba_[6 * q], k).transpose());
-          }
-        }
-      }
-      store(F_, a, load(F_, a) + Fa);
-      if (cell_)
-        for (std::size_t k = 0; k < 3; ++k) store(dF_, 3 * a + k, load(dF_, 3 * a + k) + dFa[k]);
-    });
+  // F_a = sum_b (x_b - x_a) (x) G_ab from the pair weights (first order or quadratic: setup), then
+  // each particle's stress, energy and T_a.
+  gather_weights(s);
+  {
     for_each_particle(m.n, [&](std::size_t a) {
-      const M3 F = completed(null_of_, null_, a, load(F_, a));
+      const std::size_t K = KP_;  // the row stride
+      const double* D = &D_[3 * K * a];
+      M3 F0;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) F0(i, j) = D[std::size_t(i) * K + std::size_t(j)];
+      const M3 F = completed(null_of_, null_, a, quadratic_ ? F0 : M3(F0 * load(L_, a).transpose()));
       store(F_, a, F);
       double psi = 0;
-      M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);  // P_a (no L with G)
+      M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
+      std::array<M3, 3> Q;
       if (cell_) {
         // The cell's own strain gradient (see the header): psi += c sum_k dE_k : C : dE_k / 2,
-        // c = V^(2/3) / 12; P += c sum_k dF_k S_k, Q_k = c F S_k, S_k = C : dE_k.
-        const double c = std::cbrt(m.volume[a]) * std::cbrt(m.volume[a]) / 12, lam = m.lam_of(a), mu = m.mu_of(a);
+        // c = V^(2/3) / 12; P += c sum_k dF_k S_k, Q_k = c F S_k, S_k = C : dE_k. dF_k(i, j) = D(i, slot(j, k)),
+        // the Hessian weight (j, k)'s column of D.
+        static constexpr int slot[3][3] = {{3, 6, 8}, {6, 4, 7}, {8, 7, 5}};
+        const double c = cell_c_[a], lam = m.lam_of(a), mu = m.mu_of(a);
         for (std::size_t k = 0; k < 3; ++k) {
-          const M3 dFk = load(dF_, 3 * a + k);
+          M3 dFk;
+          for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) dFk(i, j) = D[std::size_t(i) * K + std::size_t(slot[j][k])];
           const M3 dE = 0.5 * (F.transpose() * dFk + dFk.transpose() * F);
           const M3 S = lam * dE.trace() * M3::Identity() + 2 * mu * dE;
           psi += 0.5 * c * (dE.array() * S.array()).sum();
           P += c * dFk * S;
-          store(Q_, 3 * a + k, c * F * S);
+          Q[k] = c * F * S;
         }
       }
       if (!m.stress_free.empty() && m.stress_free[a]) {  // a ghost: no energy of its own
         P.setZero(), psi = 0;
-        if (cell_)
-          for (std::size_t k = 0; k < 3; ++k) store(Q_, 3 * a + k, M3::Zero());
+        for (auto& q : Q) q.setZero();
       }
       store(PL_, a, P);
       psi_[a] = psi;
+      // T_a = V_a [P_a | the cells' Q_k columns paired with the Hessian weights' slots]: the force of a
+      // pair is T_a w_ab - T_b w_ba (force_pass). sum_k Q_k H(:, k) = xx Q_0(:,0) + yy Q_1(:,1) +
+      // zz Q_2(:,2) + xy (Q_0(:,1) + Q_1(:,0)) + yz (Q_1(:,2) + Q_2(:,1)) + zx (Q_0(:,2) + Q_2(:,0)).
+      double* T = &T_[3 * K * a];
+      const double V = m.volume[a];
+      const M3 PT = quadratic_ ? P : M3(P * load(L_, a));  // first order: T_a = V_a P_a L_a
+      for (int i = 0; i < 3; ++i) {
+        double* row = T + std::size_t(i) * K;
+        for (int j = 0; j < 3; ++j) row[j] = V * PT(i, j);
+        if (cell_) {
+          row[3] = V * Q[0](i, 0), row[4] = V * Q[1](i, 1), row[5] = V * Q[2](i, 2);
+          row[6] = V * (Q[0](i, 1) + Q[1](i, 0)), row[7] = V * (Q[1](i, 2) + Q[2](i, 1)), row[8] = V * (Q[0](i, 2) + Q[2](i, 0));
+        }
+      }
     });
-    return;
   }
-  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
-    M3 Aa = M3::Zero();
-    for (auto q = q0; q < q1; ++q) {
-      const std::size_t b = m.pairs.index[q];
-      const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
-      const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
-      const double r = Xab.norm();
-      const M3 xg = xab * (wendland_c2_dr(r, h_) / r * Xab).transpose();
-      Aa -= m.volume[b] * xg;
-      store(F_, b, load(F_, b) - m.volume[a] * xg);
-    }
-    store(F_, a, load(F_, a) + Aa);
-  });
-  for_each_particle(m.n, [&](std::size_t a) {
-    const M3 L = load(L_, a);
-    const M3 F = completed(null_of_, null_, a, load(F_, a) * L.transpose());
-    store(F_, a, F);
-    double psi = 0;
-    M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
-    if (!m.stress_free.empty() && m.stress_free[a]) P.setZero(), psi = 0;  // a ghost: no energy of its own
-    psi_[a] = psi;
-    store(PL_, a, P * L);
-  });
 }
 
-template <bool Hourglass, bool Quadratic>
-void TlCorrected::force_pass(const State& s, Forces& f) {
-  const Model& m = *m_;
-  // Each pair once, to a and with the opposite sign to b ((b, a) has gradW, X, x and x/|x| of
-  // opposite sign, the same delta): first order V_a V_b (P_a L_a + P_b L_b) gradW_ab; quadratic
-  // V_a P_a G_ab - V_b P_b G_ba (+ the cells' V_a Q_k,a H_ab(:, k) - V_b Q_k,b H_ba(:, k)); then the
-  // hourglass term.
-  f.zero();
-  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) {
-    const M3 PLa = load(PL_, a);
-    M3 Fa;
-    if constexpr (Hourglass) Fa = load(F_, a);
-    Eigen::Vector3d acc = Eigen::Vector3d::Zero();
-    for (auto q = q0; q < q1; ++q) {
-      const std::size_t b = m.pairs.index[q];
-      const Eigen::Vector3d Xab(m.X[a] - m.X[b], m.Y[a] - m.Y[b], m.Z[a] - m.Z[b]);
-      const double r = Xab.norm();
-      Eigen::Vector3d fab;
-      if constexpr (Quadratic) {
-        fab = m.volume[a] * (PLa * Eigen::Vector3d(Gab_[3 * q], Gab_[3 * q + 1], Gab_[3 * q + 2])) -
-              m.volume[b] * (load(PL_, b) * Eigen::Vector3d(Gba_[3 * q], Gba_[3 * q + 1], Gba_[3 * q + 2]));
-        if (cell_)
-          for (std::size_t k = 0; k < 3; ++k)
-            fab += m.volume[a] * (load(Q_, 3 * a + k) * hcol(&Hab_[6 * q], int(k))) -
-                   m.volume[b] * (load(Q_, 3 * b + k) * hcol(&Hba_[6 * q], int(k)));
-      } else {
-        fab = m.volume[a] * m.volume[b] * ((PLa + load(PL_, b)) * (wendland_c2_dr(r, h_) / r * Xab));
+namespace {
+
+// The row kernels of the pair passes, each built for AVX-512, AVX2 + FMA and baseline x86-64 and
+// picked at run time (as mps_song's: set_pair_kernel_isa); plain loops over raw arrays, so that
+// the compiler vectorises them for each target.
+using Rows = TlCorrected::RowsView;
+
+// Four doubles as one vector (GCC's vector extension: AVX2 or AVX-512 code in those builds, two
+// SSE2 halves in the base one); unaligned, and allowed to alias the double arrays it is read from.
+typedef double v4d __attribute__((vector_size(32), aligned(8), may_alias));
+
+// First order, the pair's X = X_a - X_b, its Wendland C2 gradient gw = W'(r) X / r and W(r).
+__attribute__((always_inline)) inline void pair_gradient(const Rows& g, std::size_t a, std::size_t b, double X[3], double& w, v4d& gw) {
+  X[0] = g.X[a] - g.X[b], X[1] = g.Y[a] - g.Y[b], X[2] = g.Z[a] - g.Z[b];
+  const double r = std::sqrt(X[0] * X[0] + X[1] * X[1] + X[2] * X[2]), q = r / g.h;
+  const double t = std::max(0.0, 1 - 0.5 * q), k = 21.0 / (16.0 * 3.14159265358979323846 * g.h * g.h * g.h);
+  const double dwr = k * (-5 * q) * t * t * t / g.h / r;
+  w = k * t * t * t * t * (2 * q + 1);
+  gw = v4d{dwr * X[0], dwr * X[1], dwr * X[2], 0};
+}
+
+// The hourglass term of a pair: c_ab delta_ab x_ab / |x_ab| with delta_ab = ((F_a + F_b) X_ab - 2 x_ab) . x_ab/|x_ab|.
+__attribute__((always_inline)) inline void hourglass_pair(const Rows& g, std::size_t a, std::size_t b, const double X[3], double c_ab,
+                                                          double f[3]) {
+  const double* __restrict Fa = g.F + 9 * a, * __restrict Fb = g.F + 9 * b;
+  const double xab[3] = {g.x[a] - g.x[b], g.y[a] - g.y[b], g.z[a] - g.z[b]};
+  const double inv = 1 / std::sqrt(xab[0] * xab[0] + xab[1] * xab[1] + xab[2] * xab[2]);
+  double delta = 0;
+  for (int i = 0; i < 3; ++i) {
+    double y = -2 * xab[i];
+    for (int j = 0; j < 3; ++j) y += (Fa[3 * i + j] + Fb[3 * i + j]) * X[j];
+    delta += y * xab[i] * inv;
+  }
+  const double c = c_ab * delta * inv;
+  for (int i = 0; i < 3; ++i) f[i] += c * xab[i];
+}
+
+// D_a = sum_b (x_b - x_a) (x) w_ab over row a; b's share -(x_b - x_a) (x) w_ba. Rows of KP
+// (the K weights padded with zeros to whole vectors).
+template <int KP>
+__attribute__((always_inline)) inline void gather_body(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+  constexpr int NV = KP / 4;
+  v4d Da[3 * NV] = {};
+  for (auto q = q0; q < q1; ++q) {
+    const std::size_t b = g.index[q];
+    const double d[3] = {g.x[b] - g.x[a], g.y[b] - g.y[a], g.z[b] - g.z[a]};
+    const v4d *wa = reinterpret_cast<const v4d*>(g.wab + KP * q), *wb = reinterpret_cast<const v4d*>(g.wba + KP * q);
+    v4d* Db = reinterpret_cast<v4d*>(g.D + 3 * KP * b);
+    for (int i = 0; i < 3; ++i)
+      for (int v = 0; v < NV; ++v) {
+        Da[i * NV + v] += d[i] * wa[v];
+        Db[i * NV + v] -= d[i] * wb[v];
       }
-      if constexpr (Hourglass) {
-        const Eigen::Vector3d xab(s.x[a] - s.x[b], s.y[a] - s.y[b], s.z[a] - s.z[b]);
-        const Eigen::Vector3d xh = xab / xab.norm();
-        const double delta = ((Fa + load(F_, b)) * Xab - 2 * xab).dot(xh);
-        fab += m.volume[a] * m.volume[b] * 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * 0.5 * (E_[a] + E_[b]) * delta * xh;
-      }
-      acc += fab;
-      f.fx[b] -= fab[0];
-      f.fy[b] -= fab[1];
-      f.fz[b] -= fab[2];
+  }
+  v4d* D = reinterpret_cast<v4d*>(g.D + 3 * KP * a);
+  for (int v = 0; v < 3 * NV; ++v) D[v] += Da[v];
+}
+
+// f_ab = T_a w_ab - T_b w_ba (+ the hourglass term hg_ab delta_ab x_ab/|x_ab|) to a, minus it to b.
+template <bool Hourglass, int KP>
+__attribute__((always_inline)) inline void force_body(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+  constexpr int NV = KP / 4;
+  v4d Ta[3 * NV];
+  for (int v = 0; v < 3 * NV; ++v) Ta[v] = reinterpret_cast<const v4d*>(g.T + 3 * KP * a)[v];
+  double acc[3] = {0, 0, 0};
+  for (auto q = q0; q < q1; ++q) {
+    const std::size_t b = g.index[q];
+    const v4d* Tb = reinterpret_cast<const v4d*>(g.T + 3 * KP * b);
+    const v4d *wa = reinterpret_cast<const v4d*>(g.wab + KP * q), *wb = reinterpret_cast<const v4d*>(g.wba + KP * q);
+    double f[3];
+    for (int i = 0; i < 3; ++i) {
+      v4d t = Ta[i * NV] * wa[0] - Tb[i * NV] * wb[0];
+      for (int v = 1; v < NV; ++v) t += Ta[i * NV + v] * wa[v] - Tb[i * NV + v] * wb[v];
+      f[i] = (t[0] + t[1]) + (t[2] + t[3]);
     }
-    f.fx[a] += acc[0];
-    f.fy[a] += acc[1];
-    f.fz[a] += acc[2];
-  });
+    if constexpr (Hourglass) {
+      const double X[3] = {g.X[a] - g.X[b], g.Y[a] - g.Y[b], g.Z[a] - g.Z[b]};
+      hourglass_pair(g, a, b, X, g.hg[q], f);
+    }
+    acc[0] += f[0], acc[1] += f[1], acc[2] += f[2];
+    g.fx[b] -= f[0], g.fy[b] -= f[1], g.fz[b] -= f[2];
+  }
+  g.fx[a] += acc[0], g.fy[a] += acc[1], g.fz[a] += acc[2];
+}
+
+// First order: D_a += V_b (x_b - x_a) (x) gradW_ab, D_b += V_a (x_b - x_a) (x) gradW_ab.
+template <bool Unused>
+__attribute__((always_inline)) inline void gather_fo_body(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+  v4d Da[3] = {};
+  for (auto q = q0; q < q1; ++q) {
+    const std::size_t b = g.index[q];
+    double X[3], w;
+    v4d gw;
+    pair_gradient(g, a, b, X, w, gw);
+    const double d[3] = {g.x[b] - g.x[a], g.y[b] - g.y[a], g.z[b] - g.z[a]};
+    v4d* Db = reinterpret_cast<v4d*>(g.D + 12 * b);
+    for (int i = 0; i < 3; ++i) {
+      Da[i] += (g.V[b] * d[i]) * gw;
+      Db[i] += (g.V[a] * d[i]) * gw;
+    }
+  }
+  v4d* D = reinterpret_cast<v4d*>(g.D + 12 * a);
+  for (int i = 0; i < 3; ++i) D[i] += Da[i];
+}
+
+// First order: f_ab = (V_b T_a + V_a T_b) gradW_ab (+ the hourglass term) to a, minus it to b.
+template <bool Hourglass>
+__attribute__((always_inline)) inline void force_fo_body(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {
+  v4d Ta[3];
+  for (int i = 0; i < 3; ++i) Ta[i] = reinterpret_cast<const v4d*>(g.T + 12 * a)[i];
+  double acc[3] = {0, 0, 0};
+  for (auto q = q0; q < q1; ++q) {
+    const std::size_t b = g.index[q];
+    double X[3], w;
+    v4d gw;
+    pair_gradient(g, a, b, X, w, gw);
+    const v4d* Tb = reinterpret_cast<const v4d*>(g.T + 12 * b);
+    double f[3];
+    for (int i = 0; i < 3; ++i) {
+      const v4d t = (g.V[b] * Ta[i] + g.V[a] * Tb[i]) * gw;
+      f[i] = (t[0] + t[1]) + (t[2] + t[3]);
+    }
+    if constexpr (Hourglass) {
+      const double r2 = X[0] * X[0] + X[1] * X[1] + X[2] * X[2];
+      hourglass_pair(g, a, b, X, g.V[a] * g.V[b] * 0.5 * g.alpha * w / r2 * 0.5 * (g.E[a] + g.E[b]), f);
+    }
+    acc[0] += f[0], acc[1] += f[1], acc[2] += f[2];
+    g.fx[b] -= f[0], g.fy[b] -= f[1], g.fz[b] -= f[2];
+  }
+  g.fx[a] += acc[0], g.fy[a] += acc[1], g.fz[a] += acc[2];
+}
+
+using RowKernel = void (*)(const Rows&, std::size_t, std::uint64_t, std::uint64_t);
+#define LUNGMPS_TL_ROW_KERNELS(NAME, BODY, ...)                                                                                    \
+  __attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void NAME##_avx512(const Rows& g, std::size_t a, std::uint64_t q0, \
+                                                                                   std::uint64_t q1) {                             \
+    BODY<__VA_ARGS__>(g, a, q0, q1);                                                                                               \
+  }                                                                                                                                \
+  __attribute__((target("avx2,fma"))) void NAME##_avx2(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {         \
+    BODY<__VA_ARGS__>(g, a, q0, q1);                                                                                               \
+  }                                                                                                                                \
+  void NAME##_base(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) { BODY<__VA_ARGS__>(g, a, q0, q1); }
+LUNGMPS_TL_ROW_KERNELS(gather3, gather_body, 4)
+LUNGMPS_TL_ROW_KERNELS(gather9, gather_body, 12)
+LUNGMPS_TL_ROW_KERNELS(force_hg3, force_body, true, 4)
+LUNGMPS_TL_ROW_KERNELS(force_hg9, force_body, true, 12)
+LUNGMPS_TL_ROW_KERNELS(force3, force_body, false, 4)
+LUNGMPS_TL_ROW_KERNELS(force9, force_body, false, 12)
+LUNGMPS_TL_ROW_KERNELS(gather_fo, gather_fo_body, true)
+LUNGMPS_TL_ROW_KERNELS(force_fo_hg, force_fo_body, true)
+LUNGMPS_TL_ROW_KERNELS(force_fo, force_fo_body, false)
+#undef LUNGMPS_TL_ROW_KERNELS
+
+RowKernel pick(RowKernel avx512, RowKernel avx2, RowKernel base) {
+  const int level = pair_kernel_isa_level();
+  return level == 2 ? avx512 : level == 1 ? avx2 : base;
+}
+
+}  // namespace
+
+TlCorrected::RowsView TlCorrected::rows(const State& s, Forces* f) {
+  const Model& m = *m_;
+  return {m.pairs.index.data(),
+          m.X.data(),
+          m.Y.data(),
+          m.Z.data(),
+          s.x.data(),
+          s.y.data(),
+          s.z.data(),
+          Wab_.data(),
+          Wba_.data(),
+          T_.data(),
+          F_.data(),
+          hg_.data(),
+          m.volume.data(),
+          E_.data(),
+          h_,
+          alpha_,
+          D_.data(),
+          f ? f->fx.data() : nullptr,
+          f ? f->fy.data() : nullptr,
+          f ? f->fz.data() : nullptr};
+}
+
+void TlCorrected::gather_weights(const State& s) {
+  // D_a = sum_b (x_b - x_a) (x) w_ab (3 x K: F_a in its first three columns, and with the cell's
+  // Hessian weights the columns dF_k is read from), each pair once: b's term has -(x_b - x_a) and w_ba.
+  std::fill(D_.begin(), D_.end(), 0.0);
+  const Rows g = rows(s, nullptr);
+  const RowKernel k = !quadratic_ ? pick(gather_fo_avx512, gather_fo_avx2, gather_fo_base)
+                      : cell_     ? pick(gather9_avx512, gather9_avx2, gather9_base)
+                                  : pick(gather3_avx512, gather3_avx2, gather3_base);
+  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) { k(g, a, q0, q1); });
+}
+
+void TlCorrected::force_pass(const State& s, Forces& f) {
+  // Each pair once, to a and with the opposite sign to b ((b, a) has gradW, X, x and x/|x| of
+  // opposite sign, the same delta): T_a w_ab - T_b w_ba (K weights per pair end: 3, or 9 with the
+  // cell's Hessian; first order, V_a V_b (P_a L_a + P_b L_b) gradW_ab), then the hourglass term.
+  f.zero();
+  const Rows g = rows(s, &f);
+  const bool hgl = alpha_ > 0;
+  const RowKernel k =
+      !quadratic_
+          ? (hgl ? pick(force_fo_hg_avx512, force_fo_hg_avx2, force_fo_hg_base) : pick(force_fo_avx512, force_fo_avx2, force_fo_base))
+      : cell_ ? (hgl ? pick(force_hg9_avx512, force_hg9_avx2, force_hg9_base) : pick(force9_avx512, force9_avx2, force9_base))
+              : (hgl ? pick(force_hg3_avx512, force_hg3_avx2, force_hg3_base) : pick(force3_avx512, force3_avx2, force3_base));
+  pairs_.run_rows([&](std::size_t a, std::uint64_t q0, std::uint64_t q1) { k(g, a, q0, q1); });
 }
 
 void TlCorrected::forces(const State& s, Forces& f) {
   deformation(s);
-  if (quadratic_) {
-    if (alpha_ > 0) force_pass<true, true>(s, f);
-    else force_pass<false, true>(s, f);
-  } else if (alpha_ > 0) {
-    force_pass<true, false>(s, f);
-  } else {
-    force_pass<false, false>(s, f);
-  }
+  force_pass(s, f);
 }
 
 double TlCorrected::strain_energy(const State& s) {
@@ -359,7 +500,7 @@ void TlCorrected::stress_fields(const State& s, std::vector<double>& pressure, s
   von_mises.resize(m.n);
   for_each_particle(m.n, [&](std::size_t a) {
     const M3 F = load(F_, a);
-    const M3 P = quadratic_ ? load(PL_, a) : M3(load(PL_, a) * load(L_, a).inverse());
+    const M3 P = load(PL_, a);
     const double J = F.determinant();
     const M3 sig = (J > 1e-12 ? 1 / J : 1.0) * P * F.transpose();  // Cauchy stress
     const double mean = sig.trace() / 3;

@@ -58,29 +58,47 @@ class TlCorrected : public Formulation {
 
  private:
   void deformation(const State& s);
-  template <bool Hourglass, bool Quadratic>
   void force_pass(const State& s, Forces& f);
+  void gather_weights(const State& s);
+
+ public:
+  // The arrays the row kernels (tl_corrected.cpp) read and write.
+  struct RowsView {
+    const std::uint32_t* index;
+    const double *X, *Y, *Z, *x, *y, *z;
+    const double *wab, *wba, *T, *F, *hg, *V, *E;
+    double h, alpha;
+    double *D, *fx, *fy, *fz;
+  };
+
+ private:
+  RowsView rows(const State& s, Forces* f);
   void quadratic_weights();
   const Model* m_ = nullptr;
   PairLoop pairs_;  // each pair once, both ends updated
   StressModel model_;
   double alpha_;
   bool quadratic_ = false, cell_ = false;
-  std::vector<double> Hab_, Hba_;  // cell: 6 per upper pair, the Hessian weights (xx yy zz xy yz zx) of each end
-  std::vector<double> dF_, Q_;     // cell: 27 per particle, dF_k = dF/dX_k and its conjugate Q_k, k = x, y, z
+  // K_ weights per upper pair and end, w = (G_x G_y G_z) (first order or quadratic) and with the
+  // cell the Hessian weights (xx yy zz xy yz zx) of that end (K_ = 3 or 9); per particle
+  // D_ = sum_b (x_b - x_a) (x) w_ab and T_ = V [P | the cell's Q_k columns] (3 x KP_ each, row-major,
+  // zero beyond K_).
+  int K_ = 3, KP_ = 4;  // KP_: K_ padded to whole 4-double vectors, the stride of w, D and T rows
+  std::vector<double> Wab_, Wba_, D_, T_;
+  std::vector<double> cell_c_;  // cell: V_a^(2/3) / 12 per particle
   double h_ = 0;
-  std::vector<double> Gab_, Gba_;  // quadratic: 3 per upper pair, the gradient weights of each end
-  std::size_t first_order_ = 0;    // quadratic: particles left on the first-order weights
-  std::vector<double> L_;          // 9 per particle
+  std::size_t first_order_ = 0;  // quadratic: particles left on the first-order weights
+  std::vector<double> L_;        // 9 per particle
   // The projector on the directions L leaves out, 9 per particle that has one, at slot null_of_[a]
   // (-1: none); F_a is completed by it.
   std::vector<double> null_;
   std::vector<std::int32_t> null_of_;
   static constexpr double kWeak = 0.05;
   std::vector<double> F_;    // 9 per particle
-  std::vector<double> PL_;   // 9 per particle: P_a L_a
+  std::vector<double> PL_;   // 9 per particle: P_a
   std::vector<double> psi_;  // energy density per particle
   std::vector<double> E_;    // Young's modulus per particle (hourglass)
+  std::vector<double> hg_;   // quadratic, hourglass: 1/2 alpha V_a V_b W_ab / |X_ab|^2 E_ab per upper pair
 };
 
 // Wendland C2 kernel in 3-D and its derivative, support 2h.

@@ -65,71 +65,80 @@ TEST(PairLoop, VisitsEveryPairOnceRowByRow) {
   }
 }
 
-// The three builds of mps_song's SIMD pair kernels (AVX-512, AVX2 + FMA, baseline x86-64) give the
-// same forces and torques to round-off on a deformed, rotated state; an unknown build name is
-// refused with the known ones. Builds this CPU cannot run are skipped, and say so.
+// The three builds of the SIMD pair kernels (AVX-512, AVX2 + FMA, baseline x86-64; mps_song's and
+// tl_corrected's, first order and with the cell's Hessian) give the same forces and torques to
+// round-off on a deformed, rotated state; an unknown build name is refused with the known ones.
+// Builds this CPU cannot run are skipped, and say so.
 TEST(PairKernels, EveryBuildGivesTheSameForces) {
   const auto ps = test::sphere(5, 5.0);
-  const auto scene =
-      test::scene({{"schema_version", 1},
-                   {"time", {{"end_s", 0.01}}},
-                   {"materials", {{"lung", test::material(780, 0.3, 960)}, {"tumor", test::material(7800, 0.45, 960, 0, {4})}}}});
   auto two = ps;
   for (std::size_t i = 0; i < two.size(); i += 3) two.label[i] = 4;  // two materials: the harmonic mean of mu
-  solver::Simulation sim(two, scene);
-  solver::State s = sim.state();
-  std::uint64_t seed = 12345;
-  auto rnd = [&] {
-    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
-    return double(seed >> 11) / double(1ULL << 53) - 0.5;
-  };
-  for (std::size_t i = 0; i < s.x.size(); ++i) {
-    s.x[i] += 4e-4 * rnd();
-    s.y[i] += 4e-4 * rnd();
-    s.z[i] += 4e-4 * rnd();
-    const double q[4] = {1, 0.1 * rnd(), 0.1 * rnd(), 0.1 * rnd()};
-    const double l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-    s.qw[i] = (i % 7 ? 1 : -1) * q[0] / l;  // some opposite signs: q and -q are one rotation
-    s.qx[i] = q[1] / l;
-    s.qy[i] = q[2] / l;
-    s.qz[i] = q[3] / l;
-  }
-  std::vector<solver::Forces> got;
-  std::vector<std::string> names;
-  for (const std::string isa : {"base", "avx2", "avx512"}) {
-    try {
-      solver::set_pair_kernel_isa(isa);
-    } catch (const UsageError& e) {
-      std::printf("pair kernels: %s skipped (%s)\n", isa.c_str(), e.what());
-      continue;
-    }
-    solver::Forces f;
-    f.resize(s.x.size(), true);
-    sim.formulation().forces(s, f);
-    got.push_back(f);
-    names.push_back(isa);
-  }
-  solver::set_pair_kernel_isa("auto");
-  ASSERT_GE(got.size(), 1u);
-  double fmax = 0, tmax = 0;
-  for (std::size_t i = 0; i < s.x.size(); ++i) {
-    fmax = std::max(fmax, std::fabs(got[0].fx[i]) + std::fabs(got[0].fy[i]) + std::fabs(got[0].fz[i]));
-    tmax = std::max(tmax, std::fabs(got[0].tx[i]) + std::fabs(got[0].ty[i]) + std::fabs(got[0].tz[i]));
-  }
-  ASSERT_GT(fmax, 0.0);
-  ASSERT_GT(tmax, 0.0);
-  for (std::size_t k = 1; k < got.size(); ++k) {
-    double df = 0, dt = 0;
+  const nlohmann::json forms[] = {{{"type", "mps_song"}},
+                                  {{"type", "tl_corrected"}, {"hourglass_alpha", 0.1}},
+                                  {{"type", "tl_corrected"}, {"hourglass_alpha", 0.1}, {"gradient", "quadratic_cell"}}};
+  for (const auto& form : forms) {
+    const auto scene =
+        test::scene({{"schema_version", 1},
+                     {"formulation", form},
+                     {"time", {{"end_s", 0.01}}},
+                     {"materials", {{"lung", test::material(780, 0.3, 960)}, {"tumor", test::material(7800, 0.45, 960, 0, {4})}}}});
+    const bool rot = form["type"] == "mps_song";
+    solver::Simulation sim(two, scene);
+    solver::State s = sim.state();
+    std::uint64_t seed = 12345;
+    auto rnd = [&] {
+      seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+      return double(seed >> 11) / double(1ULL << 53) - 0.5;
+    };
     for (std::size_t i = 0; i < s.x.size(); ++i) {
-      df = std::max(
-          {df, std::fabs(got[k].fx[i] - got[0].fx[i]), std::fabs(got[k].fy[i] - got[0].fy[i]), std::fabs(got[k].fz[i] - got[0].fz[i])});
-      dt = std::max(
-          {dt, std::fabs(got[k].tx[i] - got[0].tx[i]), std::fabs(got[k].ty[i] - got[0].ty[i]), std::fabs(got[k].tz[i] - got[0].tz[i])});
+      s.x[i] += 4e-4 * rnd();
+      s.y[i] += 4e-4 * rnd();
+      s.z[i] += 4e-4 * rnd();
+      if (!rot) continue;
+      const double q[4] = {1, 0.1 * rnd(), 0.1 * rnd(), 0.1 * rnd()};
+      const double l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+      s.qw[i] = (i % 7 ? 1 : -1) * q[0] / l;  // some opposite signs: q and -q are one rotation
+      s.qx[i] = q[1] / l;
+      s.qy[i] = q[2] / l;
+      s.qz[i] = q[3] / l;
     }
-    std::printf("pair kernels: %s against base: max force difference %.2e of %.2e, torque %.2e of %.2e\n", names[k].c_str(), df, fmax, dt,
-                tmax);
-    EXPECT_LT(df, 1e-11 * fmax);
-    EXPECT_LT(dt, 1e-11 * tmax);
+    std::vector<solver::Forces> got;
+    std::vector<std::string> names;
+    for (const std::string isa : {"base", "avx2", "avx512"}) {
+      try {
+        solver::set_pair_kernel_isa(isa);
+      } catch (const UsageError& e) {
+        std::printf("pair kernels: %s skipped (%s)\n", isa.c_str(), e.what());
+        continue;
+      }
+      solver::Forces f;
+      f.resize(s.x.size(), true);
+      sim.formulation().forces(s, f);
+      got.push_back(f);
+      names.push_back(isa);
+    }
+    solver::set_pair_kernel_isa("auto");
+    ASSERT_GE(got.size(), 1u);
+    double fmax = 0, tmax = 0;
+    for (std::size_t i = 0; i < s.x.size(); ++i) {
+      fmax = std::max(fmax, std::fabs(got[0].fx[i]) + std::fabs(got[0].fy[i]) + std::fabs(got[0].fz[i]));
+      tmax = std::max(tmax, std::fabs(got[0].tx[i]) + std::fabs(got[0].ty[i]) + std::fabs(got[0].tz[i]));
+    }
+    ASSERT_GT(fmax, 0.0);
+    if (rot) { ASSERT_GT(tmax, 0.0); }
+    for (std::size_t k = 1; k < got.size(); ++k) {
+      double df = 0, dt = 0;
+      for (std::size_t i = 0; i < s.x.size(); ++i) {
+        df = std::max(
+            {df, std::fabs(got[k].fx[i] - got[0].fx[i]), std::fabs(got[k].fy[i] - got[0].fy[i]), std::fabs(got[k].fz[i] - got[0].fz[i])});
+        dt = std::max(
+            {dt, std::fabs(got[k].tx[i] - got[0].tx[i]), std::fabs(got[k].ty[i] - got[0].ty[i]), std::fabs(got[k].tz[i] - got[0].tz[i])});
+      }
+      std::printf("pair kernels, %s: %s against base: max force difference %.2e of %.2e, torque %.2e of %.2e\n", form.dump().c_str(),
+                  names[k].c_str(), df, fmax, dt, tmax);
+      EXPECT_LT(df, 1e-11 * fmax);
+      EXPECT_LE(dt, 1e-11 * tmax);
+    }
   }
   try {
     solver::set_pair_kernel_isa("sse9");
