@@ -16,7 +16,8 @@
 // neighbourhood's centroid, which lies about a spacing deeper (the soft surface layer):
 //   s_ab = (X_b - X_a)/h, p(s) = [s_x s_y s_z s_x^2 s_y^2 s_z^2 s_x s_y s_y s_z s_z s_x],
 //   M_a  = sum_b V_b W_ab p(s_ab) p(s_ab)^T  (9 x 9, built once; inverted on its eigenvalues above
-//          1e-8 of the largest: a sheet's undetermined directions get no weight, never a blind inverse)
+//          1e-3 of the largest, below a lattice corner's 8.9e-3; a particle whose fit is worse keeps
+//          the first-order weights: never a blind inverse)
 //   G_ab = (1/h) [M_a^+ V_b W_ab p(s_ab)]_(0..2),   F_a = sum_b (x_b - x_a) (x) G_ab
 //   f_a += V_a P_a G_ab - V_b P_b G_ba per pair (= -dU/dx_a; both ends, opposite signs)
 // ("linear", the default: G_ab = V_b L_a gradW_ab, the same F and f as above.)
