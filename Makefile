@@ -124,7 +124,7 @@ study-fe-lung: build
 	$(BIN)/lungmps-segment --labels $(L2R)/case_012_exp.nii.gz --out out/study/fe_lung/segment
 	$(BIN)/lungmps-voxelize --labels out/study/fe_lung/segment/labels.nii.gz --spacing-mm 5 --image-border closed --out out/study/fe_lung/voxelize
 	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_lung/fixed
-	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song,tl_corrected --mirror-clamp --out out/study/fe_lung/mirror
+	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song --mirror-clamp --out out/study/fe_lung/mirror
 
 # The workflow on sample_ct/ (labels, surface-driven) at several spacings, then the runs' mean
 # landmark error against wall time (out/study/sample_ct/).
