@@ -31,6 +31,11 @@ inline M3 completed(const std::vector<std::int32_t>& slot, const std::vector<dou
   return slot[a] < 0 ? F : M3(F + load(proj, std::size_t(slot[a])));
 }
 
+// The hourglass term's constant of a pair, 1/2 alpha V_a V_b W_ab / |X_ab|^2 E_ab (E_ab the mean).
+inline double hourglass_constant(double alpha, double Va, double Vb, double w, double r2, double Ea, double Eb) {
+  return Va * Vb * 0.5 * alpha * w / r2 * 0.5 * (Ea + Eb);
+}
+
 // First Piola-Kirchhoff stress and energy density of F.
 inline M3 pk1(StressModel sm, const M3& F, double lam, double mu, double* psi) {
   const M3 I = M3::Identity();
@@ -79,7 +84,7 @@ void TlCorrected::setup(const Model& m) {
     for_each_pair(m.pairs, [&](std::size_t a, std::size_t b, std::uint64_t q) {
       const double r =
           std::sqrt((m.X[a] - m.X[b]) * (m.X[a] - m.X[b]) + (m.Y[a] - m.Y[b]) * (m.Y[a] - m.Y[b]) + (m.Z[a] - m.Z[b]) * (m.Z[a] - m.Z[b]));
-      hg_[q] = m.volume[a] * m.volume[b] * 0.5 * alpha_ * wendland_c2(r, h_) / (r * r) * 0.5 * (E_[a] + E_[b]);
+      hg_[q] = hourglass_constant(alpha_, m.volume[a], m.volume[b], wendland_c2(r, h_), r * r, E_[a], E_[b]);
     });
   }
   // M_a = -sum_b V_b gradW_ab (x) X_ab, each pair once: (b, a) has gradW and X of opposite sign,
@@ -126,7 +131,6 @@ void TlCorrected::setup(const Model& m) {
       null_.resize(null_.size() + 9);
       store(null_, std::size_t(null_of_[a]), nul[a]);
     }
-  K_ = cell_ ? 9 : 3;
   KP_ = cell_ ? 12 : 4;
   cell_c_.clear();
   if (cell_)
@@ -219,57 +223,55 @@ void TlCorrected::deformation(const State& s) {
   // F_a = sum_b (x_b - x_a) (x) G_ab from the pair weights (first order or quadratic: setup), then
   // each particle's stress, energy and T_a.
   gather_weights(s);
-  {
-    for_each_particle(m.n, [&](std::size_t a) {
-      const std::size_t K = KP_;  // the row stride
-      const double* D = &D_[3 * K * a];
-      M3 F0;
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) F0(i, j) = D[std::size_t(i) * K + std::size_t(j)];
-      const M3 F = completed(null_of_, null_, a, quadratic_ ? F0 : M3(F0 * load(L_, a).transpose()));
-      store(F_, a, F);
-      double psi = 0;
-      M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
-      std::array<M3, 3> Q;
+  for_each_particle(m.n, [&](std::size_t a) {
+    const std::size_t K = KP_;  // the row stride
+    const double* D = &D_[3 * K * a];
+    M3 F0;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) F0(i, j) = D[std::size_t(i) * K + std::size_t(j)];
+    const M3 F = completed(null_of_, null_, a, quadratic_ ? F0 : M3(F0 * load(L_, a).transpose()));
+    store(F_, a, F);
+    double psi = 0;
+    M3 P = pk1(model_, F, m.lam_of(a), m.mu_of(a), &psi);
+    std::array<M3, 3> Q;
+    if (cell_) {
+      // The cell's own strain gradient (see the header): psi += c sum_k dE_k : C : dE_k / 2,
+      // c = V^(2/3) / 12; P += c sum_k dF_k S_k, Q_k = c F S_k, S_k = C : dE_k. dF_k(i, j) = D(i, slot(j, k)),
+      // the Hessian weight (j, k)'s column of D.
+      static constexpr int slot[3][3] = {{3, 6, 8}, {6, 4, 7}, {8, 7, 5}};
+      const double c = cell_c_[a], lam = m.lam_of(a), mu = m.mu_of(a);
+      for (std::size_t k = 0; k < 3; ++k) {
+        M3 dFk;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) dFk(i, j) = D[std::size_t(i) * K + std::size_t(slot[j][k])];
+        const M3 dE = 0.5 * (F.transpose() * dFk + dFk.transpose() * F);
+        const M3 S = lam * dE.trace() * M3::Identity() + 2 * mu * dE;
+        psi += 0.5 * c * (dE.array() * S.array()).sum();
+        P += c * dFk * S;
+        Q[k] = c * F * S;
+      }
+    }
+    if (!m.stress_free.empty() && m.stress_free[a]) {  // a ghost: no energy of its own
+      P.setZero(), psi = 0;
+      for (auto& q : Q) q.setZero();
+    }
+    store(PL_, a, P);
+    psi_[a] = psi;
+    // T_a = V_a [P_a | the cells' Q_k columns paired with the Hessian weights' slots]: the force of a
+    // pair is T_a w_ab - T_b w_ba (force_pass). sum_k Q_k H(:, k) = xx Q_0(:,0) + yy Q_1(:,1) +
+    // zz Q_2(:,2) + xy (Q_0(:,1) + Q_1(:,0)) + yz (Q_1(:,2) + Q_2(:,1)) + zx (Q_0(:,2) + Q_2(:,0)).
+    double* T = &T_[3 * K * a];
+    const double V = m.volume[a];
+    const M3 PT = quadratic_ ? P : M3(P * load(L_, a));  // first order: T_a = V_a P_a L_a
+    for (int i = 0; i < 3; ++i) {
+      double* row = T + std::size_t(i) * K;
+      for (int j = 0; j < 3; ++j) row[j] = V * PT(i, j);
       if (cell_) {
-        // The cell's own strain gradient (see the header): psi += c sum_k dE_k : C : dE_k / 2,
-        // c = V^(2/3) / 12; P += c sum_k dF_k S_k, Q_k = c F S_k, S_k = C : dE_k. dF_k(i, j) = D(i, slot(j, k)),
-        // the Hessian weight (j, k)'s column of D.
-        static constexpr int slot[3][3] = {{3, 6, 8}, {6, 4, 7}, {8, 7, 5}};
-        const double c = cell_c_[a], lam = m.lam_of(a), mu = m.mu_of(a);
-        for (std::size_t k = 0; k < 3; ++k) {
-          M3 dFk;
-          for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j) dFk(i, j) = D[std::size_t(i) * K + std::size_t(slot[j][k])];
-          const M3 dE = 0.5 * (F.transpose() * dFk + dFk.transpose() * F);
-          const M3 S = lam * dE.trace() * M3::Identity() + 2 * mu * dE;
-          psi += 0.5 * c * (dE.array() * S.array()).sum();
-          P += c * dFk * S;
-          Q[k] = c * F * S;
-        }
+        row[3] = V * Q[0](i, 0), row[4] = V * Q[1](i, 1), row[5] = V * Q[2](i, 2);
+        row[6] = V * (Q[0](i, 1) + Q[1](i, 0)), row[7] = V * (Q[1](i, 2) + Q[2](i, 1)), row[8] = V * (Q[0](i, 2) + Q[2](i, 0));
       }
-      if (!m.stress_free.empty() && m.stress_free[a]) {  // a ghost: no energy of its own
-        P.setZero(), psi = 0;
-        for (auto& q : Q) q.setZero();
-      }
-      store(PL_, a, P);
-      psi_[a] = psi;
-      // T_a = V_a [P_a | the cells' Q_k columns paired with the Hessian weights' slots]: the force of a
-      // pair is T_a w_ab - T_b w_ba (force_pass). sum_k Q_k H(:, k) = xx Q_0(:,0) + yy Q_1(:,1) +
-      // zz Q_2(:,2) + xy (Q_0(:,1) + Q_1(:,0)) + yz (Q_1(:,2) + Q_2(:,1)) + zx (Q_0(:,2) + Q_2(:,0)).
-      double* T = &T_[3 * K * a];
-      const double V = m.volume[a];
-      const M3 PT = quadratic_ ? P : M3(P * load(L_, a));  // first order: T_a = V_a P_a L_a
-      for (int i = 0; i < 3; ++i) {
-        double* row = T + std::size_t(i) * K;
-        for (int j = 0; j < 3; ++j) row[j] = V * PT(i, j);
-        if (cell_) {
-          row[3] = V * Q[0](i, 0), row[4] = V * Q[1](i, 1), row[5] = V * Q[2](i, 2);
-          row[6] = V * (Q[0](i, 1) + Q[1](i, 0)), row[7] = V * (Q[1](i, 2) + Q[2](i, 1)), row[8] = V * (Q[0](i, 2) + Q[2](i, 0));
-        }
-      }
-    });
-  }
+    }
+  });
 }
 
 namespace {
@@ -286,10 +288,8 @@ typedef double v4d __attribute__((vector_size(32), aligned(8), may_alias));
 // First order, the pair's X = X_a - X_b, its Wendland C2 gradient gw = W'(r) X / r and W(r).
 __attribute__((always_inline)) inline void pair_gradient(const Rows& g, std::size_t a, std::size_t b, double X[3], double& w, v4d& gw) {
   X[0] = g.X[a] - g.X[b], X[1] = g.Y[a] - g.Y[b], X[2] = g.Z[a] - g.Z[b];
-  const double r = std::sqrt(X[0] * X[0] + X[1] * X[1] + X[2] * X[2]), q = r / g.h;
-  const double t = std::max(0.0, 1 - 0.5 * q), k = 21.0 / (16.0 * 3.14159265358979323846 * g.h * g.h * g.h);
-  const double dwr = k * (-5 * q) * t * t * t / g.h / r;
-  w = k * t * t * t * t * (2 * q + 1);
+  const double r = std::sqrt(X[0] * X[0] + X[1] * X[1] + X[2] * X[2]), dwr = wendland_c2_dr(r, g.h) / r;
+  w = wendland_c2(r, g.h);
   gw = v4d{dwr * X[0], dwr * X[1], dwr * X[2], 0};
 }
 
@@ -358,7 +358,6 @@ __attribute__((always_inline)) inline void force_body(const Rows& g, std::size_t
 }
 
 // First order: D_a += V_b (x_b - x_a) (x) gradW_ab, D_b += V_a (x_b - x_a) (x) gradW_ab.
-template <bool Unused>
 __attribute__((always_inline)) inline void gather_fo_body(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {
   v4d Da[3] = {};
   for (auto q = q0; q < q1; ++q) {
@@ -396,7 +395,7 @@ __attribute__((always_inline)) inline void force_fo_body(const Rows& g, std::siz
     }
     if constexpr (Hourglass) {
       const double r2 = X[0] * X[0] + X[1] * X[1] + X[2] * X[2];
-      hourglass_pair(g, a, b, X, g.V[a] * g.V[b] * 0.5 * g.alpha * w / r2 * 0.5 * (g.E[a] + g.E[b]), f);
+      hourglass_pair(g, a, b, X, hourglass_constant(g.alpha, g.V[a], g.V[b], w, r2, g.E[a], g.E[b]), f);
     }
     acc[0] += f[0], acc[1] += f[1], acc[2] += f[2];
     g.fx[b] -= f[0], g.fy[b] -= f[1], g.fz[b] -= f[2];
@@ -405,24 +404,25 @@ __attribute__((always_inline)) inline void force_fo_body(const Rows& g, std::siz
 }
 
 using RowKernel = void (*)(const Rows&, std::size_t, std::uint64_t, std::uint64_t);
-#define LUNGMPS_TL_ROW_KERNELS(NAME, BODY, ...)                                                                                    \
+// NAME_avx512, NAME_avx2 and NAME_base, each the row body (the macro's rest, an instantiated body) built for its target.
+#define LUNGMPS_TL_ROW_KERNELS(NAME, ...)                                                                                          \
   __attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void NAME##_avx512(const Rows& g, std::size_t a, std::uint64_t q0, \
                                                                                    std::uint64_t q1) {                             \
-    BODY<__VA_ARGS__>(g, a, q0, q1);                                                                                               \
+    __VA_ARGS__(g, a, q0, q1);                                                                                                     \
   }                                                                                                                                \
   __attribute__((target("avx2,fma"))) void NAME##_avx2(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) {         \
-    BODY<__VA_ARGS__>(g, a, q0, q1);                                                                                               \
+    __VA_ARGS__(g, a, q0, q1);                                                                                                     \
   }                                                                                                                                \
-  void NAME##_base(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) { BODY<__VA_ARGS__>(g, a, q0, q1); }
-LUNGMPS_TL_ROW_KERNELS(gather3, gather_body, 4)
-LUNGMPS_TL_ROW_KERNELS(gather9, gather_body, 12)
-LUNGMPS_TL_ROW_KERNELS(force_hg3, force_body, true, 4)
-LUNGMPS_TL_ROW_KERNELS(force_hg9, force_body, true, 12)
-LUNGMPS_TL_ROW_KERNELS(force3, force_body, false, 4)
-LUNGMPS_TL_ROW_KERNELS(force9, force_body, false, 12)
-LUNGMPS_TL_ROW_KERNELS(gather_fo, gather_fo_body, true)
-LUNGMPS_TL_ROW_KERNELS(force_fo_hg, force_fo_body, true)
-LUNGMPS_TL_ROW_KERNELS(force_fo, force_fo_body, false)
+  void NAME##_base(const Rows& g, std::size_t a, std::uint64_t q0, std::uint64_t q1) { __VA_ARGS__(g, a, q0, q1); }
+LUNGMPS_TL_ROW_KERNELS(gather3, gather_body<4>)
+LUNGMPS_TL_ROW_KERNELS(gather9, gather_body<12>)
+LUNGMPS_TL_ROW_KERNELS(force_hg3, force_body<true, 4>)
+LUNGMPS_TL_ROW_KERNELS(force_hg9, force_body<true, 12>)
+LUNGMPS_TL_ROW_KERNELS(force3, force_body<false, 4>)
+LUNGMPS_TL_ROW_KERNELS(force9, force_body<false, 12>)
+LUNGMPS_TL_ROW_KERNELS(gather_fo, gather_fo_body)
+LUNGMPS_TL_ROW_KERNELS(force_fo_hg, force_fo_body<true>)
+LUNGMPS_TL_ROW_KERNELS(force_fo, force_fo_body<false>)
 #undef LUNGMPS_TL_ROW_KERNELS
 
 RowKernel pick(RowKernel avx512, RowKernel avx2, RowKernel base) {

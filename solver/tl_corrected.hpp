@@ -80,11 +80,11 @@ class TlCorrected : public Formulation {
   StressModel model_;
   double alpha_;
   bool quadratic_ = false, cell_ = false;
-  // K_ weights per upper pair and end, w = (G_x G_y G_z) (first order or quadratic) and with the
-  // cell the Hessian weights (xx yy zz xy yz zx) of that end (K_ = 3 or 9); per particle
+  // K weights per upper pair and end (quadratic), w = (G_x G_y G_z) and with the cell the Hessian
+  // weights (xx yy zz xy yz zx) of that end (K = 3 or 9); per particle
   // D_ = sum_b (x_b - x_a) (x) w_ab and T_ = V [P | the cell's Q_k columns] (3 x KP_ each, row-major,
-  // zero beyond K_).
-  int K_ = 3, KP_ = 4;  // KP_: K_ padded to whole 4-double vectors, the stride of w, D and T rows
+  // zero beyond K).
+  int KP_ = 4;  // K padded to whole 4-double vectors (4 or 12), the stride of w, D and T rows
   std::vector<double> Wab_, Wba_, D_, T_;
   std::vector<double> cell_c_;  // cell: V_a^(2/3) / 12 per particle
   double h_ = 0;
