@@ -15,6 +15,7 @@
 #include "particles/lattice_sites.hpp"
 #include "particles/particle_set.hpp"
 #include "particles/units.hpp"
+#include "solver/region.hpp"
 #include "solver/scene.hpp"
 #include "solver/simulation.hpp"
 
@@ -357,18 +358,19 @@ double rigid_rotation(const std::vector<Eigen::Vector3d>& p, const std::vector<E
 }
 
 // Relax `sim` to its tolerance and compare its answer with the reference's samples (r's common part;
-// `label_of(p)`: the label whose particles the fit at p uses, -1 all).
+// `sample_label`: the label whose particles the fit at each sample uses; null: all particles).
 void relax_and_compare(Simulation& sim, const ParticleSet& ps, const std::vector<FeSample>& ref, std::chrono::steady_clock::time_point t0,
-                       const std::function<int(const Eigen::Vector3d&)>& label_of, StaticFeResult& r) {
+                       const std::vector<int>* sample_label, StaticFeResult& r) {
   while (!sim.relax_converged() && sim.state().step < 2000000) sim.step();
   fill(r, sim, t0);
   r.converged = sim.relax_converged();
   r.samples = ref.size();
   std::vector<Eigen::Vector3d> pts, diff, fe;
   double sum_d2 = 0, sum_f2 = 0, max_d = 0, max_f = 0, max_u = 0;
-  for (const auto& q : ref) {
+  for (std::size_t k = 0; k < ref.size(); ++k) {
+    const FeSample& q = ref[k];
     const Eigen::Vector3d p(q.x, q.y, q.z), uf(q.ux, q.uy, q.uz);
-    const Eigen::Vector3d u = mls_displacement(sim, ps, p, 2.5 * ps.spacing_mm, label_of(p));
+    const Eigen::Vector3d u = mls_displacement(sim, ps, p, 2.5 * ps.spacing_mm, sample_label ? (*sample_label)[k] : -1);
     r.predicted.push_back({q.x, q.y, q.z, u.x(), u.y(), u.z()});
     pts.push_back(p);
     diff.push_back(u - uf);
@@ -393,8 +395,7 @@ StaticFeResult static_fe(const std::string& cs, const std::string& f, int across
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, cs, "."));
   StaticFeResult r;
-  relax_and_compare(
-      sim, ps, ref, t0, [](const Eigen::Vector3d&) { return -1; }, r);
+  relax_and_compare(sim, ps, ref, t0, nullptr, r);
   return r;
 }
 
@@ -478,14 +479,14 @@ LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, c
   } else {
     // Each label's held band as a mirror clamp: the plane half a spacing below its lowest held
     // particle (a cell face of the lattice), normal towards the feet; the band's particles are the ghosts.
+    const RegionSelector select(ps);
     for (int l : labels) {
-      double hmin = 1e300, hmax = -1e300;
-      for (std::size_t i = 0; i < ps.size(); ++i)
-        if (ps.label[i] == l) hmin = std::min(hmin, ps.superior_z * ps.z[i]), hmax = std::max(hmax, ps.superior_z * ps.z[i]);
+      Region band;  // what `fixed` with top_fraction holds
+      band.labels = {l};
+      band.top_fraction = top_fraction;
       double low = 1e300;
       for (std::size_t i = 0; i < ps.size(); ++i)
-        if (ps.label[i] == l && ps.superior_z * ps.z[i] >= hmax - top_fraction * (hmax - hmin))
-          low = std::min(low, ps.superior_z * ps.z[i]);
+        if (select.contains(band, i)) low = std::min(low, ps.superior_z * ps.z[i]);
       const double plane = ps.superior_z * (low - 0.5 * ps.spacing_mm);
       j["constraints"].push_back({{"type", "mirror_clamp"},
                                   {"labels", {l}},
@@ -496,24 +497,24 @@ LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, c
   }
   const auto t0 = std::chrono::steady_clock::now();
   Simulation sim(ps, read_scene(j, "fe_lung", "."));
-  // A sample's label: its nearest particle's (the samples are cell centres, i.e. particles).
-  auto label_of = [&ps](const Eigen::Vector3d& p) {
+  // Each sample's label: its nearest particle's (the samples are cell centres, i.e. particles).
+  std::vector<int> sample_label;
+  for (const auto& q : ref) {
     std::size_t best = 0;
     double d2 = 1e300;
     for (std::size_t i = 0; i < ps.size(); ++i) {
-      const double e =
-          (ps.x[i] - p.x()) * (ps.x[i] - p.x()) + (ps.y[i] - p.y()) * (ps.y[i] - p.y()) + (ps.z[i] - p.z()) * (ps.z[i] - p.z());
+      const double e = (ps.x[i] - q.x) * (ps.x[i] - q.x) + (ps.y[i] - q.y) * (ps.y[i] - q.y) + (ps.z[i] - q.z) * (ps.z[i] - q.z);
       if (e < d2) d2 = e, best = i;
     }
-    return int(ps.label[best]);
-  };
+    sample_label.push_back(int(ps.label[best]));
+  }
   LungTractionResult r;
   r.dropped = dropped;
-  relax_and_compare(sim, ps, ref, t0, label_of, r);
+  relax_and_compare(sim, ps, ref, t0, &sample_label, r);
   std::map<int, std::vector<Eigen::Vector3d>> pts, diff, fe;
   for (std::size_t k = 0; k < ref.size(); ++k) {
     const Eigen::Vector3d p(ref[k].x, ref[k].y, ref[k].z);
-    const int l = label_of(p);
+    const int l = sample_label[k];
     pts[l].push_back(p);
     fe[l].push_back(Eigen::Vector3d(ref[k].ux, ref[k].uy, ref[k].uz));
     diff[l].push_back(Eigen::Vector3d(r.predicted[k].ux, r.predicted[k].uy, r.predicted[k].uz) - fe[l].back());
