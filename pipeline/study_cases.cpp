@@ -113,10 +113,13 @@ json fe_record(const verify::StaticFeResult& r) {
           {"fe_rotation_mrad", r.fe_rotation_mrad}};
 }
 
-void check_formulations(const std::vector<std::string>& forms) {
+// --formulations (default mps_song,tl_corrected), each checked against the study's names.
+std::vector<std::string> formulations_of(const StageContext& ctx) {
+  const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
   for (const auto& f : forms)
     if (f != "mps_song" && f != "tl_corrected" && f != "tl_linear" && f != "tl_quadratic" && f != "tl_cell")
       throw UsageError("--formulations: '" + f + "' is not known (known: mps_song, tl_corrected, tl_linear, tl_quadratic, tl_cell)");
+  return forms;
 }
 
 // The verification cases with a formulation axis (bar, cantilever): one run per formulation and
@@ -124,8 +127,7 @@ void check_formulations(const std::vector<std::string>& forms) {
 }  // namespace
 
 void run_formulation_case(StageContext& ctx, const std::string& cs, const std::vector<int>& res) {
-  const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
-  check_formulations(forms);
+  const auto forms = formulations_of(ctx);
   const bool bar = cs == "bar", fe = cs.rfind("fe_", 0) == 0;
   if (fe && !ctx.has("reference"))
     throw UsageError("--case " + cs + " needs --reference FILE (tests/validation/reference/static_" + cs.substr(3) +
@@ -202,13 +204,14 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
   if (cs == "free_bar") {
     // The peer's point (issue 19, measured on this machine, not run here): MphElastic's shipped
     // example, 1,250 particles (5 across), 6,000 steps at 0.36-0.42 M particle-steps/s, +0.54 %.
-    series.push_back({"MphElastic (peer)", {1250.0 * 6000 / 0.39e6}, {0.0054}, kColours[colour % 6], false, true, {"5"}});
+    const double wall_s = 1250.0 * 6000 / 0.39e6, error = 0.0054;
+    series.push_back({"MphElastic (peer)", {wall_s}, {error}, kColours[colour % 6], false, true, {"5"}});
     table.push_back({{"formulation", "MphElastic (peer, measured in issue 19, not run here)"},
                      {"particles_across", 5},
                      {"particles", 1250},
                      {"steps", 6000},
-                     {"wall_s", 1250.0 * 6000 / 0.39e6},
-                     {"error", 0.0054}});
+                     {"wall_s", wall_s},
+                     {"error", error}});
   }
   write_text_atomic(ctx.output("study.csv"), csv);
   ctx.add_output("study.csv");
@@ -233,8 +236,7 @@ void run_lung_traction_case(StageContext& ctx) {
   if (!ctx.has("particles") || !ctx.has("reference"))
     throw UsageError(
         "--case fe_lung needs --particles FILE.vtu (lungmps-voxelize) and --reference FILE (docs/calculix/lung_traction.py of it)");
-  const auto forms = split_names(ctx.arg_or("formulations", "mps_song,tl_corrected"));
-  check_formulations(forms);
+  const auto forms = formulations_of(ctx);
   const std::string ref_path = ctx.text("reference");
   const auto samples = verify::read_fe_reference(ref_path);
   const auto values = verify::read_fe_values(ref_path);
