@@ -117,13 +117,14 @@ study-fe: build
 	$(BIN)/lungmps-study --case fe_cantilever --reference $(FE_REF)/static_cantilever_calculix.txt --resolutions 5 --formulations mps_song,tl_corrected --out out/study/fe_cantilever
 
 # Issue 19's lung-shape traction case (the Learn2Reg expiration mask split into its lungs, 5 mm,
-# ../shared/data) against CalculiX on the same cells (docs/calculix/lung_traction.py made the reference).
+# ../shared/data) against CalculiX on the same cells (docs/calculix/lung_traction.py made the references):
+# held particles against the FE's inner clamp, the mirror clamp against its clamp of the held cells.
 L2R ?= ../shared/data/learn2reg-lungct-012
 study-fe-lung: build
 	@test -f $(L2R)/case_012_exp.nii.gz || { echo "make study-fe-lung: $(L2R) is absent (set L2R=)" >&2; exit 1; }
 	$(BIN)/lungmps-segment --labels $(L2R)/case_012_exp.nii.gz --out out/study/fe_lung/segment
 	$(BIN)/lungmps-voxelize --labels out/study/fe_lung/segment/labels.nii.gz --spacing-mm 5 --image-border closed --out out/study/fe_lung/voxelize
-	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_lung/fixed
+	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_inner_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_lung/fixed
 	$(BIN)/lungmps-study --case fe_lung --particles out/study/fe_lung/voxelize/particles.vtu --reference $(FE_REF)/lung_traction_5mm_calculix.txt --formulations mps_song --mirror-clamp --out out/study/fe_lung/mirror
 
 # The workflow on sample_ct/ (labels, surface-driven) at several spacings, then the runs' mean

@@ -243,12 +243,21 @@ void run_lung_traction_case(StageContext& ctx) {
   for (const char* k : {"traction_pa", "top_fraction", "external_work_j", "volume_m3"})
     if (!values.count(k)) throw InputError(ref_path + ": no '#: " + std::string(k) + "' line (docs/calculix/lung_traction.py writes it)");
   const double T = values.at("traction_pa"), top = values.at("top_fraction"), fe_work = values.at("external_work_j");
+  // Which clamp the reference is (lung_traction.py's CLAMP; references without the line hold the
+  // cells' every node) and which the particles get: held particles match `inner`, the mirror clamp at
+  // the band's faces `cells`; the other pairings differ by a rotation about the apex of their own.
+  const bool inner = values.count("clamp_inner") && values.at("clamp_inner") != 0.0, mirror = ctx.has("mirror-clamp");
+  const std::string clamp = inner ? "inner" : "cells", particle_clamp = mirror ? "mirror" : "fixed";
+  if (inner == mirror)
+    ctx.log.warn("fe_lung: the reference's clamp is '" + clamp + "' and the particles' '" + particle_clamp +
+                 "': they are not the same clamp (held particles match CLAMP inner, --mirror-clamp matches cells)");
   const ParticleSet ps = read_particles_vtu(ctx.text("particles"));
   ctx.log.info("fe_lung: " + std::to_string(ps.size()) + " particles of " + cell(ps.spacing_mm, "%g") + " mm, " +
                std::to_string(samples.size()) + " samples, traction " + cell(T, "%g") + " Pa, top " + cell(top, "%g") +
-               " of each label held");
-  std::string csv = "# reference: CalculiX linear static of the same cells (docs/calculix/lung_traction.py), " + ref_path +
-                    "; rms_error = |u - u_fe|_2 / |u_fe|_2; rotation_L_mrad = the rigid rotation in u - u_fe of label L's samples; "
+               " of each label held (reference clamp " + clamp + ", particles " + particle_clamp + ")");
+  std::string csv = "# reference: CalculiX linear static of the same cells (docs/calculix/lung_traction.py), " + ref_path + " (" + clamp +
+                    " clamp; particles " + particle_clamp +
+                    "); rms_error = |u - u_fe|_2 / |u_fe|_2; rotation_L_mrad = the rigid rotation in u - u_fe of label L's samples; "
                     "work_ratio = sum f.u / the FE's external work; virial_ratio = (1/3) sum f.(X - c) / (T V)\n"
                     "formulation,particles,steps,wall_s,rms_error,max_error,peak_error,rotation_mrad,work_ratio,virial_ratio";
   std::vector<int> labels;
@@ -302,7 +311,11 @@ void run_lung_traction_case(StageContext& ctx) {
                   line_plot_svg("Lung-shape traction against CalculiX: |u - u_fe|_2 / |u_fe|_2 vs wall time; points: formulations",
                                 "wall time (s)", "|relative error|", {pts})))
     ctx.add_output(p);
-  ctx.results = {{"case", "fe_lung"}, {"reference", "CalculiX linear static, " + ref_path}, {"runs", table}};
+  ctx.results = {{"case", "fe_lung"},
+                 {"reference", "CalculiX linear static, " + ref_path},
+                 {"reference_clamp", clamp},
+                 {"particle_clamp", particle_clamp},
+                 {"runs", table}};
 }
 
 // Case "runs": finished workflow runs (make run / make study-sample), each a folder with

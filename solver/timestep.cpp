@@ -11,7 +11,7 @@
 
 namespace lungmps::solver {
 
-double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo, int iterations) {
+double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo, int iterations, std::size_t* mode_at) {
   // Power iteration on M^-1 K (K by a directional difference of the internal force, rotations
   // included), from a fixed pseudo-random start: the highest discrete frequency of this particle
   // set, surfaces and mixed materials included.
@@ -74,6 +74,14 @@ double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo
     }
     lam = r;
   }
+  if (mode_at) {
+    double top = -1;
+    for (std::size_t i = 0; i < n; ++i) {
+      double a = 0;
+      for (int c = 0; c < dof; ++c) a += v[std::size_t(dof) * i + std::size_t(c)] * v[std::size_t(dof) * i + std::size_t(c)];
+      if (a > top) top = a, *mode_at = i;
+    }
+  }
   s.x = m.X;
   s.y = m.Y;
   s.z = m.Z;
@@ -92,7 +100,7 @@ TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Visco
   // The lattice estimate of the formulation and the measured highest frequency of this set,
   // with a 10 % margin on the measurement (power iteration approaches it from below).
   dt.omega_lattice = form.omega_max(model);
-  dt.omega_measured = measure_omega_max(model, form, rest_state, scratch, model.n > 200000 ? 30 : 60);
+  dt.omega_measured = measure_omega_max(model, form, rest_state, scratch, model.n > 200000 ? 30 : 60, &dt.omega_mode_at);
   dt.omega_max = std::max(dt.omega_lattice, 1.1 * dt.omega_measured);
   dt.elastic_limit_s = integ.elastic_factor() / dt.omega_max;
   dt.viscous_limit_s = std::numeric_limits<double>::infinity();

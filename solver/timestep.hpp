@@ -13,20 +13,23 @@ namespace lungmps::solver {
 class Integrator;
 
 struct TimeStepInfo {
-  double omega_max = 0;        // rad/s, elastic, used
-  double omega_lattice = 0;    // the formulation's perfect-lattice estimate
-  double omega_measured = 0;   // power iteration on this particle set
-  double elastic_limit_s = 0;  // undamped limit of the integrator
-  double viscous_limit_s = 0;  // explicit viscosity limit (inf when implicit or off)
-  double dt_s = 0;             // used
-  std::string limited_by;      // "elastic" | "viscous" | "user"
+  double omega_max = 0;           // rad/s, elastic, used
+  double omega_lattice = 0;       // the formulation's perfect-lattice estimate
+  double omega_measured = 0;      // power iteration on this particle set
+  std::size_t omega_mode_at = 0;  // the particle where that mode is largest (where the step is set)
+  double elastic_limit_s = 0;     // undamped limit of the integrator
+  double viscous_limit_s = 0;     // explicit viscosity limit (inf when implicit or off)
+  double dt_s = 0;                // used
+  std::string limited_by;         // "elastic" | "viscous" | "user"
 };
 
 // The highest discrete frequency of M^-1 K (rad/s) by power iteration (K by a directional
 // difference of the internal force, rotations included) from a fixed pseudo-random start, fixed
 // particles held. It runs on the caller's state and force buffers (no copies: the setup's peak
-// memory), which must be at rest in the reference configuration, and puts them back.
-double measure_omega_max(const Model& m, Formulation& form, State& rest_state, Forces& scratch, int iterations);
+// memory), which must be at rest in the reference configuration, and puts them back. mode_at, when
+// given, gets the particle where the mode is largest.
+double measure_omega_max(const Model& m, Formulation& form, State& rest_state, Forces& scratch, int iterations,
+                         std::size_t* mode_at = nullptr);
 
 // The step and the number of steps of the run (a non-advancing integrator: its step limit).
 TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Viscosity* visc, const Integrator& integ,

@@ -100,7 +100,14 @@ void TlCorrected::setup(const Model& m) {
   // (an eigenvalue below kWeak of the largest: a sheet one site thick, a line, a lone particle) is
   // not inverted: L has 0 there and F_a gets that direction's projector N_a (no strain is read along
   // a direction no neighbour measures). The blind inverse - or L = I where M was singular, whose F
-  // at rest is M_a itself, not I - put one sheet particle at 1.2e6 rad/s.
+  // at rest is M_a itself, not I - put one sheet particle at 1.2e6 rad/s. An eigenvalue below kFloor
+  // (M is I in a full neighbourhood; a lattice's least, a corner's, is 0.22-0.25) is inverted as
+  // kFloor: no particle's correction magnifies more than a lattice corner's, and F_a gets the rest,
+  // (1 - lambda / kFloor) of that direction's projector, so that F = I at rest still (a strain along
+  // it is read at lambda / kFloor of itself: that particle is softer there). On Learn2Reg's
+  // raw 7 mm set that takes the highest frequency from 1,140 to 660 rad/s (lattice 248; the mode on a
+  // diagonal staircase ridge) and the lung-traction error from 4.9 to 4.7 %; a lattice's bits are
+  // unchanged.
   // The projectors are kept for the few particles that have one (null_of_: their slot, -1 for none).
   std::vector<M3> nul(m.n, M3::Zero());
   std::vector<char> weak(m.n, 0);
@@ -111,9 +118,10 @@ void TlCorrected::setup(const Model& m) {
     Eigen::Vector3d inv, out;
     for (int k = 0; k < 3; ++k) {
       const bool ok = top > 0 && ev[k] > kWeak * top;
-      inv[k] = ok ? 1.0 / ev[k] : 0.0;
-      out[k] = ok ? 0.0 : 1.0;
-      weak[a] = char(weak[a] | !ok);
+      inv[k] = ok ? 1.0 / std::max(ev[k], kFloor) : 0.0;
+      const bool plain = ok && ev[k] >= kFloor;
+      out[k] = plain ? 0.0 : 1.0 - ev[k] * inv[k];
+      weak[a] = char(weak[a] | !plain);
     }
     if (!weak[a]) {  // well conditioned (a lattice's faces, edges and corners: ratios 0.47 and up)
       store(L_, a, M3(Eigen::FullPivLU<M3>(load(L_, a)).inverse()));

@@ -94,12 +94,13 @@ class TlCorrected : public Formulation {
   // (-1: none); F_a is completed by it.
   std::vector<double> null_;
   std::vector<std::int32_t> null_of_;
-  static constexpr double kWeak = 0.05;
-  std::vector<double> F_;    // 9 per particle
-  std::vector<double> PL_;   // 9 per particle: P_a
-  std::vector<double> psi_;  // energy density per particle
-  std::vector<double> E_;    // Young's modulus per particle (hourglass)
-  std::vector<double> hg_;   // quadratic, hourglass: 1/2 alpha V_a V_b W_ab / |X_ab|^2 E_ab per upper pair
+  static constexpr double kWeak = 0.05;  // of the largest eigenvalue of M_a: left out below
+  static constexpr double kFloor = 0.2;  // absolute (M = I in a full neighbourhood): inverted as this below
+  std::vector<double> F_;                // 9 per particle
+  std::vector<double> PL_;               // 9 per particle: P_a
+  std::vector<double> psi_;              // energy density per particle
+  std::vector<double> E_;                // Young's modulus per particle (hourglass)
+  std::vector<double> hg_;               // quadratic, hourglass: 1/2 alpha V_a V_b W_ab / |X_ab|^2 E_ab per upper pair
 };
 
 // Wendland C2 kernel in 3-D and its derivative, support 2h.

@@ -2,8 +2,8 @@
 # particle set of lungmps-voxelize, e.g. of the Learn2Reg expiration mask split into its two lungs)
 # under a uniform outward traction, each lung's top fraction of its height held; linear, static.
 #
-#   python3 docs/calculix/lung_traction.py PARTICLES.vtu OUT_DIR [TRACTION_PA [TOP_FRACTION [SAMPLES]]]
-#       (defaults 1 Pa, 0.05, 400) writes OUT_DIR/lung.inp, runs `ccx lung` there (Debian
+#   python3 docs/calculix/lung_traction.py PARTICLES.vtu OUT_DIR [TRACTION_PA [TOP_FRACTION [SAMPLES [CLAMP]]]]
+#       (defaults 1 Pa, 0.05, 400, cells) writes OUT_DIR/lung.inp, runs `ccx lung` there (Debian
 #       calculix-ccx) and writes OUT_DIR/lung_traction_calculix.txt: the displacement (mm) at the
 #       centres of SAMPLES cells of the free tissue, and "#: key value" lines (external_work_j,
 #       volume_m3, load_virial_j, ...) that `lungmps-study --case fe_lung` reads beside them.
@@ -15,9 +15,15 @@
 # face-connected body is meshed (a cell touching it by an edge or a corner alone would be a hinge,
 # a mechanism; lungmps-study --case fe_lung leaves the same particles out). A cell whose particle
 # lies within TOP_FRACTION of its label's superior extent (particle centres, the superior axis of
-# the set's `superior_z`) is held, all its nodes fixed, as lungmps's region `top_fraction` holds the
-# particle. Every cell face without a cell of its own label beside it carries the pressure -T (an
-# outward traction T) - the lung's pleural surface. Lung tissue E 780 Pa, nu 0.46.
+# the set's `superior_z`) is held, as lungmps's region `top_fraction` holds the particle. CLAMP says
+# which nodes that fixes: `cells`, every node of a held cell - the clamp then reaches the faces the
+# held cells share with free ones, half a cell below and beside the held particles (what a mirror
+# clamp at the band's faces imitates: lungmps-study --mirror-clamp); `inner`, only the nodes no free
+# cell touches - the held region is the held particles' own (what held particles, region `fixed`,
+# are). On a band one or two cells thick (a lung's apex at 5-7 mm) the two differ by a rotation of
+# the whole lung about its apex as large as a third of the answer's own. Every cell face without a
+# cell of its own label beside it carries the pressure -T (an outward traction T) - the lung's
+# pleural surface. Lung tissue E 780 Pa, nu 0.46.
 #
 # What it reports beside the samples: the external work W = sum F.u of the consistent nodal forces
 # of that pressure (an 8-node face's corners -1/12, its mid-edge nodes 1/3 of T A n), and their
@@ -73,11 +79,14 @@ FACES = {1: ((0, 0, -1), (0, 1, 2, 3, 8, 9, 10, 11)), 2: ((0, 0, 1), (4, 5, 6, 7
 
 def main():
     if len(sys.argv) < 3:
-        sys.exit("lung_traction.py: usage PARTICLES.vtu OUT_DIR [TRACTION_PA [TOP_FRACTION [SAMPLES]]]")
+        sys.exit("lung_traction.py: usage PARTICLES.vtu OUT_DIR [TRACTION_PA [TOP_FRACTION [SAMPLES [CLAMP]]]]")
     vtu, work = sys.argv[1], sys.argv[2]
     T = float(sys.argv[3]) if len(sys.argv) > 3 else 1.0
     top = float(sys.argv[4]) if len(sys.argv) > 4 else 0.05
     nsamp = int(sys.argv[5]) if len(sys.argv) > 5 else 400
+    clamp = sys.argv[6] if len(sys.argv) > 6 else "cells"
+    if clamp not in ("cells", "inner"):
+        sys.exit(f"lung_traction.py: CLAMP '{clamp}' is neither 'cells' nor 'inner'")
     a = read_vtu(vtu)
     dl = a["spacing_mm"][0][0]
     axes = a["lattice_axes"][0]
@@ -135,7 +144,10 @@ def main():
                 npos.append(tuple(1e-3 * (lo[t] + 0.5 * dl * key[1 + t]) for t in range(3)))
             e.append(nid[key])
         els.append(e)
-    fixed = sorted({v for i in range(n) if held[i] for v in els[i]})
+    fixed = {v for i in range(n) if held[i] for v in els[i]}
+    if clamp == "inner":
+        fixed -= {v for i in range(n) if not held[i] for v in els[i]}
+    fixed = sorted(fixed)
 
     area = (1e-3 * dl) ** 2
     dload, loaded = [], []
@@ -192,10 +204,10 @@ def main():
     umax = 0.0
     with open(ref, "w") as f:
         f.write(f"# CalculiX linear static, docs/calculix/lung_traction.py {os.path.basename(vtu)} ({n} cells of {dl} mm, "
-                f"C3D20R, {len(npos)} nodes), outward traction {T} Pa, each label's top {top} of its height held; "
+                f"C3D20R, {len(npos)} nodes), outward traction {T} Pa, each label's top {top} of its height held ({clamp} clamp); "
                 "samples at cell centres: x y z ux uy uz (mm)\n")
         for k, v in (("traction_pa", T), ("top_fraction", top), ("spacing_mm", dl), ("cells", n), ("dropped_cells", dropped),
-                     ("held_cells", sum(held)),
+                     ("held_cells", sum(held)), ("clamp_inner", 1 if clamp == "inner" else 0),
                      ("volume_m3", volume), ("external_work_j", work_j), ("load_virial_j", virial)):
             f.write(f"#: {k} {v:.9g}\n")
         for L in sorted(free_load):

@@ -3,6 +3,7 @@
 // The stage is thin: the target fields (pipeline/target_fields), the calibration
 // (pipeline/calibration), the run driver and its results (pipeline/run_driver) and the reports
 // (pipeline/sim_summary) are library code with unit tests; here are the files.
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -142,13 +143,17 @@ int main(int argc, char** argv) {
     sim.set_load_scale(load_scale);
     const auto unbalanced = unbalanced_loads(sim, sp, [&](const std::string& m) { ctx.log.warn(m); });
     const auto& dt = sim.dt_info();
+    const auto& md = sim.model();
+    char mode_at[96];
+    std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", units::si_to_mm(md.X[dt.omega_mode_at]),
+                  units::si_to_mm(md.Y[dt.omega_mode_at]), units::si_to_mm(md.Z[dt.omega_mode_at]));
     ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
                  (sim.model().pairs_between_lungs_dropped
                       ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)"
                       : std::string()) +
                  "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
-                 std::to_string(dt.omega_measured) + "), dt " + std::to_string(dt.dt_s) + " s set by " + dt.limited_by +
-                 (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
+                 std::to_string(dt.omega_measured) + ", its mode largest at " + std::string(mode_at) + "), dt " + std::to_string(dt.dt_s) +
+                 " s set by " + dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
                  (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
 
     RunRecord drv;

@@ -482,51 +482,61 @@ TEST(StudyStage, ErrorFallsWithResolution) {
 
 // Issue 19's lung-shape traction case against CalculiX: the Learn2Reg expiration mask split into its
 // lungs, particles at 7 mm, a uniform outward traction of 1 Pa, each lung's top 5 % of its height
-// held; the reference is CalculiX on the same cells (docs/calculix/lung_traction.py, committed in
-// tests/validation/reference/lung_traction_7mm_calculix.txt). Asserted, with a margin over what this
-// machine measured (docs/study.md, seventeenth session), for mps_song, the lung default: its load is
-// its own consistent load, 0.80 of T V (as the issue found; tl_corrected's is T V:
-// SurfaceRadial.TheNormalLoadsVirial...); the displacement's relative L2 error with fixed particles
-// (8.1 %) and with the held band as a mirror clamp (3.0 %, the rigid rotation in the error a fifth
-// less). tl_corrected (9.3 %, 72 s) is in the docs, not here.
+// held; the references are CalculiX on the same cells (docs/calculix/lung_traction.py, committed in
+// tests/validation/reference/lung_traction_7mm_{inner_,}calculix.txt), one per clamp: `inner` holds
+// only the nodes no free cell touches (what held particles are), `cells` every node of the held
+// cells, half a cell beyond the held particles (what the mirror clamp at the band's faces is).
+// Asserted, with a margin over what this machine measured (docs/study.md, eighteenth session), for
+// mps_song, the lung default: each particle clamp against its own FE clamp (2.4 % and 3.0 %, the rigid
+// rotation in the error at most a third of the lung's own), and held particles against the other
+// clamp (8.1 %, the rotation that was taken for a spurious one), and the load: its own consistent
+// load, 0.80 of T V (as the issue found; tl_corrected's is T V: SurfaceRadial.TheNormalLoadsVirial...).
 TEST(StudyStage, LungShapeTractionAgainstCalculix) {
   LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
   const auto out = test::scratch("fe-lung");
-  const std::string ref = (test::source_dir() / "tests/validation/reference/lung_traction_7mm_calculix.txt").string();
+  const auto ref = [](const std::string& clamp) {
+    return (test::source_dir() / ("tests/validation/reference/lung_traction_7mm_" + clamp + "calculix.txt")).string();
+  };
   ASSERT_EQ(test::run(bin("lungmps-segment") + " --labels " + (test::shared_data() / "learn2reg-lungct-012/case_012_exp.nii.gz").string() +
                       " --out " + (out / "seg").string() + " 2>/dev/null"),
             0);
   ASSERT_EQ(test::run(bin("lungmps-voxelize") + " --labels " + (out / "seg/labels.nii.gz").string() +
                       " --spacing-mm 7 --image-border closed --out " + (out / "vox").string() + " 2>/dev/null"),
             0);
-  auto study = [&](const std::string& forms, const std::string& extra, const std::string& dir) {
+  auto study = [&](const std::string& reference, const std::string& extra, const std::string& dir) {
     EXPECT_EQ(test::run(bin("lungmps-study") + " --case fe_lung --particles " + (out / "vox/particles.vtu").string() + " --reference " +
-                        ref + " --formulations " + forms + extra + " --out " + (out / dir).string() + " 2>/dev/null"),
+                        reference + " --formulations mps_song" + extra + " --out " + (out / dir).string() + " 2>/dev/null"),
               0);
-    return read_json(out / dir / "study.json")["results"]["runs"];
+    const auto j = read_json(out / dir / "study.json")["results"];
+    EXPECT_EQ(j["reference_clamp"].get<std::string>(), reference == ref("inner_") ? "inner" : "cells");
+    return j["runs"].at(0);
   };
-  const auto fixed = study("mps_song", "", "fixed"), mirror = study("mps_song", " --mirror-clamp", "mirror");
-  ASSERT_EQ(fixed.size(), 1u);
-  ASSERT_EQ(mirror.size(), 1u);
+  const auto fixed = study(ref("inner_"), "", "fixed"), mirror = study(ref(""), " --mirror-clamp", "mirror"),
+             unmatched = study(ref(""), "", "unmatched");
+  // The largest over the two lungs of the rigid rotation in the error, as a fraction of the FE's own.
   auto rot = [](const nlohmann::json& r) {
-    return std::max(r["label_rotation_mrad"]["1"].get<double>(), r["label_rotation_mrad"]["2"].get<double>());
+    double worst = 0;
+    for (const char* l : {"1", "2"})
+      worst = std::max(worst, r["label_rotation_mrad"][l].get<double>() / r["label_fe_rotation_mrad"][l].get<double>());
+    return worst;
   };
-  for (const auto* r : {&fixed[0], &mirror[0]})
+  for (const auto* r : {&fixed, &mirror, &unmatched})
     std::printf(
-        "fe_lung %s%s: %zu particles, L2 error %.4f, rotation in the error %.4f mrad (the FE's %.4f), work %.4f of the FE's, virial "
-        "%.4f of T V, %.1f s\n",
-        (*r)["formulation"].get<std::string>().c_str(), r == &mirror[0] ? " (mirror clamp)" : "", (*r)["particles"].get<std::size_t>(),
-        (*r)["rms_error"].get<double>(), rot(*r), (*r)["label_fe_rotation_mrad"]["1"].get<double>(),
+        "fe_lung mps_song, %s: %zu particles, L2 error %.4f, rotation in the error %.2f of the FE's, work %.4f of the FE's, virial %.4f "
+        "of T V, %.1f s\n",
+        r == &fixed    ? "held particles / FE inner clamp"
+        : r == &mirror ? "mirror clamp / FE cells clamp"
+                       : "held particles / FE cells clamp",
+        (*r)["particles"].get<std::size_t>(), (*r)["rms_error"].get<double>(), rot(*r),
         (*r)["external_work_j"].get<double>() / (*r)["fe_external_work_j"].get<double>(),
         (*r)["load_virial_j"].get<double>() / (*r)["traction_times_volume_j"].get<double>(), (*r)["wall_s"].get<double>());
-  const auto& song = fixed[0];
-  const auto& song_m = mirror[0];
-  EXPECT_EQ(song["dropped_particles"].get<std::size_t>(), 12u);  // as the reference's mesh (dropped_cells)
-  EXPECT_NEAR(song["load_virial_j"].get<double>() / song["traction_times_volume_j"].get<double>(), 0.80, 0.02);
-  EXPECT_LT(song["rms_error"].get<double>(), 0.095);
-  EXPECT_LT(song_m["rms_error"].get<double>(), 0.04);
-  EXPECT_LT(song_m["rms_error"].get<double>(), 0.5 * song["rms_error"].get<double>());
-  EXPECT_LT(rot(song_m), 0.9 * rot(song));
+  EXPECT_EQ(fixed["dropped_particles"].get<std::size_t>(), 12u);  // as the reference's mesh (dropped_cells)
+  EXPECT_NEAR(fixed["load_virial_j"].get<double>() / fixed["traction_times_volume_j"].get<double>(), 0.80, 0.02);
+  EXPECT_LT(fixed["rms_error"].get<double>(), 0.035);
+  EXPECT_LT(mirror["rms_error"].get<double>(), 0.04);
+  EXPECT_LT(rot(fixed), 0.45);
+  EXPECT_LT(rot(mirror), 0.4);
+  EXPECT_GT(unmatched["rms_error"].get<double>(), 2 * fixed["rms_error"].get<double>());
   fs::remove_all(out);
 }
 

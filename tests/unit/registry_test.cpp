@@ -590,7 +590,8 @@ TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {
 // across it). The correction leaves that direction out (L the pseudo-inverse, F completed by the
 // direction's projector) instead of falling back to L = I, whose F at rest was the moment matrix
 // itself: the measured highest frequency stays within a few times the lattice's (Learn2Reg's raw
-// set at 5 mm: 1.17e6 rad/s before, 1,695 after, lattice 348), and the block at rest stays at rest.
+// set at 5 mm: 1.17e6 rad/s before, 1,695 after, 949 with the floor of ADiagonalRidge.., lattice 348),
+// and the block at rest stays at rest.
 TEST(TlCorrected, ASheetOneSiteThickKeepsTheTimeStep) {
   auto ps = test::block(6, 6, 6, 5.0);
   for (int i = 6; i < 12; ++i)  // out to 6 spacings from the block: its far half sees the sheet's plane only
@@ -607,5 +608,37 @@ TEST(TlCorrected, ASheetOneSiteThickKeepsTheTimeStep) {
   double worst = 0;
   for (std::size_t i = 0; i < sim.model().n; ++i)
     worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().z[i] - sim.model().Z[i])});
+  EXPECT_LT(worst, 1e-15);
+}
+
+// The same on a diagonal staircase ridge, where Learn2Reg's raw 7 mm set put its highest frequency
+// once the sheets were mended: a ribbon one site wide and two tall whose steps go along the lattice's
+// diagonal out of a block, so that its particles' neighbours are few and mostly diagonal (their
+// moment matrix's least eigenvalue 0.1-0.2, below a lattice corner's 0.22-0.25, M = I inside). Such
+// an eigenvalue is inverted as the floor 0.2 (TlCorrected::kFloor), F completed to I at rest: the
+// measured frequency stays within 1.55 times the block's own (1.46; without the floor 1.86) and the
+// ridge at rest stays at rest (along a floored direction F reads lambda / 0.2 of the strain). The
+// block's own is 2.1 times the lattice estimate, which is an infinite lattice's: its corners and
+// edges ring higher than its inside, so a particle set's frequency is measured against a block's.
+TEST(TlCorrected, ADiagonalRidgeKeepsTheTimeStep) {
+  auto ps = test::block(6, 6, 6, 5.0);
+  for (int k = 0; k < 6; ++k)
+    for (int dy = 0; dy < 2; ++dy)
+      for (int z = 2; z < 4; ++z) ps.push(5.0 * (6 + k), 5.0 * (k + dy), 5.0 * z, 1, 125.0, true);
+  auto j = base(1e-3);
+  j["formulation"] = {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0.1}};
+  j["materials"]["lung"] = test::material(780, 0.46, 960, 0.013);
+  Simulation sim(ps, test::scene(j));
+  const auto& dt = sim.dt_info();
+  const double block = Simulation(test::block(6, 6, 6, 5.0), test::scene(j)).dt_info().omega_measured;
+  std::printf(
+      "tl_corrected with a diagonal ridge: omega measured %.1f rad/s (mode largest at particle %zu), the block alone %.1f, lattice %.1f\n",
+      dt.omega_measured, dt.omega_mode_at, block, dt.omega_lattice);
+  EXPECT_LT(dt.omega_measured, 1.55 * block);
+  for (int k = 0; k < 20; ++k) sim.step();
+  double worst = 0;
+  for (std::size_t i = 0; i < sim.model().n; ++i)
+    worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().y[i] - sim.model().Y[i]),
+                      std::fabs(sim.state().z[i] - sim.model().Z[i])});
   EXPECT_LT(worst, 1e-15);
 }
