@@ -255,11 +255,13 @@ void run_lung_traction_case(StageContext& ctx) {
   ctx.log.info("fe_lung: " + std::to_string(ps.size()) + " particles of " + cell(ps.spacing_mm, "%g") + " mm, " +
                std::to_string(samples.size()) + " samples, traction " + cell(T, "%g") + " Pa, top " + cell(top, "%g") +
                " of each label held (reference clamp " + clamp + ", particles " + particle_clamp + ")");
-  std::string csv = "# reference: CalculiX linear static of the same cells (docs/calculix/lung_traction.py), " + ref_path + " (" + clamp +
-                    " clamp; particles " + particle_clamp +
-                    "); rms_error = |u - u_fe|_2 / |u_fe|_2; rotation_L_mrad = the rigid rotation in u - u_fe of label L's samples; "
-                    "work_ratio = sum f.u / the FE's external work; virial_ratio = (1/3) sum f.(X - c) / (T V)\n"
-                    "formulation,particles,steps,wall_s,rms_error,max_error,peak_error,rotation_mrad,work_ratio,virial_ratio";
+  std::string csv =
+      "# reference: CalculiX linear static of the same cells (docs/calculix/lung_traction.py), " + ref_path + " (" + clamp +
+      " clamp; particles " + particle_clamp +
+      "); rms_error = |u - u_fe|_2 / |u_fe|_2; rotation_L_mrad = the rigid rotation in u - u_fe of label L's samples; "
+      "work_ratio = sum f.u / the FE's external work; virial_ratio = (1/3) sum f.(X - c) / (T V); free_load_ratio = "
+      "sum over labels of |the net load on the free particles| / the FE's on its free cells\n"
+      "formulation,particles,steps,wall_s,rms_error,max_error,peak_error,rotation_mrad,work_ratio,virial_ratio,free_load_ratio";
   std::vector<int> labels;
   for (auto l : ps.label)
     if (std::find(labels.begin(), labels.end(), int(l)) == labels.end()) labels.push_back(int(l));
@@ -272,12 +274,35 @@ void run_lung_traction_case(StageContext& ctx) {
     const auto r = verify::lung_traction(ps, f, samples, T, top, ctx.has("mirror-clamp"));
     if (!r.converged) throw NumericalError("fe_lung " + f + ": relaxation did not converge");
     const double work_ratio = r.external_work_j / fe_work, virial_ratio = r.load_virial_j / (T * r.volume_m3);
+    // The net load on each label's free part against the FE's (#: free_load_L_axis_n): a consistent
+    // load spread over the near-surface layers crosses the boundary of a thin held band.
+    double free_model = 0, free_fe = 0;
+    json fe_free_load = json::object(), fe_free_moment = json::object();
+    for (const auto& [l, F] : r.label_free_load_n) {
+      std::array<double, 3> G{}, M{};
+      bool have = true;
+      for (int a = 0; a < 3; ++a) {
+        const std::string axis(1, "xyz"[a]), key = "free_load_" + std::to_string(l) + "_" + axis + "_n",
+                                             mkey = "free_moment_" + std::to_string(l) + "_" + axis + "_nm";
+        have = have && values.count(key);
+        G[std::size_t(a)] = have ? values.at(key) : 0.0;
+        M[std::size_t(a)] = values.count(mkey) ? values.at(mkey) : std::nan("");
+      }
+      if (!have) continue;
+      free_model += std::hypot(F[0], F[1], F[2]);
+      free_fe += std::hypot(G[0], G[1], G[2]);
+      fe_free_load[std::to_string(l)] = G;
+      fe_free_moment[std::to_string(l)] = M;
+    }
+    const double free_ratio = free_fe > 0 ? free_model / free_fe : std::nan("");
     char row[400];
-    std::snprintf(row, sizeof row, "%s,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.5f,%.5f", f.c_str(), r.particles, r.steps, r.wall_s, r.rms_error,
-                  r.max_error, r.peak_error, r.rotation_mrad, work_ratio, virial_ratio);
+    std::snprintf(row, sizeof row, "%s,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.5f,%.5f,%.4f", f.c_str(), r.particles, r.steps, r.wall_s,
+                  r.rms_error, r.max_error, r.peak_error, r.rotation_mrad, work_ratio, virial_ratio, free_ratio);
     std::string line = row;
     json rot = json::object(), fe_rot = json::object(), free_load = json::object();
+    json free_moment = json::object();
     for (const auto& [l, F] : r.label_free_load_n) free_load[std::to_string(l)] = F;
+    for (const auto& [l, M] : r.label_free_moment_nm) free_moment[std::to_string(l)] = M;
     for (int l : labels) {
       const double a = r.label_rotation_mrad.count(l) ? r.label_rotation_mrad.at(l) : std::nan("");
       const double b = r.label_fe_rotation_mrad.count(l) ? r.label_fe_rotation_mrad.at(l) : std::nan("");
@@ -298,6 +323,10 @@ void run_lung_traction_case(StageContext& ctx) {
                 {"label_rotation_mrad", rot},
                 {"label_fe_rotation_mrad", fe_rot},
                 {"label_free_load_n", free_load},
+                {"label_free_moment_nm", free_moment},
+                {"fe_label_free_load_n", fe_free_load},
+                {"fe_label_free_moment_nm", fe_free_moment},
+                {"free_load_ratio", free_ratio},
                 {"external_work_j", r.external_work_j},
                 {"fe_external_work_j", fe_work},
                 {"load_virial_j", r.load_virial_j},

@@ -474,19 +474,22 @@ LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, c
             {"constraints", json::array()},
             {"loads",
              json::array({{{"type", "surface_radial"}, {"traction_pa", traction_pa}, {"direction", "normal"}, {"profile", "constant"}}})}};
+  // Each label's held band: what `fixed` with top_fraction holds.
+  const RegionSelector select(ps);
+  std::map<int, Region> bands;
+  for (int l : labels) {
+    bands[l].labels = {l};
+    bands[l].top_fraction = top_fraction;
+  }
   if (!mirror) {
     j["constraints"].push_back({{"type", "fixed"}, {"components", "xyz"}, {"top_fraction", top_fraction}});
   } else {
     // Each label's held band as a mirror clamp: the plane half a spacing below its lowest held
     // particle (a cell face of the lattice), normal towards the feet; the band's particles are the ghosts.
-    const RegionSelector select(ps);
     for (int l : labels) {
-      Region band;  // what `fixed` with top_fraction holds
-      band.labels = {l};
-      band.top_fraction = top_fraction;
       double low = 1e300;
       for (std::size_t i = 0; i < ps.size(); ++i)
-        if (select.contains(band, i)) low = std::min(low, ps.superior_z * ps.z[i]);
+        if (select.contains(bands[l], i)) low = std::min(low, ps.superior_z * ps.z[i]);
       const double plane = ps.superior_z * (low - 0.5 * ps.spacing_mm);
       j["constraints"].push_back({{"type", "mirror_clamp"},
                                   {"labels", {l}},
@@ -530,11 +533,24 @@ LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, c
   sim.add_external(sim.state(), sim.state().t, load);
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   for (std::size_t i = 0; i < m.n; ++i) c += Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) / double(m.n);
+  std::map<int, Eigen::Vector3d> band_c;
+  std::map<int, double> band_n;
+  for (int l : labels) band_c[l] = Eigen::Vector3d::Zero(), band_n[l] = 0;
+  for (std::size_t i = 0; i < m.n; ++i)
+    if (select.contains(bands[int(ps.label[i])], i)) {
+      band_c[int(ps.label[i])] += Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]);
+      band_n[int(ps.label[i])] += 1;
+    }
   const auto& s = sim.state();
   for (std::size_t i = 0; i < m.n; ++i) {
     if (!m.fixed_mask[i]) {
-      auto& F = r.label_free_load_n[int(ps.label[i])];
+      const int l = int(ps.label[i]);
+      auto& F = r.label_free_load_n[l];
       F[0] += load.fx[i], F[1] += load.fy[i], F[2] += load.fz[i];
+      const Eigen::Vector3d mo =
+          (Eigen::Vector3d(m.X[i], m.Y[i], m.Z[i]) - band_c[l] / band_n[l]).cross(Eigen::Vector3d(load.fx[i], load.fy[i], load.fz[i]));
+      auto& M = r.label_free_moment_nm[l];
+      M[0] += mo.x(), M[1] += mo.y(), M[2] += mo.z();
     }
     r.external_work_j += load.fx[i] * (s.x[i] - m.X[i]) + load.fy[i] * (s.y[i] - m.Y[i]) + load.fz[i] * (s.z[i] - m.Z[i]);
     r.load_virial_j += (load.fx[i] * (m.X[i] - c.x()) + load.fy[i] * (m.Y[i] - c.y()) + load.fz[i] * (m.Z[i] - c.z())) / 3;

@@ -126,6 +126,8 @@ struct LungTractionResult : StaticFeResult {
   double load_virial_j = 0;                                // (1/3) sum f . (X - c): T V for a closed surface's pressure
   double volume_m3 = 0;                                    // sum of the particles' volumes
   std::map<int, std::array<double, 3>> label_free_load_n;  // the net load on each label's free particles (N)
+  // Its moment about the centroid of the label's held band (N m): what tilts the lung about its apex.
+  std::map<int, std::array<double, 3>> label_free_moment_nm;
 };
 // mirror: each label's held band as a mirror_clamp (the plane half a spacing below its lowest held
 // particle) instead of fixed particles.

@@ -189,12 +189,25 @@ def main():
             virial += sum(F[t] * (npos[v - 1][t] - c[t]) for t in range(3)) / 3
     volume = n * (1e-3 * dl) ** 3
     # The net load on each label's free cells (N): what the held bands do not take.
-    free_load = {}
+    # And its moment (N m) about the centroid of the label's held cells (lungmps-study: about its
+    # held particles'), the pressure acting at each face's centre.
+    free_load, free_moment, band = {}, {}, {}
+    for i in range(n):
+        if held[i]:
+            b = band.setdefault(lab[i], [0.0, 0.0, 0.0, 0])
+            for t in range(3):
+                b[t] += xyz[i][t]
+            b[3] += 1
     for i, d, fn in loaded:
         if not held[i]:
             F = free_load.setdefault(lab[i], [0.0, 0.0, 0.0])
+            M = free_moment.setdefault(lab[i], [0.0, 0.0, 0.0])
+            b = band[lab[i]]
+            r = [1e-3 * (xyz[i][t] + 0.5 * dl * d[t] - b[t] / b[3]) for t in range(3)]
+            f = [T * area * d[t] for t in range(3)]
             for t in range(3):
-                F[t] += T * area * d[t]
+                F[t] += f[t]
+                M[t] += r[(t + 1) % 3] * f[(t + 2) % 3] - r[(t + 2) % 3] * f[(t + 1) % 3]
 
     # Samples: every k-th free cell in lattice order; the centre's displacement from its 20 nodes
     # (serendipity shape functions at the centre: corners -1/4, mid-edge nodes 1/4).
@@ -213,6 +226,8 @@ def main():
         for L in sorted(free_load):
             for t, axis in enumerate("xyz"):
                 f.write(f"#: free_load_{L}_{axis}_n {free_load[L][t]:.9g}\n")
+            for t, axis in enumerate("xyz"):
+                f.write(f"#: free_moment_{L}_{axis}_nm {free_moment[L][t]:.9g}\n")
         for i in free[::stride]:
             e = els[i]
             uc = [sum(u[e[k]][t] for k in range(8, 20)) / 4 - sum(u[e[k]][t] for k in range(8)) / 4 for t in range(3)]

@@ -537,6 +537,9 @@ TEST(StudyStage, LungShapeTractionAgainstCalculix) {
   EXPECT_LT(rot(fixed), 0.45);
   EXPECT_LT(rot(mirror), 0.4);
   EXPECT_GT(unmatched["rms_error"].get<double>(), 2 * fixed["rms_error"].get<double>());
+  // What leans the lungs that is left: the consistent load crosses the thin band's boundary, and the
+  // free parts carry 0.82 of the FE's net load on them (docs/study.md, eighteenth session).
+  EXPECT_NEAR(fixed["free_load_ratio"].get<double>(), 0.82, 0.04);
   fs::remove_all(out);
 }
 
