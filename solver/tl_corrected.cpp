@@ -172,22 +172,27 @@ void TlCorrected::quadratic_weights() {
     M[b] += m.volume[a] * w * pba * pba.transpose();
   });
   // A particle whose neighbourhood does not determine a quadratic well keeps the first-order weights
-  // V_b L_a gradW_ab: an eigenvalue of M_a below 1e-3 of the largest. A lattice's interior has 0.20,
+  // V_b L_a gradW_ab: an eigenvalue of M_a below 5e-3 of the largest. A lattice's interior has 0.20,
   // its faces, edges and corners 9.4e-3, 9.2e-3 and 8.9e-3 (support 2.6 spacings), a sheet two sites
   // thick 1e-16; on a real particle set (the Learn2Reg lungs at 7 mm) the cut-off 1e-8 let fits
   // between through whose weights raised the measured highest frequency to 5.3e6 rad/s (the lattice
-  // estimate 248) and tore the set in ten steps; at 1e-3 it is 1,719 rad/s (docs/study.md).
+  // estimate 248) and tore the set in ten steps; at 1e-3 it is 1,716 rad/s, at 5e-3 1,322 (and the
+  // lung-traction error 10.99 -> 10.73 %; docs/study.md).
   std::vector<M9> Minv(m.n);
   std::vector<char> full(m.n, 0);
   for_each_particle(m.n, [&](std::size_t a) {
     Eigen::SelfAdjointEigenSolver<M9> es(M[a]);
     const auto& ev = es.eigenvalues();
     const double top = ev.maxCoeff();
-    full[a] = top > 0 && ev.minCoeff() > 1e-3 * top;
+    full[a] = top > 0 && ev.minCoeff() > 5e-3 * top;
     if (full[a]) Minv[a] = es.eigenvectors() * ev.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
   });
   first_order_ = 0;
   for (char c : full) first_order_ += !c;
+  // A particle with its own quadratic fit reads F from it alone: the first order's completion (a
+  // sheet's left-out direction, a floored eigenvalue's remainder) belongs to the first-order weights.
+  for (std::size_t a = 0; a < m.n; ++a)
+    if (full[a]) null_of_[a] = -1;
   const std::size_t np = m.pairs.index.size();
   Wab_.assign(KP_ * np, 0);
   Wba_.assign(KP_ * np, 0);

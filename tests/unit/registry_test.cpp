@@ -585,6 +585,18 @@ TEST(CompressionLimit, HoldsAPairAtItsRatioKeepsMomentumAndBooksTheEnergy) {
   EXPECT_EQ(gentle(j), gentle(with));
 }
 
+namespace {
+// The largest displacement of any particle after 20 steps from rest (m): 0 when F = I at rest.
+double drift_from_rest(Simulation& sim) {
+  for (int k = 0; k < 20; ++k) sim.step();
+  double worst = 0;
+  for (std::size_t i = 0; i < sim.model().n; ++i)
+    worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().y[i] - sim.model().Y[i]),
+                      std::fabs(sim.state().z[i] - sim.model().Z[i])});
+  return worst;
+}
+}  // namespace
+
 // tl_corrected on a real particle set's thin parts: a sheet one site thick standing out of a block
 // (its far particles have neighbours in their own plane only, so their moment matrix is singular
 // across it). The correction leaves that direction out (L the pseudo-inverse, F completed by the
@@ -604,11 +616,7 @@ TEST(TlCorrected, ASheetOneSiteThickKeepsTheTimeStep) {
   std::printf("tl_corrected with a sheet: omega measured %.1f rad/s, lattice %.1f\n", dt.omega_measured, dt.omega_lattice);
   EXPECT_LT(dt.omega_measured, 6 * dt.omega_lattice);
   // At rest nothing moves: F = I at the reference state, sheet included.
-  for (int k = 0; k < 20; ++k) sim.step();
-  double worst = 0;
-  for (std::size_t i = 0; i < sim.model().n; ++i)
-    worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().z[i] - sim.model().Z[i])});
-  EXPECT_LT(worst, 1e-15);
+  EXPECT_LT(drift_from_rest(sim), 1e-15);
 }
 
 // The same on a diagonal staircase ridge, where Learn2Reg's raw 7 mm set put its highest frequency
@@ -625,20 +633,40 @@ TEST(TlCorrected, ADiagonalRidgeKeepsTheTimeStep) {
   for (int k = 0; k < 6; ++k)
     for (int dy = 0; dy < 2; ++dy)
       for (int z = 2; z < 4; ++z) ps.push(5.0 * (6 + k), 5.0 * (k + dy), 5.0 * z, 1, 125.0, true);
-  auto j = base(1e-3);
-  j["formulation"] = {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0.1}};
-  j["materials"]["lung"] = test::material(780, 0.46, 960, 0.013);
-  Simulation sim(ps, test::scene(j));
-  const auto& dt = sim.dt_info();
-  const double block = Simulation(test::block(6, 6, 6, 5.0), test::scene(j)).dt_info().omega_measured;
-  std::printf(
-      "tl_corrected with a diagonal ridge: omega measured %.1f rad/s (mode largest at particle %zu), the block alone %.1f, lattice %.1f\n",
-      dt.omega_measured, dt.omega_mode_at, block, dt.omega_lattice);
-  EXPECT_LT(dt.omega_measured, 1.55 * block);
-  for (int k = 0; k < 20; ++k) sim.step();
-  double worst = 0;
-  for (std::size_t i = 0; i < sim.model().n; ++i)
-    worst = std::max({worst, std::fabs(sim.state().x[i] - sim.model().X[i]), std::fabs(sim.state().y[i] - sim.model().Y[i]),
-                      std::fabs(sim.state().z[i] - sim.model().Z[i])});
-  EXPECT_LT(worst, 1e-15);
+  // The first order, and tl_cell (its frequency printed; at rest it stays at rest too).
+  for (const char* gradient : {"linear", "quadratic_cell"}) {
+    auto j = base(1e-3);
+    j["formulation"] = {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0.1}, {"gradient", gradient}};
+    j["materials"]["lung"] = test::material(780, 0.46, 960, 0.013);
+    Simulation sim(ps, test::scene(j));
+    const auto& dt = sim.dt_info();
+    const double block = Simulation(test::block(6, 6, 6, 5.0), test::scene(j)).dt_info().omega_measured;
+    std::printf(
+        "tl_corrected (%s) with a diagonal ridge: omega measured %.1f rad/s (mode largest at particle %zu), the block alone %.1f, "
+        "lattice %.1f\n",
+        gradient, dt.omega_measured, dt.omega_mode_at, block, dt.omega_lattice);
+    if (std::string(gradient) == "linear") { EXPECT_LT(dt.omega_measured, 1.55 * block); }
+    EXPECT_LT(drift_from_rest(sim), 1e-15) << gradient;
+  }
+}
+// A patch cut from Learn2Reg's 7 mm set (the sites within 3 spacings of a particle at the lung's base,
+// a tip under a sheet): four of its particles have a first-order eigenvalue below the floor and a
+// quadratic fit of their own. tl_cell reads their F from the fit alone; when they also took the first
+// order's completion, F was I + N at rest and the raw 7 mm lungs measured 3.95e6 rad/s (1,716 with it
+// mended). At rest the patch stays at rest, in either gradient.
+TEST(TlCorrected, ALungTipAtRestStaysAtRest) {
+  ParticleSet ps;
+  ps.spacing_mm = 5.0;
+  const int sites[][3] = {{-1, -1, 0}, {-3, 0, 0},  {-2, 0, 0},  {-1, 0, 0}, {0, 0, 0},  {-2, -2, 1}, {-2, -1, 1}, {-1, -1, 1},
+                          {0, -1, 1},  {-2, 0, 1},  {-1, 0, 1},  {0, 0, 1},  {1, 0, 1},  {2, 0, 1},   {-2, 1, 1},  {-1, 1, 1},
+                          {0, 1, 1},   {-2, -1, 2}, {-1, -1, 2}, {0, -1, 2}, {1, -1, 2}, {-2, 0, 2},  {-1, 0, 2},  {0, 0, 2},
+                          {1, 0, 2},   {2, 0, 2},   {-2, 1, 2},  {-1, 1, 2}, {0, 1, 2},  {1, 1, 2},   {0, 0, 3}};
+  for (const auto& q : sites) ps.push(5.0 * q[0], 5.0 * q[1], 5.0 * q[2], 1, 125.0, true);
+  for (const char* gradient : {"linear", "quadratic_cell"}) {
+    auto j = base(1e-3);
+    j["formulation"] = {{"type", "tl_corrected"}, {"stress_model", "linear"}, {"hourglass_alpha", 0.1}, {"gradient", gradient}};
+    j["materials"]["lung"] = test::material(780, 0.46, 960, 0.013);
+    Simulation sim(ps, test::scene(j));
+    EXPECT_LT(drift_from_rest(sim), 1e-15) << gradient;
+  }
 }
