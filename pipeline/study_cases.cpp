@@ -267,6 +267,22 @@ void run_lung_traction_case(StageContext& ctx) {
     if (std::find(labels.begin(), labels.end(), int(l)) == labels.end()) labels.push_back(int(l));
   std::sort(labels.begin(), labels.end());
   for (int l : labels) csv += ",rotation_" + std::to_string(l) + "_mrad,fe_rotation_" + std::to_string(l) + "_mrad";
+  // The FE's net load on each label's free cells and its moment about the held cells (#:
+  // free_load_L_axis_n, free_moment_L_axis_nm; the moment absent from older references: null).
+  json fe_free_load = json::object(), fe_free_moment = json::object();
+  for (int l : labels) {
+    auto vec = [&](const std::string& what, const char* unit) {
+      json v = json::array();
+      for (const char* axis : {"x", "y", "z"}) {
+        const std::string key = what + "_" + std::to_string(l) + "_" + axis + "_" + unit;
+        if (!values.count(key)) return json();
+        v.push_back(values.at(key));
+      }
+      return v;
+    };
+    if (const json F = vec("free_load", "n"); !F.is_null()) fe_free_load[std::to_string(l)] = F;
+    if (const json M = vec("free_moment", "nm"); !M.is_null()) fe_free_moment[std::to_string(l)] = M;
+  }
   csv += "\n";
   Series pts{"formulations", {}, {}, kColours[0], false, false, {}};
   json table = json::array();
@@ -274,26 +290,15 @@ void run_lung_traction_case(StageContext& ctx) {
     const auto r = verify::lung_traction(ps, f, samples, T, top, ctx.has("mirror-clamp"));
     if (!r.converged) throw NumericalError("fe_lung " + f + ": relaxation did not converge");
     const double work_ratio = r.external_work_j / fe_work, virial_ratio = r.load_virial_j / (T * r.volume_m3);
-    // The net load on each label's free part against the FE's (#: free_load_L_axis_n): a consistent
-    // load spread over the near-surface layers crosses the boundary of a thin held band.
+    // The net load on each label's free part against the FE's: a consistent load spread over the
+    // near-surface layers crosses the boundary of a thin held band.
     double free_model = 0, free_fe = 0;
-    json fe_free_load = json::object(), fe_free_moment = json::object();
-    for (const auto& [l, F] : r.label_free_load_n) {
-      std::array<double, 3> G{}, M{};
-      bool have = true;
-      for (int a = 0; a < 3; ++a) {
-        const std::string axis(1, "xyz"[a]), key = "free_load_" + std::to_string(l) + "_" + axis + "_n",
-                                             mkey = "free_moment_" + std::to_string(l) + "_" + axis + "_nm";
-        have = have && values.count(key);
-        G[std::size_t(a)] = have ? values.at(key) : 0.0;
-        M[std::size_t(a)] = values.count(mkey) ? values.at(mkey) : std::nan("");
+    for (const auto& [l, F] : r.label_free_load_n)
+      if (fe_free_load.contains(std::to_string(l))) {
+        const std::array<double, 3> G = fe_free_load[std::to_string(l)];
+        free_model += std::hypot(F[0], F[1], F[2]);
+        free_fe += std::hypot(G[0], G[1], G[2]);
       }
-      if (!have) continue;
-      free_model += std::hypot(F[0], F[1], F[2]);
-      free_fe += std::hypot(G[0], G[1], G[2]);
-      fe_free_load[std::to_string(l)] = G;
-      fe_free_moment[std::to_string(l)] = M;
-    }
     const double free_ratio = free_fe > 0 ? free_model / free_fe : std::nan("");
     char row[400];
     std::snprintf(row, sizeof row, "%s,%zu,%ld,%.3f,%.6f,%.6f,%.6f,%.4f,%.5f,%.5f,%.4f", f.c_str(), r.particles, r.steps, r.wall_s,
