@@ -1,23 +1,28 @@
 #include "particles/particle_set.hpp"
 
 #include <cmath>
+#include <type_traits>
 
 #include "particles/error.hpp"
 
 namespace lungmps {
 
 void ParticleSet::resize(std::size_t n) {
-  x.resize(n);
-  y.resize(n);
-  z.resize(n);
-  id.resize(n);
-  label.resize(n);
-  volume_mm3.resize(n);
-  surface.resize(n);
-  nx.resize(n);
-  ny.resize(n);
-  nz.resize(n);
-  depth_mm.resize(n);
+  for_each_array([n](auto& v) { v.resize(n); });
+}
+
+ParticleSet ParticleSet::subset(const std::vector<std::size_t>& keep) const {
+  ParticleSet out = *this;
+  out.markers.clear();
+  auto pick = [&keep](auto& v) {
+    std::decay_t<decltype(v)> w;
+    w.reserve(keep.size());
+    for (std::size_t i : keep) w.push_back(v[i]);
+    v.swap(w);
+  };
+  out.for_each_array(pick);
+  if (!out.hu.empty()) pick(out.hu);
+  return out;
 }
 
 void ParticleSet::push(double x_mm, double y_mm, double z_mm, std::uint8_t lab, double vol_mm3, bool surf) {

@@ -45,6 +45,14 @@ struct ParticleSet {
 
   std::size_t size() const { return x.size(); }
   void resize(std::size_t n);
+  // The particles keep[0], keep[1], .. in that order, every per-particle array with them (hu when
+  // present); the lattice and frame as they are; no markers (their particle indices would change).
+  ParticleSet subset(const std::vector<std::size_t>& keep) const;
+  // f(array) for every per-particle array but the optional hu: the one list of them.
+  template <class F>
+  void for_each_array(F&& f) {
+    f(x), f(y), f(z), f(id), f(label), f(volume_mm3), f(surface), f(nx), f(ny), f(nz), f(depth_mm);
+  }
   // Appends one particle (id = its index, zero normal and depth).
   void push(double x_mm, double y_mm, double z_mm, std::uint8_t lab, double vol_mm3, bool surf);
   Vec3d position(std::size_t i) const { return {x[i], y[i], z[i]}; }

@@ -440,23 +440,11 @@ ParticleSet face_connected_body(const ParticleSet& in, std::size_t& dropped) {
     auto& b = best[in.label[s0]];
     if (size > b.first) b = {size, long(s0)};
   }
-  ParticleSet out = in;
-  out.markers.clear();
-  std::size_t k = 0;
-  for (std::size_t i = 0; i < in.size(); ++i) {
-    if (comp[i] != best[in.label[i]].second) continue;
-    out.x[k] = in.x[i], out.y[k] = in.y[i], out.z[k] = in.z[i], out.id[k] = in.id[i], out.label[k] = in.label[i];
-    out.volume_mm3[k] = in.volume_mm3[i], out.surface[k] = in.surface[i], out.depth_mm[k] = in.depth_mm[i];
-    out.nx[k] = in.nx[i], out.ny[k] = in.ny[i], out.nz[k] = in.nz[i];
-    if (!in.hu.empty()) out.hu[k] = in.hu[i];
-    ++k;
-  }
-  dropped = in.size() - k;
-  for (auto* v : {&out.x, &out.y, &out.z, &out.volume_mm3}) v->resize(k);
-  out.id.resize(k), out.label.resize(k), out.surface.resize(k), out.depth_mm.resize(k), out.nx.resize(k), out.ny.resize(k),
-      out.nz.resize(k);
-  if (!in.hu.empty()) out.hu.resize(k);
-  return out;
+  std::vector<std::size_t> keep;
+  for (std::size_t i = 0; i < in.size(); ++i)
+    if (comp[i] == best[in.label[i]].second) keep.push_back(i);
+  dropped = in.size() - keep.size();
+  return in.subset(keep);
 }
 
 LungTractionResult lung_traction(const ParticleSet& all, const std::string& f, const std::vector<FeSample>& ref, double traction_pa,

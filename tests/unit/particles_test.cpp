@@ -377,3 +377,29 @@ TEST(DisplacementField, OwnsItsDataAndCopesWithASparseSet) {
   EXPECT_DOUBLE_EQ(d[1], -5);
   EXPECT_FALSE(f->at({1.0e6, 1.0e6, 1.0e6}, &d));
 }
+
+// A subset carries every per-particle array (hu too) in the order asked, keeps the lattice and the
+// frame, and drops the markers (their indices would be wrong).
+TEST(ParticleSet, SubsetCarriesEveryArrayInOrder) {
+  ParticleSet ps = lattice_block(3, 2, 2, 5.0, 4);
+  ps.superior_z = -1;
+  ps.hu.assign(ps.size(), 0.f);
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    ps.id[i] = std::int64_t(100 + i), ps.volume_mm3[i] = double(i), ps.nx[i] = float(i), ps.ny[i] = float(2 * i), ps.nz[i] = float(3 * i);
+    ps.depth_mm[i] = float(i) / 2, ps.hu[i] = -float(i), ps.label[i] = std::uint8_t(i % 3);
+  }
+  ps.markers.push_back({"m", {0, 0, 0}, {0, 1}, {0.5, 0.5}});
+  const std::vector<std::size_t> keep{7, 2, 11};
+  const ParticleSet s = ps.subset(keep);
+  ASSERT_EQ(s.size(), 3u);
+  s.validate("subset");
+  auto same = [&keep](const auto& got, const auto& was, const char* name) {
+    for (std::size_t k = 0; k < keep.size(); ++k) EXPECT_EQ(got[k], was[keep[k]]) << name << " of kept particle " << k;
+  };
+  same(s.x, ps.x, "x"), same(s.y, ps.y, "y"), same(s.z, ps.z, "z"), same(s.id, ps.id, "id"), same(s.label, ps.label, "label");
+  same(s.volume_mm3, ps.volume_mm3, "volume"), same(s.surface, ps.surface, "surface"), same(s.nx, ps.nx, "nx"), same(s.ny, ps.ny, "ny");
+  same(s.nz, ps.nz, "nz"), same(s.depth_mm, ps.depth_mm, "depth"), same(s.hu, ps.hu, "hu");
+  EXPECT_EQ(s.spacing_mm, 5.0);
+  EXPECT_EQ(s.superior_z, -1);
+  EXPECT_TRUE(s.markers.empty());
+}
