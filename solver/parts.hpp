@@ -48,6 +48,10 @@ class Load {
   // A dead surface load: |sum_i f_i| / sum_i |f_i| at full scale (a closed surface under a uniform
   // pressure: about 0); -1 where the question does not apply.
   virtual double net_force_fraction() const { return -1; }
+  // A spring-like load's own stiffness: rate[i] += k_i / m_i (1/s^2) at full scale and full profile,
+  // k_i the tangent of its force on particle i (target_surface: k |A_i|); the time step's frequency
+  // includes it (timestep.hpp). A dead load adds nothing.
+  virtual void add_stiffness_rates(const Model& m, std::vector<double>& rate) const { (void)m, (void)rate; }
 };
 
 class Constraint {

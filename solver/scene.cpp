@@ -40,6 +40,13 @@ double Profile::factor(double t) const {
   return a.second + (b.second - a.second) * (t - a.first) / (b.first - a.first);
 }
 
+double Profile::max_factor() const {
+  if (kind != Kind::csv || table.empty()) return 1;
+  double m = 0;
+  for (const auto& [t, f] : table) m = std::max(m, std::fabs(f));
+  return m;
+}
+
 namespace {
 
 // The registry entry a part's "type" names; else the error lists the known names.

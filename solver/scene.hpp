@@ -39,6 +39,8 @@ struct Profile {
   double ramp_s = 1;
   std::vector<std::pair<double, double>> table;  // csv: (time s, factor)
   double factor(double t) const;
+  // The largest |factor| over all times (1 for the ramps; a csv table's largest entry).
+  double max_factor() const;
   // d factor / dt at t by central differences over +-h (one-sided at t < h).
   double rate(double t, double h) const {
     const double lo = t - h > 0 ? t - h : 0.0;

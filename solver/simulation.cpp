@@ -129,7 +129,29 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   }
   f_.resize(n, form_->has_rotation());  // f2_ only for the integrators that use it (rk4, relax)
   build_parts(ps, targets, displacement_mm);
-  dt_ = choose_time_step(model_, *form_, visc_.get(), *integrator_, scene_, state_, f_, total_steps_);
+  // The loads' springs enter the time step (timestep.hpp); none: nothing kept.
+  load_rate_.assign(n, 0.0);
+  for (const auto& l : loads_) l->add_stiffness_rates(model_, load_rate_);
+  if (std::all_of(load_rate_.begin(), load_rate_.end(), [](double r) { return r == 0; })) load_rate_ = {};
+  choose_step();
+}
+
+void Simulation::choose_step() {
+  std::vector<double> rate;
+  if (!load_rate_.empty()) {
+    rate = load_rate_;
+    for (double& r : rate) r *= std::fabs(load_scale_);
+  }
+  dt_ = choose_time_step(model_, *form_, visc_.get(), *integrator_, scene_, state_, f_, rate.empty() ? nullptr : &rate, total_steps_);
+}
+
+void Simulation::set_load_scale(double s) {
+  const bool again = !load_rate_.empty() && s != load_scale_ && state_.step == 0;
+  load_scale_ = s;
+  power_valid_ = false;
+  integrator_->forces_changed();
+  // A spring-like load scaled is a stiffer or softer spring: before the first step, the step follows.
+  if (again) choose_step();
 }
 
 Simulation::~Simulation() = default;

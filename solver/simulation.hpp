@@ -69,11 +69,9 @@ class Simulation {
   const PairExtremes& pair_extremes() const { return extremes_; }
   Energies energies();
   // Calibration: scales every load (the forces of the current state are stale after it).
-  void set_load_scale(double s) {
-    load_scale_ = s;
-    power_valid_ = false;
-    integrator_->forces_changed();
-  }
+  // A spring-like load's stiffness (target_surface) enters the time step: before the first step a
+  // new scale sets the step again (total_steps() may change).
+  void set_load_scale(double s);
   // relax: the residual force relative to the load (converged when below the tolerance).
   double residual() const { return integrator_->residual(); }
   bool relax_converged() const { return integrator_->done(); }
@@ -118,6 +116,7 @@ class Simulation {
 
  private:
   void build_parts(const ParticleSet& ps, const TargetSurfaces* targets, const VectorVolume* displacement_mm);
+  void choose_step();  // the time step at the current load scale (at rest, before the first step)
   void step_body();
 
   SceneConfig scene_;
@@ -136,6 +135,7 @@ class Simulation {
   double last_power_ = 0, last_power_t_ = -1;  // external power at the end of the last step, and its time
   bool power_valid_ = false;                   // ... for the current state (false after load() or a new scale)
   double load_scale_ = 1;
+  std::vector<double> load_rate_;  // per particle, the loads' springs k_i / m_i at scale 1 (empty: none)
   long total_steps_ = 0;
   std::vector<std::uint32_t> free_;  // particles with at least one free component
   PairExtremes extremes_;

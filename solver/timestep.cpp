@@ -2,6 +2,7 @@
 // integrator's elastic and viscous limits, the scene's safety factor or dt_s.
 #include "solver/timestep.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -11,7 +12,8 @@
 
 namespace lungmps::solver {
 
-double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo, int iterations, std::size_t* mode_at) {
+double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo, int iterations, std::size_t* mode_at,
+                         const std::vector<double>* load_rate) {
   // Power iteration on M^-1 K (K by a directional difference of the internal force, rotations
   // included), from a fixed pseudo-random start: the highest discrete frequency of this particle
   // set, surfaces and mixed materials included.
@@ -60,6 +62,8 @@ double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo
       double* w = &v[std::size_t(dof) * i];
       const double cm = 1 / (eps * std::sqrt(m.mass[i]));
       double k[6] = {-fo.fx[i] * cm, -fo.fy[i] * cm, -fo.fz[i] * cm, 0, 0, 0};
+      if (load_rate)
+        for (int c = 0; c < 3; ++c) k[c] += (*load_rate)[i] * w[c];
       if (rot) {
         const double ci = 1 / (eps * std::sqrt(m.inertia_of(i)));
         k[3] = -fo.tx[i] * ci;
@@ -94,13 +98,16 @@ double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo
 }
 
 TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Viscosity* visc, const Integrator& integ,
-                              const SceneConfig& scene, State& rest_state, Forces& scratch, long& total_steps) {
+                              const SceneConfig& scene, State& rest_state, Forces& scratch, const std::vector<double>* load_rate,
+                              long& total_steps) {
   TimeStepInfo dt;
   const std::string in = integ.name();
-  // The lattice estimate of the formulation and the measured highest frequency of this set,
-  // with a 10 % margin on the measurement (power iteration approaches it from below).
+  // The lattice estimate of the formulation and the measured highest frequency of this set, the
+  // loads' springs included, with a 10 % margin on the measurement (power iteration approaches it
+  // from below).
   dt.omega_lattice = form.omega_max(model);
-  dt.omega_measured = measure_omega_max(model, form, rest_state, scratch, model.n > 200000 ? 30 : 60, &dt.omega_mode_at);
+  dt.omega_measured = measure_omega_max(model, form, rest_state, scratch, model.n > 200000 ? 30 : 60, &dt.omega_mode_at, load_rate);
+  if (load_rate && !load_rate->empty()) dt.omega_loads = std::sqrt(*std::max_element(load_rate->begin(), load_rate->end()));
   dt.omega_max = std::max(dt.omega_lattice, 1.1 * dt.omega_measured);
   dt.elastic_limit_s = integ.elastic_factor() / dt.omega_max;
   dt.viscous_limit_s = std::numeric_limits<double>::infinity();
@@ -116,11 +123,12 @@ TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Visco
     }
   if (scene.dt_s > 0) {
     if (scene.dt_s > limit)
-      throw UsageError(
-          "integrator.dt_s = " + format_number(scene.dt_s) + " s exceeds the " + which + " limit " + format_number(limit) + " s of " + in +
-          (which == "elastic"
-               ? " set by E " + format_number(E) + " Pa, nu " + format_number(nu) + " (omega_max " + format_number(dt.omega_max) + " rad/s)"
-               : " set by the viscosity"));
+      throw UsageError("integrator.dt_s = " + format_number(scene.dt_s) + " s exceeds the " + which + " limit " + format_number(limit) +
+                       " s of " + in +
+                       (which == "elastic"
+                            ? " set by E " + format_number(E) + " Pa, nu " + format_number(nu) + " (omega_max " +
+                                  format_number(dt.omega_max) + " rad/s" + (dt.omega_loads > 0 ? ", the loads' springs included" : "") + ")"
+                            : " set by the viscosity"));
     dt.dt_s = scene.dt_s;
     dt.limited_by = "user";
   } else {

@@ -147,14 +147,16 @@ int main(int argc, char** argv) {
     char mode_at[96];
     std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", units::si_to_mm(md.X[dt.omega_mode_at]),
                   units::si_to_mm(md.Y[dt.omega_mode_at]), units::si_to_mm(md.Z[dt.omega_mode_at]));
-    ctx.log.info(sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
-                 (sim.model().pairs_between_lungs_dropped
-                      ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)"
-                      : std::string()) +
-                 "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
-                 std::to_string(dt.omega_measured) + ", its mode largest at " + std::string(mode_at) + "), dt " + std::to_string(dt.dt_s) +
-                 " s set by " + dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
-                 (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
+    ctx.log.info(
+        sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
+        (sim.model().pairs_between_lungs_dropped
+             ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)"
+             : std::string()) +
+        "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
+        std::to_string(dt.omega_measured) + ", its mode largest at " + std::string(mode_at) +
+        (dt.omega_loads > 0 ? "; the loads' springs included, alone up to " + std::to_string(dt.omega_loads) + " rad/s" : std::string()) +
+        "), dt " + std::to_string(dt.dt_s) + " s set by " + dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
+        (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
 
     RunRecord drv;
     drv.particles_sha = ctx.inputs[0]["sha256"];

@@ -103,6 +103,11 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
   auto s = std::make_unique<TargetSurfaceSpec>();
   s->stiffness_pa_per_mm = l.required_number("stiffness_pa_per_mm", Range::positive(),
                                              "traction (Pa) per mm between a surface particle and its label's target surface");
+  s->interface_stiffness_pa_per_mm =
+      l.number("interface_stiffness_pa_per_mm", 0, Range::non_negative(),
+               "the stiffness on a particle pulled at an interface inside the body (a tumor's boundary with the lung "
+               "around it; 0: stiffness_pa_per_mm): a small embedded body pulled as stiffly as the pleura is strained "
+               "out of its own volume");
   s->max_pull_mm = l.number("max_pull_mm", 0, Range::non_negative(),
                             "the traction saturates at stiffness x this distance (mm; 0: no limit), so that a particle whose "
                             "target disagrees with its neighbours' (a thin wedge of tissue, a fold) is not crushed");
@@ -130,7 +135,7 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
 LoadEntry target_surface_entry() {
   return {"target_surface",
           "each surface particle pulled to its label's target surface (`--target-labels`) at `stiffness_pa_per_mm`, sliding free; "
-          "`max_pull_mm`, `support_exponent`, `relief_ratio`, `morph` blend or displacement",
+          "`max_pull_mm`, `interface_stiffness_pa_per_mm`, `support_exponent`, `relief_ratio`, `morph` blend or displacement",
           read};
 }
 
@@ -255,6 +260,7 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
       for (int a = 0; a < 3; ++a) nrm[a] = lat[a] / len;
     }
     if (!(area > 0)) continue;
+    if (!ctx.ps.surface[i] && interface_stiffness_pa_per_mm > 0) area *= interface_stiffness_pa_per_mm / stiffness_pa_per_mm;
     const GradientField* f0 = has_start ? &pk.fields[T.labels.size() + k] : nullptr;
     double phi0_mm = 0;
     if (f0) {
@@ -356,6 +362,11 @@ double TargetSurfaceLoad::power(const Model&, const State& s, double t, double s
     const auto i = idx[q];
     return c.f[3 * q] * s.vx[i] + c.f[3 * q + 1] * s.vy[i] + c.f[3 * q + 2] * s.vz[i];
   });
+}
+
+void TargetSurfaceLoad::add_stiffness_rates(const Model& m, std::vector<double>& rate) const {
+  const double k = (morph ? 1.0 : profile.max_factor()) * k_pa_per_m;
+  for (std::size_t q = 0; q < idx.size(); ++q) rate[idx[q]] += k * area[q] / m.mass[idx[q]];
 }
 
 void TargetSurfaceLoad::distances_to_go(const State& s, std::vector<double>& out) const {

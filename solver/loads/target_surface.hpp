@@ -52,10 +52,11 @@ struct PackedTargets {
 // The scene's keys (see the load's entry for each).
 struct TargetSurfaceSpec final : LoadSpec {
   double stiffness_pa_per_mm = 0;
-  double max_pull_mm = 0;       // the traction saturates beyond this (0: never)
-  double support_exponent = 0;  // |pull| <= face pull x (n_i / n_face)^p (0: no cap)
-  double relief_ratio = 0;      // the pull fades as a pair nears the fold limits (0: off)
-  std::string morph = "blend";  // "blend" | "displacement"
+  double interface_stiffness_pa_per_mm = 0;  // 0: stiffness_pa_per_mm
+  double max_pull_mm = 0;                    // the traction saturates beyond this (0: never)
+  double support_exponent = 0;               // |pull| <= face pull x (n_i / n_face)^p (0: no cap)
+  double relief_ratio = 0;                   // the pull fades as a pair nears the fold limits (0: off)
+  std::string morph = "blend";               // "blend" | "displacement"
   std::unique_ptr<Load> build(BuildContext& ctx) const override;
 };
 
@@ -65,6 +66,9 @@ class TargetSurfaceLoad final : public Load {
   std::size_t particles() const override { return idx.size(); }
   void add_forces(const Model& m, const State& s, double t, double scale, Forces& f) const override;
   double power(const Model& m, const State& s, double t, double scale) const override;
+  // k |A_q| / m_q at the profile's largest factor: the pull's tangent (along grad d; the relief and
+  // the caps only lower it).
+  void add_stiffness_rates(const Model& m, std::vector<double>& rate) const override;
   // |d - d*| (mm) of each particle the pull acts on at state s (the distance still to go).
   void distances_to_go(const State& s, std::vector<double>& out) const;
 
@@ -72,7 +76,7 @@ class TargetSurfaceLoad final : public Load {
   Profile profile;
   double k_pa_per_m = 0;
   std::vector<std::uint32_t> idx;
-  std::vector<double> area;                // |A_i| (m^2)
+  std::vector<double> area;                // |A_i| (m^2); an interface particle's times interface / surface stiffness
   std::vector<double> depth;               // the particle's depth below its start surface (m)
   std::vector<const GradientField*> sdf;   // per particle: its label's field
   std::vector<const GradientField*> sdf0;  // per particle: its label's start field (morph only)

@@ -450,6 +450,55 @@ TEST(CentroidPath, TheLabelsCentroidFollowsItsTargetsShift) {
               1e-3 * std::max(1e-12, std::fabs(e.constraint_work)));
 }
 
+// target_surface is a spring on each pulled particle (k |A_i|), and the time step includes it: a block
+// pulled to its own cell surface (start and end fields the same: no pull at rest) by a spring 30 times
+// stiffer than its elasticity measures the spring's frequency, sqrt(max k |A_i| / m_i), and thrown
+// sideways it oscillates on its springs without gaining energy. Before the spring entered the step
+// (the elastic step alone: omega dt about 50 for this pull) the same run grew without bound.
+TEST(TimeStep, ATargetPullsSpringSetsTheStep) {
+  auto ps = test::block(6, 6, 6, 5.0);
+  for (std::size_t i = 0; i < ps.size(); ++i) ps.x[i] -= 12.5, ps.y[i] -= 12.5, ps.z[i] -= 12.5;
+  // The block's cell surface: a cube of half-width 15 mm (sampled as a box distance).
+  const auto box = [](double x, double y, double z) {
+    const double q[3] = {std::fabs(x) - 15, std::fabs(y) - 15, std::fabs(z) - 15};
+    const double out = std::hypot(std::max(q[0], 0.0), std::max(q[1], 0.0), std::max(q[2], 0.0));
+    return out + std::min(std::max({q[0], q[1], q[2]}), 0.0);
+  };
+  TargetSurfaces t;
+  t.labels = {1};
+  t.sdf_mm.push_back(test::sampled_field(41, 1.0, -20.0, box));
+  t.start_sdf_mm.push_back(test::sampled_field(41, 1.0, -20.0, box));
+  auto j = base(0.02);
+  j["integrator"] = {{"type", "symplectic_euler"}, {"safety", 0.8}};
+  const double elastic = Simulation(ps, test::scene(j)).dt_info().omega_max;
+  j["loads"] = json::array({{{"type", "target_surface"}, {"stiffness_pa_per_mm", 2e6}, {"profile", "constant"}}});
+  j["initial"] = json::array({{{"type", "velocity"}, {"velocity_m_s", {1e-3, 0, 0}}}});
+  Simulation sim(ps, test::scene(j), &t);
+  const auto& dt = sim.dt_info();
+  std::printf("target pull's spring: omega elastic %.0f rad/s, the spring alone %.0f, measured together %.0f, used %.0f; %ld steps\n",
+              elastic, dt.omega_loads, dt.omega_measured, dt.omega_max, sim.total_steps());
+  ASSERT_GT(dt.omega_loads, 30 * elastic);
+  // The spring dominates: the highest frequency is the stiffest spring's, up to the elasticity beside it.
+  EXPECT_GT(dt.omega_measured, 0.97 * dt.omega_loads);
+  EXPECT_LT(dt.omega_measured, std::hypot(dt.omega_loads, elastic));
+  EXPECT_NEAR(dt.omega_max, 1.1 * dt.omega_measured, 1e-9 * dt.omega_max);
+  // Stable, symplectic Euler's kinetic energy swings at most 1 / (1 - (omega dt / 2)^2) times its start
+  // (2.1 at omega dt = 0.8 x 2 x 0.91), the same in the second half of the run as in the first;
+  // unstable, it grows without bound.
+  const double k0 = sim.energies().kinetic;
+  double first = 0, second = 0;
+  while (sim.state().t < 0.02 - 1e-12) {
+    sim.step();
+    (sim.state().t < 0.01 ? first : second) = std::max(sim.state().t < 0.01 ? first : second, sim.energies().kinetic);
+  }
+  const double w_dt = dt.omega_measured * dt.dt_s;
+  std::printf("target pull's spring: kinetic energy %.3e J at the start, at most %.3e / %.3e J in the two halves (omega dt %.2f)\n", k0,
+              first, second, w_dt);
+  EXPECT_GT(k0, 0);
+  EXPECT_LT(std::max(first, second), 1.02 / (1 - 0.25 * w_dt * w_dt) * k0);
+  EXPECT_LT(second, 1.05 * first);
+}
+
 // Every constraint can select the surface only: fixed with surface_only holds the block's surface
 // particles and leaves its interior free.
 TEST(Fixed, SurfaceOnlyHoldsTheSurfaceParticles) {

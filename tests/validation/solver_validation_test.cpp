@@ -504,57 +504,74 @@ TEST(SolverValidation, TargetSurfacePullsAnEmbeddedLabelByItsInterface) {
   t.labels = {1, 4};
   t.sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z - shift) - Rb; })};
   t.start_sdf_mm = {outer, field_mm([&](double x, double y, double z) { return std::hypot(x, y, z) - Rb; })};
-  json j = {
-      {"schema_version", 1},
-      {"integrator", {{"type", "semi_implicit"}}},
-      {"time", {{"end_s", 1.2}}},
-      {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}, {"tumor", test::material(780, 0.3, 960, 0.013, {4})}}},
-      {"loads",
-       json::array(
-           {{{"type", "target_surface"}, {"stiffness_pa_per_mm", 5000}, {"max_pull_mm", 0}, {"profile", "smoothstep"}, {"ramp_s", 0.6}}})}};
-  Simulation sim(ps, test::scene(j), &t);
-  run_to_end(sim);
-  const auto res = sim.target_residual();
-  const auto& m = sim.model();
-  const auto& st = sim.state();
-  const auto full = full_rows(m.pairs);
-  double c[3] = {0, 0, 0}, c_out = 0, shell = 0;
-  std::size_t n_shell = 0;
-  for (std::size_t i = 0; i < m.n; ++i) {
-    const double d[3] = {st.x[i] - m.X[i], st.y[i] - m.Y[i], st.z[i] - m.Z[i]};
-    if (ps.label[i] == 4) {
-      for (int a = 0; a < 3; ++a) c[a] += d[a] * 1e3 / double(inner);
-      // A boundary particle (a face neighbour outside the ball): its distance to the moved sphere
-      // against its start distance to the start sphere.
-      bool boundary = false;
-      for (auto q = full.start[i]; q < full.start[i + 1]; ++q) {
-        const auto k = full.index[q];
-        const double r = std::hypot(m.X[k] - m.X[i], m.Y[k] - m.Y[i], m.Z[k] - m.Z[i]);
-        boundary = boundary || (ps.label[k] != 4 && r < 1.01 * m.dl);
+  struct Result {
+    solver::TargetResidual res;
+    double c[3] = {0, 0, 0}, c_out = 0, shell = 0;
+    std::size_t n_shell = 0;
+  };
+  // interface: the load's interface_stiffness_pa_per_mm (0: the surface's).
+  auto run = [&](double interface) {
+    json load = {{"type", "target_surface"}, {"stiffness_pa_per_mm", 5000}, {"max_pull_mm", 0}, {"profile", "smoothstep"}, {"ramp_s", 0.6}};
+    if (interface > 0) load["interface_stiffness_pa_per_mm"] = interface;
+    json j = {{"schema_version", 1},
+              {"integrator", {{"type", "semi_implicit"}}},
+              {"time", {{"end_s", 1.2}}},
+              {"materials", {{"lung", test::material(780, 0.3, 960, 0.013)}, {"tumor", test::material(780, 0.3, 960, 0.013, {4})}}},
+              {"loads", json::array({load})}};
+    Simulation sim(ps, test::scene(j), &t);
+    run_to_end(sim);
+    Result r;
+    r.res = sim.target_residual();
+    const auto& m = sim.model();
+    const auto& st = sim.state();
+    const auto full = full_rows(m.pairs);
+    for (std::size_t i = 0; i < m.n; ++i) {
+      const double d[3] = {st.x[i] - m.X[i], st.y[i] - m.Y[i], st.z[i] - m.Z[i]};
+      if (ps.label[i] == 4) {
+        for (int a = 0; a < 3; ++a) r.c[a] += d[a] * 1e3 / double(inner);
+        // A boundary particle (a face neighbour outside the ball): its distance to the moved sphere
+        // against its start distance to the start sphere.
+        bool boundary = false;
+        for (auto q = full.start[i]; q < full.start[i + 1]; ++q) {
+          const auto k = full.index[q];
+          const double rr = std::hypot(m.X[k] - m.X[i], m.Y[k] - m.Y[i], m.Z[k] - m.Z[i]);
+          boundary = boundary || (ps.label[k] != 4 && rr < 1.01 * m.dl);
+        }
+        if (!boundary) continue;
+        const double X[3] = {m.X[i] * 1e3, m.Y[i] * 1e3, m.Z[i] * 1e3}, x[3] = {st.x[i] * 1e3, st.y[i] * 1e3, st.z[i] * 1e3 - shift};
+        r.shell += std::fabs(std::hypot(x[0], x[1], x[2]) - std::hypot(X[0], X[1], X[2]));
+        ++r.n_shell;
+      } else if (ps.surface[i]) {
+        r.c_out += d[2] * 1e3 / double(outer_surface);
       }
-      if (!boundary) continue;
-      const double X[3] = {m.X[i] * 1e3, m.Y[i] * 1e3, m.Z[i] * 1e3}, x[3] = {st.x[i] * 1e3, st.y[i] * 1e3, st.z[i] * 1e3 - shift};
-      shell += std::fabs(std::hypot(x[0], x[1], x[2]) - std::hypot(X[0], X[1], X[2]));
-      ++n_shell;
-    } else if (ps.surface[i]) {
-      c_out += d[2] * 1e3 / double(outer_surface);
     }
-  }
-  shell /= double(n_shell);
-  std::printf(
-      "embedded target: %zu pulled, %zu of them on the ball's boundary (%zu ball particles, %zu on its boundary); boundary "
-      "off its target %.3f mm; ball centroid moved (%.3f, %.3f, %.3f) mm (sphere moved 0, 0, %.1f); outer surface %.3f mm "
-      "in z\n",
-      res.particles, res.interface, inner, n_shell, shell, c[0], c[1], c[2], shift, c_out);
+    r.shell /= double(r.n_shell);
+    std::printf(
+        "embedded target (interface stiffness %.0f Pa/mm): %zu pulled, %zu of them on the ball's boundary (%zu ball particles, %zu on "
+        "its boundary); boundary off its target %.3f mm; ball centroid moved (%.3f, %.3f, %.3f) mm (sphere moved 0, 0, %.1f); outer "
+        "surface %.3f mm in z\n",
+        interface > 0 ? interface : 5000.0, r.res.particles, r.res.interface, inner, r.n_shell, r.shell, r.c[0], r.c[1], r.c[2], shift,
+        r.c_out);
+    return r;
+  };
+  const auto r = run(0);
   // The outer surface and the ball's boundary shell (more than half of a 93-particle ball), not
   // the outer label's particles around the ball.
-  EXPECT_EQ(res.particles - res.interface, outer_surface);
-  EXPECT_EQ(res.interface, n_shell);
-  EXPECT_LT(shell, 0.1);
-  EXPECT_GT(c[2], 2.0 / 3.0 * shift);
-  EXPECT_LT(c[2], shift);
-  EXPECT_LT(std::fabs(c[0]) + std::fabs(c[1]), 0.05);
-  EXPECT_LT(std::fabs(c_out), 0.2);
+  EXPECT_EQ(r.res.particles - r.res.interface, outer_surface);
+  EXPECT_EQ(r.res.interface, r.n_shell);
+  EXPECT_LT(r.shell, 0.1);
+  EXPECT_GT(r.c[2], 2.0 / 3.0 * shift);
+  EXPECT_LT(r.c[2], shift);
+  EXPECT_LT(std::fabs(r.c[0]) + std::fabs(r.c[1]), 0.05);
+  EXPECT_LT(std::fabs(r.c_out), 0.2);
+  // interface_stiffness_pa_per_mm a tenth of the surface's: the same particles pulled, the ball's
+  // boundary a softer penalty (further off its target, the ball lagging its sphere more), the outer
+  // surface held as before.
+  const auto soft = run(500);
+  EXPECT_EQ(soft.res.interface, r.res.interface);
+  EXPECT_GT(soft.shell, 2 * r.shell);
+  EXPECT_LT(soft.c[2], r.c[2]);
+  EXPECT_LT(std::fabs(soft.c_out), 0.2);
 }
 
 // (b) Cantilever free oscillation: a 3-D square beam (L = 0.2 m, H = 0.02 m, 10 particles across)
