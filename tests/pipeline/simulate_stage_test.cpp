@@ -568,7 +568,9 @@ TEST(SimulateStage, Learn2RegCase12EachLungsTranslationFromItsTargets) {
   std::printf("learn2reg case 12, each lung's SI translation from its targets: TRE %.2f mm at 7 mm, right %.0f ml, left %.0f ml\n", tre,
               right, left);
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
-  EXPECT_LT(tre, 7.6);  // measured 7.22 mm (the plain drive at 7 mm: 8.12)
+  // The issue's <= 7 mm: measured 6.89 mm (7.22 with the pull at 1000 Pa/mm before the nineteenth
+  // session; the plain drive at 7 mm then 8.12, now 7.31).
+  EXPECT_LE(tre, 7.0);
   fs::remove_all(out);
 }
 
@@ -587,12 +589,11 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("learn2reg case 12 surface-driven: TRE %.2f mm (no motion %.2f) over %d points\n", tre, base,
               r["landmarks"]["error_mm"]["n"].get<int>());
-  // Issue target: TRE <= 4 mm. Reached so far: 8.08 mm with the target moving from the expiration
-  // mask's surface (7.49 mm from the particles' lattice cells; docs/study.md); asserted near that
-  // level so that a regression shows.
+  // Measured 7.31 mm with the pull at 3000 Pa/mm (8.08 mm at 1000, before the nineteenth session;
+  // docs/study.md); asserted near that level so that a regression shows.
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
   EXPECT_NEAR(base, 11.70, 0.05);
-  EXPECT_LT(tre, 8.5);
+  EXPECT_LT(tre, 7.6);
   // Why: no affine map comes within 8 mm of these points (the best fit of the true motion itself
   // leaves 9.28 mm at 5 mm spacing); at the start surface the true motion is mostly sliding (5.6 mm
   // normal, 11.5 mm tangential), which a label map does not carry, and the error is mostly

@@ -53,6 +53,9 @@ TEST(Scene, SurfaceDrivenScenesParse) {
   EXPECT_EQ(c.support_exponent, 2.0);
   EXPECT_EQ(p.morph, "blend");
   EXPECT_EQ(p.relief_ratio, 0.8);
+  // The pleura pulled at 3000 Pa/mm, a tumor's interface at 1000 (its volume kept; docs/study.md).
+  EXPECT_EQ(p.stiffness_pa_per_mm, 3000.0);
+  EXPECT_EQ(p.interface_stiffness_pa_per_mm, 1000.0);
   EXPECT_EQ(c.relief_ratio, 0.0);
   EXPECT_EQ(c.max_pull_mm, p.max_pull_mm);
   // The default holds its pairs above half their length and damps the spins (Learn2Reg at 2 mm).
