@@ -255,7 +255,7 @@ nlohmann::json RunDriver::results() const {
         {"omega_lattice_rad_s", dt.omega_lattice},
         {"omega_measured_rad_s", dt.omega_measured},
         {"omega_loads_rad_s", dt.omega_loads},
-        {"omega_mode_at_mm", units::si_to_mm(std::array<double, 3>{m.X[dt.omega_mode_at], m.Y[dt.omega_mode_at], m.Z[dt.omega_mode_at]})},
+        {"omega_mode_at_mm", solver::omega_mode_at_mm(m, dt)},
         {"seed_courant_dt_s", vmax > 0 ? nlohmann::json(0.2 * m.dl / vmax) : nlohmann::json(nullptr)},
         {"note", "the seeds' 0.2 dl / U_max is reported only: it is not a stability limit"}}},
       {"solver_wall_time_s", wall_s_},

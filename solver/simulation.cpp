@@ -129,24 +129,25 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   }
   f_.resize(n, form_->has_rotation());  // f2_ only for the integrators that use it (rk4, relax)
   build_parts(ps, targets, displacement_mm);
-  // The loads' springs enter the time step (timestep.hpp); none: nothing kept.
-  load_rate_.assign(n, 0.0);
-  for (const auto& l : loads_) l->add_stiffness_rates(model_, load_rate_);
-  if (std::all_of(load_rate_.begin(), load_rate_.end(), [](double r) { return r == 0; })) load_rate_ = {};
   choose_step();
 }
 
+std::vector<double> Simulation::spring_rates() const {
+  std::vector<double> rate(model_.n, 0.0);
+  for (const auto& l : loads_) l->add_stiffness_rates(model_, rate);
+  if (std::all_of(rate.begin(), rate.end(), [](double r) { return r == 0; })) rate.clear();
+  return rate;
+}
+
 void Simulation::choose_step() {
-  std::vector<double> rate;
-  if (!load_rate_.empty()) {
-    rate = load_rate_;
-    for (double& r : rate) r *= std::fabs(load_scale_);
-  }
+  // The loads' springs at the current scale enter the time step (timestep.hpp).
+  std::vector<double> rate = spring_rates();
+  for (double& r : rate) r *= std::fabs(load_scale_);
   dt_ = choose_time_step(model_, *form_, visc_.get(), *integrator_, scene_, state_, f_, rate.empty() ? nullptr : &rate, total_steps_);
 }
 
 void Simulation::set_load_scale(double s) {
-  const bool again = !load_rate_.empty() && s != load_scale_ && state_.step == 0;
+  const bool again = s != load_scale_ && state_.step == 0 && !spring_rates().empty();
   load_scale_ = s;
   power_valid_ = false;
   integrator_->forces_changed();

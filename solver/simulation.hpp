@@ -116,7 +116,8 @@ class Simulation {
 
  private:
   void build_parts(const ParticleSet& ps, const TargetSurfaces* targets, const VectorVolume* displacement_mm);
-  void choose_step();  // the time step at the current load scale (at rest, before the first step)
+  void choose_step();                        // the time step at the current load scale (at rest, before the first step)
+  std::vector<double> spring_rates() const;  // the loads' k_i / m_i at scale 1 (empty: no spring-like load)
   void step_body();
 
   SceneConfig scene_;
@@ -135,7 +136,6 @@ class Simulation {
   double last_power_ = 0, last_power_t_ = -1;  // external power at the end of the last step, and its time
   bool power_valid_ = false;                   // ... for the current state (false after load() or a new scale)
   double load_scale_ = 1;
-  std::vector<double> load_rate_;  // per particle, the loads' springs k_i / m_i at scale 1 (empty: none)
   long total_steps_ = 0;
   std::vector<std::uint32_t> free_;  // particles with at least one free component
   PairExtremes extremes_;

@@ -8,6 +8,7 @@
 
 #include "particles/error.hpp"
 #include "particles/format.hpp"
+#include "particles/units.hpp"
 #include "solver/integrators/integrator.hpp"
 
 namespace lungmps::solver {
@@ -95,6 +96,11 @@ double measure_omega_max(const Model& m, Formulation& form, State& s, Forces& fo
   }
   fo.zero();
   return lam > 0 ? std::sqrt(lam) : 0;
+}
+
+std::array<double, 3> omega_mode_at_mm(const Model& m, const TimeStepInfo& dt) {
+  const auto i = dt.omega_mode_at;
+  return units::si_to_mm(std::array<double, 3>{m.X[i], m.Y[i], m.Z[i]});
 }
 
 TimeStepInfo choose_time_step(const Model& model, Formulation& form, const Viscosity* visc, const Integrator& integ,

@@ -4,6 +4,7 @@
 // measured highest frequency of this particle set). The measurement includes the loads' own spring
 // stiffness (a target_surface pull, k |A_i| on particle i), a diagonal term k_i / m_i per particle
 // in M^-1 K; a scene's dt_s above the limit is refused.
+#include <array>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,9 @@ struct TimeStepInfo {
   double dt_s = 0;                // used
   std::string limited_by;         // "elastic" | "viscous" | "user"
 };
+
+// Where the time step's mode is largest: its particle's reference position (mm, patient frame).
+std::array<double, 3> omega_mode_at_mm(const Model& m, const TimeStepInfo& dt);
 
 // The highest discrete frequency of M^-1 K (rad/s) by power iteration (K by a directional
 // difference of the internal force, rotations included, plus diag(load_rate) on the translations when

@@ -143,10 +143,9 @@ int main(int argc, char** argv) {
     sim.set_load_scale(load_scale);
     const auto unbalanced = unbalanced_loads(sim, sp, [&](const std::string& m) { ctx.log.warn(m); });
     const auto& dt = sim.dt_info();
-    const auto& md = sim.model();
+    const auto at = omega_mode_at_mm(sim.model(), dt);
     char mode_at[96];
-    std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", units::si_to_mm(md.X[dt.omega_mode_at]),
-                  units::si_to_mm(md.Y[dt.omega_mode_at]), units::si_to_mm(md.Z[dt.omega_mode_at]));
+    std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", at[0], at[1], at[2]);
     ctx.log.info(
         sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
         (sim.model().pairs_between_lungs_dropped

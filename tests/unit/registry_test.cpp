@@ -489,7 +489,8 @@ TEST(TimeStep, ATargetPullsSpringSetsTheStep) {
   double first = 0, second = 0;
   while (sim.state().t < 0.02 - 1e-12) {
     sim.step();
-    (sim.state().t < 0.01 ? first : second) = std::max(sim.state().t < 0.01 ? first : second, sim.energies().kinetic);
+    double& top = sim.state().t < 0.01 ? first : second;
+    top = std::max(top, sim.energies().kinetic);
   }
   const double w_dt = dt.omega_measured * dt.dt_s;
   std::printf("target pull's spring: kinetic energy %.3e J at the start, at most %.3e / %.3e J in the two halves (omega dt %.2f)\n", k0,
