@@ -48,12 +48,17 @@ target_link_libraries(lungmps_compare_report PUBLIC lungmps_compare lungmps_surf
 add_library(lungmps_sim_summary STATIC sim_summary.cpp target_fields.cpp calibration.cpp run_driver.cpp state_vtu.cpp)
 target_link_libraries(lungmps_sim_summary PUBLIC lungmps_solver lungmps_segmentation PRIVATE lungmps_particles_io lungmps_warnings)
 
+# The global alignment of start and end labels (lungmps-align) and its file, which simulate reads.
+add_library(lungmps_alignment STATIC alignment.cpp)
+target_link_libraries(lungmps_alignment PUBLIC lungmps_pipeline lungmps_segmentation PRIVATE lungmps_warnings)
+lungmps_stage(align align_main.cpp lungmps_alignment)
+
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(phases phases_main.cpp lungmps_itk)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation)
 lungmps_stage(register register_main.cpp lungmps_segmentation)
 lungmps_stage(voxelize voxelize_main.cpp lungmps_segmentation lungmps_particles_io)
-lungmps_stage(simulate simulate_main.cpp lungmps_sim_summary lungmps_solver lungmps_particles_io lungmps_segmentation)
+lungmps_stage(simulate simulate_main.cpp lungmps_alignment lungmps_sim_summary lungmps_solver lungmps_particles_io lungmps_segmentation)
 lungmps_stage(compare compare_main.cpp lungmps_compare_report lungmps_particles_io)
 # lungmps-study's cases.
 add_library(lungmps_study_cases STATIC study_cases.cpp)

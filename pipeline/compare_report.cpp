@@ -148,10 +148,7 @@ void report_labels(nlohmann::json& rep, const LabelVolume& start, const LabelVol
             std::sqrt(std::pow(s2.centroid_mm[0] - s0.centroid_mm[0], 2) + std::pow(s2.centroid_mm[1] - s0.centroid_mm[1], 2) +
                       std::pow(s2.centroid_mm[2] - s0.centroid_mm[2], 2));
         j["centroid_error_mm"] = ec;
-        if (l != 4 && ec > 2.0 + 0.2 * shift)
-          sink.warn(std::string(seg::label_name(std::uint8_t(l))) + ": the simulated centroid lies " + mm(ec) +
-                    " mm from the end labels' (which moved " + mm(shift) +
-                    " mm): the body as a whole did not follow its targets (an unbalanced drive, tissue left behind or cut)");
+        j["centroid_shift_end_mm"] = shift;
       }
       if (s2.voxels) {
         j["dice_simulated_vs_end"] = seg::dice(sim, std::uint8_t(l), *end, std::uint8_t(l));
@@ -327,6 +324,24 @@ void report_landmarks(nlohmann::json& rep, const std::vector<PointPair>& pairs, 
   sink.info("landmarks: mean error " + std::to_string(m) + " mm (no motion " + std::to_string(b) + " mm), " + std::to_string(outside) +
             " outside the particles" +
             (start ? ", " + std::to_string(outside_tissue) + " outside the start labels' tissue" : std::string()));
+}
+
+std::vector<std::string> drift_findings(const nlohmann::json& rep) {
+  std::vector<std::string> out;
+  if (rep.contains("labels"))
+    for (const auto& [name, j] : rep["labels"].items()) {
+      if (name == "tumor" || !j.contains("centroid_error_mm") || !j.contains("centroid_shift_end_mm")) continue;
+      const double ec = j["centroid_error_mm"], shift = j["centroid_shift_end_mm"];
+      if (ec > kDriftCentroidMm + kDriftCentroidFraction * shift)
+        out.push_back(name + ": the simulated centroid lies " + mm(ec) + " mm from the end labels' (which moved " + mm(shift) +
+                      " mm; allowed " + mm(kDriftCentroidMm) + " mm + " + mm(100 * kDriftCentroidFraction) +
+                      " % of that): the body as a whole did not follow its targets");
+    }
+  if (rep.contains("landmarks") && rep["landmarks"].contains("error_mm")) {
+    const double e = rep["landmarks"]["error_mm"]["mean"], b = rep["landmarks"]["no_motion_mm"]["mean"];
+    if (e > b) out.push_back("the landmark error " + mm(e) + " mm exceeds no motion's " + mm(b) + " mm");
+  }
+  return out;
 }
 
 }  // namespace lungmps

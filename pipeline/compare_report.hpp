@@ -36,9 +36,15 @@ std::uint8_t label_at(const LabelVolume& v, const Vec3d& p);
 
 // "labels": per label (lungs, tumor) of the start map, its volume, extent and centroid at the start,
 // simulated (`sim`, the deformed start labels) and end (`end`, optional) state, the simulated
-// centroid's distance from the end labels' (a warning when a lung's exceeds 2 mm + 20 % of its
-// motion: the body did not follow its targets) and the Dice of the simulated and start labels
+// centroid's distance from the end labels' and their own shift (drift_findings judges them) and the Dice of the simulated and start labels
 // against the end; "tumor": its volume change and centroid shift, simulated and end, and the error.
+// A run that drifted against its targets: a lung whose simulated centroid ends farther than
+// kDriftCentroidMm + kDriftCentroidFraction of its end labels' own shift from their centroid, or a
+// landmark error above no motion's (rep as report_labels and report_landmarks fill it). One line
+// each; empty: none.
+inline constexpr double kDriftCentroidMm = 3.0, kDriftCentroidFraction = 0.25;
+std::vector<std::string> drift_findings(const nlohmann::json& rep);
+
 void report_labels(nlohmann::json& rep, const LabelVolume& start, const LabelVolume& sim, const LabelVolume* end, double superior_z,
                    const ReportSink& sink);
 

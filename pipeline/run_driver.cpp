@@ -111,13 +111,14 @@ void RunDriver::frame() {
   ++rec_.next_frame;
   hooks_.write_series(pvd(rec_.frame_times));
   const auto e = sim_.energies();
-  char row[256];
-  std::snprintf(row, sizeof row, "%.6f,%ld,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e", sim_.state().t, sim_.state().step, e.kinetic, e.strain,
-                e.external_work, e.constraint_work, e.dissipated,
-                e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated);
+  char row[320];
+  std::snprintf(row, sizeof row, "%.6f,%ld,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e", sim_.state().t, sim_.state().step, e.kinetic, e.strain,
+                e.external_work, e.constraint_work, e.growth_work, e.dissipated,
+                e.external_work + e.constraint_work + e.growth_work - e.kinetic - e.strain - e.dissipated);
   rec_.energy_rows.push_back(row);
   // Energy watch: the stored and kinetic energy cannot exceed the work done on the body.
-  if (!relax && e.external_work > 0 && e.kinetic + e.strain > 1.1 * (e.external_work + std::max(0.0, e.constraint_work)) + 1e-12)
+  if (!relax && e.external_work > 0 &&
+      e.kinetic + e.strain > 1.1 * (e.external_work + std::max(0.0, e.constraint_work) + std::max(0.0, e.growth_work)) + 1e-12)
     throw NumericalError("step " + std::to_string(sim_.state().step) + " (t " + std::to_string(sim_.state().t) +
                          " s): kinetic + strain energy " + std::to_string(e.kinetic + e.strain) + " J exceeds the work done " +
                          std::to_string(e.external_work) + " J: the run is unstable (dt too large)");
@@ -215,7 +216,7 @@ std::string RunDriver::trajectories_csv() const {
 }
 
 std::string RunDriver::energy_csv() const {
-  std::string s = "time_s,step,kinetic_j,strain_j,external_work_j,constraint_work_j,dissipated_j,balance_j\n";
+  std::string s = "time_s,step,kinetic_j,strain_j,external_work_j,constraint_work_j,growth_work_j,dissipated_j,balance_j\n";
   for (const auto& r : rec_.energy_rows) s += r + "\n";
   return s;
 }
@@ -278,8 +279,9 @@ nlohmann::json RunDriver::results() const {
         {"strain", e.strain},
         {"external_work", e.external_work},
         {"constraint_work", e.constraint_work},
+        {"growth_work", e.growth_work},
         {"dissipated", e.dissipated},
-        {"balance", e.external_work + e.constraint_work - e.kinetic - e.strain - e.dissipated}}},
+        {"balance", e.external_work + e.constraint_work + e.growth_work - e.kinetic - e.strain - e.dissipated}}},
       {"relax_residual", !sim_.integrator().advances_time() ? nlohmann::json(sim_.residual()) : nlohmann::json(nullptr)},
       {"target_surface", target_summary(sim_)},
       {"prescribed_particles", sim_.prescribed_particles()},

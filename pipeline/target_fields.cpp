@@ -48,22 +48,43 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
         if (take(v.data[q])) keep.data[q] = 1;
     };
     mark(end);
-    if (!start_labels.data.empty()) mark(start_labels);
     for (const auto& v : via) mark(v);
+    // The start map's voxels where they fall on the end grid (it may lie on another).
+    const auto& sg = start_labels.grid;
+    for (std::size_t k = 0; k < sg.size[2] && !start_labels.data.empty(); ++k)
+      for (std::size_t j = 0; j < sg.size[1]; ++j)
+        for (std::size_t i = 0; i < sg.size[0]; ++i) {
+          std::size_t q;
+          if (take(start_labels.at(i, j, k)) && end.grid.nearest_voxel(sg.to_physical(double(i), double(j), double(k)), &q))
+            keep.data[q] = 1;
+        }
     for (std::size_t i = 0; i < ps.size(); ++i) {
       std::size_t q;
       if (take(ps.label[i]) && end.grid.nearest_voxel(ps.position(i), &q)) keep.data[q] = 1;
     }
     return seg::bounding_box(keep, margin);
   };
+  // The start map keeps its own grid (a scan of another extent or orientation: the end map may not
+  // hold the start lungs at all): its fields are computed in boxes of their own.
+  auto start_box_of = [&](std::uint8_t l) {
+    std::array<long, 3> m;
+    for (int a = 0; a < 3; ++a) m[std::size_t(a)] = long(std::ceil(40.0 / start_labels.grid.spacing[std::size_t(a)]));
+    LabelVolume keep(start_labels.grid);
+    for (std::size_t q = 0; q < start_labels.data.size(); ++q)
+      if (start_labels.data[q] == l) keep.data[q] = 1;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      std::size_t q;
+      if (ps.label[i] == l && start_labels.grid.nearest_voxel(ps.position(i), &q)) keep.data[q] = 1;
+    }
+    return seg::bounding_box(keep, m);
+  };
   if (const auto box = box_of([&](std::uint8_t l) { return bool(pulled[l]); }); !box.empty()) {
     end = seg::crop(end, box);
-    if (!start_labels.data.empty()) start_labels = seg::crop(start_labels, box);
     for (auto& v : via) v = seg::crop(v, box);
   }
   constexpr float far_mm = 1e4f;
-  auto embed = [&](const Volume<float>& sub, const seg::Box& b) {
-    Volume<float> full(end.grid);
+  auto embed = [&](const Volume<float>& sub, const seg::Box& b, const ImageGrid* on = nullptr) {
+    Volume<float> full(on ? *on : end.grid);
     std::fill(full.data.begin(), full.data.end(), far_mm);
     seg::paste(full, sub, b);
     return full;
@@ -92,11 +113,12 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
     // end grid, smoothed over half a spacing). The target moves from it to the end surface
     // along the load's profile.
     if (!start_labels.data.empty()) {
-      const auto start = pleural(seg::select_label(seg::crop(start_labels, b), std::uint8_t(l)));
+      const auto bs = start_box_of(std::uint8_t(l));
+      const auto start = bs.empty() ? LabelVolume() : pleural(seg::select_label(seg::crop(start_labels, bs), std::uint8_t(l)));
       if (std::find(start.data.begin(), start.data.end(), std::uint8_t(1)) == start.data.end())
         throw InputError(maps.start_file + ": has no voxel of label " + std::to_string(l) +
                          ", which the particles carry and a target_surface load pulls (give the label map the particles came from)");
-      targets.start_sdf_mm.push_back(field(start));
+      targets.start_sdf_mm.push_back(embed(seg::surface_signed_distance_mm(start), bs, &start_labels.grid));
       // The particles must have come from this map: each of this label's particles lies inside
       // its start surface (its cell centre within the label; allow one spacing for the
       // lattice's staircase and dropped thin tissue).

@@ -20,7 +20,7 @@ struct TargetMaps {
   std::string end_file;
   std::vector<LabelVolume> via;  // the phases before it, in order, on the end grid
   std::vector<std::string> via_files;
-  LabelVolume start;  // optional: the map the particles came from, on the end grid
+  LabelVolume start;  // optional: the map the particles came from (on its own grid)
   std::string start_file;
 };
 

@@ -42,6 +42,8 @@ LANDMARKS ?=
 LANDMARKS_VOXELS ?=
 LANDMARKS_DIRLAB ?=
 OPEN ?=
+# ALLOW_DRIFT=1: compare keeps the result of a run that drifted against its targets (else it exits 3).
+ALLOW_DRIFT ?=
 OPEN_DEPTH_MM ?=
 BORDER ?=
 START_SURFACE ?= labels
@@ -93,16 +95,22 @@ DRIVE := surface
 SCENE ?= pipeline/scenes/breathing_cycle.json
 endif
 
+# The drive, from what was given (DRIVE= overrides): registration with two CTs, aligned with two
+# label maps (or a CT and end labels), calibrated with one state only; a breathing cycle's is surface.
+DRIVE ?=
+EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $(or $(END_CT),$(END_LABELS)),aligned,calibrated)))
+
 # SPLIT_LUNGS=1 with LABELS= / END_LABELS=: label maps whose two lungs are one label (Learn2Reg's
-# masks) go through lungmps-segment --labels first, which splits them into right (1) and left (2).
-SPLIT_LUNGS ?=
-split := $(if $(and $(SPLIT_LUNGS),$(if $(phase_inputs),,x)),x)
+# masks) go through lungmps-segment --labels first, which splits them into right (1) and left (2),
+# at their contact where they touch (a mask of one lung is kept as it is). The aligned drive does
+# so by default (each lung its own global map); SPLIT_LUNGS=0 keeps the labels as given.
+SPLIT_LUNGS ?= $(if $(filter aligned,$(EFFECTIVE_DRIVE)),1)
+split := $(if $(and $(filter-out 0,$(SPLIT_LUNGS)),$(if $(phase_inputs),,x)),x)
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(if $(and $(split),$(LABELS)),$(OUT)/split/labels.nii.gz,$(LABELS)))
 END_LABELS_FILE := $(if $(phase_inputs),$(START_LABELS),$(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(if $(and $(split),$(END_LABELS)),$(OUT)/split_end/labels.nii.gz,$(END_LABELS))))
 COMPARE_LABELS  ?= $(END_LABELS_FILE)
-DRIVE ?=
-EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $(END_LABELS_FILE),surface,calibrated)))
 REGISTER_PARAMS ?=
+ALIGN_PARAMS ?=
 ifeq ($(EFFECTIVE_DRIVE),registration)
 SCENE ?= pipeline/scenes/registration_driven.json
 TARGET :=
@@ -111,6 +119,11 @@ DROP_THIN ?= 1
 else ifeq ($(EFFECTIVE_DRIVE),surface)
 SCENE ?= pipeline/scenes/surface_driven.json
 TARGET := $(if $(phase_inputs),$(subst $(space),$(comma),$(strip $(phase_labels) $(START_LABELS))),$(END_LABELS_FILE))
+DROP_THIN ?= 1
+else ifeq ($(EFFECTIVE_DRIVE),aligned)
+SCENE ?= pipeline/scenes/surface_aligned.json
+TARGET := $(END_LABELS_FILE)
+ALIGNMENT := $(OUT)/align/alignment.json
 DROP_THIN ?= 1
 else
 SCENE ?= pipeline/scenes/seed001_inspiration.json
@@ -123,7 +136,7 @@ common   = --threads $(THREADS)
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
 seg_args = $(seg_opts) $(if $(TUMOR_SEED),--tumor-seed $(TUMOR_SEED)) $(if $(TUMOR_RTSTRUCT),--tumor-rtstruct $(TUMOR_RTSTRUCT)) $(if $(TUMOR_ROI),--roi $(TUMOR_ROI))
 vox_args = $(if $(CT),--ct $(CT)) --spacing-mm $(SPACING) --drop-thin $(DROP_THIN) $(if $(BORDER),--image-border $(BORDER)) $(if $(OPEN),--open $(OPEN))$(if $(OPEN_DEPTH_MM), --open-depth-mm $(OPEN_DEPTH_MM))
-cmp_args = $(if $(PHASE_LANDMARKS),--phase-landmarks $(PHASE_LANDMARKS)) $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB)) $(if $(CT),--start-ct $(CT))$(if $(and $(CT),$(END_CT)), --end-ct $(END_CT))
+cmp_args = $(if $(ALLOW_DRIFT),--allow-drift) $(if $(PHASE_LANDMARKS),--phase-landmarks $(PHASE_LANDMARKS)) $(if $(LANDMARKS_VOXELS),--landmarks-voxels) $(if $(LANDMARKS_DIRLAB),--landmarks-dirlab $(LANDMARKS_DIRLAB)) $(if $(CT),--start-ct $(CT))$(if $(and $(CT),$(END_CT)), --end-ct $(END_CT))
 reg_landmarks = $(if $(LANDMARKS),$(if $(LANDMARKS_VOXELS),,--landmarks $(LANDMARKS)))
 start_arg = $(if $(filter labels,$(START_SURFACE)),--start-labels $(START_LABELS))
 
@@ -145,7 +158,8 @@ args_split       = $(LABELS)
 args_split_end   = $(END_LABELS)
 args_voxelize    = $(START_LABELS) $(vox_args)
 args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
-args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT)
+args_align       = $(START_LABELS) $(END_LABELS_FILE) $(ALIGN_PARAMS) $(LANDMARKS) $(LANDMARKS_VOXELS)
+args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT)
 args_compare     = $(COMPARE_LABELS) $(LANDMARKS) $(cmp_args)
 
 FORCE:
@@ -155,7 +169,7 @@ $(OUT)/.args/%: FORCE
 demo:
 	@$(MAKE) --no-print-directory -f pipeline/workflow.mk run BIN=$(BIN) OUT=$(OUT) THREADS=$(THREADS) \
 	  CT=sample_ct/exhale_ct.nii.gz END_CT=sample_ct/inhale_ct.nii.gz \
-	  COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=$(or $(DRIVE),surface)
+	  COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=$(or $(DRIVE),aligned)
 
 run: check-inputs $(OUT)/compare/compare.json
 	@echo ""
@@ -171,7 +185,9 @@ run: check-inputs $(OUT)/compare/compare.json
 check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
 	@case "$(START_SURFACE)" in labels|cells) ;; *) echo "make run: START_SURFACE=$(START_SURFACE): give labels or cells" >&2; exit 1;; esac
+	@case "$(EFFECTIVE_DRIVE)" in registration|surface|aligned|calibrated) ;; *) echo "make run: DRIVE=$(EFFECTIVE_DRIVE): give registration, surface, aligned or calibrated" >&2; exit 1;; esac
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
+	@test "$(EFFECTIVE_DRIVE)" != aligned -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=aligned needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != registration -o -n "$(CT)" -a -n "$(END_CT)" || { echo "make run: DRIVE=registration needs CT=... and END_CT=..." >&2; exit 1; }
 
 # Each stage's prerequisites, named once: the rules below and `make graph` (the stages, their
@@ -182,7 +198,8 @@ split_deps       = $(LABELS) $(BIN)/lungmps-segment
 split_end_deps   = $(END_LABELS) $(BIN)/lungmps-segment
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
-simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(BIN)/lungmps-simulate
+align_deps       = $(START_LABELS) $(END_LABELS_FILE) $(LANDMARKS) $(BIN)/lungmps-align $(ALIGN_PARAMS)
+simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT) $(BIN)/lungmps-simulate
 compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
 phases_deps      = $(CT4D) $(BIN)/lungmps-phases
 args_phases      = $(phases_args)
@@ -192,11 +209,12 @@ summary_segment_end = $(OUT)/segment_end/segment.json
 summary_split = $(OUT)/split/segment.json
 summary_split_end = $(OUT)/split_end/segment.json
 summary_register = $(OUT)/register/register.json
+summary_align = $(OUT)/align/align.json
 summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) voxelize simulate compare
+run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) $(if $(ALIGNMENT),align) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
@@ -238,13 +256,18 @@ $(OUT)/register/register.json: $(register_deps) $(OUT)/.args/register
 	  --end-labels $(OUT)/segment_end/labels.nii.gz $(if $(REGISTER_PARAMS),--params $(REGISTER_PARAMS)) $(reg_landmarks) --out $(@D) $(common)
 $(OUT)/register/displacement.mha: $(OUT)/register/register.json ;
 
+$(OUT)/align/align.json: $(align_deps) $(OUT)/.args/align
+	$(BIN)/lungmps-align --start-labels $(START_LABELS) --end-labels $(END_LABELS_FILE) $(if $(ALIGN_PARAMS),--params $(ALIGN_PARAMS)) \
+	  $(if $(LANDMARKS),$(if $(LANDMARKS_DIRLAB),,--landmarks $(LANDMARKS) $(if $(LANDMARKS_VOXELS),--landmarks-voxels))) --out $(@D) $(common)
+$(OUT)/align/alignment.json: $(OUT)/align/align.json ;
+
 $(OUT)/voxelize/voxelize.json: $(voxelize_deps) $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
 $(OUT)/simulate/simulate.json: $(simulate_deps) $(OUT)/.args/simulate
 	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
 	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) \
-	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) --out $(@D) $(common)
+	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) $(if $(ALIGNMENT),--alignment $(ALIGNMENT)) --out $(@D) $(common)
 
 $(OUT)/compare/compare.json: $(compare_deps) $(OUT)/.args/compare
 	$(BIN)/lungmps-compare --initial $(OUT)/voxelize/particles.vtu --sim $(OUT)/simulate --start-labels $(START_LABELS) \

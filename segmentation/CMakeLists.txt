@@ -39,7 +39,9 @@ add_library(lungmps_segmentation STATIC
   phantom.cpp
   morphology.cpp
   segment_lungs.cpp
+  lung_split.cpp
   metrics.cpp
+  align.cpp
 )
 target_include_directories(lungmps_segmentation PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(lungmps_segmentation PUBLIC lungmps_itk lungmps_particles PRIVATE lungmps_warnings)
+target_link_libraries(lungmps_segmentation PUBLIC lungmps_itk lungmps_particles PRIVATE Eigen3::Eigen lungmps_warnings)

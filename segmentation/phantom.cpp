@@ -12,7 +12,7 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 // Field of view (mm) and body geometry.
-constexpr double kXmin = -190, kXmax = 190, kYmin = -150, kYmax = 150, kZmin = -165, kZmax = 150;
+constexpr double kXmin = -190, kXmax = 190, kYmin = -150, kYmax = 150;
 constexpr double kBodyA = 170, kBodyB = 115;  // LR and AP semi-axes of the body outline
 constexpr double kFat = 8;                    // subcutaneous fat thickness
 constexpr double kLungWall = 0.80;            // lungs stay inside this fraction of the body outline
@@ -82,7 +82,7 @@ double gauss(std::uint64_t key) {
 
 ThoraxPhantom::ThoraxPhantom(const PhantomSpec& spec)
     : spec_(spec), scale_(spec.anatomy_scale), tumor_c_(to_ref(spec.tumor_centre_mm)), tumor_r_(spec.tumor_radius_mm / spec.anatomy_scale) {
-  const double lo[3] = {kXmin, kYmin, kZmin}, hi[3] = {kXmax, kYmax, kZmax};
+  const double lo[3] = {kXmin, kYmin, spec.fov_z_mm[0]}, hi[3] = {kXmax, kYmax, spec.fov_z_mm[1]};
   for (int a = 0; a < 3; ++a) {
     grid_.spacing[a] = spec.spacing_mm[a];
     grid_.size[a] = std::size_t(std::lround((hi[a] - lo[a]) / spec.spacing_mm[a]));
@@ -259,8 +259,11 @@ Vec3d ThoraxPhantom::ref_inhale_to_exhale(const Vec3d& x, const Breath& b) const
   return X;
 }
 
-ThoraxPhantom::Tissue ThoraxPhantom::tissue(const Vec3d& x, const Breath& b) const {
+ThoraxPhantom::Tissue ThoraxPhantom::tissue(const Vec3d& xs, const Breath& b) const {
   Tissue t;
+  // The table shift (the whole anatomy moved; its SI fraction of it in a cycle's phase).
+  const Vec3d x{xs[0] - b.si * spec_.table_shift_mm[0] / scale_, xs[1] - b.si * spec_.table_shift_mm[1] / scale_,
+                xs[2] - b.si * spec_.table_shift_mm[2] / scale_};
   if (b.at_rest()) {
     if (lung_tissue(x, &t, true)) return t;
     return static_tissue(x);
@@ -321,10 +324,10 @@ std::vector<Landmark> ThoraxPhantom::landmarks(const Breath& b) const {
         const auto u = ref_displacement(t.label == kTumor ? tumor_c_ : X, b);
         char name[32];
         std::snprintf(name, sizeof name, "p%04d", ++n);
-        out.push_back({name, scaled(X), scaled({X[0] + u[0], X[1] + u[1], X[2] + u[2]})});
+        out.push_back({name, scaled(X), shifted(scaled({X[0] + u[0], X[1] + u[1], X[2] + u[2]}), b)});
       }
   const auto u = ref_displacement(tumor_c_, b);
-  out.push_back({"tumor_centre", scaled(tumor_c_), scaled({tumor_c_[0] + u[0], tumor_c_[1] + u[1], tumor_c_[2] + u[2]})});
+  out.push_back({"tumor_centre", scaled(tumor_c_), shifted(scaled({tumor_c_[0] + u[0], tumor_c_[1] + u[1], tumor_c_[2] + u[2]}), b)});
   return out;
 }
 

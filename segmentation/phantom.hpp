@@ -32,6 +32,11 @@ struct PhantomSpec {
   // Breathing cycle (--phases): the AP motion leads the SI motion on the way in and lags it on the
   // way out by this fraction of its amplitude (a loop in the AP-SI plane: hysteresis).
   double ap_hysteresis = 0.3;
+  // A breath-hold pair with the patient moved on the table between the two scans: the inhale
+  // state's whole phantom shifted by this (mm; a cycle's phase by its SI fraction).
+  Vec3d table_shift_mm{0, 0, 0};
+  // The field of view's SI extent (mm, patient frame; room for a large motion or shift).
+  std::array<double, 2> fov_z_mm{-165, 150};
 };
 
 // A different patient from a seed (deterministic): anatomy_scale in [0.88, 1.05], a tumor of radius
@@ -100,6 +105,9 @@ class ThoraxPhantom {
   Vec3d ref_inhale_to_exhale(const Vec3d& x, const Breath& b = {1, 1, 1}) const;
   Vec3d to_ref(const Vec3d& x) const { return {x[0] / scale_, x[1] / scale_, x[2] / scale_}; }
   Vec3d scaled(const Vec3d& X) const { return {X[0] * scale_, X[1] * scale_, X[2] * scale_}; }
+  Vec3d shifted(const Vec3d& x, const Breath& b) const {
+    return {x[0] + b.si * spec_.table_shift_mm[0], x[1] + b.si * spec_.table_shift_mm[1], x[2] + b.si * spec_.table_shift_mm[2]};
+  }
 
   PhantomSpec spec_;
   ImageGrid grid_;

@@ -8,6 +8,7 @@
 
 #include "particles/error.hpp"
 #include "segmentation/itk_ops.hpp"
+#include "segmentation/lung_split.hpp"
 #include "segmentation/morphology.hpp"
 
 namespace lungmps::seg {
@@ -56,55 +57,6 @@ std::vector<std::size_t> flood(const ImageGrid& g, const std::vector<std::size_t
     }
   }
   return out;
-}
-
-// Splits `mask` into two labels grown (geodesically, in the mask) from the two cores.
-void geodesic_split(const LabelVolume& mask, const Volume<std::uint32_t>& cores, std::uint32_t ca, std::uint32_t cb, LabelVolume& out,
-                    std::uint8_t la, std::uint8_t lb) {
-  const auto& g = mask.grid;
-  std::deque<std::size_t> q;
-  std::vector<std::uint8_t> lab(g.voxel_count(), 0);
-  for (std::size_t i = 0; i < lab.size(); ++i) {
-    if (!mask.data[i]) continue;
-    if (cores.data[i] == ca) {
-      lab[i] = la;
-      q.push_back(i);
-    } else if (cores.data[i] == cb) {
-      lab[i] = lb;
-      q.push_back(i);
-    }
-  }
-  const long nx = long(g.size[0]), ny = long(g.size[1]);
-  while (!q.empty()) {
-    const std::size_t c = q.front();
-    q.pop_front();
-    const long i = long(c % g.size[0]), j = long((c / g.size[0]) % g.size[1]), k = long(c / (g.size[0] * g.size[1]));
-    for (const auto& o : kFace) {
-      const long a = i + o[0], b = j + o[1], cc = k + o[2];
-      if (!g.inside(a, b, cc)) continue;
-      const std::size_t n = std::size_t(a + nx * (b + ny * cc));
-      if (!mask.data[n] || lab[n]) continue;
-      lab[n] = lab[c];
-      q.push_back(n);
-    }
-  }
-  for (std::size_t i = 0; i < lab.size(); ++i)
-    if (lab[i]) out.data[i] = lab[i];
-}
-
-Vec3d centroid_of(const Volume<std::uint32_t>& lab, std::uint32_t id) {
-  const auto& g = lab.grid;
-  double c[3] = {0, 0, 0};
-  double n = 0;
-  for (std::size_t k = 0; k < g.size[2]; ++k)
-    for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i)
-        if (lab.data[g.linear(i, j, k)] == id) {
-          const auto p = g.to_physical(double(i), double(j), double(k));
-          for (int a = 0; a < 3; ++a) c[a] += p[a];
-          n += 1;
-        }
-  return {c[0] / n, c[1] / n, c[2] / n};
 }
 
 double ml(std::size_t voxels, const ImageGrid& g) { return double(voxels) * g.voxel_volume_mm3() / 1000.0; }
@@ -465,22 +417,11 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
     // then grow them back geodesically inside the region.
     LabelVolume main(g);
     for (std::size_t i = 0; i < n; ++i) main.data[i] = lc.labels.data[i] == 1;
-    bool split = false;
-    const double step = std::min({g.spacing[0], g.spacing[1], g.spacing[2]});
-    for (int e = 1; e * step <= p.split_max_erosion_mm && !split; ++e) {
-      auto core = erode(main, e * step);
-      auto ccore = connected_components(core);
-      if (ccore.sizes.size() >= 2 && ccore.sizes[1] * 8 >= ccore.sizes[0]) {
-        const auto c1 = centroid_of(ccore.labels, 1), c2 = centroid_of(ccore.labels, 2);
-        // Two lungs lie side by side: the cores must be apart mostly along the patient's LR axis.
-        const double dx = std::fabs(c1[0] - c2[0]), dy = std::fabs(c1[1] - c2[1]), dz = std::fabs(c1[2] - c2[2]);
-        if (dx < p.split_min_lr_mm || dx < std::max(dy, dz)) continue;
-        const bool first_right = c1[0] < c2[0];
-        geodesic_split(main, ccore.labels, 1, 2, side, first_right ? 1 : 2, first_right ? 2 : 1);
-        split = true;
-        r.lungs_were_joined = true;
-        info("lungs touch: split after eroding " + std::to_string(e * step) + " mm");
-      }
+    double depth = 0;
+    const bool split = split_joined_lungs(main, p.split_max_erosion_mm, p.split_min_lr_mm, side, &depth);
+    if (split) {
+      r.lungs_were_joined = true;
+      info("lungs touch: split after eroding " + std::to_string(depth) + " mm");
     }
     if (!split) {
       // A single lung (e.g. a crop of one side): its side from its position in the body. Both
@@ -673,45 +614,5 @@ SegmentResult segment_lung_box(const CtVolume& ct, const LabelVolume& cand, cons
 }
 
 }  // namespace
-
-LungSplit split_lung_label(const LabelVolume& in, const std::string& source) {
-  LungSplit r;
-  r.labels = in;
-  std::size_t n1 = 0, n2 = 0;
-  for (auto v : in.data) n1 += v == 1, n2 += v == 2;
-  const double vml = in.grid.voxel_volume_mm3() / 1000.0;
-  if (n2 || !n1) {
-    r.right_ml = double(n1) * vml;
-    r.left_ml = double(n2) * vml;
-    return r;
-  }
-  LabelVolume m(in.grid);
-  for (std::size_t q = 0; q < in.data.size(); ++q) m.data[q] = in.data[q] == 1;
-  const auto cc = connected_components(m);
-  if (cc.sizes.size() < 2 || double(cc.sizes[1]) < 0.1 * double(cc.sizes[0]))
-    throw InputError(source + ": label 1 is one body (" + std::to_string(double(cc.sizes.empty() ? 0 : cc.sizes[0]) * vml) +
-                     " ml; the next piece " + std::to_string(cc.sizes.size() > 1 ? double(cc.sizes[1]) * vml : 0.0) +
-                     " ml): the lungs touch, so they cannot be split into right and left by their bodies");
-  // Each component's mean x (LPS, mm).
-  std::vector<double> sx(cc.sizes.size(), 0.0);
-  for (std::size_t k = 0; k < in.grid.size[2]; ++k)
-    for (std::size_t j = 0; j < in.grid.size[1]; ++j)
-      for (std::size_t i = 0; i < in.grid.size[0]; ++i) {
-        const auto c = cc.labels.at(i, j, k);
-        if (c) sx[c - 1] += in.grid.to_physical(double(i), double(j), double(k))[0];
-      }
-  for (std::size_t c = 0; c < sx.size(); ++c) sx[c] /= double(cc.sizes[c]);
-  const bool first_right = sx[0] < sx[1];
-  const double right_x = first_right ? sx[0] : sx[1], left_x = first_right ? sx[1] : sx[0];
-  for (std::size_t q = 0; q < in.data.size(); ++q) {
-    const auto c = cc.labels.data[q];
-    if (!c) continue;
-    const bool right = c == 1 ? first_right : c == 2 ? !first_right : std::fabs(sx[c - 1] - right_x) <= std::fabs(sx[c - 1] - left_x);
-    r.labels.data[q] = right ? 1 : 2;
-    (right ? r.right_ml : r.left_ml) += vml;
-  }
-  r.split = true;
-  return r;
-}
 
 }  // namespace lungmps::seg

@@ -77,17 +77,4 @@ using InfoFn = std::function<void(const std::string&)>;
 SegmentResult segment_thorax(const CtVolume& ct, const SegmentParams& p, const std::optional<Vec3d>& tumor_seed_mm,
                              const LabelVolume* tumor_mask, const InfoFn& info);
 
-// A lung mask that holds both lungs as one label (label 1, no label 2: Learn2Reg's masks) split
-// into the right (1) and left (2) lung: the two largest face-connected bodies of label 1, the one
-// on the patient's right (smaller LPS x) label 1; smaller pieces of label 1 join the lung whose
-// centroid is nearer along x; other labels are kept. A map that already has label 2 comes back
-// unchanged (`split` false); one whose label 1 is a single body (the second largest under 10 % of
-// the largest: the lungs touch) is refused naming `source`.
-struct LungSplit {
-  LabelVolume labels;
-  bool split = false;
-  double right_ml = 0, left_ml = 0;
-};
-LungSplit split_lung_label(const LabelVolume& in, const std::string& source);
-
 }  // namespace lungmps::seg

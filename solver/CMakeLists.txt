@@ -32,6 +32,7 @@ add_library(lungmps_solver STATIC
   initial/velocity.cpp
   initial/rigid_rotation.cpp
   initial/bending_mode.cpp
+  growth/growth.cpp
 )
 target_include_directories(lungmps_solver PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:include/lungmps>)
 target_link_libraries(lungmps_solver PUBLIC lungmps_particles Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE lungmps_warnings)

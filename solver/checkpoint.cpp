@@ -1,4 +1,4 @@
-// The simulation's checkpoint (format 4): one visit function for both directions.
+// The simulation's checkpoint (format 5): one visit function for both directions.
 #include "solver/checkpoint.hpp"
 
 #include "solver/integrators/integrator.hpp"
@@ -7,7 +7,7 @@
 namespace lungmps::solver {
 
 namespace {
-constexpr char kMagic[9] = "LMPSCKP4";
+constexpr char kMagic[9] = "LMPSCKP5";
 }
 
 void Simulation::visit(Archive& a) {
@@ -19,6 +19,9 @@ void Simulation::visit(Archive& a) {
   a.value(work_);
   a.value(dissipated_);
   a.value(constraint_work_);
+  a.value(growth_work_);
+  a.value(growth_t_);
+  a.value(growth_p_);
   for (auto* v : {&state_.x, &state_.y, &state_.z, &state_.vx, &state_.vy, &state_.vz, &state_.qw, &state_.qx, &state_.qy, &state_.qz,
                   &state_.wx, &state_.wy, &state_.wz, &f_.fx, &f_.fy, &f_.fz, &f_.tx, &f_.ty, &f_.tz})
     a.array(*v);
@@ -47,8 +50,8 @@ std::vector<char> Simulation::save() const {
 
 void Simulation::load(const std::vector<char>& b) {
   static const char* older[] = {"format 1, before the viscosity warm start", "format 2, before the extrapolated viscosity warm start",
-                                "format 3, before the integrators kept their own state"};
-  for (int k = 0; k < 3; ++k)
+                                "format 3, before the integrators kept their own state", "format 4, before the growth's work"};
+  for (int k = 0; k < 4; ++k)
     if (b.size() >= 8 && std::memcmp(b.data(), ("LMPSCKP" + std::to_string(k + 1)).c_str(), 8) == 0)
       throw InputError(std::string("checkpoint: written by an older lungmps (") + older[k] + "); run again without --resume");
   if (b.size() < 8 || std::memcmp(b.data(), kMagic, 8) != 0) throw InputError("checkpoint: not a lungmps checkpoint");

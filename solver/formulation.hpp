@@ -26,6 +26,9 @@ class Formulation {
   virtual void stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) = 0;
   // Highest discrete frequency of the elastic operator (rad/s) on a lattice of spacing dl (solver.md 5).
   virtual double omega_max(const Model& m) const = 0;
+  // With growth (Model::growth): dU/df at fixed positions at the last forces() call, f the growth's
+  // profile (the growth's power is f'(t) times it); 0 for a formulation without growth.
+  virtual double growth_dudf() const { return 0; }
 };
 
 }  // namespace lungmps::solver

@@ -2,12 +2,15 @@
 // The discrete model the solver integrates, in SI units, in the total-Lagrangian form: reference
 // positions, neighbour lists and every per-pair constant are built once and never rebuilt.
 // Structure of arrays throughout; the neighbour lists are compressed rows (particles/neighbours).
+#include <array>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include "particles/neighbours.hpp"
 #include "particles/particle_set.hpp"
 #include "solver/material.hpp"
+#include "solver/scene.hpp"
 
 namespace lungmps::solver {
 
@@ -44,6 +47,39 @@ struct Model {
   // energy of their own (tl_corrected's stress left out), their internal force handed to the image.
   // Empty when there are none.
   std::vector<std::uint8_t> stress_free;
+  // Growth (the scene's "growth", growth/*.cpp): particle i's stress-free shape stretched by U_i(t)
+  // = I + f(t) D_i, f the growth's profile and D_i = U_i - I its final symmetric stretch less the
+  // identity, and the pair (i, j)'s reference vector by U_ij = I + f (D_i + D_j) / 2 wherever a
+  // strain is measured (the formulation, the stability watch, the pulls' relief, compression_limit);
+  // the weights stay those of the reference distances. A shape change the growth describes carries
+  // no stress. Empty: none (no term evaluated).
+  struct Growth {
+    std::vector<std::uint16_t> index;      // per particle: its tensor in D (0: none)
+    std::vector<std::array<double, 6>> D;  // U - I (xx, yy, zz, xy, xz, yz); D[0] = 0
+    Profile profile;
+    bool on() const { return !index.empty(); }
+    // v = (D_i + D_j) / 2 r0: d(U_ij r0) / df.
+    void rate(std::size_t i, std::size_t j, const double* r0, double* v) const {
+      const auto& a = D[index[i]];
+      const auto& b = D[index[j]];
+      double d[6];
+      for (int k = 0; k < 6; ++k) d[k] = index[i] == index[j] ? a[std::size_t(k)] : 0.5 * (a[std::size_t(k)] + b[std::size_t(k)]);
+      v[0] = d[0] * r0[0] + d[3] * r0[1] + d[4] * r0[2];
+      v[1] = d[3] * r0[0] + d[1] * r0[1] + d[5] * r0[2];
+      v[2] = d[4] * r0[0] + d[5] * r0[1] + d[2] * r0[2];
+    }
+  };
+  Growth growth;
+  // |U_ij r0| / |r0| at time t (1 without growth): a pair's grown reference length over its reference length.
+  double pair_growth(std::size_t i, std::size_t j, double t) const {
+    if (!growth.on()) return 1.0;
+    const double r0[3] = {X[j] - X[i], Y[j] - Y[i], Z[j] - Z[i]};
+    double v[3];
+    growth.rate(i, j, r0, v);
+    const double f = growth.profile.factor(t);
+    const double a[3] = {r0[0] + f * v[0], r0[1] + f * v[1], r0[2] + f * v[2]};
+    return std::sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) / (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]));
+  }
 };
 
 // The constants of each material.

@@ -42,7 +42,9 @@ __attribute__((always_inline)) inline void mean_rotation_apply(double wi, double
 // mu_ij: the harmonic mean of the two shear moduli (0 where both are 0), branch-free.
 __attribute__((always_inline)) inline double pair_shear_modulus(double mi, double mj) { return 2 * mi * mj / std::max(mi + mj, 1e-300); }
 
-inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::size_t j, Pair& p) {
+// With growth at profile value f (grown): the reference vector is U_ij r0 for the strain, the
+// weight that of the reference distance |r0|.
+inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::size_t j, Pair& p, bool grown = false, double f = 0) {
   p.r[0] = s.x[j] - s.x[i];
   p.r[1] = s.y[j] - s.y[i];
   p.r[2] = s.z[j] - s.z[i];
@@ -54,6 +56,13 @@ inline void pair_kinematics(const Model& m, const State& s, std::size_t i, std::
   p.inv_r0 = 1.0 / p.r0len;
   p.rlen = std::sqrt(p.r[0] * p.r[0] + p.r[1] * p.r[1] + p.r[2] * p.r[2]);
   p.w0 = mps_weight_inv(p.r0len, p.inv_r0, m.support);
+  if (grown) {
+    double v[3];
+    m.growth.rate(i, j, p.r0, v);
+    for (int a = 0; a < 3; ++a) p.r0[a] += f * v[a];
+    p.r0len = std::sqrt(p.r0[0] * p.r0[0] + p.r0[1] * p.r0[1] + p.r0[2] * p.r0[2]);
+    p.inv_r0 = 1.0 / p.r0len;
+  }
   mean_rotation_apply(s.qw[i], s.qx[i], s.qy[i], s.qz[i], s.qw[j], s.qx[j], s.qy[j], s.qz[j], p.r0[0], p.r0[1], p.r0[2], p.Rr0[0], p.Rr0[1],
                       p.Rr0[2]);
   for (int a = 0; a < 3; ++a) p.u[a] = p.r[a] - p.Rr0[a];
@@ -76,18 +85,30 @@ struct Chunk {
   alignas(64) double rx[kChunk], ry[kChunk], rz[kChunk], ax[kChunk], ay[kChunk], az[kChunk];
   alignas(64) double qw[kChunk], qx[kChunk], qy[kChunk], qz[kChunk], mu[kChunk], vol[kChunk], vp[kChunk];
   alignas(64) double fx[kChunk], fy[kChunk], fz[kChunk], tx[kChunk], ty[kChunk], tz[kChunk];
+  // Grown builds: the grown reference vectors U_ij r0 (gx..) and their rate d(U_ij r0)/df (vx..); the
+  // force pass returns each pair's dU/df at fixed positions in du.
+  alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk], vx[kChunk], vy[kChunk], vz[kChunk], du[kChunk];
 };
 struct RowConst {
   double qw, qx, qy, qz, mu, vol, vp;  // particle i: orientation, shear modulus, volume, V_i P_i
   double re, ck, cp;                   // support, 4 d / n0, d / n0
 };
 
+// Grown: the reference vector a' = U_ij r0 (b.gx..) for the strain, the weight that of |r0|; and
+// dU/df = dU/da' . v (v = d a'/df, b.vx..) at fixed positions: with k|u|^2 = s . u and the volumetric
+// term's dU/d|a'| = -cpf |r|^2 / |a'|, dU/df = -(s . u + cpf |r|^2) (a' . v) / |a'|^2 - s . (R v).
+template <bool Grown>
 __attribute__((always_inline)) inline void chunk_forces_body(int m, const RowConst& c, Chunk& b) {
   for (int q = 0; q < m; ++q) {
-    const double ax = b.ax[q], ay = b.ay[q], az = b.az[q], rx = b.rx[q], ry = b.ry[q], rz = b.rz[q];
-    const double r0 = std::sqrt(ax * ax + ay * ay + az * az), inv_r0 = 1.0 / r0;
+    double ax = b.ax[q], ay = b.ay[q], az = b.az[q];
+    const double rx = b.rx[q], ry = b.ry[q], rz = b.rz[q];
+    double inv_r0 = 1.0 / std::sqrt(ax * ax + ay * ay + az * az);
     const double rlen = std::sqrt(rx * rx + ry * ry + rz * rz);
     const double w0 = std::max(0.0, c.re * inv_r0 - 1);  // re/|r0| - 1 inside the support, 0 beyond
+    if constexpr (Grown) {
+      ax = b.gx[q], ay = b.gy[q], az = b.gz[q];
+      inv_r0 = 1.0 / std::sqrt(ax * ax + ay * ay + az * az);
+    }
     double px, py, pz;
     mean_rotation_apply(c.qw, c.qx, c.qy, c.qz, b.qw[q], b.qx[q], b.qy[q], b.qz[q], ax, ay, az, px, py, pz);
     const double mu = pair_shear_modulus(c.mu, b.mu[q]);
@@ -100,29 +121,49 @@ __attribute__((always_inline)) inline void chunk_forces_body(int m, const RowCon
     b.tx[q] = 0.5 * (py * sz - pz * sy);
     b.ty[q] = 0.5 * (pz * sx - px * sz);
     b.tz[q] = 0.5 * (px * sy - py * sx);
+    if constexpr (Grown) {
+      double wx, wy, wz;
+      mean_rotation_apply(c.qw, c.qx, c.qy, c.qz, b.qw[q], b.qx[q], b.qy[q], b.qz[q], b.vx[q], b.vy[q], b.vz[q], wx, wy, wz);
+      const double su = sx * (rx - px) + sy * (ry - py) + sz * (rz - pz);
+      const double av = (ax * b.vx[q] + ay * b.vy[q] + az * b.vz[q]) * inv_r0 * inv_r0;
+      b.du[q] = -(su + cpf * rlen * rlen) * av - (sx * wx + sy * wy + sz * wz);
+    }
   }
 }
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_forces_avx512(int m, const RowConst& c, Chunk& b) {
-  chunk_forces_body(m, c, b);
+  chunk_forces_body<false>(m, c, b);
 }
-__attribute__((target("avx2,fma"))) void chunk_forces_avx2(int m, const RowConst& c, Chunk& b) { chunk_forces_body(m, c, b); }
-void chunk_forces_base(int m, const RowConst& c, Chunk& b) { chunk_forces_body(m, c, b); }
+__attribute__((target("avx2,fma"))) void chunk_forces_avx2(int m, const RowConst& c, Chunk& b) { chunk_forces_body<false>(m, c, b); }
+void chunk_forces_base(int m, const RowConst& c, Chunk& b) { chunk_forces_body<false>(m, c, b); }
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_forces_grown_avx512(int m, const RowConst& c, Chunk& b) {
+  chunk_forces_body<true>(m, c, b);
+}
+__attribute__((target("avx2,fma"))) void chunk_forces_grown_avx2(int m, const RowConst& c, Chunk& b) { chunk_forces_body<true>(m, c, b); }
+void chunk_forces_grown_base(int m, const RowConst& c, Chunk& b) { chunk_forces_body<true>(m, c, b); }
 
 // The volumetric strain's pair term w0 (|r| - |r0|) / |r0| over a chunk (r in rx.., r0 in ax..,
 // the result in fx).
+template <bool Grown>
 __attribute__((always_inline)) inline void chunk_strain_body(int m, const RowConst& c, Chunk& b) {
   for (int q = 0; q < m; ++q) {
     const double ax = b.ax[q], ay = b.ay[q], az = b.az[q], rx = b.rx[q], ry = b.ry[q], rz = b.rz[q];
     const double r0 = std::sqrt(ax * ax + ay * ay + az * az), inv_r0 = 1.0 / r0;
     const double r = std::sqrt(rx * rx + ry * ry + rz * rz);
-    b.fx[q] = std::max(0.0, c.re * inv_r0 - 1) * (r * inv_r0 - 1);
+    if constexpr (Grown)
+      b.fx[q] = std::max(0.0, c.re * inv_r0 - 1) * (r / std::sqrt(b.gx[q] * b.gx[q] + b.gy[q] * b.gy[q] + b.gz[q] * b.gz[q]) - 1);
+    else b.fx[q] = std::max(0.0, c.re * inv_r0 - 1) * (r * inv_r0 - 1);
   }
 }
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_strain_avx512(int m, const RowConst& c, Chunk& b) {
-  chunk_strain_body(m, c, b);
+  chunk_strain_body<false>(m, c, b);
 }
-__attribute__((target("avx2,fma"))) void chunk_strain_avx2(int m, const RowConst& c, Chunk& b) { chunk_strain_body(m, c, b); }
-void chunk_strain_base(int m, const RowConst& c, Chunk& b) { chunk_strain_body(m, c, b); }
+__attribute__((target("avx2,fma"))) void chunk_strain_avx2(int m, const RowConst& c, Chunk& b) { chunk_strain_body<false>(m, c, b); }
+void chunk_strain_base(int m, const RowConst& c, Chunk& b) { chunk_strain_body<false>(m, c, b); }
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2,fma"))) void chunk_strain_grown_avx512(int m, const RowConst& c, Chunk& b) {
+  chunk_strain_body<true>(m, c, b);
+}
+__attribute__((target("avx2,fma"))) void chunk_strain_grown_avx2(int m, const RowConst& c, Chunk& b) { chunk_strain_body<true>(m, c, b); }
+void chunk_strain_grown_base(int m, const RowConst& c, Chunk& b) { chunk_strain_body<true>(m, c, b); }
 
 using ChunkKernel = void (*)(int, const RowConst&, Chunk&);
 enum class Isa { base, avx2, avx512 };
@@ -143,6 +184,17 @@ ChunkKernel pick(ChunkKernel avx512, ChunkKernel avx2, ChunkKernel base) {
     case Isa::avx512: return avx512;
     case Isa::avx2: return avx2;
     default: return base;
+  }
+}
+// The grown reference vectors U_ij r0 and their rates (D_i + D_j) / 2 r0 of the upper pairs [q, q +
+// len) of row i, at profile value f (after gather_r, whose r0 they read).
+inline void gather_growth(const Model& m, std::size_t i, std::uint64_t q, int len, double f, Chunk& b) {
+  for (int l = 0; l < len; ++l) {
+    const double r0[3] = {b.ax[l], b.ay[l], b.az[l]};
+    double v[3];
+    m.growth.rate(i, m.pairs.index[q + std::uint64_t(l)], r0, v);
+    b.vx[l] = v[0], b.vy[l] = v[1], b.vz[l] = v[2];
+    b.gx[l] = r0[0] + f * v[0], b.gy[l] = r0[1] + f * v[1], b.gz[l] = r0[2] + f * v[2];
   }
 }
 // Gathers the upper pairs [q, q + len) of row i into b: r = x_j - x_i, r0 = X_j - X_i.
@@ -192,7 +244,10 @@ void MpsSong::volumetric_strain(const State& s) {
   const Model& m = *m_;
   // The pair term w0 (|r| - |r0|) / |r0| is symmetric: once per pair, to both ends.
   std::fill(eps_.begin(), eps_.end(), 0.0);
-  const ChunkKernel chunk_strain = pick(chunk_strain_avx512, chunk_strain_avx2, chunk_strain_base);
+  const bool grown = m.growth.on();
+  const double gf = grown ? m.growth.profile.factor(s.t) : 0.0;
+  const ChunkKernel chunk_strain = grown ? pick(chunk_strain_grown_avx512, chunk_strain_grown_avx2, chunk_strain_grown_base)
+                                         : pick(chunk_strain_avx512, chunk_strain_avx2, chunk_strain_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
     RowConst c{};
@@ -201,6 +256,7 @@ void MpsSong::volumetric_strain(const State& s) {
     for (auto q = q0; q < q1; q += kChunk) {
       const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
       gather_r(m, s, i, q, len, b);
+      if (grown) gather_growth(m, i, q, len, gf, b);
       chunk_strain(len, c, b);
       for (int l = 0; l < len; ++l) {
         ei += b.fx[l];
@@ -216,10 +272,14 @@ void MpsSong::volumetric_strain(const State& s) {
 void MpsSong::forces(const State& s, Forces& f) {
   const Model& m = *m_;
   volumetric_strain(s);
+  const bool grown = m.growth.on();
+  const double gf = grown ? m.growth.profile.factor(s.t) : 0.0;
   f.zero();
+  if (grown) dudf_.assign(m.n, 0.0);
   // Once per pair: (j, i) has r, r0 and u of opposite sign and the same qbar, k and pressure
   // factor, so f_j gets -f_ij, and T_j the same torque as T_i.
-  const ChunkKernel chunk_forces = pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
+  const ChunkKernel chunk_forces = grown ? pick(chunk_forces_grown_avx512, chunk_forces_grown_avx2, chunk_forces_grown_base)
+                                         : pick(chunk_forces_avx512, chunk_forces_avx2, chunk_forces_base);
   pairs_.run_rows([&](std::size_t i, std::uint64_t q0, std::uint64_t q1) {
     Chunk b;
     const RowConst c{s.qw[i],   s.qx[i],       s.qy[i],  s.qz[i], m.mu_of(i), m.volume[i], -m.volume[i] * m.lam_of(i) * eps_[i],
@@ -228,6 +288,7 @@ void MpsSong::forces(const State& s, Forces& f) {
     for (auto q = q0; q < q1; q += kChunk) {
       const int len = int(std::min<std::uint64_t>(kChunk, q1 - q));
       gather_r(m, s, i, q, len, b);
+      if (grown) gather_growth(m, i, q, len, gf, b);
       for (int l = 0; l < len; ++l) {
         const std::size_t j = m.pairs.index[q + std::uint64_t(l)];
         b.qw[l] = s.qw[j];
@@ -240,6 +301,8 @@ void MpsSong::forces(const State& s, Forces& f) {
         b.vp[l] = -m.volume[j] * mc.lam * eps_[j];
       }
       chunk_forces(len, c, b);
+      if (grown)
+        for (int l = 0; l < len; ++l) dudf_[i] += b.du[l];
       // (j, i) has the opposite force and the same torque.
       for (int l = 0; l < len; ++l) {
         const std::size_t j = m.pairs.index[q + std::uint64_t(l)];
@@ -264,16 +327,19 @@ void MpsSong::forces(const State& s, Forces& f) {
     f.ty[i] += fi[4];
     f.tz[i] += fi[5];
   });
+  growth_dudf_ = grown ? sum_over_particles(m.n, [&](std::size_t i) { return dudf_[i]; }) : 0.0;
 }
 
 double MpsSong::strain_energy(const State& s) {
   const Model& m = *m_;
   volumetric_strain(s);
+  const bool grown = m.growth.on();
+  const double gf = grown ? m.growth.profile.factor(s.t) : 0.0;
   return sum_over_particles(m.n, [&](std::size_t i) {
     double e = 0.5 * m.volume[i] * m.lam_of(i) * eps_[i] * eps_[i];
     for (auto q = m.pairs.start[i]; q < m.pairs.start[i + 1]; ++q) {
       Pair p;
-      pair_kinematics(m, s, i, m.pairs.index[q], p);
+      pair_kinematics(m, s, i, m.pairs.index[q], p, grown, gf);
       const double k = pair_stiffness(m, i, m.pairs.index[q], p);
       e += 0.5 * k * (p.u[0] * p.u[0] + p.u[1] * p.u[1] + p.u[2] * p.u[2]);
     }
@@ -284,6 +350,8 @@ double MpsSong::strain_energy(const State& s) {
 void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::vector<double>& von_mises) {
   const Model& m = *m_;
   volumetric_strain(s);
+  const bool grown = m.growth.on();
+  const double gf = grown ? m.growth.profile.factor(s.t) : 0.0;
   pressure.resize(m.n);
   von_mises.resize(m.n);
   // Strain tensor eps_i = sym[(d/n0) sum_j w0 u_ij (x) r0_ij / |r0_ij|^2] (solver.md 1.3 item 4),
@@ -294,7 +362,7 @@ void MpsSong::stress_fields(const State& s, std::vector<double>& pressure, std::
     for (auto q = q0; q < q1; ++q) {
       const std::size_t j = m.pairs.index[q];
       Pair p;
-      pair_kinematics(m, s, i, j, p);
+      pair_kinematics(m, s, i, j, p, grown, gf);
       const double c = (kD / m.n0) * p.w0 * p.inv_r0 * p.inv_r0;
       const double t[6] = {c * p.u[0] * p.r0[0],
                            c * p.u[1] * p.r0[1],

@@ -43,12 +43,15 @@ class MpsSong : public Formulation {
   // max(sqrt(24) c_s, 1.05 c_p) / dl: the particle-rotation branch or the volumetric branch
   // (solver.md 3.5; 1.333 c_p/dl at nu = 0.46), for the stiffest material present.
   double omega_max(const Model& m) const override;
+  double growth_dudf() const override { return growth_dudf_; }
 
  private:
   void volumetric_strain(const State& s);
   const Model* m_ = nullptr;
-  std::vector<double> eps_;  // volumetric strain per particle
-  PairLoop pairs_;           // the force and strain loops, once per pair, a row at a time
+  std::vector<double> eps_;   // volumetric strain per particle
+  std::vector<double> dudf_;  // growth: dU/df of each particle's upper pairs at the last forces()
+  double growth_dudf_ = 0;
+  PairLoop pairs_;  // the force and strain loops, once per pair, a row at a time
 };
 
 }  // namespace lungmps::solver

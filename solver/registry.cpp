@@ -3,6 +3,7 @@
 
 #include "particles/error.hpp"
 #include "solver/constraints/constraints.hpp"
+#include "solver/growth/growth.hpp"
 #include "solver/initial/initial.hpp"
 #include "solver/integrators/integrator.hpp"
 #include "solver/integrators/integrators.hpp"
@@ -77,6 +78,11 @@ const std::vector<InitialEntry>& initial_conditions() {
   return t;
 }
 
+const std::vector<GrowthEntry>& growths() {
+  static const std::vector<GrowthEntry> t = {isotropic_growth_entry(), aligned_growth_entry()};
+  return t;
+}
+
 const std::vector<std::string>& stress_model_names() {
   static const std::vector<std::string> v = {"linear", "svk", "neo_hookean"};
   return v;
@@ -110,6 +116,7 @@ std::string parts_table() {
   rows("load", loads());
   rows("constraint", constraints());
   rows("initial", initial_conditions());
+  rows("growth", growths());
   return s;
 }
 

@@ -1,5 +1,5 @@
 #pragma once
-// The one registry: every formulation, integrator, load, constraint and initial condition a scene
+// The one registry: every formulation, integrator, load, constraint, initial condition and growth a scene
 // may name is an entry
 // {name, summary, the reader of its own keys, its factory}, listed once in registry.cpp. The scene
 // reader looks names up here (an unknown name fails and lists the known ones), and
@@ -39,12 +39,17 @@ struct ConstraintEntry {
   std::string name, summary;
   std::unique_ptr<ConstraintSpec> (*read)(ConfigReader& r, const SceneReadContext& ctx);
 };
+struct GrowthEntry {
+  std::string name, summary;
+  std::unique_ptr<GrowthSpec> (*read)(ConfigReader& r, const SceneReadContext& ctx);
+};
 
 const std::vector<FormulationEntry>& formulations();
 const std::vector<IntegratorEntry>& integrators();
 const std::vector<LoadEntry>& loads();
 const std::vector<ConstraintEntry>& constraints();
 const std::vector<InitialEntry>& initial_conditions();
+const std::vector<GrowthEntry>& growths();
 const std::vector<std::string>& stress_model_names();  // linear, svk, neo_hookean
 
 // The entry named `name` in `table`; else UsageError "<what> '<name>' is not known (known: ...)".

@@ -214,6 +214,7 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
              [&](ConfigReader& l, LoadSpec& ld) { ld.profile = read_profile(l, sc.end_time_s, base_dir); });
   read_parts(r, "constraints", constraints(), "constraint", ctx, sc.constraints);
   read_parts(r, "initial", initial_conditions(), "initial condition", ctx, sc.initial);
+  read_parts(r, "growth", growths(), "growth", ctx, sc.growth);
   {
     auto o = r.child("output");
     sc.frame_interval_s = o.number("frame_interval_s", std::min(0.05, sc.end_time_s), Range::positive(), "time between frames");

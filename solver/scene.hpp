@@ -16,6 +16,7 @@
 //   "constraints": [{"type": "rib_cage", "lr_mm": 2, "ap_mm": 4}, {"type": "fixed", "labels": [3]},
 //                   {"type": "prescribed_displacement", "surface_only": true, "profile": "smoothstep", "ramp_s": 0.9}],
 //   "initial": [{"type": "velocity", "velocity_m_s": [0, 0, 1e-3], "labels": [1]}],
+//   "growth": [{"type": "isotropic", "labels": [1, 2], "volume_ratio": 0, "profile": "smoothstep", "ramp_s": 0.9}],
 //   "output": {"frame_interval_s": 0.05, "marker_interval_s": 0.01, "checkpoint_every_steps": 0},
 //   "stability": {"max_stretch": 3, "min_stretch": 0.2}
 // }
@@ -85,6 +86,15 @@ struct ConstraintSpec {
   virtual double compression_floor() const { return 0; }
 };
 
+// A growth (growth/*.cpp): sets the model's stress-free stretch per particle (Model::growth).
+struct GrowthSpec {
+  std::string type;
+  Region region;
+  Profile profile;
+  virtual ~GrowthSpec() = default;
+  virtual void build(BuildContext& ctx) const = 0;
+};
+
 // An initial condition (initial/*.cpp): set on the state at rest before the first step.
 struct InitialSpec {
   std::string type;
@@ -129,6 +139,18 @@ struct TargetSurfaces {
   std::vector<Volume<float>> sdf_mm;
   std::vector<Volume<float>> start_sdf_mm;
   std::vector<std::vector<Volume<float>>> via_sdf_mm;
+  // Optional (with start_sdf_mm, one per label in the labels' order): each label's global map from
+  // the start to the end state, y = A (x - centre) + centre + t (mm; lungmps-align). target_surface's
+  // morph "affine" carries the start surface along it (the map at profile s: A_s = I + s (A - I), t_s =
+  // s t) and growth "isotropic" with volume_ratio "alignment" inflates each label by its det A.
+  struct Affine {
+    Mat3d A{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    Vec3d t{0, 0, 0}, centre{0, 0, 0};
+    double det() const {
+      return A[0] * (A[4] * A[8] - A[5] * A[7]) - A[1] * (A[3] * A[8] - A[5] * A[6]) + A[2] * (A[3] * A[7] - A[4] * A[6]);
+    }
+  };
+  std::vector<Affine> alignment;
   // Optional: distance (mm) to the airways; particles closer than `clearance_mm` at the start are
   // not pulled (the hila are tethered by the bronchi, not by the pleura).
   Volume<float> airway_distance_mm;
@@ -161,6 +183,7 @@ struct SceneConfig {
   std::vector<std::shared_ptr<const LoadSpec>> loads;
   std::vector<std::shared_ptr<const ConstraintSpec>> constraints;
   std::vector<std::shared_ptr<const InitialSpec>> initial;
+  std::vector<std::shared_ptr<const GrowthSpec>> growth;
   double frame_interval_s = 0.05;
   double marker_interval_s = 0.01;
   long checkpoint_every_steps = 0;  // 0: at each frame

@@ -178,6 +178,10 @@ void Simulation::build_parts(const ParticleSet& ps, const TargetSurfaces* target
   }
   for (std::size_t i = 0; i < model_.n; ++i)
     if (model_.fixed_mask[i] != 7) free_.push_back(std::uint32_t(i));
+  for (std::size_t g = 0; g < scene_.growth.size(); ++g) {
+    auto ctx = context("growth[" + std::to_string(g) + "] (" + scene_.growth[g]->type + ")");
+    scene_.growth[g]->build(ctx);
+  }
   for (std::size_t l = 0; l < scene_.loads.size(); ++l) {
     auto ctx = context("loads[" + std::to_string(l) + "] (" + scene_.loads[l]->type + ")");
     loads_.push_back(scene_.loads[l]->build(ctx));
@@ -203,6 +207,13 @@ double Simulation::external_power(const State& s, double t) const {
 
 void Simulation::internal_forces(const State& s, Forces& f) {
   form_->forces(s, f);
+  if (model_.growth.on() && &s == &state_) {
+    // The growth's power at the simulation's own state: f'(t) dU/df (a stage state of rk4 is not one).
+    const double p = model_.growth.profile.rate(s.t, 1e-6 * std::max(1.0, scene_.end_time_s)) * form_->growth_dudf();
+    if (growth_t_ >= 0 && s.t > growth_t_) growth_work_ += 0.5 * (growth_p_ + p) * (s.t - growth_t_);
+    growth_t_ = s.t;
+    growth_p_ = p;
+  }
   for (const auto& c : constraints_) c->transfer_forces(f);
 }
 
@@ -304,6 +315,7 @@ Energies Simulation::energies() {
   e.strain = form_->strain_energy(s);
   e.external_work = work_;
   e.constraint_work = constraint_work_;
+  e.growth_work = growth_work_;
   e.dissipated = dissipated_;
   return e;
 }

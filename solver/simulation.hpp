@@ -24,6 +24,7 @@ namespace lungmps::solver {
 struct Energies {
   double kinetic = 0, strain = 0, external_work = 0, dissipated = 0;
   double constraint_work = 0;  // work of the rib-cage projection (position corrections)
+  double growth_work = 0;      // work of the growth: the integral of dU/dt at fixed positions (Model::growth)
 };
 
 class Archive;
@@ -133,6 +134,9 @@ class Simulation {
   Forces f_, f2_;
   TimeStepInfo dt_;
   double work_ = 0, dissipated_ = 0, last_visc_power_ = 0, constraint_work_ = 0;
+  // The growth's work, booked by the trapezoid between the forces of consecutive steps' own states
+  // (its power f'(t) dU/df at the last of them, at growth_t_).
+  double growth_work_ = 0, growth_t_ = -1, growth_p_ = 0;
   double last_power_ = 0, last_power_t_ = -1;  // external power at the end of the last step, and its time
   bool power_valid_ = false;                   // ... for the current state (false after load() or a new scale)
   double load_scale_ = 1;

@@ -26,7 +26,7 @@ void Simulation::check_state(bool pairs) {
   for_each_pair(m.pairs, [&](std::size_t i, std::size_t j, std::uint64_t) {
     const double rx = s.x[j] - s.x[i], ry = s.y[j] - s.y[i], rz = s.z[j] - s.z[i];
     const double ax = m.X[j] - m.X[i], ay = m.Y[j] - m.Y[i], az = m.Z[j] - m.Z[i];
-    const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az));
+    const double ratio = std::sqrt((rx * rx + ry * ry + rz * rz) / (ax * ax + ay * ay + az * az)) / m.pair_growth(i, j, s.t);
     if (ratio < ex.min_ratio) {
       ex.min_ratio = ratio;
       ex.min_i = i;

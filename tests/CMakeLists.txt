@@ -66,7 +66,7 @@ lungmps_test(unit_compare_tests LABEL unit
   SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
   LIBS lungmps_compare lungmps_sim_summary)
 lungmps_test(unit_segmentation_tests LABEL unit
-  SOURCES unit/morphology_test.cpp
+  SOURCES unit/morphology_test.cpp unit/align_test.cpp
   LIBS lungmps_segmentation)
 lungmps_test(validation_segmentation_tests LABEL validation
   SOURCES validation/segment_phantom_test.cpp validation/sample_ct_test.cpp
@@ -85,12 +85,15 @@ lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
   SOURCES validation/solver_validation_test.cpp
   LIBS lungmps_verification)
 lungmps_test(unit_scene_tests LABEL unit
-  SOURCES unit/scene_test.cpp unit/registry_test.cpp unit/kernels_test.cpp
+  SOURCES unit/scene_test.cpp unit/registry_test.cpp unit/kernels_test.cpp unit/growth_test.cpp
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp
   LIBS lungmps_particles_io lungmps_segmentation
   FIXTURE "SimulateStage.WarnsOfAnUnbalancedLoadOnAFreeBody:SimulateStage.Calibrate*" sample_ct_10mm)
+lungmps_test(pipeline_aligned_tests LABEL pipeline TIMEOUT 900
+  SOURCES pipeline/aligned_drive_test.cpp
+  LIBS lungmps_segmentation lungmps_pipeline)
 lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/bad_input_corpus_test.cpp
   LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)

@@ -56,6 +56,10 @@ int main(int argc, char** argv) {
                            1, 1, 1000000),
       {"start-ct", "FILE|DIR",
        "the start CT: written deformed onto the end grid (deformed_start_ct.nii.gz, by the pull-back field; needs --start-labels)", false},
+      StageOption::flag("allow-drift",
+                        "keep the result of a run that drifted against its targets (a lung's centroid off its end labels' by more than "
+                        "3 mm + 25 % of their shift, or the landmark error above no motion's), with a warning; without it such a run "
+                        "exits 3 and writes nothing"),
       {"end-ct", "FILE|DIR",
        "the end CT: the deformed start CT against it inside the end lungs (NCC, mean |HU difference|, before and after)", false}};
   def.run = [&](StageContext& ctx) {
@@ -222,12 +226,36 @@ int main(int argc, char** argv) {
       nlohmann::json w = nlohmann::json::object(), mem = nlohmann::json::object();
       for (const auto& [name, sj] : upstream_stage_summaries(fs::path(simdir) / "simulate.json", ctx.log)) {
         w[name] = sj.value("wall_time_s", 0.0);
+        // The global maps the drive started from (lungmps-align): their parts and their own landmark error.
+        if (name == "align" && sj.contains("results")) {
+          rep["alignment"] = sj["results"];
+          const auto& al = sj["results"];
+          if (al.contains("landmarks") && rep.contains("landmarks") && al["landmarks"].contains("affine_mm_mean"))
+            ctx.log.info("landmarks: the global maps alone " + mm(al["landmarks"]["affine_mm_mean"].get<double>()) +
+                         " mm (lungmps-align), the simulation " + mm(rep["landmarks"]["error_mm"]["mean"].get<double>()) + " mm");
+        }
         if (sj.contains("peak_resident_mb")) mem[name] = sj["peak_resident_mb"];
       }
       rep["stage_wall_time_s"] = w;
       rep["stage_peak_resident_mb"] = mem;
     }
     for (const auto& p : plots) ctx.add_output(p);
+    // A run that drifted against its targets is a failure, not a result: nothing of it is kept
+    // (--allow-drift keeps it, with the findings in the report and the log).
+    const auto drift = drift_findings(rep);
+    if (!drift.empty()) {
+      std::string line;
+      for (const auto& d : drift) line += (line.empty() ? "" : "; ") + d;
+      if (!ctx.has("allow-drift")) {
+        for (const auto& o : ctx.outputs) {
+          std::error_code ec;
+          fs::remove_all(ctx.output(o.get<std::string>()), ec);
+        }
+        throw NumericalError("the run drifted against its targets: " + line + " (--allow-drift keeps the result for diagnosis)");
+      }
+      ctx.log.warn("the run drifted against its targets: " + line + " (kept: --allow-drift)");
+      rep["drift"] = drift;
+    }
     write_json_atomic(ctx.output("report.json"), rep);
     ctx.add_output("report.json");
     ctx.results = rep;

@@ -29,9 +29,9 @@ int main(int argc, char** argv) {
     spec.spacing_mm = {sp[0], sp[1], sp[2]};
     spec.noise_hu = r.number("noise_hu", spec.noise_hu, Range::closed(0, 200), "Gaussian noise SD");
     spec.seed = std::uint64_t(r.integer("seed", long(spec.seed), 0, 1L << 40, "noise seed"));
-    spec.diaphragm_descent_mm = r.number("diaphragm_descent_mm", spec.diaphragm_descent_mm, Range::closed(0, 60));
-    spec.ap_expansion_mm = r.number("ap_expansion_mm", spec.ap_expansion_mm, Range::closed(0, 20));
-    spec.lr_expansion_mm = r.number("lr_expansion_mm", spec.lr_expansion_mm, Range::closed(0, 20));
+    spec.diaphragm_descent_mm = r.number("diaphragm_descent_mm", spec.diaphragm_descent_mm, Range::closed(0, 80));
+    spec.ap_expansion_mm = r.number("ap_expansion_mm", spec.ap_expansion_mm, Range::closed(0, 40));
+    spec.lr_expansion_mm = r.number("lr_expansion_mm", spec.lr_expansion_mm, Range::closed(0, 40));
     spec.supersample = int(r.integer("supersample", spec.supersample, 1, 4, "CT samples per voxel and axis"));
     spec.landmark_step_mm = r.number("landmark_step_mm", spec.landmark_step_mm, Range::closed(3, 100));
     spec.anatomy_scale =
@@ -42,6 +42,12 @@ int main(int argc, char** argv) {
     spec.tumor_radius_mm = r.number("tumor_radius_mm", spec.tumor_radius_mm, Range::closed(3, 30));
     spec.ap_hysteresis = r.number("ap_hysteresis", spec.ap_hysteresis, Range::closed(0, 1),
                                   "--phases: AP leads SI on the way in and lags on the way out by this fraction");
+    auto ts = r.numbers("table_shift_mm", {0, 0, 0}, 3, Range::closed(-100, 100),
+                        "the inhale state's whole anatomy shifted by this (a breath-hold pair with the patient moved on the table)");
+    spec.table_shift_mm = {ts[0], ts[1], ts[2]};
+    auto fz = r.numbers("fov_z_mm", {-165, 150}, 2, Range::closed(-400, 400), "the field of view's SI extent (low, high)");
+    if (!(fz[1] - fz[0] >= 100)) r.fail("fov_z_mm", "must span 100 mm or more, low first");
+    spec.fov_z_mm = {fz[0], fz[1]};
   };
   def.options = {StageOption::integer("seed", "N",
                                       "another patient from seed N: anatomy_scale, tumor_centre_mm, tumor_radius_mm and seed drawn from N "

@@ -3,12 +3,14 @@
 #include <optional>
 
 #include "particles/error.hpp"
+#include "particles/format.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/png.hpp"
 #include "pipeline/stage.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/rtstruct.hpp"
 #include "segmentation/metrics.hpp"
+#include "segmentation/lung_split.hpp"
 #include "segmentation/segment_lungs.hpp"
 
 using namespace lungmps;
@@ -46,13 +48,23 @@ int main(int argc, char** argv) {
       ctx.add_input("labels", lp);
       const auto sp = seg::split_lung_label(seg::read_labels(lp), lp);
       if (sp.split)
-        ctx.log.info(lp + ": both lungs were label 1; split by their bodies into the right lung (1, " + std::to_string(sp.right_ml) +
-                     " ml) and the left lung (2, " + std::to_string(sp.left_ml) + " ml)");
+        ctx.log.info(lp + ": both lungs were label 1; split " +
+                     (sp.joined ? "at their contact (they touch; parted by eroding " + format_number(sp.erosion_mm) + " mm)"
+                                : std::string("by their bodies")) +
+                     " into the right lung (1, " + format_number(sp.right_ml, 5) + " ml) and the left lung (2, " +
+                     format_number(sp.left_ml, 5) + " ml)");
+      if (sp.one_body)
+        ctx.log.warn(lp + ": label 1 is one body (" + format_number(sp.right_ml, 5) +
+                     " ml) that no erosion up to 30 mm parts into two lungs side by side: kept as one label (a mask of one lung)");
       for (const char* f : {"labels.nii.gz", "labels.mha"}) {
         write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sp.labels); });
         ctx.add_output(f);
       }
-      ctx.results = {{"labels", seg::label_report(sp.labels)}, {"lungs_split", sp.split}};
+      ctx.results = {{"labels", seg::label_report(sp.labels)},
+                     {"lungs_split", sp.split},
+                     {"lungs_touched", sp.joined},
+                     {"split_erosion_mm", sp.joined ? nlohmann::json(sp.erosion_mm) : nlohmann::json(nullptr)},
+                     {"one_body", sp.one_body}};
       return;
     }
     const std::string ct_path = ctx.arg("ct");

@@ -8,9 +8,14 @@
 #include <fstream>
 #include <iostream>
 
+#include <algorithm>
+
 #include "particles/error.hpp"
+#include "particles/format.hpp"
+#include "particles/labels.hpp"
 #include "particles/units.hpp"
 #include "particles/vtu_io.hpp"
+#include "pipeline/alignment.hpp"
 #include "pipeline/atomic_file.hpp"
 #include "pipeline/calibration.hpp"
 #include "pipeline/csv.hpp"
@@ -70,6 +75,10 @@ int main(int argc, char** argv) {
        "displacement field (vector image, mm, LPS, on any grid; lungmps-register's displacement.mha) for prescribed_displacement "
        "constraints",
        false},
+      {"alignment", "FILE",
+       "each label's global map from start to end (lungmps-align's alignment.json), for target_surface's morph \"affine\" and "
+       "growth's volume_ratio \"alignment\": the physics then carries only the residual",
+       false},
       {"calibrate-to", "FILE", "end-state label map: scale every load by one factor so that each lung's SI extent matches it", false},
       StageOption::choice("pair-kernels", "ISA",
                           "build of mps_song's SIMD pair kernels: auto (the widest this CPU runs), avx512, avx2, base", "auto",
@@ -110,10 +119,33 @@ int main(int argc, char** argv) {
       }
       if (ctx.has("start-labels")) {
         ctx.add_input("start_labels", ctx.arg("start-labels"));
-        maps.start = seg::resample_nearest(seg::read_labels(ctx.arg("start-labels")), maps.end.grid);
+        maps.start = seg::read_labels(ctx.arg("start-labels"));
         maps.start_file = ctx.arg("start-labels");
       }
       targets = build_target_surfaces(ps, pulled_labels(scene), std::move(maps), [&](const std::string& m) { ctx.log.info(m); });
+    }
+    nlohmann::json alignment = nullptr;
+    if (ctx.has("alignment")) {
+      alignment = nlohmann::json::object();
+      if (targets.labels.empty()) throw UsageError("--alignment needs --target-labels (the maps carry the target surfaces)");
+      ctx.add_input("alignment", ctx.arg("alignment"));
+      const auto maps = read_alignment(ctx.arg("alignment"));
+      for (auto l : targets.labels) {
+        auto it = std::find_if(maps.begin(), maps.end(), [l](const LabelMap& m) { return m.label == l; });
+        if (it == maps.end())
+          throw InputError(ctx.arg("alignment") + ": has no map for label " + std::to_string(l) + ", which the target surfaces pull");
+        TargetSurfaces::Affine a;
+        a.A = it->map.A;
+        a.t = it->map.t;
+        a.centre = it->map.centre;
+        targets.alignment.push_back(a);
+        const auto pr = seg::decompose(it->map);
+        alignment[label_key(l)] = {
+            {"translation_mm", a.t}, {"rotation_deg", pr.rotation_deg}, {"stretches", pr.stretches}, {"volume_ratio", pr.volume_ratio}};
+        ctx.log.info("alignment: label " + std::to_string(l) + " translation (" + format_number(a.t[0]) + ", " + format_number(a.t[1]) +
+                     ", " + format_number(a.t[2]) + ") mm, rotation " + format_number(pr.rotation_deg) + " deg, volume x" +
+                     format_number(pr.volume_ratio, 4));
+      }
     }
     VectorVolume displacement;
     if (ctx.has("target-displacement")) {
@@ -213,6 +245,7 @@ int main(int argc, char** argv) {
                                          [&](const std::string& m) { ctx.log.warn(m); })
                                    : nlohmann::json(nullptr);
     results["calibration"] = calibration;
+    results["alignment"] = alignment;
     ctx.results = results;
     ctx.log.info(std::to_string(sim.state().step) + " steps, " + std::to_string(results["particle_steps_per_s"].get<double>() / 1e6) +
                  " M particle-steps/s, max displacement " + std::to_string(results["max_displacement_mm"].get<double>()) + " mm");

@@ -30,7 +30,7 @@ class CompressionLimit final : public Constraint {
   std::size_t count = 0;
   std::string type() const override { return "compression_limit"; }
   std::size_t particles() const override { return count; }
-  void apply(const Model& m, State& s, double, const Forces& f, double& work, double& lost) const override {
+  void apply(const Model& m, State& s, double t, const Forces& f, double& work, double& lost) const override {
     // The fixed components are known once every constraint is built: read them here.
     auto use = [&](std::size_t i) { return in[i] && m.fixed_mask[i] == 0; };
     const auto& nb = m.pairs;
@@ -48,7 +48,8 @@ class CompressionLimit final : public Constraint {
             const std::size_t j = nb.index[q];
             if (!use(j)) continue;
             const double dx = s.x[j] - s.x[i], dy = s.y[j] - s.y[i], dz = s.z[j] - s.z[i];
-            const double X = m.X[j] - m.X[i], Y = m.Y[j] - m.Y[i], Z = m.Z[j] - m.Z[i];
+            const double c = m.pair_growth(i, j, t);
+            const double X = c * (m.X[j] - m.X[i]), Y = c * (m.Y[j] - m.Y[i]), Z = c * (m.Z[j] - m.Z[i]);
             if (dx * dx + dy * dy + dz * dz < r2 * (X * X + Y * Y + Z * Z)) found[std::size_t(b)].push_back(q);
           }
         }
@@ -64,7 +65,8 @@ class CompressionLimit final : public Constraint {
         for (auto q : v) {
           while (nb.start[row + 1] <= q) ++row;
           const std::size_t i = row, j = nb.index[q];
-          const double X = m.X[j] - m.X[i], Y = m.Y[j] - m.Y[i], Z = m.Z[j] - m.Z[i];
+          const double cg = m.pair_growth(i, j, t);
+          const double X = cg * (m.X[j] - m.X[i]), Y = cg * (m.Y[j] - m.Y[i]), Z = cg * (m.Z[j] - m.Z[i]);
           const double want = ratio * std::sqrt(X * X + Y * Y + Z * Z);
           double ex = s.x[j] - s.x[i], ey = s.y[j] - s.y[i], ez = s.z[j] - s.z[i];
           const double len = std::sqrt(ex * ex + ey * ey + ez * ez);

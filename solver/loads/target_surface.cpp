@@ -29,15 +29,21 @@ inline bool target_direction_ok(const TargetSurfaceLoad& tl, std::size_t q, cons
 // The strain relief of each pulled particle in state st, from its own pairs (see TargetLoad::relief_on):
 // 1 while every pair is within [r_on, 1 / r_on] of its reference length, falling linearly to 0 at
 // the stability limits.
-void update_relief(const TargetSurfaceLoad& tl, const State& st) {
+void update_relief(const TargetSurfaceLoad& tl, const State& st, double t) {
   const double r_on = tl.relief_on, s_on = 1 / r_on;
+  const Model& m = *tl.model;
+  const bool grown = m.growth.on();
   for_each_particle(tl.idx.size(), [&](std::size_t q) {
     const auto i = tl.idx[q];
     double lo2 = 1e300, hi2 = 0;
     for (auto e = tl.nb_start[q]; e < tl.nb_start[q + 1]; ++e) {
       const auto j = tl.nb_index[e];
       const double rx = st.x[j] - st.x[i], ry = st.y[j] - st.y[i], rz = st.z[j] - st.z[i];
-      const double r2 = (rx * rx + ry * ry + rz * rz) * double(tl.nb_inv_r02[e]);
+      double r2 = (rx * rx + ry * ry + rz * rz) * double(tl.nb_inv_r02[e]);
+      if (grown) {
+        const double c = m.pair_growth(i, j, t);
+        r2 /= c * c;
+      }
       lo2 = std::min(lo2, r2);
       hi2 = std::max(hi2, r2);
     }
@@ -49,6 +55,24 @@ void update_relief(const TargetSurfaceLoad& tl, const State& st) {
     tl.relief[q] = std::clamp(a, 0.0, 1.0);
   });
 }
+// The pull of entry q from the field value d (mm) and gradient g at its position, the value it
+// should read (want, mm) and the stiffness k: saturated, capped and relieved (see TargetLoad).
+inline bool finish_pull(const TargetSurfaceLoad& tl, std::size_t q, double d, double want, double* g, double k, double* f,
+                        double* residual_mm) {
+  const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  if (!(gl > 0)) return false;
+  for (int a = 0; a < 3; ++a) g[a] /= gl;
+  if (!target_direction_ok(tl, q, g)) return false;
+  if (residual_mm) *residual_mm = std::fabs(d - want);
+  double gap = units::mm_to_si(d - want);
+  if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
+  double c = -k * gap * tl.area[q];
+  if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
+  if (tl.relief_on > 0) c *= tl.relief[q];  // (update_relief ran on this state)
+  for (int a = 0; a < 3; ++a) f[a] = c * g[a];
+  return true;
+}
+
 // The pull of target load entry q at stiffness k (N): f = -k (d - d*) |A| grad d / |grad d| (see
 // TargetLoad), s the load's profile at the time (morph: how far the target has moved; the caller
 // evaluates it once for all entries). False where it does not act.
@@ -59,10 +83,58 @@ inline bool target_pull(const TargetSurfaceLoad& tl, std::size_t q, const State&
   double g[3];
   double d = tl.sdf[q]->at(p, g);
   double want = -units::si_to_mm(tl.depth[q]);
+  if (!tl.open_at.empty() && tl.open_at[q].valid) {
+    // A face the scan cut (open): pulled to where its label's global map carries it, A_s (X - c) + c + s t.
+    const auto& M = *tl.affine[q];
+    const auto& X = tl.open_at[q].X;
+    double e[3], len2 = 0;
+    for (int a = 0; a < 3; ++a) {
+      double y = M.centre[std::size_t(a)] + s * M.t[std::size_t(a)];
+      for (int c = 0; c < 3; ++c)
+        y += ((a == c ? 1 - s : 0.0) + s * M.A[std::size_t(3 * a + c)]) * (X[std::size_t(c)] - M.centre[std::size_t(c)]);
+      e[a] = p[std::size_t(a)] - y;
+      len2 += e[a] * e[a];
+    }
+    const double len = std::sqrt(len2);
+    if (residual_mm) *residual_mm = len;
+    if (!(len > 1e-12)) {
+      f[0] = f[1] = f[2] = 0;
+      return true;
+    }
+    double gap = units::mm_to_si(len);
+    if (tl.max_pull_m > 0) gap = std::min(gap, tl.max_pull_m);
+    double c = -k * gap * tl.area[q];
+    if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
+    if (tl.relief_on > 0) c *= tl.relief[q];
+    for (int a = 0; a < 3; ++a) f[a] = c * e[a] / len;
+    return true;
+  }
   if (tl.morph) {
     double g0[3];
     double w = s;
     Vec3d y = p;
+    if (!tl.affine.empty()) {
+      // y = A_s^-1 (p - c - s t) + c, and the start field's gradient through it: A_s^-T g0.
+      const auto& M = *tl.affine[q];
+      double As[9];
+      for (int r = 0; r < 9; ++r) As[r] = (r % 4 == 0 ? 1 - s : 0.0) + s * M.A[std::size_t(r)];
+      const double inv[9] = {As[4] * As[8] - As[5] * As[7], As[2] * As[7] - As[1] * As[8], As[1] * As[5] - As[2] * As[4],
+                             As[5] * As[6] - As[3] * As[8], As[0] * As[8] - As[2] * As[6], As[2] * As[3] - As[0] * As[5],
+                             As[3] * As[7] - As[4] * As[6], As[1] * As[6] - As[0] * As[7], As[0] * As[4] - As[1] * As[3]};
+      const double det = As[0] * inv[0] + As[1] * inv[3] + As[2] * inv[6];
+      double r[3];
+      for (int a = 0; a < 3; ++a) r[a] = p[std::size_t(a)] - M.centre[std::size_t(a)] - s * M.t[std::size_t(a)];
+      for (int a = 0; a < 3; ++a)
+        y[std::size_t(a)] = M.centre[std::size_t(a)] + (inv[3 * a] * r[0] + inv[3 * a + 1] * r[1] + inv[3 * a + 2] * r[2]) / det;
+      const double d0 = tl.sdf0[q]->at(y, g0);
+      const double gt[3] = {(inv[0] * g0[0] + inv[3] * g0[1] + inv[6] * g0[2]) / det,
+                            (inv[1] * g0[0] + inv[4] * g0[1] + inv[7] * g0[2]) / det,
+                            (inv[2] * g0[0] + inv[5] * g0[1] + inv[8] * g0[2]) / det};
+      d = (1 - s) * d0 + s * d;
+      for (int a = 0; a < 3; ++a) g[a] = (1 - s) * gt[a] + s * g[a];
+      want = units::si_to_mm(tl.phi0[q]);
+      return finish_pull(tl, q, d, want, g, k, f, residual_mm);
+    }
     if (tl.path) {
       // y = psi_s(p): the start point that s u carries to p.
       for (int it = 0; it < 4; ++it) {
@@ -85,18 +157,7 @@ inline bool target_pull(const TargetSurfaceLoad& tl, std::size_t q, const State&
     for (int a = 0; a < 3; ++a) g[a] = (1 - w) * g0[a] + w * g[a];
     want = units::si_to_mm(tl.phi0[q]);
   }
-  const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-  if (!(gl > 0)) return false;
-  for (double& a : g) a /= gl;
-  if (!target_direction_ok(tl, q, g)) return false;
-  if (residual_mm) *residual_mm = std::fabs(d - want);
-  double gap = units::mm_to_si(d - want);
-  if (tl.max_pull_m > 0) gap = std::clamp(gap, -tl.max_pull_m, tl.max_pull_m);
-  double c = -k * gap * tl.area[q];
-  if (!tl.max_force_n.empty()) c = std::clamp(c, -tl.max_force_n[q], tl.max_force_n[q]);
-  if (tl.relief_on > 0) c *= tl.relief[q];  // (update_relief ran on this state)
-  for (int a = 0; a < 3; ++a) f[a] = c * g[a];
-  return true;
+  return finish_pull(tl, q, d, want, g, k, f, residual_mm);
 }
 
 std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
@@ -123,10 +184,16 @@ std::unique_ptr<LoadSpec> read(ConfigReader& l, const SceneReadContext&) {
                              "tear lags its target instead of stopping the run (0: off)");
   s->morph = l.text("morph", "blend",
                     "how the target moves from the start to the end surface: blend (the level sets of (1 - s) d_start + "
-                    "s d_end) or displacement (the start surface carried by s u of --target-displacement, a registration "
+                    "s d_end), displacement (the start surface carried by s u of --target-displacement, a registration "
                     "of the two label maps, handing over to the end surface as s^4: an edge that moves further than it is "
-                    "thick moves instead of thinning)");
-  if (s->morph != "blend" && s->morph != "displacement") l.fail("morph", "= \"" + s->morph + "\" is not one of: blend, displacement");
+                    "thick moves instead of thinning) or affine (the start surface carried by each label's global map of "
+                    "--alignment, lungmps-align's, blended into the end surface along the way: the pull carries only the "
+                    "residual the map leaves)");
+  s->open_faces = l.choice("open_faces", "free", {"free", "aligned"},
+                           "the faces the scan cut (surface 2, open): free (no pull) or aligned (morph affine: each pulled to where "
+                           "its label's global map carries it, the tissue beyond the cut moving as the map says)");
+  if (s->morph != "blend" && s->morph != "displacement" && s->morph != "affine")
+    l.fail("morph", "= \"" + s->morph + "\" is not one of: blend, displacement, affine");
   return s;
 }
 
@@ -159,7 +226,6 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
     // The box the pulled particles can reach: their start positions and the end surfaces of
     // their labels, grown by 20 mm; the fields are packed on it only (end fields first, then
     // the start fields, in label order).
-    const auto& g0 = T.sdf_mm.front().grid;
     double lo_mm[3] = {1e300, 1e300, 1e300}, hi_mm[3] = {-1e300, -1e300, -1e300};
     auto grow_box = [&](const Vec3d& p) {
       for (int a = 0; a < 3; ++a) {
@@ -178,32 +244,41 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
     for (const auto& f : T.sdf_mm) grow_inside(f);
     for (const auto& v : T.via_sdf_mm)
       for (const auto& f : v) grow_inside(f);
-    std::array<long, 3> blo{0, 0, 0}, bhi{long(g0.size[0]), long(g0.size[1]), long(g0.size[2])};
-    if (lo_mm[0] <= hi_mm[0]) {
+    // The box on each field's own grid (the start fields may lie on another than the end's).
+    auto index_box = [&](const ImageGrid& g, std::array<long, 3>& blo, std::array<long, 3>& bhi) {
+      blo = {0, 0, 0};
+      bhi = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
+      if (!(lo_mm[0] <= hi_mm[0])) return;
       double ilo[3] = {1e300, 1e300, 1e300}, ihi[3] = {-1e300, -1e300, -1e300};
       for (int c = 0; c < 8; ++c) {
         const Vec3d p{(c & 1 ? hi_mm[0] + 20 : lo_mm[0] - 20), (c & 2 ? hi_mm[1] + 20 : lo_mm[1] - 20),
                       (c & 4 ? hi_mm[2] + 20 : lo_mm[2] - 20)};
-        const auto idx = g0.to_index(p);
+        const auto idx = g.to_index(p);
         for (int a = 0; a < 3; ++a) {
           ilo[a] = std::min(ilo[a], idx[a]);
           ihi[a] = std::max(ihi[a], idx[a]);
         }
       }
       for (int a = 0; a < 3; ++a) {
-        blo[std::size_t(a)] = std::clamp(long(std::floor(ilo[a])), 0L, long(g0.size[std::size_t(a)]) - 1);
-        bhi[std::size_t(a)] = std::clamp(long(std::ceil(ihi[a])) + 1, blo[std::size_t(a)] + 1, long(g0.size[std::size_t(a)]));
+        blo[std::size_t(a)] = std::clamp(long(std::floor(ilo[a])), 0L, long(g.size[std::size_t(a)]) - 1);
+        bhi[std::size_t(a)] = std::clamp(long(std::ceil(ihi[a])) + 1, blo[std::size_t(a)] + 1, long(g.size[std::size_t(a)]));
       }
-    }
-    for (const auto& f : T.sdf_mm) ctx.packed->fields.emplace_back(f, blo, bhi);
+    };
+    auto pack = [&](const Volume<float>& f) {
+      std::array<long, 3> blo, bhi;
+      index_box(f.grid, blo, bhi);
+      ctx.packed->fields.emplace_back(f, blo, bhi);
+    };
+    for (const auto& f : T.sdf_mm) pack(f);
     if (has_start)
-      for (const auto& f : T.start_sdf_mm) ctx.packed->fields.emplace_back(f, blo, bhi);
+      for (const auto& f : T.start_sdf_mm) pack(f);
     for (const auto& v : T.via_sdf_mm)  // then the via targets, each in label order
-      for (const auto& f : v) ctx.packed->fields.emplace_back(f, blo, bhi);
+      for (const auto& f : v) pack(f);
   }
   PackedTargets& pk = *ctx.packed;
   auto tl = std::make_unique<TargetSurfaceLoad>();
   tl->packed = ctx.packed;
+  tl->model = &ctx.model;
   tl->n_via = T.via_sdf_mm.size();
   tl->profile = profile;
   tl->k_pa_per_m = units::per_mm_to_si(stiffness_pa_per_mm);
@@ -217,6 +292,14 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
       throw UsageError(ctx.where + " morph \"displacement\" carries one start -> end leg: give one target, not phases");
     if (pk.path.data.empty()) pk.path = *ctx.displacement_mm;
     tl->path = &pk.path;
+  }
+  if (open_faces == "aligned" && morph != "affine") throw UsageError(ctx.where + ": open_faces \"aligned\" needs morph \"affine\"");
+  if (morph == "affine") {
+    if (T.alignment.size() != T.labels.size())
+      throw UsageError(ctx.where + " morph \"affine\" needs each target label's global map: give --alignment (lungmps-align)");
+    if (!has_start) throw UsageError(ctx.where + " morph \"affine\" needs the start surfaces (--start-labels)");
+    if (!T.via_sdf_mm.empty()) throw UsageError(ctx.where + " morph \"affine\" carries one start -> end leg: give one target, not phases");
+    if (pk.alignment.empty()) pk.alignment = T.alignment;
   }
   const bool clear = T.clearance_mm > 0 && !T.airway_distance_mm.data.empty();
   if (support_exponent > 0 && !(max_pull_mm > 0))
@@ -240,7 +323,8 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
     });
   }
   for (std::size_t i = 0; i < n; ++i) {
-    if (!take[i] || ctx.ps.surface[i] == kOpenSurface) continue;
+    const bool open = ctx.ps.surface[i] == kOpenSurface;
+    if (!take[i] || (open && !(open_faces == "aligned" && morph == "affine"))) continue;
     const std::size_t k = T.index_of(ctx.ps.label[i]);
     if (k == T.labels.size()) continue;
     // A particle on the body's surface has the consistent area vector of a unit pressure. One
@@ -278,6 +362,11 @@ std::unique_ptr<Load> TargetSurfaceSpec::build(BuildContext& ctx) const {
       tl->phi0.push_back(units::mm_to_si(phi0_mm));
     }
     for (std::size_t v = 0; v < tl->n_via; ++v) tl->via.push_back(&pk.fields[(2 + v) * T.labels.size() + k]);
+    if (!pk.alignment.empty() && morph == "affine") tl->affine.push_back(&pk.alignment[k]);
+    if (open_faces == "aligned" && morph == "affine") {
+      tl->open_at.push_back({open, ctx.ps.position(i)});
+      if (open) ++tl->open;
+    }
     tl->nx.push_back(nrm[0]);
     tl->ny.push_back(nrm[1]);
     tl->nz.push_back(nrm[2]);
@@ -330,7 +419,7 @@ const TargetSurfaceLoad::PullCache& TargetSurfaceLoad::pulls(const State& s, dou
   c.f.assign(3 * idx.size(), 0.0);
   c.on.assign(idx.size(), 0);
   if (k != 0) {
-    if (relief_on > 0) update_relief(*this, s);
+    if (relief_on > 0) update_relief(*this, s, t);
     const double at = profile.factor(t);
     // Each entry is a different particle: the entries run side by side.
     for_each_particle(idx.size(), [&](std::size_t q) { c.on[q] = target_pull(*this, q, s, at, k, &c.f[3 * q]); });
@@ -370,7 +459,7 @@ void TargetSurfaceLoad::add_stiffness_rates(const Model& m, std::vector<double>&
 }
 
 void TargetSurfaceLoad::distances_to_go(const State& s, std::vector<double>& out) const {
-  if (relief_on > 0) update_relief(*this, s);
+  if (relief_on > 0) update_relief(*this, s, s.t);
   const double at = profile.factor(s.t);
   for (std::size_t q = 0; q < idx.size(); ++q) {
     double f[3], res = 0;

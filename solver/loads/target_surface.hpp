@@ -47,6 +47,7 @@ struct GradientField {
 struct PackedTargets {
   std::deque<GradientField> fields;
   VectorVolume path;
+  std::vector<TargetSurfaces::Affine> alignment;  // morph "affine": each label's map (a copy)
 };
 
 // The scene's keys (see the load's entry for each).
@@ -56,7 +57,8 @@ struct TargetSurfaceSpec final : LoadSpec {
   double max_pull_mm = 0;                    // the traction saturates beyond this (0: never)
   double support_exponent = 0;               // |pull| <= face pull x (n_i / n_face)^p (0: no cap)
   double relief_ratio = 0;                   // the pull fades as a pair nears the fold limits (0: off)
-  std::string morph = "blend";               // "blend" | "displacement"
+  std::string morph = "blend";               // "blend" | "displacement" | "affine"
+  std::string open_faces = "free";           // "free" | "aligned"
   std::unique_ptr<Load> build(BuildContext& ctx) const override;
 };
 
@@ -73,6 +75,7 @@ class TargetSurfaceLoad final : public Load {
   void distances_to_go(const State& s, std::vector<double>& out) const;
 
   std::shared_ptr<const PackedTargets> packed;  // keeps the fields below alive
+  const Model* model = nullptr;                 // the simulation's (the relief reads its growth)
   Profile profile;
   double k_pa_per_m = 0;
   std::vector<std::uint32_t> idx;
@@ -89,6 +92,19 @@ class TargetSurfaceLoad final : public Load {
   // X -> X + s u(X) (fixed-point iterations); the gradient is taken as (1 - s^4) grad d_start(psi_s)
   // + s^4 grad d_end (the field's own gradient left out). Null: the blend.
   const VectorVolume* path = nullptr;
+  // morph "affine": the start surface carried by each label's global map at the profile s (A_s = I
+  // + s (A - I), t_s = s t), d = (1 - s) d_start(A_s^-1 (x - c - t_s) + c) + s d_end(x), its gradient
+  // (1 - s) A_s^-T grad d_start + s grad d_end: the physics carries only what the map leaves. Per
+  // particle its label's map (null: none).
+  std::vector<const TargetSurfaces::Affine*> affine;
+  // open_faces "aligned": per entry whether it lies on a face the scan cut, and its start position
+  // (mm): such a particle is pulled to A_s (X - c) + c + s t (a point, not a surface).
+  struct OpenAt {
+    bool valid = false;
+    Vec3d X{0, 0, 0};
+  };
+  std::vector<OpenAt> open_at;
+  std::size_t open = 0;            // entries on an open face
   double max_pull_m = 0;           // saturation distance (0: none)
   std::vector<double> nx, ny, nz;  // reference outward normal of the particle
   std::size_t interface = 0;       // pulled particles inside the body, on their label's boundary

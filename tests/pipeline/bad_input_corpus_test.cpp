@@ -41,6 +41,7 @@ void spit(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::
 // The outputs that would tell a user or a Makefile that a stage finished.
 const std::map<std::string, std::vector<std::string>> kComplete = {{"segment", {"labels.nii.gz", "segment.json", "segment_overview.png"}},
                                                                    {"voxelize", {"particles.vtu", "voxelize.json"}},
+                                                                   {"align", {"alignment.json", "align.json"}},
                                                                    {"simulate", {"final.vtu", "simulate.json"}},
                                                                    {"compare", {"report.json", "compare.json", "landmark_errors.csv"}}};
 
@@ -260,6 +261,17 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
   spit(I("landmarks_ok.csv"), "p1,1,2,3,4,5,6\n");
   spit(I("landmarks_nan.csv"), "p1,1,2,3,nan,5,6\n");
   spit(I("trajectories_text.csv"), "time_s,marker,dx_mm,dy_mm,dz_mm\n0.1,M1,x,0,0\n");
+  spit(I("align_not.json"), R"({"labels": []})");
+  spit(I("align_flat.json"),
+       R"({"format": "lungmps-alignment", "version": 1, "labels": [{"label": 1, "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 0]],
+      "translation_mm": [0, 0, 0], "centre_mm": [0, 0, 0]}]})");
+  spit(I("align_null.json"),
+       R"({"format": "lungmps-alignment", "version": 1, "labels": [{"label": 1, "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+      "translation_mm": [0, null, 0], "centre_mm": [0, 0, 0]}]})");
+  spit(I("align_other.json"),
+       R"({"format": "lungmps-alignment", "version": 1, "labels": [{"label": 2, "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+      "translation_mm": [0, 0, 0], "centre_mm": [0, 0, 0]}]})");
+  spit(I("align_params_bad.json"), R"({"robust_mm": -1})");
   fs::create_directories(in / "sim_empty");
   // A real simulation of p.vtu, for the compare cases and a checkpoint to spoil.
   ASSERT_EQ(test::run((test::bin_dir() / "lungmps-simulate").string() + " --particles " + I("p.vtu") + " --scene " + I("scene_ok.json") +
@@ -379,6 +391,62 @@ TEST(BadInputCorpus, EveryStageRefusesWithOneLineAndNoCompleteOutput) {
        "--particles " + p + " --scene " + ok_scene + " --start-labels " + sample_lab,
        "start-labels",
        {1}},
+      {"simulate",
+       "alignment not an alignment file",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --alignment " +
+           I("align_not.json"),
+       "align_not.json",
+       {2}},
+      {"simulate",
+       "alignment that flattens the body (det 0)",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --alignment " +
+           I("align_flat.json"),
+       "align_flat.json",
+       {2}},
+      {"simulate",
+       "alignment with a null translation",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --alignment " +
+           I("align_null.json"),
+       "align_null.json",
+       {2}},
+      {"simulate",
+       "alignment without the pulled label",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --alignment " +
+           I("align_other.json"),
+       "align_other.json",
+       {2}},
+      {"simulate",
+       "alignment missing",
+       "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --alignment " +
+           I("nothere.json"),
+       "nothere.json",
+       {2}},
+      // align
+      {"align",
+       "missing start labels",
+       "--start-labels " + I("nothere.nii.gz") + " --end-labels " + I("all_label1.nii.gz"),
+       "nothere.nii.gz",
+       {2}},
+      {"align",
+       "truncated end labels",
+       "--start-labels " + I("all_label1.nii.gz") + " --end-labels " + I("truncated.nii"),
+       "truncated.nii",
+       {2}},
+      {"align",
+       "no label in common",
+       "--start-labels " + I("all_label1.nii.gz") + " --end-labels " + I("only_label9.nii.gz") + " --labels 1",
+       "share none",
+       {2}},
+      {"align",
+       "parameter out of range",
+       "--start-labels " + I("all_label1.nii.gz") + " --end-labels " + I("all_label1.nii.gz") + " --params " + I("align_params_bad.json"),
+       "robust_mm",
+       {1}},
+      {"align",
+       "landmarks malformed",
+       "--start-labels " + sample_lab + " --end-labels " + sample_lab + " --landmarks " + I("landmarks_text.csv"),
+       "landmarks_text.csv",
+       {2}},
       {"simulate",
        "start labels missing",
        "--particles " + p + " --scene " + I("scene_target.json") + " --target-labels " + I("all_label1.nii.gz") + " --start-labels " +

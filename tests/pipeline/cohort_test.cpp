@@ -137,6 +137,32 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   fs::remove_all(dir);
 }
 
+// A patient given as label maps only takes the aligned drive through Snakemake: its lungs split, its
+// global maps fitted, each in its own job (split, split_end, align), its error far below no motion.
+TEST(Cohort, LabelMapsTakeTheAlignedDriveThroughItsStages) {
+  ASSERT_EQ(test::run("command -v snakemake >/dev/null"), 0) << "snakemake is not installed (scripts/install-deps.sh installs it)";
+  const auto dir = test::scratch("cohort-labels");
+  const auto src = test::source_dir().string(), bindir = test::bin_dir().string();
+  ASSERT_EQ(test::run(bindir + "/lungmps-phantom --seed 5 --out " + (dir / "ph5").string() + " 2>/dev/null"), 0);
+  test::write_file(
+      dir / "cohort.csv",
+      "patient,labels,end_labels,landmarks,spacing\nph5,ph5/exhale_labels.nii.gz,ph5/inhale_labels.nii.gz,ph5/landmarks.csv,8\n");
+  const fs::path out = dir / "out";
+  const std::string make = "make --no-print-directory -C " + src + " cohort BUILD=" + fs::path(bindir).parent_path().string() +
+                           " JOBS=2 COHORT=" + (dir / "cohort.csv").string() + " COHORT_OUT=" + out.string();
+  ASSERT_EQ(test::run(make + " > " + (dir / "run.txt").string() + " 2>&1"), 0) << test::slurp(dir / "run.txt");
+  const std::string log = test::slurp(dir / "run.txt");
+  for (const char* rule : {"rule split:", "rule split_end:", "rule align:", "rule simulate:"})
+    EXPECT_NE(log.find(rule), std::string::npos) << rule;
+  const auto rows = read_cohort_csv(out / "cohort/cohort.csv");
+  ASSERT_EQ(rows.size(), 1u);
+  std::printf("ph5 from its label maps: landmark error %.3f mm (no motion %.3f)\n", cell(rows.at("ph5"), "landmark_error_mm"),
+              cell(rows.at("ph5"), "no_motion_mm"));
+  EXPECT_LT(cell(rows.at("ph5"), "landmark_error_mm"), 0.2 * cell(rows.at("ph5"), "no_motion_mm"));
+  EXPECT_TRUE(fs::exists(out / "ph5/align/alignment.json"));
+  fs::remove_all(dir);
+}
+
 // A cohort table with an unknown column, or a patient the workflow cannot run, is refused before
 // anything runs, naming the table and what is wrong.
 TEST(Cohort, BadTablesAreRefusedNamingTheColumnOrPatient) {

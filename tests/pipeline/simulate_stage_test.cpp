@@ -568,8 +568,8 @@ TEST(SimulateStage, Learn2RegCase12EachLungsTranslationFromItsTargets) {
   std::printf("learn2reg case 12, each lung's SI translation from its targets: TRE %.2f mm at 7 mm, right %.0f ml, left %.0f ml\n", tre,
               right, left);
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
-  // The issue's <= 7 mm: measured 6.89 mm (7.22 with the pull at 1000 Pa/mm before the nineteenth
-  // session; the plain drive at 7 mm then 8.12, now 7.31).
+  // Measured 6.86 mm (the start surface from the start map on its own grid; 6.89 when it was
+  // resampled onto the end map's grid; the plain surface drive at 7 mm 7.17).
   EXPECT_LE(tre, 7.0);
   fs::remove_all(out);
 }
@@ -589,8 +589,8 @@ TEST(SimulateStage, Learn2RegCase12SurfaceDriven) {
   const double tre = r["landmarks"]["error_mm"]["mean"], base = r["landmarks"]["no_motion_mm"]["mean"];
   std::printf("learn2reg case 12 surface-driven: TRE %.2f mm (no motion %.2f) over %d points\n", tre, base,
               r["landmarks"]["error_mm"]["n"].get<int>());
-  // Measured 7.31 mm with the pull at 3000 Pa/mm (8.08 mm at 1000, before the nineteenth session;
-  // docs/study.md); asserted near that level so that a regression shows.
+  // Measured 7.17 mm (7.31 while the start surface was resampled onto the end map's grid; docs/study.md);
+  // asserted near that level so that a regression shows.
   EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
   EXPECT_NEAR(base, 11.70, 0.05);
   EXPECT_LT(tre, 7.6);

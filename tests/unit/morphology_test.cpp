@@ -7,6 +7,7 @@
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
+#include "segmentation/lung_split.hpp"
 #include "segmentation/segment_lungs.hpp"
 
 using namespace lungmps;
@@ -153,7 +154,8 @@ TEST(FrameCheck, LeftRightWarnedAndTheSuperiorChoiceKept) {
 
 // Both lungs as one label split by their bodies: two boxes of label 1 (the larger x in LPS is the
 // patient's left) become 1 (right) and 2 (left), a small piece joins the nearer lung, a tumor
-// label is kept; a map with label 2 comes back as it was; one body is refused naming the map.
+// label is kept; a map with label 2 comes back as it was; one body that no erosion parts (a mask of
+// one lung) comes back as it was, said so.
 TEST(SplitLungLabel, TwoBodiesBecomeRightAndLeft) {
   ImageGrid g;
   g.size = {30, 8, 8};
@@ -177,9 +179,44 @@ TEST(SplitLungLabel, TwoBodiesBecomeRightAndLeft) {
   EXPECT_FALSE(again.split);
   EXPECT_EQ(again.labels.data, s.labels.data);
   LabelVolume one(g);
-  for (std::size_t i = 1; i < 27; ++i) one.at(i, 3, 3) = 1;
-  try {
-    split_lung_label(one, "one.nii.gz");
-    ADD_FAILURE();
-  } catch (const InputError& e) { EXPECT_NE(std::string(e.what()).find("one.nii.gz: label 1 is one body"), std::string::npos) << e.what(); }
+  for (std::size_t k = 1; k < 7; ++k)
+    for (std::size_t j = 1; j < 7; ++j)
+      for (std::size_t i = 1; i < 12; ++i) one.at(i, j, k) = 1;
+  const auto kept = split_lung_label(one, "one.nii.gz");
+  EXPECT_FALSE(kept.split);
+  EXPECT_TRUE(kept.one_body);
+  EXPECT_EQ(kept.labels.data, one.data);
+}
+
+// Two lungs that touch: two boxes of 10 x 16 x 16 voxels (1 mm) joined by a bridge 2 voxels thick
+// are one body; the split erodes it until the bridge parts (1 mm), grows the two cores back and
+// labels the one at smaller x right (1): each box its own lung voxel for voxel, the bridge shared
+// by the two at its middle.
+TEST(SplitLungLabel, TouchingLungsPartAtTheirContact) {
+  ImageGrid g;
+  g.size = {90, 20, 20};
+  LabelVolume v(g);
+  for (std::size_t k = 2; k < 18; ++k)
+    for (std::size_t j = 2; j < 18; ++j) {
+      for (std::size_t i = 2; i < 42; ++i) v.at(i, j, k) = 1;   // right: x 2..41
+      for (std::size_t i = 48; i < 88; ++i) v.at(i, j, k) = 1;  // left: x 48..87
+    }
+  for (std::size_t k = 9; k < 11; ++k)
+    for (std::size_t j = 2; j < 18; ++j)
+      for (std::size_t i = 42; i < 48; ++i) v.at(i, j, k) = 1;  // the junction, 2 voxels thick
+  const auto s = split_lung_label(v, "touch.nii.gz");
+  ASSERT_TRUE(s.split);
+  EXPECT_TRUE(s.joined);
+  EXPECT_GT(s.erosion_mm, 0.5);
+  EXPECT_LE(s.erosion_mm, 2.0);
+  std::size_t wrong = 0;
+  for (std::size_t k = 2; k < 18; ++k)
+    for (std::size_t j = 2; j < 18; ++j) {
+      for (std::size_t i = 2; i < 42; ++i) wrong += s.labels.at(i, j, k) != 1;
+      for (std::size_t i = 48; i < 88; ++i) wrong += s.labels.at(i, j, k) != 2;
+    }
+  EXPECT_EQ(wrong, 0u);
+  EXPECT_EQ(s.labels.at(43, 5, 9), 1);
+  EXPECT_EQ(s.labels.at(46, 5, 9), 2);
+  EXPECT_NEAR(s.right_ml + s.left_ml, double(2 * 40 * 16 * 16 + 6 * 16 * 2) * 1e-3, 1e-9);
 }

@@ -344,7 +344,8 @@ TEST(Registry, TheReadmeTableIsTheRegistrys) {
     EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "README.md lacks the registry's row (run lungmps-simulate --parts):\n" << row;
     ++n;
   }
-  EXPECT_EQ(n, 2 + int(formulations().size() + integrators().size() + loads().size() + constraints().size() + initial_conditions().size()));
+  EXPECT_EQ(n, 2 + int(formulations().size() + integrators().size() + loads().size() + constraints().size() + initial_conditions().size() +
+                       growths().size()));
 }
 
 // Initial conditions: a uniform velocity on a free block translates it rigidly (no internal force:

@@ -1,0 +1,189 @@
+// The aligned drive (the default with two label maps): lungmps-align's global maps, the target
+// carried along them, the lungs grown along their stretch; large breath-hold motion, a moved and
+// rotated copy of an end mask, Learn2Reg's README command, and a run that drifts against its targets.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "pipeline/csv.hpp"
+#include "segmentation/image_io.hpp"
+#include "test_env.hpp"
+
+using namespace lungmps;
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+json read_json(const fs::path& p) {
+  std::ifstream f(p);
+  return json::parse(f);
+}
+
+// make run with the given variables (the README's command), its output in OUT/make.txt.
+int make_run(const fs::path& out, const std::string& vars) {
+  return test::run("cd " + test::source_dir().string() + " && make --no-print-directory -f pipeline/workflow.mk run BIN=" +
+                   test::bin_dir().string() + " THREADS=2 " + vars + " OUT=" + out.string() + " >" + (out / "make.txt").string() + " 2>&1");
+}
+
+double landmark_error(const fs::path& out) { return read_json(out / "compare/report.json")["landmarks"]["error_mm"]["mean"]; }
+
+// A large breath-hold pair from the phantom (lungmps-phantom): the diaphragm 70 mm down, the
+// anterior wall 20 mm forward, the flanks 14 mm out (the lungs +66 / +69 % in volume), and the
+// whole patient moved (10, -20, 30) mm on the table; true points every 15 mm.
+fs::path big_phantom(const fs::path& dir) {
+  const auto params = dir / "phantom.json";
+  test::write_file(params,
+                   R"({"spacing_mm": [3, 3, 3], "diaphragm_descent_mm": 70, "ap_expansion_mm": 20, "lr_expansion_mm": 14,
+                       "table_shift_mm": [10, -20, 30], "fov_z_mm": [-250, 215], "landmark_step_mm": 15})");
+  const auto ph = dir / "phantom";
+  EXPECT_EQ(test::run((test::bin_dir() / "lungmps-phantom").string() + " --params " + params.string() + " --out " + ph.string() +
+                      " --log-level error"),
+            0);
+  return ph;
+}
+
+}  // namespace
+
+// Large motion with known truth: the phantom pair above (40.8 mm mean motion) through the default
+// command at 5 and 3.5 mm runs to its end with every pair well within its limits, the lungs' volume ratios
+// found by the alignment (1.66 / 1.69), and the landmark error within 11 % of the truth's motion
+// (measured 4.10 mm at 5 mm, 4.31 at 3.5: an elastic column's SI profile against the phantom's
+// smoothstep one). The surface drive without the alignment drifts on it (the lungs 27 mm short of
+// their targets' centroid): compare fails (exit 3), names the lung and keeps nothing; with
+// ALLOW_DRIFT=1 the result is kept with the finding in the report.
+TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
+  const auto out = test::scratch("aligned-big");
+  const auto ph = big_phantom(out);
+  const std::string vars = "LABELS=" + (ph / "exhale_labels.nii.gz").string() + " END_LABELS=" + (ph / "inhale_labels.nii.gz").string() +
+                           " LANDMARKS=" + (ph / "landmarks.csv").string();
+  const auto run = out / "aligned";
+  fs::create_directories(run);
+  double e5 = 0;
+  for (const std::string sp : {"5", "3.5"}) {  // the second re-runs voxelize and what follows only
+    ASSERT_EQ(make_run(run, vars + " SPACING=" + sp), 0) << test::slurp(run / "make.txt");
+    const auto r = read_json(run / "compare/report.json");
+    const double e = r["landmarks"]["error_mm"]["mean"], none = r["landmarks"]["no_motion_mm"]["mean"];
+    const auto sim = read_json(run / "simulate/simulate.json")["results"];
+    const auto al = read_json(run / "align/align.json")["results"]["labels"];
+    std::printf(
+        "large motion at %s mm: landmark error %.2f mm (no motion %.2f mm, %.1f %%); pair ratios %.3f..%.3f; volume x%.3f / x%.3f\n",
+        sp.c_str(), e, none, 100 * e / none, sim["pair_ratio_range"]["min"].get<double>(), sim["pair_ratio_range"]["max"].get<double>(),
+        al["right_lung"]["parts"]["volume_ratio"].get<double>(), al["left_lung"]["parts"]["volume_ratio"].get<double>());
+    EXPECT_GT(none, 40);
+    EXPECT_LT(e, 0.11 * none);
+    EXPECT_NEAR(al["right_lung"]["parts"]["volume_ratio"].get<double>(), 1.66, 0.05);
+    EXPECT_NEAR(al["left_lung"]["parts"]["volume_ratio"].get<double>(), 1.69, 0.05);
+    EXPECT_GT(sim["pair_ratio_range"]["min"].get<double>(), 0.3);  // the watch's limits: 0.2 and 3
+    EXPECT_LT(sim["pair_ratio_range"]["max"].get<double>(), 2.0);
+    if (sp == "5") e5 = e;
+  }
+  const auto drift = out / "surface";
+  fs::create_directories(drift);
+  EXPECT_NE(make_run(drift, vars + " DRIVE=surface"), 0) << test::slurp(drift / "make.txt");
+  const std::string said = test::slurp(drift / "make.txt");
+  EXPECT_NE(said.find("Error 3"), std::string::npos) << said;  // compare's exit code: a numerical failure
+  EXPECT_NE(said.find("the run drifted against its targets: left_lung: the simulated centroid lies"), std::string::npos) << said;
+  EXPECT_FALSE(fs::exists(drift / "compare/report.json"));
+  EXPECT_FALSE(fs::exists(drift / "compare/compare.json"));
+  EXPECT_FALSE(fs::exists(drift / "compare/landmark_errors.csv"));
+  ASSERT_EQ(make_run(drift, vars + " DRIVE=surface ALLOW_DRIFT=1"), 0) << test::slurp(drift / "make.txt");
+  const auto kept = read_json(drift / "compare/report.json");
+  ASSERT_TRUE(kept.contains("drift"));
+  std::printf("surface drive on the large motion: %s; landmark error %.2f mm\n", kept["drift"][0].get<std::string>().c_str(),
+              landmark_error(drift));
+  EXPECT_GT(landmark_error(drift), 5 * e5);
+  fs::remove_all(out);
+}
+
+// The elastix breath-hold pair (51 points, 35.3 mm mean motion, the follow-up box 40 mm higher:
+// the patient moved), the README's command: 4.09 mm (the SI error's mean is 2.6 mm: the masks move
+// 2.5-3 mm further up than the points inside them). The same pair with the follow-up mask and its
+// points moved a further 30 mm up and rotated by 5 degrees about the patient's SI axis (a frame of
+// its own: the voxels as they are, the grid's origin and direction moved) gives the same error
+// within 0.2 mm, and the alignment finds the extra 30 mm and 5 degrees.
+TEST(AlignedDrive, ElastixPairAndTheSameMovedAndRotated) {
+  LUNGMPS_REQUIRE_SHARED("elastix-3dct-lung/3DCT_lung_followup_mask.mha");
+  const auto d = test::shared_data() / "elastix-3dct-lung";
+  const auto out = test::scratch("aligned-elastix");
+  // The moved copy: y' = R (y - c) + c + (0, 0, 30), R 5 degrees about z, c the grid's centre.
+  auto fu = seg::read_labels((d / "3DCT_lung_followup_mask.mha").string());
+  const auto& g = fu.grid;
+  const Vec3d c = g.to_physical(0.5 * double(g.size[0] - 1), 0.5 * double(g.size[1] - 1), 0.5 * double(g.size[2] - 1));
+  const double th = 5 * M_PI / 180, R[9] = {std::cos(th), -std::sin(th), 0, std::sin(th), std::cos(th), 0, 0, 0, 1};
+  auto move = [&](const Vec3d& y) {
+    Vec3d o;
+    for (int r = 0; r < 3; ++r) {
+      o[std::size_t(r)] = c[std::size_t(r)] + (r == 2 ? 30.0 : 0.0);
+      for (int q = 0; q < 3; ++q) o[std::size_t(r)] += R[3 * r + q] * (y[std::size_t(q)] - c[std::size_t(q)]);
+    }
+    return o;
+  };
+  ImageGrid moved = g;
+  moved.origin = move(g.origin);
+  for (int r = 0; r < 3; ++r)
+    for (int q = 0; q < 3; ++q) {
+      double s = 0;
+      for (int k = 0; k < 3; ++k) s += R[3 * r + k] * g.direction[std::size_t(3 * k + q)];
+      moved.direction[std::size_t(3 * r + q)] = s;
+    }
+  fu.grid = moved;
+  seg::write_labels((out / "followup_moved.nii.gz").string(), fu);
+  std::string lm = "name,x0,y0,z0,x1,y1,z1\n";
+  for (const auto& p : read_point_pairs_csv((d / "3DCT_lung_landmarks_mm.csv").string())) {
+    const auto b = move(p.b);
+    char row[256];
+    std::snprintf(row, sizeof row, "%s,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", p.name.c_str(), p.a[0], p.a[1], p.a[2], b[0], b[1], b[2]);
+    lm += row;
+  }
+  test::write_file(out / "landmarks_moved.csv", lm);
+  const std::string start = "LABELS=" + (d / "3DCT_lung_baseline_mask.mha").string();
+  const auto a = out / "as_given", b = out / "moved";
+  fs::create_directories(a);
+  fs::create_directories(b);
+  ASSERT_EQ(make_run(a, start + " END_LABELS=" + (d / "3DCT_lung_followup_mask.mha").string() +
+                            " LANDMARKS=" + (d / "3DCT_lung_landmarks_mm.csv").string()),
+            0)
+      << test::slurp(a / "make.txt");
+  ASSERT_EQ(make_run(b, start + " END_LABELS=" + (out / "followup_moved.nii.gz").string() +
+                            " LANDMARKS=" + (out / "landmarks_moved.csv").string()),
+            0)
+      << test::slurp(b / "make.txt");
+  const double ea = landmark_error(a), eb = landmark_error(b);
+  const auto pa = read_json(a / "align/align.json")["results"]["labels"]["right_lung"]["parts"];
+  const auto pb = read_json(b / "align/align.json")["results"]["labels"]["right_lung"]["parts"];
+  std::printf(
+      "elastix pair: %.3f mm; moved 30 mm and rotated 5 degrees: %.3f mm; alignment translation z %.2f -> %.2f mm, rotation %.2f -> %.2f "
+      "deg\n",
+      ea, eb, pa["translation_mm"][2].get<double>(), pb["translation_mm"][2].get<double>(), pa["rotation_deg"].get<double>(),
+      pb["rotation_deg"].get<double>());
+  EXPECT_LT(ea, 4.3);
+  EXPECT_NEAR(eb, ea, 0.2);
+  EXPECT_NEAR(pb["volume_ratio"].get<double>(), pa["volume_ratio"].get<double>(), 0.01);
+  EXPECT_GT(pb["rotation_deg"].get<double>(), 2);
+  fs::remove_all(out);
+}
+
+// Learn2Reg case 12 by the README's command (masks only, both lungs one label, the expiration scan
+// without the apex): the lungs split, each aligned, 6.08 mm over the 2,110 points inside the
+// particles (no motion 11.70; the surface drive 7.07, each lung's SI translation from its targets
+// 6.96); the analysis then has each lung's figures.
+TEST(AlignedDrive, Learn2RegCase12TheReadmeCommand) {
+  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
+  const auto d = test::shared_data() / "learn2reg-lungct-012";
+  const auto out = test::scratch("aligned-l2r");
+  ASSERT_EQ(make_run(out, "LABELS=" + (d / "case_012_exp.nii.gz").string() + " END_LABELS=" + (d / "case_012_insp.nii.gz").string() +
+                              " LANDMARKS=" + (d / "case_012.csv").string() + " LANDMARKS_VOXELS=1 OPEN=superior OPEN_DEPTH_MM=30"),
+            0)
+      << test::slurp(out / "make.txt");
+  const auto r = read_json(out / "compare/report.json");
+  const double e = r["landmarks"]["error_mm"]["mean"];
+  std::printf("learn2reg case 12, the README command: %.3f mm (no motion %.2f)\n", e, r["landmarks"]["no_motion_mm"]["mean"].get<double>());
+  EXPECT_LE(e, 6.5);
+  EXPECT_TRUE(r["landmarks"].contains("analysis_by_label"));
+  EXPECT_TRUE(read_json(out / "split/segment.json")["results"]["lungs_split"].get<bool>());
+  fs::remove_all(out);
+}
