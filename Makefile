@@ -7,7 +7,7 @@ THREADS ?= $(JOBS)
 # Extra CMake settings for a fresh build folder (CI: -DLUNGMPS_DEVELOPER=ON, warnings as errors).
 CMAKE_ARGS ?=
 
-.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-fe study-fe-lung study-sample study-dirlab sample_ct clean help run
+.PHONY: format all deps configure build stages demo cohort install test test-fast test-unit test-validation test-pipeline test-sanitize fuzz bench stability study study-fe study-fe-lung study-sample study-dirlab sample_ct clean help run results docs
 
 all: build
 
@@ -17,6 +17,8 @@ help:
 	@echo "make test-fast   the unit tests only (the edit-compile-test loop)"
 	@echo "make format  lay the C++ sources out as .clang-format says (checked by the unit tests)"
 	@echo "make bench   set up, build, print solver and neighbour-search figures"
+	@echo "make results   every shared case, the phantom and verification cases and the bench: docs/results.md (about 10 min)"
+	@echo "make docs    write each stage's --help into its guide, docs/stages/<stage>.md"
 	@echo "make fuzz    build and run the libFuzzer targets (FUZZ_SECONDS=60 each)"
 	@echo "make study   error against run time of the verification cases (out/study/)"
 	@echo "make study-fe   the static cross-checks against CalculiX (block, sphere, cantilever; out/study/fe_*)"
@@ -84,6 +86,15 @@ cohort: configure
 bench: build
 	$(BIN)/lungmps-bench $(BUILD)/bench.csv
 
+# The figures that hold today: docs/results.md and the README's table of worked examples
+# (scripts/results.py; the shared data at ../shared/data or LUNGMPS_SHARED_DATA).
+results: build
+	python3 scripts/results.py --bin $(abspath $(BIN))
+
+# Each stage's guide shows its current --help (the unit test Docs.EveryStageGuideShowsItsCurrentOptions checks it).
+docs: build
+	scripts/stage-docs.sh $(BIN)
+
 # AddressSanitizer + UndefinedBehaviorSanitizer build of the unit tests, the fuzz entries' seeds,
 # mutations and regressions, and the fast solver validation cases (build-sanitize/). Known leaks
 # inside VTK and ITK readers are suppressed by name (tests/fuzz/lsan.supp).
@@ -109,14 +120,14 @@ study: build
 	$(BIN)/lungmps-study --case bar --out out/study/bar
 	$(BIN)/lungmps-study --case cantilever --formulations mps_song --out out/study/cantilever
 
-# The static cross-checks against CalculiX (issue 19; references in tests/validation/reference/).
+# The static cross-checks against CalculiX (references in tests/validation/reference/).
 FE_REF = tests/validation/reference
 study-fe: build
 	$(BIN)/lungmps-study --case fe_block --reference $(FE_REF)/static_block_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_block
 	$(BIN)/lungmps-study --case fe_sphere --reference $(FE_REF)/static_sphere_calculix.txt --formulations mps_song,tl_corrected,tl_cell --out out/study/fe_sphere
 	$(BIN)/lungmps-study --case fe_cantilever --reference $(FE_REF)/static_cantilever_calculix.txt --resolutions 5 --formulations mps_song,tl_corrected --out out/study/fe_cantilever
 
-# Issue 19's lung-shape traction case (the Learn2Reg expiration mask split into its lungs, 5 mm,
+# The lung-shape traction case (the Learn2Reg expiration mask split into its lungs, 5 mm,
 # ../shared/data) against CalculiX on the same cells (docs/calculix/lung_traction.py made the references):
 # held particles against the FE's inner clamp, the mirror clamp against its clamp of the held cells.
 L2R ?= ../shared/data/learn2reg-lungct-012

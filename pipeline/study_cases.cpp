@@ -202,11 +202,11 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
     if (bar) series.push_back(lat);
   }
   if (cs == "free_bar") {
-    // The peer's point (issue 19, measured on this machine, not run here): MphElastic's shipped
+    // The peer's point (measured on this machine, not run here): MphElastic's shipped
     // example, 1,250 particles (5 across), 6,000 steps at 0.36-0.42 M particle-steps/s, +0.54 %.
     const double wall_s = 1250.0 * 6000 / 0.39e6, error = 0.0054;
     series.push_back({"MphElastic (peer)", {wall_s}, {error}, kColours[colour % 6], false, true, {"5"}});
-    table.push_back({{"formulation", "MphElastic (peer, measured in issue 19, not run here)"},
+    table.push_back({{"formulation", "MphElastic (peer, measured on this machine, not run here)"},
                      {"particles_across", 5},
                      {"particles", 1250},
                      {"steps", 6000},
@@ -229,7 +229,7 @@ void run_formulation_case(StageContext& ctx, const std::string& cs, const std::v
                  {"runs", table}};
 }
 
-// Case "fe_lung" (issue 19's lung-shape traction case): the particle set of --particles under a uniform
+// Case "fe_lung" (the lung-shape traction case): the particle set of --particles under a uniform
 // outward traction with each label's top held, against docs/calculix/lung_traction.py's reference of
 // the same set (its traction and held fraction are the reference's "#:" values); one run per formulation.
 void run_lung_traction_case(StageContext& ctx) {

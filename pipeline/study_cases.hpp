@@ -13,7 +13,7 @@ namespace lungmps {
 void run_creep_case(StageContext& ctx, const std::vector<int>& resolutions);
 // bar, cantilever, free_bar: one curve per --formulations; resolutions: particles across.
 void run_formulation_case(StageContext& ctx, const std::string& name, const std::vector<int>& resolutions);
-// fe_lung: issue 19's lung-shape traction case on --particles against --reference (CalculiX).
+// fe_lung: the lung-shape traction case on --particles against --reference (CalculiX).
 void run_lung_traction_case(StageContext& ctx);
 // runs: finished workflow runs (--runs): mean landmark error against wall time, one curve per integrator.
 void run_runs_case(StageContext& ctx);

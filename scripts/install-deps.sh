@@ -9,6 +9,7 @@ PKGS=(cmake ninja-build g++ make pkg-config zlib1g-dev
       plastimatch   # a second tool to check the exported displacement fields against (tests)
       python3-pydicom   # a second DICOM reader for the RTSTRUCT lungmps writes (tests/pipeline/check_rtstruct.py)
       snakemake     # the cohort workflow (workflow/Snakefile, make cohort)
+      slurm-wlm munge   # a single-node SLURM for the cluster profile's test (scripts/slurm-local.sh)
       clang-format-14)   # the C++ layout check (.clang-format, scripts/check-format.sh)
 # --fuzz: also clang with its libFuzzer/sanitizer runtime and OpenMP (make fuzz).
 if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev libomp-dev); fi

@@ -11,7 +11,7 @@
 //   hourglass (Ganzenmueller 2015, solver.md 4.2), on when alpha > 0:
 //   delta_ab = ((F_a + F_b) X_ab - 2 x_ab) . x_ab/|x_ab|
 //   f_a     += 1/2 alpha sum_b V_a V_b W_ab / |X_ab|^2 E_ab delta_ab x_ab/|x_ab|
-// gradient "quadratic" (issue 19): the gradient weights exact for quadratic fields, so that a
+// gradient "quadratic": the gradient weights exact for quadratic fields, so that a
 // surface particle (a one-sided neighbourhood) reads its own strain, not the strain of its
 // neighbourhood's centroid, which lies about a spacing deeper (the soft surface layer):
 //   s_ab = (X_b - X_a)/h, p(s) = [s_x s_y s_z s_x^2 s_y^2 s_z^2 s_x s_y s_y s_z s_z s_x],

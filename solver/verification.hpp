@@ -67,10 +67,10 @@ CantileverResult cantilever(const std::string& formulation, int across, const st
 // particles), E 1e5 Pa, nu 0.3, rho 1000, started in its first free-free bending mode
 // (beta L = 4.7300), symplectic Euler at dt 1e-4 s; the period is twice the first zero crossing of
 // the middle section's mean lateral displacement, against Euler-Bernoulli T = 0.4863 s.
-// MphElastic reaches +0.54 % on it (issue 19, measured on this machine).
+// MphElastic reaches +0.54 % on it (measured on this machine).
 CantileverResult free_bar(const std::string& formulation, int across);
 
-// Static cross-checks against CalculiX (issue 19; docs/calculix/static_cases.py writes the
+// Static cross-checks against CalculiX (docs/calculix/static_cases.py writes the
 // references: linear static, quadratic elements, the displacement at a few hundred sample nodes):
 //   fe_block       a block 50 x 50 x 25 mm of lung tissue (E 780 Pa, nu 0.46), z = 0 clamped (three
 //                  layers of fixed particles below it), a shear traction of 0.5 Pa along +x on z = 25 mm;
@@ -107,7 +107,7 @@ StaticFeResult static_fe(const std::string& case_name, const std::string& formul
 // work, volume and load virial so); a malformed one is an InputError naming the file and line.
 std::map<std::string, double> read_fe_values(const std::string& path);
 
-// fe_lung (issue 19's lung-shape traction case) on a given particle set, e.g. lungmps-voxelize's of
+// fe_lung (the lung-shape traction case) on a given particle set, e.g. lungmps-voxelize's of
 // the Learn2Reg expiration mask split into its lungs: lung tissue (E 780 Pa, nu 0.46), a uniform
 // outward traction `traction_pa` on the surface (surface_radial "normal"), each label's top
 // `top_fraction` of its superior extent held (fixed), solved by dynamic relaxation and read at the

@@ -56,12 +56,13 @@ function(lungmps_test name)
   endif()
 endfunction()
 
+find_package(VTK 9.1 REQUIRED COMPONENTS IOImage IOXML)
 lungmps_test(unit_core_tests LABEL unit
-  SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp
+  SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp unit/docs_test.cpp
   LIBS lungmps_pipeline)
 lungmps_test(unit_surfaces_tests LABEL unit
-  SOURCES unit/mesh_metrics_test.cpp
-  LIBS lungmps_surfaces)
+  SOURCES unit/mesh_metrics_test.cpp unit/reorient_test.cpp
+  LIBS lungmps_surfaces lungmps_segmentation VTK::IOImage)
 lungmps_test(unit_compare_tests LABEL unit
   SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
   LIBS lungmps_compare lungmps_sim_summary)
@@ -89,7 +90,7 @@ lungmps_test(unit_scene_tests LABEL unit
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/simulate_stage_test.cpp
-  LIBS lungmps_particles_io lungmps_segmentation
+  LIBS lungmps_particles_io lungmps_segmentation VTK::IOImage VTK::IOXML
   FIXTURE "SimulateStage.WarnsOfAnUnbalancedLoadOnAFreeBody:SimulateStage.Calibrate*" sample_ct_10mm)
 lungmps_test(pipeline_aligned_tests LABEL pipeline TIMEOUT 900
   SOURCES pipeline/aligned_drive_test.cpp
@@ -100,6 +101,9 @@ lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
 lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
   SOURCES pipeline/cohort_test.cpp pipeline/breathing_cycle_test.cpp
   LIBS lungmps_compare)
+lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600
+  SOURCES pipeline/slurm_test.cpp
+  LIBS lungmps_pipeline)
 lungmps_test(unit_fuzz_tests LABEL unit
   SOURCES unit/fuzz_regression_test.cpp
   LIBS lungmps_fuzz_entries)

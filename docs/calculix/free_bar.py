@@ -1,4 +1,4 @@
-# The finite-element references of lungmps's bending cases (issue 19): a structured mesh of
+# The finite-element references of lungmps's bending cases: a structured mesh of
 # quadratic hexahedra (C3D20R) of a box, and CalculiX's *FREQUENCY for its first modes.
 #   python3 docs/calculix/free_bar.py bar 80 8    -> bar_80_8.inp  (MphElastic's free-free bar, 0.5 x 0.05 x 0.05 m,
 #                                                   E 1e5 Pa, nu 0.3, rho 1000)

@@ -1,4 +1,4 @@
-# The finite-element reference of issue 19's lung-shape traction case: a real lung shape (a
+# The finite-element reference of lungmps's lung-shape traction case: a real lung shape (a
 # particle set of lungmps-voxelize, e.g. of the Learn2Reg expiration mask split into its two lungs)
 # under a uniform outward traction, each lung's top fraction of its height held; linear, static.
 #
@@ -158,7 +158,7 @@ def main():
                 loaded.append((i, d, fn))
 
     os.makedirs(work, exist_ok=True)
-    out = ["*HEADING", f"lungmps issue 19: lung-shape traction, {vtu}, {n} cells of {dl} mm", "*NODE"]
+    out = ["*HEADING", f"lungmps: lung-shape traction, {vtu}, {n} cells of {dl} mm", "*NODE"]
     out += [f"{k}, {p[0]:.9g}, {p[1]:.9g}, {p[2]:.9g}" for k, p in enumerate(npos, 1)]
     out.append("*ELEMENT, TYPE=C3D20R, ELSET=LUNG")
     for e, nodes in enumerate(els, 1):

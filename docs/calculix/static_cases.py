@@ -1,4 +1,4 @@
-# The finite-element references of lungmps's static cross-checks (issue 19): three linear static
+# The finite-element references of lungmps's static cross-checks: three linear static
 # problems on shapes made here, solved by CalculiX with quadratic elements, their displacement
 # written at a few hundred sample nodes (mm, the patient frame's axes) for the validation test
 # SolverValidation.StaticAgainstCalculix and `lungmps-study --case static_fe`.

@@ -15,6 +15,7 @@
 #include "pipeline/surfaces.hpp"
 #include "pipeline/svg_plot.hpp"
 #include "segmentation/image_io.hpp"
+#include "segmentation/reorient.hpp"
 #include "segmentation/rtstruct.hpp"
 
 using namespace lungmps;
@@ -133,7 +134,10 @@ int main(int argc, char** argv) {
         write_atomic(ctx.output(f), write);
         ctx.add_output(f);
       };
-      out.labels = [&](const std::string& f, const LabelVolume& v) { writer(f, [&](const std::string& t) { seg::write_labels(t, v); }); };
+      // The .mha copies are for ParaView, which ignores an image's direction: identity direction.
+      out.labels = [&](const std::string& f, const LabelVolume& v) {
+        writer(f, [&](const std::string& t) { seg::write_labels(t, seg::is_metaimage(f) ? seg::identity_direction(v) : v); });
+      };
       out.vector = [&](const std::string& f, const VectorVolume& v) { writer(f, [&](const std::string& t) { seg::write_vector(t, v); }); };
       out.ct = [&](const std::string& f, const CtVolume& v) { writer(f, [&](const std::string& t) { seg::write_ct(t, v); }); };
       out.rtstruct = [&](const std::string& f, const std::vector<seg::RtRoi>& rois, const seg::DicomSeriesRef& ref,

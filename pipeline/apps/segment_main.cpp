@@ -11,9 +11,16 @@
 #include "segmentation/rtstruct.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/lung_split.hpp"
+#include "segmentation/reorient.hpp"
 #include "segmentation/segment_lungs.hpp"
 
 using namespace lungmps;
+
+namespace {
+// The .mha copy is for ParaView, whose MetaImage reader ignores the direction: the same voxels on a
+// grid of identity direction, where the particles and surfaces lie (the .nii.gz keeps the CT's frame).
+LabelVolume for_viewers(const std::string& name, const LabelVolume& v) { return seg::is_metaimage(name) ? seg::identity_direction(v) : v; }
+}  // namespace
 
 int main(int argc, char** argv) {
   seg::SegmentParams p;
@@ -57,7 +64,7 @@ int main(int argc, char** argv) {
         ctx.log.warn(lp + ": label 1 is one body (" + format_number(sp.right_ml, 5) +
                      " ml) that no erosion up to 30 mm parts into two lungs side by side: kept as one label (a mask of one lung)");
       for (const char* f : {"labels.nii.gz", "labels.mha"}) {
-        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, sp.labels); });
+        write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, for_viewers(f, sp.labels)); });
         ctx.add_output(f);
       }
       ctx.results = {{"labels", seg::label_report(sp.labels)},
@@ -118,7 +125,7 @@ int main(int argc, char** argv) {
     // NIfTI for 3D Slicer, ITK-SNAP and the other stages; a MetaImage copy for ParaView, which has
     // no NIfTI reader of its own (its plugin misplaces the volume) and opens .mha in the same frame.
     for (const char* f : {"labels.nii.gz", "labels.mha"}) {
-      write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, res.labels); });
+      write_atomic(ctx.output(f), [&](const std::string& t) { seg::write_labels(t, for_viewers(f, res.labels)); });
       ctx.add_output(f);
     }
     // Quick look: axial, coronal and sagittal slices through the lungs (or the tumor) with outlines.

@@ -25,7 +25,7 @@ int main(int argc, char** argv) {
       "              FILE: tests/validation/reference/static_*_calculix.txt): a clamped block under shear traction, a sphere\n"
       "              inflated with its cap held, a cantilever under gravity; the displacement at the reference's samples;\n"
       "              resolutions: particles across (default 5,10; the sphere: over its diameter, default 10,14,18)\n"
-      "  fe_lung     issue 19's lung-shape traction case: the particle set of --particles (e.g. the Learn2Reg expiration\n"
+      "  fe_lung     the lung-shape traction case: the particle set of --particles (e.g. the Learn2Reg expiration\n"
       "              mask split into its lungs) under a uniform outward traction, each lung's top held, against CalculiX on\n"
       "              the same cells (docs/calculix/lung_traction.py, --reference: its CLAMP inner matches held particles,\n"
       "              cells --mirror-clamp); the error, each lung's rigid rotation in it, its free part's net load and moment\n"

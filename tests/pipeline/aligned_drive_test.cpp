@@ -31,14 +31,16 @@ int make_run(const fs::path& out, const std::string& vars) {
 
 double landmark_error(const fs::path& out) { return read_json(out / "compare/report.json")["landmarks"]["error_mm"]["mean"]; }
 
-// A large breath-hold pair from the phantom (lungmps-phantom): the diaphragm 70 mm down, the
-// anterior wall 20 mm forward, the flanks 14 mm out (the lungs +66 / +69 % in volume), and the
-// whole patient moved (10, -20, 30) mm on the table; true points every 15 mm.
+// A large breath-hold pair from the phantom (lungmps-phantom): a patient of 0.85 the default's size,
+// the diaphragm 70 mm down, the anterior wall 20 mm forward, the flanks 14 mm out (the lungs +66 /
+// +68 % in volume), and the whole patient moved (10, -20, 33) mm on the table (39.8 mm); true points
+// every 15 mm (36.0 mm mean motion).
 fs::path big_phantom(const fs::path& dir) {
   const auto params = dir / "phantom.json";
   test::write_file(params,
-                   R"({"spacing_mm": [3, 3, 3], "diaphragm_descent_mm": 70, "ap_expansion_mm": 20, "lr_expansion_mm": 14,
-                       "table_shift_mm": [10, -20, 30], "fov_z_mm": [-250, 215], "landmark_step_mm": 15})");
+                   R"({"spacing_mm": [3, 3, 3], "anatomy_scale": 0.85, "tumor_centre_mm": [72, 30, -42], "tumor_radius_mm": 12,
+                       "diaphragm_descent_mm": 70, "ap_expansion_mm": 20, "lr_expansion_mm": 14, "table_shift_mm": [10, -20, 33],
+                       "fov_z_mm": [-250, 215], "landmark_step_mm": 15})");
   const auto ph = dir / "phantom";
   EXPECT_EQ(test::run((test::bin_dir() / "lungmps-phantom").string() + " --params " + params.string() + " --out " + ph.string() +
                       " --log-level error"),
@@ -48,12 +50,12 @@ fs::path big_phantom(const fs::path& dir) {
 
 }  // namespace
 
-// Large motion with known truth: the phantom pair above (40.8 mm mean motion) through the default
-// command at 5 and 3.5 mm runs to its end with every pair well within its limits, the lungs' volume ratios
-// found by the alignment (1.66 / 1.69), and the landmark error within 11 % of the truth's motion
-// (measured 4.10 mm at 5 mm, 4.31 at 3.5: an elastic column's SI profile against the phantom's
-// smoothstep one). The surface drive without the alignment drifts on it (the lungs 27 mm short of
-// their targets' centroid): compare fails (exit 3), names the lung and keeps nothing; with
+// Large motion with known truth: the phantom pair above through the default command at 5 and 3.5
+// mm runs to its end with every pair well within its limits, the lungs' volume ratios found by the
+// alignment (1.66 / 1.68), and the landmark error within 11 % of the truth's motion (measured 3.64 mm
+// at 5 mm, 3.84 at 3.5, of 36.0: an elastic column's SI profile against the phantom's smoothstep
+// one). The surface drive without the alignment drifts on it (the lungs 25-28 mm short of their
+// targets' centroid, 26.6 mm): compare fails (exit 3), names the lung and keeps nothing; with
 // ALLOW_DRIFT=1 the result is kept with the finding in the report.
 TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
   const auto out = test::scratch("aligned-big");
@@ -73,10 +75,10 @@ TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
         "large motion at %s mm: landmark error %.2f mm (no motion %.2f mm, %.1f %%); pair ratios %.3f..%.3f; volume x%.3f / x%.3f\n",
         sp.c_str(), e, none, 100 * e / none, sim["pair_ratio_range"]["min"].get<double>(), sim["pair_ratio_range"]["max"].get<double>(),
         al["right_lung"]["parts"]["volume_ratio"].get<double>(), al["left_lung"]["parts"]["volume_ratio"].get<double>());
-    EXPECT_GT(none, 40);
+    EXPECT_GT(none, 35);
     EXPECT_LT(e, 0.11 * none);
     EXPECT_NEAR(al["right_lung"]["parts"]["volume_ratio"].get<double>(), 1.66, 0.05);
-    EXPECT_NEAR(al["left_lung"]["parts"]["volume_ratio"].get<double>(), 1.69, 0.05);
+    EXPECT_NEAR(al["left_lung"]["parts"]["volume_ratio"].get<double>(), 1.68, 0.05);
     EXPECT_GT(sim["pair_ratio_range"]["min"].get<double>(), 0.3);  // the watch's limits: 0.2 and 3
     EXPECT_LT(sim["pair_ratio_range"]["max"].get<double>(), 2.0);
     if (sp == "5") e5 = e;
@@ -100,11 +102,11 @@ TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
 }
 
 // The elastix breath-hold pair (51 points, 35.3 mm mean motion, the follow-up box 40 mm higher:
-// the patient moved), the README's command: 4.09 mm (the SI error's mean is 2.6 mm: the masks move
-// 2.5-3 mm further up than the points inside them). The same pair with the follow-up mask and its
-// points moved a further 30 mm up and rotated by 5 degrees about the patient's SI axis (a frame of
-// its own: the voxels as they are, the grid's origin and direction moved) gives the same error
-// within 0.2 mm, and the alignment finds the extra 30 mm and 5 degrees.
+// the patient moved), the README's command at 7 mm: 4.04 mm (4.09 at 5 mm; the SI error's mean is
+// 2.5 mm: the masks move 2.5-3 mm further up than the points inside them). The same pair with the
+// follow-up mask and its points moved a further 30 mm up and rotated by 5 degrees about the
+// patient's SI axis (a frame of its own: the voxels as they are, the grid's origin and direction
+// moved) gives the same error within 0.2 mm (4.08), and the alignment finds the extra rotation.
 TEST(AlignedDrive, ElastixPairAndTheSameMovedAndRotated) {
   LUNGMPS_REQUIRE_SHARED("elastix-3dct-lung/3DCT_lung_followup_mask.mha");
   const auto d = test::shared_data() / "elastix-3dct-lung";
@@ -140,7 +142,7 @@ TEST(AlignedDrive, ElastixPairAndTheSameMovedAndRotated) {
     lm += row;
   }
   test::write_file(out / "landmarks_moved.csv", lm);
-  const std::string start = "LABELS=" + (d / "3DCT_lung_baseline_mask.mha").string();
+  const std::string start = "SPACING=7 LABELS=" + (d / "3DCT_lung_baseline_mask.mha").string();
   const auto a = out / "as_given", b = out / "moved";
   fs::create_directories(a);
   fs::create_directories(b);

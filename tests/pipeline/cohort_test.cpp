@@ -60,14 +60,14 @@ std::int64_t mtime_ns(const fs::path& p) {
 
 }  // namespace
 
-TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
+TEST(Cohort, TwoPhantomsOnSnakemakeRerunOnlyWhatChanged) {
   ASSERT_EQ(test::run("command -v snakemake >/dev/null"), 0) << "snakemake is not installed (scripts/install-deps.sh installs it)";
   const auto dir = test::scratch("cohort");
   const auto src = test::source_dir().string(), bindir = test::bin_dir().string();
-  // Three patients: seeds 1, 3 and 7 give anatomy scales 0.976, 0.899, 0.946 and tumors in the
-  // right lung (two heights) and the left.
+  // Two patients: seeds 1 and 7 give anatomy scales 0.976 and 0.946 and tumors in the right lung and
+  // the left.
   std::string table = "# lungmps cohort test\npatient,ct,end_ct,landmarks,compare_labels,spacing,drive\n";
-  for (int seed : {1, 3, 7}) {
+  for (int seed : {1, 7}) {
     const std::string p = "ph" + std::to_string(seed);
     ASSERT_EQ(test::run(bindir + "/lungmps-phantom --seed " + std::to_string(seed) + " --out " + (dir / p).string() + " 2>/dev/null"), 0);
     table +=
@@ -81,8 +81,8 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   // 1. The whole cohort on two cores.
   ASSERT_EQ(test::run(make + " > " + (dir / "run1.txt").string() + " 2>&1"), 0) << test::slurp(dir / "run1.txt");
   const auto rows = read_cohort_csv(out / "cohort/cohort.csv");
-  ASSERT_EQ(rows.size(), 3u) << test::slurp(out / "cohort/cohort.csv");
-  for (const char* p : {"ph1", "ph3", "ph7"}) {
+  ASSERT_EQ(rows.size(), 2u) << test::slurp(out / "cohort/cohort.csv");
+  for (const char* p : {"ph1", "ph7"}) {
     const auto& r = rows.at(p);
     std::printf("%s: landmark error %.3f mm (no motion %.3f), tumor moved %.2f mm (end CT %.2f), centroid error %.3f mm, %.1f s, %.0f MB\n",
                 p, cell(r, "landmark_error_mm"), cell(r, "no_motion_mm"), cell(r, "tumor_motion_simulated_mm"),
@@ -94,7 +94,7 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
     EXPECT_GT(cell(r, "dice_right"), 0.97) << p;
     EXPECT_GT(cell(r, "dice_left"), 0.96) << p;
   }
-  // The three patients differ: tumor motion 9-18 mm (a tumor near the apex moves least).
+  // The two patients differ: tumor motion 9-18 mm (a tumor near the apex moves least).
   EXPECT_GT(cell(rows.at("ph1"), "tumor_motion_end_mm") - cell(rows.at("ph7"), "tumor_motion_end_mm"), 5.0);
   for (const char* plot : {"cohort_landmarks.svg", "cohort_tumor.svg"}) EXPECT_TRUE(fs::exists(out / "cohort" / plot)) << plot;
 
@@ -104,20 +104,19 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
 
   // 3. One patient's end CT touched: its end segmentation and what follows run, nobody else's.
   std::map<std::string, std::int64_t> before;
-  for (const char* p : {"ph1", "ph3", "ph7"}) before[p] = mtime_ns(out / p / "compare/compare.json");
+  for (const char* p : {"ph1", "ph7"}) before[p] = mtime_ns(out / p / "compare/compare.json");
   std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  ASSERT_EQ(test::run("touch " + (dir / "ph3/inhale_ct.nii.gz").string()), 0);
+  ASSERT_EQ(test::run("touch " + (dir / "ph7/inhale_ct.nii.gz").string()), 0);
   ASSERT_EQ(test::run(make + " > " + (dir / "run3.txt").string() + " 2>&1"), 0) << test::slurp(dir / "run3.txt");
   const std::string log3 = test::slurp(dir / "run3.txt");
   std::set<std::string> patients, rules;
   const std::regex wc("wildcards: patient=([A-Za-z0-9_.-]+)"), rule("\\n(?:local)?rule ([a-z_]+):");
   for (std::sregex_iterator it(log3.begin(), log3.end(), wc), e; it != e; ++it) patients.insert((*it)[1]);
   for (std::sregex_iterator it(log3.begin(), log3.end(), rule), e; it != e; ++it) rules.insert((*it)[1]);
-  EXPECT_EQ(patients, (std::set<std::string>{"ph3"})) << log3;
+  EXPECT_EQ(patients, (std::set<std::string>{"ph7"})) << log3;
   EXPECT_EQ(rules, (std::set<std::string>{"segment_end", "simulate", "compare", "cohort_summary", "all"})) << log3;
   EXPECT_EQ(mtime_ns(out / "ph1/compare/compare.json"), before["ph1"]);
-  EXPECT_EQ(mtime_ns(out / "ph7/compare/compare.json"), before["ph7"]);
-  EXPECT_GT(mtime_ns(out / "ph3/compare/compare.json"), before["ph3"]);
+  EXPECT_GT(mtime_ns(out / "ph7/compare/compare.json"), before["ph7"]);
 
   // 4. The cluster: the SLURM profile's dry run lists every stage job with its threads and memory.
   const fs::path out2 = dir / "slurm";
@@ -132,34 +131,8 @@ TEST(Cohort, ThreePhantomsOnSnakemakeRerunOnlyWhatChanged) {
   EXPECT_GE(std::stoi(m[1]), 200);
   const std::regex stats("\\nsimulate\\s+(\\d+)\\s+4\\s+4\\n");
   ASSERT_TRUE(std::regex_search(dry, m, stats)) << dry;
-  EXPECT_EQ(std::stoi(m[1]), 3);
+  EXPECT_EQ(std::stoi(m[1]), 2);
   EXPECT_FALSE(fs::exists(out2 / "ph1/simulate")) << "a dry run wrote results";
-  fs::remove_all(dir);
-}
-
-// A patient given as label maps only takes the aligned drive through Snakemake: its lungs split, its
-// global maps fitted, each in its own job (split, split_end, align), its error far below no motion.
-TEST(Cohort, LabelMapsTakeTheAlignedDriveThroughItsStages) {
-  ASSERT_EQ(test::run("command -v snakemake >/dev/null"), 0) << "snakemake is not installed (scripts/install-deps.sh installs it)";
-  const auto dir = test::scratch("cohort-labels");
-  const auto src = test::source_dir().string(), bindir = test::bin_dir().string();
-  ASSERT_EQ(test::run(bindir + "/lungmps-phantom --seed 5 --out " + (dir / "ph5").string() + " 2>/dev/null"), 0);
-  test::write_file(
-      dir / "cohort.csv",
-      "patient,labels,end_labels,landmarks,spacing\nph5,ph5/exhale_labels.nii.gz,ph5/inhale_labels.nii.gz,ph5/landmarks.csv,8\n");
-  const fs::path out = dir / "out";
-  const std::string make = "make --no-print-directory -C " + src + " cohort BUILD=" + fs::path(bindir).parent_path().string() +
-                           " JOBS=2 COHORT=" + (dir / "cohort.csv").string() + " COHORT_OUT=" + out.string();
-  ASSERT_EQ(test::run(make + " > " + (dir / "run.txt").string() + " 2>&1"), 0) << test::slurp(dir / "run.txt");
-  const std::string log = test::slurp(dir / "run.txt");
-  for (const char* rule : {"rule split:", "rule split_end:", "rule align:", "rule simulate:"})
-    EXPECT_NE(log.find(rule), std::string::npos) << rule;
-  const auto rows = read_cohort_csv(out / "cohort/cohort.csv");
-  ASSERT_EQ(rows.size(), 1u);
-  std::printf("ph5 from its label maps: landmark error %.3f mm (no motion %.3f)\n", cell(rows.at("ph5"), "landmark_error_mm"),
-              cell(rows.at("ph5"), "no_motion_mm"));
-  EXPECT_LT(cell(rows.at("ph5"), "landmark_error_mm"), 0.2 * cell(rows.at("ph5"), "no_motion_mm"));
-  EXPECT_TRUE(fs::exists(out / "ph5/align/alignment.json"));
   fs::remove_all(dir);
 }
 

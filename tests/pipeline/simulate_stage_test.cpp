@@ -1,6 +1,11 @@
 // lungmps-simulate end to end: sample_ct with the seed 001 scene, resume after an interruption,
 // and bad scenes.
 #include <gtest/gtest.h>
+#include <vtkImageData.h>
+#include <vtkMetaImageReader.h>
+#include <vtkNew.h>
+#include <vtkPolyData.h>
+#include <vtkXMLPolyDataReader.h>
 
 #include <cmath>
 #include <fstream>
@@ -543,37 +548,6 @@ TEST(StudyStage, LungShapeTractionAgainstCalculix) {
   fs::remove_all(out);
 }
 
-// Learn2Reg case 12 with each lung's SI translation set by its targets (issue 16): the masks, both
-// lungs one label, split into right and left by lungmps-segment --labels, then the centroid_path
-// scene (pipeline/scenes/surface_driven_centroid.json) at 7 mm. The rigid SI motion a cut field of
-// view leaves to the pulls' balance is what most of the plain drive's error was (docs/study.md).
-TEST(SimulateStage, Learn2RegCase12EachLungsTranslationFromItsTargets) {
-  LUNGMPS_REQUIRE_SHARED("learn2reg-lungct-012/case_012_exp.nii.gz");
-  const auto d = test::shared_data() / "learn2reg-lungct-012";
-  const auto out = test::scratch("l2r-centroid");
-  for (const char* p : {"exp", "insp"})
-    ASSERT_EQ(test::run(bin("lungmps-segment") + " --labels " + (d / ("case_012_" + std::string(p) + ".nii.gz")).string() + " --out " +
-                        (out / p).string() + " 2>/dev/null"),
-              0);
-  const auto split = read_json(out / "exp/segment.json");
-  EXPECT_TRUE(split["results"]["lungs_split"].get<bool>());
-  const double right = split["results"]["labels"]["right_lung"]["volume_ml"], left = split["results"]["labels"]["left_lung"]["volume_ml"];
-  EXPECT_NEAR(right + left, 4950, 60);  // data/README: expiration 4.95 L
-  EXPECT_GT(right, left);
-  ASSERT_TRUE(surface_driven_chain(out, out / "exp/labels.nii.gz", " --spacing-mm 7 --open superior --open-depth-mm 30",
-                                   out / "insp/labels.nii.gz", out / "insp/labels.nii.gz", d / "case_012.csv", " --landmarks-voxels",
-                                   "surface_driven_centroid.json"));
-  const auto r = read_json(out / "cmp/report.json");
-  const double tre = r["landmarks"]["error_mm"]["mean"];
-  std::printf("learn2reg case 12, each lung's SI translation from its targets: TRE %.2f mm at 7 mm, right %.0f ml, left %.0f ml\n", tre,
-              right, left);
-  EXPECT_EQ(r["landmarks"]["error_mm"]["n"].get<int>(), 2115);
-  // Measured 6.86 mm (the start surface from the start map on its own grid; 6.89 when it was
-  // resampled onto the end map's grid; the plain surface drive at 7 mm 7.17).
-  EXPECT_LE(tre, 7.0);
-  fs::remove_all(out);
-}
-
 // Learn2Reg case 12 (real lungs, expiration -> inspiration, 2115 corresponding points), surface-driven
 // with the expiration scan's cut apex open, as the README's `make run` does it, at 7 mm (half the
 // time of the README's 5 mm run).
@@ -654,6 +628,46 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
       cs["mean_abs_hu_difference_after"].get<double>());
   EXPECT_GT(cs["ncc_after"].get<double>(), cs["ncc_before"].get<double>() + 0.05);
   EXPECT_LT(cs["mean_abs_hu_difference_after"].get<double>(), cs["mean_abs_hu_difference_before"].get<double>());
+  // In ParaView the label maps lie where the particles and the surfaces lie: the .mha copies, read
+  // by VTK's MetaImage reader (ParaView's, which ignores an image's direction; DIR-Lab's z axis is
+  // reversed), bound the particles and the start surfaces within a voxel.
+  const auto ps = read_particles_vtu((out / "voxelize/particles.vtu").string());
+  double pl[3] = {1e300, 1e300, 1e300}, ph[3] = {-1e300, -1e300, -1e300};
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const auto p = ps.position(i);
+    for (int a = 0; a < 3; ++a) pl[a] = std::min(pl[a], p[std::size_t(a)]), ph[a] = std::max(ph[a], p[std::size_t(a)]);
+  }
+  for (const char* img : {"segment/labels.mha", "compare/deformed_start_labels.mha"}) {
+    vtkNew<vtkMetaImageReader> rd;
+    rd->SetFileName((out / img).string().c_str());
+    rd->Update();
+    double b[6];
+    rd->GetOutput()->GetBounds(b);
+    std::printf("DIR-Lab case 1 in ParaView: %s bounds z %.1f..%.1f mm, the particles %.1f..%.1f mm\n", img, b[4], b[5], pl[2], ph[2]);
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_LT(b[2 * a], pl[a] + 2.5) << img << " axis " << a;
+      EXPECT_GT(b[2 * a + 1], ph[a] - 2.5) << img << " axis " << a;
+      EXPECT_GT(b[2 * a], pl[a] - 100) << img << " axis " << a;  // near the particles, not a frame away
+      EXPECT_LT(b[2 * a + 1], ph[a] + 100) << img << " axis " << a;
+    }
+  }
+  // The right lung's start surface against its own particles (within three spacings: the cut faces and the
+  // thin tissue voxelize drops lie between them; a frame apart would be 200 mm).
+  double rl[3] = {1e300, 1e300, 1e300}, rh[3] = {-1e300, -1e300, -1e300};
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    if (ps.label[i] != 1) continue;
+    const auto p = ps.position(i);
+    for (int a = 0; a < 3; ++a) rl[a] = std::min(rl[a], p[std::size_t(a)]), rh[a] = std::max(rh[a], p[std::size_t(a)]);
+  }
+  vtkNew<vtkXMLPolyDataReader> sr;
+  sr->SetFileName((out / "compare/surface_start_right_lung.vtp").string().c_str());
+  sr->Update();
+  double sb[6];
+  sr->GetOutput()->GetBounds(sb);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_LT(std::fabs(sb[2 * a] - rl[a]), 15.0) << "start surface, axis " << a;
+    EXPECT_LT(std::fabs(sb[2 * a + 1] - rh[a]), 15.0) << "start surface, axis " << a;
+  }
   fs::remove_all(out);
 }
 

@@ -334,14 +334,16 @@ TEST(Profile, CsvFileIsReadAndInterpolated) {
 // The README's table of parts is the registry's (`lungmps-simulate --parts`): every row of it
 // appears in the README as printed.
 TEST(Registry, TheReadmeTableIsTheRegistrys) {
-  std::ifstream f(std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/README.md");
+  std::ifstream f(std::string(LUNGMPS_SOURCE_DIR_DEFAULT) + "/docs/stages/simulate.md");
   ASSERT_TRUE(f.good());
   const std::string readme((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   std::istringstream rows(parts_table());
   std::string row;
   int n = 0;
   while (std::getline(rows, row)) {
-    EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "README.md lacks the registry's row (run lungmps-simulate --parts):\n" << row;
+    EXPECT_NE(readme.find(row + "\n"), std::string::npos)
+        << "docs/stages/simulate.md lacks the registry's row (run lungmps-simulate --parts):\n"
+        << row;
     ++n;
   }
   EXPECT_EQ(n, 2 + int(formulations().size() + integrators().size() + loads().size() + constraints().size() + initial_conditions().size() +
