@@ -13,8 +13,6 @@
 using namespace lungmps;
 namespace fs = std::filesystem;
 
-namespace {}  // namespace
-
 // docs/stages/<stage>.md holds `lungmps-<stage> --help` as the binary prints it (scripts/stage-docs.sh
 // writes it), so that the guides cannot drift from the options.
 TEST(Docs, EveryStageGuideShowsItsCurrentOptions) {
