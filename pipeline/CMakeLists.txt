@@ -11,8 +11,13 @@ add_library(lungmps_pipeline STATIC
   landmark_analysis.cpp
 )
 target_include_directories(lungmps_pipeline PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
-find_package(ZLIB REQUIRED)
-target_link_libraries(lungmps_pipeline PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
+# Libraries where they do it: libcrypto's SHA-256 (sha256.cpp), cairo's PNG and drawing (png.cpp),
+# librsvg to render the plots' SVG in process (svg_plot.cpp).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+pkg_check_modules(RSVG REQUIRED IMPORTED_TARGET librsvg-2.0)
+target_link_libraries(lungmps_pipeline PUBLIC lungmps_particles PRIVATE OpenSSL::Crypto PkgConfig::CAIRO lungmps_warnings)
 
 # One small main per stage.
 # Each stage's manual page comes from its own option table (lungmps-<stage> --man), written beside
@@ -30,7 +35,7 @@ endfunction()
 # Surfaces (.vtp) for ParaView: VTK at this output edge only.
 find_package(VTK 9.1 REQUIRED COMPONENTS CommonCore CommonDataModel FiltersCore FiltersGeneral IOXML)
 add_library(lungmps_surfaces STATIC surfaces.cpp svg_plot.cpp mesh_metrics.cpp)
-target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIBRARIES} lungmps_warnings)
+target_link_libraries(lungmps_surfaces PUBLIC lungmps_pipeline PRIVATE ${VTK_LIBRARIES} PkgConfig::RSVG PkgConfig::CAIRO lungmps_warnings)
 
 # What compare computes (warping, the pull-back field and labels, the CT similarity, extents,
 # the run's stage summaries): library code with unit tests, the compare main thin over it.

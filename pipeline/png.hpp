@@ -1,5 +1,5 @@
 #pragma once
-// A minimal RGB PNG writer (zlib) and quick-look images of CT slices with label overlays, so
+// RGB images written as PNG (cairo) and quick-look images of CT slices with label overlays, so
 // each stage leaves a picture a person can check at a glance.
 #include <cstdint>
 #include <string>
@@ -24,7 +24,21 @@ void label_colour(std::uint8_t l, std::uint8_t* rgb);
 
 // Axial, coronal and sagittal slices through `centre_mm`, side by side, displayed in the patient
 // frame (radiological convention: patient right on the image left; anterior up in axial,
-// superior up in coronal/sagittal), resampled to `pixel_mm`, lung window, labels as outlines.
+// superior up in coronal/sagittal), resampled to `pixel_mm`, lung window, labels as outlines;
+// annotated (annotate_montage): each panel's plane and slice position, its orientation letters, a
+// scale bar, the legend of the labels present.
 RgbImage ct_label_montage(const CtVolume* ct, const LabelVolume* labels, const Vec3d& centre_mm, double pixel_mm = 1.0);
+
+// A panel of a montage: its columns [x, x + w) and height h in pixels, its title, and the patient
+// directions at its left, right, top and bottom edges (R/L, A/P, S/I).
+struct MontagePanel {
+  int x = 0, w = 0, h = 0;
+  std::string title, left, right, up, down;
+};
+// The montage scaled up to at least 960 pixels across, a strip above with each panel's title and a
+// strip below with a scale bar (10-100 mm, of mm_per_pixel) and the legend of `labels`; the
+// orientation letters on each panel's edges.
+RgbImage annotate_montage(const RgbImage& raw, const std::vector<MontagePanel>& panels, double mm_per_pixel,
+                          const std::vector<std::uint8_t>& labels);
 
 }  // namespace lungmps

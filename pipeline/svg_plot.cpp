@@ -1,14 +1,19 @@
 #include "pipeline/svg_plot.hpp"
 
+#include <cairo.h>
+#include <librsvg/rsvg.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <sstream>
+#include <tuple>
 #include <unordered_set>
 
+#include "particles/error.hpp"
 #include "pipeline/atomic_file.hpp"
+#include "pipeline/ticks.hpp"
 
 namespace lungmps {
 
@@ -39,30 +44,39 @@ struct Frame {
   double Y(double y) const { return H - B - (y - y0) / (y1 - y0) * (H - T - B); }
 };
 
-void nice(double& lo, double& hi) {
-  if (!(hi > lo)) {
-    lo -= 1;
-    hi += 1;
-  }
-  const double pad = 0.05 * (hi - lo);
-  lo -= pad;
-  hi += pad;
+// The axes' round ticks over a data range, the frame on them.
+struct Axes {
+  Ticks tx, ty;
+  Frame f;
+};
+Axes round_axes(double x0, double x1, double y0, double y1) {
+  Axes a;
+  a.tx = round_ticks(x0, x1);
+  a.ty = round_ticks(y0, y1);
+  a.f = {a.tx.lo, a.tx.hi, a.ty.lo, a.ty.hi};
+  return a;
 }
 
-std::string axes(const Frame& f, const std::string& title, const std::string& xl, const std::string& yl) {
+std::string axes(const Axes& a, const std::string& title, const std::string& xl, const std::string& yl) {
+  const Frame& f = a.f;
   std::ostringstream s;
   s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H
     << "\" font-family=\"sans-serif\" font-size=\"13\">\n";
   s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   s << "<text x=\"" << W / 2 << "\" y=\"28\" text-anchor=\"middle\" font-size=\"16\">" << esc(title) << "</text>\n";
-  s << "<rect x=\"" << L << "\" y=\"" << T << "\" width=\"" << W - L - R << "\" height=\"" << H - T - B
+  for (double xv : a.tx.at)
+    s << "<line x1=\"" << f.X(xv) << "\" y1=\"" << T << "\" x2=\"" << f.X(xv) << "\" y2=\"" << H - B << "\" stroke=\"#e4e4e4\"/>";
+  for (double yv : a.ty.at)
+    s << "<line x1=\"" << L << "\" y1=\"" << f.Y(yv) << "\" x2=\"" << W - R << "\" y2=\"" << f.Y(yv) << "\" stroke=\"#e4e4e4\"/>";
+  s << "\n<rect x=\"" << L << "\" y=\"" << T << "\" width=\"" << W - L - R << "\" height=\"" << H - T - B
     << "\" fill=\"none\" stroke=\"black\"/>\n";
-  for (int k = 0; k <= 5; ++k) {
-    const double xv = f.x0 + k * (f.x1 - f.x0) / 5, yv = f.y0 + k * (f.y1 - f.y0) / 5;
+  for (double xv : a.tx.at) {
     s << "<line x1=\"" << f.X(xv) << "\" y1=\"" << H - B << "\" x2=\"" << f.X(xv) << "\" y2=\"" << H - B + 5 << "\" stroke=\"black\"/>";
-    s << "<text x=\"" << f.X(xv) << "\" y=\"" << H - B + 20 << "\" text-anchor=\"middle\">" << num(xv) << "</text>\n";
+    s << "<text x=\"" << f.X(xv) << "\" y=\"" << H - B + 20 << "\" text-anchor=\"middle\">" << a.tx.label(xv) << "</text>\n";
+  }
+  for (double yv : a.ty.at) {
     s << "<line x1=\"" << L - 5 << "\" y1=\"" << f.Y(yv) << "\" x2=\"" << L << "\" y2=\"" << f.Y(yv) << "\" stroke=\"black\"/>";
-    s << "<text x=\"" << L - 8 << "\" y=\"" << f.Y(yv) + 4 << "\" text-anchor=\"end\">" << num(yv) << "</text>\n";
+    s << "<text x=\"" << L - 8 << "\" y=\"" << f.Y(yv) + 4 << "\" text-anchor=\"end\">" << a.ty.label(yv) << "</text>\n";
   }
   s << "<text x=\"" << (L + W - R) / 2 << "\" y=\"" << H - 15 << "\" text-anchor=\"middle\">" << esc(xl) << "</text>\n";
   s << "<text x=\"20\" y=\"" << (T + H - B) / 2 << "\" text-anchor=\"middle\" transform=\"rotate(-90 20 " << (T + H - B) / 2 << ")\">"
@@ -82,10 +96,10 @@ std::string line_plot_svg(const std::string& title, const std::string& xl, const
       f.y1 = std::max(f.y1, s.y[i]);
     }
   if (f.x0 > f.x1) f = {0, 1, 0, 1};
-  nice(f.x0, f.x1);
-  nice(f.y0, f.y1);
+  const Axes ax = round_axes(f.x0, f.x1, f.y0, f.y1);
+  f = ax.f;
   std::ostringstream o;
-  o << axes(f, title, xl, yl);
+  o << axes(ax, title, xl, yl);
   int row = 0;
   for (const auto& s : series) {
     if (s.points) {
@@ -106,8 +120,10 @@ std::string line_plot_svg(const std::string& title, const std::string& xl, const
         << "</text>\n";
     if (s.label.empty()) continue;
     const double ly = T + 15 + 20 * row++;
-    o << "<line x1=\"" << W - R + 10 << "\" y1=\"" << ly << "\" x2=\"" << W - R + 35 << "\" y2=\"" << ly << "\" stroke=\"" << s.colour
-      << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << "/>";
+    if (s.points) o << "<circle cx=\"" << W - R + 22 << "\" cy=\"" << ly << "\" r=\"3.5\" fill=\"" << s.colour << "\"/>";  // drawn as dots
+    else
+      o << "<line x1=\"" << W - R + 10 << "\" y1=\"" << ly << "\" x2=\"" << W - R + 35 << "\" y2=\"" << ly << "\" stroke=\"" << s.colour
+        << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << "/>";
     o << "<text x=\"" << W - R + 40 << "\" y=\"" << ly + 4 << "\">" << esc(s.label) << "</text>\n";
   }
   o << "</svg>\n";
@@ -126,9 +142,14 @@ std::string histogram_svg(const std::string& title, const std::string& xl, const
   std::vector<int> c(std::size_t(bins), 0);
   for (double x : v) c[std::size_t(std::min(bins - 1, int((x - lo) / (hi - lo) * bins)))]++;
   const int cmax = std::max(1, *std::max_element(c.begin(), c.end()));
-  Frame f{lo, hi, 0, double(cmax) * 1.1};
+  Axes ax;
+  ax.tx = round_ticks(lo, hi);
+  ax.ty = round_ticks(0, double(cmax) * 1.05);
+  if (ax.ty.step < 1) ax.ty = round_ticks(0, std::max(5.0, double(cmax) * 1.05));  // whole counts
+  ax.f = {ax.tx.lo, ax.tx.hi, 0, ax.ty.hi};
+  const Frame& f = ax.f;
   std::ostringstream o;
-  o << axes(f, title, xl, "count");
+  o << axes(ax, title, xl, "count");
   for (int b = 0; b < bins; ++b) {
     const double x0 = lo + b * (hi - lo) / bins, x1 = lo + (b + 1) * (hi - lo) / bins;
     o << "<rect x=\"" << f.X(x0) << "\" y=\"" << f.Y(c[std::size_t(b)]) << "\" width=\"" << f.X(x1) - f.X(x0) - 1 << "\" height=\""
@@ -158,8 +179,10 @@ std::string scatter_colour_svg(const std::string& title, const std::string& xl, 
     f.y1 = std::max(f.y1, y[i]);
   }
   if (f.x0 > f.x1) f = {0, 1, 0, 1};
-  nice(f.x0, f.x1);
-  nice(f.y0, f.y1);
+  {
+    const Axes a0 = round_axes(f.x0, f.x1, f.y0, f.y1);
+    f = a0.f;
+  }
   // Equal scales: widen the narrower range.
   const double sx = (f.x1 - f.x0) / (W - L - R), sy = (f.y1 - f.y0) / (H - T - B);
   if (sx > sy) {
@@ -189,8 +212,18 @@ std::string scatter_colour_svg(const std::string& title, const std::string& xl, 
     std::snprintf(c, sizeof c, "#%02x%02x%02x", r, g, b);
     return std::string(c);
   };
+  // The ticks of the widened ranges, kept inside them (the frame stays the equal-scale one).
+  Axes ax;
+  ax.f = f;
+  for (auto [t, lo, hi] : {std::tuple<Ticks*, double, double>{&ax.tx, f.x0, f.x1}, {&ax.ty, f.y0, f.y1}}) {
+    *t = round_ticks(lo, hi);
+    std::vector<double> inside;
+    for (double v0 : t->at)
+      if (v0 >= lo - 1e-9 * (hi - lo) && v0 <= hi + 1e-9 * (hi - lo)) inside.push_back(v0);
+    t->at = inside;
+  }
   std::ostringstream o;
-  o << axes(f, title, xl, yl);
+  o << axes(ax, title, xl, yl);
   std::vector<std::size_t> order(x.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return std::fabs(v[a]) < std::fabs(v[b]); });
@@ -207,11 +240,18 @@ std::string scatter_colour_svg(const std::string& title, const std::string& xl, 
     std::reverse(shown.begin(), shown.end());
   }
   for (auto i : shown) o << "<circle cx=\"" << f.X(x[i]) << "\" cy=\"" << f.Y(y[i]) << "\" r=\"2.2\" fill=\"" << colour(v[i]) << "\"/>";
-  for (int k = 0; k <= 10; ++k) {
-    const double a = vmax * (1 - k / 5.0);
-    o << "<rect x=\"" << W - R + 20 << "\" y=\"" << T + 20 + k * 25 << "\" width=\"20\" height=\"25\" fill=\"" << colour(a) << "\"/>";
-    o << "<text x=\"" << W - R + 45 << "\" y=\"" << T + 37 + k * 25 << "\">" << num(a) << "</text>";
+  // The colour bar: round values from +vmax down to -vmax.
+  const Ticks cb = round_ticks(-vmax, vmax, 8);
+  const double bar_h = 270, y_of = bar_h / (cb.hi - cb.lo);
+  for (int k = 0; k < 54; ++k) {
+    const double a = cb.hi - (k + 0.5) * (cb.hi - cb.lo) / 54;
+    o << "<rect x=\"" << W - R + 20 << "\" y=\"" << T + 20 + k * bar_h / 54 << "\" width=\"20\" height=\"" << bar_h / 54 + 0.5
+      << "\" fill=\"" << colour(a) << "\"/>";
   }
+  for (double a : cb.at)
+    o << "<line x1=\"" << W - R + 40 << "\" y1=\"" << T + 20 + (cb.hi - a) * y_of << "\" x2=\"" << W - R + 44 << "\" y2=\""
+      << T + 20 + (cb.hi - a) * y_of << "\" stroke=\"black\"/><text x=\"" << W - R + 47 << "\" y=\"" << T + 24 + (cb.hi - a) * y_of << "\">"
+      << cb.label(a) << "</text>";
   o << "<text x=\"" << W - R + 20 << "\" y=\"" << T + 10 << "\">" << esc(vl) << "</text>\n</svg>\n";
   return o.str();
 }
@@ -222,14 +262,34 @@ std::vector<std::string> write_plot(const std::string& dir, const std::string& n
   const fs::path s = fs::path(dir) / (name + ".svg"), p = fs::path(dir) / (name + ".png");
   write_text_atomic(s, svg);
   out.push_back(name + ".svg");
-  if (std::system("command -v rsvg-convert >/dev/null 2>&1") == 0) {
-    AtomicFile f(p);
-    const std::string cmd = "rsvg-convert -f png -o '" + f.tmp().string() + "' '" + s.string() + "' 2>/dev/null";
-    if (std::system(cmd.c_str()) == 0) {
-      f.commit();
-      out.push_back(name + ".png");
-    }
+  // The PNG rendered in process from the same SVG (librsvg onto a cairo surface).
+  GError* err = nullptr;
+  RsvgHandle* h = rsvg_handle_new_from_data(reinterpret_cast<const guint8*>(svg.data()), gsize(svg.size()), &err);
+  if (!h) {
+    const std::string why = err ? err->message : "unknown";
+    if (err) g_error_free(err);
+    throw InputError(s.string() + ": the plot cannot be rendered (" + why + ")");
   }
+  gdouble w = 0, hh = 0;
+  if (!rsvg_handle_get_intrinsic_size_in_pixels(h, &w, &hh)) w = W, hh = H;
+  cairo_surface_t* surf = cairo_image_surface_create(CAIRO_FORMAT_ARGB32, int(std::ceil(w)), int(std::ceil(hh)));
+  cairo_t* cr = cairo_create(surf);
+  const RsvgRectangle viewport{0, 0, w, hh};
+  const bool drawn = rsvg_handle_render_document(h, cr, &viewport, &err);
+  cairo_destroy(cr);
+  g_object_unref(h);
+  if (!drawn) {
+    cairo_surface_destroy(surf);
+    const std::string why = err ? err->message : "unknown";
+    if (err) g_error_free(err);
+    throw InputError(s.string() + ": the plot cannot be rendered (" + why + ")");
+  }
+  AtomicFile f(p);
+  const auto st = cairo_surface_write_to_png(surf, f.tmp().c_str());
+  cairo_surface_destroy(surf);
+  if (st != CAIRO_STATUS_SUCCESS) throw InputError(p.string() + ": cannot write (" + cairo_status_to_string(st) + ")");
+  f.commit();
+  out.push_back(name + ".png");
   return out;
 }
 

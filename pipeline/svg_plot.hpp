@@ -1,6 +1,7 @@
 #pragma once
-// Small SVG plots (lines, histograms, coloured scatter) for the reports; PNG copies are made with
-// rsvg-convert when it is installed (scripts/install-deps.sh installs librsvg2-bin).
+// Small SVG plots (lines, histograms, coloured scatter) for the reports, with round ticks
+// (ticks.hpp) and legends that show what is drawn; each written as SVG and rendered in process
+// to PNG (librsvg and cairo).
 #include <string>
 #include <vector>
 
@@ -22,7 +23,7 @@ std::string histogram_svg(const std::string& title, const std::string& xlabel, c
 // Points coloured by value (a blue-white-red map), equal axis scales.
 std::string scatter_colour_svg(const std::string& title, const std::string& xlabel, const std::string& ylabel, const std::vector<double>& x,
                                const std::vector<double>& y, const std::vector<double>& v, const std::string& value_label);
-// Writes DIR/name.svg and, when possible, DIR/name.png; returns the files written.
+// Writes DIR/name.svg and DIR/name.png (throws InputError where the PNG cannot be made); returns the files written.
 std::vector<std::string> write_plot(const std::string& dir, const std::string& name, const std::string& svg);
 
 }  // namespace lungmps

@@ -4,7 +4,8 @@
 set -euo pipefail
 PKGS=(cmake ninja-build g++ make pkg-config zlib1g-dev
       libinsighttoolkit5-dev libgdcm-tools
-      libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev librsvg2-bin
+      libvtk9-dev libeigen3-dev nlohmann-json3-dev libgtest-dev
+      libssl-dev librsvg2-dev libcairo2-dev fonts-dejavu-core   # SHA-256, the plots and pictures (PNG, text)
       libfftw3-dev
       plastimatch   # a second tool to check the exported displacement fields against (tests)
       python3-pydicom   # a second DICOM reader for the RTSTRUCT lungmps writes (tests/pipeline/check_rtstruct.py)

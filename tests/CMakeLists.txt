@@ -61,7 +61,7 @@ lungmps_test(unit_core_tests LABEL unit
   SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp unit/docs_test.cpp
   LIBS lungmps_pipeline)
 lungmps_test(unit_surfaces_tests LABEL unit
-  SOURCES unit/mesh_metrics_test.cpp unit/reorient_test.cpp
+  SOURCES unit/mesh_metrics_test.cpp unit/reorient_test.cpp unit/plots_test.cpp
   LIBS lungmps_surfaces lungmps_segmentation VTK::IOImage)
 lungmps_test(unit_compare_tests LABEL unit
   SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
