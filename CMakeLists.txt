@@ -37,7 +37,7 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Threads REQUIRED)
 
 # Version string compiled into every stage (--version, logs, summaries).
-configure_file(pipeline/version.hpp.in ${PROJECT_BINARY_DIR}/generated/lungmps_version.hpp @ONLY)
+configure_file(pipeline/stage/version.hpp.in ${PROJECT_BINARY_DIR}/generated/lungmps_version.hpp @ONLY)
 
 add_subdirectory(particles)   # base layer: frames, units, errors, particle sets, neighbour search
 # solver: Eigen + particles only

@@ -59,13 +59,13 @@ endfunction()
 find_package(VTK 9.1 REQUIRED COMPONENTS IOImage IOXML)
 lungmps_test(unit_core_tests LABEL unit
   SOURCES unit/config_test.cpp unit/pipeline_util_test.cpp unit/grid_test.cpp unit/landmark_analysis_test.cpp unit/docs_test.cpp
-  LIBS lungmps_pipeline)
+  LIBS lungmps_stage lungmps_landmarks)
 lungmps_test(unit_surfaces_tests LABEL unit
   SOURCES unit/mesh_metrics_test.cpp unit/reorient_test.cpp unit/plots_test.cpp
   LIBS lungmps_surfaces lungmps_segmentation VTK::IOImage)
 lungmps_test(unit_compare_tests LABEL unit
   SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
-  LIBS lungmps_compare lungmps_sim_summary)
+  LIBS lungmps_compare lungmps_simulate)
 lungmps_test(unit_segmentation_tests LABEL unit
   SOURCES unit/morphology_test.cpp unit/align_test.cpp
   LIBS lungmps_segmentation)
@@ -74,7 +74,7 @@ lungmps_test(validation_segmentation_tests LABEL validation
   LIBS lungmps_segmentation)
 lungmps_test(pipeline_segment_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/segment_data_test.cpp
-  LIBS lungmps_segmentation lungmps_pipeline
+  LIBS lungmps_segmentation lungmps_stage
   FIXTURE "SegmentRealData.Tcia*" tcia_seed)
 lungmps_test(unit_particles_tests LABEL unit
   SOURCES unit/particles_test.cpp unit/vtu_io_test.cpp
@@ -94,7 +94,7 @@ lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
   FIXTURE "SimulateStage.WarnsOfAnUnbalancedLoadOnAFreeBody:SimulateStage.Calibrate*" sample_ct_10mm)
 lungmps_test(pipeline_aligned_tests LABEL pipeline TIMEOUT 900
   SOURCES pipeline/aligned_drive_test.cpp
-  LIBS lungmps_segmentation lungmps_pipeline)
+  LIBS lungmps_segmentation lungmps_stage)
 lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/bad_input_corpus_test.cpp
   LIBS lungmps_segmentation lungmps_particles_io lungmps_solver)
@@ -103,7 +103,7 @@ lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
   LIBS lungmps_compare)
 lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/slurm_test.cpp
-  LIBS lungmps_pipeline)
+  LIBS lungmps_stage)
 lungmps_test(unit_fuzz_tests LABEL unit
   SOURCES unit/fuzz_regression_test.cpp
   LIBS lungmps_fuzz_entries)

@@ -6,10 +6,10 @@
 
 #include "particles/error.hpp"
 #include "particles/labels.hpp"
-#include "pipeline/alignment.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/csv.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/simulate/alignment.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/csv.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "segmentation/align.hpp"
 #include "segmentation/image_io.hpp"
 

@@ -6,9 +6,9 @@
 
 #include "particles/config.hpp"
 #include "particles/error.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/csv.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/csv.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/phantom.hpp"

@@ -5,8 +5,8 @@
 #include <iostream>
 
 #include "particles/error.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "segmentation/image_io.hpp"
 
 using namespace lungmps;

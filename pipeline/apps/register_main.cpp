@@ -5,9 +5,9 @@
 
 #include "particles/error.hpp"
 #include "particles/labels.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/csv.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/csv.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "particles/voxelize.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/register.hpp"

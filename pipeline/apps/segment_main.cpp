@@ -4,9 +4,9 @@
 
 #include "particles/error.hpp"
 #include "particles/format.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/png.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/report/png.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/rtstruct.hpp"
 #include "segmentation/metrics.hpp"

@@ -3,8 +3,8 @@
 #include <cmath>
 
 #include "particles/error.hpp"
-#include "pipeline/stage.hpp"
-#include "pipeline/study_cases.hpp"
+#include "pipeline/stage/stage.hpp"
+#include "pipeline/study/study_cases.hpp"
 
 using namespace lungmps;
 

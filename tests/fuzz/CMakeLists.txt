@@ -3,7 +3,7 @@
 # by one libFuzzer executable per target (make fuzz).
 add_library(lungmps_fuzz_entries STATIC entries.cpp entries_image.cpp seeds.cpp)
 target_include_directories(lungmps_fuzz_entries PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(lungmps_fuzz_entries PUBLIC lungmps_solver lungmps_particles_io lungmps_segmentation lungmps_pipeline
+target_link_libraries(lungmps_fuzz_entries PUBLIC lungmps_solver lungmps_particles_io lungmps_segmentation lungmps_stage
                       PRIVATE lungmps_warnings)
 target_compile_definitions(lungmps_fuzz_entries PRIVATE LUNGMPS_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
 

@@ -8,7 +8,7 @@
 #include "particles/config.hpp"
 #include "particles/error.hpp"
 #include "particles/vtu_io.hpp"
-#include "pipeline/csv.hpp"
+#include "pipeline/stage/csv.hpp"
 #include "segmentation/segment_lungs.hpp"
 #include "solver/scene.hpp"
 

@@ -8,7 +8,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "pipeline/csv.hpp"
+#include "pipeline/stage/csv.hpp"
 #include "segmentation/image_io.hpp"
 #include "test_env.hpp"
 

@@ -12,7 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/compare_ops.hpp"
+#include "pipeline/compare/compare_ops.hpp"
 #include "test_env.hpp"
 
 namespace fs = std::filesystem;

@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "particles/error.hpp"
-#include "pipeline/csv.hpp"
+#include "pipeline/stage/csv.hpp"
 #include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/register.hpp"

@@ -6,7 +6,7 @@
 #include <fstream>
 
 #include "particles/error.hpp"
-#include "pipeline/compare_ops.hpp"
+#include "pipeline/compare/compare_ops.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;

@@ -4,7 +4,7 @@
 #include <random>
 
 #include "particles/error.hpp"
-#include "pipeline/landmark_analysis.hpp"
+#include "pipeline/compare/landmark_analysis.hpp"
 
 using namespace lungmps;
 

@@ -4,8 +4,8 @@
 
 #include <cmath>
 
-#include "pipeline/mesh_metrics.hpp"
-#include "pipeline/surfaces.hpp"
+#include "pipeline/compare/mesh_metrics.hpp"
+#include "pipeline/compare/surfaces.hpp"
 
 using namespace lungmps;
 

@@ -4,10 +4,10 @@
 #include <fstream>
 
 #include "particles/error.hpp"
-#include "pipeline/atomic_file.hpp"
-#include "pipeline/csv.hpp"
-#include "pipeline/sha256.hpp"
-#include "pipeline/stage.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/csv.hpp"
+#include "pipeline/stage/sha256.hpp"
+#include "pipeline/stage/stage.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;

@@ -9,9 +9,9 @@
 #include <regex>
 #include <set>
 
-#include "pipeline/png.hpp"
-#include "pipeline/svg_plot.hpp"
-#include "pipeline/ticks.hpp"
+#include "pipeline/report/png.hpp"
+#include "pipeline/report/svg_plot.hpp"
+#include "pipeline/report/ticks.hpp"
 #include "test_env.hpp"
 
 using namespace lungmps;

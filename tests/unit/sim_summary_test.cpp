@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "pipeline/sim_summary.hpp"
+#include "pipeline/simulate/sim_summary.hpp"
 
 using namespace lungmps;
 

@@ -7,9 +7,9 @@
 
 #include "particles/error.hpp"
 #include "particles/voxelize.hpp"
-#include "pipeline/calibration.hpp"
-#include "pipeline/run_driver.hpp"
-#include "pipeline/target_fields.hpp"
+#include "pipeline/simulate/calibration.hpp"
+#include "pipeline/simulate/run_driver.hpp"
+#include "pipeline/simulate/target_fields.hpp"
 #include "solver/checkpoint.hpp"
 
 using namespace lungmps;
