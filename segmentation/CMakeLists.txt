@@ -42,6 +42,7 @@ add_library(lungmps_segmentation STATIC
   lung_split.cpp
   metrics.cpp
   align.cpp
+  align_fit.cpp
 )
 target_include_directories(lungmps_segmentation PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_segmentation PUBLIC lungmps_itk lungmps_particles PRIVATE Eigen3::Eigen lungmps_warnings)
