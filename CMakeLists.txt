@@ -47,7 +47,7 @@ add_subdirectory(pipeline)    # shared CLI/params/log/atomic output, VTK I/O, st
 # The stage binaries of the workflow as one goal, so that make builds them in parallel
 # (make demo / make run on a fresh clone build these only).
 add_custom_target(stages)
-add_dependencies(stages lungmps-phases lungmps-segment lungmps-align lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
+add_dependencies(stages lungmps-phases lungmps-segment lungmps-align lungmps-predict lungmps-register lungmps-voxelize lungmps-simulate lungmps-compare)
 
 # cmake --install (make install PREFIX=...): the stage binaries, the shipped scenes, and the
 # particles and solver libraries with their headers and a package config (find_package(lungmps):

@@ -6,6 +6,7 @@
 #include <unordered_map>
 
 #include "particles/error.hpp"
+#include "particles/labels.hpp"
 
 namespace lungmps {
 
@@ -395,6 +396,65 @@ std::array<double, 3> sample_vector(const VectorVolume& v, const Vec3d& p_mm) {
   for (int k = 0; k < 8; ++k)
     for (int a = 0; a < 3; ++a) out[std::size_t(a)] += c.weight[k] * v.data[c.voxel[k]][std::size_t(a)];
   return out;
+}
+
+std::vector<Vec3d> parse_open_sides(const std::string& list) {
+  std::vector<Vec3d> out;
+  std::size_t p0 = 0;
+  while (p0 <= list.size()) {
+    const auto p1 = std::min(list.find(',', p0), list.size());
+    const std::string side = list.substr(p0, p1 - p0);
+    // LPS: x to the patient's left, y posterior, z superior.
+    if (side == "superior") out.push_back({0, 0, 1});
+    else if (side == "inferior") out.push_back({0, 0, -1});
+    else if (side == "left") out.push_back({1, 0, 0});
+    else if (side == "right") out.push_back({-1, 0, 0});
+    else if (side == "posterior") out.push_back({0, 1, 0});
+    else if (side == "anterior") out.push_back({0, -1, 0});
+    else throw UsageError("--open: '" + side + "' is not a side (known: superior, inferior, left, right, anterior, posterior)");
+    p0 = p1 + 1;
+  }
+  return out;
+}
+
+nlohmann::json particle_summary(const ParticleSet& ps, const LabelVolume& labels, double spacing_mm) {
+  const auto& g = labels.grid;
+  std::vector<std::size_t> count(256, 0), pc(256, 0), sc(256, 0);
+  for (auto l : labels.data) ++count[l];
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  std::size_t surf = 0, open = 0;
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    ++pc[ps.label[i]];
+    sc[ps.label[i]] += ps.surface[i] != 0;
+    surf += ps.surface[i] != 0;
+    open += ps.surface[i] == kOpenSurface;
+    const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], p[a]);
+      hi[a] = std::max(hi[a], p[a]);
+    }
+  }
+  const double pv = std::pow(spacing_mm, 3) / 1000.0;
+  nlohmann::json per = nlohmann::json::object();
+  for (int l = 1; l < 256; ++l) {
+    if (!pc[std::size_t(l)]) continue;
+    const double mask_ml = double(count[std::size_t(l)]) * g.voxel_volume_mm3() / 1000.0;
+    per[label_key(std::uint8_t(l))] = {{"label", l},
+                                       {"particles", pc[std::size_t(l)]},
+                                       {"surface_particles", sc[std::size_t(l)]},
+                                       {"particle_volume_ml", double(pc[std::size_t(l)]) * pv},
+                                       {"mask_volume_ml", mask_ml},
+                                       {"volume_ratio", double(pc[std::size_t(l)]) * pv / mask_ml}};
+  }
+  nlohmann::json markers = nlohmann::json::array();
+  for (const auto& m : ps.markers) markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
+  return {{"particles", ps.size()},
+          {"surface_particles", surf},
+          {"open_surface_particles", open},
+          {"particle_volume_ml", double(ps.size()) * pv},
+          {"bbox_mm", {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}},
+          {"labels", per},
+          {"markers", markers}};
 }
 
 }  // namespace lungmps

@@ -13,6 +13,7 @@
 // the surface (the gradient of the signed distance of the kept mask when given, else the sum of
 // the directions to the missing lattice neighbours), and its depth below the surface.
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -73,5 +74,14 @@ TrilinearCell trilinear_cell(const ImageGrid& g, const Vec3d& p_mm);
 double sample_trilinear(const Volume<float>& v, const Vec3d& p_mm);
 // ... of a vector volume.
 std::array<double, 3> sample_vector(const VectorVolume& v, const Vec3d& p_mm);
+
+// --open's list of sides (superior, inferior, left, right, anterior, posterior) as outward LPS
+// directions; UsageError naming an unknown side.
+std::vector<Vec3d> parse_open_sides(const std::string& list);
+
+// What voxelize reports of a particle set against its label map: particles, surface and open
+// surface particles, their volume, bounding box (mm), markers, and per label its particles, surface
+// particles, particle and mask volume (ml) and their ratio.
+nlohmann::json particle_summary(const ParticleSet& ps, const LabelVolume& labels, double spacing_mm);
 
 }  // namespace lungmps

@@ -49,7 +49,8 @@ target_link_libraries(lungmps_compare PUBLIC lungmps_stage lungmps_landmarks lun
 
 # compare/: what compare reports (labels, surfaces, landmarks, tumor, phases, markers, the
 # deformation's exports), over compare_ops and the surfaces.
-add_library(lungmps_compare_report STATIC compare/compare_report.cpp compare/compare_motion.cpp compare/compare_export.cpp)
+add_library(lungmps_compare_report STATIC compare/compare_report.cpp compare/compare_motion.cpp compare/compare_export.cpp
+                                          compare/compare_stage.cpp)
 target_link_libraries(lungmps_compare_report PUBLIC lungmps_compare lungmps_surfaces PRIVATE lungmps_warnings)
 
 # simulate/: what simulate reports of a run and computes before and around the solver (the target
@@ -62,10 +63,11 @@ add_library(lungmps_alignment STATIC simulate/alignment.cpp)
 target_link_libraries(lungmps_alignment PUBLIC lungmps_stage lungmps_segmentation PRIVATE lungmps_warnings)
 
 # study/: lungmps-study's cases.
-add_library(lungmps_study STATIC study/study_cases.cpp)
+add_library(lungmps_study STATIC study/study_cases.cpp study/study_runs.cpp)
 target_link_libraries(lungmps_study PUBLIC lungmps_stage lungmps_verification lungmps_surfaces lungmps_particles_io PRIVATE lungmps_warnings)
 
 lungmps_stage(align align_main.cpp lungmps_alignment)
+lungmps_stage(predict predict_main.cpp lungmps_alignment)
 lungmps_stage(phantom phantom_main.cpp lungmps_segmentation)
 lungmps_stage(phases phases_main.cpp lungmps_itk)
 lungmps_stage(segment segment_main.cpp lungmps_segmentation lungmps_report)

@@ -11,8 +11,12 @@
 # CT / END_CT: start and end-inspiration CT (DICOM folder, NIfTI, MetaImage, NRRD), or LABELS /
 # END_LABELS: label maps instead. DRIVE: registration (the default when both CTs are given: the
 # lung surfaces follow lungmps-register's deformable registration of the two CTs, which carries
-# the sliding the vessels show; REGISTER_PARAMS= its parameter file), surface (the default with
-# label maps only: each lung pulled to its end surface) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
+# the sliding the vessels show; REGISTER_PARAMS= its parameter file), aligned (the default with
+# label maps: each lung's global map from lungmps-align, the physics the residual), surface (each
+# lung pulled to its end surface), predict (lungmps-predict's population breathing model at one
+# amplitude: AMPLITUDE_ML= the lungs' volume change in ml or DIAPHRAGM_MM= the dome's descent; without
+# either, the volume change alone is measured from END_CT / END_LABELS, which otherwise only compare
+# reads; PREDICT_PARAMS= the model's fractions) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open too,
@@ -104,13 +108,16 @@ EFFECTIVE_DRIVE := $(or $(DRIVE),$(if $(and $(CT),$(END_CT)),registration,$(if $
 # masks) go through lungmps-segment --labels first, which splits them into right (1) and left (2),
 # at their contact where they touch (a mask of one lung is kept as it is). The aligned drive does
 # so by default (each lung its own global map); SPLIT_LUNGS=0 keeps the labels as given.
-SPLIT_LUNGS ?= $(if $(filter aligned,$(EFFECTIVE_DRIVE)),1)
+SPLIT_LUNGS ?= $(if $(filter aligned predict,$(EFFECTIVE_DRIVE)),1)
 split := $(if $(and $(filter-out 0,$(SPLIT_LUNGS)),$(if $(phase_inputs),,x)),x)
 START_LABELS    := $(if $(CT),$(OUT)/segment/labels.nii.gz,$(if $(and $(split),$(LABELS)),$(OUT)/split/labels.nii.gz,$(LABELS)))
 END_LABELS_FILE := $(if $(phase_inputs),$(START_LABELS),$(if $(END_CT),$(OUT)/segment_end/labels.nii.gz,$(if $(and $(split),$(END_LABELS)),$(OUT)/split_end/labels.nii.gz,$(END_LABELS))))
 COMPARE_LABELS  ?= $(END_LABELS_FILE)
 REGISTER_PARAMS ?=
 ALIGN_PARAMS ?=
+PREDICT_PARAMS ?=
+AMPLITUDE_ML ?=
+DIAPHRAGM_MM ?=
 ifeq ($(EFFECTIVE_DRIVE),registration)
 SCENE ?= pipeline/scenes/registration_driven.json
 TARGET :=
@@ -124,6 +131,11 @@ else ifeq ($(EFFECTIVE_DRIVE),aligned)
 SCENE ?= pipeline/scenes/surface_aligned.json
 TARGET := $(END_LABELS_FILE)
 ALIGNMENT := $(OUT)/align/alignment.json
+DROP_THIN ?= 1
+else ifeq ($(EFFECTIVE_DRIVE),predict)
+SCENE ?= pipeline/scenes/predict.json
+TARGET := $(OUT)/predict/labels.nii.gz
+ALIGNMENT := $(OUT)/predict/alignment.json
 DROP_THIN ?= 1
 else
 SCENE ?= pipeline/scenes/seed001_inspiration.json
@@ -159,6 +171,8 @@ args_split_end   = $(END_LABELS)
 args_voxelize    = $(START_LABELS) $(vox_args)
 args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
 args_align       = $(START_LABELS) $(END_LABELS_FILE) $(ALIGN_PARAMS) $(LANDMARKS) $(LANDMARKS_VOXELS)
+predict_amp      = $(if $(AMPLITUDE_ML),--volume-change-ml $(AMPLITUDE_ML),$(if $(DIAPHRAGM_MM),--diaphragm-mm $(DIAPHRAGM_MM),--end-labels $(END_LABELS_FILE)))
+args_predict     = $(START_LABELS) $(predict_amp) $(PREDICT_PARAMS)
 args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT)
 args_compare     = $(COMPARE_LABELS) $(LANDMARKS) $(cmp_args)
 
@@ -185,7 +199,9 @@ run: check-inputs $(OUT)/compare/compare.json
 check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
 	@case "$(START_SURFACE)" in labels|cells) ;; *) echo "make run: START_SURFACE=$(START_SURFACE): give labels or cells" >&2; exit 1;; esac
-	@case "$(EFFECTIVE_DRIVE)" in registration|surface|aligned|calibrated) ;; *) echo "make run: DRIVE=$(EFFECTIVE_DRIVE): give registration, surface, aligned or calibrated" >&2; exit 1;; esac
+	@case "$(EFFECTIVE_DRIVE)" in registration|surface|aligned|predict|calibrated) ;; *) echo "make run: DRIVE=$(EFFECTIVE_DRIVE): give registration, surface, aligned, predict or calibrated" >&2; exit 1;; esac
+	@test "$(EFFECTIVE_DRIVE)" != predict -o -n "$(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(END_LABELS_FILE)" || { echo "make run: DRIVE=predict needs AMPLITUDE_ML=..., DIAPHRAGM_MM=... or END_CT= / END_LABELS= to measure the volume change from" >&2; exit 1; }
+	@test -z "$(AMPLITUDE_ML)" -o -z "$(DIAPHRAGM_MM)" || { echo "make run: AMPLITUDE_ML and DIAPHRAGM_MM exclude each other" >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != aligned -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=aligned needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != registration -o -n "$(CT)" -a -n "$(END_CT)" || { echo "make run: DRIVE=registration needs CT=... and END_CT=..." >&2; exit 1; }
@@ -199,6 +215,7 @@ split_end_deps   = $(END_LABELS) $(BIN)/lungmps-segment
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
 align_deps       = $(START_LABELS) $(END_LABELS_FILE) $(LANDMARKS) $(BIN)/lungmps-align $(ALIGN_PARAMS)
+predict_deps     = $(START_LABELS) $(if $(AMPLITUDE_ML)$(DIAPHRAGM_MM),,$(END_LABELS_FILE)) $(BIN)/lungmps-predict $(PREDICT_PARAMS)
 simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT) $(BIN)/lungmps-simulate
 compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
 phases_deps      = $(CT4D) $(BIN)/lungmps-phases
@@ -210,11 +227,12 @@ summary_split = $(OUT)/split/segment.json
 summary_split_end = $(OUT)/split_end/segment.json
 summary_register = $(OUT)/register/register.json
 summary_align = $(OUT)/align/align.json
+summary_predict = $(OUT)/predict/predict.json
 summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) $(if $(ALIGNMENT),align) voxelize simulate compare
+run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) $(if $(filter aligned,$(EFFECTIVE_DRIVE)),align) $(if $(filter predict,$(EFFECTIVE_DRIVE)),predict) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
@@ -260,6 +278,10 @@ $(OUT)/align/align.json: $(align_deps) $(OUT)/.args/align
 	$(BIN)/lungmps-align --start-labels $(START_LABELS) --end-labels $(END_LABELS_FILE) $(if $(ALIGN_PARAMS),--params $(ALIGN_PARAMS)) \
 	  $(if $(LANDMARKS),$(if $(LANDMARKS_DIRLAB),,--landmarks $(LANDMARKS) $(if $(LANDMARKS_VOXELS),--landmarks-voxels))) --out $(@D) $(common)
 $(OUT)/align/alignment.json: $(OUT)/align/align.json ;
+
+$(OUT)/predict/predict.json: $(predict_deps) $(OUT)/.args/predict
+	$(BIN)/lungmps-predict --labels $(START_LABELS) $(predict_amp) $(if $(PREDICT_PARAMS),--params $(PREDICT_PARAMS)) --out $(@D) $(common)
+$(OUT)/predict/alignment.json $(OUT)/predict/labels.nii.gz: $(OUT)/predict/predict.json ;
 
 $(OUT)/voxelize/voxelize.json: $(voxelize_deps) $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)

@@ -1,5 +1,5 @@
-# Segmentation and image I/O. ITK headers are included by three translation units only
-# (image_io.cpp, itk_ops.cpp, register.cpp), which form lungmps_itk with rtstruct.cpp (GDCM only); the rest is plain C++ on lungmps volumes.
+# Segmentation and image I/O. ITK headers are included by four translation units only
+# (image_io.cpp, image_phases.cpp, itk_ops.cpp, register.cpp), which form lungmps_itk with rtstruct.cpp and rtstruct_write.cpp (GDCM only); the rest is plain C++ on lungmps volumes.
 find_package(ZLIB REQUIRED)
 find_package(ITK 5.2 REQUIRED COMPONENTS
   ITKCommon ITKIOImageBase ITKIOGDCM ITKIONIFTI ITKIOMeta ITKIONRRD
@@ -11,7 +11,7 @@ add_library(lungmps_image_files STATIC image_files.cpp)
 target_include_directories(lungmps_image_files PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_image_files PUBLIC lungmps_particles PRIVATE ZLIB::ZLIB lungmps_warnings)
 
-# RTSTRUCT reading (rtstruct.cpp) uses GDCM, the DICOM library ITK itself reads through, directly.
+# RTSTRUCT reading and writing (rtstruct.cpp, rtstruct_write.cpp) use GDCM, the DICOM library ITK itself reads through, directly.
 find_package(GDCM REQUIRED)
 
 if(LUNGMPS_FUZZ)
@@ -28,7 +28,7 @@ if(LUNGMPS_FUZZ)
   target_link_libraries(lungmps_itk INTERFACE lungmps_image_files lungmps_particles ${ITK_LIBRARIES} gdcmMSFF gdcmDSED)
 else()
   include(${ITK_USE_FILE})
-  add_library(lungmps_itk STATIC image_io.cpp itk_ops.cpp register.cpp rtstruct.cpp)
+  add_library(lungmps_itk STATIC image_io.cpp image_phases.cpp itk_ops.cpp register.cpp rtstruct.cpp rtstruct_write.cpp)
   target_include_directories(lungmps_itk PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(lungmps_itk PUBLIC lungmps_image_files lungmps_particles PRIVATE ${ITK_LIBRARIES} lungmps_warnings)
   target_include_directories(lungmps_itk SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
@@ -39,10 +39,12 @@ add_library(lungmps_segmentation STATIC
   phantom.cpp
   morphology.cpp
   segment_lungs.cpp
+  segment_lung_box.cpp
   lung_split.cpp
   metrics.cpp
   align.cpp
   align_fit.cpp
+  breathing.cpp
 )
 target_include_directories(lungmps_segmentation PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(lungmps_segmentation PUBLIC lungmps_itk lungmps_particles PRIVATE Eigen3::Eigen lungmps_warnings)

@@ -3,6 +3,7 @@ add_library(lungmps_solver STATIC
   model.cpp
   mps_song.cpp
   tl_corrected.cpp
+  tl_corrected_setup.cpp
   viscosity.cpp
   scene.cpp
   registry.cpp
@@ -18,6 +19,7 @@ add_library(lungmps_solver STATIC
   loads/surface_traction.cpp
   loads/body_force.cpp
   loads/target_surface.cpp
+  loads/target_surface_build.cpp
   loads/gradient_field.cpp
   constraints/fixed.cpp
   constraints/rib_cage.cpp
@@ -41,6 +43,6 @@ target_compile_options(lungmps_solver PRIVATE $<$<CONFIG:Release>:-O3> -fno-math
 
 # The verification cases (spec section 7) for the validation tests and lungmps-study, apart from the
 # solver so that the stage binaries do not build them.
-add_library(lungmps_verification STATIC verification.cpp)
+add_library(lungmps_verification STATIC verification.cpp verification_fe.cpp)
 target_link_libraries(lungmps_verification PUBLIC lungmps_solver PRIVATE lungmps_warnings)
 target_compile_options(lungmps_verification PRIVATE $<$<CONFIG:Release>:-O3>)

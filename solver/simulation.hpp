@@ -46,6 +46,7 @@ class Simulation {
   const SceneConfig& scene() const { return scene_; }
   const TimeStepInfo& dt_info() const { return dt_; }
   Formulation& formulation() { return *form_; }
+  const Formulation& formulation() const { return *form_; }
   const Integrator& integrator() const { return *integrator_; }
   const std::vector<std::unique_ptr<Load>>& loads() const { return loads_; }
   const std::vector<std::unique_ptr<Constraint>>& constraints() const { return constraints_; }

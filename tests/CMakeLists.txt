@@ -67,7 +67,7 @@ lungmps_test(unit_compare_tests LABEL unit
   SOURCES unit/compare_ops_test.cpp unit/sim_summary_test.cpp unit/simulate_ops_test.cpp
   LIBS lungmps_compare lungmps_simulate)
 lungmps_test(unit_segmentation_tests LABEL unit
-  SOURCES unit/morphology_test.cpp unit/align_test.cpp
+  SOURCES unit/morphology_test.cpp unit/align_test.cpp unit/breathing_test.cpp
   LIBS lungmps_segmentation)
 lungmps_test(validation_segmentation_tests LABEL validation
   SOURCES validation/segment_phantom_test.cpp validation/sample_ct_test.cpp

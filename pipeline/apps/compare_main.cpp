@@ -1,8 +1,9 @@
 // lungmps-compare: the simulated end state against the end-inspiration CT (labels, landmarks,
 // measured marker trajectories): report.json, surfaces (.vtp) and plots (.svg/.png).
-// The stage is thin: what it computes is library code with unit tests (pipeline/compare_report:
+// The stage is thin: what it computes is library code with unit tests (pipeline/compare/compare_report:
 // the labels, surfaces, landmarks, tumor, phases, markers and the deformation's exports;
-// pipeline/compare_ops: warping, pull-back fields, CT similarity); here are the files.
+// compare_ops: warping, pull-back fields, CT similarity; compare_stage: the landmark options, the
+// run's costs, the drift verdict); here are the files.
 #include <cmath>
 
 #include "particles/error.hpp"
@@ -10,6 +11,7 @@
 #include "pipeline/stage/atomic_file.hpp"
 #include "pipeline/compare/compare_ops.hpp"
 #include "pipeline/compare/compare_report.hpp"
+#include "pipeline/compare/compare_stage.hpp"
 #include "pipeline/stage/csv.hpp"
 #include "pipeline/stage/stage.hpp"
 #include "pipeline/compare/surfaces.hpp"
@@ -160,32 +162,8 @@ int main(int argc, char** argv) {
     }
 
     // Landmarks.
-    if (ctx.has("landmarks") && ctx.has("landmarks-dirlab")) throw UsageError("--landmarks and --landmarks-dirlab exclude each other");
     if (ctx.has("landmarks") || ctx.has("landmarks-dirlab")) {
-      std::vector<PointPair> pairs;
-      if (ctx.has("landmarks-dirlab")) {
-        const std::string& v = ctx.arg("landmarks-dirlab");
-        const auto comma = v.find(',');
-        if (comma == std::string::npos || v.find(',', comma + 1) != std::string::npos)
-          throw UsageError("--landmarks-dirlab " + v + ": give two files, START,END");
-        ctx.add_input("landmarks_start", v.substr(0, comma));
-        ctx.add_input("landmarks_end", v.substr(comma + 1));
-        pairs = read_dirlab_pairs(v.substr(0, comma), v.substr(comma + 1));
-      } else {
-        ctx.add_input("landmarks", ctx.arg("landmarks"));
-        pairs = read_point_pairs_csv(ctx.arg("landmarks"));
-      }
-      // Voxel indices (--landmarks-voxels, or DIR-Lab's files, 0-based once read) through each
-      // label map's own index-to-physical transform.
-      if (ctx.has("landmarks-voxels") || ctx.has("landmarks-dirlab")) {
-        if (!has_start || !has_end)
-          throw UsageError(std::string(ctx.has("landmarks-dirlab") ? "--landmarks-dirlab" : "--landmarks-voxels") +
-                           " needs --start-labels and --end-labels (their index-to-physical transforms)");
-        for (auto& p : pairs) {
-          p.a = start.grid.to_physical(p.a[0], p.a[1], p.a[2]);
-          p.b = end.grid.to_physical(p.b[0], p.b[1], p.b[2]);
-        }
-      }
+      const auto pairs = landmark_pairs(ctx, has_start ? &start : nullptr, has_end ? &end : nullptr);
       report_landmarks(rep, pairs, field, has_start ? &start : nullptr, ctx.arg_or("landmarks", ctx.arg_or("landmarks-dirlab", "")), sink);
     }
 
@@ -223,43 +201,9 @@ int main(int argc, char** argv) {
       MarkerSeries simm = read_marker_series_csv(simcsv, 5, /*allow_empty=*/true);
       report_markers(rep, meas, std::move(simm), ctx.arg("trajectories"), simcsv, tumor_track, sink);
     }
-    // The wall time and peak memory of each stage of this run: the simulation's summary, and the
-    // summaries of the stages that wrote its inputs, followed back through their inputs (never a
-    // sibling folder of another run).
-    if (!simdir.empty()) {
-      nlohmann::json w = nlohmann::json::object(), mem = nlohmann::json::object();
-      for (const auto& [name, sj] : upstream_stage_summaries(fs::path(simdir) / "simulate.json", ctx.log)) {
-        w[name] = sj.value("wall_time_s", 0.0);
-        // The global maps the drive started from (lungmps-align): their parts and their own landmark error.
-        if (name == "align" && sj.contains("results")) {
-          rep["alignment"] = sj["results"];
-          const auto& al = sj["results"];
-          if (al.contains("landmarks") && rep.contains("landmarks") && al["landmarks"].contains("affine_mm_mean"))
-            ctx.log.info("landmarks: the global maps alone " + mm(al["landmarks"]["affine_mm_mean"].get<double>()) +
-                         " mm (lungmps-align), the simulation " + mm(rep["landmarks"]["error_mm"]["mean"].get<double>()) + " mm");
-        }
-        if (sj.contains("peak_resident_mb")) mem[name] = sj["peak_resident_mb"];
-      }
-      rep["stage_wall_time_s"] = w;
-      rep["stage_peak_resident_mb"] = mem;
-    }
+    if (!simdir.empty()) report_stage_costs(rep, fs::path(simdir) / "simulate.json", ctx.log);
     for (const auto& p : plots) ctx.add_output(p);
-    // A run that drifted against its targets is a failure, not a result: nothing of it is kept
-    // (--allow-drift keeps it, with the findings in the report and the log).
-    const auto drift = drift_findings(rep);
-    if (!drift.empty()) {
-      std::string line;
-      for (const auto& d : drift) line += (line.empty() ? "" : "; ") + d;
-      if (!ctx.has("allow-drift")) {
-        for (const auto& o : ctx.outputs) {
-          std::error_code ec;
-          fs::remove_all(ctx.output(o.get<std::string>()), ec);
-        }
-        throw NumericalError("the run drifted against its targets: " + line + " (--allow-drift keeps the result for diagnosis)");
-      }
-      ctx.log.warn("the run drifted against its targets: " + line + " (kept: --allow-drift)");
-      rep["drift"] = drift;
-    }
+    judge_drift(ctx, rep);
     write_json_atomic(ctx.output("report.json"), rep);
     ctx.add_output("report.json");
     ctx.results = rep;

@@ -1,8 +1,8 @@
 // lungmps-simulate: particles.vtu + scene.json -> series.pvd + frames/*.vtu, final.vtu,
 // markers.csv, tumor_trajectory.csv, energy.csv, simulate.json.
-// The stage is thin: the target fields (pipeline/target_fields), the calibration
-// (pipeline/calibration), the run driver and its results (pipeline/run_driver) and the reports
-// (pipeline/sim_summary) are library code with unit tests; here are the files.
+// The stage is thin: the target fields and maps (pipeline/simulate/target_fields), the calibration
+// (calibration), the run driver and its results (run_driver) and the reports (sim_summary) are
+// library code with unit tests; here are the files.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -110,42 +110,16 @@ int main(int argc, char** argv) {
                          " phases needs --start-labels (where the cycle starts)");
       for (std::size_t m = 0; m < target_files.size(); ++m)
         ctx.add_input(target_files.size() == 1 ? std::string("target_labels") : "target_labels_" + std::to_string(m + 1), target_files[m]);
-      TargetMaps maps;
-      maps.end = seg::read_labels(target_files.back());
-      maps.end_file = target_files.back();
-      for (std::size_t m = 0; m + 1 < target_files.size(); ++m) {
-        maps.via.push_back(seg::resample_nearest(seg::read_labels(target_files[m]), maps.end.grid));
-        maps.via_files.push_back(target_files[m]);
-      }
-      if (ctx.has("start-labels")) {
-        ctx.add_input("start_labels", ctx.arg("start-labels"));
-        maps.start = seg::read_labels(ctx.arg("start-labels"));
-        maps.start_file = ctx.arg("start-labels");
-      }
+      if (ctx.has("start-labels")) ctx.add_input("start_labels", ctx.arg("start-labels"));
+      auto maps = read_target_maps(target_files, ctx.arg_or("start-labels", ""));
       targets = build_target_surfaces(ps, pulled_labels(scene), std::move(maps), [&](const std::string& m) { ctx.log.info(m); });
     }
     nlohmann::json alignment = nullptr;
     if (ctx.has("alignment")) {
-      alignment = nlohmann::json::object();
       if (targets.labels.empty()) throw UsageError("--alignment needs --target-labels (the maps carry the target surfaces)");
       ctx.add_input("alignment", ctx.arg("alignment"));
-      const auto maps = read_alignment(ctx.arg("alignment"));
-      for (auto l : targets.labels) {
-        auto it = std::find_if(maps.begin(), maps.end(), [l](const LabelMap& m) { return m.label == l; });
-        if (it == maps.end())
-          throw InputError(ctx.arg("alignment") + ": has no map for label " + std::to_string(l) + ", which the target surfaces pull");
-        TargetSurfaces::Affine a;
-        a.A = it->map.A;
-        a.t = it->map.t;
-        a.centre = it->map.centre;
-        targets.alignment.push_back(a);
-        const auto pr = seg::decompose(it->map);
-        alignment[label_key(l)] = {
-            {"translation_mm", a.t}, {"rotation_deg", pr.rotation_deg}, {"stretches", pr.stretches}, {"volume_ratio", pr.volume_ratio}};
-        ctx.log.info("alignment: label " + std::to_string(l) + " translation (" + format_number(a.t[0]) + ", " + format_number(a.t[1]) +
-                     ", " + format_number(a.t[2]) + ") mm, rotation " + format_number(pr.rotation_deg) + " deg, volume x" +
-                     format_number(pr.volume_ratio, 4));
-      }
+      alignment = carry_alignment(read_alignment(ctx.arg("alignment")), ctx.arg("alignment"), targets,
+                                  [&](const std::string& m) { ctx.log.info(m); });
     }
     VectorVolume displacement;
     if (ctx.has("target-displacement")) {
@@ -174,20 +148,7 @@ int main(int argc, char** argv) {
     Simulation& sim = *sim_ptr;
     sim.set_load_scale(load_scale);
     const auto unbalanced = unbalanced_loads(sim, sp, [&](const std::string& m) { ctx.log.warn(m); });
-    const auto& dt = sim.dt_info();
-    const auto at = omega_mode_at_mm(sim.model(), dt);
-    char mode_at[96];
-    std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", at[0], at[1], at[2]);
-    ctx.log.info(
-        sim.formulation().name() + ", " + scene.integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
-        (sim.model().pairs_between_lungs_dropped
-             ? " (" + std::to_string(sim.model().pairs_between_lungs_dropped) + " between the two lungs left out: separate bodies)"
-             : std::string()) +
-        "; omega_max " + std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
-        std::to_string(dt.omega_measured) + ", its mode largest at " + std::string(mode_at) +
-        (dt.omega_loads > 0 ? "; the loads' springs included, alone up to " + std::to_string(dt.omega_loads) + " rad/s" : std::string()) +
-        "), dt " + std::to_string(dt.dt_s) + " s set by " + dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
-        (sim.formulation().name() == "mps_song" ? "; pair kernels " + pair_kernel_isa() : ""));
+    ctx.log.info(setup_line(sim));
 
     RunRecord drv;
     drv.particles_sha = ctx.inputs[0]["sha256"];

@@ -64,23 +64,7 @@ int main(int argc, char** argv) {
     opt.spacing_mm = ctx.number("spacing-mm");
     const std::string rule = ctx.text("label-rule");
     opt.rule = rule == "majority" ? LabelRule::majority : LabelRule::centre;
-    if (ctx.has("open")) {
-      std::string list = ctx.arg("open");
-      std::size_t p0 = 0;
-      while (p0 <= list.size()) {
-        const auto p1 = std::min(list.find(',', p0), list.size());
-        const std::string side = list.substr(p0, p1 - p0);
-        // LPS: x to the patient's left, y posterior, z superior.
-        if (side == "superior") opt.open.push_back({0, 0, 1});
-        else if (side == "inferior") opt.open.push_back({0, 0, -1});
-        else if (side == "left") opt.open.push_back({1, 0, 0});
-        else if (side == "right") opt.open.push_back({-1, 0, 0});
-        else if (side == "posterior") opt.open.push_back({0, 1, 0});
-        else if (side == "anterior") opt.open.push_back({0, -1, 0});
-        else throw UsageError("--open: '" + side + "' is not a side (known: superior, inferior, left, right, anterior, posterior)");
-        p0 = p1 + 1;
-      }
-    }
+    if (ctx.has("open")) opt.open = parse_open_sides(ctx.arg("open"));
     opt.border_open = ctx.text("image-border") == "open";
     if (ctx.has("open-depth-mm")) {
       if (!ctx.has("open")) throw UsageError("--open-depth-mm needs --open");
@@ -173,56 +157,20 @@ int main(int argc, char** argv) {
     write_atomic(ctx.output("particles.vtu"), [&](const std::string& t) { write_particles_vtu(t, ps); });
     ctx.add_output("particles.vtu");
 
-    // Per-label summary against the label map.
-    nlohmann::json per = nlohmann::json::object();
-    std::vector<std::size_t> pc(256, 0), sc(256, 0);
-    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
-    for (std::size_t i = 0; i < ps.size(); ++i) {
-      ++pc[ps.label[i]];
-      sc[ps.label[i]] += ps.surface[i] != 0;
-      const double p[3] = {ps.x[i], ps.y[i], ps.z[i]};
-      for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], p[a]);
-        hi[a] = std::max(hi[a], p[a]);
-      }
-    }
-    const double pv = std::pow(opt.spacing_mm, 3) / 1000.0;
-    for (int l = 1; l < 256; ++l) {
-      if (!pc[std::size_t(l)]) continue;
-      const double mask_ml = double(count[std::size_t(l)]) * g.voxel_volume_mm3() / 1000.0;
-      const std::string name = seg::label_key(std::uint8_t(l));
-      per[name] = {{"label", l},
-                   {"particles", pc[std::size_t(l)]},
-                   {"surface_particles", sc[std::size_t(l)]},
-                   {"particle_volume_ml", double(pc[std::size_t(l)]) * pv},
-                   {"mask_volume_ml", mask_ml},
-                   {"volume_ratio", double(pc[std::size_t(l)]) * pv / mask_ml}};
-    }
-    std::size_t surf = 0, open = 0;
-    for (auto s : ps.surface) {
-      surf += s != 0;
-      open += s == kOpenSurface;
-    }
-    nlohmann::json markers = nlohmann::json::array();
-    for (const auto& m : ps.markers)
-      markers.push_back({{"name", m.name}, {"position_mm", m.position_mm}, {"particles", m.particles.size()}});
-    ctx.results = {{"frame_check", frame_check},
-                   {"hu", hu_summary},
-                   {"particles", ps.size()},
-                   {"surface_particles", surf},
-                   {"open_surface_particles", open},
-                   {"open_sides", ctx.has("open") ? nlohmann::json(ctx.arg("open")) : nlohmann::json(nullptr)},
-                   {"image_border", opt.border_open ? "open" : "closed"},
-                   {"spacing_mm", opt.spacing_mm},
-                   {"label_rule", rule},
-                   {"particle_volume_ml", double(ps.size()) * pv},
-                   {"kept_mask_volume_ml", kept_ml},
-                   {"volume_ratio", double(ps.size()) * pv / kept_ml},
-                   {"bbox_mm", {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}},
-                   {"labels", per},
-                   {"markers", markers}};
+    auto summary = particle_summary(ps, labels, opt.spacing_mm);
+    const double kept_ratio = summary["particle_volume_ml"].get<double>() / kept_ml;
+    const auto surf = summary["surface_particles"].get<std::size_t>(), open = summary["open_surface_particles"].get<std::size_t>();
+    summary.update({{"frame_check", frame_check},
+                    {"hu", hu_summary},
+                    {"open_sides", ctx.has("open") ? nlohmann::json(ctx.arg("open")) : nlohmann::json(nullptr)},
+                    {"image_border", opt.border_open ? "open" : "closed"},
+                    {"spacing_mm", opt.spacing_mm},
+                    {"label_rule", rule},
+                    {"kept_mask_volume_ml", kept_ml},
+                    {"volume_ratio", kept_ratio}});
+    ctx.results = summary;
     ctx.log.info(std::to_string(ps.size()) + " particles (" + std::to_string(surf) + " on the surface, " + std::to_string(open) +
-                 " of them open), volume ratio " + std::to_string(double(ps.size()) * pv / kept_ml));
+                 " of them open), volume ratio " + std::to_string(kept_ratio));
   };
   return run_stage(def, argc, argv);
 }

@@ -6,6 +6,8 @@
 #include <map>
 
 #include "particles/units.hpp"
+#include "solver/mps_song.hpp"
+#include "solver/timestep.hpp"
 #include "solver/loads/target_surface.hpp"
 #include "segmentation/metrics.hpp"
 
@@ -200,6 +202,21 @@ nlohmann::json unbalanced_loads(const solver::Simulation& sim, const std::string
     }
   }
   return unbalanced;
+}
+
+std::string setup_line(const solver::Simulation& sim) {
+  const auto& dt = sim.dt_info();
+  const auto at = solver::omega_mode_at_mm(sim.model(), dt);
+  char mode_at[96];
+  std::snprintf(mode_at, sizeof mode_at, "(%.1f, %.1f, %.1f) mm", at[0], at[1], at[2]);
+  const auto dropped = sim.model().pairs_between_lungs_dropped;
+  return sim.formulation().name() + ", " + sim.scene().integrator + ": " + std::to_string(sim.model().pairs.pairs()) + " pairs" +
+         (dropped ? " (" + std::to_string(dropped) + " between the two lungs left out: separate bodies)" : std::string()) + "; omega_max " +
+         std::to_string(dt.omega_max) + " rad/s (lattice " + std::to_string(dt.omega_lattice) + ", measured " +
+         std::to_string(dt.omega_measured) + ", its mode largest at " + std::string(mode_at) +
+         (dt.omega_loads > 0 ? "; the loads' springs included, alone up to " + std::to_string(dt.omega_loads) + " rad/s" : std::string()) +
+         "), dt " + std::to_string(dt.dt_s) + " s set by " + dt.limited_by + (sim.viscosity_on() ? ", viscosity on" : ", no viscosity") +
+         (sim.formulation().name() == "mps_song" ? "; pair kernels " + solver::pair_kernel_isa() : "");
 }
 
 }  // namespace lungmps

@@ -54,4 +54,9 @@ nlohmann::json target_phase_rows(const solver::SceneConfig& scene, const std::ve
 nlohmann::json unbalanced_loads(const solver::Simulation& sim, const std::string& scene_file,
                                 const std::function<void(const std::string&)>& warn);
 
+// The solver's set-up in one log line: formulation and integrator, pairs (and those left out between
+// the lungs), omega_max and what it is made of, where its mode is largest, the time step and what
+// set it, viscosity, the pair kernels' build.
+std::string setup_line(const solver::Simulation& sim);
+
 }  // namespace lungmps

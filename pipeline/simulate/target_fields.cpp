@@ -5,7 +5,10 @@
 #include <cmath>
 
 #include "particles/error.hpp"
+#include "particles/format.hpp"
+#include "particles/labels.hpp"
 #include "particles/voxelize.hpp"
+#include "segmentation/image_io.hpp"
 #include "segmentation/itk_ops.hpp"
 #include "segmentation/metrics.hpp"
 #include "segmentation/morphology.hpp"
@@ -164,6 +167,41 @@ solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::v
     info("target surface: particles within 10 mm of the airways are not pulled");
   }
   return targets;
+}
+
+TargetMaps read_target_maps(const std::vector<std::string>& files, const std::string& start_file) {
+  TargetMaps maps;
+  maps.end = seg::read_labels(files.back());
+  maps.end_file = files.back();
+  for (std::size_t m = 0; m + 1 < files.size(); ++m) {
+    maps.via.push_back(seg::resample_nearest(seg::read_labels(files[m]), maps.end.grid));
+    maps.via_files.push_back(files[m]);
+  }
+  if (!start_file.empty()) {
+    maps.start = seg::read_labels(start_file);
+    maps.start_file = start_file;
+  }
+  return maps;
+}
+
+nlohmann::json carry_alignment(const std::vector<LabelMap>& maps, const std::string& file, solver::TargetSurfaces& targets,
+                               const std::function<void(const std::string&)>& info) {
+  nlohmann::json record = nlohmann::json::object();
+  for (auto l : targets.labels) {
+    auto it = std::find_if(maps.begin(), maps.end(), [l](const LabelMap& m) { return m.label == l; });
+    if (it == maps.end()) throw InputError(file + ": has no map for label " + std::to_string(l) + ", which the target surfaces pull");
+    solver::TargetSurfaces::Affine a;
+    a.A = it->map.A;
+    a.t = it->map.t;
+    a.centre = it->map.centre;
+    targets.alignment.push_back(a);
+    const auto pr = seg::decompose(it->map);
+    record[label_key(l)] = {
+        {"translation_mm", a.t}, {"rotation_deg", pr.rotation_deg}, {"stretches", pr.stretches}, {"volume_ratio", pr.volume_ratio}};
+    info("alignment: label " + std::to_string(l) + " translation (" + format_number(a.t[0]) + ", " + format_number(a.t[1]) + ", " +
+         format_number(a.t[2]) + ") mm, rotation " + format_number(pr.rotation_deg) + " deg, volume x" + format_number(pr.volume_ratio, 4));
+  }
+  return record;
 }
 
 }  // namespace lungmps

@@ -6,11 +6,13 @@
 // distance where the end map has them. The same bits as over the whole grid, in a fraction of the
 // set-up.
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "particles/grid.hpp"
 #include "particles/particle_set.hpp"
+#include "pipeline/simulate/alignment.hpp"
 #include "solver/scene.hpp"
 
 namespace lungmps {
@@ -31,5 +33,15 @@ std::vector<bool> pulled_labels(const solver::SceneConfig& sc);
 // and the end map has, particles that do not lie in the start map, no label in common.
 solver::TargetSurfaces build_target_surfaces(const ParticleSet& ps, const std::vector<bool>& pulled, TargetMaps maps,
                                              const std::function<void(const std::string&)>& info);
+
+// The target label maps of --target-labels (one file, or the phases in order, the last the end;
+// the phases before the end resampled onto its grid) and, where given, the start map.
+TargetMaps read_target_maps(const std::vector<std::string>& files, const std::string& start_file);
+
+// Each pulled label's global map (lungmps-align's alignment file) onto the targets, in the order of
+// targets.labels: InputError naming the file for a label it has no map for. Returns each label's
+// translation, rotation, stretches and volume ratio, as simulate.json records them.
+nlohmann::json carry_alignment(const std::vector<LabelMap>& maps, const std::string& file, solver::TargetSurfaces& targets,
+                               const std::function<void(const std::string&)>& info);
 
 }  // namespace lungmps

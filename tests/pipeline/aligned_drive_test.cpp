@@ -54,8 +54,8 @@ fs::path big_phantom(const fs::path& dir) {
 // mm runs to its end with every pair well within its limits, the lungs' volume ratios found by the
 // alignment (1.66 / 1.68), and the landmark error within 11 % of the truth's motion (measured 3.64 mm
 // at 5 mm, 3.84 at 3.5, of 36.0: an elastic column's SI profile against the phantom's smoothstep
-// one). The surface drive without the alignment drifts on it (the lungs 25-28 mm short of their
-// targets' centroid, 26.6 mm): compare fails (exit 3), names the lung and keeps nothing; with
+// one). The surface drive without the alignment drifts on it (at 7 mm: the lungs 25-28 mm short of
+// their targets' centroid): compare fails (exit 3), names the lung and keeps nothing; with
 // ALLOW_DRIFT=1 the result is kept with the finding in the report.
 TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
   const auto out = test::scratch("aligned-big");
@@ -85,14 +85,14 @@ TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
   }
   const auto drift = out / "surface";
   fs::create_directories(drift);
-  EXPECT_NE(make_run(drift, vars + " DRIVE=surface"), 0) << test::slurp(drift / "make.txt");
+  EXPECT_NE(make_run(drift, vars + " DRIVE=surface SPACING=7"), 0) << test::slurp(drift / "make.txt");
   const std::string said = test::slurp(drift / "make.txt");
   EXPECT_NE(said.find("Error 3"), std::string::npos) << said;  // compare's exit code: a numerical failure
   EXPECT_NE(said.find("the run drifted against its targets: left_lung: the simulated centroid lies"), std::string::npos) << said;
   EXPECT_FALSE(fs::exists(drift / "compare/report.json"));
   EXPECT_FALSE(fs::exists(drift / "compare/compare.json"));
   EXPECT_FALSE(fs::exists(drift / "compare/landmark_errors.csv"));
-  ASSERT_EQ(make_run(drift, vars + " DRIVE=surface ALLOW_DRIFT=1"), 0) << test::slurp(drift / "make.txt");
+  ASSERT_EQ(make_run(drift, vars + " DRIVE=surface SPACING=7 ALLOW_DRIFT=1"), 0) << test::slurp(drift / "make.txt");
   const auto kept = read_json(drift / "compare/report.json");
   ASSERT_TRUE(kept.contains("drift"));
   std::printf("surface drive on the large motion: %s; landmark error %.2f mm\n", kept["drift"][0].get<std::string>().c_str(),
@@ -187,5 +187,36 @@ TEST(AlignedDrive, Learn2RegCase12TheReadmeCommand) {
   EXPECT_LE(e, 6.5);
   EXPECT_TRUE(r["landmarks"].contains("analysis_by_label"));
   EXPECT_TRUE(read_json(out / "split/segment.json")["results"]["lungs_split"].get<bool>());
+  fs::remove_all(out);
+}
+
+// The predictive drive on sample_ct's label maps at 7 mm: the amplitude measured from the end labels
+// (their lungs' volume change, 627.2 ml) and the same number given by hand (AMPLITUDE_ML=, the end
+// labels then only compare's) give the same bits; the lungs follow the population breathing model
+// to 1.79 mm (no motion 13.72; the aligned drive, which sees the whole end surface, 1.33 at 5 mm).
+TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
+  const auto out = test::scratch("predict");
+  const auto src = test::source_dir() / "sample_ct";
+  const std::string start =
+      "LABELS=" + (src / "exhale_labels.nii.gz").string() + " LANDMARKS=" + (src / "landmarks.csv").string() + " SPACING=7 DRIVE=predict";
+  const auto a = out / "measured", b = out / "given";
+  fs::create_directories(a);
+  fs::create_directories(b);
+  ASSERT_EQ(make_run(a, start + " END_LABELS=" + (src / "inhale_labels.nii.gz").string()), 0) << test::slurp(a / "make.txt");
+  const auto amp = read_json(a / "predict/predict.json")["results"]["amplitude"];
+  EXPECT_EQ(amp["kind"], "volume_change_ml");
+  EXPECT_NEAR(amp["value"].get<double>(), 627.2, 0.1);
+  ASSERT_EQ(make_run(b, start + " AMPLITUDE_ML=" + amp["value"].dump() + " COMPARE_LABELS=" + (src / "inhale_labels.nii.gz").string()), 0)
+      << test::slurp(b / "make.txt");
+  EXPECT_EQ(read_json(b / "predict/predict.json")["results"]["amplitude"]["source"], "given");
+  EXPECT_EQ(test::slurp(a / "simulate/final.vtu"), test::slurp(b / "simulate/final.vtu"));
+  const double e = landmark_error(a), none = read_json(a / "compare/report.json")["landmarks"]["no_motion_mm"]["mean"];
+  std::printf("predictive drive on sample_ct's labels at 7 mm: %.3f mm (no motion %.2f)\n", e, none);
+  EXPECT_NEAR(landmark_error(b), e, 1e-12);
+  EXPECT_LT(e, 2.0);
+  EXPECT_GT(none, 13);
+  // Neither amplitude nor an end state: refused before anything runs.
+  EXPECT_NE(make_run(out, start), 0);
+  EXPECT_NE(test::slurp(out / "make.txt").find("DRIVE=predict needs AMPLITUDE_ML="), std::string::npos) << test::slurp(out / "make.txt");
   fs::remove_all(out);
 }

@@ -29,7 +29,9 @@ struct Cluster {
   }
   void stop() const { test::run((test::source_dir() / "scripts/slurm-local.sh").string() + " stop " + dir.string() + " >/dev/null 2>&1"); }
   ~Cluster() { stop(); }
-  std::string env() const { return "SLURM_CONF=" + (dir / "slurm.conf").string() + " "; }
+  // CI=true: Snakemake 7's cluster executor then checks its jobs every second instead of every 10 s
+  // (its own switch for tests; the profile and what it runs are the same).
+  std::string env() const { return "SLURM_CONF=" + (dir / "slurm.conf").string() + " CI=true "; }
 };
 
 }  // namespace

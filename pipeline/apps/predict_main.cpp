@@ -1,0 +1,99 @@
+// lungmps-predict: a start label map and one breathing amplitude -> DIR/alignment.json (each lung's
+// map of the population breathing model, segmentation/breathing.hpp) and DIR/labels.nii.gz (the
+// start labels carried by it), the targets of lungmps-simulate's predictive drive.
+#include <cmath>
+#include <fstream>
+
+#include "particles/error.hpp"
+#include "particles/format.hpp"
+#include "pipeline/simulate/alignment.hpp"
+#include "pipeline/stage/atomic_file.hpp"
+#include "pipeline/stage/stage.hpp"
+#include "segmentation/breathing.hpp"
+#include "segmentation/image_io.hpp"
+#include "segmentation/metrics.hpp"
+
+using namespace lungmps;
+
+int main(int argc, char** argv) {
+  seg::BreathingModel model;
+  StageDef def;
+  def.name = "predict";
+  def.summary = "each lung's breathing motion from the start labels and one amplitude (a population model)";
+  def.description =
+      "Predicts where each lung goes at one breathing amplitude, from the start label map alone: each lung\n"
+      "stretched along LR, AP and SI about its medial wall, its posterior wall and its apex, the log volume\n"
+      "ratio shared between the axes by population fractions (--params: si_fraction, ap_fraction, lr_fraction).\n"
+      "The amplitude is one number: --volume-change-ml (both lungs together), --diaphragm-mm (the dome's\n"
+      "descent), or --end-labels, from which only the lungs' volume change is taken. Writes DIR/alignment.json\n"
+      "(the maps, as lungmps-align writes them, for lungmps-simulate --alignment), DIR/labels.nii.gz (the\n"
+      "start labels carried by the maps, for --target-labels) and DIR/predict.json.";
+  def.options = {{"labels", "FILE", "start label map (right lung 1, left lung 2; the tumor and airways are carried by their lung)", true},
+                 StageOption::number("volume-change-ml", "ML", "the lungs' volume change from start to end (ml; negative: expiration)",
+                                     nullptr, Range::closed(-1e5, 1e5)),
+                 StageOption::number("diaphragm-mm", "MM", "the diaphragm dome's descent from start to end (mm; negative: it rises)",
+                                     nullptr, Range::closed(-300, 300)),
+                 {"end-labels", "FILE", "end label map: only the lungs' volume change is taken from it", false},
+                 {"superior", "AXIS", "which way is superior: auto (from the lungs' shapes), +z or -z", false}};
+  def.read_params = [&](ConfigReader& r) { model = seg::read_breathing_model(r); };
+  def.run = [&](StageContext& ctx) {
+    const std::string lp = ctx.arg("labels");
+    ctx.add_input("labels", lp);
+    const int given = int(ctx.has("volume-change-ml")) + int(ctx.has("diaphragm-mm")) + int(ctx.has("end-labels"));
+    if (given != 1) throw UsageError("give one amplitude: --volume-change-ml ML, --diaphragm-mm MM or --end-labels FILE");
+    const auto start = seg::read_labels(lp);
+    const auto frame = seg::check_frame(start, ctx.arg_or("superior", "auto"), lp, [&](const std::string& m) { ctx.log.warn(m); });
+    seg::BreathingAmplitude amp;
+    std::string source = "given";
+    if (ctx.has("end-labels")) {
+      ctx.add_input("end_labels", ctx.arg("end-labels"));
+      const auto end = seg::read_labels(ctx.arg("end-labels"));
+      const double v0 = seg::lungs_volume_ml(start), v1 = seg::lungs_volume_ml(end);
+      if (!(v1 > 0)) throw InputError(ctx.arg("end-labels") + ": holds neither lung (labels 1 and 2)");
+      amp = {"volume_change_ml", v1 - v0};
+      source = "measured from " + ctx.arg("end-labels");
+    } else if (ctx.has("volume-change-ml")) {
+      amp = {"volume_change_ml", ctx.number("volume-change-ml")};
+    } else {
+      amp = {"diaphragm_mm", ctx.number("diaphragm-mm")};
+    }
+    // The value as it round-trips (the same bits when given back by hand).
+    ctx.log.info("amplitude: " + amp.kind + " " + nlohmann::json(amp.value).dump() + " (" + source + ")");
+    const auto lungs = seg::breathing_maps(start, amp, model, frame.superior_z, lp);
+    std::vector<seg::LabelAlignment> al;
+    nlohmann::json per = nlohmann::json::object();
+    for (const auto& b : lungs) {
+      seg::LabelAlignment la;
+      la.label = b.label;
+      la.start_ml = b.start_ml;
+      la.end_ml = b.start_ml * b.volume_ratio();
+      la.start_centroid = la.end_centroid = b.anchor_mm;
+      seg::AlignStage st;
+      st.name = "breathing";
+      st.map = b.map;
+      la.stages.push_back(st);
+      al.push_back(la);
+      per[seg::label_key(b.label)] = {{"start_ml", b.start_ml},           {"height_mm", b.height_mm},
+                                      {"anchor_mm", b.anchor_mm},         {"stretch_lr_ap_si", b.stretch},
+                                      {"volume_ratio", b.volume_ratio()}, {"base_descent_mm", (b.stretch[2] - 1) * b.height_mm}};
+      ctx.log.info(seg::label_key(b.label) + ": stretch LR " + format_number(b.stretch[0], 4) + ", AP " + format_number(b.stretch[1], 4) +
+                   ", SI " + format_number(b.stretch[2], 4) + " (volume x" + format_number(b.volume_ratio(), 4) + ", the base " +
+                   format_number((b.stretch[2] - 1) * b.height_mm, 3) + " mm down)");
+    }
+    const auto doc = alignment_json(al, lp, "");
+    write_atomic(ctx.output("alignment.json"), [&](const std::string& t) {
+      std::ofstream f(t);
+      f << doc.dump(2) << "\n";
+      if (!f) throw InputError(t + ": cannot write");
+    });
+    ctx.add_output("alignment.json");
+    const auto carried = seg::carry_labels(start, lungs);
+    write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, carried); });
+    ctx.add_output("labels.nii.gz");
+    ctx.results = {{"amplitude", {{"kind", amp.kind}, {"value", amp.value}, {"source", source}}},
+                   {"model", {{"si_fraction", model.si_fraction}, {"ap_fraction", model.ap_fraction}, {"lr_fraction", model.lr_fraction}}},
+                   {"superior_z", frame.superior_z},
+                   {"lungs", per}};
+  };
+  return run_stage(def, argc, argv);
+}

@@ -1,0 +1,60 @@
+#pragma once
+// A population breathing model: where each lung goes at one breathing amplitude, from the start
+// label map alone. Each lung's inspiration is the affine map
+//
+//   y = A (x - c) + c,   A = diag(s_LR, s_AP, s_SI),   ln s_a = f_a ln r,   f_LR + f_AP + f_SI = 1,
+//
+// c its anchor (the lung's apex for SI: the top of the lung stays, the base descends with the
+// diaphragm; its posterior wall for AP: the anterior wall moves forward with the ribs' pump handle;
+// its medial wall for LR: the lateral wall moves out with their bucket handle), r its volume ratio.
+// The fractions f_a are population values (docs/predict.md gives their source), never fitted to a
+// case. The amplitude is one number: the lungs' volume change in ml (the same r for both lungs,
+// r = 1 + dV / V), or the diaphragm's descent in mm (each lung's s_SI = 1 + D / H, H its height).
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "particles/config.hpp"
+#include "particles/grid.hpp"
+#include "segmentation/align.hpp"
+
+namespace lungmps::seg {
+
+struct BreathingModel {
+  double si_fraction = 2.0 / 3.0;  // of ln r: the diaphragm's share of the tidal volume (supine)
+  double ap_fraction = 1.0 / 6.0;  // the rib cage's share, split evenly between AP and LR
+  double lr_fraction = 1.0 / 6.0;
+};
+// The model's keys (si_fraction, ap_fraction, lr_fraction; each in [0, 1], their sum 1).
+BreathingModel read_breathing_model(ConfigReader& r);
+
+struct BreathingAmplitude {
+  std::string kind;  // "volume_change_ml" or "diaphragm_mm"
+  double value = 0;
+};
+
+struct LungBreathing {
+  std::uint8_t label = 0;
+  double start_ml = 0, height_mm = 0;
+  Vec3d anchor_mm{0, 0, 0};
+  Vec3d stretch{1, 1, 1};  // s_LR, s_AP, s_SI
+  AffineMap map;
+  double volume_ratio() const { return stretch[0] * stretch[1] * stretch[2]; }
+};
+
+// The lungs' volume (ml) of labels 1 and 2.
+double lungs_volume_ml(const LabelVolume& v);
+
+// Each lung's map (labels 1 and 2, those present) at the amplitude. superior_z: +1 where the map's
+// +z is superior (LPS), -1 where the frame is flipped (check_frame). InputError naming `source`
+// where neither lung is present, and where the amplitude asks a volume ratio outside 0.3-3.
+std::vector<LungBreathing> breathing_maps(const LabelVolume& start, const BreathingAmplitude& amp, const BreathingModel& model,
+                                          double superior_z, const std::string& source);
+
+// The start labels carried by the maps: every label by the map of its own lung, other labels (the
+// tumor, the airways) by that of the lung whose centroid is nearest theirs; on a grid of the start's
+// spacing and direction that holds the start and the carried labels.
+LabelVolume carry_labels(const LabelVolume& start, const std::vector<LungBreathing>& lungs);
+
+}  // namespace lungmps::seg
