@@ -14,9 +14,9 @@
 # the sliding the vessels show; REGISTER_PARAMS= its parameter file), aligned (the default with
 # label maps: each lung's global map from lungmps-align, the physics the residual), surface (each
 # lung pulled to its end surface), predict (lungmps-predict's population breathing model at one
-# amplitude: AMPLITUDE_ML= the lungs' volume change in ml or DIAPHRAGM_MM= the dome's descent; without
-# either, the volume change alone is measured from END_CT / END_LABELS, which otherwise only compare
-# reads; PREDICT_PARAMS= the model's fractions) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
+# amplitude: AMPLITUDE_ML= the lungs' volume change in ml, DIAPHRAGM_MM= the dome's descent, or
+# TRACE= a CSV of either against time for a cycle; without one, the volume change alone is measured
+# from END_CT / END_LABELS, which otherwise only compare reads; PREDICT_PARAMS= the model's fractions) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open too,
@@ -118,6 +118,7 @@ ALIGN_PARAMS ?=
 PREDICT_PARAMS ?=
 AMPLITUDE_ML ?=
 DIAPHRAGM_MM ?=
+TRACE ?=
 ifeq ($(EFFECTIVE_DRIVE),registration)
 SCENE ?= pipeline/scenes/registration_driven.json
 TARGET :=
@@ -143,6 +144,9 @@ TARGET :=
 CALIBRATE := $(END_LABELS_FILE)
 DROP_THIN ?= 0
 endif
+
+# The scene simulate runs: SCENE, or with DRIVE=predict TRACE=... SCENE put on the trace's profile.
+SIM_SCENE := $(if $(and $(filter predict,$(EFFECTIVE_DRIVE)),$(TRACE)),$(OUT)/predict/scene.json,$(SCENE))
 
 common   = --threads $(THREADS)
 seg_opts = $(if $(SEGMENT_PARAMS),--params $(SEGMENT_PARAMS))
@@ -171,9 +175,9 @@ args_split_end   = $(END_LABELS)
 args_voxelize    = $(START_LABELS) $(vox_args)
 args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
 args_align       = $(START_LABELS) $(END_LABELS_FILE) $(ALIGN_PARAMS) $(LANDMARKS) $(LANDMARKS_VOXELS)
-predict_amp      = $(if $(AMPLITUDE_ML),--volume-change-ml $(AMPLITUDE_ML),$(if $(DIAPHRAGM_MM),--diaphragm-mm $(DIAPHRAGM_MM),--end-labels $(END_LABELS_FILE)))
+predict_amp      = $(if $(TRACE),--trace $(TRACE) --scene $(SCENE),$(if $(AMPLITUDE_ML),--volume-change-ml $(AMPLITUDE_ML),$(if $(DIAPHRAGM_MM),--diaphragm-mm $(DIAPHRAGM_MM),--end-labels $(END_LABELS_FILE))))
 args_predict     = $(START_LABELS) $(predict_amp) $(PREDICT_PARAMS)
-args_simulate    = $(EFFECTIVE_DRIVE) $(SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT)
+args_simulate    = $(EFFECTIVE_DRIVE) $(SIM_SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT)
 args_compare     = $(COMPARE_LABELS) $(LANDMARKS) $(cmp_args)
 
 FORCE:
@@ -187,7 +191,7 @@ demo:
 
 run: check-inputs $(OUT)/compare/compare.json
 	@echo ""
-	@echo "lungmps results in $(OUT) (drive: $(EFFECTIVE_DRIVE), scene $(SCENE)):"
+	@echo "lungmps results in $(OUT) (drive: $(EFFECTIVE_DRIVE), scene $(SIM_SCENE)):"
 	@echo "  report: $(OUT)/compare/report.json$(if $(LANDMARKS),; landmark errors $(OUT)/compare/landmark_errors.csv)"
 	@echo "  plots: $(OUT)/compare/*.png (and .svg)"
 	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series, positions already moved: no Warp By Vector), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp, $(OUT)/compare/deformed_start_labels.mha$(if $(CT), $(OUT)/segment/labels.mha)"
@@ -200,8 +204,8 @@ check-inputs:
 	@test -n "$(START_LABELS)" || { echo "make run: give CT=... (or LABELS=...)" >&2; exit 1; }
 	@case "$(START_SURFACE)" in labels|cells) ;; *) echo "make run: START_SURFACE=$(START_SURFACE): give labels or cells" >&2; exit 1;; esac
 	@case "$(EFFECTIVE_DRIVE)" in registration|surface|aligned|predict|calibrated) ;; *) echo "make run: DRIVE=$(EFFECTIVE_DRIVE): give registration, surface, aligned, predict or calibrated" >&2; exit 1;; esac
-	@test "$(EFFECTIVE_DRIVE)" != predict -o -n "$(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(END_LABELS_FILE)" || { echo "make run: DRIVE=predict needs AMPLITUDE_ML=..., DIAPHRAGM_MM=... or END_CT= / END_LABELS= to measure the volume change from" >&2; exit 1; }
-	@test -z "$(AMPLITUDE_ML)" -o -z "$(DIAPHRAGM_MM)" || { echo "make run: AMPLITUDE_ML and DIAPHRAGM_MM exclude each other" >&2; exit 1; }
+	@test "$(EFFECTIVE_DRIVE)" != predict -o -n "$(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(TRACE)$(END_LABELS_FILE)" || { echo "make run: DRIVE=predict needs AMPLITUDE_ML=..., DIAPHRAGM_MM=..., TRACE=... or END_CT= / END_LABELS= to measure the volume change from" >&2; exit 1; }
+	@test "$(words $(AMPLITUDE_ML) $(DIAPHRAGM_MM) $(TRACE))" -le 1 || { echo "make run: AMPLITUDE_ML, DIAPHRAGM_MM and TRACE exclude each other" >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != surface -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=surface needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != aligned -o -n "$(END_LABELS_FILE)" || { echo "make run: DRIVE=aligned needs END_CT=... or END_LABELS=..." >&2; exit 1; }
 	@test "$(EFFECTIVE_DRIVE)" != registration -o -n "$(CT)" -a -n "$(END_CT)" || { echo "make run: DRIVE=registration needs CT=... and END_CT=..." >&2; exit 1; }
@@ -215,8 +219,8 @@ split_end_deps   = $(END_LABELS) $(BIN)/lungmps-segment
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
 align_deps       = $(START_LABELS) $(END_LABELS_FILE) $(LANDMARKS) $(BIN)/lungmps-align $(ALIGN_PARAMS)
-predict_deps     = $(START_LABELS) $(if $(AMPLITUDE_ML)$(DIAPHRAGM_MM),,$(END_LABELS_FILE)) $(BIN)/lungmps-predict $(PREDICT_PARAMS)
-simulate_deps    = $(OUT)/voxelize/voxelize.json $(SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT) $(BIN)/lungmps-simulate
+predict_deps     = $(START_LABELS) $(if $(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(TRACE),,$(END_LABELS_FILE)) $(TRACE) $(if $(TRACE),$(SCENE)) $(BIN)/lungmps-predict $(PREDICT_PARAMS)
+simulate_deps    = $(OUT)/voxelize/voxelize.json $(SIM_SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT) $(BIN)/lungmps-simulate
 compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
 phases_deps      = $(CT4D) $(BIN)/lungmps-phases
 args_phases      = $(phases_args)
@@ -281,13 +285,13 @@ $(OUT)/align/alignment.json: $(OUT)/align/align.json ;
 
 $(OUT)/predict/predict.json: $(predict_deps) $(OUT)/.args/predict
 	$(BIN)/lungmps-predict --labels $(START_LABELS) $(predict_amp) $(if $(PREDICT_PARAMS),--params $(PREDICT_PARAMS)) --out $(@D) $(common)
-$(OUT)/predict/alignment.json $(OUT)/predict/labels.nii.gz: $(OUT)/predict/predict.json ;
+$(OUT)/predict/alignment.json $(OUT)/predict/labels.nii.gz $(OUT)/predict/scene.json: $(OUT)/predict/predict.json ;
 
 $(OUT)/voxelize/voxelize.json: $(voxelize_deps) $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)
 
 $(OUT)/simulate/simulate.json: $(simulate_deps) $(OUT)/.args/simulate
-	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SCENE) \
+	$(BIN)/lungmps-simulate --particles $(OUT)/voxelize/particles.vtu --scene $(SIM_SCENE) \
 	  $(if $(TARGET),--target-labels $(TARGET) $(start_arg)) $(if $(CALIBRATE),--calibrate-to $(CALIBRATE)) \
 	  $(if $(DISPLACEMENT),--target-displacement $(DISPLACEMENT)) $(if $(ALIGNMENT),--alignment $(ALIGNMENT)) --out $(@D) $(common)
 

@@ -4,7 +4,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <fstream>
 #include <limits>
+#include <sstream>
 
 #include "particles/error.hpp"
 #include "particles/format.hpp"
@@ -59,6 +61,40 @@ BreathingModel read_breathing_model(ConfigReader& r) {
     r.fail("si_fraction", "plus ap_fraction and lr_fraction must be 1 (they share the volume ratio)");
   if (m.si_fraction <= 0) r.fail("si_fraction", "must be above 0 (a diaphragm excursion is turned into a volume ratio through it)");
   return m;
+}
+
+BreathingTrace read_breathing_trace(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw InputError(path + ": cannot open the breathing trace");
+  BreathingTrace tr;
+  std::string line;
+  int ln = 0;
+  while (std::getline(f, line)) {
+    ++ln;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    if (tr.kind.empty()) {
+      if (line == "time_s,volume_change_ml") tr.kind = "volume_change_ml";
+      else if (line == "time_s,diaphragm_mm") tr.kind = "diaphragm_mm";
+      else throw InputError(path + ":" + std::to_string(ln) + ": the header must be time_s,volume_change_ml or time_s,diaphragm_mm");
+      continue;
+    }
+    std::replace(line.begin(), line.end(), ',', ' ');
+    std::istringstream is(line);
+    double t = 0, v = 0;
+    std::string rest;
+    if (!(is >> t >> v) || (is >> rest))
+      throw InputError(path + ":" + std::to_string(ln) + ": not a row time_s," + tr.kind + " (two numbers)");
+    if (!std::isfinite(t) || !std::isfinite(v)) throw InputError(path + ":" + std::to_string(ln) + ": holds a non-finite number");
+    if (t < 0 || (!tr.samples.empty() && t <= tr.samples.back().first))
+      throw InputError(path + ":" + std::to_string(ln) + ": times must increase from 0 or later");
+    tr.samples.push_back({t, v});
+    if (std::fabs(v) > std::fabs(tr.samples[tr.peak].second)) tr.peak = tr.samples.size() - 1;
+  }
+  if (tr.kind.empty()) throw InputError(path + ": empty (a breathing trace is a CSV time_s,volume_change_ml or time_s,diaphragm_mm)");
+  if (tr.samples.size() < 2) throw InputError(path + ": a breathing trace needs two samples or more");
+  if (tr.samples[tr.peak].second == 0) throw InputError(path + ": the amplitude is 0 throughout; nothing breathes");
+  return tr;
 }
 
 double lungs_volume_ml(const LabelVolume& v) {

@@ -43,6 +43,17 @@ struct LungBreathing {
   double volume_ratio() const { return stretch[0] * stretch[1] * stretch[2]; }
 };
 
+// A breathing trace: the amplitude against time for a whole cycle or any part of one. CSV with the
+// header time_s,volume_change_ml or time_s,diaphragm_mm, then one row per sample, times increasing
+// from 0 or later. InputError naming the file and line for anything else, fewer than two rows, a
+// non-finite number, or a trace that never leaves 0.
+struct BreathingTrace {
+  std::string kind;                                // volume_change_ml | diaphragm_mm
+  std::vector<std::pair<double, double>> samples;  // (time_s, amplitude)
+  std::size_t peak = 0;                            // the sample of the largest |amplitude|
+};
+BreathingTrace read_breathing_trace(const std::string& path);
+
 // The lungs' volume (ml) of labels 1 and 2.
 double lungs_volume_ml(const LabelVolume& v);
 

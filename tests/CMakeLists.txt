@@ -73,7 +73,7 @@ lungmps_test(validation_segmentation_tests LABEL validation
   SOURCES validation/segment_phantom_test.cpp validation/sample_ct_test.cpp
   LIBS lungmps_segmentation)
 lungmps_test(pipeline_segment_tests LABEL pipeline TIMEOUT 600
-  SOURCES pipeline/segment_data_test.cpp
+  SOURCES pipeline/segment_data_test.cpp pipeline/segment_dicom_test.cpp
   LIBS lungmps_segmentation lungmps_stage
   FIXTURE "SegmentRealData.Tcia*" tcia_seed)
 lungmps_test(unit_particles_tests LABEL unit
@@ -83,13 +83,13 @@ lungmps_test(pipeline_voxelize_tests LABEL pipeline
   SOURCES pipeline/voxelize_data_test.cpp
   LIBS lungmps_particles_io lungmps_segmentation)
 lungmps_test(validation_solver_tests LABEL validation TIMEOUT 900
-  SOURCES validation/solver_validation_test.cpp
+  SOURCES validation/solver_validation_test.cpp validation/target_surface_validation_test.cpp validation/target_surface_pull_test.cpp
   LIBS lungmps_verification)
 lungmps_test(unit_scene_tests LABEL unit
-  SOURCES unit/scene_test.cpp unit/registry_test.cpp unit/kernels_test.cpp unit/growth_test.cpp
+  SOURCES unit/scene_test.cpp unit/registry_test.cpp unit/parts_physics_test.cpp unit/kernels_test.cpp unit/growth_test.cpp
   LIBS lungmps_solver)
 lungmps_test(pipeline_simulate_tests LABEL pipeline TIMEOUT 600
-  SOURCES pipeline/simulate_stage_test.cpp
+  SOURCES pipeline/simulate_stage_test.cpp pipeline/simulate_real_data_test.cpp
   LIBS lungmps_particles_io lungmps_segmentation VTK::IOImage VTK::IOXML
   FIXTURE "SimulateStage.WarnsOfAnUnbalancedLoadOnAFreeBody:SimulateStage.Calibrate*" sample_ct_10mm)
 lungmps_test(pipeline_aligned_tests LABEL pipeline TIMEOUT 900

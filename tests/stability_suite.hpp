@@ -1,5 +1,5 @@
 #pragma once
-// The stiff and extreme cases (issue: stability): each runs stable with its error reported, or is
+// The stiff and extreme cases: each runs stable with its error reported, or is
 // refused before it starts, or is stopped with a message naming the limit. Shared by the
 // validation test and by `lungmps-bench --stability FILE`, which writes the outcome table.
 #include <chrono>

@@ -1,10 +1,12 @@
-// lungmps-predict: a start label map and one breathing amplitude -> DIR/alignment.json (each lung's
-// map of the population breathing model, segmentation/breathing.hpp) and DIR/labels.nii.gz (the
-// start labels carried by it), the targets of lungmps-simulate's predictive drive.
+// lungmps-predict: a start label map and one breathing amplitude (or a trace of it against time) ->
+// DIR/alignment.json (each lung's map of the population breathing model, segmentation/breathing.hpp)
+// and DIR/labels.nii.gz (the start labels carried by it), the targets of lungmps-simulate's
+// predictive drive; with a trace, DIR/profile.csv and DIR/scene.json put the scene on it.
 #include <cmath>
 #include <fstream>
 
 #include "particles/error.hpp"
+#include "particles/config.hpp"
 #include "particles/format.hpp"
 #include "pipeline/simulate/alignment.hpp"
 #include "pipeline/stage/atomic_file.hpp"
@@ -25,7 +27,8 @@ int main(int argc, char** argv) {
       "stretched along LR, AP and SI about its medial wall, its posterior wall and its apex, the log volume\n"
       "ratio shared between the axes by population fractions (--params: si_fraction, ap_fraction, lr_fraction).\n"
       "The amplitude is one number: --volume-change-ml (both lungs together), --diaphragm-mm (the dome's\n"
-      "descent), or --end-labels, from which only the lungs' volume change is taken. Writes DIR/alignment.json\n"
+      "descent), or --end-labels, from which only the lungs' volume change is taken; or --trace, the amplitude\n"
+      "against time (the maps at its largest, the --scene put on its profile). Writes DIR/alignment.json\n"
       "(the maps, as lungmps-align writes them, for lungmps-simulate --alignment), DIR/labels.nii.gz (the\n"
       "start labels carried by the maps, for --target-labels) and DIR/predict.json.";
   def.options = {{"labels", "FILE", "start label map (right lung 1, left lung 2; the tumor and airways are carried by their lung)", true},
@@ -34,16 +37,24 @@ int main(int argc, char** argv) {
                  StageOption::number("diaphragm-mm", "MM", "the diaphragm dome's descent from start to end (mm; negative: it rises)",
                                      nullptr, Range::closed(-300, 300)),
                  {"end-labels", "FILE", "end label map: only the lungs' volume change is taken from it", false},
+                 {"trace", "FILE",
+                  "the amplitude against time (CSV time_s,volume_change_ml or time_s,diaphragm_mm): the maps at its largest |amplitude|, "
+                  "DIR/profile.csv the factor amplitude(t) / that, DIR/scene.json the --scene with every load and growth on that profile "
+                  "until the trace's last time",
+                  false},
+                 {"scene", "FILE", "with --trace: the scene to put on the trace's profile (pipeline/scenes/predict.json)", false},
                  {"superior", "AXIS", "which way is superior: auto (from the lungs' shapes), +z or -z", false}};
   def.read_params = [&](ConfigReader& r) { model = seg::read_breathing_model(r); };
   def.run = [&](StageContext& ctx) {
     const std::string lp = ctx.arg("labels");
     ctx.add_input("labels", lp);
-    const int given = int(ctx.has("volume-change-ml")) + int(ctx.has("diaphragm-mm")) + int(ctx.has("end-labels"));
-    if (given != 1) throw UsageError("give one amplitude: --volume-change-ml ML, --diaphragm-mm MM or --end-labels FILE");
+    const int given = int(ctx.has("volume-change-ml")) + int(ctx.has("diaphragm-mm")) + int(ctx.has("end-labels")) + int(ctx.has("trace"));
+    if (given != 1) throw UsageError("give one amplitude: --volume-change-ml ML, --diaphragm-mm MM, --end-labels FILE or --trace FILE");
+    if (ctx.has("trace") != ctx.has("scene")) throw UsageError("--trace and --scene go together (the scene is put on the trace's profile)");
     const auto start = seg::read_labels(lp);
     const auto frame = seg::check_frame(start, ctx.arg_or("superior", "auto"), lp, [&](const std::string& m) { ctx.log.warn(m); });
     seg::BreathingAmplitude amp;
+    seg::BreathingTrace trace;
     std::string source = "given";
     if (ctx.has("end-labels")) {
       ctx.add_input("end_labels", ctx.arg("end-labels"));
@@ -52,6 +63,11 @@ int main(int argc, char** argv) {
       if (!(v1 > 0)) throw InputError(ctx.arg("end-labels") + ": holds neither lung (labels 1 and 2)");
       amp = {"volume_change_ml", v1 - v0};
       source = "measured from " + ctx.arg("end-labels");
+    } else if (ctx.has("trace")) {
+      ctx.add_input("trace", ctx.arg("trace"));
+      trace = seg::read_breathing_trace(ctx.arg("trace"));
+      amp = {trace.kind, trace.samples[trace.peak].second};
+      source = "the largest of " + ctx.arg("trace") + ", at " + nlohmann::json(trace.samples[trace.peak].first).dump() + " s";
     } else if (ctx.has("volume-change-ml")) {
       amp = {"volume_change_ml", ctx.number("volume-change-ml")};
     } else {
@@ -90,7 +106,34 @@ int main(int argc, char** argv) {
     const auto carried = seg::carry_labels(start, lungs);
     write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, carried); });
     ctx.add_output("labels.nii.gz");
+    nlohmann::json trace_record = nullptr;
+    if (ctx.has("trace")) {
+      // The profile: the factor amplitude(t) / peak, on which the maps are interpolated (A_s = I + s (A - I):
+      // the volume follows the trace to first order in the strain).
+      std::string csv = "time_s,factor\n";
+      for (const auto& [t, v] : trace.samples) csv += nlohmann::json(t).dump() + "," + nlohmann::json(v / amp.value).dump() + "\n";
+      write_text_atomic(ctx.output("profile.csv"), csv);
+      ctx.add_output("profile.csv");
+      ctx.add_input("scene", ctx.arg("scene"));
+      auto scene = read_json_file(ctx.arg("scene"));
+      for (const char* part : {"loads", "growth"})
+        if (scene.contains(part))
+          for (auto& e : scene[part]) {
+            e.erase("ramp_s");
+            e["profile"] = "csv";
+            e["profile_csv"] = "profile.csv";
+          }
+      scene["time"]["end_s"] = trace.samples.back().first;
+      scene["description"] = scene.value("description", std::string("scene")) + ", on the breathing trace " + ctx.arg("trace");
+      write_json_atomic(ctx.output("scene.json"), scene);
+      ctx.add_output("scene.json");
+      trace_record = {{"file", ctx.arg("trace")},
+                      {"samples", trace.samples.size()},
+                      {"peak_time_s", trace.samples[trace.peak].first},
+                      {"end_s", trace.samples.back().first}};
+    }
     ctx.results = {{"amplitude", {{"kind", amp.kind}, {"value", amp.value}, {"source", source}}},
+                   {"trace", trace_record},
                    {"model", {{"si_fraction", model.si_fraction}, {"ap_fraction", model.ap_fraction}, {"lr_fraction", model.lr_fraction}}},
                    {"superior_z", frame.superior_z},
                    {"lungs", per}};

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "pipeline/stage/csv.hpp"
@@ -218,5 +220,46 @@ TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
   // Neither amplitude nor an end state: refused before anything runs.
   EXPECT_NE(make_run(out, start), 0);
   EXPECT_NE(test::slurp(out / "make.txt").find("DRIVE=predict needs AMPLITUDE_ML="), std::string::npos) << test::slurp(out / "make.txt");
+  fs::remove_all(out);
+}
+
+// A breathing trace for a whole cycle (TRACE=, time_s,volume_change_ml): the maps at its peak, the
+// scene on the profile amplitude(t) / peak. The lungs' volume follows the trace: at its peak (0.6 s)
+// both lungs' particle volume (tumor_trajectory.csv) has grown by the trace's ratio 627.2 ml / 4065 ml
+// = 0.154 within 15 % of it (measured 0.167 / 0.170 at 7 mm: the particles' volume from their
+// deformation runs above the maps' volume ratio, 1.154), and at its end, back at 0 ml, it is back at
+// the start volume within 1 %.
+TEST(PredictDrive, ABreathingTraceForAWholeCycle) {
+  const auto out = test::scratch("predict-trace");
+  const auto src = test::source_dir() / "sample_ct";
+  test::write_file(out / "trace.csv", "time_s,volume_change_ml\n0,0\n0.3,200\n0.6,627.2\n0.9,300\n1.2,0\n");
+  ASSERT_EQ(
+      make_run(out, "LABELS=" + (src / "exhale_labels.nii.gz").string() + " SPACING=7 DRIVE=predict TRACE=" + (out / "trace.csv").string()),
+      0)
+      << test::slurp(out / "make.txt");
+  const auto pr = read_json(out / "predict/predict.json")["results"];
+  EXPECT_DOUBLE_EQ(pr["trace"]["peak_time_s"].get<double>(), 0.6);
+  EXPECT_DOUBLE_EQ(pr["trace"]["end_s"].get<double>(), 1.2);
+  double lungs_ml = 0;
+  for (const auto& [name, l] : pr["lungs"].items()) lungs_ml += l["start_ml"].get<double>();
+  // Each lung's volume change at the peak and at the end (tumor_trajectory.csv: time_s,label,name,...,volume_change,...).
+  std::map<std::string, std::pair<double, double>> at;  // name -> (at 0.6 s, at the end)
+  std::istringstream csv(test::slurp(out / "simulate/tumor_trajectory.csv"));
+  std::string line;
+  std::getline(csv, line);
+  while (std::getline(csv, line)) {
+    const auto c = split_csv_line(line);
+    if (c.size() < 11 || (c[2] != "right_lung" && c[2] != "left_lung")) continue;
+    const double t = std::stod(c[0]), dv = std::stod(c[10]);
+    if (std::fabs(t - 0.6) < 1e-6) at[c[2]].first = dv;
+    at[c[2]].second = dv;
+  }
+  ASSERT_EQ(at.size(), 2u);
+  for (const auto& [name, v] : at) {
+    std::printf("trace: %s volume change %.4f at the peak (the trace's %.4f), %.4f at the end\n", name.c_str(), v.first, 627.2 / lungs_ml,
+                v.second);
+    EXPECT_NEAR(v.first / (627.2 / lungs_ml), 1, 0.15) << name;
+    EXPECT_NEAR(v.second, 0, 0.01) << name;
+  }
   fs::remove_all(out);
 }

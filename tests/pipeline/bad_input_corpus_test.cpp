@@ -1,4 +1,4 @@
-// The bad-input corpus (issue 7): inputs a user may really hand a stage, made here by the test
+// The bad-input corpus: inputs a user may really hand a stage, made here by the test
 // itself (no downloaded data). Every case must end with exit code 1, 2 or 3, within a time limit
 // (no hang), with exactly one line on stderr (at --log-level error) that names the file, key or
 // slice, and with no output that looks complete: no stage summary, no primary output, no temporary

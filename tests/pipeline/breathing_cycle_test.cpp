@@ -1,4 +1,4 @@
-// A breathing cycle end to end (issue 20): lungmps-phantom --phases 10 (a known field per phase, one
+// A breathing cycle end to end: lungmps-phantom --phases 10 (a known field per phase, one
 // tumor, AP hysteresis) as one 4-D NIfTI, split by lungmps-phases, every phase segmented from its
 // CT, one simulation through phases 1..9 and back to phase 0 (make run CT4D=...), compare at every
 // phase: the tumor's centroid against the phantom's truth and the phase's segmented tumor, the

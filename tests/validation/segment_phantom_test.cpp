@@ -1,4 +1,4 @@
-// Segmentation of the phantom against its true labels, both phases (issue: Dice >= 0.97 per lung,
+// Segmentation of the phantom against its true labels, both phases (asserted: Dice >= 0.97 per lung,
 // >= 0.85 tumor).
 #include <gtest/gtest.h>
 
