@@ -11,9 +11,18 @@ function(lungmps_test_paths name)
     LUNGMPS_BIN_DIR_DEFAULT="${PROJECT_BINARY_DIR}/bin")
 endfunction()
 
+# The tests' own code is set-up and checks; what they measure runs in the libraries and stages (built
+# as the project is, -O3 in Release). -O1 compiles them in half the time of -O3.
+function(lungmps_test_optimisation target)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${target} PRIVATE -O1)
+  endif()
+endfunction()
+
 # Stage runs several pipeline tests share (tests/shared_runs.hpp): one setup test each,
 # Fixture.<name>, that makes the run afresh before the tests that require it.
 add_executable(lungmps_test_fixtures shared_runs_main.cpp)
+lungmps_test_optimisation(lungmps_test_fixtures)
 target_link_libraries(lungmps_test_fixtures PRIVATE GTest::gtest lungmps_warnings)
 lungmps_test_paths(lungmps_test_fixtures)
 add_dependencies(lungmps_test_fixtures lungmps-segment lungmps-voxelize)
@@ -22,22 +31,26 @@ foreach(run tcia_seed sample_ct_10mm)
   set_tests_properties(Fixture.${run} PROPERTIES FIXTURES_SETUP ${run} LABELS pipeline PROCESSORS 2 TIMEOUT 300)
 endforeach()
 
-# lungmps_test(<name> LABEL <label> SOURCES ... LIBS ... [FIXTURE <gtest filter> <fixture>]...)
+# lungmps_test(<name> LABEL <label> [TIMEOUT s] [PROCS n] SOURCES ... LIBS ... [FIXTURE <gtest filter> <fixture>]...)
 # The tests a FIXTURE filter selects require that shared run (CTest runs its setup first).
 function(lungmps_test name)
-  cmake_parse_arguments(T "" "LABEL;TIMEOUT" "SOURCES;LIBS;FIXTURE" ${ARGN})
+  cmake_parse_arguments(T "" "LABEL;TIMEOUT;PROCS" "SOURCES;LIBS;FIXTURE" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main lungmps_warnings ${T_LIBS})
+  lungmps_test_optimisation(${name})
   lungmps_test_paths(${name})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
   # Validation and pipeline tests run the solver on all cores: they take both ctest slots, so that
   # two of them never share the two cores (OpenMP teams oversubscribed slow down several-fold).
-  if(T_LABEL STREQUAL "unit")
-    set(T_PROCS 1)
-  else()
-    set(T_PROCS 2)
+  # (PROCS overrides: a test that mostly waits.)
+  if(NOT T_PROCS)
+    if(T_LABEL STREQUAL "unit")
+      set(T_PROCS 1)
+    else()
+      set(T_PROCS 2)
+    endif()
   endif()
   set(others "")
   while(T_FIXTURE)
@@ -101,7 +114,9 @@ lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
 lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
   SOURCES pipeline/cohort_test.cpp pipeline/breathing_cycle_test.cpp
   LIBS lungmps_compare)
-lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600
+# The SLURM test waits on the cluster most of its time (job launches, status checks): one slot, so
+# that another test runs beside it.
+lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600 PROCS 1
   SOURCES pipeline/slurm_test.cpp
   LIBS lungmps_stage)
 lungmps_test(unit_fuzz_tests LABEL unit

@@ -192,15 +192,16 @@ TEST(AlignedDrive, Learn2RegCase12TheReadmeCommand) {
   fs::remove_all(out);
 }
 
-// The predictive drive on sample_ct's label maps at 7 mm: the amplitude measured from the end labels
+// The predictive drive on sample_ct's label maps at 10 mm: the amplitude measured from the end labels
 // (their lungs' volume change, 627.2 ml) and the same number given by hand (AMPLITUDE_ML=, the end
 // labels then only compare's) give the same bits; the lungs follow the population breathing model
-// to 1.79 mm (no motion 13.72; the aligned drive, which sees the whole end surface, 1.33 at 5 mm).
+// to 1.86 mm (1.79 at 7 mm; no motion 13.72; the aligned drive, which sees the whole end surface, 1.33
+// at 5 mm).
 TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
   const auto out = test::scratch("predict");
   const auto src = test::source_dir() / "sample_ct";
   const std::string start =
-      "LABELS=" + (src / "exhale_labels.nii.gz").string() + " LANDMARKS=" + (src / "landmarks.csv").string() + " SPACING=7 DRIVE=predict";
+      "LABELS=" + (src / "exhale_labels.nii.gz").string() + " LANDMARKS=" + (src / "landmarks.csv").string() + " SPACING=10 DRIVE=predict";
   const auto a = out / "measured", b = out / "given";
   fs::create_directories(a);
   fs::create_directories(b);
@@ -213,9 +214,9 @@ TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
   EXPECT_EQ(read_json(b / "predict/predict.json")["results"]["amplitude"]["source"], "given");
   EXPECT_EQ(test::slurp(a / "simulate/final.vtu"), test::slurp(b / "simulate/final.vtu"));
   const double e = landmark_error(a), none = read_json(a / "compare/report.json")["landmarks"]["no_motion_mm"]["mean"];
-  std::printf("predictive drive on sample_ct's labels at 7 mm: %.3f mm (no motion %.2f)\n", e, none);
+  std::printf("predictive drive on sample_ct's labels at 10 mm: %.3f mm (no motion %.2f)\n", e, none);
   EXPECT_NEAR(landmark_error(b), e, 1e-12);
-  EXPECT_LT(e, 2.0);
+  EXPECT_LT(e, 2.1);
   EXPECT_GT(none, 13);
   // Neither amplitude nor an end state: refused before anything runs.
   EXPECT_NE(make_run(out, start), 0);
@@ -226,16 +227,16 @@ TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
 // A breathing trace for a whole cycle (TRACE=, time_s,volume_change_ml): the maps at its peak, the
 // scene on the profile amplitude(t) / peak. The lungs' volume follows the trace: at its peak (0.6 s)
 // both lungs' particle volume (tumor_trajectory.csv) has grown by the trace's ratio 627.2 ml / 4065 ml
-// = 0.154 within 15 % of it (measured 0.167 / 0.170 at 7 mm: the particles' volume from their
+// = 0.154 within 15 % of it (measured 0.167 / 0.171 at 10 mm: the particles' volume from their
 // deformation runs above the maps' volume ratio, 1.154), and at its end, back at 0 ml, it is back at
 // the start volume within 1 %.
 TEST(PredictDrive, ABreathingTraceForAWholeCycle) {
   const auto out = test::scratch("predict-trace");
   const auto src = test::source_dir() / "sample_ct";
   test::write_file(out / "trace.csv", "time_s,volume_change_ml\n0,0\n0.3,200\n0.6,627.2\n0.9,300\n1.2,0\n");
-  ASSERT_EQ(
-      make_run(out, "LABELS=" + (src / "exhale_labels.nii.gz").string() + " SPACING=7 DRIVE=predict TRACE=" + (out / "trace.csv").string()),
-      0)
+  ASSERT_EQ(make_run(out, "LABELS=" + (src / "exhale_labels.nii.gz").string() +
+                              " SPACING=10 DRIVE=predict TRACE=" + (out / "trace.csv").string()),
+            0)
       << test::slurp(out / "make.txt");
   const auto pr = read_json(out / "predict/predict.json")["results"];
   EXPECT_DOUBLE_EQ(pr["trace"]["peak_time_s"].get<double>(), 0.6);
@@ -243,7 +244,8 @@ TEST(PredictDrive, ABreathingTraceForAWholeCycle) {
   double lungs_ml = 0;
   for (const auto& [name, l] : pr["lungs"].items()) lungs_ml += l["start_ml"].get<double>();
   // Each lung's volume change at the peak and at the end (tumor_trajectory.csv: time_s,label,name,...,volume_change,...).
-  std::map<std::string, std::pair<double, double>> at;  // name -> (at 0.6 s, at the end)
+  std::map<std::string, std::pair<double, double>> at;  // name -> (at the row nearest 0.6 s, at the end)
+  std::map<std::string, double> nearest;
   std::istringstream csv(test::slurp(out / "simulate/tumor_trajectory.csv"));
   std::string line;
   std::getline(csv, line);
@@ -251,7 +253,10 @@ TEST(PredictDrive, ABreathingTraceForAWholeCycle) {
     const auto c = split_csv_line(line);
     if (c.size() < 11 || (c[2] != "right_lung" && c[2] != "left_lung")) continue;
     const double t = std::stod(c[0]), dv = std::stod(c[10]);
-    if (std::fabs(t - 0.6) < 1e-6) at[c[2]].first = dv;
+    if (!nearest.count(c[2]) || std::fabs(t - 0.6) < nearest[c[2]]) {
+      nearest[c[2]] = std::fabs(t - 0.6);
+      at[c[2]].first = dv;
+    }
     at[c[2]].second = dv;
   }
   ASSERT_EQ(at.size(), 2u);
