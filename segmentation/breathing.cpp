@@ -2,7 +2,6 @@
 #include "segmentation/breathing.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -13,41 +12,6 @@
 #include "segmentation/metrics.hpp"
 
 namespace lungmps::seg {
-
-namespace {
-
-// Every label's voxels, centroid and box of voxel centres (mm) in one pass.
-std::vector<LabelStats> all_label_stats(const LabelVolume& v) {
-  const auto& g = v.grid;
-  std::vector<LabelStats> s(256);
-  std::vector<std::array<double, 3>> sum(256, {0, 0, 0});
-  for (auto& x : s) {
-    x.bbox_min_mm = {1e300, 1e300, 1e300};
-    x.bbox_max_mm = {-1e300, -1e300, -1e300};
-  }
-  for (std::size_t k = 0; k < g.size[2]; ++k)
-    for (std::size_t j = 0; j < g.size[1]; ++j)
-      for (std::size_t i = 0; i < g.size[0]; ++i) {
-        const auto l = v.data[g.linear(i, j, k)];
-        if (!l) continue;
-        auto& x = s[l];
-        ++x.voxels;
-        const auto p = g.to_physical(double(i), double(j), double(k));
-        for (std::size_t a = 0; a < 3; ++a) {
-          sum[l][a] += p[a];
-          x.bbox_min_mm[a] = std::min(x.bbox_min_mm[a], p[a]);
-          x.bbox_max_mm[a] = std::max(x.bbox_max_mm[a], p[a]);
-        }
-      }
-  for (std::size_t l = 0; l < 256; ++l) {
-    s[l].volume_ml = double(s[l].voxels) * g.voxel_volume_mm3() / 1000.0;
-    if (s[l].voxels)
-      for (std::size_t a = 0; a < 3; ++a) s[l].centroid_mm[a] = sum[l][a] / double(s[l].voxels);
-  }
-  return s;
-}
-
-}  // namespace
 
 BreathingModel read_breathing_model(ConfigReader& r) {
   BreathingModel m;

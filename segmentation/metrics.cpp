@@ -5,36 +5,40 @@
 #include "particles/labels.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "segmentation/itk_ops.hpp"
 
 namespace lungmps::seg {
 
-LabelStats label_stats(const LabelVolume& v, std::uint8_t label) {
-  LabelStats s;
+LabelStats label_stats(const LabelVolume& v, std::uint8_t label) { return all_label_stats(v)[label]; }
+
+std::vector<LabelStats> all_label_stats(const LabelVolume& v) {
   const auto& g = v.grid;
-  double c[3] = {0, 0, 0};
-  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  std::vector<LabelStats> s(256);
+  std::vector<std::array<double, 3>> sum(256, {0, 0, 0}), lo(256, {1e300, 1e300, 1e300}), hi(256, {-1e300, -1e300, -1e300});
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i) {
-        if (v.data[g.linear(i, j, k)] != label) continue;
-        ++s.voxels;
+        const auto l = v.data[g.linear(i, j, k)];
+        ++s[l].voxels;
         const auto p = g.to_physical(double(i), double(j), double(k));
-        for (int a = 0; a < 3; ++a) {
-          c[a] += p[a];
-          lo[a] = std::min(lo[a], p[a]);
-          hi[a] = std::max(hi[a], p[a]);
+        for (std::size_t a = 0; a < 3; ++a) {
+          sum[l][a] += p[a];
+          lo[l][a] = std::min(lo[l][a], p[a]);
+          hi[l][a] = std::max(hi[l][a], p[a]);
         }
       }
-  s.volume_ml = double(s.voxels) * g.voxel_volume_mm3() / 1000.0;
-  if (s.voxels)
-    for (int a = 0; a < 3; ++a) {
-      s.centroid_mm[a] = c[a] / double(s.voxels);
-      s.bbox_min_mm[a] = lo[a];
-      s.bbox_max_mm[a] = hi[a];
-    }
+  for (std::size_t l = 0; l < 256; ++l) {
+    s[l].volume_ml = double(s[l].voxels) * g.voxel_volume_mm3() / 1000.0;
+    if (s[l].voxels)
+      for (std::size_t a = 0; a < 3; ++a) {
+        s[l].centroid_mm[a] = sum[l][a] / double(s[l].voxels);
+        s[l].bbox_min_mm[a] = lo[l][a];
+        s[l].bbox_max_mm[a] = hi[l][a];
+      }
+  }
   return s;
 }
 

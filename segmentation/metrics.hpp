@@ -17,6 +17,8 @@ struct LabelStats {
   Vec3d bbox_min_mm{0, 0, 0}, bbox_max_mm{0, 0, 0};  // of voxel centres
 };
 LabelStats label_stats(const LabelVolume& v, std::uint8_t label);
+// Every label's statistics in one pass (indexed by label; an absent label's are all 0).
+std::vector<LabelStats> all_label_stats(const LabelVolume& v);
 
 // Which way the anatomy says is superior, from the shape of one lung (frame check, not trusted
 // axes): over the columns of the label along the image axis nearest the patient's z, the Pearson

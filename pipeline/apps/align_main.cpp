@@ -2,7 +2,6 @@
 // start to end (translation, then rigid, then affine, fitted to the pleural surfaces), for
 // lungmps-simulate --alignment (the physics then carries only the residual) and for other tools.
 #include <cmath>
-#include <fstream>
 
 #include "particles/error.hpp"
 #include "particles/labels.hpp"
@@ -62,11 +61,7 @@ int main(int argc, char** argv) {
       throw UsageError("--landmarks-voxels needs --landmarks");
     }
     const auto doc = alignment_json(al, ctx.arg("start-labels"), ctx.arg("end-labels"));
-    write_atomic(ctx.output("alignment.json"), [&](const std::string& t) {
-      std::ofstream f(t);
-      f << doc.dump(2) << "\n";
-      if (!f) throw InputError(t + ": cannot write");
-    });
+    write_json_atomic(ctx.output("alignment.json"), doc);
     ctx.add_output("alignment.json");
     ctx.results = alignment_results(al, start, pairs, info);
   };

@@ -3,7 +3,6 @@
 // and DIR/labels.nii.gz (the start labels carried by it), the targets of lungmps-simulate's
 // predictive drive; with a trace, DIR/profile.csv and DIR/scene.json put the scene on it.
 #include <cmath>
-#include <fstream>
 
 #include "particles/error.hpp"
 #include "particles/config.hpp"
@@ -97,11 +96,7 @@ int main(int argc, char** argv) {
                    format_number((b.stretch[2] - 1) * b.height_mm, 3) + " mm down)");
     }
     const auto doc = alignment_json(al, lp, "");
-    write_atomic(ctx.output("alignment.json"), [&](const std::string& t) {
-      std::ofstream f(t);
-      f << doc.dump(2) << "\n";
-      if (!f) throw InputError(t + ": cannot write");
-    });
+    write_json_atomic(ctx.output("alignment.json"), doc);
     ctx.add_output("alignment.json");
     const auto carried = seg::carry_labels(start, lungs);
     write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, carried); });
