@@ -16,7 +16,8 @@
 # lung pulled to its end surface), predict (lungmps-predict's population breathing model at one
 # amplitude: AMPLITUDE_ML= the lungs' volume change in ml, DIAPHRAGM_MM= the dome's descent, or
 # TRACE= a CSV of either against time for a cycle; without one, the volume change alone is measured
-# from END_CT / END_LABELS, which otherwise only compare reads; PREDICT_PARAMS= the model's fractions) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
+# from END_CT / END_LABELS, which otherwise only compare reads; PREDICT_PARAMS= the model's fractions
+# and kinematics; the lungs' surfaces follow its motion, the rest by elasticity) or calibrated (the seed 001 scene). SCENE, SPACING, THREADS,
 # SEGMENT_PARAMS override the defaults. OPEN=superior (or inferior, ...): the start scan cut the
 # lungs on that side (a short field of view); those particles, within OPEN_DEPTH_MM (default one
 # spacing) of that side's extreme, get no pull. Tissue that reaches the image edge is open too,
@@ -135,8 +136,8 @@ ALIGNMENT := $(OUT)/align/alignment.json
 DROP_THIN ?= 1
 else ifeq ($(EFFECTIVE_DRIVE),predict)
 SCENE ?= pipeline/scenes/predict.json
-TARGET := $(OUT)/predict/labels.nii.gz
-ALIGNMENT := $(OUT)/predict/alignment.json
+TARGET :=
+DISPLACEMENT := $(OUT)/predict/displacement.mha
 DROP_THIN ?= 1
 else
 SCENE ?= pipeline/scenes/seed001_inspiration.json
@@ -176,7 +177,7 @@ args_voxelize    = $(START_LABELS) $(vox_args)
 args_register    = $(CT) $(END_CT) $(REGISTER_PARAMS) $(reg_landmarks)
 args_align       = $(START_LABELS) $(END_LABELS_FILE) $(ALIGN_PARAMS) $(LANDMARKS) $(LANDMARKS_VOXELS)
 predict_amp      = $(if $(TRACE),--trace $(TRACE) --scene $(SCENE),$(if $(AMPLITUDE_ML),--volume-change-ml $(AMPLITUDE_ML),$(if $(DIAPHRAGM_MM),--diaphragm-mm $(DIAPHRAGM_MM),--end-labels $(END_LABELS_FILE))))
-args_predict     = $(START_LABELS) $(predict_amp) $(PREDICT_PARAMS)
+args_predict     = $(START_LABELS) $(predict_amp) $(PREDICT_PARAMS) $(CT)
 args_simulate    = $(EFFECTIVE_DRIVE) $(SIM_SCENE) $(TARGET) $(if $(TARGET),$(start_arg)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT)
 args_compare     = $(COMPARE_LABELS) $(LANDMARKS) $(cmp_args)
 
@@ -197,7 +198,7 @@ run: check-inputs $(OUT)/compare/compare.json
 	@echo "  ParaView: $(OUT)/simulate/series.pvd (time series, positions already moved: no Warp By Vector), $(OUT)/simulate/final.vtu, $(OUT)/compare/surface_*.vtp, $(OUT)/compare/deformed_start_labels.mha$(if $(CT), $(OUT)/segment/labels.mha)"
 	@echo "  tumor trajectory: $(OUT)/simulate/tumor_trajectory.csv; fields: $(OUT)/compare/displacement_forward_mm.mha (start grid), $(OUT)/compare/displacement_pullback_mm.mha (end grid, for plastimatch warp --xf)"
 	@echo "  labels: $(START_LABELS)$(if $(END_LABELS_FILE), and $(END_LABELS_FILE)); particles $(OUT)/voxelize/particles.vtu"
-	@$(if $(DISPLACEMENT),echo "  registration: $(DISPLACEMENT) (vector image, mm, LPS; x + u(x) is where start point x goes)")
+	@$(if $(DISPLACEMENT),echo "  $(if $(filter predict,$(EFFECTIVE_DRIVE)),predicted motion,registration): $(DISPLACEMENT) (vector image, mm, LPS; x + u(x) is where start point x goes)")
 	@$(if $(CT),echo "  deformed start CT: $(OUT)/compare/deformed_start_ct.nii.gz (end grid)$(if $(wildcard $(OUT)/compare/rtstruct_start.dcm),; DICOM RT: $(OUT)/compare/rtstruct_start.dcm and rtstruct_simulated.dcm (they reference $(CT)))")
 
 check-inputs:
@@ -219,7 +220,7 @@ split_end_deps   = $(END_LABELS) $(BIN)/lungmps-segment
 register_deps    = $(CT) $(END_CT) $(LANDMARKS) $(OUT)/segment/segment.json $(OUT)/segment_end/segment.json $(BIN)/lungmps-register $(REGISTER_PARAMS)
 voxelize_deps    = $(START_LABELS) $(CT) $(BIN)/lungmps-voxelize
 align_deps       = $(START_LABELS) $(END_LABELS_FILE) $(LANDMARKS) $(BIN)/lungmps-align $(ALIGN_PARAMS)
-predict_deps     = $(START_LABELS) $(if $(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(TRACE),,$(END_LABELS_FILE)) $(TRACE) $(if $(TRACE),$(SCENE)) $(BIN)/lungmps-predict $(PREDICT_PARAMS)
+predict_deps     = $(START_LABELS) $(CT) $(if $(AMPLITUDE_ML)$(DIAPHRAGM_MM)$(TRACE),,$(END_LABELS_FILE)) $(TRACE) $(if $(TRACE),$(SCENE)) $(BIN)/lungmps-predict $(PREDICT_PARAMS)
 simulate_deps    = $(OUT)/voxelize/voxelize.json $(SIM_SCENE) $(subst $(comma), ,$(TARGET)) $(CALIBRATE) $(DISPLACEMENT) $(ALIGNMENT) $(BIN)/lungmps-simulate
 compare_deps     = $(OUT)/simulate/simulate.json $(COMPARE_LABELS) $(LANDMARKS) $(subst $(comma), ,$(LANDMARKS_DIRLAB) $(PHASE_LANDMARKS)) $(BIN)/lungmps-compare
 phases_deps      = $(CT4D) $(BIN)/lungmps-phases
@@ -236,7 +237,7 @@ summary_voxelize = $(OUT)/voxelize/voxelize.json
 summary_simulate = $(OUT)/simulate/simulate.json
 summary_compare = $(OUT)/compare/compare.json
 # The stages this run has, in order.
-run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(DISPLACEMENT),register) $(if $(filter aligned,$(EFFECTIVE_DRIVE)),align) $(if $(filter predict,$(EFFECTIVE_DRIVE)),predict) voxelize simulate compare
+run_stages = $(if $(CT4D),phases) $(if $(CT),segment) $(if $(and $(split),$(LABELS)),split) $(if $(and $(split),$(END_LABELS)),split_end) $(if $(PHASE_CTS),$(addprefix phase_,$(phase_ids))) $(if $(END_CT),segment_end) $(if $(filter registration,$(EFFECTIVE_DRIVE)),register) $(if $(filter aligned,$(EFFECTIVE_DRIVE)),align) $(if $(filter predict,$(EFFECTIVE_DRIVE)),predict) voxelize simulate compare
 
 # make graph ...: one line per stage of this run, tab-separated: its name, its summary file, its
 # prerequisites (space-separated), its options (the stamp).
@@ -284,8 +285,8 @@ $(OUT)/align/align.json: $(align_deps) $(OUT)/.args/align
 $(OUT)/align/alignment.json: $(OUT)/align/align.json ;
 
 $(OUT)/predict/predict.json: $(predict_deps) $(OUT)/.args/predict
-	$(BIN)/lungmps-predict --labels $(START_LABELS) $(predict_amp) $(if $(PREDICT_PARAMS),--params $(PREDICT_PARAMS)) --out $(@D) $(common)
-$(OUT)/predict/alignment.json $(OUT)/predict/labels.nii.gz $(OUT)/predict/scene.json: $(OUT)/predict/predict.json ;
+	$(BIN)/lungmps-predict --labels $(START_LABELS) $(if $(CT),--ct $(CT)) $(predict_amp) $(if $(PREDICT_PARAMS),--params $(PREDICT_PARAMS)) --out $(@D) $(common)
+$(OUT)/predict/displacement.mha $(OUT)/predict/alignment.json $(OUT)/predict/labels.nii.gz $(OUT)/predict/scene.json: $(OUT)/predict/predict.json ;
 
 $(OUT)/voxelize/voxelize.json: $(voxelize_deps) $(OUT)/.args/voxelize
 	$(BIN)/lungmps-voxelize --labels $(START_LABELS) $(vox_args) --out $(@D) $(common)

@@ -10,6 +10,30 @@
 // The fractions f_a are population values (docs/predict.md gives their source), never fitted to a
 // case. The amplitude is one number: the lungs' volume change in ml (the same r for both lungs,
 // r = 1 + dV / V), or the diaphragm's descent in mm (each lung's s_SI = 1 + D / H, H its height).
+//
+// The displacement the stretches give (breathing_field), by the model's kinematics:
+// - "columns" (the default): each axis's strain s_a - 1 carried along the lines of the lung from the
+//   wall that holds them, through lung tissue only,
+//
+//     u_a(x) = -(s_a - 1) L_a(x) n_a,
+//
+//   L_a(x) the length of lung on the line through x along axis a between x and the lung's first voxel
+//   on the anchor's side (voxel centre to voxel centre), n_a the unit vector towards that side (SI:
+//   superior, AP: posterior, LR: medial). Every column of lung hangs from the chest wall above it and
+//   its bottom descends with the diaphragm by its own length's strain; a lung shaped like a box moves
+//   as the affine map. The tumor and the airways add no length (they do not inflate) and are carried.
+//   With the start CT (compliance "ct", the default where one is given) each voxel's length counts
+//   by its regional compliance, w / mean(w) over its lung, from the Salazar-Knowles pressure-volume
+//   curve: a region's gas volume per tissue volume g = F / (1 - F), F = -HU / 1000 its air fraction,
+//   grows by dg = K (g_max - g) dP, so its volumetric strain per pressure step is
+//
+//     w = (g_max - g) / (1 + g),   g_max = F_TLC / (1 - F_TLC),
+//
+//   F_TLC the air fraction every region reaches at total lung capacity (tlc_air_fraction, 0.9): the
+//   denser regions at the start (the dependent, posterior lung and the base) inflate more, as
+//   regional ventilation does; tissue denser than F = 0.5 (vessels, airway walls) and air beyond
+//   F_TLC add no length.
+// - "affine": u(x) = A (x - c) + c - x, each lung's map as it is.
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -25,8 +49,13 @@ struct BreathingModel {
   double si_fraction = 2.0 / 3.0;  // of ln r: the diaphragm's share of the tidal volume (supine)
   double ap_fraction = 1.0 / 6.0;  // the rib cage's share, split evenly between AP and LR
   double lr_fraction = 1.0 / 6.0;
+  std::string kinematics = "columns";  // columns | affine (above)
+  std::string compliance = "ct";       // ct (from the start CT where one is given) | uniform
+  double tlc_air_fraction = 0.9;       // F_TLC: the regions' air fraction at total lung capacity
+  double compliance_scale_mm = 20;     // the region (box side) whose mean air fraction sets w
 };
-// The model's keys (si_fraction, ap_fraction, lr_fraction; each in [0, 1], their sum 1).
+// The model's keys (si_fraction, ap_fraction, lr_fraction: each in [0, 1], their sum 1; kinematics;
+// compliance; tlc_air_fraction).
 BreathingModel read_breathing_model(ConfigReader& r);
 
 struct BreathingAmplitude {
@@ -67,5 +96,21 @@ std::vector<LungBreathing> breathing_maps(const LabelVolume& start, const Breath
 // tumor, the airways) by that of the lung whose centroid is nearest theirs; on a grid of the start's
 // spacing and direction that holds the start and the carried labels.
 LabelVolume carry_labels(const LabelVolume& start, const std::vector<LungBreathing>& lungs);
+
+// The model's displacement field (mm, LPS; x + u(x) is where start point x goes) on the start grid,
+// by model.kinematics: every voxel of a lung or of a label it carries, extended three voxels beyond
+// them (the mean of the set neighbours) so that trilinear sampling at the lungs' surface sees no zeros.
+// compliance: the regional compliance w on the start grid (regional_compliance), or null: uniform.
+VectorVolume breathing_field(const LabelVolume& start, const std::vector<LungBreathing>& lungs, const BreathingModel& model,
+                             double superior_z, const Volume<float>* compliance = nullptr);
+
+// The regional compliance w of every start voxel (above), the CT sampled at its centre (nearest
+// voxel; 0 outside the CT). InputError naming `source` where a lung has no voxel of parenchyma
+// (air fraction between 0.5 and F_TLC) or lies outside the CT.
+Volume<float> regional_compliance(const LabelVolume& start, const CtVolume& ct, const BreathingModel& model, const std::string& source);
+
+// The start labels carried by a displacement field (each start voxel's eight sub-voxel points moved
+// to x + u(x)), on the start's grid grown to hold them.
+LabelVolume carry_labels_by_field(const LabelVolume& start, const VectorVolume& u);
 
 }  // namespace lungmps::seg

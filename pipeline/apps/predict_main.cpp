@@ -1,7 +1,9 @@
 // lungmps-predict: a start label map and one breathing amplitude (or a trace of it against time) ->
-// DIR/alignment.json (each lung's map of the population breathing model, segmentation/breathing.hpp)
-// and DIR/labels.nii.gz (the start labels carried by it), the targets of lungmps-simulate's
-// predictive drive; with a trace, DIR/profile.csv and DIR/scene.json put the scene on it.
+// DIR/displacement.mha (the population breathing model's motion, segmentation/breathing.hpp: what
+// lungmps-simulate's predictive drive moves the lungs' surfaces along), DIR/alignment.json (each
+// lung's stretches as a map) and DIR/labels.nii.gz (the start labels carried by the motion); with a
+// trace, DIR/profile.csv and DIR/scene.json put the scene on it.
+#include <algorithm>
 #include <cmath>
 
 #include "particles/error.hpp"
@@ -27,9 +29,12 @@ int main(int argc, char** argv) {
       "ratio shared between the axes by population fractions (--params: si_fraction, ap_fraction, lr_fraction).\n"
       "The amplitude is one number: --volume-change-ml (both lungs together), --diaphragm-mm (the dome's\n"
       "descent), or --end-labels, from which only the lungs' volume change is taken; or --trace, the amplitude\n"
-      "against time (the maps at its largest, the --scene put on its profile). Writes DIR/alignment.json\n"
-      "(the maps, as lungmps-align writes them, for lungmps-simulate --alignment), DIR/labels.nii.gz (the\n"
-      "start labels carried by the maps, for --target-labels) and DIR/predict.json.";
+      "against time (the maps at its largest, the --scene put on its profile). The kinematics (--params\n"
+      "kinematics): columns (each axis's strain carried along the lung's lines from the wall that holds them:\n"
+      "the apex, the posterior and the medial wall) or affine (each lung's map). Writes DIR/displacement.mha\n"
+      "(the motion: a vector image on the start grid, mm, LPS, for lungmps-simulate --target-displacement),\n"
+      "DIR/alignment.json (each lung's stretches as a map, as lungmps-align writes them), DIR/labels.nii.gz\n"
+      "(the start labels carried by the motion) and DIR/predict.json.";
   def.options = {{"labels", "FILE", "start label map (right lung 1, left lung 2; the tumor and airways are carried by their lung)", true},
                  StageOption::number("volume-change-ml", "ML", "the lungs' volume change from start to end (ml; negative: expiration)",
                                      nullptr, Range::closed(-1e5, 1e5)),
@@ -42,6 +47,10 @@ int main(int argc, char** argv) {
                   "until the trace's last time",
                   false},
                  {"scene", "FILE", "with --trace: the scene to put on the trace's profile (pipeline/scenes/predict.json)", false},
+                 {"ct", "FILE",
+                  "the start CT (HU) of the labels: with the columns kinematics each voxel's length counts by its regional compliance "
+                  "from its air fraction (--params compliance, tlc_air_fraction)",
+                  false},
                  {"superior", "AXIS", "which way is superior: auto (from the lungs' shapes), +z or -z", false}};
   def.read_params = [&](ConfigReader& r) { model = seg::read_breathing_model(r); };
   def.run = [&](StageContext& ctx) {
@@ -75,6 +84,26 @@ int main(int argc, char** argv) {
     // The value as it round-trips (the same bits when given back by hand).
     ctx.log.info("amplitude: " + amp.kind + " " + nlohmann::json(amp.value).dump() + " (" + source + ")");
     const auto lungs = seg::breathing_maps(start, amp, model, frame.superior_z, lp);
+    // Regional compliance from the start CT (columns kinematics, compliance "ct").
+    Volume<float> compliance;
+    nlohmann::json compliance_record = {{"source", "uniform"}};
+    if (ctx.has("ct") && model.kinematics == "columns" && model.compliance == "ct") {
+      ctx.add_input("ct", ctx.arg("ct"));
+      compliance = seg::regional_compliance(start, seg::read_ct(ctx.arg("ct")), model, ctx.arg("ct"));
+      compliance_record = {{"source", ctx.arg("ct")}, {"tlc_air_fraction", model.tlc_air_fraction}};
+      for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
+        double sw = 0, sw2 = 0;
+        std::size_t n = 0;
+        for (std::size_t lin = 0; lin < start.data.size(); ++lin)
+          if (start.data[lin] == l) sw += compliance.data[lin], sw2 += double(compliance.data[lin]) * compliance.data[lin], ++n;
+        if (!n) continue;
+        const double mean = sw / double(n), sd = std::sqrt(std::max(0.0, sw2 / double(n) - mean * mean));
+        compliance_record[seg::label_key(l)] = {{"mean", mean}, {"relative_sd", sd / mean}};
+        ctx.log.info(seg::label_key(l) + ": regional compliance from " + ctx.arg("ct") + ", mean " + format_number(mean, 4) + ", SD " +
+                     format_number(100 * sd / mean, 3) + " % of it");
+      }
+    }
+    const auto field = seg::breathing_field(start, lungs, model, frame.superior_z, compliance.data.empty() ? nullptr : &compliance);
     std::vector<seg::LabelAlignment> al;
     nlohmann::json per = nlohmann::json::object();
     for (const auto& b : lungs) {
@@ -88,17 +117,22 @@ int main(int argc, char** argv) {
       st.map = b.map;
       la.stages.push_back(st);
       al.push_back(la);
-      per[seg::label_key(b.label)] = {{"start_ml", b.start_ml},           {"height_mm", b.height_mm},
-                                      {"anchor_mm", b.anchor_mm},         {"stretch_lr_ap_si", b.stretch},
-                                      {"volume_ratio", b.volume_ratio()}, {"base_descent_mm", (b.stretch[2] - 1) * b.height_mm}};
+      // The base's descent: the largest inferior displacement of the lung's voxels in the field.
+      double descent = 0;
+      for (std::size_t lin = 0; lin < start.data.size(); ++lin)
+        if (start.data[lin] == b.label) descent = std::max(descent, -double(field.data[lin][2]) * frame.superior_z);
+      per[seg::label_key(b.label)] = {{"start_ml", b.start_ml},        {"height_mm", b.height_mm},         {"anchor_mm", b.anchor_mm},
+                                      {"stretch_lr_ap_si", b.stretch}, {"volume_ratio", b.volume_ratio()}, {"base_descent_mm", descent}};
       ctx.log.info(seg::label_key(b.label) + ": stretch LR " + format_number(b.stretch[0], 4) + ", AP " + format_number(b.stretch[1], 4) +
                    ", SI " + format_number(b.stretch[2], 4) + " (volume x" + format_number(b.volume_ratio(), 4) + ", the base " +
-                   format_number((b.stretch[2] - 1) * b.height_mm, 3) + " mm down)");
+                   format_number(descent, 3) + " mm down)");
     }
     const auto doc = alignment_json(al, lp, "");
     write_json_atomic(ctx.output("alignment.json"), doc);
     ctx.add_output("alignment.json");
-    const auto carried = seg::carry_labels(start, lungs);
+    write_atomic(ctx.output("displacement.mha"), [&](const std::string& t) { seg::write_vector(t, field); });
+    ctx.add_output("displacement.mha");
+    const auto carried = model.kinematics == "affine" ? seg::carry_labels(start, lungs) : seg::carry_labels_by_field(start, field);
     write_atomic(ctx.output("labels.nii.gz"), [&](const std::string& t) { seg::write_labels(t, carried); });
     ctx.add_output("labels.nii.gz");
     nlohmann::json trace_record = nullptr;
@@ -111,9 +145,10 @@ int main(int argc, char** argv) {
       ctx.add_output("profile.csv");
       ctx.add_input("scene", ctx.arg("scene"));
       auto scene = read_json_file(ctx.arg("scene"));
-      for (const char* part : {"loads", "growth"})
+      for (const char* part : {"loads", "growth", "constraints"})
         if (scene.contains(part))
           for (auto& e : scene[part]) {
+            if (std::string(part) == "constraints" && !e.contains("profile")) continue;  // a limit, not a motion
             e.erase("ramp_s");
             e["profile"] = "csv";
             e["profile_csv"] = "profile.csv";
@@ -129,7 +164,12 @@ int main(int argc, char** argv) {
     }
     ctx.results = {{"amplitude", {{"kind", amp.kind}, {"value", amp.value}, {"source", source}}},
                    {"trace", trace_record},
-                   {"model", {{"si_fraction", model.si_fraction}, {"ap_fraction", model.ap_fraction}, {"lr_fraction", model.lr_fraction}}},
+                   {"model",
+                    {{"si_fraction", model.si_fraction},
+                     {"ap_fraction", model.ap_fraction},
+                     {"lr_fraction", model.lr_fraction},
+                     {"kinematics", model.kinematics},
+                     {"compliance", compliance_record}}},
                    {"superior_z", frame.superior_z},
                    {"lungs", per}};
   };

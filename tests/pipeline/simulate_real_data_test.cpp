@@ -442,5 +442,19 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
     EXPECT_LT(std::fabs(sb[2 * a] - rl[a]), 15.0) << "start surface, axis " << a;
     EXPECT_LT(std::fabs(sb[2 * a + 1] - rh[a]), 15.0) << "start surface, axis " << a;
   }
+  // The predictive drive on the same segmentations (DRIVE=predict: the exhale CT's labels and the
+  // inhale lungs' volume change, one number, nothing else of the inhale CT): the lungs slide inside a
+  // cavity moved by the population breathing model. Measured 1.966 mm (no motion 4.16; the seeds'
+  // calibrated drive 3.70; the best affine map of the true motion 1.43).
+  ASSERT_EQ(test::run(cmd.substr(0, cmd.find(" >")) + " DRIVE=predict >" + (out / "make_predict.txt").string() + " 2>&1"), 0)
+      << test::slurp(out / "make_predict.txt");
+  const auto pr = read_json(out / "compare/report.json");
+  const auto amp = read_json(out / "predict/predict.json")["results"]["amplitude"];
+  const double pe = pr["landmarks"]["error_mm"]["mean"];
+  std::printf("DIR-Lab case 1 predictive drive: %.3f mm (no motion %.3f) from the inhale lungs' volume change %.1f ml\n", pe,
+              pr["landmarks"]["no_motion_mm"]["mean"].get<double>(), amp["value"].get<double>());
+  EXPECT_EQ(amp["source"], "measured from " + (out / "segment_end/labels.nii.gz").string());
+  EXPECT_NEAR(amp["value"].get<double>(), 200.9, 0.5);
+  EXPECT_LE(pe, 2.1);
   fs::remove_all(out);
 }

@@ -317,3 +317,52 @@ TEST(SolverValidation, PrescribedAffineSurfaceDisplacementGivesTheAffineInterior
   // mps_song: 4.9 % (its surface layer is softer than the bulk); a regression shows above 7 %.
   EXPECT_LT(int_err / double(ni), 0.07 * int_motion / double(ni));
 }
+
+// prescribed_displacement with "components": "normal" (sliding along a moving wall): a uniform field
+// u = (0, 0, 2 mm) on a sphere's surface. Each surface particle is moved only along its outward
+// normal n, (x - X) . n = u . n, and slides freely along the wall. The equilibrium is the rigid
+// translation (no strain, every normal component at its value): every particle ends 2 mm up, though
+// the field is imposed on none along its tangent (at the equator, where n . u = 0, the wall only
+// holds the particle from moving sideways).
+TEST(SolverValidation, PrescribedNormalComponentsSlideTheSurfaceAlongItsWall) {
+  auto ps = test::sphere(7, 5.0);
+  for (std::size_t i = 0; i < ps.size(); ++i) {  // the sphere's outward normals, as voxelize gives a surface's
+    if (!ps.surface[i]) continue;
+    const auto p = ps.position(i);
+    const double r = std::hypot(p[0], p[1], p[2]);
+    ps.nx[i] = float(p[0] / r), ps.ny[i] = float(p[1] / r), ps.nz[i] = float(p[2] / r);
+  }
+  ImageGrid g;
+  g.size = {41, 41, 41};
+  g.spacing = {2.5, 2.5, 2.5};
+  g.origin = {-50, -50, -50};
+  VectorVolume u(g, {0.f, 0.f, 2.f});
+  json j = {{"schema_version", 1},
+            {"integrator", {{"type", "relax"}, {"tolerance", 1e-7}}},
+            {"time", {{"end_s", 1}}},
+            {"materials", {{"lung", test::material(780, 0.3, 960)}}},
+            {"constraints", json::array({{{"type", "prescribed_displacement"}, {"components", "normal"}, {"profile", "constant"}}})}};
+  Simulation sim(ps, test::scene(j), nullptr, &u);
+  run_to_end(sim, 100000);
+  ASSERT_TRUE(sim.relax_converged());
+  const auto& m = sim.model();
+  const auto& st = sim.state();
+  double normal_err = 0, worst = 0, equator = 0;
+  std::size_t surface = 0;
+  for (std::size_t i = 0; i < m.n; ++i) {
+    const double d[3] = {(st.x[i] - m.X[i]) * 1e3, (st.y[i] - m.Y[i]) * 1e3, (st.z[i] - m.Z[i]) * 1e3};
+    worst = std::max({worst, std::fabs(d[0]), std::fabs(d[1]), std::fabs(d[2] - 2.0)});
+    if (!ps.surface[i]) continue;
+    ++surface;
+    EXPECT_EQ(m.fixed_mask[i], 0);  // free for the integrator: the constraint sets the normal part only
+    normal_err = std::max(normal_err, std::fabs(d[0] * ps.nx[i] + d[1] * ps.ny[i] + (d[2] - 2.0) * ps.nz[i]));
+    if (std::fabs(ps.nz[i]) < 0.2) equator = std::max(equator, std::fabs(d[2] - 2.0));
+  }
+  std::printf(
+      "sliding surface: %zu particles on their wall within %.2e mm; every particle within %.5f mm of the 2 mm translation "
+      "(the equator's, free along z: %.5f mm)\n",
+      surface, normal_err, worst, equator);
+  EXPECT_EQ(surface, sim.prescribed_particles());
+  EXPECT_LT(normal_err, 1e-6);
+  EXPECT_LT(worst, 0.02);  // 1 % of the motion
+}
