@@ -196,7 +196,7 @@ TEST(AlignedDrive, Learn2RegCase12TheReadmeCommand) {
 // The predictive drive on sample_ct's label maps at 10 mm: the amplitude measured from the end labels
 // (their lungs' volume change, 627.2 ml) and the same number given by hand (AMPLITUDE_ML=, the end
 // labels then only compare's) give the same bits; the lungs slide in the cavity the population
-// breathing model moves, to 4.60 mm (no motion 13.72). The phantom's own motion is one SI profile for
+// breathing model moves, to 4.28 mm (no motion 13.72). The phantom's own motion is one SI profile for
 // the whole chest (nearly affine: the affine kinematics give 1.47 mm at 5 mm), where the model's
 // columns hang the lungs' flanks from the wall above them, as DIR-Lab's real lungs move (docs/study.md).
 TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
@@ -230,8 +230,8 @@ TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
 // scene on the profile amplitude(t) / peak. The lungs' volume follows the trace: each lung's volume
 // change (tumor_trajectory.csv: the determinant of the best affine fit of its particles' motion)
 // at 0.3 and 0.9 s stands to that at the peak (0.6 s) as the trace's amplitude does, 200 and 300 of
-// 627.2 ml, within 0.05 (measured 0.314 and 0.442 of 0.319 and 0.478: the tissue lags the wall a
-// little on the way down), grows at the peak (0.11 at 10 mm: the affine fit of a lung sliding in
+// 627.2 ml, within 0.05 (measured 0.312 and 0.451-0.459 of 0.319 and 0.478: the tissue lags the wall a
+// little on the way down), grows at the peak (0.12 at 10 mm: the affine fit of a lung sliding in
 // its cavity reads below the model's ratio 0.154, the surfaces' own volume above it), and at the end,
 // back at 0 ml, is back at the start within 1 %.
 TEST(PredictDrive, ABreathingTraceForAWholeCycle) {
