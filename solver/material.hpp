@@ -23,6 +23,9 @@ struct Material {
   // Gibson & Ashby, Cellular Solids, 1997, E ~ rho^2, which models of lung parenchyma use for its
   // alveolar walls; tissue fraction from HU as in e.g. Simon, Crit Rev Biomed Eng 2000).
   double ct_stiffness_exponent = 0;
+  // Particles without HU (a label map voxelized without --ct): refused (false), or the material
+  // stays uniform (true: ct_stiffness_without_ct "uniform", for scenes run on CTs and masks alike).
+  bool ct_stiffness_optional = false;
 
   double lambda() const { return youngs_modulus_pa * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio)); }
   double mu() const { return youngs_modulus_pa / (2 * (1 + poisson_ratio)); }

@@ -79,4 +79,23 @@ Model build_model(const ParticleSet& ps, double support_dl, const std::vector<Ma
   return m;
 }
 
+namespace {
+template <typename F>
+double max_over_present(const Model& m, F speed) {
+  std::vector<char> used(m.materials.size(), 0);
+  for (auto k : m.mat) used[k] = 1;
+  double c = 0;
+  for (std::size_t k = 0; k < m.materials.size(); ++k)
+    if (used[k]) c = std::max(c, speed(m.materials[k]));
+  return c;
+}
+}  // namespace
+
+double Model::max_c_p() const {
+  return max_over_present(*this, [](const Material& mt) { return mt.c_p(); });
+}
+double Model::max_c_s() const {
+  return max_over_present(*this, [](const Material& mt) { return mt.c_s(); });
+}
+
 }  // namespace lungmps::solver

@@ -32,6 +32,11 @@ struct Model {
   double mu_of(std::size_t i) const { return constants[mat[i]].mu; }
   double eta_of(std::size_t i) const { return constants[mat[i]].eta; }
   double inertia_of(std::size_t i) const { return mass[i] * dl * dl / 6; }  // I = m dl^2 / 6 (kg m^2)
+  // The largest P-wave speed sqrt((lambda + 2 mu) / rho) of the materials some particle is made of
+  // (a scene's material that no particle carries sets no time step), and of those their largest
+  // shear speed.
+  double max_c_p() const;
+  double max_c_s() const;
   // The reference pairs within `support`, each once: upper rows (j > i) of the neighbour list, 4
   // bytes per pair; every pair loop updates both ends (PairLoop; a row sum such as a moment
   // matrix adds each pair's term to both particles). Per-pair constants (r0 = X_j - X_i, |r0|, weights,

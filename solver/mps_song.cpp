@@ -234,11 +234,7 @@ void MpsSong::setup(const Model& m) {
   pairs_.build(m.pairs, omp_get_max_threads());
 }
 
-double MpsSong::omega_max(const Model& m) const {
-  double w = 0;
-  for (const auto& mt : m.materials) w = std::max(w, std::max(std::sqrt(24.0) * mt.c_s(), 1.05 * mt.c_p()));
-  return w / m.dl;
-}
+double MpsSong::omega_max(const Model& m) const { return std::max(std::sqrt(24.0) * m.max_c_s(), 1.05 * m.max_c_p()) / m.dl; }
 
 void MpsSong::volumetric_strain(const State& s) {
   const Model& m = *m_;

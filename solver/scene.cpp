@@ -203,6 +203,9 @@ SceneConfig read_scene(const nlohmann::json& doc, const std::string& source, con
                    "tissue from the CT (0: off; needs particles voxelized with --ct): E_i = E (f_i / f_ref)^p and rho_i = 1000 f_i "
                    "kg/m^3 (density_kg_m3 unused), f = (HU + 1000) / 1000 the tissue fraction (clamped to [0.02, 1.2]), f_ref "
                    "the median over the material's particles; 2 is the foam law E ~ rho^2 (Gibson & Ashby)");
+      mt.ct_stiffness_optional = m.choice("ct_stiffness_without_ct", "refuse", {"refuse", "uniform"},
+                                          "particles without HU (voxelized without --ct): refuse the run, or keep the "
+                                          "material uniform") == "uniform";
       m.finish();
       sc.materials.push_back(mt);
       sc.material_labels.push_back(labels);

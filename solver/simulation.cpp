@@ -61,6 +61,8 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
   // tissue fraction ratio r = f_i / f_ref (E r^p, rho 1000 f kg/m^3; see Material), each particle in
   // its band.
   std::vector<Material> mats = scene_.materials;
+  for (auto& m : mats)
+    if (m.ct_stiffness_optional && ps.hu.empty()) m.ct_stiffness_exponent = 0;  // no HU: the material stays uniform
   std::vector<int> mat_of_particle;
   if (std::any_of(mats.begin(), mats.end(), [](const Material& m) { return m.ct_stiffness_exponent > 0; })) {
     for (const auto& m : mats)
@@ -81,7 +83,7 @@ Simulation::Simulation(const ParticleSet& ps, const SceneConfig& scene, const Ta
     mat_of_particle.resize(ps.size());
     for (std::size_t i = 0; i < ps.size(); ++i) {
       const int m = mat_of_label[ps.label[i]];
-      const Material& base = scene_.materials[std::size_t(m)];
+      const Material base = mats[std::size_t(m)];
       if (!(base.ct_stiffness_exponent > 0)) {
         mat_of_particle[i] = m;
         continue;

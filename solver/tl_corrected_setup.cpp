@@ -175,10 +175,6 @@ void TlCorrected::quadratic_weights() {
   });
 }
 
-double TlCorrected::omega_max(const Model& m) const {
-  double c = 0;
-  for (const auto& mt : m.materials) c = std::max(c, mt.c_p());
-  return 0.897 * c / m.dl * (alpha_ > 1 ? 1 + 0.01 * alpha_ : 1.0);
-}
+double TlCorrected::omega_max(const Model& m) const { return 0.897 * m.max_c_p() / m.dl * (alpha_ > 1 ? 1 + 0.01 * alpha_ : 1.0); }
 
 }  // namespace lungmps::solver

@@ -97,6 +97,9 @@ int main(int argc, char** argv) {
     write_json_atomic(ctx.output("scene.effective.json"), scene.effective);
     const auto ps = read_particles_vtu(pp);
     ctx.log.info("particles " + pp + ": " + std::to_string(ps.size()) + " at " + std::to_string(ps.spacing_mm) + " mm");
+    for (const auto& m : scene.materials)
+      if (m.ct_stiffness_exponent > 0 && m.ct_stiffness_optional && ps.hu.empty())
+        ctx.log.info("materials." + m.name + ": the particles carry no HU (voxelized without --ct), so its tissue stays uniform");
     TargetSurfaces targets;
     if (ctx.has("start-labels") && !ctx.has("target-labels"))
       throw UsageError("--start-labels needs --target-labels (it only sets where the target surfaces start)");

@@ -444,7 +444,8 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
   }
   // The predictive drive on the same segmentations (DRIVE=predict: the exhale CT's labels and the
   // inhale lungs' volume change, one number, nothing else of the inhale CT): the lungs slide inside a
-  // cavity moved by the population breathing model. Measured 1.966 mm (no motion 4.16; the seeds'
+  // cavity moved by the population breathing model, the strain shared by the exhale CT's regional
+  // compliance, the tissue's stiffness from it. Measured 1.629 mm (no motion 4.16; the seeds'
   // calibrated drive 3.70; the best affine map of the true motion 1.43).
   ASSERT_EQ(test::run(cmd.substr(0, cmd.find(" >")) + " DRIVE=predict >" + (out / "make_predict.txt").string() + " 2>&1"), 0)
       << test::slurp(out / "make_predict.txt");
@@ -455,6 +456,6 @@ TEST(SimulateStage, DirLabCase1FromTwoCtsRegistrationDriven) {
               pr["landmarks"]["no_motion_mm"]["mean"].get<double>(), amp["value"].get<double>());
   EXPECT_EQ(amp["source"], "measured from " + (out / "segment_end/labels.nii.gz").string());
   EXPECT_NEAR(amp["value"].get<double>(), 200.9, 0.5);
-  EXPECT_LE(pe, 2.1);
+  EXPECT_LE(pe, 1.7);
   fs::remove_all(out);
 }

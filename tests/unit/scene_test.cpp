@@ -208,6 +208,42 @@ TEST(Simulation, MaterialFromTheCtFollowsTheTissueFraction) {
   EXPECT_GT(m.materials.size(), 20u);
 }
 
+// "ct_stiffness_without_ct": "uniform" (scenes run on CTs and on label maps alike): particles without
+// HU keep the material as given (one material, E and rho as written), with HU it follows the CT as
+// above. And a scene's material that no particle carries sets no time step: a block of label 1 with
+// an absent label-4 material of 100 times its modulus gets the same step as without it.
+TEST(Simulation, CtStiffnessWithoutACtStaysUniformAndAnAbsentMaterialSetsNoStep) {
+  auto ps = test::block(4, 4, 4, 5.0);
+  nlohmann::json j = {{"schema_version", 1},
+                      {"time", {{"end_s", 0.1}}},
+                      {"materials",
+                       {{"lung",
+                         {{"labels", {1}},
+                          {"youngs_modulus_pa", 780},
+                          {"poisson_ratio", 0.3},
+                          {"density_kg_m3", 960},
+                          {"ct_stiffness_exponent", 2},
+                          {"ct_stiffness_without_ct", "uniform"}}}}}};
+  Simulation plain(ps, test::scene(j));
+  ASSERT_EQ(plain.model().materials.size(), 1u);
+  EXPECT_EQ(plain.model().materials[0].youngs_modulus_pa, 780);
+  EXPECT_EQ(plain.model().mass[0], 960 * plain.model().volume[0]);
+  auto with_hu = ps;
+  with_hu.hu.assign(ps.size(), -800.f);
+  with_hu.hu[0] = -500.f;
+  Simulation banded(with_hu, test::scene(j));
+  EXPECT_GT(banded.model().materials.size(), 1u);
+  json k = j;
+  k["materials"]["lung"].erase("ct_stiffness_exponent");
+  k["materials"]["lung"].erase("ct_stiffness_without_ct");
+  Simulation alone(ps, test::scene(k));
+  k["materials"]["tumor"] = test::material(78000, 0.45, 960, 0, {4});
+  Simulation absent(ps, test::scene(k));
+  EXPECT_EQ(absent.dt_info().omega_lattice, alone.dt_info().omega_lattice);
+  EXPECT_EQ(absent.dt_info().dt_s, alone.dt_info().dt_s);
+  EXPECT_GT(alone.dt_info().dt_s, 0);
+}
+
 // set_load_scale invalidates the forces velocity Verlet keeps from the last step: a free block
 // under a uniform body force (no internal force in a rigid translation) gains g dt in the first
 // step and 2 g dt in the next after the load is doubled (it gained 1.5 g dt with the stale force).
