@@ -125,9 +125,8 @@ namespace {
 
 // Each label's lung (an index into lungs): its own, or the lung whose centroid is nearest the
 // label's; -1 for labels absent.
-std::vector<int> label_hosts(const LabelVolume& start, const std::vector<LungBreathing>& lungs) {
+std::vector<int> label_hosts(const std::vector<LabelStats>& stats, const std::vector<LungBreathing>& lungs) {
   std::vector<int> host(256, -1);
-  const auto stats = all_label_stats(start);
   for (int l = 1; l < 256; ++l) {
     if (!stats[std::size_t(l)].voxels) continue;
     double best = std::numeric_limits<double>::infinity();
@@ -152,8 +151,8 @@ std::vector<int> label_hosts(const LabelVolume& start, const std::vector<LungBre
 
 LabelVolume carry_labels(const LabelVolume& start, const std::vector<LungBreathing>& lungs) {
   const auto& g = start.grid;
-  const auto host = label_hosts(start, lungs);
   const auto stats = all_label_stats(start);
+  const auto host = label_hosts(stats, lungs);
   // The output grid: the start's, grown (in its own index frame) to hold every carried label box.
   double lo[3] = {0, 0, 0}, hi[3] = {double(g.size[0] - 1), double(g.size[1] - 1), double(g.size[2] - 1)};
   for (int l = 1; l < 256; ++l) {
@@ -235,13 +234,13 @@ Volume<float> regional_compliance(const LabelVolume& start, const CtVolume& ct, 
   // Each lung voxel's air fraction (the CT at its centre), parenchyma only (F >= 0.5; beyond F_TLC
   // taken as F_TLC), then its regional mean over the parenchyma within compliance_scale_mm.
   Volume<float> F(g, 0.f), paren(g, 0.f);
-  std::size_t outside = 0, lungs = 0;
+  std::size_t outside = 0, lungs = 0, voxels[3] = {0, 0, 0};
   for (std::size_t k = 0; k < g.size[2]; ++k)
     for (std::size_t j = 0; j < g.size[1]; ++j)
       for (std::size_t i = 0; i < g.size[0]; ++i) {
         const auto v = start.at(i, j, k);
         if (v != 1 && v != 2) continue;
-        ++lungs;
+        ++lungs, ++voxels[v];
         std::size_t lin;
         if (!ct.grid.nearest_voxel(g.to_physical(double(i), double(j), double(k)), &lin)) {
           ++outside;
@@ -267,9 +266,7 @@ Volume<float> regional_compliance(const LabelVolume& start, const CtVolume& ct, 
     n[v] += w.data[lin] > 0;
   }
   for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
-    std::size_t voxels = 0;
-    for (auto v : start.data) voxels += v == l;
-    if (voxels && !n[l])
+    if (voxels[l] && !n[l])
       throw InputError(source + ": " + label_key(l) + " holds no parenchyma below total lung capacity (HU between " +
                        format_number(-1000 * model.tlc_air_fraction) + " and -500): is it the start CT of these labels?");
   }
@@ -279,7 +276,7 @@ Volume<float> regional_compliance(const LabelVolume& start, const CtVolume& ct, 
 VectorVolume breathing_field(const LabelVolume& start, const std::vector<LungBreathing>& lungs, const BreathingModel& model,
                              double superior_z, const Volume<float>* compliance) {
   const auto& g = start.grid;
-  const auto host = label_hosts(start, lungs);
+  const auto host = label_hosts(all_label_stats(start), lungs);
   VectorVolume u(g, {0.f, 0.f, 0.f});
   std::vector<char> set(g.voxel_count(), 0);
   const long n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
