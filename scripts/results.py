@@ -61,9 +61,11 @@ class Results:
     def lm(rep):
         return rep["landmarks"]["error_mm"]["mean"], rep["landmarks"]["no_motion_mm"]["mean"]
 
-    def drives(self, title, case, base_vars, display, readme_input=None, drives=("", "surface")):
-        """One case through its default drive and the others asked: landmark error, wall time, peak memory."""
+    def drives(self, title, case, base_vars, display, readme_input=None, drives=("", "surface"), readme_predict=None):
+        """One case through its default drive and the others asked: landmark error, wall time, peak memory.
+        readme_predict: the README's input for the predictive drive's row, which goes before the default's."""
         rows = []
+        first = len(self.readme)
         for d in drives:
             rep, secs, why = self.run(case + ("_" + d if d else ""), base_vars + (f" DRIVE={d}" if d else "") + (" ALLOW_DRIFT=1" if d else ""))
             shown = display + (f" DRIVE={d}" if d else "")
@@ -76,6 +78,9 @@ class Results:
             rows.append((label + " (mean landmark error; no motion)", f"{e:.2f} mm ({none:.2f} mm); {secs:.0f} s, peak {mem:.0f} MB", shown))
             if not d and readme_input:
                 self.readme.append((readme_input, f"`{display}`", f"{e:.2f} mm ({none:.2f} mm)"))
+            if d == "predict" and readme_predict:
+                head, _, tail = display.partition(" OUT=")
+                self.readme.insert(first, (readme_predict, f"`{head} DRIVE={d} OUT={tail}-{d}`", f"{e:.2f} mm ({none:.2f} mm)"))
             if not d and "alignment" in rep and "landmarks" in rep["alignment"]:
                 al = rep["alignment"]["landmarks"]
                 rows.append(("the global maps alone (lungmps-align)", f"{al.get('affine_mm_mean', float('nan')):.2f} mm", shown))
@@ -89,7 +94,8 @@ class Results:
             disp = (f"make run CT=.../case1_exhale_ct.nii.gz END_CT=.../case1_inhale_ct.nii.gz "
                     f"LANDMARKS=.../case1_landmarks_mm.csv OUT=out/dirlab1")
             self.drives("DIR-Lab case 1 (4D-CT, 150 expert points)", "dirlab", v, disp, "two CTs of a 4D-CT (DIR-Lab case 1)",
-                        ("", "surface", "aligned"))
+                        ("", "surface", "aligned", "predict"),
+                        "a prediction from the exhale CT and one amplitude (DIR-Lab case 1: the inhale lungs' volume change)")
         else:
             self.section("DIR-Lab case 1", [("all", "not measured: the shared data is absent", "")])
         l2 = "learn2reg-lungct-012"
@@ -98,7 +104,8 @@ class Results:
                  "LANDMARKS_VOXELS=1 OPEN=superior OPEN_DEPTH_MM=30")
             disp = ("make run LABELS=.../case_012_exp.nii.gz END_LABELS=.../case_012_insp.nii.gz LANDMARKS=.../case_012.csv "
                     "LANDMARKS_VOXELS=1 OPEN=superior OPEN_DEPTH_MM=30 OUT=out/l2r")
-            self.drives("Learn2Reg case 12 (lung masks, 2,115 points)", "learn2reg", v, disp, "two lung masks (Learn2Reg case 12)")
+            self.drives("Learn2Reg case 12 (lung masks, 2,115 points)", "learn2reg", v, disp, "two lung masks (Learn2Reg case 12)",
+                        ("", "surface", "predict"))
         el = "elastix-3dct-lung"
         if self.have(el):
             v = (f"LABELS={d}/{el}/3DCT_lung_baseline_mask.mha END_LABELS={d}/{el}/3DCT_lung_followup_mask.mha "
@@ -129,7 +136,8 @@ class Results:
             t = rep.get("tumor", {})
             rows.append(("mean landmark error (no motion)", f"{e:.2f} mm ({none:.2f} mm); {secs:.0f} s", "make demo"))
             if "centroid_error_norm_mm" in t:
-                rows.append(("tumor centroid error", f"{t['centroid_error_norm_mm']:.2f} mm", "make demo"))
+                rows.append(("tumor centroid error: warped labels (its particles)",
+                             f"{t['centroid_error_norm_mm']:.2f} mm ({t.get('centroid_error_particles_norm_mm', float('nan')):.2f} mm)", "make demo"))
             lab = rep.get("labels", {})
             rows.append(("Dice right / left lung", f"{lab['right_lung']['dice_simulated_vs_end']:.3f} / {lab['left_lung']['dice_simulated_vs_end']:.3f}",
                          "make demo"))
@@ -140,6 +148,16 @@ class Results:
         if rep:
             e, none = self.lm(rep)
             rows.append(("drive surface: mean landmark error", f"{e:.2f} mm", "make demo DRIVE=surface"))
+        rep, secs, why = self.run("demo_predict", "CT=sample_ct/exhale_ct.nii.gz END_CT=sample_ct/inhale_ct.nii.gz "
+                                  "COMPARE_LABELS=sample_ct/inhale_labels.nii.gz LANDMARKS=sample_ct/landmarks.csv DRIVE=predict")
+        if rep:
+            e, none = self.lm(rep)
+            t = rep.get("tumor", {})
+            rows.append(("drive predict: mean landmark error; tumor centroid error: warped labels (its particles)",
+                         f"{e:.2f} mm; {t.get('centroid_error_norm_mm', float('nan')):.2f} mm "
+                         f"({t.get('centroid_error_particles_norm_mm', float('nan')):.2f} mm)", "make demo DRIVE=predict"))
+        else:
+            rows.append(("make demo DRIVE=predict", why, "make demo DRIVE=predict"))
         self.section("sample_ct (the phantom: two CTs, 1,203 true points)", rows)
         # Large breath-hold motion: the phantom with the diaphragm 70 mm down and the patient moved on the table.
         params = os.path.join(self.out, "large_motion.json")

@@ -34,6 +34,9 @@ BreathingModel read_breathing_model(ConfigReader& r) {
                                 "the air fraction every region reaches at total lung capacity (the compliance's g_max)");
   m.compliance_scale_mm = r.number("compliance_scale_mm", m.compliance_scale_mm, Range::closed(0, 200),
                                    "the size of the region whose mean air fraction sets a voxel's compliance (0: the voxel's own)");
+  m.volume_share = r.choice("volume_share", m.volume_share, {"volume", "compliance"},
+                            "a volume change shared between the lungs by their volume (the same ratio), or by volume times mean "
+                            "regional compliance (one pleural pressure swing; with a CT and compliance ct)");
   return m;
 }
 
@@ -77,8 +80,16 @@ double lungs_volume_ml(const LabelVolume& v) {
   return double(n) * v.grid.voxel_volume_mm3() / 1000.0;
 }
 
+std::array<double, 3> lung_mean_compliance(const LabelVolume& start, const Volume<float>& compliance) {
+  std::array<double, 3> sum{0, 0, 0}, n{0, 0, 0};
+  for (std::size_t lin = 0; lin < start.data.size(); ++lin)
+    if (const auto l = start.data[lin]; l == 1 || l == 2) sum[l] += compliance.data[lin], n[l] += 1;
+  for (int l = 1; l < 3; ++l) sum[std::size_t(l)] = n[std::size_t(l)] > 0 ? sum[std::size_t(l)] / n[std::size_t(l)] : 0;
+  return sum;
+}
+
 std::vector<LungBreathing> breathing_maps(const LabelVolume& start, const BreathingAmplitude& amp, const BreathingModel& model,
-                                          double superior_z, const std::string& source) {
+                                          double superior_z, const std::string& source, const std::array<double, 3>* mean_compliance) {
   if (!std::isfinite(amp.value)) throw InputError(source + ": the breathing amplitude " + amp.kind + " is not finite");
   std::vector<LungBreathing> out;
   double total_ml = 0;
@@ -99,10 +110,14 @@ std::vector<LungBreathing> breathing_maps(const LabelVolume& start, const Breath
   }
   if (out.empty()) throw InputError(source + ": holds neither lung (labels 1 and 2); the breathing model moves the lungs");
   const double f[3] = {model.lr_fraction, model.ap_fraction, model.si_fraction};
+  double weighted_ml = 0;  // sum_k w_k V_k
+  if (mean_compliance)
+    for (const auto& b : out) weighted_ml += (*mean_compliance)[b.label] * b.start_ml;
   for (auto& b : out) {
     double log_r = 0;
     if (amp.kind == "volume_change_ml") {
-      log_r = std::log1p(amp.value / total_ml);
+      log_r = mean_compliance && weighted_ml > 0 ? std::log1p(amp.value * (*mean_compliance)[b.label] / weighted_ml)
+                                                 : std::log1p(amp.value / total_ml);
     } else if (amp.kind == "diaphragm_mm") {
       if (!(b.height_mm > 0))
         throw InputError(source + ": " + label_key(b.label) + " has no height; a diaphragm excursion cannot scale it");

@@ -37,6 +37,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <array>
 #include <vector>
 
 #include "particles/config.hpp"
@@ -49,10 +50,11 @@ struct BreathingModel {
   double si_fraction = 2.0 / 3.0;  // of ln r: the diaphragm's share of the tidal volume (supine)
   double ap_fraction = 1.0 / 6.0;  // the rib cage's share, split evenly between AP and LR
   double lr_fraction = 1.0 / 6.0;
-  std::string kinematics = "columns";  // columns | affine (above)
-  std::string compliance = "ct";       // ct (from the start CT where one is given) | uniform
-  double tlc_air_fraction = 0.9;       // F_TLC: the regions' air fraction at total lung capacity
-  double compliance_scale_mm = 20;     // the region (box side) whose mean air fraction sets w
+  std::string kinematics = "columns";   // columns | affine (above)
+  std::string compliance = "ct";        // ct (from the start CT where one is given) | uniform
+  double tlc_air_fraction = 0.9;        // F_TLC: the regions' air fraction at total lung capacity
+  double compliance_scale_mm = 20;      // the region (box side) whose mean air fraction sets w
+  std::string volume_share = "volume";  // volume | compliance: how a volume change goes to the lungs (breathing_maps)
 };
 // The model's keys (si_fraction, ap_fraction, lr_fraction: each in [0, 1], their sum 1; kinematics;
 // compliance; tlc_air_fraction).
@@ -87,10 +89,17 @@ BreathingTrace read_breathing_trace(const std::string& path);
 double lungs_volume_ml(const LabelVolume& v);
 
 // Each lung's map (labels 1 and 2, those present) at the amplitude. superior_z: +1 where the map's
-// +z is superior (LPS), -1 where the frame is flipped (check_frame). InputError naming `source`
-// where neither lung is present, and where the amplitude asks a volume ratio outside 0.3-3.
+// +z is superior (LPS), -1 where the frame is flipped (check_frame). A volume change goes to the
+// lungs by their volume V_l alone (the same ratio for both), or, given each lung's mean regional
+// compliance w_l (mean_compliance[l], regional_compliance: the same pleural pressure swing inflates
+// both), by w_l V_l: dV_l = dV w_l V_l / sum_k w_k V_k. InputError naming `source` where neither lung
+// is present, and where the amplitude asks a volume ratio outside 0.3-3.
 std::vector<LungBreathing> breathing_maps(const LabelVolume& start, const BreathingAmplitude& amp, const BreathingModel& model,
-                                          double superior_z, const std::string& source);
+                                          double superior_z, const std::string& source,
+                                          const std::array<double, 3>* mean_compliance = nullptr);
+
+// Each lung's mean regional compliance (index 1 the right lung, 2 the left; 0 where absent).
+std::array<double, 3> lung_mean_compliance(const LabelVolume& start, const Volume<float>& compliance);
 
 // The start labels carried by the maps: every label by the map of its own lung, other labels (the
 // tumor, the airways) by that of the lung whose centroid is nearest theirs; on a grid of the start's

@@ -83,26 +83,35 @@ int main(int argc, char** argv) {
     }
     // The value as it round-trips (the same bits when given back by hand).
     ctx.log.info("amplitude: " + amp.kind + " " + nlohmann::json(amp.value).dump() + " (" + source + ")");
-    const auto lungs = seg::breathing_maps(start, amp, model, frame.superior_z, lp);
-    // Regional compliance from the start CT (columns kinematics, compliance "ct").
+    // Regional compliance from the start CT (columns kinematics, compliance "ct"): it shares the
+    // strain within each lung and a volume change between the two.
     Volume<float> compliance;
+    std::array<double, 3> mean_compliance{0, 0, 0};
     nlohmann::json compliance_record = {{"source", "uniform"}};
     if (ctx.has("ct") && model.kinematics == "columns" && model.compliance == "ct") {
       ctx.add_input("ct", ctx.arg("ct"));
       compliance = seg::regional_compliance(start, seg::read_ct(ctx.arg("ct")), model, ctx.arg("ct"));
       compliance_record = {{"source", ctx.arg("ct")}, {"tlc_air_fraction", model.tlc_air_fraction}};
+      mean_compliance = seg::lung_mean_compliance(start, compliance);
       for (std::uint8_t l : {std::uint8_t(1), std::uint8_t(2)}) {
-        double sw = 0, sw2 = 0;
+        const double mean = mean_compliance[l];
+        if (!(mean > 0)) continue;
+        double sq = 0;
         std::size_t n = 0;
         for (std::size_t lin = 0; lin < start.data.size(); ++lin)
-          if (start.data[lin] == l) sw += compliance.data[lin], sw2 += double(compliance.data[lin]) * compliance.data[lin], ++n;
-        if (!n) continue;
-        const double mean = sw / double(n), sd = std::sqrt(std::max(0.0, sw2 / double(n) - mean * mean));
+          if (start.data[lin] == l) sq += std::pow(double(compliance.data[lin]) - mean, 2), ++n;
+        const double sd = std::sqrt(sq / double(n));
         compliance_record[seg::label_key(l)] = {{"mean", mean}, {"relative_sd", sd / mean}};
         ctx.log.info(seg::label_key(l) + ": regional compliance from " + ctx.arg("ct") + ", mean " + format_number(mean, 4) + ", SD " +
                      format_number(100 * sd / mean, 3) + " % of it");
       }
     }
+    const bool by_compliance = model.volume_share == "compliance" && !compliance.data.empty();
+    if (model.volume_share == "compliance" && !by_compliance)
+      ctx.log.warn(
+          "volume_share compliance needs the start CT (--ct) and compliance ct with the columns kinematics: the lungs share the "
+          "volume change by their volume");
+    const auto lungs = seg::breathing_maps(start, amp, model, frame.superior_z, lp, by_compliance ? &mean_compliance : nullptr);
     const auto field = seg::breathing_field(start, lungs, model, frame.superior_z, compliance.data.empty() ? nullptr : &compliance);
     std::vector<seg::LabelAlignment> al;
     nlohmann::json per = nlohmann::json::object();

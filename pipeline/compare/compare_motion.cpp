@@ -25,17 +25,31 @@ std::vector<std::array<double, 4>> report_tumor_track(nlohmann::json& rep, const
   const char* cols[] = {"#1f77b4", "#2ca02c", "#d62728"};
   std::vector<Series> series;
   for (int a = 0; a < 3; ++a) series.push_back({std::string("tumor ") + axes[a], {}, {}, cols[a], false, false, {}});
-  double tmax = 0;
+  double tmax = 0, volume_change = 0;
   while (std::getline(f, line)) {
     if (line.find(",tumor,") == std::string::npos) continue;
     const auto v = split_csv_line(line);
     if (v.size() < 12) throw InputError(tp + ": a row has " + std::to_string(v.size()) + " fields, 12 expected");
     const double t = std::stod(v[0]);
     tmax = std::max(tmax, t);
+    volume_change = std::stod(v[10]);
     track.push_back({t, std::stod(v[6]), std::stod(v[7]), std::stod(v[8])});
     for (int a = 0; a < 3; ++a) {
       series[std::size_t(a)].x.push_back(t);
       series[std::size_t(a)].y.push_back(std::stod(v[6 + std::size_t(a)]));
+    }
+  }
+  // The particles' own figures at the end time, beside the warped labels' (which a stiff tumor
+  // moves by whole voxels): the centroid shift, its error against the end labels' tumor, the volume.
+  if (!track.empty() && rep.contains("tumor")) {
+    auto& t = rep["tumor"];
+    const auto& last = track.back();
+    t["centroid_shift_particles_mm"] = {last[1], last[2], last[3]};
+    t["volume_change_particles"] = volume_change;
+    if (t.contains("centroid_shift_end_mm")) {
+      double e2 = 0;
+      for (int a = 0; a < 3; ++a) e2 += std::pow(last[std::size_t(a + 1)] - t["centroid_shift_end_mm"][std::size_t(a)].get<double>(), 2);
+      t["centroid_error_particles_norm_mm"] = std::sqrt(e2);
     }
   }
   if (!series[0].x.empty()) {

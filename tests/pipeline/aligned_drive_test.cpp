@@ -51,20 +51,83 @@ fs::path big_phantom(const fs::path& dir) {
   return ph;
 }
 
+// The phantom pair in the form breath-hold lung masks of COPD studies come in: both lungs one
+// label, touching at the midline, and the slices stored feet last (the data's +z towards the feet
+// under an unchanged header). Each lung is moved `shift` voxels towards the other along LR, in both
+// scans alike (the phantom's mediastinum is wider than such lungs' contact), the tumor belongs to its
+// lung and the airways are dropped; each true point moves with its lung (the side of the midline it
+// starts on) and is mirrored as the slices are.
+void as_one_touching_label_feet_last(const fs::path& ph, const fs::path& dir, long shift) {
+  std::array<LabelVolume, 2> v{seg::read_labels((ph / "exhale_labels.nii.gz").string()),
+                               seg::read_labels((ph / "inhale_labels.nii.gz").string())};
+  const auto& g = v[0].grid;
+  int sx = 1, sz = 1;
+  const int ax = g.image_axis_for(0, &sx), az = g.image_axis_for(2, &sz);
+  const double dx = double(shift) * g.spacing[std::size_t(ax)];
+  double midline = 0;  // between the two lungs' centroids (LPS x), in the exhale scan
+  {
+    double c[3] = {0, 0, 0}, n[3] = {0, 0, 0};
+    for (std::size_t q = 0; q < g.voxel_count(); ++q)
+      if (const auto l = v[0].data[q]; l == 1 || l == 2) {
+        const auto i = q % g.size[0], j = (q / g.size[0]) % g.size[1], k = q / (g.size[0] * g.size[1]);
+        c[l] += g.to_physical(double(i), double(j), double(k))[0], n[l] += 1;
+      }
+    midline = 0.5 * (c[1] / n[1] + c[2] / n[2]);
+  }
+  const char* name[2] = {"exhale_mask.nii.gz", "inhale_mask.nii.gz"};
+  for (int s = 0; s < 2; ++s) {
+    LabelVolume out(v[std::size_t(s)].grid);
+    const auto& gs = out.grid;
+    const long n[3] = {long(gs.size[0]), long(gs.size[1]), long(gs.size[2])};
+    for (long k = 0; k < n[2]; ++k)
+      for (long j = 0; j < n[1]; ++j)
+        for (long i = 0; i < n[0]; ++i) {
+          const auto l = v[std::size_t(s)].at(std::size_t(i), std::size_t(j), std::size_t(k));
+          if (l != 1 && l != 2 && l != 4) continue;
+          const bool right = gs.to_physical(double(i), double(j), double(k))[0] < midline;
+          long idx[3] = {i, j, k};
+          idx[ax] += (right ? 1 : -1) * sx * shift;  // towards the midline
+          idx[az] = n[az] - 1 - idx[az];
+          if (gs.inside(idx[0], idx[1], idx[2])) out.data[gs.linear(std::size_t(idx[0]), std::size_t(idx[1]), std::size_t(idx[2]))] = 1;
+        }
+    seg::write_labels((dir / name[s]).string(), out);
+  }
+  auto mirror = [&](const LabelVolume& vol, Vec3d p) {
+    auto c = vol.grid.to_index(p);
+    c[std::size_t(az)] = double(vol.grid.size[std::size_t(az)]) - 1 - c[std::size_t(az)];
+    return vol.grid.to_physical(c[0], c[1], c[2]);
+  };
+  std::string lm = "name,x0,y0,z0,x1,y1,z1\n";
+  for (const auto& p : read_point_pairs_csv((ph / "landmarks.csv").string())) {
+    const double d = p.a[0] < midline ? dx : -dx;
+    auto a = p.a, b = p.b;
+    a[0] += d, b[0] += d;
+    a = mirror(v[0], a), b = mirror(v[1], b);
+    char row[256];
+    std::snprintf(row, sizeof row, "%s,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f\n", p.name.c_str(), a[0], a[1], a[2], b[0], b[1], b[2]);
+    lm += row;
+  }
+  test::write_file(dir / "landmarks.csv", lm);
+}
+
 }  // namespace
 
-// Large motion with known truth: the phantom pair above through the default command at 5 and 3.5
-// mm runs to its end with every pair well within its limits, the lungs' volume ratios found by the
-// alignment (1.66 / 1.68), and the landmark error within 11 % of the truth's motion (measured 3.64 mm
-// at 5 mm, 3.84 at 3.5, of 36.0: an elastic column's SI profile against the phantom's smoothstep
-// one). The surface drive without the alignment drifts on it (at 7 mm: the lungs 25-28 mm short of
-// their targets' centroid): compare fails (exit 3), names the lung and keeps nothing; with
-// ALLOW_DRIFT=1 the result is kept with the finding in the report.
+// Large motion with known truth, in the form of the breath-hold masks (above: one label, the lungs
+// touching, the data's +z towards the feet): the default command at 5 and 3.5 mm splits the start
+// lungs at their contact, takes -z as superior, runs to its end with every pair well within its
+// limits, finds the lungs' volume ratios by the alignment (1.65 / 1.69), and the landmark error is
+// within 11 % of the truth's motion (measured 3.66 mm at 5 mm, 3.84 at 3.5, of 36.0: an elastic
+// column's SI profile against the phantom's smoothstep one; the phantom's own two labels, apart and
+// head first, give 3.64 and 3.84). The surface drive without the alignment drifts on it (at 7 mm: the
+// right lung's centroid ends 19 mm from its target's, which moved 30 mm): compare fails (exit 3),
+// names the lung and keeps nothing; with ALLOW_DRIFT=1 the result is kept with the finding in the
+// report.
 TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
   const auto out = test::scratch("aligned-big");
   const auto ph = big_phantom(out);
-  const std::string vars = "LABELS=" + (ph / "exhale_labels.nii.gz").string() + " END_LABELS=" + (ph / "inhale_labels.nii.gz").string() +
-                           " LANDMARKS=" + (ph / "landmarks.csv").string();
+  as_one_touching_label_feet_last(ph, out, 7);  // the lungs 42 mm apart at the closest: 7 voxels of 3 mm each way
+  const std::string vars = "LABELS=" + (out / "exhale_mask.nii.gz").string() + " END_LABELS=" + (out / "inhale_mask.nii.gz").string() +
+                           " LANDMARKS=" + (out / "landmarks.csv").string();
   const auto run = out / "aligned";
   fs::create_directories(run);
   double e5 = 0;
@@ -80,10 +143,12 @@ TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
         al["right_lung"]["parts"]["volume_ratio"].get<double>(), al["left_lung"]["parts"]["volume_ratio"].get<double>());
     EXPECT_GT(none, 35);
     EXPECT_LT(e, 0.11 * none);
-    EXPECT_NEAR(al["right_lung"]["parts"]["volume_ratio"].get<double>(), 1.66, 0.05);
-    EXPECT_NEAR(al["left_lung"]["parts"]["volume_ratio"].get<double>(), 1.68, 0.05);
+    EXPECT_NEAR(al["right_lung"]["parts"]["volume_ratio"].get<double>(), 1.65, 0.05);
+    EXPECT_NEAR(al["left_lung"]["parts"]["volume_ratio"].get<double>(), 1.69, 0.05);
     EXPECT_GT(sim["pair_ratio_range"]["min"].get<double>(), 0.3);  // the watch's limits: 0.2 and 3
     EXPECT_LT(sim["pair_ratio_range"]["max"].get<double>(), 2.0);
+    EXPECT_TRUE(read_json(run / "split/segment.json")["results"]["lungs_touched"].get<bool>());
+    EXPECT_EQ(read_json(run / "voxelize/voxelize.json")["results"]["frame_check"]["superior_z"].get<double>(), -1.0);
     if (sp == "5") e5 = e;
   }
   const auto drift = out / "surface";
@@ -91,7 +156,7 @@ TEST(AlignedDrive, LargeBreathHoldMotionRunsToItsEndAndTheSurfaceDriveDrifts) {
   EXPECT_NE(make_run(drift, vars + " DRIVE=surface SPACING=7"), 0) << test::slurp(drift / "make.txt");
   const std::string said = test::slurp(drift / "make.txt");
   EXPECT_NE(said.find("Error 3"), std::string::npos) << said;  // compare's exit code: a numerical failure
-  EXPECT_NE(said.find("the run drifted against its targets: left_lung: the simulated centroid lies"), std::string::npos) << said;
+  EXPECT_NE(said.find("the run drifted against its targets: right_lung: the simulated centroid lies"), std::string::npos) << said;
   EXPECT_FALSE(fs::exists(drift / "compare/report.json"));
   EXPECT_FALSE(fs::exists(drift / "compare/compare.json"));
   EXPECT_FALSE(fs::exists(drift / "compare/landmark_errors.csv"));
@@ -220,6 +285,15 @@ TEST(PredictDrive, OneAmplitudeMeasuredOrGivenGivesTheSameBits) {
   EXPECT_NEAR(landmark_error(b), e, 1e-12);
   EXPECT_LT(e, 5.0);
   EXPECT_GT(none, 13);
+  // The tumor, not moved itself, keeps its volume (airless tissue) and descends with the lung about
+  // it, by its particles (compare's tumor_trajectory figures) as by the warped labels.
+  const auto tu = read_json(a / "compare/report.json")["tumor"];
+  std::printf("its tumor: particles' centroid shift %.2f mm in z (the phantom's %.2f), volume %+.2f %%; warped labels' shift %.2f mm\n",
+              tu["centroid_shift_particles_mm"][2].get<double>(), tu["centroid_shift_end_mm"][2].get<double>(),
+              100 * tu["volume_change_particles"].get<double>(), tu["centroid_shift_simulated_mm"][2].get<double>());
+  EXPECT_LT(std::fabs(tu["volume_change_particles"].get<double>()), 0.02);
+  EXPECT_LT(tu["centroid_shift_particles_mm"][2].get<double>(), -10);
+  EXPECT_NEAR(tu["centroid_error_particles_norm_mm"].get<double>(), tu["centroid_error_norm_mm"].get<double>(), 2.0);
   // Neither amplitude nor an end state: refused before anything runs.
   EXPECT_NE(make_run(out, start), 0);
   EXPECT_NE(test::slurp(out / "make.txt").find("DRIVE=predict needs AMPLITUDE_ML="), std::string::npos) << test::slurp(out / "make.txt");

@@ -34,6 +34,26 @@ LabelVolume two_boxes() {
 
 }  // namespace
 
+// Shared by compliance (volume_share compliance): the right lung twice as compliant per ml as the
+// left takes dV_l = dV w_l V_l / sum_k w_k V_k, so that its relative volume change is twice the
+// left's, and the two still add up to dV; lung_mean_compliance reads each lung's mean.
+TEST(Breathing, AVolumeChangeSharedByComplianceGivesEachLungItsShare) {
+  const auto v = two_boxes();
+  Volume<float> w(v.grid, 0.f);
+  for (std::size_t q = 0; q < v.data.size(); ++q) w.data[q] = v.data[q] == 1 ? 2.f : v.data[q] == 2 ? 1.f : 0.f;
+  const auto mean = seg::lung_mean_compliance(v, w);
+  EXPECT_DOUBLE_EQ(mean[1], 2.0);
+  EXPECT_DOUBLE_EQ(mean[2], 1.0);
+  const double dV = 300;
+  const auto lungs = seg::breathing_maps(v, {"volume_change_ml", dV}, seg::BreathingModel{}, 1, "boxes", &mean);
+  ASSERT_EQ(lungs.size(), 2u);
+  const double V1 = lungs[0].start_ml, V2 = lungs[1].start_ml;
+  EXPECT_NEAR(lungs[0].volume_ratio(), 1 + dV * 2 / (2 * V1 + V2), 1e-12);
+  EXPECT_NEAR(lungs[1].volume_ratio(), 1 + dV * 1 / (2 * V1 + V2), 1e-12);
+  EXPECT_NEAR((lungs[0].volume_ratio() - 1) * V1 + (lungs[1].volume_ratio() - 1) * V2, dV, 1e-9);
+  EXPECT_NEAR((lungs[0].volume_ratio() - 1) / (lungs[1].volume_ratio() - 1), 2.0, 1e-12);
+}
+
 // A volume change dV: both lungs' volume ratio r = 1 + dV / V exactly, ln s_a = f_a ln r, each map
 // fixed at its anchor (the medial wall, the posterior wall, the apex); the carried labels hold the
 // lungs' volume times r within the voxels' staircase (3 %: nearest-neighbour sampling moves each
