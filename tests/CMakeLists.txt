@@ -28,7 +28,7 @@ lungmps_test_paths(lungmps_test_fixtures)
 add_dependencies(lungmps_test_fixtures lungmps-segment lungmps-voxelize)
 foreach(run tcia_seed sample_ct_10mm)
   add_test(NAME Fixture.${run} COMMAND lungmps_test_fixtures ${run})
-  set_tests_properties(Fixture.${run} PROPERTIES FIXTURES_SETUP ${run} LABELS pipeline PROCESSORS 2 TIMEOUT 300)
+  set_tests_properties(Fixture.${run} PROPERTIES FIXTURES_SETUP ${run} LABELS pipeline PROCESSORS 1 TIMEOUT 300 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endforeach()
 
 # lungmps_test(<name> LABEL <label> [TIMEOUT s] [PROCS n] SOURCES ... LIBS ... [FIXTURE <gtest filter> <fixture>]...)
@@ -42,30 +42,29 @@ function(lungmps_test name)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
-  # Validation and pipeline tests run the solver on all cores: they take both ctest slots, so that
-  # two of them never share the two cores (OpenMP teams oversubscribed slow down several-fold).
-  # (PROCS overrides: a test that mostly waits.)
+  # One ctest slot each (PROCS n reserves n), with OpenMP's threads waiting passively (asleep at a
+  # barrier, not spinning): the validation and pipeline tests run their solver on two threads but
+  # spend much of their time one-threaded (segmentation, alignment, I/O, make), so two of them side by
+  # side fill the two cores, and two OpenMP teams sharing them do not stall each other as spinning
+  # ones do. On this 2-core machine the whole suite takes 440 s so, 609 s with two slots for each
+  # such test.
   if(NOT T_PROCS)
-    if(T_LABEL STREQUAL "unit")
-      set(T_PROCS 1)
-    else()
-      set(T_PROCS 2)
-    endif()
+    set(T_PROCS 1)
   endif()
   set(others "")
   while(T_FIXTURE)
     list(POP_FRONT T_FIXTURE filter fixture)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter}
-      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS} FIXTURES_REQUIRED ${fixture})
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE FIXTURES_REQUIRED ${fixture})
     string(APPEND others ":${filter}")
   endwhile()
   if(others)
     string(SUBSTRING "${others}" 1 -1 others)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${others}"
-      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS})
+      PROPERTIES LABELS ${T_LABEL} TIMEOUT ${T_TIMEOUT} PROCESSORS ${T_PROCS} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
   endif()
 endfunction()
 
@@ -114,9 +113,7 @@ lungmps_test(pipeline_bad_input_tests LABEL pipeline TIMEOUT 600
 lungmps_test(pipeline_cohort_tests LABEL pipeline TIMEOUT 900
   SOURCES pipeline/cohort_test.cpp pipeline/breathing_cycle_test.cpp
   LIBS lungmps_compare)
-# The SLURM test waits on the cluster most of its time (job launches, status checks): one slot, so
-# that another test runs beside it.
-lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600 PROCS 1
+lungmps_test(pipeline_slurm_tests LABEL pipeline TIMEOUT 600
   SOURCES pipeline/slurm_test.cpp
   LIBS lungmps_stage)
 lungmps_test(unit_fuzz_tests LABEL unit
