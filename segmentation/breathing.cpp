@@ -292,6 +292,7 @@ VectorVolume breathing_field(const LabelVolume& start, const std::vector<LungBre
                              double superior_z, const Volume<float>* compliance) {
   const auto& g = start.grid;
   const auto host = label_hosts(all_label_stats(start), lungs);
+  const auto mean_w = compliance ? lung_mean_compliance(start, *compliance) : std::array<double, 3>{0, 0, 0};
   VectorVolume u(g, {0.f, 0.f, 0.f});
   std::vector<char> set(g.voxel_count(), 0);
   const long n[3] = {long(g.size[0]), long(g.size[1]), long(g.size[2])};
@@ -311,14 +312,7 @@ VectorVolume breathing_field(const LabelVolume& start, const std::vector<LungBre
       continue;
     }
     // Each lung voxel's weight: its regional compliance over the lung's mean (1 without a CT).
-    double wmean = 1;
-    if (compliance) {
-      double sw = 0;
-      std::size_t nw = 0;
-      for (std::size_t lin = 0; lin < g.voxel_count(); ++lin)
-        if (start.data[lin] == b.label) sw += compliance->data[lin], ++nw;
-      wmean = nw && sw > 0 ? sw / double(nw) : 1;
-    }
+    const double wmean = compliance && mean_w[b.label] > 0 ? mean_w[b.label] : 1;
     auto weight = [&](std::size_t lin) { return compliance ? double(compliance->data[lin]) / wmean : 1.0; };
     // The side of each patient axis that holds the lines: medial (label 1, the right lung, lies at
     // smaller x in LPS, so its medial side is +x), posterior (+y), superior.

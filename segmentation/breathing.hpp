@@ -34,10 +34,10 @@
 //   regional ventilation does; tissue denser than F = 0.5 (vessels, airway walls) and air beyond
 //   F_TLC add no length.
 // - "affine": u(x) = A (x - c) + c - x, each lung's map as it is.
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
-#include <array>
 #include <vector>
 
 #include "particles/config.hpp"
